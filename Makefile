@@ -1,0 +1,8 @@
+# Shortcuts for the scripts in packaging/ (the README's two commands call them directly).
+.PHONY: run test benchmark
+run:
+	bash packaging/run.sh
+test:
+	bash packaging/test.sh
+benchmark:
+	bash packaging/setup.sh && .venv/bin/python benchmarks/run.py

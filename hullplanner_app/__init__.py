@@ -1,0 +1,3 @@
+"""HullPlanner: uncertainty-driven sonar inspection planning for ship hulls."""
+
+__version__ = "0.1.0"

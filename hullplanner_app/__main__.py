@@ -1,0 +1,3 @@
+from hullplanner_app.cli import main
+
+raise SystemExit(main())
