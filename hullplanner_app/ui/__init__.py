@@ -1,0 +1,1 @@
+"""The desktop GUI: PySide6 + pyvistaqt. Only this package imports Qt."""
