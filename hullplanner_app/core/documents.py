@@ -51,6 +51,7 @@ def open_document(path: str | os.PathLike, units: str = "m") -> Document:
     project = Project(path.stem)
     project.set_cloud(data)
     project.source = {"cloud": str(path), "units": units}
+    project.dirty = False
     return Document("cloud", path, project=project, cloud=data, warning=extent_warning(data.points, units))
 
 

@@ -20,7 +20,9 @@ import json
 import math
 import re
 import struct
+import warnings
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,7 +102,8 @@ def write_cloud(path, cloud: PointCloud) -> None:
         raise InputError("cannot be written: point clouds are written as .ply", path)
     notes: dict = {}
     columns = _xyz_columns(cloud.points) + _ply_columns(cloud.attributes, path, notes, "vertex")
-    _write_ply(path, [("vertex", len(cloud.points), columns)], _ply_comments("truth_names", cloud.truth_names, notes))
+    comments = _ply_comments("truth_names", cloud.truth_names, notes)
+    _write_ply(path, [("vertex", len(cloud.points), columns)], comments)
 
 
 def write_mesh(path, mesh: TriangleMesh) -> None:
@@ -115,7 +118,8 @@ def write_mesh(path, mesh: TriangleMesh) -> None:
         raise InputError(f"cannot be written: meshes are written as .ply, .obj or .stl, not '{ext}'", path)
     notes: dict = {}
     vertices = _xyz_columns(mesh.vertices) + _ply_columns(mesh.vertex_attributes, path, notes, "vertex")
-    faces = [("vertex_indices", mesh.faces.astype("<i4"))] + _ply_columns(mesh.face_attributes, path, notes, "face")
+    faces = [("vertex_indices", mesh.faces.astype("<i4"))]
+    faces += _ply_columns(mesh.face_attributes, path, notes, "face")
     _write_ply(path, [("vertex", len(mesh.vertices), vertices), ("face", len(mesh.faces), faces)],
                _ply_comments("component_names", mesh.component_names, notes))
 
@@ -203,7 +207,8 @@ def _check(data: _Data, path) -> None:
         raise InputError("holds no points", path)
     bad = int(np.count_nonzero(~np.isfinite(data.points).all(axis=1)))
     if bad:
-        raise InputError(f"has {_count(bad, 'vertex' if data.is_mesh else 'point')} with NaN or infinite coordinates", path)
+        noun = "vertex" if data.is_mesh else "point"
+        raise InputError(f"has {_count(bad, noun)} with NaN or infinite coordinates", path)
     if data.is_mesh:
         lo, hi = int(data.faces.min()), int(data.faces.max())
         if lo < 0:
@@ -219,7 +224,8 @@ def _count(n: int, noun: str) -> str:
 
 
 def _truncated(path, declared: int, noun: str, holds: int) -> InputError:
-    return InputError(f"is truncated: the header declares {_count(declared, noun)} but the data holds {holds}", path)
+    declares = _count(declared, noun)
+    return InputError(f"is truncated: the header declares {declares} but the data holds {holds}", path)
 
 
 def _text(data: bytes, path, kind: str) -> str:
@@ -303,6 +309,7 @@ def _attributes(columns: dict) -> dict:
 
 
 def _xyz(columns: dict, path, what: str) -> np.ndarray:
+    """Take x, y, z out of ``columns`` as (N, 3) float64 points; what remains are attributes."""
     if not all(k in columns and getattr(columns[k], "ndim", 0) == 1 for k in "xyz"):
         raise InputError(f"has no x, y, z {what}", path)
     return np.column_stack([columns.pop(k) for k in "xyz"]).astype(np.float64)
@@ -369,7 +376,8 @@ def _ply_header(data: bytes, path):
             raise InputError(f"has an unreadable PLY header line {number} ({line.strip()[:50]!r})", path) from None
     if order == "missing":
         raise InputError("is not a valid PLY file (its header has no format line)", path)
-    return order, elements, comments, memoryview(data)[end.end():], data[:end.end()].count(b"\n") + 1  # view: no copy
+    body = memoryview(data)[end.end():]  # a view: no copy of a large body
+    return order, elements, comments, body, data[:end.end()].count(b"\n") + 1
 
 
 def _ply_meta(comments: list[str], path) -> dict:
@@ -537,7 +545,7 @@ def _parse_ply(data: bytes, path) -> _Data:
         for el in elements:
             values[el.name], pos = _ply_binary(body, pos, el, order, path)
     vertex = {k: v for k, v in values.get("vertex", {}).items() if not isinstance(v, tuple)}
-    points = _xyz(vertex, path, "vertex properties")  # takes x, y, z out; the rest are attributes
+    points = _xyz(vertex, path, "vertex properties")
     result = _Data(points, _attributes(vertex), truth_names=meta["truth_names"],
                    component_names=meta["component_names"])
     if "face" in values:
@@ -575,7 +583,7 @@ def _ply_storable(array: np.ndarray, name: str, path) -> np.ndarray:
         return array.astype("<f4" if size <= 4 else "<f8")
     if kind in "iu":
         return array.astype(array.dtype.newbyteorder("<"))
-    raise InputError(f"cannot be written: attribute '{name}' has the dtype {array.dtype}, which PLY cannot hold", path)
+    raise InputError(f"cannot be written: attribute '{name}' has the dtype {array.dtype}, which PLY lacks", path)
 
 
 def _ply_columns(attributes: dict, path, notes: dict, element: str) -> list:
@@ -583,7 +591,7 @@ def _ply_columns(attributes: dict, path, notes: dict, element: str) -> list:
     columns = []
     for name, array in attributes.items():
         array = np.asarray(array)
-        if not name or not name.isascii() or any(c.isspace() for c in name) or name in ("x", "y", "z", "vertex_indices"):
+        if not name.isascii() or name.split() != [name] or name in ("x", "y", "z", "vertex_indices"):
             raise InputError(f"cannot be written: {name!r} cannot be a PLY property name", path)
         stored = _ply_storable(array, name, path)
         if stored.dtype.newbyteorder("=") != array.dtype.newbyteorder("="):
@@ -744,9 +752,23 @@ def _stl_binary(data: bytes, n: int) -> np.ndarray:
 
 
 def _stl_data(corners: np.ndarray) -> _Data:
-    """STL repeats each corner per triangle: merge identical vertices so the mesh is indexed."""
-    vertices, inverse = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
+    """STL repeats each corner per triangle: merge identical vertices so the mesh is indexed.
+
+    np.unique over a 64-bit hash of each corner's bits is several times faster than
+    np.unique(axis=0); a hash collision (checked) falls back to the exact row-wise one.
+    """
+    corners = corners.reshape(-1, 3) + corners.dtype.type(0)  # -0.0 + 0 is 0.0: one vertex
+    bits = corners.view(f"u{corners.dtype.itemsize}").astype(np.uint64)
+    key = np.bitwise_xor.reduce(bits * np.array(_HASH, np.uint64), axis=1)
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if (bits[first[inverse]] == bits).all():
+        vertices = corners[first]
+    else:
+        vertices, inverse = np.unique(corners, axis=0, return_inverse=True)
     return _Data(vertices.astype(np.float64), faces=inverse.reshape(-1, 3))
+
+
+_HASH = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9)
 
 
 def _write_obj(path: Path, mesh: TriangleMesh) -> None:
@@ -785,7 +807,7 @@ def _parse_pcd(data: bytes, path) -> _Data:
         pos, number = end + 1, number + 1
         if words:
             if words[0].upper() not in _PCD_KEYS:
-                raise InputError(f"is not a PCD file (line {number} does not start with a PCD header keyword)", path)
+                raise InputError(f"is not a PCD file (line {number} does not start with a PCD keyword)", path)
             head[words[0].upper()] = words[1:]
     body = memoryview(data)[pos:]  # a view: no copy of a large body
     try:
@@ -796,7 +818,8 @@ def _parse_pcd(data: bytes, path) -> _Data:
         dtypes = [np.dtype("<" + _PCD_TYPES[kind, size]) for kind, size in zip(kinds, sizes)]
         n = int(head["POINTS"][0]) if "POINTS" in head else int(head["WIDTH"][0]) * int(head["HEIGHT"][0])
         encoding = head["DATA"][0].lower()
-        if not (len(names) == len(sizes) == len(kinds) == len(counts)) or min(counts) < 1 or n < 0:
+        if not (len(names) == len(sizes) == len(kinds) == len(counts)) or n < 0 \
+                or not 1 <= min(counts) <= max(counts) <= len(data):
             raise ValueError
     except (KeyError, IndexError, ValueError):
         raise InputError("has an unreadable PCD header (FIELDS, SIZE, TYPE, COUNT and POINTS must agree)", path) \
@@ -825,7 +848,8 @@ def _parse_pcd(data: bytes, path) -> _Data:
             at += n * c * d.itemsize
     else:
         raise InputError(f"has the unknown PCD data encoding '{encoding[:30]}'", path)
-    fields = {name: _native(col[:, 0] if col.shape[1] == 1 else col) for name, col in zip(names, columns) if name != "_"}
+    fields = {name: _native(col[:, 0] if col.shape[1] == 1 else col)
+              for name, col in zip(names, columns) if name != "_"}  # '_' is PCL's padding
     points = _xyz(fields, path, "fields")
     return _Data(points, _attributes(fields))
 
@@ -834,13 +858,14 @@ def _pcd_decompress(body: bytes, expected: int, path) -> bytes:
     if len(body) < 8:
         raise InputError("is truncated: its compressed data is missing", path)
     packed, size = struct.unpack_from("<II", body)
-    if size != expected or size > 100 * packed + 64:
-        raise InputError(f"has damaged compressed data (it expands to {size} bytes, not {expected})", path)
+    if size != expected:
+        raise InputError(f"has damaged compressed data (it declares {size} bytes of points, the header {expected})",
+                         path)
     if 8 + packed > len(body):
         raise InputError(f"is truncated: the header declares {packed} compressed bytes but the data holds "
                          f"{len(body) - 8}", path)
     try:
-        raw = _lzf_decompress(body[8:8 + packed], size)
+        raw = _lzf_decompress(body[8:8 + packed], size) if size <= 300 * packed + 64 else b""  # LZF expands <90x
     except (IndexError, ValueError):
         raw = b""
     if len(raw) != size:
@@ -904,7 +929,7 @@ def _numeric(line: str) -> bool:
 
 def _columns_data(table: np.ndarray) -> _Data:
     """Columns x, y, z, then intensity, then column5, column6, ..."""
-    names = ["intensity"] + [f"column{i + 1}" for i in range(4, table.shape[1])]
+    names = ["intensity"][:table.shape[1] - 3] + [f"column{i + 1}" for i in range(4, table.shape[1])]
     return _Data(table[:, :3].astype(np.float64), {name: _native(table[:, 3 + i]) for i, name in enumerate(names)})
 
 
@@ -912,10 +937,12 @@ def _npy_read(handle, limit: int, path) -> np.ndarray:
     """One .npy array without pickles, its declared size checked against the bytes available."""
     try:
         version = np.lib.format.read_magic(handle)
-        reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}[version]
-        shape, fortran, dtype = reader(handle)
-    except (ValueError, KeyError, EOFError):
-        raise InputError("is not a readable NumPy .npy array", path) from None
+        readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+        with warnings.catch_warnings():  # a damaged header makes ast warn about escapes
+            warnings.simplefilter("ignore")
+            shape, fortran, dtype = readers[version](handle)
+    except Exception:  # noqa: BLE001 - numpy parses the header with ast/tokenize: many ways to fail
+        raise InputError("is not a readable NumPy .npy array (its header is damaged)", path) from None
     if dtype.hasobject:
         raise InputError("holds Python objects, which are not loaded for safety", path)
     nbytes = math.prod(shape) * dtype.itemsize
@@ -945,17 +972,17 @@ def _parse_npy(data: bytes, path) -> _Data:
 def _parse_npz(data: bytes, path) -> _Data:
     """The (N, 3+) array 'points'; other arrays of N rows become attributes."""
     try:
-        archive = zipfile.ZipFile(io.BytesIO(data))
-    except zipfile.BadZipFile:
-        raise InputError("is not a NumPy .npz file (it is not a zip archive)", path) from None
-    with archive:
-        members = {info.filename[:-4]: info for info in archive.infolist() if info.filename.endswith(".npy")}
-        if "points" not in members:
-            raise InputError(f"has no 'points' array (it holds: {', '.join(sorted(members)) or 'nothing'})", path)
-        arrays = {}
-        for name, info in members.items():
-            with archive.open(info) as handle:
-                arrays[name] = _npy_read(handle, info.file_size, path)
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            members = {info.filename[:-4]: info for info in archive.infolist() if info.filename.endswith(".npy")}
+            if "points" not in members:
+                holds = ", ".join(sorted(members)) or "nothing"
+                raise InputError(f"has no 'points' array (it holds: {holds})", path)
+            arrays = {}
+            for name, info in members.items():
+                with archive.open(info) as handle:
+                    arrays[name] = _npy_read(handle, info.file_size, path)
+    except (zipfile.BadZipFile, NotImplementedError, ValueError, EOFError, zlib.error) as exc:
+        raise InputError(f"is not a readable .npz archive ({str(exc)[:80].rstrip('.')})", path) from None
     result = _array_data(arrays.pop("points"), path, "a 'points' array")
     for name, array in arrays.items():
         if array.ndim >= 1 and len(array) == len(result.points) and array.dtype.kind in "biuf":

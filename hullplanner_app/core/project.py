@@ -136,7 +136,7 @@ class Project:
         if truth_path.exists():
             project.ground_truth = read_mesh(truth_path)
         project.source = {"survey": str(folder)}
-        project.dirty = True
+        project.dirty = False  # nothing the operator made yet
         return project
 
     def set_cloud(self, cloud: PointCloud) -> None:

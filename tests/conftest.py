@@ -1,0 +1,30 @@
+"""Shared fixtures: small simulated surveys, made once per test session."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import replace
+
+import pytest
+
+# GUI tests must never touch a person's settings
+os.environ.setdefault("HULLPLANNER_SETTINGS_DIR", os.path.join(os.path.dirname(__file__), ".settings-unused"))
+
+
+@pytest.fixture(scope="session")
+def small_survey():
+    """A quick Nantucket-scale survey (sparse frames) and its truth."""
+    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.stern import build_stern
+
+    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.6)
+    return simulate(build_stern("nantucket"), pattern=pattern, seed=5)
+
+
+@pytest.fixture(scope="session")
+def small_survey_folder(small_survey, tmp_path_factory):
+    from hullplanner_app.core.simulator import save_simulation
+
+    folder = tmp_path_factory.mktemp("survey")
+    save_simulation(small_survey, folder)
+    return folder

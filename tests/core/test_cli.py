@@ -1,0 +1,91 @@
+"""The CLI contract: --json prints one object; bad input exits 2 with one sentence."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hullplanner_app.cli import main
+from hullplanner_app.core.fileio import write_mesh
+from hullplanner_app.core.stern import build_stern
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_simulate_preset_json(capsys, tmp_path):
+    code, out, err = _run(capsys, "simulate", "--preset", "nantucket", "--seed", "2", "--density", "0.1",
+                          "--out", str(tmp_path / "s"), "--json")
+    assert code == 0, err
+    fig = json.loads(out)
+    for key in ("points", "frames", "bbox_m", "noise_fraction", "ground_truth_triangles"):
+        assert key in fig
+    assert fig["bbox_m"] == [6.3, 6.9, 4.4] and fig["points"] > 1000
+    assert {p.name for p in (tmp_path / "s").iterdir()} >= {"survey.json", "frames.npz", "cloud.ply", "ground_truth.ply"}
+    # the same seed gives the same files
+    code, out2, _ = _run(capsys, "simulate", "--preset", "nantucket", "--seed", "2", "--density", "0.1",
+                         "--out", str(tmp_path / "t"), "--json")
+    assert (tmp_path / "s" / "cloud.ply").read_bytes() == (tmp_path / "t" / "cloud.ply").read_bytes()
+    assert json.loads(out2)["points"] == fig["points"]
+
+
+def test_simulate_any_mesh_in_millimetres(capsys, tmp_path):
+    mesh = build_stern("nantucket")
+    mesh.vertices *= 1000.0
+    write_mesh(tmp_path / "stern_mm.stl", mesh)
+    code, out, err = _run(capsys, "simulate", "--mesh", str(tmp_path / "stern_mm.stl"), "--units", "mm",
+                          "--density", "0.1", "--out", str(tmp_path / "o"), "--json")
+    assert code == 0, err
+    fig = json.loads(out)
+    np.testing.assert_allclose(fig["bbox_m"], [6.3, 6.9, 4.4], atol=0.01)
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["simulate", "--mesh", "nowhere.ply", "--out", "x"], "nowhere.ply: does not exist"),
+    (["simulate", "--preset", "nantucket", "--density", "0", "--out", "x"], "--density"),
+    (["info", "missing.hullproj"], "missing.hullproj: does not exist"),
+])
+def test_bad_input_exits_2_with_one_sentence(capsys, tmp_path, monkeypatch, argv, fragment):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _run(capsys, *argv)
+    assert code == 2
+    assert fragment in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_garbage_mesh_exits_2(capsys, tmp_path):
+    bad = tmp_path / "broken.stl"
+    bad.write_bytes(b"\x01\x02garbage" * 7)
+    code, _, err = _run(capsys, "simulate", "--mesh", str(bad), "--out", str(tmp_path / "o"))
+    assert code == 2 and "broken.stl" in err and len(err.strip().splitlines()) == 1
+
+
+def test_info_describes_a_survey(capsys, small_survey_folder, small_survey):
+    code, out, err = _run(capsys, "info", str(small_survey_folder / "survey.json"), "--json")
+    assert code == 0, err
+    fig = json.loads(out)
+    assert fig["kind"] == "survey" and fig["points"] == len(small_survey.cloud)
+    assert fig["frames"] == small_survey.survey.n_frames
+
+
+def test_module_entry_point_runs():
+    res = subprocess.run([sys.executable, "-m", "hullplanner_app", "--version"], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.startswith("hullplanner ")
+
+
+def test_core_never_imports_qt():
+    code = ("import sys, pkgutil, importlib, hullplanner_app.core as c\n"
+            "for m in pkgutil.iter_modules(c.__path__): importlib.import_module('hullplanner_app.core.' + m.name)\n"
+            "import hullplanner_app.cli\n"
+            "bad = [m for m in sys.modules if m.startswith(('PySide6', 'pyvistaqt', 'hullplanner_app.ui'))]\n"
+            "print(bad); sys.exit(1 if bad else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr

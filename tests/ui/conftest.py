@@ -1,0 +1,46 @@
+"""GUI tests run under Xvfb (pytest-xvfb) with a real 3-D view."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SAMPLE = Path(__file__).resolve().parents[2] / "resources" / "sample_survey" / "survey.json"
+
+
+@pytest.fixture(autouse=True)
+def isolated_settings(tmp_path, monkeypatch):
+    monkeypatch.setenv("HULLPLANNER_SETTINGS_DIR", str(tmp_path / "settings"))
+
+
+@pytest.fixture(autouse=True)
+def no_unexpected_dialogs(monkeypatch):
+    """A modal box nobody answers would hang the run: fail instead. Tests that
+    expect a dialog patch it again."""
+    from PySide6 import QtWidgets
+
+    def unexpected(*args, **kwargs):
+        raise AssertionError(f"unexpected dialog: {args[1:3]}")
+
+    for name in ("critical", "warning", "question", "information", "about"):
+        monkeypatch.setattr(QtWidgets.QMessageBox, name, unexpected)
+
+
+@pytest.fixture
+def window(qtbot):
+    from hullplanner_app.ui.main_window import MainWindow
+
+    win = MainWindow()
+    win.show()
+    qtbot.waitExposed(win)
+    win.activateWindow()
+    qtbot.waitUntil(win.isActiveWindow, timeout=5000)
+    yield win
+    win.project.dirty = False  # no save prompt while the test tears down
+    win.close()
+
+
+def open_and_wait(qtbot, window, path):
+    window.open_path(path)
+    qtbot.waitUntil(lambda: not window.busy, timeout=60000)

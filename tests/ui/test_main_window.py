@@ -1,0 +1,96 @@
+"""The main window as an operator uses it: open, look, save, undo, bad files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hullplanner_app.core.project import Project
+from tests.ui.conftest import SAMPLE, open_and_wait
+
+pytestmark = pytest.mark.gui
+
+
+def test_window_opens_on_the_sample_survey(qtbot, window, tmp_path):
+    open_and_wait(qtbot, window, SAMPLE)
+    n = len(window.project.cloud)
+    assert n > 10000
+    assert f"{n:,} points" in window.points_label.text()
+    assert window.viewport.has_layer("cloud")
+    # the cloud is drawn coloured by intensity with a colour bar
+    assert window.survey_panel.colour_by.currentData() == "intensity"
+    assert "Intensity" in window.viewport.plotter.scalar_bars
+    assert window.viewport.actors["cloud"].GetMapper().GetInput().GetNumberOfPoints() == n
+    shot = tmp_path / "sample.png"
+    window.viewport.screenshot(str(shot))
+    image = QtGui.QImage(str(shot))
+    assert image.width() > 100
+    # the picture is not blank: the cloud shows up as many distinct colours
+    colours = {image.pixel(x, y) for x in range(0, image.width(), 7) for y in range(0, image.height(), 7)}
+    assert len(colours) > 50
+
+
+def test_open_through_the_file_menu_shows_the_file(qtbot, window, monkeypatch, small_survey_folder):
+    target = small_survey_folder / "ground_truth.ply"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(target), ""))
+    window.open_action.trigger()
+    qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+    name = "imported: ground_truth.ply"
+    assert name in window.project.meshes
+    assert window.viewport.has_layer(name)
+    assert "1 mesh" in window.points_label.text()
+    # and it is remembered in Open Recent
+    assert any(str(target) in a.text() for a in window.recent_menu.actions())
+
+
+def test_bad_file_shows_one_sentence_and_keeps_the_project(qtbot, window, monkeypatch, tmp_path):
+    open_and_wait(qtbot, window, SAMPLE)
+    before = window.project
+    bad = tmp_path / "scan.ply"
+    bad.write_bytes(b"this is not a ply file at all")
+    shown = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "critical", lambda parent, title, text: shown.append(text))
+    open_and_wait(qtbot, window, bad)
+    assert len(shown) == 1 and "scan.ply" in shown[0]
+    assert window.project is before and window.viewport.has_layer("cloud")
+
+
+def test_save_reopen_and_undo_with_the_keyboard(qtbot, window, monkeypatch, tmp_path):
+    open_and_wait(qtbot, window, SAMPLE)
+    project = window.project
+    project.set_layer("keep", np.arange(1000), False, "crop", "removed 1000 points")
+    window._after_edit()
+    assert window.isWindowModified()
+    n = len(project.cloud)
+    assert f"{n - 1000:,} kept" in window.points_label.text()
+    target = tmp_path / "job.hullproj"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
+    window.save_action.trigger()
+    assert target.exists() and not window.isWindowModified()
+    assert "job" in window.windowTitle()
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert project.layers["keep"].all() and f"{n:,} kept" in window.points_label.text()
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier | QtCore.Qt.ShiftModifier)
+    assert project.layers["keep"].sum() == n - 1000
+    # the saved file reopens with its history
+    project.dirty = False
+    open_and_wait(qtbot, window, target)
+    assert window.project is not project and window.project.layers["keep"].sum() == n - 1000
+    assert window.project.history.can_undo
+
+
+def test_unsaved_work_asks_before_it_is_replaced(qtbot, window, monkeypatch, small_survey_folder):
+    open_and_wait(qtbot, window, SAMPLE)
+    window.project.set_layer("keep", np.arange(10), False, "crop")
+    window._after_edit()
+    asked = []
+
+    def cancel(*args, **kwargs):
+        asked.append(args)
+        return QtWidgets.QMessageBox.Cancel
+
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question", cancel)
+    kept = window.project
+    open_and_wait(qtbot, window, small_survey_folder / "survey.json")
+    assert asked and window.project is kept
