@@ -321,20 +321,23 @@ def _render_frames(rng, scene: _Scene, comp_of_face, pose, pitch, azim, elev, su
     flat = ((ef * nb + eb)[:, None] * nk + bins)[ok]
     contrib = (ea[:, None] * weight)[ok]
     lab = np.broadcast_to(el[:, None], bins.shape)[ok]
-    echo = np.bincount(flat, weights=contrib, minlength=size)
-    best = np.zeros(size)
-    np.maximum.at(best, flat, contrib)
-    best_label = np.full(size, SPECKLE, np.uint8)
-    winner = contrib >= best[flat]
-    best_label[flat[winner]] = lab[winner]
-
-    background = rng.standard_exponential(size, dtype=np.float32) * noise.background_mean
+    # the image is background speckle plus the echoes, built in place in float32
+    image = rng.standard_exponential(size, dtype=np.float32)
+    image *= noise.background_mean
     n_spikes = rng.binomial(size, noise.speckle_spike_rate) if noise.speckle_spike_rate > 0 else 0
     spikes = rng.integers(0, size, n_spikes)
-    background[spikes] += rng.uniform(45, 160, n_spikes).astype(np.float32)
-    total = echo + background
-    label_out = np.where(best >= background, best_label, SPECKLE).astype(np.uint8)
-    image = np.clip(np.rint(total), 0, 255).astype(np.uint8)
+    image[spikes] += rng.uniform(45, 160, n_spikes).astype(np.float32)
+    # a bin's label is its strongest echo's, unless the speckle there is stronger
+    order = np.lexsort((contrib, flat))
+    last = np.flatnonzero(np.diff(flat[order], append=-1))
+    strongest = order[last]
+    label_out = np.full(size, SPECKLE, np.uint8)
+    wins = contrib[strongest] >= image[flat[strongest]]
+    label_out[flat[strongest][wins]] = lab[strongest][wins]
+    np.add.at(image, flat, contrib.astype(np.float32))
+    np.minimum(image, 255.0, out=image)
+    image += 0.5  # round to the nearest integer when truncated below
+    image = image.astype(np.uint8)
     return image.reshape(nf, nb, nk), label_out.reshape(nf, nb, nk)
 
 
