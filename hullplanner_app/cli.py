@@ -40,6 +40,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--standoff", type=float, help="horizontal stand-off from the hull in metres")
     sim.add_argument("--closed-loop", action="store_true", help="fly full circuits (for a free-standing object)")
     sim.add_argument("--no-noise", action="store_true", help="noise-free survey (geometry only)")
+    sim.add_argument("--noise", action="append", default=[], metavar="NAME=VALUE",
+                     help="change one noise level, e.g. range_noise_m=0.05 (repeatable; see the README's table)")
     sim.add_argument("--compress", action="store_true", help="compress the frames file (smaller, slower)")
     sim.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
@@ -80,7 +82,7 @@ def cmd_simulate(args) -> dict:
         if args.standoff <= 0:
             raise InputError("--standoff must be a positive distance in metres")
         pattern = replace(pattern, standoff_m=args.standoff)
-    noise = NoiseModel.clean() if args.no_noise else NoiseModel()
+    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -95,6 +97,34 @@ def cmd_simulate(args) -> dict:
         print(f"Simulated {figures['frames']} frames, {figures['points']:,} points "
               f"({100 * figures['noise_fraction']:.1f} % noise) into {args.out}")
     return figures
+
+
+def _noise_model(base, settings: list[str]):
+    """The noise model with NAME=VALUE changes applied, each checked."""
+    from dataclasses import fields, replace
+
+    known = {f.name: f for f in fields(base)}
+    changes = {}
+    for item in settings:
+        name, sep, text = item.partition("=")
+        if not sep or name not in known:
+            raise InputError(f"--noise {item!r} is not NAME=VALUE with NAME one of {', '.join(sorted(known))}")
+        current = getattr(base, name)
+        try:
+            if isinstance(current, tuple):
+                value = tuple(float(v) for v in text.split(","))
+                if len(value) != len(current):
+                    raise ValueError
+            elif text.lower() == "none" and name == "seafloor_below_keel_m":
+                value = None
+            else:
+                value = float(text)
+        except ValueError:
+            raise InputError(f"--noise {name} needs {'two numbers like 0.3,0.8' if isinstance(current, tuple) else 'a number'}, not {text!r}") from None
+        if value is not None and min(value if isinstance(value, tuple) else (value,)) < 0:
+            raise InputError(f"--noise {name} cannot be negative")
+        changes[name] = value
+    return replace(base, **changes)
 
 
 def cmd_info(args) -> dict:

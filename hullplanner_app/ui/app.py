@@ -9,9 +9,11 @@ import sys
 def run_gui(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="hullplanner", description="Open the HullPlanner GUI.")
     parser.add_argument("file", nargs="?", help="a project, survey (survey.json), point cloud or mesh to open")
+    parser.add_argument("--screenshot", metavar="PNG",
+                        help="open FILE, save a picture of the whole window to PNG and quit (exit 2 if FILE is bad)")
     args = parser.parse_args(argv)
 
-    from PySide6 import QtWidgets
+    from PySide6 import QtCore, QtWidgets
 
     from hullplanner_app.ui.main_window import MainWindow
 
@@ -22,4 +24,25 @@ def run_gui(argv: list[str]) -> int:
     window.show()
     if args.file:
         window.open_path(args.file)
+    if args.screenshot:
+        window.quiet = True  # errors go to stderr: nobody is there to close a message box
+        result = {"code": 0}
+
+        def shoot():
+            if window.busy:
+                QtCore.QTimer.singleShot(100, shoot)
+                return
+            app.processEvents()
+            window.viewport.plotter.render()
+            if window.last_error or not window.grab().save(args.screenshot):
+                result["code"] = 2
+                if not window.last_error:
+                    print(f"{args.screenshot}: cannot be written.", file=sys.stderr)
+            window.project.dirty = False
+            window.close()
+            app.quit()
+
+        QtCore.QTimer.singleShot(300, shoot)
+        app.exec()
+        return result["code"]
     return app.exec()

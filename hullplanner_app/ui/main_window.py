@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._executor = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-load")
         self._pending: concurrent.futures.Future | None = None
         self._progress: QtWidgets.QProgressDialog | None = None
+        self.quiet = False  # True: errors are printed, not shown in message boxes
+        self.last_error: str | None = None
 
         self.viewport = Viewport(self)
         self.setCentralWidget(self.viewport)
@@ -183,8 +186,12 @@ class MainWindow(QtWidgets.QMainWindow):
             QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
 
     def show_error(self, sentence: str) -> None:
+        self.last_error = sentence
         self.statusBar().showMessage(sentence, 10000)
-        QtWidgets.QMessageBox.critical(self, "HullPlanner", sentence)
+        if self.quiet:
+            print(sentence, file=sys.stderr)
+        else:
+            QtWidgets.QMessageBox.critical(self, "HullPlanner", sentence)
 
     # -- saving -------------------------------------------------------------
     def save(self) -> bool:

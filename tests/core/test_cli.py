@@ -51,6 +51,8 @@ def test_simulate_any_mesh_in_millimetres(capsys, tmp_path):
     (["simulate", "--mesh", "nowhere.ply", "--out", "x"], "nowhere.ply: does not exist"),
     (["simulate", "--preset", "nantucket", "--density", "0", "--out", "x"], "--density"),
     (["info", "missing.hullproj"], "missing.hullproj: does not exist"),
+    (["simulate", "--preset", "nantucket", "--noise", "loudness=3", "--out", "x"], "not NAME=VALUE"),
+    (["simulate", "--preset", "nantucket", "--noise", "range_noise_m=abc", "--out", "x"], "needs a number"),
 ])
 def test_bad_input_exits_2_with_one_sentence(capsys, tmp_path, monkeypatch, argv, fragment):
     monkeypatch.chdir(tmp_path)
@@ -58,6 +60,18 @@ def test_bad_input_exits_2_with_one_sentence(capsys, tmp_path, monkeypatch, argv
     assert code == 2
     assert fragment in err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_noise_levels_can_be_changed(capsys, tmp_path):
+    base = ["simulate", "--preset", "nantucket", "--density", "0.1", "--json"]
+    _, quiet, _ = _run(capsys, *base, "--out", str(tmp_path / "a"), "--noise", "speckle_spike_rate=0",
+                       "--noise", "water_column_rate=0", "--noise", "second_return_probability=0")
+    _, loud, _ = _run(capsys, *base, "--out", str(tmp_path / "b"), "--noise", "speckle_spike_rate=0.003")
+    quiet, loud = json.loads(quiet), json.loads(loud)
+    assert quiet["noise_points"]["water-column"] == 0 and quiet["noise_points"]["second-return"] == 0
+    assert loud["noise_points"]["speckle"] > 3 * quiet["noise_points"]["speckle"]
+    manifest = json.loads((tmp_path / "b" / "survey.json").read_text())
+    assert manifest["noise"]["speckle_spike_rate"] == 0.003
 
 
 def test_garbage_mesh_exits_2(capsys, tmp_path):

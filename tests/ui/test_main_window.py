@@ -94,3 +94,22 @@ def test_unsaved_work_asks_before_it_is_replaced(qtbot, window, monkeypatch, sma
     kept = window.project
     open_and_wait(qtbot, window, small_survey_folder / "survey.json")
     assert asked and window.project is kept
+
+
+def test_command_line_opens_the_sample_and_saves_a_picture(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    shot = tmp_path / "window.png"
+    env = dict(os.environ, HULLPLANNER_SETTINGS_DIR=str(tmp_path / "s"))
+    res = subprocess.run([sys.executable, "-m", "hullplanner_app", str(SAMPLE), "--screenshot", str(shot)],
+                         capture_output=True, text=True, timeout=180, env=env)
+    assert res.returncode == 0, res.stderr
+    image = QtGui.QImage(str(shot))
+    assert image.width() >= 800 and image.height() >= 500
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 1 2\nf 1 2 3\n")
+    res = subprocess.run([sys.executable, "-m", "hullplanner_app", str(bad), "--screenshot", str(tmp_path / "b.png")],
+                         capture_output=True, text=True, timeout=180, env=env)
+    assert res.returncode == 2 and "bad.obj" in res.stderr
