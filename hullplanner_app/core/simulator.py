@@ -14,7 +14,7 @@ rays are cast from the true one). Points are then the bins above a threshold.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable
 
@@ -57,11 +57,6 @@ class NoiseModel:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "NoiseModel":
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items() if k in names})
-
-    @classmethod
     def clean(cls) -> "NoiseModel":
         """No noise at all (for tests that need the bare geometry)."""
         return cls(range_noise_m=0.0, speckle_shape=1e6, background_mean=1e-3, speckle_spike_rate=0.0,
@@ -87,11 +82,6 @@ class SurveyPattern:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "SurveyPattern":
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items() if k in names})
 
 
 PRESET_PATTERNS: dict[str, SurveyPattern] = {
