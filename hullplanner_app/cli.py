@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info")
+COMMANDS = ("simulate", "info", "clean", "mesh")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -44,6 +44,40 @@ def _parser() -> argparse.ArgumentParser:
                      help="change one noise level, e.g. range_noise_m=0.05 (repeatable; see the README's table)")
     sim.add_argument("--compress", action="store_true", help="compress the frames file (smaller, slower)")
     sim.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+
+    clean = sub.add_parser("clean", help="remove noise: threshold, second returns, isolated points, outliers")
+    clean.add_argument("cloud", type=Path, help="a point cloud, a survey (survey.json) or a project")
+    clean.add_argument("-o", "--out", type=Path, required=True,
+                       help="the cleaned cloud (.ply, all attributes kept) or a project (.hullproj, with the edits)")
+    clean.add_argument("--min-intensity", type=int, help="remove weaker echoes (0-255)")
+    clean.add_argument("--strong-intensity", type=int, help="first-return strength for the second-return filter")
+    clean.add_argument("--no-second-return", action="store_true", help="skip the second-return filter")
+    clean.add_argument("--radius", type=float, metavar="M", help="radius of the isolated-point filter, metres")
+    clean.add_argument("--min-neighbours", type=int, help="neighbours needed within the radius (0: skip the filter)")
+    clean.add_argument("--outliers", metavar="K,STD", help="statistical outlier filter: neighbours and standard deviations")
+    clean.add_argument("--no-outliers", action="store_true", help="skip the statistical outlier filter")
+    clean.add_argument("--no-cluster", action="store_true", help="keep points far from the main body of the hull")
+    clean.add_argument("--crop-box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", help="keep only points inside this box (m)")
+    clean.add_argument("--frames", metavar="FIRST:LAST", help="keep only points from these survey frames")
+    clean.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    clean.add_argument("--json", action="store_true")
+
+    mesh = sub.add_parser("mesh", help="mesh each component with Poisson, then one closed mesh over all")
+    mesh.add_argument("cloud", type=Path, help="a cleaned point cloud or a project (its kept points and labels)")
+    mesh.add_argument("-o", "--out", type=Path, required=True, help="the final mesh (.ply with a component per vertex)")
+    mesh.add_argument("--components", default=None,
+                      help="auto (automatic partition), truth (a simulated cloud's labels), or a .npy of one "
+                           "component id per point (-1: none); default: the project's labels, else auto")
+    mesh.add_argument("--subsample", type=float, help="fraction of points kept per component (default 0.1)")
+    mesh.add_argument("--depth", type=int, help="Poisson octree depth per component")
+    mesh.add_argument("--final-depth", type=int, help="Poisson octree depth of the final closed mesh")
+    mesh.add_argument("--two-sided", default="", metavar="NAMES",
+                      help="comma-separated components seen from one side only, duplicated to their far side")
+    mesh.add_argument("--subdivide", type=float, metavar="EDGE_M", help="subdivide the final mesh to this edge length")
+    mesh.add_argument("--ground-truth", type=Path, help="a true mesh (with per-face components) to score against")
+    mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
+    mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    mesh.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
@@ -137,6 +171,134 @@ def cmd_info(args) -> dict:
     return figures
 
 
+def _floats(text: str, n: int, option: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != n:
+        raise InputError(f"{option} needs {n} numbers separated by commas, not {text!r}")
+    return values
+
+
+def cmd_clean(args) -> dict:
+    import time
+    from dataclasses import replace
+
+    import numpy as np
+
+    from hullplanner_app.core import cleaning
+    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.fileio import write_cloud
+
+    started = time.perf_counter()
+    doc = open_document(args.cloud, units=args.units)
+    project = doc.project
+    if project is None or project.cloud is None:
+        raise InputError("holds no point cloud to clean", args.cloud)
+    changes = {}
+    if args.min_intensity is not None:
+        changes["min_intensity"] = args.min_intensity
+    if args.strong_intensity is not None:
+        changes["strong_intensity"] = args.strong_intensity
+    if args.no_second_return:
+        changes["second_return"] = False
+    if args.radius is not None:
+        if args.radius <= 0:
+            raise InputError("--radius must be a positive distance in metres")
+        changes["radius_m"] = args.radius
+    if args.min_neighbours is not None:
+        changes["min_neighbours"] = args.min_neighbours
+    if args.outliers:
+        k, std = _floats(args.outliers, 2, "--outliers")
+        changes.update(statistical_k=int(k), std_ratio=std)
+    if args.no_outliers:
+        changes["statistical"] = False
+    if args.no_cluster:
+        changes["cluster"] = False
+    settings = replace(cleaning.CleanSettings(), **changes)
+    cloud = project.cloud
+    n_in = int(project.layers["keep"].sum())
+    steps = []
+    if args.frames:
+        first, sep, last = args.frames.partition(":")
+        try:
+            first, last = int(first), int(last)
+        except ValueError:
+            raise InputError(f"--frames needs FIRST:LAST as whole numbers, not {args.frames!r}") from None
+        steps.append(("frames", f"Frames {first}-{last}", {"first": first, "last": last},
+                      project.layers["keep"] & cleaning.frame_range_mask(cloud, first, last)))
+        project.replace_layer("keep", steps[-1][3], "frames", steps[-1][1], steps[-1][2])
+    if args.crop_box:
+        v = _floats(args.crop_box, 6, "--crop-box")
+        inside = cleaning.box_mask(cloud.points, np.array(v[:3]), np.array(v[3:]))
+        project.replace_layer("keep", project.layers["keep"] & inside, "box", "Crop box (kept inside)",
+                              {"lo": v[:3], "hi": v[3:], "mode": "keep-inside"})
+    for step in cleaning.auto_clean(cloud, settings, keep=project.layers["keep"]):
+        project.replace_layer("keep", step.keep, step.name, step.label, step.params)
+    removed = [{"step": e.kind, "label": e.label, "removed": int(np.sum(e.old & ~e.new))} for e in project.history.edits]
+    keep = project.layers["keep"]
+    if not keep.any():
+        raise InputError("every point was removed by the cleaning; loosen the settings", args.cloud)
+    if args.out.suffix == ".hullproj":
+        project.save(args.out)
+    else:
+        write_cloud(args.out, cloud.subset(keep))
+    figures = {"points_in": n_in, "points_kept": int(keep.sum()), "steps": removed,
+               "settings": settings.to_dict(), "out": str(args.out), "seconds": round(time.perf_counter() - started, 2)}
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        figures.update(cleaning.noise_scores(truth, keep))
+    if not args.json:
+        print(f"Kept {figures['points_kept']:,} of {n_in:,} points; wrote {args.out}")
+    return figures
+
+
+def cmd_mesh(args) -> dict:
+    import time
+
+    import numpy as np
+
+    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
+
+    started = time.perf_counter()
+    doc = open_document(args.cloud, units=args.units)
+    project = doc.project
+    if project is None or project.cloud is None:
+        raise InputError("holds no point cloud to mesh", args.cloud)
+    truth = read_mesh(args.ground_truth) if args.ground_truth else None
+    labels_file = None
+    mode = args.components
+    if mode not in (None, "auto", "truth"):
+        labels_file = Path(mode)
+        try:
+            labels_file_data = np.load(labels_file, allow_pickle=False)
+        except FileNotFoundError:
+            raise InputError("does not exist", labels_file) from None
+        except (OSError, ValueError) as exc:
+            raise InputError(f"is not a .npy array of component ids ({exc})", labels_file) from None
+        mode = labels_file_data
+    points, sensor, labels, names = component_inputs(project, mode)
+    settings = settings_from_options(args.subsample, args.depth, args.final_depth,
+                                     [n for n in args.two_sided.split(",") if n], args.subdivide)
+    final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
+    write_mesh(args.out, final)
+    if args.components_out:
+        args.components_out.mkdir(parents=True, exist_ok=True)
+        for name, mesh in components.items():
+            write_mesh(args.components_out / f"{name.replace(' ', '_')}.ply", mesh)
+    figures = dict(report["final"])
+    figures["components"] = report["components"]
+    figures["seconds"] = round(time.perf_counter() - started, 2)
+    figures["out"] = str(args.out)
+    if not args.json:
+        print(f"Wrote {args.out}: {figures['triangles']:,} triangles, watertight {figures['watertight']}, "
+              f"{figures['pieces']} piece(s)")
+    return figures
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
@@ -145,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         return run_gui(argv)
     args = _parser().parse_args(argv)
     try:
-        figures = {"simulate": cmd_simulate, "info": cmd_info}[args.command](args)
+        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh}[args.command](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2

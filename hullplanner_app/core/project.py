@@ -158,7 +158,8 @@ class Project:
         if index.dtype == bool:
             index = np.flatnonzero(index)
         index = index.astype(np.int32 if len(target) < 2**31 else np.int64)
-        new = np.broadcast_to(np.asarray(values, dtype=target.dtype), index.shape)
+        values = np.asarray(values, dtype=target.dtype)
+        new = np.broadcast_to(values, index.shape) if values.ndim == 0 else values
         changed = target[index] != new
         index, new = index[changed], np.array(new[changed])
         if len(index) == 0:
@@ -168,6 +169,13 @@ class Project:
         self.history.push(edit)
         self.dirty = True
         return edit
+
+    def replace_layer(self, layer: str, values: np.ndarray, kind: str, label: str = "",
+                      params: dict | None = None) -> Edit | None:
+        """Record the change from the current layer to ``values`` (a full array) as one edit."""
+        values = np.asarray(values, dtype=self.layers[layer].dtype)
+        changed = np.flatnonzero(values != self.layers[layer])
+        return self.set_layer(layer, changed, values[changed], kind, label, params)
 
     def undo(self) -> Edit | None:
         edit = self.history.undo_edit()

@@ -15,6 +15,10 @@ from hullplanner_app.core.documents import Document, open_document
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.project import PROJECT_SUFFIX, Project
 from hullplanner_app.core.survey import SPECKLE
+from hullplanner_app.ui.cleaning_panel import CleaningPanel
+from hullplanner_app.ui.components_panel import ComponentsPanel
+from hullplanner_app.ui.meshing_panel import MeshingPanel
+from hullplanner_app.ui.selection import BoxTool, LassoTool
 from hullplanner_app.ui.settings import app_settings
 from hullplanner_app.ui.survey_panel import SurveyPanel
 from hullplanner_app.ui.viewport import Viewport
@@ -43,15 +47,34 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self.viewport = Viewport(self)
         self.setCentralWidget(self.viewport)
+        self.lasso = LassoTool(self.viewport)
+        self.box = BoxTool(self.viewport)
+        self.selection_owner = None  # the panel that receives the next lasso
         self.survey_panel = SurveyPanel(self)
         self.survey_panel.display_changed.connect(self.refresh_view)
-        dock = QtWidgets.QDockWidget("Survey", self)
-        dock.setObjectName("dock-survey")
-        dock.setWidget(self.survey_panel)
-        self.survey_panel.setMinimumWidth(300)
-        dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea)
-        self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, dock)
-        self.survey_dock = dock
+        self.cleaning_panel = CleaningPanel(self)
+        self.components_panel = ComponentsPanel(self)
+        self.meshing_panel = MeshingPanel(self)
+        self.docks = {}
+        for key, title, panel in (("survey", "Survey", self.survey_panel), ("cleaning", "Cleaning", self.cleaning_panel),
+                                  ("components", "Components", self.components_panel),
+                                  ("meshing", "Meshing", self.meshing_panel)):
+            dock = QtWidgets.QDockWidget(title, self)
+            dock.setObjectName(f"dock-{key}")
+            scroll = QtWidgets.QScrollArea()
+            scroll.setWidgetResizable(True)
+            scroll.setWidget(panel)
+            dock.setWidget(scroll)
+            dock.setMinimumWidth(360)
+            dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea)
+            if self.docks:
+                self.tabifyDockWidget(next(iter(self.docks.values())), dock)
+            else:
+                self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, dock)
+            self.docks[key] = dock
+        self.docks["survey"].raise_()
+        self.docks["components"].visibilityChanged.connect(self._components_shown)
+        self.survey_dock = self.docks["survey"]
 
         self.points_label = QtWidgets.QLabel("No survey loaded")
         self.statusBar().addPermanentWidget(self.points_label)
@@ -100,13 +123,21 @@ class MainWindow(QtWidgets.QMainWindow):
         edit.addAction(self.redo_action)
         view = self.menuBar().addMenu("&View")
         view.addAction(self.reset_view_action)
-        view.addAction(self.survey_dock.toggleViewAction())
+        for dock in self.docks.values():
+            view.addAction(dock.toggleViewAction())
+        self.lasso_action = self._action("&Lasso", self.toggle_lasso, "L",
+                                         "Draw round points on the screen (crop in Cleaning, assign in Components)")
+        self.box_action = self._action("&Box", self.toggle_box, "B", "Show or hide the crop box")
+        edit.addSeparator()
+        edit.addAction(self.lasso_action)
+        edit.addAction(self.box_action)
         help_menu = self.menuBar().addMenu("&Help")
         help_menu.addAction(self.about_action)
 
         toolbar = self.addToolBar("Main")
         toolbar.setObjectName("toolbar-main")
-        for action in (self.open_action, self.save_action, self.undo_action, self.redo_action, self.reset_view_action):
+        for action in (self.open_action, self.save_action, self.undo_action, self.redo_action, self.reset_view_action,
+                       self.lasso_action, self.box_action):
             toolbar.addAction(action)
         self._update_recent_menu()
 
@@ -177,10 +208,11 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
             self.project = doc.project
         self._remember(doc.path)
+        self.lasso.set_active(False)
+        self.box.hide()
         self.survey_panel.set_project(self.project)
         self.refresh_view(reset_camera=True)
-        self._update_title()
-        self.project_changed.emit()
+        self.project_edited()
         self.statusBar().showMessage(f"Opened {doc.path.name}", 5000)
         if doc.warning:
             QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
@@ -261,10 +293,53 @@ class MainWindow(QtWidgets.QMainWindow):
             self.statusBar().showMessage(f"Redid: {edit.label or edit.kind}", 4000)
             self._after_edit()
 
+    def record(self, layer: str, values: np.ndarray, kind: str, label: str, params: dict) -> None:
+        """Apply a whole new layer as one undoable edit (or say that nothing changed)."""
+        edit = self.project.replace_layer(layer, values, kind, label, params)
+        if edit is None:
+            self.statusBar().showMessage(f"{label.split(':')[0]}: nothing changed.", 4000)
+            return
+        self.statusBar().showMessage(label, 5000)
+        self._after_edit()
+
     def _after_edit(self) -> None:
         self.refresh_view()
+        self.project_edited()
+
+    def project_edited(self) -> None:
+        """Panels and title follow the project after any change."""
+        self.survey_panel.update_figures()
+        self.cleaning_panel.refresh()
+        self.components_panel.refresh()
+        self.meshing_panel.refresh()
         self._update_title()
         self.project_changed.emit()
+
+    # -- hand selection -----------------------------------------------------
+    def active_editor(self):
+        """The panel whose tab is in front: Components when shown, else Cleaning."""
+        if not self.docks["components"].visibleRegion().isEmpty():
+            return self.components_panel
+        return self.cleaning_panel
+
+    def start_selection(self, owner) -> None:
+        self.lasso.set_active(False)
+        self.selection_owner = owner
+        self.lasso.set_active(True)
+        self.statusBar().showMessage("Lasso: draw round points with the left mouse button; Esc to stop.", 6000)
+
+    def toggle_lasso(self) -> None:
+        if self.lasso.active:
+            self.lasso.set_active(False)
+        else:
+            self.start_selection(self.active_editor())
+
+    def toggle_box(self) -> None:
+        self.cleaning_panel.box_button.toggle()
+
+    def _components_shown(self, visible: bool) -> None:
+        if visible and self.project.cloud is not None:
+            self.survey_panel.show_colouring("component")
 
     # -- view ---------------------------------------------------------------
     def refresh_view(self, reset_camera: bool = False) -> None:
@@ -280,8 +355,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self.viewport.show_mesh("ground truth", project.ground_truth, color="#d8c9a8", opacity=0.35)
         else:
             self.viewport.remove("ground truth")
-        for name, mesh in project.meshes.items():
-            self.viewport.show_mesh(name, mesh)
+        self._sync_meshes()
         self._update_status()
         if reset_camera:
             focus = None
@@ -294,6 +368,15 @@ class MainWindow(QtWidgets.QMainWindow):
                 focus = np.vstack([m.vertices for m in project.meshes.values()])
             self.viewport.reset_camera(focus)
         self.viewport.plotter.render()
+
+    def _sync_meshes(self) -> None:
+        """Meshes in the view follow the project; the Meshing panel says which to show."""
+        wanted = self.meshing_panel.visible_meshes()
+        for name in self.viewport.mesh_layers():
+            if name != "ground truth" and name not in wanted:
+                self.viewport.remove(name)
+        for name, (mesh, style) in wanted.items():
+            self.viewport.show_mesh(name, mesh, **style)
 
     def reset_view(self) -> None:
         self.refresh_view(reset_camera=True)

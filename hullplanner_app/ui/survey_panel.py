@@ -14,6 +14,7 @@ COLOURINGS = {
     "height": "Depth (z)",
     "frame": "Survey frame (time)",
     "truth": "Truth label (simulated)",
+    "component": "Component",
 }
 
 
@@ -93,6 +94,11 @@ class SurveyPanel(QtWidgets.QWidget):
         for key, text in values.items():
             self.labels[key].setText(str(text))
 
+    def show_colouring(self, key: str) -> None:
+        index = self.colour_by.findData(key)
+        if index >= 0:
+            self.colour_by.setCurrentIndex(index)
+
     def point_size(self) -> float:
         return self.size.value()
 
@@ -106,6 +112,13 @@ class SurveyPanel(QtWidgets.QWidget):
             return cloud.attributes["intensity"].astype(np.float32), "Intensity", "viridis", (0, 255), False
         if key == "frame":
             return cloud.attributes["frame"].astype(np.float32), "Frame", "turbo", None, False
+        if key == "component" and self.project is not None:
+            colours = {c.id: c.color for c in self.project.components}
+            layer = self.project.layers["component"]
+            rgb = np.full((len(layer), 3), 0.55, np.float32)
+            for cid, colour in colours.items():
+                rgb[layer == cid] = colour
+            return (rgb * 255).astype(np.uint8), "Component", None, None, False
         if key == "truth":
             truth = cloud.attributes["truth"].astype(np.int32)
             # components 0..n, noise kinds shown after them

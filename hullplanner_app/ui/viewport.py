@@ -27,10 +27,12 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.set_background("#1d2430", top="#3b4a5e")
         self.plotter.add_axes()
         self.actors: dict[str, object] = {}
+        self._shown: dict[str, tuple] = {}
         self.point_size = 2.0
 
     def remove(self, name: str) -> None:
         actor = self.actors.pop(name, None)
+        self._shown.pop(name, None)
         if actor is not None:
             self.plotter.remove_actor(actor, reset_camera=False, render=False)
 
@@ -46,6 +48,11 @@ class Viewport(QtWidgets.QWidget):
             return
         poly = pv.PolyData(points)
         poly[title] = values
+        if values.ndim == 2:  # colours per point (components): no colour bar
+            self.actors["cloud"] = self.plotter.add_mesh(poly, scalars=title, rgb=True, point_size=self.point_size,
+                                                         render_points_as_spheres=False, reset_camera=False)
+            self.plotter.render()
+            return
         self.actors["cloud"] = self.plotter.add_mesh(
             poly, scalars=title, cmap=cmap, clim=clim, point_size=self.point_size, render_points_as_spheres=False,
             show_scalar_bar=True, categories=categories, reset_camera=False,
@@ -53,11 +60,27 @@ class Viewport(QtWidgets.QWidget):
                              "height": 0.7, "width": 0.06, "fmt": "%.0f", "color": "white"})
         self.plotter.render()
 
-    def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0) -> None:
+    def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
+                  vertex_rgb: np.ndarray | None = None) -> None:
+        """Draw a mesh under ``name``; drawing the same mesh with the same style again is free."""
+        key = (id(mesh), color, opacity, None if vertex_rgb is None else vertex_rgb.tobytes().__hash__())
+        if self._shown.get(name) == key and name in self.actors:
+            return
         self.remove(name)
-        self.actors[name] = self.plotter.add_mesh(mesh_to_polydata(mesh), color=color, opacity=opacity,
-                                                  smooth_shading=True, reset_camera=False, name=name)
+        poly = mesh_to_polydata(mesh)
+        if vertex_rgb is not None:
+            poly["rgb"] = vertex_rgb
+            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, opacity=opacity, smooth_shading=True,
+                                          reset_camera=False, name=name)
+        else:
+            actor = self.plotter.add_mesh(poly, color=color, opacity=opacity, smooth_shading=True,
+                                          reset_camera=False, name=name)
+        self.actors[name] = actor
+        self._shown[name] = key
         self.plotter.render()
+
+    def mesh_layers(self) -> list[str]:
+        return [n for n in self.actors if n in self._shown]
 
     def set_visible(self, name: str, visible: bool) -> None:
         actor = self.actors.get(name)

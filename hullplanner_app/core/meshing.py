@@ -1,0 +1,513 @@
+"""A closed mesh from a cleaned, component-labelled cloud (method.md section 2).
+
+Each component (hull, shaft, propeller, rudder, ...) is meshed on its own: even
+sub-sampling, normals facing the sonar that saw each point, optional duplication
+of one-sided flat parts to their far side, screened Poisson, density trimming and
+removal of surface far from the data. The component meshes are then sampled into
+one oriented cloud and a final Poisson over the union (untrimmed, so it closes)
+gives one watertight, manifold piece whose vertices carry the component labels.
+
+Every function is top level and takes plain arrays and dataclasses, so the GUI can
+run ``reconstruct`` in a spawned worker process.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from typing import Callable
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+
+
+class Cancelled(Exception):
+    """The operator cancelled the reconstruction."""
+
+
+def _from_dict(cls, data: dict, what: str):
+    if not isinstance(data, dict):
+        raise InputError(f"{what} must be a mapping, not {type(data).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise InputError(f"{what} has unknown setting {unknown[0]!r}")
+    return cls(**data)
+
+
+@dataclass
+class ComponentSettings:
+    """How one component is meshed."""
+
+    subsample: float = 0.1  # fraction of the points kept by even spatial sub-sampling
+    depth: int = 9  # Poisson octree depth (cells = 1.1 x component extent / 2**depth)
+    duplicate_far_side: bool = False  # flat part seen from one side: mirror points behind it
+    offset_m: float | None = None  # far-side offset; None: about two Poisson cells
+    density_trim: float = 0.02  # drop Poisson vertices in this lowest density quantile
+    normal_neighbours: int = 24
+    samples_per_node: float = 1.5  # Poisson: more averages more noise, at the cost of detail
+
+    def __post_init__(self) -> None:
+        if not 0 < self.subsample <= 1:
+            raise InputError(f"subsample must be in (0, 1], not {self.subsample}")
+        if not 4 <= int(self.depth) <= 14:
+            raise InputError(f"Poisson depth must be between 4 and 14, not {self.depth}")
+        if not 0 <= self.density_trim < 0.5:
+            raise InputError(f"density_trim must be in [0, 0.5), not {self.density_trim}")
+        if int(self.normal_neighbours) < 3:
+            raise InputError(f"normal_neighbours must be at least 3, not {self.normal_neighbours}")
+        if self.offset_m is not None and self.offset_m <= 0:
+            raise InputError(f"offset_m must be positive, not {self.offset_m}")
+        self.depth = int(self.depth)
+        self.normal_neighbours = int(self.normal_neighbours)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ComponentSettings":
+        return _from_dict(cls, data, "component mesh settings")
+
+
+def default_per_component() -> dict[str, ComponentSettings]:
+    """Settings for the usual stern parts. Thin parts have few points, so keep them
+    all; the rudder is flat and smooth, so average more noise."""
+    return {
+        "propeller": ComponentSettings(subsample=1.0, depth=9, samples_per_node=1.5),
+        "shaft": ComponentSettings(subsample=1.0, depth=8, samples_per_node=3.0),
+        "rudder": ComponentSettings(subsample=0.5, depth=9, samples_per_node=3.0),
+    }
+
+
+@dataclass
+class MeshSettings:
+    """How the whole stern is meshed: per-component settings and the final pass."""
+
+    default: ComponentSettings = field(default_factory=ComponentSettings)
+    per_component: dict[str, ComponentSettings] = field(default_factory=default_per_component)
+    final_depth: int = 10  # at least this; raised so that final cells are <= final_cell_m
+    subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
+    min_points: int = 50  # components with fewer points are refused
+    final_cell_m: float | None = 0.01  # finest final Poisson cell (thin blades survive); None: final_depth
+
+    def __post_init__(self) -> None:
+        if not 5 <= int(self.final_depth) <= 13:
+            raise InputError(f"final Poisson depth must be between 5 and 13, not {self.final_depth}")
+        if self.subdivide_edge_m is not None and self.subdivide_edge_m <= 0:
+            raise InputError(f"subdivide_edge_m must be positive, not {self.subdivide_edge_m}")
+        if int(self.min_points) < 10:
+            raise InputError(f"min_points must be at least 10, not {self.min_points}")
+        if self.final_cell_m is not None and self.final_cell_m <= 0:
+            raise InputError(f"final_cell_m must be positive, not {self.final_cell_m}")
+        self.final_depth = int(self.final_depth)
+        self.min_points = int(self.min_points)
+
+    def settings_for(self, name: str) -> ComponentSettings:
+        return self.per_component.get(name, self.default)
+
+    def to_dict(self) -> dict:
+        return {
+            "default": self.default.to_dict(),
+            "per_component": {k: v.to_dict() for k, v in self.per_component.items()},
+            "final_depth": self.final_depth,
+            "subdivide_edge_m": self.subdivide_edge_m,
+            "min_points": self.min_points,
+            "final_cell_m": self.final_cell_m,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "MeshSettings":
+        if not isinstance(data, dict):
+            raise InputError(f"mesh settings must be a mapping, not {type(data).__name__}")
+        data = dict(data)
+        if "default" in data:
+            data["default"] = ComponentSettings.from_dict(data["default"])
+        if "per_component" in data:
+            per = data["per_component"]
+            if not isinstance(per, dict):
+                raise InputError("per_component mesh settings must be a mapping of component names")
+            data["per_component"] = {str(k): ComponentSettings.from_dict(v) for k, v in per.items()}
+        return _from_dict(cls, data, "mesh settings")
+
+
+# ---------------------------------------------------------------------------- steps
+
+
+def even_subsample(points: np.ndarray, fraction: float, seed: int = 0, tolerance: float = 0.02) -> np.ndarray:
+    """Indices (sorted) of about ``fraction`` of the points, spread evenly in space.
+
+    A voxel grid keeps one real point per occupied voxel (the one nearest the voxel
+    centre); the voxel size is found by bisection so the count is within
+    ``tolerance`` of ``fraction * N``. The grid origin is shifted at random (seeded).
+    """
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    n = len(points)
+    if not 0 < fraction <= 1:
+        raise InputError(f"the sub-sampling fraction must be in (0, 1], not {fraction}")
+    target = max(1, int(round(fraction * n)))
+    if target >= n or n < 2:
+        return np.arange(n)
+    lo_p = points.min(axis=0)
+    extent = float((points.max(axis=0) - lo_p).max())
+    if extent <= 0:
+        return np.arange(min(target, n))
+    rng = np.random.default_rng(seed)
+    shift = rng.random(3)
+
+    def keys(size: float) -> np.ndarray:
+        cells = np.floor((points - lo_p) / size + shift).astype(np.int64)
+        dims = cells.max(axis=0) + 1
+        return (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+
+    def count(size: float) -> int:
+        return len(np.unique(keys(size)))
+
+    # bisection on log(size): small voxels keep (nearly) every point, large ones few
+    lo, hi = math.log(extent / 2 ** 19), math.log(extent * 2)
+    best_size, best_err = math.exp(hi), float("inf")
+    for _ in range(48):
+        mid = 0.5 * (lo + hi)
+        c = count(math.exp(mid))
+        err = abs(c - target)
+        if err < best_err:
+            best_size, best_err = math.exp(mid), err
+        if err <= tolerance * target:
+            break
+        if c > target:
+            lo = mid
+        else:
+            hi = mid
+    size = best_size
+    k = keys(size)
+    cells = np.floor((points - lo_p) / size + shift)
+    centre = (cells + 0.5 - shift) * size + lo_p
+    d2 = ((points - centre) ** 2).sum(axis=1)
+    order = np.lexsort((d2, k))
+    first = np.ones(n, bool)
+    first[1:] = k[order][1:] != k[order][:-1]
+    return np.sort(order[first])
+
+
+def _o3d_cloud(points: np.ndarray, normals: np.ndarray | None = None) -> o3d.geometry.PointCloud:
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
+    if normals is not None:
+        pc.normals = o3d.utility.Vector3dVector(np.asarray(normals, np.float64))
+    return pc
+
+
+def estimate_normals(points: np.ndarray, sensor: np.ndarray | None, k: int = 24) -> np.ndarray:
+    """Unit normals from the ``k`` nearest neighbours (open3d), each flipped to face
+    the sonar position it was measured from: outward without global propagation.
+    Without sensor positions, normals face away from the centroid."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) < 3:
+        raise InputError(f"normals need at least 3 points, not {len(points)}")
+    pc = _o3d_cloud(points)
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(int(min(k, len(points) - 1))))
+    normals = np.asarray(pc.normals).copy()
+    toward = (np.asarray(sensor, np.float64) - points) if sensor is not None else points - points.mean(axis=0)
+    flip = np.einsum("ij,ij->i", normals, toward) < 0
+    normals[flip] *= -1
+    return normals
+
+
+def duplicate_far_side(points: np.ndarray, normals: np.ndarray, offset_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The points plus copies ``offset_m`` behind them (along -normal) with flipped
+    normals, so that Poisson closes a part seen from one side into a thin solid."""
+    points = np.asarray(points, np.float64)
+    normals = np.asarray(normals, np.float64)
+    return np.vstack([points, points - offset_m * normals]), np.vstack([normals, -normals])
+
+
+def _from_o3d(mesh: o3d.geometry.TriangleMesh) -> TriangleMesh:
+    return TriangleMesh(np.asarray(mesh.vertices), np.asarray(mesh.triangles))
+
+
+def _to_o3d(mesh: TriangleMesh) -> o3d.geometry.TriangleMesh:
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
+                                     o3d.utility.Vector3iVector(mesh.faces.astype(np.int32)))
+
+
+def poisson_cell(points: np.ndarray, depth: int, scale: float = 1.1) -> float:
+    """Finest Poisson cell size (metres) over these points at this depth."""
+    extent = float(np.ptp(np.asarray(points).reshape(-1, 3), axis=0).max()) if len(points) else 0.0
+    return scale * extent / 2 ** depth
+
+
+def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: float = 0.0,
+            name: str = "component", samples_per_node: float = 1.5) -> TriangleMesh:
+    """Screened Poisson (open3d); vertices in the lowest ``density_trim`` quantile of
+    the Poisson density (surface invented far from samples) are removed. The mesh
+    keeps ``vertex_attributes['density']``."""
+    if len(points) < 3:
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+    pc = _o3d_cloud(points, normals)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
+            pc, depth=int(depth), samples_per_node=float(samples_per_node))
+    density = np.asarray(density)
+    if len(mesh.triangles) == 0:
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+    if density_trim > 0:
+        mask = density < np.quantile(density, density_trim)
+        mesh.remove_vertices_by_mask(mask)
+        density = density[~mask]
+    if len(mesh.triangles) == 0:
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+    out = _from_o3d(mesh)
+    out.vertex_attributes["density"] = density.astype(np.float32)
+    return out
+
+
+def _keep_faces(mesh: TriangleMesh, keep: np.ndarray) -> TriangleMesh:
+    """The mesh without the dropped faces and the vertices they alone used."""
+    faces = mesh.faces[keep]
+    used = np.zeros(len(mesh.vertices), bool)
+    used[faces.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return TriangleMesh(mesh.vertices[used], remap[faces],
+                        {k: v[used] for k, v in mesh.vertex_attributes.items()},
+                        {k: v[keep] for k, v in mesh.face_attributes.items()},
+                        dict(mesh.component_names))
+
+
+def sample_spacing(points: np.ndarray) -> float:
+    """Median distance from a point to its nearest neighbour."""
+    if len(points) < 2:
+        return 0.0
+    d, _ = cKDTree(points).query(points, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: ComponentSettings,
+                   name: str = "component", keep_within_spacings: float = 3.0, seed: int = 0) -> TriangleMesh:
+    """Poisson mesh of one component, kept only near its data (so it may be open).
+
+    Sub-sample evenly, estimate normals facing the sonar, optionally duplicate to
+    the far side, Poisson at ``settings.depth``, trim low density, then drop the
+    triangles farther than ``keep_within_spacings`` sample spacings (or Poisson
+    cells, whichever is larger) from every input point."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) < 3:
+        raise InputError(f"component {name!r} has only {len(points)} points; at least 3 are needed to mesh it")
+    idx = even_subsample(points, settings.subsample, seed=seed)
+    p = points[idx]
+    s = None if sensor is None else np.asarray(sensor, np.float64).reshape(-1, 3)[idx]
+    if len(p) < 10:
+        raise InputError(f"component {name!r} keeps only {len(p)} points after sub-sampling; raise its sub-sampling fraction")
+    normals = estimate_normals(p, s, settings.normal_neighbours)
+    cell = poisson_cell(p, settings.depth)
+    spacing = sample_spacing(p)
+    if settings.duplicate_far_side:
+        offset = settings.offset_m if settings.offset_m is not None else max(2.0 * cell, 0.5 * spacing)
+        p, normals = duplicate_far_side(p, normals, offset)
+    mesh = poisson(p, normals, settings.depth, settings.density_trim, name, settings.samples_per_node)
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    dist, _ = cKDTree(p).query(centroids, distance_upper_bound=keep_within_spacings * max(spacing, cell))
+    keep = np.isfinite(dist)
+    if not keep.any():
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+    return _keep_faces(mesh, keep)
+
+
+def vertex_normals(mesh: TriangleMesh) -> np.ndarray:
+    """Area-weighted unit vertex normals."""
+    tri = mesh.vertices[mesh.faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # twice the area, as weight
+    vn = np.zeros_like(mesh.vertices)
+    for k in range(3):
+        np.add.at(vn, mesh.faces[:, k], fn)
+    length = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, length, out=np.zeros_like(vn), where=length > 0)
+
+
+def sample_oriented(mesh: TriangleMesh, spacing_m: float, seed: int = 0, max_points: int = 2_000_000
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Points spread uniformly over the area at about one per ``spacing_m`` squared,
+    with normals interpolated from the vertex normals."""
+    areas = mesh.face_areas()
+    total = float(areas.sum())
+    n = int(min(max_points, max(100, total / spacing_m ** 2)))
+    rng = np.random.default_rng(seed)
+    cdf = np.cumsum(areas)
+    face = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(areas) - 1)
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    w = np.stack([1 - u - v, u, v], -1)
+    f = mesh.faces[face]
+    pts = np.einsum("ij,ijk->ik", w, mesh.vertices[f])
+    vn = vertex_normals(mesh)
+    nrm = np.einsum("ij,ijk->ik", w, vn[f])
+    length = np.linalg.norm(nrm, axis=1, keepdims=True)
+    bad = length[:, 0] < 1e-9
+    nrm = np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
+    if bad.any():
+        nrm[bad] = mesh.face_normals()[face[bad]]
+    return pts, nrm
+
+
+def _largest_piece(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
+    clusters, counts, _ = mesh.cluster_connected_triangles()
+    clusters, counts = np.asarray(clusters), np.asarray(counts)
+    if len(counts) > 1:
+        mesh.remove_triangles_by_mask(clusters != int(np.argmax(counts)))
+        mesh.remove_unreferenced_vertices()
+    return mesh
+
+
+def _clean(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
+    mesh.remove_duplicated_vertices()
+    mesh.remove_degenerate_triangles()
+    mesh.remove_duplicated_triangles()
+    mesh.remove_unreferenced_vertices()
+    return mesh
+
+
+def _is_closed_manifold(mesh: o3d.geometry.TriangleMesh) -> bool:
+    return bool(mesh.is_edge_manifold(allow_boundary_edges=False) and mesh.is_vertex_manifold()
+                and mesh.is_watertight())
+
+
+def signed_volume(mesh: TriangleMesh) -> float:
+    tri = mesh.vertices[mesh.faces]
+    return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6)
+
+
+def final_depth_for(points: np.ndarray, settings: MeshSettings) -> int:
+    """The final Poisson depth: ``final_depth``, raised until cells are at most
+    ``final_cell_m`` (capped at 12)."""
+    depth = settings.final_depth
+    if settings.final_cell_m is not None and len(points):
+        extent = 1.1 * float(np.ptp(points, axis=0).max())
+        depth = max(depth, min(12, math.ceil(math.log2(max(extent / settings.final_cell_m, 1.0)))))
+    return depth
+
+
+def _subdivide(mesh: o3d.geometry.TriangleMesh, target: float, max_rounds: int = 3) -> o3d.geometry.TriangleMesh:
+    for _ in range(max_rounds):
+        v, t = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+        edges = np.linalg.norm(v[t[:, [1, 2, 0]]] - v[t], axis=2)
+        if edges.mean() <= target or len(t) * 4 > 20_000_000:
+            break
+        mesh = mesh.subdivide_midpoint(1)
+    return mesh
+
+
+def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Component id (int16) of each vertex: that of the nearest labelled point."""
+    _, nearest = cKDTree(np.asarray(labelled_points, np.float64)).query(vertices, workers=-1)
+    return np.asarray(labels)[nearest].astype(np.int16)
+
+
+def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
+                    labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
+                    names: dict[int, str] | None = None, spacing_m: dict[str, float] | None = None,
+                    seed: int = 0) -> TriangleMesh:
+    """One watertight, manifold piece over the union of the component meshes.
+
+    Oriented points are sampled over each component mesh (about one per final
+    Poisson cell squared, or per ``spacing_m[name]`` squared), then a final Poisson
+    runs untrimmed so that it closes; the largest connected piece is kept. With
+    ``labelled_points`` and ``labels`` the vertices get ``vertex_attributes
+    ['component']`` from the nearest labelled point, and ``component_names`` =
+    ``names``.
+    """
+    meshes = {k: m for k, m in component_meshes.items() if m.n_triangles}
+    if not meshes:
+        raise InputError("there is no component mesh to merge")
+    all_v = np.vstack([m.vertices for m in meshes.values()])
+    depth = final_depth_for(all_v, settings)
+    cell = poisson_cell(all_v, depth)
+    pts, nrm = [], []
+    for i, (name, m) in enumerate(meshes.items()):
+        step = (spacing_m or {}).get(name, cell)
+        p, n = sample_oriented(m, step, seed=seed + i)
+        pts.append(p)
+        nrm.append(n)
+    pts, nrm = np.vstack(pts), np.vstack(nrm)
+    result = None
+    for attempt_depth in (depth, depth - 1, depth + 1):
+        mesh = poisson(pts, nrm, attempt_depth, 0.0, "the merged components")
+        m = _clean(_largest_piece(_to_o3d(mesh)))
+        if not _is_closed_manifold(m):
+            m.remove_non_manifold_edges()
+            m = _clean(_largest_piece(m))
+        if _is_closed_manifold(m):
+            result = m
+            break
+        result = result or m
+    m = result
+    if settings.subdivide_edge_m is not None:
+        m = _subdivide(m, settings.subdivide_edge_m)
+    final = _from_o3d(m)
+    if signed_volume(final) < 0:
+        final.faces = final.faces[:, ::-1].copy()
+    if labelled_points is not None and labels is not None:
+        final.vertex_attributes["component"] = label_vertices(final.vertices, labelled_points, labels)
+        final.component_names = dict(names or {})
+    return final
+
+
+def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarray, names: dict[int, str],
+                settings: MeshSettings | None = None,
+                progress: Callable[[float, str], None] | None = None,
+                cancel: Callable[[], bool] | None = None) -> tuple[TriangleMesh, dict[str, TriangleMesh]]:
+    """The final closed mesh and the mesh of each component.
+
+    ``labels`` gives each point's component id (-1: ignored); ``names`` maps ids to
+    names (settings are looked up by name). ``progress(fraction, message)`` is told
+    what runs; ``cancel()`` is asked between steps and a True raises ``Cancelled``.
+    """
+    settings = settings or MeshSettings()
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    labels = np.asarray(labels).reshape(-1)
+    if len(labels) != len(points):
+        raise InputError(f"there are {len(labels)} labels for {len(points)} points")
+    if sensor is not None:
+        sensor = np.asarray(sensor, np.float64).reshape(-1, 3)
+        if len(sensor) != len(points):
+            raise InputError(f"there are {len(sensor)} sensor positions for {len(points)} points")
+    ids = [int(c) for c in np.unique(labels) if c != -1]
+    if not ids:
+        raise InputError("no point belongs to a component, so there is nothing to mesh")
+
+    def name_of(cid: int) -> str:
+        return names.get(cid, f"component {cid}")
+
+    counts = {cid: int((labels == cid).sum()) for cid in ids}
+    for cid in ids:
+        if counts[cid] < settings.min_points:
+            raise InputError(f"component {name_of(cid)!r} has only {counts[cid]} points; "
+                             f"at least {settings.min_points} are needed to mesh it")
+
+    def step(fraction: float, message: str) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled("meshing cancelled")
+        if progress is not None:
+            progress(float(fraction), message)
+
+    # components take about half the time, in proportion to their kept points
+    work = {cid: counts[cid] * settings.settings_for(name_of(cid)).subsample for cid in ids}
+    total = sum(work.values())
+    done = 0.0
+    component_meshes: dict[str, TriangleMesh] = {}
+    for cid in ids:
+        name = name_of(cid)
+        step(0.5 * done / total, f"meshing {name}")
+        sel = labels == cid
+        mesh = mesh_component(points[sel], None if sensor is None else sensor[sel], settings.settings_for(name), name)
+        mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
+        mesh.component_names = {cid: name}
+        component_meshes[name] = mesh
+        done += work[cid]
+    step(0.5, "merging the components into one closed mesh")
+    keep = labels != -1
+    final = merge_and_close(component_meshes, settings, points[keep], labels[keep],
+                            {cid: name_of(cid) for cid in ids})
+    step(1.0, "done")
+    return final, component_meshes

@@ -1,0 +1,281 @@
+"""The Meshing panel: per-component Poisson in a worker process, then one closed mesh."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from PySide6 import QtCore, QtWidgets
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.project import UNASSIGNED
+
+FINAL = "final mesh"
+PREFIX = "component: "
+
+
+class MeshingPanel(QtWidgets.QWidget):
+    """Settings per component, Run / Cancel with progress, and the quality report."""
+
+    def __init__(self, window):
+        super().__init__(window)
+        from hullplanner_app.core.meshing import MeshSettings
+
+        self.window = window
+        self.job = None
+        self._partial: dict[str, object] = {}
+        self._per: dict[str, object] = {}  # ComponentSettings by component name
+        defaults = MeshSettings()
+        self._default = defaults.default
+        layout = QtWidgets.QVBoxLayout(self)
+        self.table = QtWidgets.QTableWidget(0, 5)
+        self.table.setHorizontalHeaderLabels(["Component", "Points", "Sub-sample %", "Depth", "Two-sided"])
+        self.table.horizontalHeader().setStretchLastSection(True)
+        self.table.verticalHeader().setVisible(False)
+        self.table.setToolTip("Each component is meshed on its own. Two-sided: copy a flat part seen from one side "
+                              "to its far side so Poisson can close it (a rudder seen from one side)")
+        layout.addWidget(self.table)
+        form = QtWidgets.QFormLayout()
+        self.final_depth = QtWidgets.QSpinBox()
+        self.final_depth.setRange(5, 12)
+        self.final_depth.setValue(defaults.final_depth)
+        self.final_depth.setToolTip("Octree depth of the final Poisson over all components: higher keeps thinner parts")
+        form.addRow("Final depth", self.final_depth)
+        self.subdivide = QtWidgets.QDoubleSpinBox()
+        self.subdivide.setRange(0.0, 5.0)
+        self.subdivide.setDecimals(3)
+        self.subdivide.setSingleStep(0.01)
+        self.subdivide.setSuffix(" m")
+        self.subdivide.setSpecialValueText("off")
+        self.subdivide.setToolTip("Subdivide the final mesh until its edges are this short (inspection granularity)")
+        form.addRow("Subdivide to", self.subdivide)
+        layout.addLayout(form)
+        row = QtWidgets.QHBoxLayout()
+        self.run_button = QtWidgets.QPushButton("Mesh (Ctrl+M)")
+        self.run_button.setShortcut("Ctrl+M")
+        self.run_button.setToolTip("Mesh every component, then close one watertight mesh over all of them")
+        self.run_button.clicked.connect(self.run)
+        self.cancel_button = QtWidgets.QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(self.cancel)
+        row.addWidget(self.run_button)
+        row.addWidget(self.cancel_button)
+        layout.addLayout(row)
+        self.progress = QtWidgets.QProgressBar()
+        self.progress.setRange(0, 100)
+        self.progress.setValue(0)
+        layout.addWidget(self.progress)
+        self.status = QtWidgets.QLabel("")
+        self.status.setWordWrap(True)
+        layout.addWidget(self.status)
+        row = QtWidgets.QHBoxLayout()
+        self.show_components = QtWidgets.QCheckBox("Show component meshes")
+        self.show_components.setChecked(True)
+        self.show_final = QtWidgets.QCheckBox("Show final mesh")
+        self.show_final.setChecked(True)
+        for box in (self.show_components, self.show_final):
+            box.toggled.connect(lambda *_: self.window.refresh_view())
+            row.addWidget(box)
+        layout.addLayout(row)
+        self.report = QtWidgets.QLabel("")
+        self.report.setWordWrap(True)
+        self.report.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        layout.addWidget(self.report)
+        layout.addStretch(1)
+
+    @property
+    def project(self):
+        return self.window.project
+
+    # -- table ----------------------------------------------------------------
+    def _component_counts(self) -> list[tuple[str, int]]:
+        layer, keep = self.project.layers.get("component"), self.project.layers.get("keep")
+        if layer is None:
+            return []
+        out = []
+        for comp in self.project.components:
+            n = int(np.sum((layer == comp.id) & keep))
+            if n:
+                out.append((comp.name, n))
+        return out
+
+    def _read_table(self) -> None:
+        for row in range(self.table.rowCount()):
+            name = self.table.item(row, 0).text()
+            sub = self.table.cellWidget(row, 2).value() / 100.0
+            depth = self.table.cellWidget(row, 3).value()
+            two = self.table.cellWidget(row, 4).isChecked()
+            self._per[name] = replace(self._per.get(name, self._default), subsample=sub, depth=depth,
+                                      duplicate_far_side=two)
+
+    def refresh(self) -> None:
+        if self.table.rowCount():
+            self._read_table()
+        rows = self._component_counts()
+        self.table.setRowCount(len(rows))
+        for r, (name, n) in enumerate(rows):
+            s = self._per.get(name, self._default)
+            item = QtWidgets.QTableWidgetItem(name)
+            item.setFlags(item.flags() & ~QtCore.Qt.ItemIsEditable)
+            self.table.setItem(r, 0, item)
+            count = QtWidgets.QTableWidgetItem(f"{n:,}")
+            count.setFlags(count.flags() & ~QtCore.Qt.ItemIsEditable)
+            self.table.setItem(r, 1, count)
+            sub = QtWidgets.QDoubleSpinBox()
+            sub.setRange(0.5, 100.0)
+            sub.setDecimals(1)
+            sub.setValue(100.0 * s.subsample)
+            sub.setToolTip("Share of this component's points that Poisson sees, evenly spread")
+            depth = QtWidgets.QSpinBox()
+            depth.setRange(4, 12)
+            depth.setValue(s.depth)
+            depth.setToolTip("Poisson octree depth: detail against fitting the noise")
+            two = QtWidgets.QCheckBox()
+            two.setChecked(s.duplicate_far_side)
+            self.table.setCellWidget(r, 2, sub)
+            self.table.setCellWidget(r, 3, depth)
+            self.table.setCellWidget(r, 4, two)
+        self.table.resizeColumnsToContents()
+        meta = self.project.results.get("meshing", {}).get("meta", {})
+        if not self.running:
+            self.report.setText(_report_html(meta.get("report")) if meta.get("report") else "")
+
+    def settings(self):
+        from hullplanner_app.core.meshing import MeshSettings
+
+        self._read_table()
+        sub = self.subdivide.value()
+        return MeshSettings(default=self._default, per_component=dict(self._per), final_depth=self.final_depth.value(),
+                            subdivide_edge_m=sub if sub > 0 else None)
+
+    # -- running --------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self.job is not None and self.job.running
+
+    def run(self) -> None:
+        from hullplanner_app.core.pipeline import component_inputs, run_meshing
+        from hullplanner_app.ui.workers import ProcessJob
+
+        if self.running:
+            return
+        if self.project.cloud is None:
+            self.window.show_error("Open a survey or a point cloud first.")
+            return
+        try:
+            if not np.any((self.project.layers["component"] != UNASSIGNED) & self.project.layers["keep"]):
+                raise InputError("no kept point belongs to a component; label them in the Components panel "
+                                 "(Auto partition gives a first split)")
+            points, sensor, labels, names = component_inputs(self.project, None)
+            settings = self.settings()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._partial = {}
+        self._settings = settings
+        self.job = ProcessJob(run_meshing, points, sensor, labels, names, settings.to_dict(),
+                              truth=self.project.ground_truth, parent=self)
+        self.job.progress.connect(self._on_progress)
+        self.job.partial.connect(self._on_partial)
+        self.job.finished.connect(self._on_finished)
+        self.job.failed.connect(self._on_failed)
+        self.job.cancelled.connect(self._on_cancelled)
+        self.run_button.setEnabled(False)
+        self.cancel_button.setEnabled(True)
+        self.progress.setValue(0)
+        self.status.setText("Starting the meshing worker…")
+        self.job.start()
+
+    def cancel(self) -> None:
+        if self.job is not None:
+            self.job.cancel()
+
+    def _done(self, message: str) -> None:
+        self.run_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+        self.status.setText(message)
+        self._partial = {}
+        self.window.refresh_view()
+
+    def _on_progress(self, fraction: float, message: str) -> None:
+        self.progress.setValue(int(100 * fraction))
+        self.status.setText(message)
+
+    def _on_partial(self, kind: str, payload) -> None:
+        if kind == "component":
+            name, mesh = payload
+            self._partial[PREFIX + name] = mesh
+            self.window.refresh_view()
+
+    def _on_finished(self, result) -> None:
+        final, meshes, report = result
+        project = self.project
+        for name in [n for n in project.meshes if n.startswith(PREFIX) or n == FINAL]:
+            del project.meshes[name]
+        for name, mesh in meshes.items():
+            project.meshes[PREFIX + name] = mesh
+        project.meshes[FINAL] = final
+        project.results["meshing"] = {"meta": {"settings": self._settings.to_dict(), "report": report}}
+        project.dirty = True
+        self.progress.setValue(100)
+        q = report["final"]
+        self._done(f"Final mesh: {q['triangles']:,} triangles, "
+                   f"{'watertight' if q['watertight'] else 'NOT watertight'}, {q['pieces']} piece(s).")
+        self.report.setText(_report_html(report))
+        self.window.project_edited()
+
+    def _on_failed(self, sentence: str) -> None:
+        self.progress.setValue(0)
+        self._done("Meshing failed; the project is unchanged.")
+        self.window.show_error(sentence)
+
+    def _on_cancelled(self) -> None:
+        self.progress.setValue(0)
+        self._done("Meshing cancelled; the project is unchanged.")
+
+    # -- view -----------------------------------------------------------------
+    def visible_meshes(self) -> dict:
+        """name -> (mesh, style) for the 3-D view."""
+        colours = {c.name: c.color for c in self.project.components}
+        out = {}
+        meshes = dict(self.project.meshes)
+        meshes.update(self._partial)
+        for name, mesh in meshes.items():
+            if name.startswith(PREFIX):
+                if self.show_components.isChecked() and (self.running or not self.show_final.isChecked()
+                                                         or FINAL not in meshes):
+                    out[name] = (mesh, {"color": colours.get(name[len(PREFIX):], (0.8, 0.8, 0.8)), "opacity": 0.9})
+            elif name == FINAL:
+                if self.show_final.isChecked() and not self.running:
+                    out[name] = (mesh, {"vertex_rgb": self._vertex_colours(mesh)})
+            else:
+                out[name] = (mesh, {})
+        return out
+
+    def _vertex_colours(self, mesh) -> np.ndarray | None:
+        comp = mesh.vertex_attributes.get("component")
+        if comp is None:
+            return None
+        colours = {c.id: c.color for c in self.project.components}
+        rgb = np.full((len(comp), 3), 0.75, np.float32)
+        for cid, colour in colours.items():
+            rgb[comp == cid] = colour
+        return (rgb * 255).astype(np.uint8)
+
+
+def _report_html(report: dict | None) -> str:
+    if not report:
+        return ""
+    q = report["final"]
+    lines = [f"<b>Final mesh</b>: {q['triangles']:,} triangles; watertight {q['watertight']}, "
+             f"manifold {q['manifold']}, {q['pieces']} piece(s)"]
+    if "mean_error_m" in q:
+        lines.append(f"Against the truth: mean error {100 * q['mean_error_m']:.1f} cm, "
+                     f"95 % within {100 * q['p95_error_m']:.1f} cm")
+        rec = q.get("recovered_fraction", {})
+        lines.append("Recovered within 10 cm: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in rec.items()))
+        if "unscored_area_m2" in q:
+            lines.append(f"Unscored caps (over 0.5 m from any point): {q['unscored_area_m2']:.1f} m²")
+    for name, c in report.get("components", {}).items():
+        lines.append(f"{name}: {c['triangles']:,} triangles, watertight {c['watertight']}, {c['pieces']} piece(s)")
+    return "<br>".join(lines)

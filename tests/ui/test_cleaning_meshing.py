@@ -1,0 +1,136 @@
+"""Cleaning, labelling and meshing as an operator does it: buttons, a lasso drawn
+with the mouse, undo and redo from the keyboard, meshing in a worker process."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtCore
+
+from hullplanner_app.core.cleaning import polygon_mask
+from hullplanner_app.core.survey import SPECKLE
+from hullplanner_app.ui.selection import view_projection
+from tests.ui.conftest import SAMPLE, open_and_wait
+
+pytestmark = pytest.mark.gui
+
+
+def _draw_lasso(qtbot, widget, polygon):
+    """Press, drag through the vertices, release: as a hand would."""
+    pts = [QtCore.QPoint(int(x), int(y)) for x, y in polygon]
+    qtbot.mousePress(widget, QtCore.Qt.LeftButton, pos=pts[0])
+    for p in pts[1:]:
+        for t in np.linspace(0.25, 1.0, 4):
+            qtbot.mouseMove(widget, pos=p)
+    qtbot.mouseRelease(widget, QtCore.Qt.LeftButton, pos=pts[-1])
+
+
+def test_threshold_lasso_undo_redo(qtbot, window):
+    open_and_wait(qtbot, window, SAMPLE)
+    window.docks["cleaning"].raise_()
+    panel = window.cleaning_panel
+    project = window.project
+    n = len(project.cloud)
+    panel.threshold.setValue(60)
+    qtbot.mouseClick(panel.threshold_button, QtCore.Qt.LeftButton)
+    after_threshold = int(project.layers["keep"].sum())
+    assert after_threshold < n
+    assert project.history.edits[-1].kind == "threshold"
+    assert f"{after_threshold:,}" in panel.summary.text() and "precision" in panel.summary.text()
+
+    # a lasso round the middle of the view, removing what is inside
+    qtbot.mouseClick(panel.lasso_button, QtCore.Qt.LeftButton)
+    assert window.lasso.active
+    plotter = window.viewport.plotter
+    w, h = plotter.width(), plotter.height()
+    polygon = np.array([[0.35 * w, 0.3 * h], [0.65 * w, 0.3 * h], [0.7 * w, 0.6 * h], [0.4 * w, 0.7 * h]])
+    m, vw, vh = view_projection(window.viewport)
+    expected_inside = polygon_mask(project.cloud.points, m, vw, vh, polygon) & project.layers["keep"]
+    assert expected_inside.sum() > 100
+    camera_before = plotter.camera_position
+    _draw_lasso(qtbot, plotter, polygon)
+    assert plotter.camera_position == camera_before  # drawing does not turn the view
+    assert project.history.edits[-1].kind == "lasso"
+    kept = project.layers["keep"]
+    assert not kept[expected_inside].any()
+    assert kept.sum() == after_threshold - expected_inside.sum()
+    # undo and redo from the keyboard
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert project.layers["keep"].sum() == after_threshold
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier | QtCore.Qt.ShiftModifier)
+    assert project.layers["keep"].sum() == after_threshold - expected_inside.sum()
+    # keep-inside round two, then reset brings every point back (itself undoable)
+    panel.keep_inside.setChecked(True)
+    _draw_lasso(qtbot, plotter, polygon)
+    assert project.layers["keep"].sum() == 0  # only what was inside remained, and that was removed before
+    panel.reset()
+    assert project.layers["keep"].all()
+    window.undo()
+    assert not project.layers["keep"].all()
+    qtbot.keyClick(plotter, QtCore.Qt.Key_Escape)
+    assert not window.lasso.active
+
+
+def test_auto_clean_improves_noise_scores(qtbot, window):
+    open_and_wait(qtbot, window, SAMPLE)
+    window.docks["cleaning"].raise_()
+    window.cleaning_panel.apply_auto()
+    project = window.project
+    truth = project.cloud.attributes["truth"]
+    keep = project.layers["keep"]
+    assert len(project.history.edits) >= 3
+    assert (truth[~keep] >= SPECKLE).mean() > 0.7  # mostly noise was removed
+    assert (truth[keep] >= SPECKLE).mean() < (truth >= SPECKLE).mean() / 2
+
+
+def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
+    open_and_wait(qtbot, window, small_survey_folder / "survey.json")
+    project = window.project
+    truth = project.cloud.attributes["truth"]
+    # clean by the truth (as a careful operator would), then lasso-label the middle as the rudder
+    project.replace_layer("keep", truth < SPECKLE, "truth-crop", "kept surface points")
+    window._after_edit()
+    window.docks["components"].raise_()
+    qtbot.waitUntil(lambda: window.survey_panel.colour_by.currentData() == "component", timeout=5000)
+    panel = window.components_panel
+    rudder = next(i for i in range(panel.list.count()) if panel.list.item(i).text().startswith("rudder"))
+    panel.list.setCurrentRow(rudder)
+    qtbot.mouseClick(panel.lasso_button, QtCore.Qt.LeftButton)
+    plotter = window.viewport.plotter
+    w, h = plotter.width(), plotter.height()
+    polygon = np.array([[0.45 * w, 0.4 * h], [0.55 * w, 0.4 * h], [0.55 * w, 0.6 * h], [0.45 * w, 0.6 * h]])
+    m, vw, vh = view_projection(window.viewport)
+    inside = polygon_mask(project.cloud.points, m, vw, vh, polygon) & project.layers["keep"]
+    _draw_lasso(qtbot, plotter, polygon)
+    assert (project.layers["component"][inside] == 3).all() and inside.sum() > 0
+    window.undo()
+    assert (project.layers["component"] == -1).all()
+    # label everything by the truth and mesh it through the panel
+    project.replace_layer("component", np.where(truth < SPECKLE, truth, -1), "truth-label", "labelled by truth")
+    window._after_edit()
+    window.docks["meshing"].raise_()
+    mp = window.meshing_panel
+    assert mp.table.rowCount() == 4
+    qtbot.mouseClick(mp.run_button, QtCore.Qt.LeftButton)
+    assert mp.running
+    qtbot.waitUntil(lambda: not mp.running, timeout=600000)
+    assert "final mesh" in project.meshes, mp.status.text()
+    final = project.meshes["final mesh"]
+    assert final.n_triangles > 1000
+    assert window.viewport.has_layer("final mesh")
+    assert "watertight True" in mp.report.text()
+    assert project.results["meshing"]["meta"]["report"]["final"]["pieces"] == 1
+
+
+def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey_folder):
+    open_and_wait(qtbot, window, small_survey_folder / "survey.json")
+    project = window.project
+    truth = project.cloud.attributes["truth"]
+    project.replace_layer("component", np.where(truth < SPECKLE, truth, -1), "truth-label", "labelled by truth")
+    window._after_edit()
+    mp = window.meshing_panel
+    mp.run()
+    assert mp.running
+    mp.cancel()
+    assert not mp.running and "cancelled" in mp.status.text()
+    assert not project.meshes
