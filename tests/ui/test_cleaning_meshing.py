@@ -20,8 +20,7 @@ def _draw_lasso(qtbot, widget, polygon):
     pts = [QtCore.QPoint(int(x), int(y)) for x, y in polygon]
     qtbot.mousePress(widget, QtCore.Qt.LeftButton, pos=pts[0])
     for p in pts[1:]:
-        for t in np.linspace(0.25, 1.0, 4):
-            qtbot.mouseMove(widget, pos=p)
+        qtbot.mouseMove(widget, pos=p)
     qtbot.mouseRelease(widget, QtCore.Qt.LeftButton, pos=pts[-1])
 
 
@@ -43,7 +42,7 @@ def test_threshold_lasso_undo_redo(qtbot, window):
     assert window.lasso.active
     plotter = window.viewport.plotter
     w, h = plotter.width(), plotter.height()
-    polygon = np.array([[0.35 * w, 0.3 * h], [0.65 * w, 0.3 * h], [0.7 * w, 0.6 * h], [0.4 * w, 0.7 * h]])
+    polygon = np.array([[0.35 * w, 0.3 * h], [0.65 * w, 0.3 * h], [0.7 * w, 0.6 * h], [0.4 * w, 0.7 * h]]).round()
     m, vw, vh = view_projection(window.viewport)
     expected_inside = polygon_mask(project.cloud.points, m, vw, vh, polygon) & project.layers["keep"]
     assert expected_inside.sum() > 100
@@ -98,7 +97,7 @@ def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
     qtbot.mouseClick(panel.lasso_button, QtCore.Qt.LeftButton)
     plotter = window.viewport.plotter
     w, h = plotter.width(), plotter.height()
-    polygon = np.array([[0.45 * w, 0.4 * h], [0.55 * w, 0.4 * h], [0.55 * w, 0.6 * h], [0.45 * w, 0.6 * h]])
+    polygon = np.array([[0.45 * w, 0.4 * h], [0.55 * w, 0.4 * h], [0.55 * w, 0.6 * h], [0.45 * w, 0.6 * h]]).round()
     m, vw, vh = view_projection(window.viewport)
     inside = polygon_mask(project.cloud.points, m, vw, vh, polygon) & project.layers["keep"]
     _draw_lasso(qtbot, plotter, polygon)
@@ -111,6 +110,8 @@ def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
     window.docks["meshing"].raise_()
     mp = window.meshing_panel
     assert mp.table.rowCount() == 4
+    for row in range(4):  # a sparse test survey: let Poisson see every point
+        mp.table.cellWidget(row, 2).setValue(100.0)
     qtbot.mouseClick(mp.run_button, QtCore.Qt.LeftButton)
     assert mp.running
     qtbot.waitUntil(lambda: not mp.running, timeout=600000)

@@ -1,0 +1,129 @@
+"""Automatic partition: thin parts (seen from both sides) apart from the hull."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core import components as P
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.project import DEFAULT_COMPONENTS
+
+
+def _sphere(radius: float, n: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Points on a sphere seen from outside: each from a sonar 2.5 m off the surface."""
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5 ** 0.5) * i
+    normal = np.column_stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)])
+    pts = radius * normal + rng.normal(0, 0.01, (n, 3))
+    sensor = pts + 2.5 * normal + rng.normal(0, 0.3, (n, 3))
+    return pts, sensor
+
+
+def _plate_pair(gap: float, size: tuple[float, float], top_z: float, per_m2: float, rng):
+    """A thin plate in the y-z plane: two faces ``gap`` apart, each seen from its own side."""
+    height, width = size
+    n = int(per_m2 * height * width)
+    pts, sensor = [], []
+    for side in (-1, 1):
+        p = np.column_stack([np.full(n, side * gap / 2), rng.uniform(-width / 2, width / 2, n),
+                             rng.uniform(top_z - height, top_z, n)])
+        p[:, 0] += rng.normal(0, 0.005, n)
+        s = p + np.column_stack([np.full(n, side * 2.5), rng.normal(0, 0.5, n), rng.normal(0, 0.5, n)])
+        pts.append(p)
+        sensor.append(s)
+    return np.vstack(pts), np.vstack(sensor)
+
+
+@pytest.fixture(scope="module")
+def sphere_and_plate():
+    rng = np.random.default_rng(3)
+    sphere, s_sensor = _sphere(2.0, 40_000, rng)
+    # a plate 5 cm thick hanging from the bottom of the sphere, like a rudder under a hull
+    plate, p_sensor = _plate_pair(0.05, (1.8, 1.2), -1.9, 1500, rng)
+    pts = np.vstack([sphere, plate])
+    sensor = np.vstack([s_sensor, p_sensor])
+    is_plate = np.r_[np.zeros(len(sphere), bool), np.ones(len(plate), bool)]
+    return pts, sensor, is_plate
+
+
+def test_auto_partition_separates_a_thin_plate_from_a_big_sphere(sphere_and_plate):
+    pts, sensor, is_plate = sphere_and_plate
+    labels, names = P.auto_partition(pts, sensor)
+    assert labels.dtype == np.int16 and len(labels) == len(pts)
+    assert (labels >= 0).all()  # every point gets a component
+    assert (labels[~is_plate] == P.HULL).mean() > 0.98
+    plate_ids, counts = np.unique(labels[is_plate], return_counts=True)
+    plate_id = plate_ids[np.argmax(counts)]
+    assert plate_id != P.HULL
+    assert counts.max() / is_plate.sum() > 0.9
+    # a flat plate hanging from the hull by one edge is named a rudder, with the project's id
+    assert plate_id == P.RUDDER and names[plate_id] == "rudder" and names[P.HULL] == "hull"
+
+
+def test_a_surface_seen_from_one_side_only_is_not_thin(sphere_and_plate):
+    pts, sensor, is_plate = sphere_and_plate
+    thin, _ = P.thin_flags(pts, sensor, thin_m=0.25)
+    away = ~is_plate & (pts[:, 2] > -1.5)  # the sphere away from where the plate hangs
+    assert thin[away].mean() < 0.005
+    assert thin[is_plate].mean() > 0.9
+
+
+def test_a_face_seen_from_one_side_is_thin_when_water_was_seen_behind_it():
+    rng = np.random.default_rng(4)
+    plate, sensor = _plate_pair(0.05, (1.8, 1.2), -1.9, 1500, rng)
+    face = plate[:, 0] < 0  # only the port face was measured
+    alone, _ = P.thin_flags(plate[face], sensor[face], thin_m=0.25)
+    assert alone.mean() < 0.1  # nothing tells it from the skin of a solid
+    # rays to a wall just aft of the plate passed through the water behind it
+    n = 4000
+    wall = np.column_stack([rng.uniform(0.05, 0.4, n), np.full(n, -1.0), rng.uniform(-3.7, -1.9, n)])
+    wall_sensor = wall + np.column_stack([rng.normal(0, 0.02, n), np.full(n, 4.0), rng.normal(0, 0.2, n)])
+    thin, _ = P.thin_flags(np.vstack([plate[face], wall]), np.vstack([sensor[face], wall_sensor]), thin_m=0.25)
+    assert thin[:face.sum()].mean() > 0.8
+
+
+def test_default_names_match_the_project_defaults():
+    for i, (name, _) in enumerate(DEFAULT_COMPONENTS):
+        assert P.DEFAULT_NAMES[i] == name
+    assert (P.HULL, P.SHAFT, P.PROPELLER, P.RUDDER) == (0, 1, 2, 3)
+
+
+def test_auto_partition_needs_sonar_positions(sphere_and_plate):
+    pts, sensor, _ = sphere_and_plate
+    with pytest.raises(InputError, match="no sonar positions"):
+        P.auto_partition(pts)
+    with pytest.raises(InputError, match="rows"):
+        P.auto_partition(pts, sensor[:10])
+    labels, names = P.auto_partition(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert len(labels) == 0 and names == {}
+
+
+def test_partition_agreement_by_hand():
+    truth = np.array([0, 0, 0, 3, 3, 2])
+    labels = np.array([0, 0, 5, 5, 5, 0])  # component 5 is mostly rudder, 0 mostly hull
+    ag = P.partition_agreement(truth, labels)
+    assert ag[0] == pytest.approx(2 / 3) and ag[3] == 1.0 and ag[2] == 0.0
+    assert ag["overall"] == pytest.approx(4 / 6)
+
+
+def test_auto_partition_finds_rudder_and_propeller_on_a_simulated_stern():
+    from hullplanner_app.core.cleaning import auto_clean
+    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.stern import build_stern
+
+    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.15)
+    cloud = simulate(build_stern("nantucket"), pattern=pattern, seed=7).cloud
+    kept = cloud.subset(auto_clean(cloud)[-1].keep)
+    labels, names = P.auto_partition(kept)  # the cloud's own sensor attribute
+    truth = kept.attributes["truth"]
+    surface = truth < 200
+    ag = P.partition_agreement(truth[surface], labels[surface])
+    assert ag[0] > 0.98 and ag[2] > 0.9 and ag[3] > 0.9
+    assert names.get(P.RUDDER) == "rudder" and names.get(P.PROPELLER) == "propeller"
+    # the rudder mostly carries the rudder id, the propeller the propeller id
+    assert (labels[truth == 3] == P.RUDDER).mean() > 0.7
+    assert (labels[truth == 2] == P.PROPELLER).mean() > 0.9
