@@ -239,7 +239,7 @@ def poisson_cell(points: np.ndarray, depth: int, scale: float = 1.1) -> float:
 
 
 def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: float = 0.0,
-            name: str = "component", samples_per_node: float = 1.5) -> TriangleMesh:
+            name: str = "component", samples_per_node: float = 1.5, scale: float = 1.1) -> TriangleMesh:
     """Screened Poisson (open3d); vertices in the lowest ``density_trim`` quantile of
     the Poisson density (surface invented far from samples) are removed. The mesh
     keeps ``vertex_attributes['density']``."""
@@ -248,7 +248,7 @@ def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: f
     pc = _o3d_cloud(points, normals)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-            pc, depth=int(depth), samples_per_node=float(samples_per_node))
+            pc, depth=int(depth), scale=float(scale), samples_per_node=float(samples_per_node))
     density = np.asarray(density)
     if len(mesh.triangles) == 0:
         raise InputError(f"Poisson reconstruction of {name!r} produced no surface")

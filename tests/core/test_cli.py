@@ -103,3 +103,37 @@ def test_core_never_imports_qt():
             "print(bad); sys.exit(1 if bad else 0)")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_clean_with_defaults_reports_noise_scores_and_keeps_attributes(capsys, small_survey_folder, tmp_path):
+    from hullplanner_app.core.fileio import read_cloud
+
+    out = tmp_path / "clean.ply"
+    code, text, err = _run(capsys, "clean", str(small_survey_folder / "survey.json"), "-o", str(out), "--json")
+    assert code == 0, err
+    fig = json.loads(text)
+    assert fig["points_kept"] < fig["points_in"]
+    assert fig["noise_precision"] > 0.8 and fig["noise_recall"] > 0.8
+    cleaned = read_cloud(out)
+    assert len(cleaned) == fig["points_kept"]
+    assert {"intensity", "frame", "beam", "bin", "sensor", "truth"} <= set(cleaned.attributes)
+
+
+def test_clean_into_a_project_keeps_each_step_as_an_edit(capsys, small_survey_folder, tmp_path):
+    from hullplanner_app.core.project import Project
+
+    out = tmp_path / "job.hullproj"
+    code, text, err = _run(capsys, "clean", str(small_survey_folder), "-o", str(out),
+                           "--crop-box=-10,-10,-10,10,10,-1", "--no-outliers", "--json")
+    assert code == 0, err
+    project = Project.load(out)
+    kinds = [e.kind for e in project.history.edits]
+    assert kinds[0] == "box" and "statistical" not in kinds and len(kinds) >= 3
+    assert project.cloud.points[project.layers["keep"]][:, 2].max() <= -1
+    assert int(project.layers["keep"].sum()) == json.loads(text)["points_kept"]
+
+
+@pytest.mark.parametrize("option", [["--outliers", "16"], ["--crop-box", "1,2,3"], ["--frames", "a:b"], ["--radius", "-1"]])
+def test_clean_bad_options_exit_2(capsys, small_survey_folder, tmp_path, option):
+    code, _, err = _run(capsys, "clean", str(small_survey_folder), "-o", str(tmp_path / "c.ply"), *option)
+    assert code == 2 and len(err.strip().splitlines()) == 1
