@@ -269,17 +269,15 @@ def cmd_mesh(args) -> dict:
     if project is None or project.cloud is None:
         raise InputError("holds no point cloud to mesh", args.cloud)
     truth = read_mesh(args.ground_truth) if args.ground_truth else None
-    labels_file = None
     mode = args.components
     if mode not in (None, "auto", "truth"):
-        labels_file = Path(mode)
+        labels_path = Path(mode)
         try:
-            labels_file_data = np.load(labels_file, allow_pickle=False)
+            mode = np.load(labels_path, allow_pickle=False)
         except FileNotFoundError:
-            raise InputError("does not exist", labels_file) from None
+            raise InputError("does not exist", labels_path) from None
         except (OSError, ValueError) as exc:
-            raise InputError(f"is not a .npy array of component ids ({exc})", labels_file) from None
-        mode = labels_file_data
+            raise InputError(f"is not a .npy array of component ids ({exc})", labels_path) from None
     points, sensor, labels, names = component_inputs(project, mode)
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
                                      [n for n in args.two_sided.split(",") if n], args.subdivide)

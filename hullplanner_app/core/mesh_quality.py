@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from hullplanner_app.core.geometry import TriangleMesh
@@ -59,30 +61,121 @@ def sample_surface(mesh: TriangleMesh, n: int, seed: int = 0, face_mask: np.ndar
     return pts, face
 
 
-def topology(mesh: TriangleMesh) -> dict:
-    """Triangles, watertight, edge/vertex manifold, connected pieces, area, volume."""
-    if mesh.n_triangles == 0:
-        return {"triangles": 0, "vertices": int(len(mesh.vertices)), "watertight": False, "edge_manifold": False,
-                "vertex_manifold": False, "manifold": False, "pieces": 0, "area_m2": 0.0, "volume_m3": 0.0}
-    m = to_open3d(mesh)
-    edge = bool(m.is_edge_manifold(allow_boundary_edges=False))
-    edge_b = bool(m.is_edge_manifold(allow_boundary_edges=True))
-    vertex = bool(m.is_vertex_manifold())
-    clusters, _, _ = m.cluster_connected_triangles()
-    tri = mesh.vertices[mesh.faces]
-    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6)
-    return {
-        "triangles": int(mesh.n_triangles),
-        "vertices": int(len(mesh.vertices)),
-        "watertight": bool(m.is_watertight()),
-        "edge_manifold": edge_b,
-        "vertex_manifold": vertex,
-        "manifold": edge_b and vertex,
-        "closed": edge,
-        "pieces": int(len(np.unique(np.asarray(clusters)))),
-        "area_m2": round(float(mesh.face_areas().sum()), 4),
-        "volume_m3": round(volume, 4),
+def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-5) -> int:
+    """How many (edge, triangle) crossings there are between triangles that share
+    no vertex: every edge is cast as a ray against the mesh (open3d's
+    list_intersections), hits strictly inside the edge count."""
+    v = np.asarray(vertices, np.float64)
+    faces = np.asarray(faces, np.int64)
+    if not len(faces):
+        return 0
+    nv = len(v)
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    e = np.unique(e[:, 0] * nv + e[:, 1])
+    e = np.stack([e // nv, e % nv], -1)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
+    count = 0
+    for s in range(0, len(e), 1_000_000):
+        chunk = e[s:s + 1_000_000]
+        rays = np.hstack([v[chunk[:, 0]], v[chunk[:, 1]] - v[chunk[:, 0]]]).astype(np.float32)
+        hits = scene.list_intersections(o3d.core.Tensor(rays))
+        splits = hits["ray_splits"].numpy()
+        t = hits["t_hit"].numpy()
+        prim = hits["primitive_ids"].numpy().astype(np.int64)
+        ray = np.repeat(np.arange(len(chunk)), np.diff(splits))
+        inside = (t > eps) & (t < 1 - eps)
+        ray, prim = ray[inside], prim[inside]
+        tri = faces[prim]
+        touches = (tri == chunk[ray, 0:1]).any(axis=1) | (tri == chunk[ray, 1:2]).any(axis=1)
+        count += int((~touches).sum())
+    return count
+
+
+def mesh_topology(vertices: np.ndarray, faces: np.ndarray, self_intersection: bool = True,
+                  details: bool = False) -> dict:
+    """Edge and vertex manifoldness, boundary, orientation and pieces, vectorised
+    (open3d's is_watertight is quadratic: minutes for a few 100k triangles).
+
+    ``watertight`` means what open3d means: no boundary, edge- and vertex-manifold
+    and (when checked) not self-intersecting; here it also needs consistently
+    oriented faces. ``details`` adds ``bad_vertices`` (on non-manifold edges, or
+    non-manifold themselves)."""
+    faces = np.asarray(faces, np.int64)
+    nv, nf = len(vertices), len(faces)
+    if nf == 0:
+        out = {"boundary_edges": 0, "nonmanifold_edges": 0, "misoriented_edges": 0, "nonmanifold_vertices": 0,
+               "pieces": 0, "edge_manifold": False, "vertex_manifold": False, "closed": False, "watertight": False}
+        if details:
+            out["bad_vertices"] = np.zeros(0, np.int64)
+        return out
+    k = np.tile(np.arange(3), nf)
+    f = np.repeat(np.arange(nf), 3)
+    a = faces.ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    ca = 3 * f + k
+    cb = 3 * f + (k + 1) % 3
+    key = np.minimum(a, b) * nv + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    count = np.diff(np.r_[start, len(ks)])
+    boundary = int((count == 1).sum())
+    nm_edge_groups = np.flatnonzero(count > 2)
+    two = start[count == 2]
+    h1, h2 = order[two], order[two + 1]
+    same_dir = a[h1] == a[h2]
+    # corners around a vertex are joined across the edges they share: one fan each
+    c1 = np.concatenate([ca[h1], cb[h1]])
+    c2 = np.concatenate([np.where(same_dir, ca[h2], cb[h2]), np.where(same_dir, cb[h2], ca[h2])])
+    graph = coo_matrix((np.ones(len(c1), np.int8), (c1, c2)), shape=(3 * nf, 3 * nf))
+    _, fan = connected_components(graph, directed=False)
+    corner_vertex = faces.ravel()
+    pair = np.unique(corner_vertex * np.int64(3 * nf) + fan)
+    fans_per_vertex = np.bincount(pair // (3 * nf), minlength=nv)
+    nm_vertices = np.flatnonzero(fans_per_vertex > 1)
+    # pieces: faces joined across shared edges (all the faces of an edge)
+    group = np.repeat(np.arange(len(start)), count)
+    fo = f[order]
+    first = fo[start][group]
+    fgraph = coo_matrix((np.ones(len(fo), np.int8), (first, fo)), shape=(nf, nf))
+    pieces, _ = connected_components(fgraph, directed=False)
+    edge_manifold = len(nm_edge_groups) == 0
+    out = {
+        "boundary_edges": boundary,
+        "nonmanifold_edges": int(len(nm_edge_groups)),
+        "misoriented_edges": int(same_dir.sum()),
+        "nonmanifold_vertices": int(len(nm_vertices)),
+        "pieces": int(pieces),
+        "edge_manifold": edge_manifold,
+        "vertex_manifold": len(nm_vertices) == 0,
+        "closed": boundary == 0 and edge_manifold,
     }
+    out["watertight"] = out["closed"] and out["vertex_manifold"] and out["misoriented_edges"] == 0
+    if self_intersection:
+        out["self_intersections"] = self_intersections(vertices, faces)
+        out["watertight"] = out["watertight"] and out["self_intersections"] == 0
+    if details:
+        nm_vs = [nm_vertices]
+        for g in nm_edge_groups:
+            h = order[start[g]]
+            nm_vs.append(np.array([a[h], b[h]]))
+        out["bad_vertices"] = np.unique(np.concatenate(nm_vs)).astype(np.int64)
+    return out
+
+
+def topology(mesh: TriangleMesh, self_intersection: bool = True) -> dict:
+    """Triangles, watertight, manifold (edge and vertex), connected pieces, area, volume."""
+    t = mesh_topology(mesh.vertices, mesh.faces, self_intersection=self_intersection)
+    tri = mesh.vertices[mesh.faces]
+    volume = float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6) if len(tri) else 0.0
+    out = {"triangles": int(mesh.n_triangles), "vertices": int(len(mesh.vertices)),
+           "watertight": bool(t["watertight"]), "manifold": bool(t["edge_manifold"] and t["vertex_manifold"]),
+           "pieces": int(t["pieces"]), "area_m2": round(float(mesh.face_areas().sum()), 4),
+           "volume_m3": round(volume, 4)}
+    out.update({k: v for k, v in t.items() if k not in out})
+    return out
 
 
 def _sample_count(area: float, per_m2: float, cap: int, floor: int = 2000) -> int:
@@ -92,7 +185,7 @@ def _sample_count(area: float, per_m2: float, cap: int, floor: int = 2000) -> in
 def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured_points: np.ndarray | None = None,
                  truth_labels_names: dict[int, str] | None = None, seen_radius_m: float = 0.10,
                  scored_radius_m: float = 0.5, recovered_within_m: float = 0.10, samples_per_m2: float = 10000.0,
-                 max_samples: int = 300_000, seed: int = 0) -> dict:
+                 max_samples: int = 300_000, seed: int = 0, self_intersection: bool = True) -> dict:
     """Quality figures of ``mesh``; distances when ``truth`` and ``measured_points`` are given.
 
     ``truth`` carries ``face_attributes['component']`` and ``component_names``
@@ -100,7 +193,7 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
     the whole truth and each component, the fraction of its seen area lying within
     ``recovered_within_m`` of the reconstruction.
     """
-    out = topology(mesh)
+    out = topology(mesh, self_intersection)
     if truth is None or measured_points is None or mesh.n_triangles == 0:
         return out
     measured = np.asarray(measured_points, np.float64).reshape(-1, 3)

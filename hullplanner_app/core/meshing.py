@@ -404,52 +404,242 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
+def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None,
+             cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Oriented samples that close the openings of an open survey surface.
+
+    open3d's Poisson has Neumann boundaries: over a surface with big openings (the
+    unsurveyed deck, the forward cut) the reconstruction balloons out to the walls
+    of its domain and stays open there. Here a coarse Poisson over the samples
+    bridges the openings; where that surface crosses the walls of a box B (the data's
+    bounding ``box`` grown by two voxels, so that no data touches the walls) it
+    draws closed curves on B's surface, which split the walls into regions. A wall
+    region on the inner side of the coarse surface (voted with its outward normals)
+    closes an opening: it gets flat samples with the wall's outward normal. Samples
+    of the coarse surface inside B but away from the data (the bridges between the
+    data's rim and the walls) are added. Returns those samples, their normals and
+    the mask of the input samples inside B (the others must be left out).
+    """
+    from scipy import ndimage
+
+    lo, hi = (points.min(axis=0), points.max(axis=0)) if box is None else (np.asarray(box[0]), np.asarray(box[1]))
+    extent = hi - lo
+    h = max(cell_m or 0.0, float(np.prod(extent + 1e-3) / max_voxels) ** (1 / 3), float(extent.max()) / 1024, 1e-3)
+    lo, hi = lo - 2 * h, hi + 2 * h
+    extent = hi - lo
+    inside_b = np.all((points >= lo) & (points <= hi), axis=1)
+    points, normals = points[inside_b], normals[inside_b]
+    depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
+    coarse = poisson(points, normals, depth, 0.0, "the openings")
+    dims = np.maximum(np.ceil(extent / h).astype(int), 3)
+    h_axis = extent / dims
+    cp, cn = sample_oriented(coarse, h / 3, seed=seed, max_points=4_000_000)
+    inside_box = np.all((cp >= lo) & (cp <= hi), axis=1)
+    cp, cn = cp[inside_box], cn[inside_box]
+    idx = np.minimum(((cp - lo) / h_axis).astype(int), dims - 1)
+    shell = np.zeros(dims, bool)
+    shell[[0, -1], :, :] = True
+    shell[:, [0, -1], :] = True
+    shell[:, :, [0, -1]] = True
+    on_shell = shell[idx[:, 0], idx[:, 1], idx[:, 2]]
+    barrier = np.zeros(dims, bool)
+    bi = idx[on_shell]
+    barrier[bi[:, 0], bi[:, 1], bi[:, 2]] = True
+    far_tree = cKDTree(points)
+    out_p, out_n = [], []
+    if barrier.any():
+        flat = np.ravel_multi_index(bi.T, dims)
+        uniq, inv = np.unique(flat, return_inverse=True)
+        pos = np.zeros((len(uniq), 3))
+        nrm = np.zeros((len(uniq), 3))
+        np.add.at(pos, inv, cp[on_shell])
+        np.add.at(nrm, inv, cn[on_shell])
+        pos /= np.bincount(inv, minlength=len(uniq))[:, None]
+        label, n_regions = ndimage.label(shell & ~barrier, structure=ndimage.generate_binary_structure(3, 1))
+        vote = np.zeros(n_regions + 1)
+        b_idx = np.stack(np.unravel_index(uniq, dims), -1)
+        for axis in range(3):
+            for step in (-1, 1):
+                r = b_idx.copy()
+                r[:, axis] += step
+                ok = (r[:, axis] >= 0) & (r[:, axis] < dims[axis])
+                lab = label[r[ok, 0], r[ok, 1], r[ok, 2]]
+                # the step's direction along the coarse normal: + on its outer side
+                np.add.at(vote, lab, step * nrm[ok, axis])
+        inside = np.flatnonzero(vote < 0)
+        inside = inside[inside > 0]
+        cap = np.isin(label, inside)
+        rng = np.random.default_rng(seed)
+        for axis in range(3):
+            for side, wall in ((0, lo[axis]), (dims[axis] - 1, hi[axis])):
+                sl = [slice(None)] * 3
+                sl[axis] = side
+                cells = np.argwhere(cap[tuple(sl)])
+                if not len(cells):
+                    continue
+                others = [a for a in range(3) if a != axis]
+                pts = np.empty((len(cells), 3))
+                for j, a in enumerate(others):
+                    pts[:, a] = lo[a] + (cells[:, j] + rng.random(len(cells))) * h_axis[a]
+                pts[:, axis] = wall
+                nrm_w = np.zeros((len(cells), 3))
+                nrm_w[:, axis] = 1.0 if side else -1.0
+                out_p.append(pts)
+                out_n.append(nrm_w)
+    if out_p:
+        cap_p, cap_n = np.vstack(out_p), np.vstack(out_n)
+        d, _ = far_tree.query(cap_p, distance_upper_bound=1.5 * h)
+        cap_p, cap_n = cap_p[~np.isfinite(d)], cap_n[~np.isfinite(d)]
+    else:
+        cap_p, cap_n = np.zeros((0, 3)), np.zeros((0, 3))
+    # the coarse surface's bridges between the data and the walls, at about h spacing
+    keep = np.random.default_rng(seed + 1).random(len(cp)) < 1 / 9
+    bp, bn = cp[keep], cn[keep]
+    d, _ = far_tree.query(bp, distance_upper_bound=2 * h)
+    bridge = ~np.isfinite(d)
+    # only near the caps: elsewhere the coarse surface would add webs (between blades)
+    if len(cap_p) and bridge.any():
+        d_cap, _ = cKDTree(cap_p).query(bp[bridge], distance_upper_bound=bridge_m)
+        bridge[np.flatnonzero(bridge)[~np.isfinite(d_cap)]] = False
+    else:
+        bridge[:] = False
+    return np.vstack([cap_p, bp[bridge]]), np.vstack([cap_n, bn[bridge]]), inside_b
+
+
+def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Boundary loops (vertex sequences, in the direction of the faces' half-edges)
+    and the vertices where the boundary is not a simple loop."""
+    he = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    nv = int(faces.max()) + 1 if len(faces) else 0
+    fwd = he[:, 0] * nv + he[:, 1]
+    rev = he[:, 1] * nv + he[:, 0]
+    border = he[~np.isin(fwd, rev)]
+    if not len(border):
+        return [], np.zeros(0, np.int64)
+    out_deg = np.bincount(border[:, 0], minlength=nv)
+    bad = np.flatnonzero(out_deg > 1)
+    nxt = -np.ones(nv, np.int64)
+    simple = out_deg[border[:, 0]] == 1
+    nxt[border[simple, 0]] = border[simple, 1]
+    seen = np.zeros(nv, bool)
+    loops, bad_list = [], [bad]
+    for start in border[simple, 0]:
+        if seen[start]:
+            continue
+        loop = [start]
+        seen[start] = True
+        v = nxt[start]
+        while v >= 0 and v != start and not seen[v] and len(loop) <= len(border):
+            loop.append(v)
+            seen[v] = True
+            v = nxt[v]
+        if v == start:
+            loops.append(np.array(loop))
+        else:
+            bad_list.append(np.array(loop))
+    return loops, np.unique(np.concatenate(bad_list))
+
+
+def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400) -> TriangleMesh:
+    """Make a closed mesh edge- and vertex-manifold with local surgery: drop the
+    triangles around every non-manifold edge or vertex (a wider ring each round),
+    keep the largest piece, and close each small hole left with a fan about its
+    centroid (wound to match its neighbours)."""
+    from hullplanner_app.core.mesh_quality import mesh_topology
+
+    vertices, faces = mesh.vertices, mesh.faces
+    for k in range(rounds):
+        topo = mesh_topology(vertices, faces, self_intersection=False, details=True)
+        bad = np.concatenate([topo["bad_vertices"], _boundary_loops(faces)[1]])
+        if not len(bad) and topo["boundary_edges"] == 0 and topo["pieces"] == 1:
+            break
+        if len(bad):
+            ring = np.zeros(len(vertices), bool)
+            ring[bad] = True
+            for _ in range(k):  # widen
+                touch = ring[faces].any(axis=1)
+                ring[faces[touch].ravel()] = True
+            faces = faces[~ring[faces].any(axis=1)]
+        largest = _largest_piece(_to_o3d(TriangleMesh(vertices, faces)))
+        largest.remove_unreferenced_vertices()
+        vertices, faces = np.asarray(largest.vertices), np.asarray(largest.triangles).astype(np.int64)
+        loops, _ = _boundary_loops(faces)
+        new_v, new_f = [vertices], [faces]
+        n = len(vertices)
+        for loop in loops:
+            if len(loop) > max_hole_edges:
+                continue
+            centre = vertices[loop].mean(axis=0)
+            new_v.append(centre[None])
+            new_f.append(np.stack([np.full(len(loop), n), np.roll(loop, -1), loop], -1))
+            n += 1
+        vertices, faces = np.vstack(new_v), np.vstack(new_f)
+    return TriangleMesh(vertices, faces)
+
+
+def data_box(points: np.ndarray, quantile: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box of the data, robust to a few stray points."""
+    if len(points) * quantile < 1:
+        return points.min(axis=0), points.max(axis=0)
+    return np.quantile(points, quantile, axis=0), np.quantile(points, 1 - quantile, axis=0)
+
+
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
-                    names: dict[int, str] | None = None, spacing_m: dict[str, float] | None = None,
-                    seed: int = 0) -> TriangleMesh:
-    """One watertight, manifold piece over the union of the component meshes.
+                    names: dict[int, str] | None = None, seed: int = 0,
+                    timings: dict | None = None) -> TriangleMesh:
+    """One watertight, edge- and vertex-manifold piece over the union of the components.
 
-    Oriented points are sampled over each component mesh (about one per final
-    Poisson cell squared, or per ``spacing_m[name]`` squared), then a final Poisson
-    runs untrimmed so that it closes; the largest connected piece is kept. With
-    ``labelled_points`` and ``labels`` the vertices get ``vertex_attributes
-    ['component']`` from the nearest labelled point, and ``component_names`` =
-    ``names``.
+    Oriented points are sampled over each component mesh (spacing: half its median
+    edge, but no finer than the final Poisson cell, so thin parts are sampled at
+    the final resolution); the openings of the survey (deck, forward cut) are
+    closed by ``box_caps`` within the data's bounding box (``labelled_points``, or
+    the meshes' vertices); the final Poisson then runs untrimmed at a depth whose
+    cells are at most ``final_cell_m``; the largest piece is kept and repaired if
+    needed. With ``labelled_points`` and ``labels`` the vertices get
+    ``vertex_attributes['component']`` from the nearest labelled point and
+    ``component_names`` = ``names``.
     """
+    import time
+
+    clock = time.perf_counter()
+    timings = {} if timings is None else timings
     meshes = {k: m for k, m in component_meshes.items() if m.n_triangles}
     if not meshes:
         raise InputError("there is no component mesh to merge")
     all_v = np.vstack([m.vertices for m in meshes.values()])
-    depth = final_depth_for(all_v, settings)
-    cell = poisson_cell(all_v, depth)
+    box = data_box(np.asarray(labelled_points, np.float64) if labelled_points is not None and len(labelled_points)
+                   else all_v)
+    depth = final_depth_for(np.vstack(box), settings)
+    cell = poisson_cell(np.vstack(box), depth)
     pts, nrm = [], []
-    for i, (name, m) in enumerate(meshes.items()):
-        step = (spacing_m or {}).get(name, cell)
-        p, n = sample_oriented(m, step, seed=seed + i)
+    for i, m in enumerate(meshes.values()):
+        v = m.vertices[m.faces]
+        edge = float(np.median(np.linalg.norm(v[:, [1, 2, 0]] - v, axis=2)))
+        p, n = sample_oriented(m, max(cell, 0.5 * edge), seed=seed + i)
         pts.append(p)
         nrm.append(n)
     pts, nrm = np.vstack(pts), np.vstack(nrm)
-    result = None
-    for attempt_depth in (depth, depth - 1, depth + 1):
-        mesh = poisson(pts, nrm, attempt_depth, 0.0, "the merged components")
-        m = _clean(_largest_piece(_to_o3d(mesh)))
-        if not _is_closed_manifold(m):
-            m.remove_non_manifold_edges()
-            m = _clean(_largest_piece(m))
-        if _is_closed_manifold(m):
-            result = m
-            break
-        result = result or m
-    m = result
+    cap_p, cap_n, inside = box_caps(pts, nrm, box, seed=seed)
+    pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
+    timings["close_openings_s"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+    timings["final_poisson_s"] = time.perf_counter() - clock
+    clock = time.perf_counter()
+    m = _clean(_largest_piece(_to_o3d(mesh)))
+    final = repair_manifold(_from_o3d(m))
     if settings.subdivide_edge_m is not None:
-        m = _subdivide(m, settings.subdivide_edge_m)
-    final = _from_o3d(m)
+        final = _from_o3d(_subdivide(_to_o3d(final), settings.subdivide_edge_m))
     if signed_volume(final) < 0:
         final.faces = final.faces[:, ::-1].copy()
     if labelled_points is not None and labels is not None:
         final.vertex_attributes["component"] = label_vertices(final.vertices, labelled_points, labels)
         final.component_names = dict(names or {})
+    timings["repair_and_label_s"] = time.perf_counter() - clock
+    timings["final_depth"] = depth
+    timings["final_samples"] = len(pts)
     return final
 
 

@@ -137,3 +137,32 @@ def test_clean_into_a_project_keeps_each_step_as_an_edit(capsys, small_survey_fo
 def test_clean_bad_options_exit_2(capsys, small_survey_folder, tmp_path, option):
     code, _, err = _run(capsys, "clean", str(small_survey_folder), "-o", str(tmp_path / "c.ply"), *option)
     assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder, tmp_path):
+    from hullplanner_app.core.fileio import read_mesh
+
+    cleaned = tmp_path / "clean.hullproj"
+    assert _run(capsys, "clean", str(small_survey_folder), "-o", str(cleaned))[0] == 0
+    out = tmp_path / "final.ply"
+    code, text, err = _run(capsys, "mesh", str(cleaned), "-o", str(out), "--components", "truth", "--subsample", "1",
+                           "--ground-truth", str(small_survey_folder / "ground_truth.ply"),
+                           "--components-out", str(tmp_path / "parts"), "--json")
+    assert code == 0, err
+    fig = json.loads(text)
+    for key in ("triangles", "watertight", "manifold", "pieces", "mean_error_m", "p95_error_m"):
+        assert key in fig
+    assert fig["pieces"] == 1 and fig["manifold"]
+    assert set(fig["recovered_fraction"]) >= {"overall", "hull", "propeller", "rudder"}
+    assert fig["recovered_fraction"]["propeller"] > 0.5
+    final = read_mesh(out)
+    assert final.n_triangles == fig["triangles"]
+    assert set(np.unique(final.vertex_attributes["component"])) >= {0, 2, 3}
+    assert {p.stem for p in (tmp_path / "parts").iterdir()} >= {"hull", "propeller", "rudder"}
+
+
+def test_mesh_refuses_a_component_file_of_the_wrong_length(capsys, small_survey_folder, tmp_path):
+    labels = tmp_path / "labels.npy"
+    np.save(labels, np.zeros(5, dtype=np.int32))
+    code, _, err = _run(capsys, "mesh", str(small_survey_folder), "-o", str(tmp_path / "m.ply"), "--components", str(labels))
+    assert code == 2 and "one whole number per point" in err
