@@ -61,14 +61,16 @@ def sample_surface(mesh: TriangleMesh, n: int, seed: int = 0, face_mask: np.ndar
     return pts, face
 
 
-def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-5) -> int:
+def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-5, return_where: bool = False):
     """How many (edge, triangle) crossings there are between triangles that share
     no vertex: every edge is cast as a ray against the mesh (open3d's
-    list_intersections), hits strictly inside the edge count."""
+    list_intersections), hits strictly inside the edge count. With
+    ``return_where``: also the crossed triangles and the crossing edges (V pairs)."""
     v = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64)
+    empty = (0, np.zeros(0, np.int64), np.zeros((0, 2), np.int64))
     if not len(faces):
-        return 0
+        return empty if return_where else 0
     nv = len(v)
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     e = np.sort(e, axis=1)
@@ -76,7 +78,7 @@ def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-
     e = np.stack([e // nv, e % nv], -1)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
-    count = 0
+    count, tris, edges = 0, [], []
     for s in range(0, len(e), 1_000_000):
         chunk = e[s:s + 1_000_000]
         rays = np.hstack([v[chunk[:, 0]], v[chunk[:, 1]] - v[chunk[:, 0]]]).astype(np.float32)
@@ -88,8 +90,12 @@ def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-
         inside = (t > eps) & (t < 1 - eps)
         ray, prim = ray[inside], prim[inside]
         tri = faces[prim]
-        touches = (tri == chunk[ray, 0:1]).any(axis=1) | (tri == chunk[ray, 1:2]).any(axis=1)
-        count += int((~touches).sum())
+        crossing = ~((tri == chunk[ray, 0:1]).any(axis=1) | (tri == chunk[ray, 1:2]).any(axis=1))
+        count += int(crossing.sum())
+        tris.append(prim[crossing])
+        edges.append(chunk[ray[crossing]])
+    if return_where:
+        return count, np.concatenate(tris), np.concatenate(edges)
     return count
 
 
@@ -197,7 +203,7 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
     if truth is None or measured_points is None or mesh.n_triangles == 0:
         return out
     measured = np.asarray(measured_points, np.float64).reshape(-1, 3)
-    tree = cKDTree(measured)
+    tree = cKDTree(measured, balanced_tree=False, compact_nodes=False)
     # truth -> reconstruction, over the seen part of the truth
     t_area = float(truth.face_areas().sum())
     t_pts, t_face = sample_surface(truth, _sample_count(t_area, samples_per_m2, max_samples), seed)

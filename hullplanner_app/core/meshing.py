@@ -25,6 +25,12 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
 
 
+def kdtree(points: np.ndarray) -> cKDTree:
+    """A KD-tree for survey points (unbalanced: the balanced build is many times
+    slower to query on gridded sonar data)."""
+    return cKDTree(np.asarray(points, np.float64), balanced_tree=False, compact_nodes=False)
+
+
 class Cancelled(Exception):
     """The operator cancelled the reconstruction."""
 
@@ -46,7 +52,7 @@ class ComponentSettings:
     subsample: float = 0.1  # fraction of the points kept by even spatial sub-sampling
     depth: int = 9  # Poisson octree depth (cells = 1.1 x component extent / 2**depth)
     duplicate_far_side: bool = False  # flat part seen from one side: mirror points behind it
-    offset_m: float | None = None  # far-side offset; None: about two Poisson cells
+    offset_m: float | None = None  # far-side offset; None: three Poisson cells (or half the spacing)
     density_trim: float = 0.02  # drop Poisson vertices in this lowest density quantile
     normal_neighbours: int = 24
     samples_per_node: float = 1.5  # Poisson: more averages more noise, at the cost of detail
@@ -279,18 +285,23 @@ def sample_spacing(points: np.ndarray) -> float:
     """Median distance from a point to its nearest neighbour."""
     if len(points) < 2:
         return 0.0
-    d, _ = cKDTree(points).query(points, k=2)
+    d, _ = kdtree(points).query(points, k=2)
     return float(np.median(d[:, 1]))
 
 
 def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: ComponentSettings,
-                   name: str = "component", keep_within_spacings: float = 3.0, seed: int = 0) -> TriangleMesh:
+                   name: str = "component", keep_within_spacings: float = 3.0, seed: int = 0,
+                   neighbours: np.ndarray | None = None, junction_m: float = 0.3) -> TriangleMesh:
     """Poisson mesh of one component, kept only near its data (so it may be open).
 
     Sub-sample evenly, estimate normals facing the sonar, optionally duplicate to
-    the far side, Poisson at ``settings.depth``, trim low density, then drop the
-    triangles farther than ``keep_within_spacings`` sample spacings (or Poisson
-    cells, whichever is larger) from every input point."""
+    the far side (by ``offset_m``, or three Poisson cells), Poisson at
+    ``settings.depth``, drop the lowest-density vertices away from the samples, then
+    the triangles farther than ``keep_within_spacings`` sample spacings (or Poisson
+    cells, whichever is larger) from every input point. With ``neighbours`` (the
+    points of the other components), surface within ``junction_m`` of them and of
+    this component's data is kept too: where two parts join, the data is often
+    occluded, and this overlap lets the final Poisson join them into one piece."""
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 3:
         raise InputError(f"component {name!r} has only {len(points)} points; at least 3 are needed to mesh it")
@@ -302,13 +313,27 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
     normals = estimate_normals(p, s, settings.normal_neighbours)
     cell = poisson_cell(p, settings.depth)
     spacing = sample_spacing(p)
+    reach = max(spacing, cell)
     if settings.duplicate_far_side:
-        offset = settings.offset_m if settings.offset_m is not None else max(2.0 * cell, 0.5 * spacing)
+        offset = settings.offset_m if settings.offset_m is not None else max(3.0 * cell, 0.5 * spacing)
         p, normals = duplicate_far_side(p, normals, offset)
-    mesh = poisson(p, normals, settings.depth, settings.density_trim, name, settings.samples_per_node)
+        reach = max(reach, offset)  # the thin solid's rim rounds off about that far out
+    mesh = poisson(p, normals, settings.depth, 0.0, name, settings.samples_per_node)
+    tree = kdtree(p)
+    if settings.density_trim > 0:
+        # low Poisson density far from the samples: bubbles. (The rims of thin parts
+        # have low density too, but lie on the data.)
+        density = mesh.vertex_attributes["density"]
+        d_vertex, _ = tree.query(mesh.vertices, distance_upper_bound=2.0 * reach)
+        drop = (density < np.quantile(density, settings.density_trim)) & ~np.isfinite(d_vertex)
+        mesh = _keep_faces(mesh, ~drop[mesh.faces].any(axis=1))
     centroids = mesh.vertices[mesh.faces].mean(axis=1)
-    dist, _ = cKDTree(p).query(centroids, distance_upper_bound=keep_within_spacings * max(spacing, cell))
-    keep = np.isfinite(dist)
+    dist, _ = tree.query(centroids, distance_upper_bound=max(keep_within_spacings * reach, 2 * junction_m))
+    keep = dist <= keep_within_spacings * reach
+    if neighbours is not None and len(neighbours):
+        near_own = np.isfinite(dist) & ~keep
+        d_other, _ = kdtree(neighbours).query(centroids[near_own], distance_upper_bound=junction_m)
+        keep[np.flatnonzero(near_own)[np.isfinite(d_other)]] = True
     if not keep.any():
         raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
     return _keep_faces(mesh, keep)
@@ -400,7 +425,7 @@ def _subdivide(mesh: o3d.geometry.TriangleMesh, target: float, max_rounds: int =
 
 def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Component id (int16) of each vertex: that of the nearest labelled point."""
-    _, nearest = cKDTree(np.asarray(labelled_points, np.float64)).query(vertices, workers=-1)
+    _, nearest = kdtree(labelled_points).query(vertices, workers=-1)
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
@@ -426,6 +451,7 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     lo, hi = (points.min(axis=0), points.max(axis=0)) if box is None else (np.asarray(box[0]), np.asarray(box[1]))
     extent = hi - lo
     h = max(cell_m or 0.0, float(np.prod(extent + 1e-3) / max_voxels) ** (1 / 3), float(extent.max()) / 1024, 1e-3)
+    data_lo, data_hi = lo, hi
     lo, hi = lo - 2 * h, hi + 2 * h
     extent = hi - lo
     inside_b = np.all((points >= lo) & (points <= hi), axis=1)
@@ -446,7 +472,7 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     barrier = np.zeros(dims, bool)
     bi = idx[on_shell]
     barrier[bi[:, 0], bi[:, 1], bi[:, 2]] = True
-    far_tree = cKDTree(points)
+    far_tree = kdtree(points)
     out_p, out_n = [], []
     if barrier.any():
         flat = np.ravel_multi_index(bi.T, dims)
@@ -472,7 +498,7 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
         cap = np.isin(label, inside)
         rng = np.random.default_rng(seed)
         for axis in range(3):
-            for side, wall in ((0, lo[axis]), (dims[axis] - 1, hi[axis])):
+            for side, wall in ((0, data_lo[axis]), (dims[axis] - 1, data_hi[axis])):
                 sl = [slice(None)] * 3
                 sl[axis] = side
                 cells = np.argwhere(cap[tuple(sl)])
@@ -500,11 +526,15 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     bridge = ~np.isfinite(d)
     # only near the caps: elsewhere the coarse surface would add webs (between blades)
     if len(cap_p) and bridge.any():
-        d_cap, _ = cKDTree(cap_p).query(bp[bridge], distance_upper_bound=bridge_m)
+        d_cap, _ = kdtree(cap_p).query(bp[bridge], distance_upper_bound=bridge_m)
         bridge[np.flatnonzero(bridge)[~np.isfinite(d_cap)]] = False
     else:
         bridge[:] = False
-    return np.vstack([cap_p, bp[bridge]]), np.vstack([cap_n, bn[bridge]]), inside_b
+    # caps lie on the data's box: samples beyond it are left out
+    bridge &= np.all((bp >= data_lo) & (bp <= data_hi), axis=1)
+    inside_data = np.zeros(len(inside_b), bool)
+    inside_data[np.flatnonzero(inside_b)] = np.all((points >= data_lo) & (points <= data_hi), axis=1)
+    return np.vstack([cap_p, bp[bridge]]), np.vstack([cap_n, bn[bridge]]), inside_data
 
 
 def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
@@ -512,9 +542,14 @@ def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     and the vertices where the boundary is not a simple loop."""
     he = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     nv = int(faces.max()) + 1 if len(faces) else 0
-    fwd = he[:, 0] * nv + he[:, 1]
-    rev = he[:, 1] * nv + he[:, 0]
-    border = he[~np.isin(fwd, rev)]
+    key = np.minimum(he[:, 0], he[:, 1]) * nv + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    lone = np.ones(len(ks), bool)
+    same = ks[1:] == ks[:-1]
+    lone[1:] &= ~same
+    lone[:-1] &= ~same
+    border = he[order[lone]]
     if not len(border):
         return [], np.zeros(0, np.int64)
     out_deg = np.bincount(border[:, 0], minlength=nv)
@@ -541,18 +576,29 @@ def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     return loops, np.unique(np.concatenate(bad_list))
 
 
-def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400) -> TriangleMesh:
-    """Make a closed mesh edge- and vertex-manifold with local surgery: drop the
-    triangles around every non-manifold edge or vertex (a wider ring each round),
-    keep the largest piece, and close each small hole left with a fan about its
-    centroid (wound to match its neighbours)."""
-    from hullplanner_app.core.mesh_quality import mesh_topology
+def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400,
+                    self_intersection: bool = True) -> TriangleMesh:
+    """Make a closed mesh edge- and vertex-manifold (and free of self-intersections)
+    with local surgery: drop the triangles around every non-manifold edge or vertex
+    and every crossing (a wider ring each round), keep the largest piece, and close
+    each small hole left with a fan about its centroid (wound to match its
+    neighbours)."""
+    from hullplanner_app.core.mesh_quality import mesh_topology, self_intersections
 
     vertices, faces = mesh.vertices, mesh.faces
     for k in range(rounds):
         topo = mesh_topology(vertices, faces, self_intersection=False, details=True)
-        bad = np.concatenate([topo["bad_vertices"], _boundary_loops(faces)[1]])
-        if not len(bad) and topo["boundary_edges"] == 0 and topo["pieces"] == 1:
+        bad = topo["bad_vertices"]
+        if topo["boundary_edges"]:
+            bad = np.concatenate([bad, _boundary_loops(faces)[1]])
+        clean = not len(bad) and topo["boundary_edges"] == 0 and topo["pieces"] == 1
+        if clean and self_intersection:
+            # Poisson folds a little where flat caps meet coarser octree cells
+            count, tris, edges = self_intersections(vertices, faces, return_where=True)
+            if count:
+                bad = np.unique(np.concatenate([faces[tris].ravel(), edges.ravel()]))
+                clean = False
+        if clean:
             break
         if len(bad):
             ring = np.zeros(len(vertices), bool)
@@ -578,7 +624,7 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
     return TriangleMesh(vertices, faces)
 
 
-def data_box(points: np.ndarray, quantile: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np.ndarray]:
     """The bounding box of the data, robust to a few stray points."""
     if len(points) * quantile < 1:
         return points.min(axis=0), points.max(axis=0)
@@ -588,7 +634,8 @@ def data_box(points: np.ndarray, quantile: float = 1e-4) -> tuple[np.ndarray, np
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
                     names: dict[int, str] | None = None, seed: int = 0,
-                    timings: dict | None = None) -> TriangleMesh:
+                    timings: dict | None = None, progress: Callable[[float, str], None] | None = None,
+                    cancel: Callable[[], bool] | None = None, sample_edges: float = 1.0) -> TriangleMesh:
     """One watertight, edge- and vertex-manifold piece over the union of the components.
 
     Oriented points are sampled over each component mesh (spacing: half its median
@@ -602,6 +649,12 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     ``component_names`` = ``names``.
     """
     import time
+
+    def step(fraction: float, message: str) -> None:
+        if cancel is not None and cancel():
+            raise Cancelled("meshing cancelled")
+        if progress is not None:
+            progress(fraction, message)
 
     clock = time.perf_counter()
     timings = {} if timings is None else timings
@@ -617,16 +670,19 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     for i, m in enumerate(meshes.values()):
         v = m.vertices[m.faces]
         edge = float(np.median(np.linalg.norm(v[:, [1, 2, 0]] - v, axis=2)))
-        p, n = sample_oriented(m, max(cell, 0.5 * edge), seed=seed + i)
+        p, n = sample_oriented(m, max(cell, sample_edges * edge), seed=seed + i)
         pts.append(p)
         nrm.append(n)
     pts, nrm = np.vstack(pts), np.vstack(nrm)
+    step(0.05, "closing the survey's openings")
     cap_p, cap_n, inside = box_caps(pts, nrm, box, seed=seed)
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
     timings["close_openings_s"] = time.perf_counter() - clock
+    step(0.25, f"final Poisson reconstruction (depth {depth})")
     clock = time.perf_counter()
     mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
     timings["final_poisson_s"] = time.perf_counter() - clock
+    step(0.8, "keeping one closed manifold piece")
     clock = time.perf_counter()
     m = _clean(_largest_piece(_to_o3d(mesh)))
     final = repair_manifold(_from_o3d(m))
@@ -646,13 +702,18 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
 def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarray, names: dict[int, str],
                 settings: MeshSettings | None = None,
                 progress: Callable[[float, str], None] | None = None,
-                cancel: Callable[[], bool] | None = None) -> tuple[TriangleMesh, dict[str, TriangleMesh]]:
+                cancel: Callable[[], bool] | None = None,
+                timings: dict | None = None) -> tuple[TriangleMesh, dict[str, TriangleMesh]]:
     """The final closed mesh and the mesh of each component.
 
     ``labels`` gives each point's component id (-1: ignored); ``names`` maps ids to
     names (settings are looked up by name). ``progress(fraction, message)`` is told
     what runs; ``cancel()`` is asked between steps and a True raises ``Cancelled``.
+    ``timings``, when given, is filled with seconds per stage.
     """
+    import time
+
+    timings = {} if timings is None else timings
     settings = settings or MeshSettings()
     points = np.asarray(points, np.float64).reshape(-1, 3)
     labels = np.asarray(labels).reshape(-1)
@@ -689,15 +750,21 @@ def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     for cid in ids:
         name = name_of(cid)
         step(0.5 * done / total, f"meshing {name}")
+        clock = time.perf_counter()
         sel = labels == cid
-        mesh = mesh_component(points[sel], None if sensor is None else sensor[sel], settings.settings_for(name), name)
+        mesh = mesh_component(points[sel], None if sensor is None else sensor[sel], settings.settings_for(name), name,
+                              neighbours=points[(labels != cid) & (labels != -1)])
         mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
         mesh.component_names = {cid: name}
         component_meshes[name] = mesh
+        timings[f"component_{name}_s"] = time.perf_counter() - clock
         done += work[cid]
     step(0.5, "merging the components into one closed mesh")
     keep = labels != -1
     final = merge_and_close(component_meshes, settings, points[keep], labels[keep],
-                            {cid: name_of(cid) for cid in ids})
-    step(1.0, "done")
+                            {cid: name_of(cid) for cid in ids}, timings=timings,
+                            progress=None if progress is None else (lambda f, m: step(0.5 + 0.5 * f, m)),
+                            cancel=cancel)
+    if progress is not None:
+        progress(1.0, "meshed")
     return final, component_meshes

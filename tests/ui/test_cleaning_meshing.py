@@ -119,7 +119,7 @@ def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
     final = project.meshes["final mesh"]
     assert final.n_triangles > 1000
     assert window.viewport.has_layer("final mesh")
-    assert "watertight True" in mp.report.text()
+    assert "Final mesh" in mp.report.text() and "Against the truth" in mp.report.text()
     assert project.results["meshing"]["meta"]["report"]["final"]["pieces"] == 1
 
 

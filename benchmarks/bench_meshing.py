@@ -1,0 +1,124 @@
+"""Meshing (method.md section 2) at the published data-set scales.
+
+For each preset the survey is simulated, the points are cleaned perfectly (truth
+< 200) and labelled with their true component, as an operator would label them;
+then per-component Poisson, closing and the final Poisson run as in the app, and
+the result is scored against the ground truth (mesh_quality). Baseline in the same
+run: one Poisson over all the points at once, without components (what the method
+says loses thin parts). A diagnostic row meshes a Nantucket survey flown without
+navigation drift, to show how much of the error is the drift's.
+
+    .venv/bin/python benchmarks/bench_meshing.py [--quick] [--no-diagnostic]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from hullplanner_app.core.mesh_quality import mesh_quality
+from hullplanner_app.core.meshing import ComponentSettings, MeshSettings, final_depth_for, mesh_component, reconstruct
+from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, simulate
+from hullplanner_app.core.stern import build_stern
+
+TARGETS = {"mean_error_m": 0.03, "p95_error_m": 0.10, "recovered_thin": 0.90}
+
+
+def _score(mesh, truth, points) -> dict:
+    started = time.perf_counter()
+    q = mesh_quality(mesh, truth, points)
+    q["quality_s"] = round(time.perf_counter() - started, 2)
+    return q
+
+
+def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = NoiseModel(),
+               label: str | None = None, baseline: bool = True) -> list[dict]:
+    pattern = PRESET_PATTERNS[preset]
+    if quick:
+        pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m * 3)
+    started = time.perf_counter()
+    sim = simulate(build_stern(preset), pattern=pattern, noise=noise, seed=seed)
+    simulate_s = time.perf_counter() - started
+    cloud, truth = sim.cloud, sim.ground_truth
+    clean = cloud.attributes["truth"] < 200
+    points, sensor = cloud.points[clean], cloud.attributes["sensor"][clean]
+    labels = cloud.attributes["truth"][clean].astype(np.int32)
+    names = dict(truth.component_names)
+    settings = MeshSettings()
+    rows = []
+
+    timings: dict = {}
+    started = time.perf_counter()
+    final, components = reconstruct(points, sensor, labels, names, settings, timings=timings)
+    total_s = time.perf_counter() - started
+    q = _score(final, truth, points)
+    rows.append({
+        "preset": label or preset, "method": "components + final Poisson (HullPlanner)", "seed": seed,
+        "points": int(len(cloud)), "cleaned_points": int(clean.sum()),
+        "points_per_component": {names[c]: int((labels == c).sum()) for c in names},
+        "simulate_s": round(simulate_s, 2), "mesh_s": round(total_s, 2),
+        "stages_s": {k: round(v, 2) if isinstance(v, float) else v for k, v in timings.items()},
+        "component_triangles": {k: int(m.n_triangles) for k, m in components.items()},
+        **q,
+    })
+    if baseline:
+        # one Poisson over everything, default sub-sampling, at the final depth
+        depth = final_depth_for(points, settings)
+        started = time.perf_counter()
+        mesh = mesh_component(points, sensor, ComponentSettings(depth=min(depth, 11)), "all points")
+        base_s = time.perf_counter() - started
+        qb = _score(mesh, truth, points)
+        rows.append({"preset": label or preset, "method": f"one Poisson over all points (baseline, depth {min(depth, 11)})",
+                     "seed": seed, "points": int(len(cloud)), "cleaned_points": int(clean.sum()),
+                     "mesh_s": round(base_s, 2), **qb})
+    return rows
+
+
+def run(quick: bool = False, diagnostic: bool = True) -> list[dict]:
+    rows = run_preset("nantucket", 11, quick)
+    rows += run_preset("curtiss", 12, quick)
+    if diagnostic:
+        rows += run_preset("nantucket", 11, quick, replace(NoiseModel(), nav_drift_m_per_sqrt_m=0.0,
+                                                            nav_heading_drift_deg_per_sqrt_m=0.0),
+                           label="nantucket, no navigation drift (diagnostic)", baseline=False)
+    for r in rows:
+        rec = r.get("recovered_fraction", {})
+        r["targets_met"] = {
+            "watertight_manifold_one_piece": bool(r["watertight"] and r["manifold"] and r["pieces"] == 1),
+            "mean_error": r.get("mean_error_m") is not None and r["mean_error_m"] <= TARGETS["mean_error_m"],
+            "p95_error": r.get("p95_error_m") is not None and r["p95_error_m"] <= TARGETS["p95_error_m"],
+            "propeller_rudder_recovered": all((rec.get(k) or 0) >= TARGETS["recovered_thin"]
+                                              for k in ("propeller", "rudder")),
+        }
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a third of the frames (a smoke run)")
+    parser.add_argument("--no-diagnostic", action="store_true", help="skip the drift-free diagnostic run")
+    args = parser.parse_args()
+    rows = run(args.quick, not args.no_diagnostic)
+    print(f"{'preset':46} {'method':52} {'tris':>9} {'wt':>3} {'mf':>3} {'pcs':>4} {'mean':>6} {'p95':>6} "
+          f"{'hull':>5} {'shaft':>5} {'prop':>5} {'rudd':>5} {'unsc m2':>7} {'s':>6}")
+    for r in rows:
+        rec = r.get("recovered_fraction", {})
+        print(f"{r['preset']:46} {r['method']:52} {r['triangles']:9d} {'y' if r['watertight'] else 'n':>3} "
+              f"{'y' if r['manifold'] else 'n':>3} {r['pieces']:4d} {r['mean_error_m']:6.3f} {r['p95_error_m']:6.3f} "
+              + " ".join(f"{(rec.get(k) or 0):5.3f}" for k in ("hull", "shaft", "propeller", "rudder"))
+              + f" {r['unscored_area_m2']:7.1f} {r['mesh_s']:6.1f}")
+    for r in rows:
+        if "stages_s" in r:
+            print(f"{r['preset']}: stages {r['stages_s']}, quality {r['quality_s']} s, simulate {r['simulate_s']} s")
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "meshing.json").write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
