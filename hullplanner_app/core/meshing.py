@@ -4,8 +4,17 @@ Each component (hull, shaft, propeller, rudder, ...) is meshed on its own: even
 sub-sampling, normals facing the sonar that saw each point, optional duplication
 of one-sided flat parts to their far side, screened Poisson, density trimming and
 removal of surface far from the data. The component meshes are then sampled into
-one oriented cloud and a final Poisson over the union (untrimmed, so it closes)
-gives one watertight, manifold piece whose vertices carry the component labels.
+one oriented cloud and a final Poisson over the union (untrimmed) gives one
+watertight, manifold piece whose vertices carry the component labels.
+
+Two things the method leaves implicit are made explicit here. open3d's Poisson has
+Neumann boundaries, so over a survey with big openings (the unseen deck, the
+forward cut) it does not close but balloons out to its domain's walls: the
+openings are capped on the data's bounding box first (``box_caps``). And parts
+whose junction was not seen (rudder under the counter, hub on its shaft) come out
+as separate pieces that "keep the largest piece" would drop: they are welded to
+their nearest piece with a short capsule (gap up to 0.3 m) before a second final
+Poisson.
 
 Every function is top level and takes plain arrays and dataclasses, so the GUI can
 run ``reconstruct`` in a spawned worker process.
@@ -393,11 +402,6 @@ def _clean(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
     return mesh
 
 
-def _is_closed_manifold(mesh: o3d.geometry.TriangleMesh) -> bool:
-    return bool(mesh.is_edge_manifold(allow_boundary_edges=False) and mesh.is_vertex_manifold()
-                and mesh.is_watertight())
-
-
 def signed_volume(mesh: TriangleMesh) -> float:
     tri = mesh.vertices[mesh.faces]
     return float(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6)
@@ -534,7 +538,9 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     bridge &= np.all((bp >= data_lo) & (bp <= data_hi), axis=1)
     inside_data = np.zeros(len(inside_b), bool)
     inside_data[np.flatnonzero(inside_b)] = np.all((points >= data_lo) & (points <= data_hi), axis=1)
-    return np.vstack([cap_p, bp[bridge]]), np.vstack([cap_n, bn[bridge]]), inside_data
+    in_data = np.all((bp >= data_lo) & (bp <= data_hi), axis=1)
+    return (np.vstack([cap_p, bp[bridge]]), np.vstack([cap_n, bn[bridge]]), inside_data,
+            (bp[in_data], bn[in_data]))
 
 
 def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
@@ -631,20 +637,110 @@ def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np
     return np.quantile(points, quantile, axis=0), np.quantile(points, 1 - quantile, axis=0)
 
 
+def _pieces(mesh: TriangleMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Piece of each face, area and signed volume (x6) of each piece."""
+    o3m = _to_o3d(mesh)
+    clusters, _, areas = o3m.cluster_connected_triangles()
+    clusters, areas = np.asarray(clusters), np.asarray(areas)
+    tri = mesh.vertices[mesh.faces]
+    vol = np.bincount(clusters, weights=np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])),
+                      minlength=len(areas))
+    return clusters, areas, vol
+
+
+def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Segments (a, b) joining the real pieces (area >= min_area_m2, outward) into
+    one: Kruskal over the closest vertex pairs of the pieces, gaps up to join_m."""
+    clusters, areas, vol = _pieces(mesh)
+    real = [c for c in range(len(areas)) if areas[c] >= min_area_m2 and vol[c] > 0]
+    if len(real) < 2:
+        return []
+    verts = {}
+    for c in real:
+        v = mesh.vertices[np.unique(mesh.faces[clusters == c])]
+        verts[c] = v[:: max(1, len(v) // 20000)]
+    trees = {c: kdtree(v) for c, v in verts.items()}
+    pairs = []
+    for i, a in enumerate(real):
+        for b in real[i + 1:]:
+            small, big = (a, b) if len(verts[a]) < len(verts[b]) else (b, a)
+            d, j = trees[big].query(verts[small], distance_upper_bound=join_m)
+            if np.isfinite(d).any():
+                k = int(np.argmin(d))
+                pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
+    parent = {c: c for c in real}
+
+    def root(c):
+        while parent[c] != c:
+            parent[c] = parent[parent[c]]
+            c = parent[c]
+        return c
+
+    welds = []
+    for _, a, b, pa, pb in sorted(pairs, key=lambda t: t[0]):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[ra] = rb
+            welds.append((pa, pb))
+    return welds
+
+
+def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The samples with a capsule over each weld: samples inside a capsule are
+    removed, capsule samples inside the (closed) mesh are not added."""
+    rng = np.random.default_rng(seed + 7)
+    add_p, add_n = [], []
+    keep = np.ones(len(pts), bool)
+    for a, b in welds:
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        u = axis / length if length > 0 else np.array([0.0, 0.0, 1.0])
+        r = float(np.clip(0.3 * length, 3 * cell, 0.06))
+        a0, b0 = a - r * u, b + r * u  # reach into both pieces
+        seg = b0 - a0
+        t = np.clip(((pts - a0) @ seg) / (seg @ seg), 0, 1)
+        keep &= np.linalg.norm(pts - (a0 + t[:, None] * seg), axis=1) > r
+        n = int(4 * np.pi * r * (np.linalg.norm(seg) + r) / cell ** 2) + 50
+        d = rng.normal(size=(n, 3))
+        d -= np.outer(d @ u, u)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        along = rng.random(n)
+        p = a0 + along[:, None] * seg + r * d
+        # round ends
+        m = max(20, n // 8)
+        for end, sign in ((a0, -1.0), (b0, 1.0)):
+            e = rng.normal(size=(m, 3))
+            e /= np.linalg.norm(e, axis=1, keepdims=True)
+            e[(e @ u) * sign < 0] *= -1
+            p = np.vstack([p, end + r * e])
+            d = np.vstack([d, e])
+        add_p.append(p)
+        add_n.append(d)
+    add_p, add_n = np.vstack(add_p), np.vstack(add_n)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
+    return np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]])
+
+
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
                     names: dict[int, str] | None = None, seed: int = 0,
                     timings: dict | None = None, progress: Callable[[float, str], None] | None = None,
-                    cancel: Callable[[], bool] | None = None, sample_edges: float = 1.0) -> TriangleMesh:
+                    cancel: Callable[[], bool] | None = None, sample_edges: float = 1.0,
+                    join_m: float = 0.3, join_min_area_m2: float = 0.05) -> TriangleMesh:
     """One watertight, edge- and vertex-manifold piece over the union of the components.
 
-    Oriented points are sampled over each component mesh (spacing: half its median
-    edge, but no finer than the final Poisson cell, so thin parts are sampled at
-    the final resolution); the openings of the survey (deck, forward cut) are
-    closed by ``box_caps`` within the data's bounding box (``labelled_points``, or
-    the meshes' vertices); the final Poisson then runs untrimmed at a depth whose
-    cells are at most ``final_cell_m``; the largest piece is kept and repaired if
-    needed. With ``labelled_points`` and ``labels`` the vertices get
+    Oriented points are sampled over each component mesh (spacing: ``sample_edges``
+    times its median edge, but no finer than the final Poisson cell); the openings
+    of the survey (deck, forward cut) are capped by ``box_caps`` on the data's
+    bounding box (``labelled_points``, or the meshes' vertices); the final Poisson
+    then runs untrimmed at a depth whose cells are at most ``final_cell_m``; parts
+    left detached are welded to their nearest piece (``join_m``) and the Poisson
+    re-run; the largest piece is kept and repaired if needed (``repair_manifold``).
+    ``timings`` gets seconds per stage, the welds made and the area of outward
+    pieces still dropped. With ``labelled_points`` and ``labels`` the vertices get
     ``vertex_attributes['component']`` from the nearest labelled point and
     ``component_names`` = ``names``.
     """
@@ -675,15 +771,31 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
         nrm.append(n)
     pts, nrm = np.vstack(pts), np.vstack(nrm)
     step(0.05, "closing the survey's openings")
-    cap_p, cap_n, inside = box_caps(pts, nrm, box, seed=seed)
+    cap_p, cap_n, inside, _ = box_caps(pts, nrm, box, cell_m=2 * cell, seed=seed)
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
     timings["close_openings_s"] = time.perf_counter() - clock
     step(0.25, f"final Poisson reconstruction (depth {depth})")
     clock = time.perf_counter()
     mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+    # Parts whose junction with the rest was not seen (a rudder under the counter, a
+    # hub on its shaft, bands of a part between survey passes) come out as separate
+    # pieces and would be lost. Weld each to its nearest piece with a short capsule
+    # (a spanning tree over the pieces, gaps up to join_m) and run again.
+    timings["welds"] = 0
+    for _ in range(2):
+        welds = _welds(mesh, join_m, join_min_area_m2, cell)
+        if not welds:
+            break
+        step(0.5, "joining detached parts")
+        timings["welds"] += len(welds)
+        pts, nrm = _add_welds(mesh, pts, nrm, welds, cell, seed)
+        mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
     timings["final_poisson_s"] = time.perf_counter() - clock
     step(0.8, "keeping one closed manifold piece")
     clock = time.perf_counter()
+    _, areas, vol = _pieces(mesh)
+    lost = (np.arange(len(areas)) != np.argmax(areas)) & (vol > 0)  # inward pieces are bubbles inside
+    timings["dropped_area_m2"] = round(float(areas[lost].sum()), 4)
     m = _clean(_largest_piece(_to_o3d(mesh)))
     final = repair_manifold(_from_o3d(m))
     if settings.subdivide_edge_m is not None:

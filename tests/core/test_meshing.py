@@ -263,22 +263,23 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
     from hullplanner_app.core.stern import build_stern
 
-    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.2)
+    # sparse frames, the sonar nodding as often per metre as in the preset
+    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.2, pitch_period_frames=13)
     sim = simulate(build_stern("nantucket"), pattern=pattern, seed=7)
     cloud = sim.cloud
     keep = cloud.attributes["truth"] < 200
     points, sensor = cloud.points[keep], cloud.attributes["sensor"][keep]
     labels = cloud.attributes["truth"][keep].astype(int)
-    settings = MeshSettings(final_cell_m=0.015)
-    final, parts = reconstruct(points, sensor, labels, sim.ground_truth.component_names, settings)
+    timings = {}
+    final, parts = reconstruct(points, sensor, labels, sim.ground_truth.component_names,
+                               MeshSettings(final_cell_m=0.015), timings=timings)
     q = mesh_quality(final, sim.ground_truth, points)
     assert q["watertight"] and q["manifold"] and q["pieces"] == 1
     assert q["volume_m3"] > 0
-    assert q["recovered_fraction"]["propeller"] > PROPELLER_MIN
-    assert q["recovered_fraction"]["rudder"] > RUDDER_MIN
-    assert q["p95_error_m"] < 0.15
+    # measured 0.98 and 0.95: the junctions of propeller, shaft and rudder with the
+    # hull are not seen in this sparse survey, so they are welded (timings["welds"])
+    assert q["recovered_fraction"]["propeller"] > 0.90
+    assert q["recovered_fraction"]["rudder"] > 0.90
+    assert q["p95_error_m"] < 0.12  # measured 0.092
+    assert timings["dropped_area_m2"] < 0.5
     assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
-
-
-PROPELLER_MIN = 0.85  # measured 0.0 on this sparse survey (see the report); margin kept
-RUDDER_MIN = 0.85
