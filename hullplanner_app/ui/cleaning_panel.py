@@ -103,7 +103,6 @@ class CleaningPanel(QtWidgets.QWidget):
         self.lasso_button = QtWidgets.QPushButton("Lasso (L)")
         self.lasso_button.setCheckable(True)
         self.lasso_button.setToolTip("Draw round points on the screen with the left mouse button; Esc leaves the lasso")
-        self.lasso_button.toggled.connect(self._toggle_lasso)
         self.box_button = QtWidgets.QPushButton("Box (B)")
         self.box_button.setCheckable(True)
         self.box_button.setToolTip("Show a box to drag round points; then Keep inside or Remove inside")
@@ -129,8 +128,8 @@ class CleaningPanel(QtWidgets.QWidget):
         layout.addWidget(self.summary)
         layout.addStretch(1)
 
-        window.lasso.finished.connect(self._lasso_done)
-        window.lasso.active_changed.connect(self._lasso_changed)
+        window.bind_lasso(self, self.lasso_button,
+                          lambda inside, polygon: self._crop(inside, "lasso", {"polygon_px": polygon.round(1).tolist()}))
 
     # -- state ----------------------------------------------------------------
     @property
@@ -269,25 +268,6 @@ class CleaningPanel(QtWidgets.QWidget):
             self.window.record("keep", np.ones(n, bool), "reset", "Reset: kept every point", {})
 
     # -- hand tools -----------------------------------------------------------
-    def _toggle_lasso(self, on: bool) -> None:
-        if on:
-            self.window.start_selection(self)
-        elif self.window.lasso.active and self.window.selection_owner is self:
-            self.window.lasso.set_active(False)
-
-    def _lasso_changed(self, on: bool) -> None:
-        self.lasso_button.blockSignals(True)
-        self.lasso_button.setChecked(on and self.window.selection_owner is self)
-        self.lasso_button.blockSignals(False)
-
-    def _lasso_done(self, polygon: np.ndarray) -> None:
-        if self.window.selection_owner is not self or self.project.cloud is None:
-            return
-        from hullplanner_app.ui.selection import points_in_lasso
-
-        inside = points_in_lasso(self.window.viewport, self.project.cloud.points, polygon)
-        self._crop(inside, "lasso", {"polygon_px": polygon.round(1).tolist()})
-
     def _crop(self, inside: np.ndarray, kind: str, params: dict) -> None:
         keep = self.project.layers["keep"]
         if self.keep_inside.isChecked():

@@ -38,7 +38,6 @@ class ComponentsPanel(QtWidgets.QWidget):
         self.lasso_button = QtWidgets.QPushButton("Lasso assign (L)")
         self.lasso_button.setCheckable(True)
         self.lasso_button.setToolTip("Draw round points to give them to the selected component")
-        self.lasso_button.toggled.connect(self._toggle_lasso)
         box = QtWidgets.QPushButton("Box assign")
         box.setToolTip("Give the points inside the box (shown from the Cleaning panel or here) to the selected component")
         box.clicked.connect(self.assign_box)
@@ -51,8 +50,8 @@ class ComponentsPanel(QtWidgets.QWidget):
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
         layout.addWidget(self.summary)
-        window.lasso.finished.connect(self._lasso_done)
-        window.lasso.active_changed.connect(self._lasso_changed)
+        window.bind_lasso(self, self.lasso_button, lambda inside, polygon: self._assign(
+            inside, "label-lasso", {"polygon_px": polygon.round(1).tolist()}))
 
     @property
     def project(self):
@@ -162,25 +161,6 @@ class ComponentsPanel(QtWidgets.QWidget):
         name = "no component" if cid == UNASSIGNED else next(c.name for c in self.project.components if c.id == cid)
         self.window.record("component", layer, kind, f"{int(target.sum()):,} points to {name}",
                            dict(params, component=int(cid)))
-
-    def _toggle_lasso(self, on: bool) -> None:
-        if on:
-            self.window.start_selection(self)
-        elif self.window.lasso.active and self.window.selection_owner is self:
-            self.window.lasso.set_active(False)
-
-    def _lasso_changed(self, on: bool) -> None:
-        self.lasso_button.blockSignals(True)
-        self.lasso_button.setChecked(on and self.window.selection_owner is self)
-        self.lasso_button.blockSignals(False)
-
-    def _lasso_done(self, polygon: np.ndarray) -> None:
-        if self.window.selection_owner is not self or self.project.cloud is None:
-            return
-        from hullplanner_app.ui.selection import points_in_lasso
-
-        inside = points_in_lasso(self.window.viewport, self.project.cloud.points, polygon)
-        self._assign(inside, "label-lasso", {"polygon_px": polygon.round(1).tolist()})
 
     def assign_box(self) -> None:
         box = self.window.box

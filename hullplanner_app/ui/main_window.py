@@ -18,7 +18,7 @@ from hullplanner_app.core.survey import SPECKLE
 from hullplanner_app.ui.cleaning_panel import CleaningPanel
 from hullplanner_app.ui.components_panel import ComponentsPanel
 from hullplanner_app.ui.meshing_panel import MeshingPanel
-from hullplanner_app.ui.selection import BoxTool, LassoTool
+from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
 from hullplanner_app.ui.settings import app_settings
 from hullplanner_app.ui.survey_panel import SurveyPanel
 from hullplanner_app.ui.viewport import Viewport
@@ -321,6 +321,28 @@ class MainWindow(QtWidgets.QMainWindow):
         if not self.docks["components"].visibleRegion().isEmpty():
             return self.components_panel
         return self.cleaning_panel
+
+    def bind_lasso(self, owner, button, on_inside) -> None:
+        """``button`` turns the lasso on for ``owner``; a finished lasso gives
+        ``on_inside(mask over the cloud, polygon)`` to the owner only."""
+        def toggled(on: bool) -> None:
+            if on:
+                self.start_selection(owner)
+            elif self.lasso.active and self.selection_owner is owner:
+                self.lasso.set_active(False)
+
+        def changed(on: bool) -> None:
+            button.blockSignals(True)
+            button.setChecked(on and self.selection_owner is owner)
+            button.blockSignals(False)
+
+        def finished(polygon: np.ndarray) -> None:
+            if self.selection_owner is owner and self.project.cloud is not None:
+                on_inside(points_in_lasso(self.viewport, self.project.cloud.points, polygon), polygon)
+
+        button.toggled.connect(toggled)
+        self.lasso.active_changed.connect(changed)
+        self.lasso.finished.connect(finished)
 
     def start_selection(self, owner) -> None:
         self.lasso.set_active(False)
