@@ -52,8 +52,8 @@ def _box_points(n, lo, hi, skip_top=True, noise=0.0, seed=1):
 @pytest.fixture(scope="module")
 def ball_and_fin():
     """A ball (component 0) with a thin fin (component 1, 4 cm thick) under it."""
-    ball, ball_s = _sphere_points(12000, noise=0.002)
-    fin, fin_s = _box_points(5000, (-0.2, -0.02, -0.85), (0.2, 0.02, -0.42), noise=0.002)
+    ball, ball_s = _sphere_points(24000, noise=0.002)
+    fin, fin_s = _box_points(8000, (-0.2, -0.02, -0.85), (0.2, 0.02, -0.42), noise=0.002)
     points = np.vstack([ball, fin])
     sensor = np.vstack([ball_s, fin_s])
     labels = np.r_[np.zeros(len(ball), int), np.ones(len(fin), int)]
@@ -207,9 +207,9 @@ def test_vertex_component_labels_are_transferred(ball_and_fin):
 
 
 def test_subdivision_reaches_the_target_edge():
-    p, s = _sphere_points(3000)
+    p, s = _sphere_points(6000)
     labels = np.zeros(len(p), int)
-    coarse = replace(FAST, default=ComponentSettings(subsample=0.5, depth=6), final_depth=6)
+    coarse = replace(FAST, final_depth=6)
     plain, _ = reconstruct(p, s, labels, {0: "ball"}, coarse)
     fine, _ = reconstruct(p, s, labels, {0: "ball"}, replace(coarse, subdivide_edge_m=0.01))
 
@@ -235,7 +235,7 @@ def _ball_truth(radius=1.0):
 def test_quality_of_a_known_case():
     truth = _ball_truth()
     measured, _ = sample_surface(truth, 20000, seed=3)
-    q = mesh_quality(truth, truth, measured, samples_per_m2=3000)
+    q = mesh_quality(truth, truth, measured)
     assert q["watertight"] and q["manifold"] and q["pieces"] == 1
     assert q["mean_error_m"] < 1e-3 and q["p95_error_m"] < 2e-3
     assert q["recovered_fraction"]["overall"] > 0.999 and q["recovered_fraction"]["ball"] > 0.999
@@ -243,14 +243,14 @@ def test_quality_of_a_known_case():
     assert abs(q["area_m2"] - 4 * np.pi) < 0.05
     # the surface 5 cm out along its normals
     grown = TriangleMesh(truth.vertices * 1.05, truth.faces)
-    q5 = mesh_quality(grown, truth, measured, samples_per_m2=3000)
+    q5 = mesh_quality(grown, truth, measured)
     assert abs(q5["mean_error_m"] - 0.05) < 0.003
     assert q5["recovered_fraction"]["overall"] > 0.999
-    q15 = mesh_quality(TriangleMesh(truth.vertices * 1.15, truth.faces), truth, measured, samples_per_m2=3000)
+    q15 = mesh_quality(TriangleMesh(truth.vertices * 1.15, truth.faces), truth, measured)
     assert q15["recovered_fraction"]["overall"] < 0.01
     # only the upper half surveyed: the lower half of the truth is not scored
     upper = measured[measured[:, 2] > 0]
-    half = mesh_quality(grown, truth, upper, samples_per_m2=3000)
+    half = mesh_quality(grown, truth, upper)
     band = 2 * np.pi * 0.10  # seen: within 10 cm of a measured point, so a band below the equator too
     assert abs(half["seen_area_m2"]["overall"] - (2 * np.pi + band)) < 0.2
     assert half["unscored_area_m2"] > 2.0
@@ -271,16 +271,15 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     points, sensor = cloud.points[keep], cloud.attributes["sensor"][keep]
     labels = cloud.attributes["truth"][keep].astype(int)
     timings = {}
-    # final depth 9 (1.5 cm cells) keeps the test quick; the benchmark runs the defaults
     final, parts = reconstruct(points, sensor, labels, sim.ground_truth.component_names,
-                               MeshSettings(final_depth=9, final_cell_m=None), timings=timings)
+                               MeshSettings(final_cell_m=0.015), timings=timings)
     q = mesh_quality(final, sim.ground_truth, points)
     assert q["watertight"] and q["manifold"] and q["pieces"] == 1
     assert q["volume_m3"] > 0
-    # measured 0.979 and 0.951: the junctions of propeller, shaft and rudder with the
+    # measured 0.98 and 0.95: the junctions of propeller, shaft and rudder with the
     # hull are not seen in this sparse survey, so they are welded (timings["welds"])
     assert q["recovered_fraction"]["propeller"] > 0.90
     assert q["recovered_fraction"]["rudder"] > 0.90
-    assert q["p95_error_m"] < 0.12  # measured 0.093
+    assert q["p95_error_m"] < 0.12  # measured 0.092
     assert timings["dropped_area_m2"] < 0.5
     assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
