@@ -59,6 +59,9 @@ def _parser() -> argparse.ArgumentParser:
     clean.add_argument("--no-cluster", action="store_true", help="keep points far from the main body of the hull")
     clean.add_argument("--crop-box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", help="keep only points inside this box (m)")
     clean.add_argument("--frames", metavar="FIRST:LAST", help="keep only points from these survey frames")
+    clean.add_argument("--no-align", action="store_true",
+                       help="keep the navigation as it is (by default the passes of a dense survey are aligned to "
+                            "each other to correct navigation drift)")
     clean.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     clean.add_argument("--json", action="store_true")
 
@@ -236,16 +239,27 @@ def cmd_clean(args) -> dict:
                               {"lo": v[:3], "hi": v[3:], "mode": "keep-inside"})
     for step in cleaning.auto_clean(cloud, settings, keep=project.layers["keep"]):
         project.replace_layer("keep", step.keep, step.name, step.label, step.params)
-    removed = [{"step": e.kind, "label": e.label, "removed": int(np.sum(e.old & ~e.new))} for e in project.history.edits]
+    removed = [{"step": e.kind, "label": e.label, "removed": int(np.sum(e.old & ~e.new))}
+               for e in project.history.edits if e.layer == "keep"]
     keep = project.layers["keep"]
     if not keep.any():
         raise InputError("every point was removed by the cleaning; loosen the settings", args.cloud)
+    drift = None
+    if not args.no_align and {"frame", "sensor"} <= cloud.attributes.keys():
+        from hullplanner_app.core.navigation import ALIGN_LABEL, drift_corrected_points
+
+        try:
+            moved, drift = drift_corrected_points(cloud, keep)
+            project.replace_layer("points", moved, "align", ALIGN_LABEL, drift)
+        except InputError as exc:  # too sparse to align: the cleaning stands, and the report says why
+            drift = {"skipped": exc.problem}
     if args.out.suffix == ".hullproj":
         project.save(args.out)
     else:
         write_cloud(args.out, cloud.subset(keep))
     figures = {"points_in": n_in, "points_kept": int(keep.sum()), "steps": removed,
-               "settings": settings.to_dict(), "out": str(args.out), "seconds": round(time.perf_counter() - started, 2)}
+               "settings": settings.to_dict(), "drift_correction": drift, "out": str(args.out),
+               "seconds": round(time.perf_counter() - started, 2)}
     truth = cloud.attributes.get("truth")
     if truth is not None:
         figures.update(cleaning.noise_scores(truth, keep))

@@ -21,3 +21,7 @@ class InputError(Exception):
         if self.path is None:
             return self.problem[:1].upper() + self.problem[1:] + "."
         return f"{self.path}: {self.problem}."
+
+
+class Cancelled(Exception):
+    """The operator cancelled a long computation (meshing, alignment, planning)."""

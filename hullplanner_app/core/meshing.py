@@ -30,7 +30,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.errors import Cancelled, InputError
 from hullplanner_app.core.geometry import TriangleMesh
 
 
@@ -38,10 +38,6 @@ def kdtree(points: np.ndarray) -> cKDTree:
     """A KD-tree for survey points (unbalanced: the balanced build is many times
     slower to query on gridded sonar data)."""
     return cKDTree(np.asarray(points, np.float64), balanced_tree=False, compact_nodes=False)
-
-
-class Cancelled(Exception):
-    """The operator cancelled the reconstruction."""
 
 
 def _from_dict(cls, data: dict, what: str):

@@ -2,7 +2,8 @@
 
 A project holds the survey (frames and poses), the fused point cloud with its
 per-point attributes, per-point layers that edits change (``keep`` for cleaning,
-``component`` for labels), the edit history, the meshes, and result sections that
+``component`` for labels, ``points`` for the positions themselves, which the
+navigation drift correction moves), the edit history, the meshes, and result sections that
 later steps fill (uncertainty, plan, mission). Edits are data: an edit sets the
 values of one layer at some points and remembers the old ones, so undo, redo,
 save and replay are one mechanism.
@@ -144,6 +145,7 @@ class Project:
         self.cloud = cloud
         n = len(cloud)
         self.layers = {name: np.full(n, default, dtype) for name, (dtype, default) in self.LAYERS.items()}
+        self.layers["points"] = cloud.points  # the same array: position edits move the cloud itself
         self.history = EditHistory()
         self.dirty = True
 
@@ -161,6 +163,8 @@ class Project:
         values = np.asarray(values, dtype=target.dtype)
         new = np.broadcast_to(values, index.shape) if values.ndim == 0 else values
         changed = target[index] != new
+        if changed.ndim > 1:  # a row changes when any of its values does (point positions)
+            changed = changed.reshape(len(index), -1).any(axis=1)
         index, new = index[changed], np.array(new[changed])
         if len(index) == 0:
             return None
@@ -174,7 +178,8 @@ class Project:
                       params: dict | None = None) -> Edit | None:
         """Record the change from the current layer to ``values`` (a full array) as one edit."""
         values = np.asarray(values, dtype=self.layers[layer].dtype)
-        changed = np.flatnonzero(values != self.layers[layer])
+        differs = values != self.layers[layer]
+        changed = np.flatnonzero(differs.reshape(len(differs), -1).any(axis=1))
         return self.set_layer(layer, changed, values[changed], kind, label, params)
 
     def undo(self) -> Edit | None:
@@ -214,7 +219,7 @@ class Project:
             "source": self.source,
             "components": [{"id": c.id, "name": c.name, "color": list(c.color)} for c in self.components],
             "cloud": None if self.cloud is None else _cloud_entry(writer, "cloud", self.cloud),
-            "layers": {k: writer.add(f"layers/{k}", v) for k, v in self.layers.items()},
+            "layers": {k: writer.add(f"layers/{k}", v) for k, v in self.layers.items() if k != "points"},
             "history": {
                 "position": self.history.position,
                 "edits": [{"kind": e.kind, "layer": e.layer, "label": e.label, "params": e.params,
@@ -256,6 +261,8 @@ class Project:
                 if len(layer) != n:
                     raise InputError(f"is damaged: layer {name!r} does not match the cloud", path)
                 project.layers[name] = layer.astype(dtype, copy=False)
+            if project.cloud is not None:
+                project.layers["points"] = project.cloud.points
             hist = m.get("history") or {}
             edits = []
             for e in hist.get("edits", []):
