@@ -123,6 +123,18 @@ class CleaningPanel(QtWidgets.QWidget):
         g.addWidget(reset, 1, 2)
         layout.addWidget(group)
 
+        # navigation drift
+        group = QtWidgets.QGroupBox("Navigation")
+        g = QtWidgets.QHBoxLayout(group)
+        self.align_button = QtWidgets.QPushButton("Align passes (Ctrl+Shift+A)")
+        self.align_button.setShortcut("Ctrl+Shift+A")
+        self.align_button.setToolTip("Correct navigation drift: move each stretch of the track so that the passes "
+                                     "that saw the same plating agree (uses the kept points; clean first)")
+        self.align_button.clicked.connect(self.align_passes)
+        g.addWidget(self.align_button)
+        layout.addWidget(group)
+        self._align_job = None
+
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
         layout.addWidget(self.summary)
@@ -253,6 +265,57 @@ class CleaningPanel(QtWidgets.QWidget):
         QtWidgets.QApplication.restoreOverrideCursor()
         for step in steps:
             self.window.record("keep", step.keep, step.name, step.label, step.params)
+
+    def align_passes(self) -> None:
+        """Estimate the drift correction in a thread (scipy releases the GIL), with progress and Cancel."""
+        import concurrent.futures
+        import threading
+
+        from hullplanner_app.core.navigation import drift_corrected_points
+
+        if not self._need_cloud() or self._align_job is not None:
+            return
+        cancel = threading.Event()
+        progress = QtWidgets.QProgressDialog("Aligning the survey's passes…", "Cancel", 0, 100, self.window)
+        progress.setWindowTitle("HullPlanner")
+        progress.setMinimumDuration(300)
+        progress.canceled.connect(cancel.set)
+        done = {"fraction": 0.0}
+        pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-align")
+        future = pool.submit(drift_corrected_points, self.project.cloud, self.project.layers["keep"].copy(),
+                             progress=lambda f: done.__setitem__("fraction", f), cancel=cancel.is_set)
+        pool.shutdown(wait=False)
+        project = self.project
+        self._align_job = future
+
+        def poll() -> None:
+            if not future.done():
+                progress.setValue(int(100 * done["fraction"]))
+                QtCore.QTimer.singleShot(50, poll)
+                return
+            self._align_job = None
+            progress.reset()
+            progress.deleteLater()
+            from hullplanner_app.core.errors import Cancelled
+            from hullplanner_app.core.navigation import ALIGN_LABEL
+
+            try:
+                moved, figures = future.result()
+            except Cancelled:
+                self.window.statusBar().showMessage("Alignment cancelled; nothing changed.", 4000)
+                return
+            except InputError as exc:
+                self.window.show_error(str(exc))
+                return
+            if project is not self.project:  # another project was opened meanwhile
+                return
+            label = f"{ALIGN_LABEL}: moved points by up to {figures.get('max_shift_m', 0.0) * 100:.1f} cm"
+            if figures.get("pair_rms_before_m") is not None:
+                label += (f", pass mismatch {figures['pair_rms_before_m'] * 100:.1f} -> "
+                          f"{figures['pair_rms_after_m'] * 100:.1f} cm")
+            self.window.record("points", moved, "align", label, figures)
+
+        QtCore.QTimer.singleShot(50, poll)
 
     def settings(self) -> cleaning.CleanSettings:
         from dataclasses import replace

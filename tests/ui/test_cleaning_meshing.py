@@ -135,3 +135,33 @@ def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey
     mp.cancel()
     assert not mp.running and "cancelled" in mp.status.text()
     assert not project.meshes
+
+
+def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
+    from dataclasses import replace
+
+    from hullplanner_app.core.simulator import PRESET_PATTERNS, save_simulation, simulate
+    from hullplanner_app.core.stern import build_stern
+
+    # the bundled sample is too sparse to align: one clear sentence, nothing changes
+    window.quiet = True
+    open_and_wait(qtbot, window, SAMPLE)
+    before = window.project.cloud.points.copy()
+    qtbot.mouseClick(window.cleaning_panel.align_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: window.cleaning_panel._align_job is None, timeout=60000)
+    assert "m apart along the track" in (window.last_error or "")
+    assert np.array_equal(window.project.cloud.points, before)
+
+    sim = simulate(build_stern("nantucket"), pattern=replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.1), seed=4)
+    save_simulation(sim, tmp_path / "dense")
+    open_and_wait(qtbot, window, tmp_path / "dense" / "survey.json")
+    project = window.project
+    project.replace_layer("keep", project.cloud.attributes["truth"] < SPECKLE, "truth", "surface only")
+    before = project.cloud.points.copy()
+    qtbot.mouseClick(window.cleaning_panel.align_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: window.cleaning_panel._align_job is None, timeout=120000)
+    assert project.history.edits[-1].kind == "align"
+    shift = np.linalg.norm(project.cloud.points - before, axis=1)
+    assert shift.max() > 0.005
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert np.array_equal(project.cloud.points, before)
