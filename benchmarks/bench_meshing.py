@@ -21,8 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hullplanner_app.core.components import auto_partition
+from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.mesh_quality import mesh_quality
 from hullplanner_app.core.meshing import ComponentSettings, MeshSettings, final_depth_for, mesh_component, reconstruct
+from hullplanner_app.core.navigation import drift_corrected_points
 from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, simulate
 from hullplanner_app.core.stern import build_stern
 
@@ -37,7 +40,7 @@ def _score(mesh, truth, points) -> dict:
 
 
 def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = NoiseModel(),
-               label: str | None = None, baseline: bool = True) -> list[dict]:
+               label: str | None = None, baseline: bool = True, auto: bool = True, unaligned: bool = True) -> list[dict]:
     pattern = PRESET_PATTERNS[preset]
     if quick:
         pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m * 3)
@@ -46,26 +49,44 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
     simulate_s = time.perf_counter() - started
     cloud, truth = sim.cloud, sim.ground_truth
     clean = cloud.attributes["truth"] < 200
-    points, sensor = cloud.points[clean], cloud.attributes["sensor"][clean]
+    raw_points, sensor = cloud.points[clean], cloud.attributes["sensor"][clean]
+    started = time.perf_counter()
+    try:
+        moved, drift = drift_corrected_points(cloud, clean)
+    except InputError as exc:  # --quick surveys are too sparse to align
+        moved, drift = cloud.points, {"skipped": exc.problem}
+    align_s = time.perf_counter() - started
+    points = moved[clean]
     labels = cloud.attributes["truth"][clean].astype(np.int32)
     names = dict(truth.component_names)
     settings = MeshSettings()
     rows = []
 
-    timings: dict = {}
-    started = time.perf_counter()
-    final, components = reconstruct(points, sensor, labels, names, settings, timings=timings)
-    total_s = time.perf_counter() - started
-    q = _score(final, truth, points)
-    rows.append({
-        "preset": label or preset, "method": "components + final Poisson (HullPlanner)", "seed": seed,
-        "points": int(len(cloud)), "cleaned_points": int(clean.sum()),
-        "points_per_component": {names[c]: int((labels == c).sum()) for c in names},
-        "simulate_s": round(simulate_s, 2), "mesh_s": round(total_s, 2),
-        "stages_s": {k: round(v, 2) if isinstance(v, float) else v for k, v in timings.items()},
-        "component_triangles": {k: int(m.n_triangles) for k, m in components.items()},
-        **q,
-    })
+    def hullplanner(pts, lab, nam, method, extra):
+        timings: dict = {}
+        started = time.perf_counter()
+        final, components = reconstruct(pts, sensor, lab, nam, settings, timings=timings)
+        total_s = time.perf_counter() - started
+        rows.append({
+            "preset": label or preset, "method": method, "seed": seed,
+            "points": int(len(cloud)), "cleaned_points": int(clean.sum()),
+            "points_per_component": {nam[c]: int((lab == c).sum()) for c in nam if c in set(lab.tolist())},
+            "simulate_s": round(simulate_s, 2), "mesh_s": round(total_s, 2),
+            "stages_s": {k: round(v, 2) if isinstance(v, float) else v for k, v in timings.items()},
+            "component_triangles": {k: int(m.n_triangles) for k, m in components.items()},
+            **extra, **_score(final, truth, pts),
+        })
+
+    hullplanner(points, labels, names, "aligned, truth components (HullPlanner)",
+                {"align_s": round(align_s, 2), "drift_correction": drift})
+    if unaligned:
+        hullplanner(raw_points, labels, names, "not aligned, truth components", {})
+    if auto:
+        started = time.perf_counter()
+        auto_labels, auto_names = auto_partition(points, sensor)
+        partition_s = time.perf_counter() - started
+        hullplanner(points, auto_labels.astype(np.int32), dict(auto_names), "aligned, auto components (automatic pipeline)",
+                    {"align_s": round(align_s, 2), "partition_s": round(partition_s, 2)})
     if baseline:
         # one Poisson over everything, default sub-sampling, at the final depth
         depth = final_depth_for(points, settings)
@@ -79,13 +100,12 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
     return rows
 
 
-def run(quick: bool = False, diagnostic: bool = True) -> list[dict]:
-    rows = run_preset("nantucket", 11, quick)
-    rows += run_preset("curtiss", 12, quick)
-    if diagnostic:
-        rows += run_preset("nantucket", 11, quick, replace(NoiseModel(), nav_drift_m_per_sqrt_m=0.0,
-                                                            nav_heading_drift_deg_per_sqrt_m=0.0),
-                           label="nantucket, no navigation drift (diagnostic)", baseline=False)
+def run(quick: bool = False, only: str | None = None) -> list[dict]:
+    rows = []
+    if only in (None, "nantucket"):
+        rows += run_preset("nantucket", 21, quick)
+    if only in (None, "curtiss"):
+        rows += run_preset("curtiss", 22, quick)
     for r in rows:
         rec = r.get("recovered_fraction", {})
         r["targets_met"] = {
@@ -101,14 +121,14 @@ def run(quick: bool = False, diagnostic: bool = True) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a third of the frames (a smoke run)")
-    parser.add_argument("--no-diagnostic", action="store_true", help="skip the drift-free diagnostic run")
+    parser.add_argument("--only", choices=["nantucket", "curtiss"], help="one preset only")
     args = parser.parse_args()
-    rows = run(args.quick, not args.no_diagnostic)
-    print(f"{'preset':46} {'method':52} {'tris':>9} {'wt':>3} {'mf':>3} {'pcs':>4} {'mean':>6} {'p95':>6} "
+    rows = run(args.quick, args.only)
+    print(f"{'preset':12} {'method':52} {'tris':>9} {'wt':>3} {'mf':>3} {'pcs':>4} {'mean':>6} {'p95':>6} "
           f"{'hull':>5} {'shaft':>5} {'prop':>5} {'rudd':>5} {'unsc m2':>7} {'s':>6}")
     for r in rows:
         rec = r.get("recovered_fraction", {})
-        print(f"{r['preset']:46} {r['method']:52} {r['triangles']:9d} {'y' if r['watertight'] else 'n':>3} "
+        print(f"{r['preset']:12} {r['method']:52} {r['triangles']:9d} {'y' if r['watertight'] else 'n':>3} "
               f"{'y' if r['manifold'] else 'n':>3} {r['pieces']:4d} {r['mean_error_m']:6.3f} {r['p95_error_m']:6.3f} "
               + " ".join(f"{(rec.get(k) or 0):5.3f}" for k in ("hull", "shaft", "propeller", "rudder"))
               + f" {r['unscored_area_m2']:7.1f} {r['mesh_s']:6.1f}")
@@ -117,7 +137,7 @@ def main() -> None:
             print(f"{r['preset']}: stages {r['stages_s']}, quality {r['quality_s']} s, simulate {r['simulate_s']} s")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
-    (out / "meshing.json").write_text(json.dumps(rows, indent=2))
+    (out / f"meshing{'-' + args.only if args.only else ''}.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
 if __name__ == "__main__":
