@@ -184,6 +184,16 @@ def _floats(text: str, n: int, option: str) -> list[float]:
     return values
 
 
+def _project_with_cloud(path: Path, units: str, verb: str):
+    """The project of a cloud, survey or project file, refused when it holds no cloud."""
+    from hullplanner_app.core.documents import open_document
+
+    project = open_document(path, units=units).project
+    if project is None or project.cloud is None:
+        raise InputError(f"holds no point cloud to {verb}", path)
+    return project
+
+
 def cmd_clean(args) -> dict:
     import time
     from dataclasses import replace
@@ -191,14 +201,10 @@ def cmd_clean(args) -> dict:
     import numpy as np
 
     from hullplanner_app.core import cleaning
-    from hullplanner_app.core.documents import open_document
     from hullplanner_app.core.fileio import write_cloud
 
     started = time.perf_counter()
-    doc = open_document(args.cloud, units=args.units)
-    project = doc.project
-    if project is None or project.cloud is None:
-        raise InputError("holds no point cloud to clean", args.cloud)
+    project = _project_with_cloud(args.cloud, args.units, "clean")
     changes = {}
     if args.min_intensity is not None:
         changes["min_intensity"] = args.min_intensity
@@ -273,15 +279,11 @@ def cmd_mesh(args) -> dict:
 
     import numpy as np
 
-    from hullplanner_app.core.documents import open_document
     from hullplanner_app.core.fileio import read_mesh, write_mesh
     from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
 
     started = time.perf_counter()
-    doc = open_document(args.cloud, units=args.units)
-    project = doc.project
-    if project is None or project.cloud is None:
-        raise InputError("holds no point cloud to mesh", args.cloud)
+    project = _project_with_cloud(args.cloud, args.units, "mesh")
     truth = read_mesh(args.ground_truth) if args.ground_truth else None
     mode = args.components
     if mode not in (None, "auto", "truth"):

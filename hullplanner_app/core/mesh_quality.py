@@ -40,25 +40,32 @@ def distance_to(mesh: TriangleMesh, points: np.ndarray, scene=None) -> np.ndarra
     return scene.compute_distance(o3d.core.Tensor(np.asarray(points, np.float32))).numpy().astype(np.float64)
 
 
-def sample_surface(mesh: TriangleMesh, n: int, seed: int = 0, face_mask: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` points spread uniformly over the area (optionally of the masked faces):
-    returns the points and the index of the face each lies on."""
+def sample_barycentric(mesh: TriangleMesh, n: int, seed: int = 0, face_mask: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` places spread uniformly over the area (optionally of the masked faces):
+    the face of each and its barycentric weights (n, 3)."""
     areas = mesh.face_areas()
     if face_mask is not None:
         areas = np.where(face_mask, areas, 0.0)
-    total = areas.sum()
-    if n <= 0 or total <= 0:
-        return np.zeros((0, 3)), np.zeros(0, np.int64)
+    if n <= 0 or areas.sum() <= 0:
+        return np.zeros(0, np.int64), np.zeros((0, 3))
     rng = np.random.default_rng(seed)
     cdf = np.cumsum(areas)
     face = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(areas) - 1)
     u, v = rng.random(n), rng.random(n)
     flip = u + v > 1
     u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    tri = mesh.vertices[mesh.faces[face]]
-    pts = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
-    return pts, face
+    return face, np.stack([1 - u - v, u, v], -1)
+
+
+def sample_surface(mesh: TriangleMesh, n: int, seed: int = 0, face_mask: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points spread uniformly over the area (optionally of the masked faces):
+    returns the points and the index of the face each lies on."""
+    face, w = sample_barycentric(mesh, n, seed, face_mask)
+    if len(face) == 0:
+        return np.zeros((0, 3)), face
+    return np.einsum("ij,ijk->ik", w, mesh.vertices[mesh.faces[face]]), face
 
 
 def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-5, return_where: bool = False):

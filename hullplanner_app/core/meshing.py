@@ -359,16 +359,11 @@ def sample_oriented(mesh: TriangleMesh, spacing_m: float, seed: int = 0, max_poi
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Points spread uniformly over the area at about one per ``spacing_m`` squared,
     with normals interpolated from the vertex normals."""
-    areas = mesh.face_areas()
-    total = float(areas.sum())
+    from hullplanner_app.core.mesh_quality import sample_barycentric
+
+    total = float(mesh.face_areas().sum())
     n = int(min(max_points, max(100, total / spacing_m ** 2)))
-    rng = np.random.default_rng(seed)
-    cdf = np.cumsum(areas)
-    face = np.minimum(np.searchsorted(cdf, rng.random(n) * cdf[-1], side="right"), len(areas) - 1)
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    w = np.stack([1 - u - v, u, v], -1)
+    face, w = sample_barycentric(mesh, n, seed)
     f = mesh.faces[face]
     pts = np.einsum("ij,ijk->ik", w, mesh.vertices[f])
     vn = vertex_normals(mesh)
