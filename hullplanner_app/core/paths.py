@@ -1,0 +1,361 @@
+"""Collision-free travel between stations: the clearance test and OMPL RRT paths.
+
+The vehicle travels in straight lines between hover stations; a straight leg
+that comes closer to the hull than the clearance is replaced by a path that
+OMPL's RRTConnect finds around the obstacle (method.md section 5, "Tour").
+
+Free space is what the vehicle may occupy: at least ``clearance_m`` from the
+mesh, inside the workspace box, at or below the water surface, and not inside
+a closed part of the mesh (a point deep inside the hull is far from its
+surface, so the distance alone would call it free).
+
+The guarantee of a segment check (``ClearanceChecker.segment_free``): the
+segment is sampled at a spacing h <= ``step_m`` <= ``clearance_m / 2``, both
+ends included. The distance to a surface is 1-Lipschitz and every point of the
+segment lies within h / 2 of a sample, so when every sample is at least
+``clearance_m`` from the mesh, every point of the segment is at least
+``clearance_m - step_m / 2`` (>= 3/4 of the clearance) from it. The segment
+therefore never touches the mesh, so it stays on the outside like its ends;
+the box and the half-space below the surface are convex, so it stays in them
+like its ends. ``ClearanceChecker.guaranteed_clearance_m`` is that bound.
+
+OMPL's ``solve`` holds the GIL: in the GUI, run ``plan_path`` (or
+``tour.plan_tour_job``) in a worker process; cancellation is polled through
+OMPL's termination condition.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import open3d as o3d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+
+#: defaults: half a metre of clearance; the box reaches one sonar range (4 m) past the mesh
+DEFAULT_CLEARANCE_M = 0.5
+DEFAULT_MARGIN_M = 4.0
+
+_SEEDED = False  # OMPL's random seed can be set only once per process
+
+
+class PlanningError(InputError):
+    """No collision-free path could be found (or a station is not in free space).
+
+    ``edges`` lists the station pairs (i, j) that could not be joined, and
+    ``stations`` the station indices that are not free, when known.
+    """
+
+    def __init__(self, problem: str, edges=(), stations=()):
+        super().__init__(problem)
+        self.edges = [tuple(int(k) for k in e) for e in edges]
+        self.stations = [int(k) for k in stations]
+
+
+class PlanningCancelled(InputError):
+    """The operator cancelled the planning (the cancel event was set)."""
+
+    def __init__(self):
+        super().__init__("the path planning was cancelled")
+
+
+def describe_point(p) -> str:
+    """A point as the operator reads it: ``(x, y, z) m`` to the centimetre."""
+    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ") m"
+
+
+def _cancel_test(cancel) -> Callable[[], bool]:
+    """A no-argument test from None, a callable or anything with ``is_set`` (an Event)."""
+    if cancel is None:
+        return lambda: False
+    if hasattr(cancel, "is_set"):
+        return cancel.is_set
+    if callable(cancel):
+        return lambda: bool(cancel())
+    raise TypeError("cancel must be None, a callable or an Event")
+
+
+def _closed_pieces(vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
+    """The faces of each connected piece whose every edge is shared by exactly two
+    faces: only such pieces have an inside."""
+    nv = len(vertices)
+    if not len(faces):
+        return []
+    rows = np.concatenate([faces[:, 0], faces[:, 1]])
+    cols = np.concatenate([faces[:, 1], faces[:, 2]])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(nv, nv))
+    _, vlabel = connected_components(graph, directed=False)
+    flabel = vlabel[faces[:, 0]]
+    pieces = []
+    for lab in np.unique(flabel):
+        f = faces[flabel == lab]
+        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+        _, counts = np.unique(e[:, 0].astype(np.int64) * nv + e[:, 1], return_counts=True)
+        if np.all(counts == 2):
+            pieces.append(f)
+    return pieces
+
+
+def _scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
+    return scene
+
+
+class ClearanceChecker:
+    """Is a point, or a straight segment, in the vehicle's free space?
+
+    ``mesh``: a TriangleMesh, or a (vertices, faces) pair (what a worker process
+    receives, since open3d objects do not pickle). ``clearance_m``: the least
+    distance to the mesh. ``workspace_low``/``workspace_high``: the box (3
+    numbers each, metres); by default the mesh's bounding box grown by
+    ``margin_m``. ``surface_z_m``: the water surface; free points have
+    z <= surface_z_m (the box top is lowered to it). ``step_m``: the sampling
+    step of segment checks, at most half the clearance (default a quarter).
+    """
+
+    def __init__(self, mesh, clearance_m: float = DEFAULT_CLEARANCE_M, workspace_low=None, workspace_high=None,
+                 surface_z_m: float = 0.0, step_m: float | None = None, margin_m: float = DEFAULT_MARGIN_M):
+        if isinstance(mesh, TriangleMesh):
+            vertices, faces = mesh.vertices, mesh.faces
+        else:
+            vertices, faces = mesh
+        vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
+        faces = np.asarray(faces, np.int64).reshape(-1, 3)
+        if not len(faces):
+            raise InputError("the mesh has no triangles, so there is nothing to keep clear of")
+        if not (np.isfinite(clearance_m) and clearance_m > 0):
+            raise InputError("the clearance must be a positive distance in metres")
+        step_m = clearance_m / 4 if step_m is None else float(step_m)
+        if not (step_m > 0 and step_m <= clearance_m / 2 + 1e-12):
+            raise InputError(f"the collision-check step must be positive and at most half the clearance "
+                             f"({clearance_m / 2:g} m), not {step_m:g} m")
+        lo, hi = vertices.min(axis=0) - margin_m, vertices.max(axis=0) + margin_m
+        low = lo if workspace_low is None else np.asarray(workspace_low, np.float64).reshape(3)
+        high = hi if workspace_high is None else np.asarray(workspace_high, np.float64).reshape(3)
+        high = high.copy()
+        high[2] = min(high[2], float(surface_z_m))
+        if not np.all(high > low):
+            raise InputError("the workspace box is empty (below the water surface, every upper bound must "
+                             "exceed its lower bound)")
+        self.vertices, self.faces = vertices, faces
+        self.clearance_m = float(clearance_m)
+        self.step_m = step_m
+        self.low, self.high = low, high
+        self.surface_z_m = float(surface_z_m)
+        self._scene = _scene(vertices, faces)
+        self._solids = [_scene(vertices, f) for f in _closed_pieces(vertices, faces)]
+        self.distance_queries = 0
+
+    @property
+    def guaranteed_clearance_m(self) -> float:
+        """The least distance to the mesh of any point of a segment that passes."""
+        return self.clearance_m - self.step_m / 2
+
+    def distance(self, points) -> np.ndarray:
+        """Unsigned distance (metres) from each point to the mesh surface."""
+        p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3), np.float32)
+        self.distance_queries += len(p)
+        if not len(p):
+            return np.zeros(0)
+        return self._scene.compute_distance(o3d.core.Tensor(p)).numpy().astype(np.float64)
+
+    def inside(self, points) -> np.ndarray:
+        """True for points inside a closed piece of the mesh (each piece on its
+        own, so parts that overlap, like a rudder buried in the counter, still
+        count; three rays vote)."""
+        p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3), np.float32)
+        out = np.zeros(len(p), bool)
+        if len(p):
+            t = o3d.core.Tensor(p)
+            for scene in self._solids:
+                out |= scene.compute_occupancy(t, nsamples=3).numpy() > 0.5
+        return out
+
+    def in_box(self, points) -> np.ndarray:
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        return np.all((p >= self.low) & (p <= self.high), axis=1)
+
+    def points_free(self, points) -> np.ndarray:
+        """True for each point in free space (clearance, box, surface, not inside)."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        ok = self.in_box(p)
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            ok[idx] = self.distance(p[idx]) >= self.clearance_m
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            ok[idx] = ~self.inside(p[idx])
+        return ok
+
+    def why_not_free(self, point) -> str | None:
+        """Why a point is not free, in the operator's words (None when it is)."""
+        p = np.asarray(point, np.float64).reshape(3)
+        if p[2] > self.surface_z_m:
+            return f"is above the water surface (z = {self.surface_z_m:g} m)"
+        if not self.in_box(p)[0]:
+            return (f"is outside the workspace box {describe_point(self.low)} to {describe_point(self.high)}")
+        if self.inside(p)[0]:
+            return "is inside the mesh (inside the hull)"
+        d = float(self.distance(p)[0])
+        if d < self.clearance_m:
+            return f"is {d:.2f} m from the hull, closer than the clearance of {self.clearance_m:g} m"
+        return None
+
+    def segment_samples(self, a, b) -> np.ndarray:
+        """Points along a->b at a spacing of at most ``step_m``, both ends included."""
+        a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self.step_m))
+        t = np.linspace(0.0, 1.0, n + 1)
+        return a + t[:, None] * (b - a)
+
+    def segment_free(self, a, b) -> bool:
+        """True when the straight segment a->b is free (see the module docstring for
+        the guarantee: every point keeps ``guaranteed_clearance_m``)."""
+        p = self.segment_samples(a, b)
+        if not self.in_box(p[[0, -1]]).all():
+            return False
+        return bool(np.all(self.distance(p) >= self.clearance_m))
+
+    def segments_free(self, starts, ends) -> np.ndarray:
+        """``segment_free`` for many segments in one distance query (a tour's edges)."""
+        starts = np.asarray(starts, np.float64).reshape(-1, 3)
+        ends = np.asarray(ends, np.float64).reshape(-1, 3)
+        m = len(starts)
+        if m == 0:
+            return np.zeros(0, bool)
+        n = np.maximum(1, np.ceil(np.linalg.norm(ends - starts, axis=1) / self.step_m).astype(np.int64))
+        seg = np.repeat(np.arange(m), n + 1)
+        first = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
+        t = (np.arange(len(seg)) - first[seg]) / n[seg]
+        pts = starts[seg] + t[:, None] * (ends - starts)[seg]
+        ok_pt = self.distance(pts) >= self.clearance_m
+        ok = np.logical_and.reduceat(ok_pt, first)
+        return ok & self.in_box(starts) & self.in_box(ends)
+
+    def polyline_free(self, waypoints) -> bool:
+        w = np.asarray(waypoints, np.float64).reshape(-1, 3)
+        return bool(len(w) >= 2 and self.segments_free(w[:-1], w[1:]).all())
+
+
+def polyline_length(waypoints) -> float:
+    """Length in metres of a polyline (k, 3)."""
+    w = np.asarray(waypoints, np.float64).reshape(-1, 3)
+    return float(np.linalg.norm(np.diff(w, axis=0), axis=1).sum()) if len(w) > 1 else 0.0
+
+
+def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: int = 0, cancel=None,
+              simplify_time_s: float | None = None, names: tuple[str, str] | None = None) -> np.ndarray:
+    """A collision-free polyline from ``a`` to ``b`` (k, 3), both ends included.
+
+    The straight segment is returned as is when it is free. Otherwise OMPL's
+    RRTConnect searches the workspace box (a validity checker on the clearance
+    and a motion validator that is ``checker.segment_free``), the path is
+    simplified (shortcuts, vertex reduction), and every segment of the result is
+    checked again; a segment that fails is re-planned, so the result always
+    passes ``checker.polyline_free``. ``names`` name the two ends in messages
+    (e.g. "station 3"). Raises PlanningError, naming both ends, when an end is
+    not free or no path is found within ``time_limit_s``; PlanningCancelled when
+    ``cancel`` (an Event or a callable) is set while searching.
+    """
+    a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
+    label_a, label_b = (f"{n} {describe_point(p)}" for n, p in zip(names or ("the waypoint",) * 2, (a, b)))
+    if not (time_limit_s > 0):
+        raise InputError("the path planning time limit must be a positive number of seconds")
+    for label, p, idx in ((label_a, a, 0), (label_b, b, 1)):
+        why = checker.why_not_free(p)
+        if why is not None:
+            raise PlanningError(f"{label} {why}, so no path can start or end there", stations=[idx])
+    if checker.segment_free(a, b):
+        return np.stack([a, b])
+    stop = _cancel_test(cancel)
+    path = _rrt(a, b, checker, time_limit_s, seed, stop, simplify_time_s)
+    if path is None:
+        if stop():
+            raise PlanningCancelled()
+        raise PlanningError(f"no collision-free path joins {label_a} and {label_b} within {time_limit_s:g} s "
+                            f"of RRT search (clearance {checker.clearance_m:g} m)", edges=[(0, 1)])
+    return path
+
+
+def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: Callable[[], bool],
+         simplify_time_s: float | None, depth: int = 0):
+    """RRTConnect from a to b, simplified and re-checked; None when not found."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    global _SEEDED
+    ou.setLogLevel(ou.LOG_WARN)
+    if not _SEEDED:  # OMPL takes its seed once per process, before its first sampler exists
+        ou.RNG.setSeed(int(seed) + 1)
+        _SEEDED = True
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i in range(3):
+        bounds.setLow(i, float(checker.low[i]))
+        bounds.setHigh(i, float(checker.high[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+
+    clearance = checker.clearance_m
+    scene = checker._scene
+
+    def valid(state) -> bool:
+        q = np.array([[state[0], state[1], state[2]]], np.float32)
+        checker.distance_queries += 1
+        return bool(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0] >= clearance)
+
+    class SegmentValidator(ob.MotionValidator):
+        """OMPL's motion check as the checker's segment test: one vectorised query
+        per motion instead of one Python call per intermediate state."""
+
+        def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
+            return checker.segment_free((s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2]))
+
+    si.setStateValidityChecker(valid)
+    validator = SegmentValidator(si)
+    si.setMotionValidator(validator)
+    si.setStateValidityCheckingResolution(min(1.0, checker.step_m / max(si.getMaximumExtent(), 1e-9)))
+    si.setup()
+    setup = og.SimpleSetup(si)
+    start, goal = si.allocState(), si.allocState()
+    for i in range(3):
+        start[i], goal[i] = float(a[i]), float(b[i])
+    setup.setStartAndGoalStates(start, goal)
+    planner = og.RRTConnect(si)
+    setup.setPlanner(planner)
+    ptc = ob.plannerOrTerminationCondition(ob.PlannerTerminationCondition(stop),
+                                           ob.timedPlannerTerminationCondition(float(time_limit_s)))
+    setup.solve(ptc)
+    if not setup.haveExactSolutionPath() or stop():
+        return None
+    path = setup.getSolutionPath()
+    simplifier = og.PathSimplifier(si)
+    budget = max(0.05, 0.25 * time_limit_s) if simplify_time_s is None else float(simplify_time_s)
+    simplifier.simplify(path, ob.plannerOrTerminationCondition(
+        ob.PlannerTerminationCondition(stop), ob.timedPlannerTerminationCondition(budget)))
+    w = np.array([[s[0], s[1], s[2]] for s in path.getStates()], np.float64)
+    w[0], w[-1] = a, b
+    # the simplifier's own checks went through our validator, but trust only a fresh check
+    ok = checker.segments_free(w[:-1], w[1:])
+    if ok.all():
+        return w
+    if depth >= 3:
+        return None
+    pieces = [w[:1]]
+    for k in range(len(w) - 1):
+        if ok[k]:
+            pieces.append(w[k + 1:k + 2])
+            continue
+        sub = _rrt(w[k], w[k + 1], checker, time_limit_s, seed + 7919 * (k + 1), stop, simplify_time_s, depth + 1)
+        if sub is None:
+            return None
+        pieces.append(sub[1:])
+    return np.concatenate(pieces)
