@@ -1,0 +1,236 @@
+"""The inspection tour: visit every station once, on collision-free legs.
+
+method.md section 5: solve the TSP on straight-line distances, collision-check
+each edge of the tour, replace a blocked edge by an RRT path and its cost by the
+path's length, solve again, and repeat until the tour stops changing.
+
+Why the loop ends well: the cost matrix holds true leg lengths for the edges
+checked so far and straight-line distances (lower bounds of any path) for the
+rest. When a solved tour uses only checked edges, its cost is exact, and every
+other tour costs at least its lower bound; so the tour stops changing exactly
+when a round finds no unchecked edge, and (up to the TSP solver's own gap) no
+other tour is shorter on the true costs.
+
+Mission time (method.md): ``scan_s`` per station (no data while moving) plus
+the tour length at ``speed_m_s``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.paths import (ClearanceChecker, PlanningCancelled, PlanningError, _cancel_test,
+                                        describe_point, plan_path, polyline_length)
+
+SCAN_S = 5.0
+SPEED_M_S = 0.25
+
+
+def _no_emit(*_args) -> None:
+    pass
+
+
+@dataclass
+class Tour:
+    """A closed tour over ``stations`` (n, 3) metres.
+
+    ``order``: station indices in visiting order, starting at station 0; the
+    vehicle returns from the last to the first. ``legs[k]``: the polyline (m, 3)
+    from ``order[k]`` to ``order[(k + 1) % n]``, ends included (RRT waypoints
+    between them when the straight line was blocked); ``leg_lengths_m[k]`` its
+    length. ``blocked_edges``: station pairs whose straight line was blocked and
+    that RRT joined; ``unconnected_edges``: pairs that RRT could not join (the
+    tour avoids them). ``rounds``: TSP solves; ``converged``: the last solve
+    used only checked edges. ``seconds``: time spent in collision checks, RRT
+    and the TSP solver.
+    """
+
+    stations: np.ndarray
+    order: np.ndarray
+    legs: list
+    leg_lengths_m: np.ndarray
+    blocked_edges: list = field(default_factory=list)
+    unconnected_edges: list = field(default_factory=list)
+    rounds: int = 0
+    converged: bool = True
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def length_m(self) -> float:
+        return float(np.sum(self.leg_lengths_m))
+
+    def mission_time_s(self, scan_s: float = SCAN_S, speed_m_s: float = SPEED_M_S) -> float:
+        """Scan time at every station plus travel time along the tour (seconds)."""
+        if not (scan_s >= 0 and speed_m_s > 0):
+            raise InputError("the scan time must be zero or more seconds and the speed a positive number of m/s")
+        return scan_s * len(self.stations) + self.length_m / speed_m_s
+
+    def figures(self, scan_s: float = SCAN_S, speed_m_s: float = SPEED_M_S) -> dict:
+        """The tour's figures for the CLI's --json and for reports."""
+        return {"stations": int(len(self.stations)), "length_m": round(self.length_m, 3),
+                "mission_time_s": round(self.mission_time_s(scan_s, speed_m_s), 2),
+                "blocked_edges": len(self.blocked_edges), "unconnected_edges": len(self.unconnected_edges),
+                "rrt_waypoints": int(sum(len(leg) - 2 for leg in self.legs)),
+                "rounds": self.rounds, "converged": self.converged,
+                **{k: round(v, 3) for k, v in self.seconds.items()}}
+
+    def to_result(self) -> dict:
+        """As a Project.results entry ({"meta", "arrays"})."""
+        sizes = np.array([len(leg) for leg in self.legs], np.int64)
+        points = np.concatenate(self.legs) if self.legs else np.zeros((0, 3))
+        return {"meta": {"rounds": self.rounds, "converged": self.converged, "seconds": dict(self.seconds),
+                         "blocked_edges": [list(e) for e in self.blocked_edges],
+                         "unconnected_edges": [list(e) for e in self.unconnected_edges]},
+                "arrays": {"stations": np.asarray(self.stations, np.float64), "order": np.asarray(self.order, np.int64),
+                           "leg_sizes": sizes, "leg_points": np.asarray(points, np.float64),
+                           "leg_lengths_m": np.asarray(self.leg_lengths_m, np.float64)}}
+
+    @classmethod
+    def from_result(cls, result: dict) -> "Tour":
+        meta, arrays = result["meta"], result["arrays"]
+        cuts = np.cumsum(arrays["leg_sizes"])[:-1]
+        legs = np.split(arrays["leg_points"], cuts) if len(arrays["leg_sizes"]) else []
+        return cls(arrays["stations"], arrays["order"], list(legs), arrays["leg_lengths_m"],
+                   [tuple(e) for e in meta["blocked_edges"]], [tuple(e) for e in meta["unconnected_edges"]],
+                   int(meta["rounds"]), bool(meta["converged"]), dict(meta["seconds"]))
+
+
+def _default_solver():
+    from hullplanner_app.core.tsp import solve_tsp
+
+    return solve_tsp
+
+
+def _solve(tsp_solver: Callable, dist: np.ndarray, time_limit_s: float, seed: int) -> np.ndarray:
+    n = len(dist)
+    if n <= 3:  # every closed tour over three or fewer stations is the same
+        return np.arange(n)
+    order = np.asarray(tsp_solver(dist, time_limit_s, seed).order, np.int64).ravel()
+    if len(order) == n + 1 and order[0] == order[-1]:
+        order = order[:-1]
+    if len(order) != n or not np.array_equal(np.sort(order), np.arange(n)):
+        raise ValueError(f"the TSP solver returned {len(order)} indices that are not a tour over {n} stations")
+    return np.roll(order, -int(np.flatnonzero(order == 0)[0]))
+
+
+def _edges(order: np.ndarray) -> list[tuple[int, int]]:
+    n = len(order)
+    if n < 2:
+        return []
+    return [(int(min(order[k], order[(k + 1) % n])), int(max(order[k], order[(k + 1) % n]))) for k in range(n)]
+
+
+def _station_sentence(stations: np.ndarray, bad: list[tuple[int, str]]) -> str:
+    shown = "; ".join(f"station {i} {describe_point(stations[i])} {why}" for i, why in bad[:3])
+    more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+    if len(bad) == 1:
+        return f"{shown}, so the tour cannot visit it"
+    return f"{len(bad)} stations are not in free space: {shown}{more}"
+
+
+def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None = None, tsp_time_limit_s: float = 1.0,
+              rrt_time_limit_s: float = 1.0, max_rounds: int = 25, seed: int = 0, cancel=None,
+              emit: Callable = _no_emit) -> Tour:
+    """The shortest collision-free closed tour over ``stations`` (n, 3) that the
+    TSP-and-repair loop finds (see the module docstring).
+
+    ``tsp_solver(dist, time_limit_s, seed)`` returns an object with ``.order``
+    (default: core.tsp.solve_tsp). Raises PlanningError naming the stations
+    that are not free, or the station pairs of the final tour that RRT could
+    not join; PlanningCancelled when ``cancel`` (an Event or a callable) is set.
+    """
+    t_start = time.perf_counter()
+    stations = np.asarray(stations, np.float64)
+    if stations.ndim != 2 or stations.shape[1] < 3 or not len(stations):
+        raise InputError(f"the stations must be rows of x, y, z in metres, not an array of shape {stations.shape}")
+    stations = np.ascontiguousarray(stations[:, :3])
+    if not np.all(np.isfinite(stations)):
+        raise InputError("the stations hold coordinates that are not finite numbers")
+    if max_rounds < 1:
+        raise InputError("the tour repair needs at least one round")
+    stop = _cancel_test(cancel)
+    tsp_solver = _default_solver() if tsp_solver is None and len(stations) > 3 else tsp_solver
+    n = len(stations)
+    free = checker.points_free(stations)
+    if not free.all():
+        bad = [(int(i), checker.why_not_free(stations[i]) or "is not free") for i in np.flatnonzero(~free)]
+        raise PlanningError(_station_sentence(stations, bad), stations=[i for i, _ in bad])
+
+    dist = np.linalg.norm(stations[:, None, :] - stations[None, :, :], axis=2)
+    big = 10.0 * (float(dist.max()) + 1.0) * n  # a cost no tour pays if it can avoid it
+    legs: dict[tuple[int, int], np.ndarray] = {}  # (i, j), i < j -> polyline from i to j
+    blocked: list[tuple[int, int]] = []
+    failed: list[tuple[int, int]] = []
+    seconds = {"collision_checks_s": 0.0, "rrt_s": 0.0, "tsp_s": 0.0}
+    converged, rounds, order = False, 0, np.arange(n)
+    for rounds in range(1, max_rounds + 1):
+        if stop():
+            raise PlanningCancelled()
+        emit("progress", (rounds - 1) / max_rounds, f"Solving the tour (round {rounds})")
+        t0 = time.perf_counter()
+        order = _solve(tsp_solver, dist, tsp_time_limit_s, seed)
+        seconds["tsp_s"] += time.perf_counter() - t0
+        new = [e for e in dict.fromkeys(_edges(order)) if e not in legs and e not in failed]
+        if not new:
+            converged = True
+            break
+        t0 = time.perf_counter()
+        a, b = stations[[i for i, _ in new]], stations[[j for _, j in new]]
+        ok = checker.segments_free(a, b)
+        seconds["collision_checks_s"] += time.perf_counter() - t0
+        for (i, j), straight in zip(new, ok):
+            if straight:
+                legs[(i, j)] = np.stack([stations[i], stations[j]])
+        todo = [e for e, straight in zip(new, ok) if not straight]
+        t0 = time.perf_counter()
+        for k, (i, j) in enumerate(todo):
+            emit("progress", (rounds - 1 + k / len(todo)) / max_rounds,
+                 f"Planning around the hull from station {i} to station {j}")
+            try:
+                path = plan_path(stations[i], stations[j], checker, rrt_time_limit_s, seed, cancel,
+                                 names=(f"station {i}", f"station {j}"))
+            except PlanningCancelled:
+                raise
+            except PlanningError:
+                failed.append((i, j))
+                dist[i, j] = dist[j, i] = big
+                continue
+            legs[(i, j)] = path
+            blocked.append((i, j))
+            dist[i, j] = dist[j, i] = polyline_length(path)
+        seconds["rrt_s"] += time.perf_counter() - t0
+
+    bad = [e for e in _edges(order) if e in failed]
+    if bad:
+        i, j = bad[0]
+        more = f" (and {len(bad) - 1} more station pairs)" if len(bad) > 1 else ""
+        raise PlanningError(f"no collision-free path joins station {i} {describe_point(stations[i])} and station {j} "
+                            f"{describe_point(stations[j])} within {rrt_time_limit_s:g} s of RRT search{more}, "
+                            f"and the tour cannot avoid them", edges=bad)
+    tour_legs = []
+    for k in range(n if n > 1 else 0):
+        i, j = int(order[k]), int(order[(k + 1) % n])
+        leg = legs[(min(i, j), max(i, j))]
+        tour_legs.append(leg if i < j else leg[::-1].copy())
+    lengths = np.array([polyline_length(leg) for leg in tour_legs], np.float64)
+    seconds["total_s"] = time.perf_counter() - t_start
+    emit("progress", 1.0, "Tour done")
+    return Tour(stations, order, tour_legs, lengths, blocked, failed, rounds, converged, seconds)
+
+
+def plan_tour_job(vertices, faces, stations, clearance_m: float = 0.5, workspace_low=None, workspace_high=None,
+                  surface_z_m: float = 0.0, step_m: float | None = None, tsp_solver: Callable | None = None,
+                  tsp_time_limit_s: float = 1.0, rrt_time_limit_s: float = 1.0, max_rounds: int = 25,
+                  seed: int = 0, cancel_event=None, emit: Callable = _no_emit) -> Tour:
+    """``plan_tour`` for a worker process (pipeline.run_in_child, ui ProcessJob):
+    every argument pickles (mesh arrays, not open3d objects; ``tsp_solver`` a
+    module-level function); ``cancel_event`` a multiprocessing Event that OMPL's
+    termination condition polls, so cancelling stops a running RRT search."""
+    checker = ClearanceChecker((vertices, faces), clearance_m, workspace_low, workspace_high, surface_z_m, step_m)
+    return plan_tour(stations, checker, tsp_solver, tsp_time_limit_s, rrt_time_limit_s, max_rounds, seed,
+                     cancel_event, emit)
