@@ -205,13 +205,13 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
             dist[i, j] = dist[j, i] = polyline_length(path)
         seconds["rrt_s"] += time.perf_counter() - t0
 
-    bad = [e for e in _edges(order) if e in failed]
+    bad = [e for e in dict.fromkeys(_edges(order)) if e in failed]
     if bad:
         i, j = bad[0]
-        more = f" (and {len(bad) - 1} more station pairs)" if len(bad) > 1 else ""
+        more = f" (and {len(bad) - 1} more station pair{'s' if len(bad) > 2 else ''})" if len(bad) > 1 else ""
         raise PlanningError(f"no collision-free path joins station {i} {describe_point(stations[i])} and station {j} "
                             f"{describe_point(stations[j])} within {rrt_time_limit_s:g} s of RRT search{more}, "
-                            f"and the tour cannot avoid them", edges=bad)
+                            f"and the tour cannot avoid {'them' if len(bad) > 1 else 'it'}", edges=bad)
     tour_legs = []
     for k in range(n if n > 1 else 0):
         i, j = int(order[k]), int(order[(k + 1) % n])

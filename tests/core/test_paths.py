@@ -1,0 +1,231 @@
+"""Collision-checked legs, RRT detours and the tour repair loop.
+
+Every clearance claim is checked independently of the planner's checker: the
+wall's distance analytically (distance to an axis-aligned box), the stern's
+with a separate open3d scene, both sampled every centimetre along each leg.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.paths import (ClearanceChecker, PlanningCancelled, PlanningError, plan_path,
+                                        polyline_length)
+from hullplanner_app.core.pipeline import run_in_child
+from hullplanner_app.core.project import Project
+from hullplanner_app.core.stern import build_stern
+from hullplanner_app.core.tour import Tour, plan_tour, plan_tour_job
+from tests.core.tsp_standin import nn_two_opt
+
+WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
+BOX = dict(workspace_low=[-3, -4, -4], workspace_high=[3, 4, 1])
+
+
+def box_mesh(lo, hi) -> TriangleMesh:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    v = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return TriangleMesh(v, f)
+
+
+def dense(polyline: np.ndarray, spacing_m: float = 0.01) -> np.ndarray:
+    """Every centimetre along a polyline, corners included."""
+    out = [polyline[:1]]
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
+        out.append(a + np.linspace(0, 1, k + 1)[1:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def distance_to_wall(p: np.ndarray) -> np.ndarray:
+    """Exact distance from points to the solid wall box (0 inside)."""
+    return np.linalg.norm(np.maximum(np.maximum(WALL_LO - p, p - WALL_HI), 0.0), axis=1)
+
+
+@pytest.fixture(scope="module")
+def wall_checker():
+    return ClearanceChecker(box_mesh(WALL_LO, WALL_HI), 0.5, **BOX)
+
+
+def test_wall_blocks_the_straight_leg_and_rrt_goes_around(wall_checker):
+    a, b = np.array([-1.5, 0.0, -1.5]), np.array([1.5, 0.0, -1.5])
+    assert not wall_checker.segment_free(a, b)
+    path = plan_path(a, b, wall_checker, time_limit_s=2.0, seed=3)
+    assert np.allclose(path[0], a) and np.allclose(path[-1], b) and len(path) >= 3
+    assert polyline_length(path) > 3.0
+    d = distance_to_wall(dense(path))
+    # the stated guarantee, checked without the planner's checker
+    assert d.min() >= wall_checker.guaranteed_clearance_m - 1e-6
+    assert wall_checker.guaranteed_clearance_m >= 0.75 * 0.5
+    assert distance_to_wall(path).min() >= 0.5 - 1e-6  # the waypoints keep the full clearance
+    assert np.all(path[:, 2] <= 0.0)  # never above the water surface
+
+
+def test_free_space_and_segment_checks(wall_checker):
+    c = wall_checker
+    assert c.points_free([[-1.5, 0, -1.5], [0, 0, -1.5], [0.3, 0, -1.5], [-1.5, 0, 0.5], [-1.5, 5, -1]]).tolist() == \
+        [True, False, False, False, False]
+    assert "inside" in c.why_not_free([0, 0, -1.5])
+    assert "0.25 m from the hull" in c.why_not_free([0.3, 0, -1.5])
+    assert "above the water surface" in c.why_not_free([-1.5, 0, 0.5])
+    # beside the wall, and just too close to its end
+    assert c.segment_free([-1.5, 2.6, -1.5], [1.5, 2.6, -1.5])
+    assert not c.segment_free([-1.5, 2.4, -1.5], [1.5, 2.4, -1.5])
+    starts = np.array([[-1.5, 2.6, -1.5], [-1.5, 2.4, -1.5], [-1.5, 0, -3.6]])
+    ends = starts * [-1, 1, 1]
+    assert c.segments_free(starts, ends).tolist() == [True, False, True]
+
+
+def test_bad_checker_settings_are_one_sentence():
+    wall = box_mesh(WALL_LO, WALL_HI)
+    with pytest.raises(InputError, match="at most half the clearance"):
+        ClearanceChecker(wall, 0.5, step_m=0.3)
+    with pytest.raises(InputError, match="clearance must be a positive"):
+        ClearanceChecker(wall, 0.0)
+    with pytest.raises(InputError, match="workspace box is empty"):
+        ClearanceChecker(wall, 0.5, workspace_low=[-3, -3, 1], workspace_high=[3, 3, 2])
+
+
+def test_waypoint_inside_the_hull_is_named(wall_checker):
+    with pytest.raises(PlanningError) as info:
+        plan_path([0.0, 0.0, -1.5], [1.5, 0.0, -1.5], wall_checker, names=("station 4", "station 9"))
+    message = str(info.value)
+    assert message == "Station 4 (0.00, 0.00, -1.50) m is inside the mesh (inside the hull), " \
+                      "so no path can start or end there."
+
+
+def test_unreachable_goal_fails_naming_both_ends():
+    # a wall across the whole workspace: no way round
+    c = ClearanceChecker(box_mesh([-0.05, -10, -10], [0.05, 10, 0.5]), 0.5, **BOX)
+    with pytest.raises(PlanningError) as info:
+        plan_path([-1.5, 0, -1.5], [1.5, 0, -1.5], c, time_limit_s=0.3, names=("station 1", "station 2"))
+    assert str(info.value) == ("No collision-free path joins station 1 (-1.50, 0.00, -1.50) m and station 2 "
+                               "(1.50, 0.00, -1.50) m within 0.3 s of RRT search (clearance 0.5 m).")
+    # the tour names the pair it cannot avoid
+    with pytest.raises(PlanningError) as info:
+        plan_tour([[-1.5, 0, -1.5], [1.5, 0, -1.5]], c, rrt_time_limit_s=0.3)
+    assert str(info.value) == ("No collision-free path joins station 0 (-1.50, 0.00, -1.50) m and station 1 "
+                               "(1.50, 0.00, -1.50) m within 0.3 s of RRT search, and the tour cannot avoid it.")
+    assert info.value.edges == [(0, 1)]
+
+
+def test_cancel_stops_the_search(wall_checker):
+    c = ClearanceChecker(box_mesh([-0.05, -10, -10], [0.05, 10, 0.5]), 0.5, **BOX)
+    calls = []
+
+    def cancel():
+        calls.append(1)
+        return len(calls) > 3
+
+    with pytest.raises(PlanningCancelled):
+        plan_path([-1.5, 0, -1.5], [1.5, 0, -1.5], c, time_limit_s=600.0, cancel=cancel)
+
+
+@pytest.fixture(scope="module")
+def nantucket():
+    mesh = build_stern("nantucket")
+    checker = ClearanceChecker(mesh, 0.5)
+    pts, face = sample_surface(mesh, 40, seed=11)
+    stations = pts + 2.0 * mesh.face_normals()[face]  # 2 m stand-off along the outward normal
+    stations = stations[checker.points_free(stations)][:14]
+    return mesh, checker, stations
+
+
+def test_tour_repair_around_the_nantucket_stern(nantucket):
+    mesh, checker, stations = nantucket
+    tour = plan_tour(stations, checker, nn_two_opt, tsp_time_limit_s=0.5, rrt_time_limit_s=1.0, seed=0)
+    n = len(stations)
+    assert n >= 10 and sorted(tour.order.tolist()) == list(range(n)) and tour.order[0] == 0
+    assert tour.converged and tour.rounds >= 2  # the first straight-line tour crossed the hull
+    assert len(tour.blocked_edges) >= 1 and not tour.unconnected_edges
+    assert len(tour.legs) == n
+    for k, leg in enumerate(tour.legs):  # a closed chain through the stations in order
+        assert np.allclose(leg[0], stations[tour.order[k]]) and np.allclose(leg[-1], stations[tour.order[(k + 1) % n]])
+        assert tour.leg_lengths_m[k] == pytest.approx(np.linalg.norm(np.diff(leg, axis=0), axis=1).sum())
+    assert tour.length_m == pytest.approx(tour.leg_lengths_m.sum())
+    # independent dense check of every leg with a separate open3d scene
+    d = distance_to(mesh, np.concatenate([dense(leg) for leg in tour.legs]))
+    assert d.min() >= checker.guaranteed_clearance_m - 1e-4
+    assert tour.mission_time_s() == pytest.approx(5.0 * n + tour.length_m / 0.25)
+    assert tour.mission_time_s(scan_s=2.0, speed_m_s=0.5) == pytest.approx(2.0 * n + tour.length_m / 0.5)
+    # the repaired tour is no shorter than the straight-line tour it replaced
+    dist = np.linalg.norm(stations[:, None] - stations[None], axis=2)
+    assert tour.length_m >= nn_two_opt(dist, 0.5, 0).length - 1e-6
+
+
+def test_two_stations_on_opposite_sides_detour_both_ways(nantucket):
+    mesh, checker, _ = nantucket
+    # port and starboard of the keel, level with the propeller shaft: the straight line cuts the hull
+    stations = np.array([[-3.5, 4.0, -2.5], [3.5, 4.0, -2.5]])
+    tour = plan_tour(stations, checker, rrt_time_limit_s=2.0)
+    assert tour.blocked_edges == [(0, 1)]
+    assert all(len(leg) >= 3 for leg in tour.legs)
+    assert np.allclose(tour.legs[1], tour.legs[0][::-1])
+    assert tour.length_m > 2 * 7.0
+    d = distance_to(mesh, np.concatenate([dense(leg) for leg in tour.legs]))
+    assert d.min() >= checker.guaranteed_clearance_m - 1e-4
+
+
+def test_station_inside_the_hull_is_named(nantucket):
+    mesh, checker, stations = nantucket
+    bad = np.concatenate([stations[:2], [[0.0, 5.0, -1.0]], stations[2:4]])
+    with pytest.raises(PlanningError) as info:
+        plan_tour(bad, checker, nn_two_opt)
+    assert str(info.value) == ("Station 2 (0.00, 5.00, -1.00) m is inside the mesh (inside the hull), "
+                               "so the tour cannot visit it.")
+    assert info.value.stations == [2]
+
+
+def test_tour_survives_the_project_file(nantucket, tmp_path):
+    _, checker, stations = nantucket
+    tour = plan_tour(stations[:6], checker, nn_two_opt, tsp_time_limit_s=0.2)
+    project = Project("tour")
+    project.results["tour"] = tour.to_result()
+    back = Tour.from_result(Project.load(project.save(tmp_path / "t.hullproj")).results["tour"])
+    assert back.order.tolist() == tour.order.tolist() and back.length_m == pytest.approx(tour.length_m)
+    assert all(np.allclose(x, y) for x, y in zip(back.legs, tour.legs))
+    assert back.mission_time_s() == pytest.approx(tour.mission_time_s())
+
+
+def test_worker_process_plans_and_can_be_cancelled():
+    ctx = multiprocessing.get_context("spawn")
+    wall = box_mesh(WALL_LO, WALL_HI)
+    queue = ctx.Queue()
+    job = ctx.Process(target=run_in_child, args=(queue, plan_tour_job, (wall.vertices, wall.faces,
+                                                                         [[-1.5, 0, -1.5], [1.5, 0, -1.5]]),
+                                                 dict(BOX, clearance_m=0.5)))
+    job.start()
+    messages = [queue.get(timeout=120)]
+    while messages[-1][0] not in ("done", "error"):
+        messages.append(queue.get(timeout=120))
+    job.join(30)
+    assert messages[-1][0] == "done", messages[-1]
+    tour = messages[-1][1]
+    assert tour.blocked_edges == [(0, 1)] and distance_to_wall(dense(tour.legs[0])).min() >= 0.43
+    assert any(m[0] == "progress" for m in messages)
+
+    # no way round a full wall: the search would run for ten minutes unless the event stops it
+    full = box_mesh([-0.05, -10, -10], [0.05, 10, 0.5])
+    cancel = ctx.Event()
+    job = ctx.Process(target=run_in_child, args=(queue, plan_tour_job, (full.vertices, full.faces,
+                                                                         [[-1.5, 0, -1.5], [1.5, 0, -1.5]]),
+                                                 dict(BOX, clearance_m=0.5, rrt_time_limit_s=600.0,
+                                                      cancel_event=cancel)))
+    job.start()
+    message = queue.get(timeout=120)
+    while message[0] == "progress" and "Planning around" not in message[2]:
+        message = queue.get(timeout=120)
+    time.sleep(0.5)
+    cancel.set()
+    while message[0] not in ("done", "error"):
+        message = queue.get(timeout=60)
+    job.join(30)
+    assert message == ("error", "The path planning was cancelled.")
