@@ -1,0 +1,130 @@
+"""Tour repair (method.md section 5, "Tour") at SS Curtiss scale.
+
+Stations: points spread uniformly over the Curtiss stern's surface, moved 2 m
+out along the face normal (a sonar stand-off inside the 1-4 m window), kept
+where they are free (0.5 m clearance, the default workspace box, below the
+surface); about 100 and 300 of them, as many as a plan selects.
+
+Rows per size and seed:
+- straight-line tour (baseline): the TSP on Euclidean distances, no checks; its
+  length is a lower bound, but some of its edges cut through the stern;
+- patch only (baseline): that tour with each blocked edge replaced by an RRT
+  path, no re-solve (plan_tour with max_rounds=1);
+- repair loop (HullPlanner): re-solve with the feasible costs until the tour
+  stops changing.
+Every leg of the two feasible tours is re-checked independently (a separate
+open3d scene, a sample every centimetre): the least clearance is reported.
+
+    .venv/bin/python benchmarks/bench_paths.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hullplanner_app.core.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.paths import ClearanceChecker
+from hullplanner_app.core.stern import build_stern
+from hullplanner_app.core.tour import plan_tour
+
+STANDOFF_M = 2.0
+CLEARANCE_M = 0.5
+
+
+def tsp_solver():
+    """core.tsp's solver once merged; until then the tests' NN + 2-opt stand-in."""
+    try:
+        from hullplanner_app.core.tsp import solve_tsp
+
+        return solve_tsp, "core.tsp.solve_tsp"
+    except ImportError:
+        import sys
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from tests.core.tsp_standin import nn_two_opt
+
+        return nn_two_opt, "nearest neighbour + 2-opt stand-in (core.tsp not merged)"
+
+
+def stations_around(mesh, checker: ClearanceChecker, n: int, seed: int) -> np.ndarray:
+    pts, face = sample_surface(mesh, 3 * n, seed=seed)
+    st = pts + STANDOFF_M * mesh.face_normals()[face]
+    st = st[checker.points_free(st)]
+    if len(st) < n:
+        raise RuntimeError(f"only {len(st)} free stations of {3 * n} samples")
+    return st[:n]
+
+
+def dense_min_clearance(mesh, legs, spacing_m: float = 0.01) -> float:
+    pts = []
+    for leg in legs:
+        for a, b in zip(leg[:-1], leg[1:]):
+            k = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing_m)))
+            pts.append(a + np.linspace(0, 1, k + 1)[:, None] * (b - a))
+    return float(distance_to(mesh, np.concatenate(pts)).min())
+
+
+def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[dict]:
+    mesh = build_stern("curtiss")
+    solver, solver_name = tsp_solver()
+    rows = []
+    for n in sizes:
+        for seed in seeds:
+            checker = ClearanceChecker(mesh, CLEARANCE_M)
+            stations = stations_around(mesh, checker, n, seed)
+            dist = np.linalg.norm(stations[:, None] - stations[None], axis=2)
+            started = time.perf_counter()
+            straight = solver(dist, tsp_time_limit_s, seed)
+            straight_s = time.perf_counter() - started
+            order = np.asarray(straight.order)
+            crossing = int((~checker.segments_free(stations[order], stations[np.roll(order, -1)])).sum())
+            base = {"preset": "curtiss", "stations": n, "seed": seed, "tsp_solver": solver_name,
+                    "tsp_time_limit_s": tsp_time_limit_s}
+            rows.append({**base, "method": "straight-line tour (baseline, infeasible)",
+                         "length_m": round(float(straight.length), 2), "edges_through_the_stern": crossing,
+                         "total_s": round(straight_s, 3)})
+            for method, rounds in (("patch only (baseline, 1 round)", 1), ("repair loop (HullPlanner)", 25)):
+                checker = ClearanceChecker(mesh, CLEARANCE_M)
+                tour = plan_tour(stations, checker, solver, tsp_time_limit_s, 1.0, max_rounds=rounds, seed=seed)
+                fig = tour.figures()
+                rows.append({**base, "method": method, **fig,
+                             "rrt_legs_in_tour": int(sum(len(leg) > 2 for leg in tour.legs)),
+                             "distance_queries": int(checker.distance_queries),
+                             "detour_vs_straight_pct": round(100 * (tour.length_m / straight.length - 1), 2),
+                             "dense_min_clearance_m": round(dense_min_clearance(mesh, tour.legs), 4),
+                             "guaranteed_clearance_m": checker.guaranteed_clearance_m})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="100 stations, one seed (a smoke run)")
+    args = parser.parse_args()
+    rows = run((100,), (1,)) if args.quick else run()
+    print(f"{'n':>4} {'seed':>4} {'method':36} {'length m':>9} {'+%':>6} {'mission s':>9} {'blocked':>7} "
+          f"{'rrt legs':>8} {'rounds':>6} {'conv':>4} {'check s':>7} {'rrt s':>6} {'tsp s':>6} {'total s':>7} "
+          f"{'min clr':>7}")
+    for r in rows:
+        if "mission_time_s" not in r:
+            print(f"{r['stations']:4d} {r['seed']:4d} {r['method'][:36]:36} {r['length_m']:9.2f} {'':>6} {'':>9} "
+                  f"{r['edges_through_the_stern']:7d} (edges through the stern) {'':>30} {r['total_s']:7.2f}")
+            continue
+        print(f"{r['stations']:4d} {r['seed']:4d} {r['method'][:36]:36} {r['length_m']:9.2f} "
+              f"{r['detour_vs_straight_pct']:6.2f} {r['mission_time_s']:9.1f} {r['blocked_edges']:7d} "
+              f"{r['rrt_legs_in_tour']:8d} {r['rounds']:6d} {'y' if r['converged'] else 'n':>4} "
+              f"{r['collision_checks_s']:7.2f} {r['rrt_s']:6.2f} {r['tsp_s']:6.2f} {r['total_s']:7.2f} "
+              f"{r['dense_min_clearance_m']:7.3f}")
+    print(f"TSP solver: {rows[0]['tsp_solver']}; clearance {CLEARANCE_M} m, guaranteed by the checker "
+          f"{rows[1]['guaranteed_clearance_m']} m")
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "paths.json").write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
