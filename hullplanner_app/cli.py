@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh")
+COMMANDS = ("simulate", "info", "clean", "mesh", "tour")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,6 +78,23 @@ def _parser() -> argparse.ArgumentParser:
     mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
     mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     mesh.add_argument("--json", action="store_true")
+
+    tour = sub.add_parser("tour", help="a closed tour over stations, with RRT detours around the hull")
+    tour.add_argument("mesh", type=Path, help="the hull mesh to keep clear of")
+    tour.add_argument("stations", type=Path, help=".npy or .csv of station rows x, y, z[, heading] (m)")
+    tour.add_argument("-o", "--out", type=Path, help="write the tour (.json: order, legs with waypoints, times)")
+    tour.add_argument("--clearance", type=float, default=0.5, help="least distance to the mesh (m, default 0.5)")
+    tour.add_argument("--step", type=float, help="collision-check step (m, at most half the clearance)")
+    tour.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", help="workspace box (m; default mesh + 4 m)")
+    tour.add_argument("--surface-z", type=float, default=0.0, help="water surface height (m, default 0)")
+    tour.add_argument("--scan-s", type=float, default=5.0, help="scan time per station (s)")
+    tour.add_argument("--speed", type=float, default=0.25, help="travel speed (m/s)")
+    tour.add_argument("--tsp-time-limit", type=float, default=1.0, help="seconds per TSP solve")
+    tour.add_argument("--rrt-time-limit", type=float, default=1.0, help="seconds of RRT search per blocked edge")
+    tour.add_argument("--max-rounds", type=int, default=25, help="most TSP solves in the repair loop")
+    tour.add_argument("--seed", type=int, default=0)
+    tour.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of the mesh file")
+    tour.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
@@ -297,6 +314,23 @@ def cmd_mesh(args) -> dict:
     return figures
 
 
+def cmd_tour(args) -> dict:
+    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.paths import ClearanceChecker
+    from hullplanner_app.core.tour import plan_tour, read_stations, write_tour
+
+    box = _floats(args.box, 6, "--box") if args.box else None
+    checker = ClearanceChecker(read_mesh(args.mesh, units=args.units), args.clearance, box and box[:3],
+                               box and box[3:], args.surface_z, args.step)
+    tour = plan_tour(read_stations(args.stations), checker, None, args.tsp_time_limit, args.rrt_time_limit,
+                     args.max_rounds, args.seed)
+    figures = write_tour(args.out, tour, args.scan_s, args.speed) if args.out else tour.figures(args.scan_s, args.speed)
+    if not args.json:
+        print(f"Tour over {figures['stations']} stations: {figures['length_m']} m, {figures['mission_time_s']} s "
+              f"({figures['blocked_edges']} blocked edges planned around)" + (f"; wrote {args.out}" if args.out else ""))
+    return figures
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
@@ -305,7 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_gui(argv)
     args = _parser().parse_args(argv)
     try:
-        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh}[args.command](args)
+        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh,
+                   "tour": cmd_tour}[args.command](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2

@@ -234,3 +234,51 @@ def plan_tour_job(vertices, faces, stations, clearance_m: float = 0.5, workspace
     checker = ClearanceChecker((vertices, faces), clearance_m, workspace_low, workspace_high, surface_z_m, step_m)
     return plan_tour(stations, checker, tsp_solver, tsp_time_limit_s, rrt_time_limit_s, max_rounds, seed,
                      cancel_event, emit)
+
+
+def read_stations(path) -> np.ndarray:
+    """Stations (n, 3) metres from a .npy array or a text file (.csv, .txt, .xyz)
+    of rows x, y, z[, heading ...] separated by commas or spaces (lines starting
+    with # and a header line of names are skipped)."""
+    import os
+
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise InputError("does not exist", path)
+    try:
+        if path.lower().endswith(".npy"):
+            data = np.load(path, allow_pickle=False)
+        else:
+            with open(path, encoding="utf-8") as handle:
+                lines = [ln for ln in handle.read().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+            if lines and not any(ch.isdigit() for ch in lines[0].split(",")[0].split()[0]):
+                lines = lines[1:]  # a header of column names
+            data = np.array([[float(v) for v in ln.replace(",", " ").split()] for ln in lines], dtype=np.float64)
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise InputError(f"is not a table of station coordinates x, y, z in metres ({exc})", path) from None
+    if data.ndim != 2 or data.shape[1] < 3 or not len(data):
+        raise InputError(f"must hold rows of at least x, y, z in metres, not an array of shape {data.shape}", path)
+    if not np.all(np.isfinite(data[:, :3])):
+        raise InputError("holds station coordinates that are not finite numbers", path)
+    return np.ascontiguousarray(data[:, :3], dtype=np.float64)
+
+
+def write_tour(path, tour: Tour, scan_s: float = SCAN_S, speed_m_s: float = SPEED_M_S) -> dict:
+    """The tour as JSON (stations in visiting order, each leg's waypoints, lengths,
+    times), written atomically; returns the figures."""
+    import json
+
+    from hullplanner_app.core.atomic import atomic_write
+
+    figures = tour.figures(scan_s, speed_m_s)
+    doc = {"format": "hullplanner-tour", "version": 1, "scan_s": scan_s, "speed_m_s": speed_m_s, **figures,
+           "order": [int(i) for i in tour.order],
+           "stations_m": [[round(float(v), 4) for v in tour.stations[i]] for i in tour.order],
+           "legs": [{"from": int(tour.order[k]), "to": int(tour.order[(k + 1) % len(tour.order)]),
+                     "length_m": round(float(tour.leg_lengths_m[k]), 4),
+                     "travel_s": round(float(tour.leg_lengths_m[k]) / speed_m_s, 2),
+                     "waypoints_m": [[round(float(v), 4) for v in p] for p in leg]}
+                    for k, leg in enumerate(tour.legs)]}
+    with atomic_write(path, "w") as handle:
+        json.dump(doc, handle, indent=1)
+    return figures

@@ -229,3 +229,37 @@ def test_worker_process_plans_and_can_be_cancelled():
         message = queue.get(timeout=60)
     job.join(30)
     assert message == ("error", "The path planning was cancelled.")
+
+
+def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):
+    import json
+
+    from hullplanner_app.cli import main
+    from hullplanner_app.core.fileio import write_mesh
+
+    mesh, checker, _ = nantucket
+    write_mesh(tmp_path / "stern.ply", mesh)
+    (tmp_path / "stations.csv").write_text("x,y,z,heading\n-3.5,4.0,-2.5,0\n3.5,4.0,-2.5,3.14\n")
+    code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "stations.csv"), "-o", str(tmp_path / "t.json"),
+                 "--rrt-time-limit", "2", "--scan-s", "4", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    fig = json.loads(out)
+    assert fig["stations"] == 2 and fig["blocked_edges"] == 1 and fig["converged"]
+    assert fig["mission_time_s"] == pytest.approx(2 * 4 + fig["length_m"] / 0.25, abs=0.02)
+    doc = json.loads((tmp_path / "t.json").read_text())
+    legs = [np.array(leg["waypoints_m"]) for leg in doc["legs"]]
+    assert [(leg["from"], leg["to"]) for leg in doc["legs"]] == [(0, 1), (1, 0)]
+    assert sum(leg["length_m"] for leg in doc["legs"]) == pytest.approx(fig["length_m"], abs=1e-3)
+    assert distance_to(mesh, np.concatenate([dense(leg) for leg in legs])).min() >= checker.guaranteed_clearance_m - 1e-3
+
+    (tmp_path / "inside.csv").write_text("-3.5,4.0,-2.5\n0,5,-1\n")
+    code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "inside.csv"), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert err.strip() == "Station 1 (0.00, 5.00, -1.00) m is inside the mesh (inside the hull), so the tour cannot visit it."
+    code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "missing.csv"), "--box", "1,2,3", "--json"])
+    assert code == 2 and "--box needs 6 numbers" in capsys.readouterr().err
+    (tmp_path / "bad.csv").write_text("1,2\n3,4\n")
+    code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "bad.csv")])
+    assert code == 2 and "bad.csv: must hold rows of at least x, y, z" in capsys.readouterr().err
