@@ -11,7 +11,8 @@ Rows per size and seed:
 - patch only (baseline): that tour with each blocked edge replaced by an RRT
   path, no re-solve (plan_tour with max_rounds=1);
 - repair loop (HullPlanner): re-solve with the feasible costs until the tour
-  stops changing.
+  stops changing; the shortest of up to 4 RRT runs per blocked edge (and, as a
+  baseline, a single run).
 Every leg of the two feasible tours is re-checked independently (a separate
 open3d scene, a sample every centimetre): the least clearance is reported.
 
@@ -88,9 +89,12 @@ def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[d
             rows.append({**base, "method": "straight-line tour (baseline, infeasible)",
                          "length_m": round(float(straight.length), 2), "edges_through_the_stern": crossing,
                          "total_s": round(straight_s, 3)})
-            for method, rounds in (("patch only (baseline, 1 round)", 1), ("repair loop (HullPlanner)", 25)):
+            for method, rounds, attempts in (("patch only (baseline, 1 round)", 1, 4),
+                                             ("repair loop, 1 RRT run per edge", 25, 1),
+                                             ("repair loop (HullPlanner)", 25, 4)):
                 checker = ClearanceChecker(mesh, CLEARANCE_M)
-                tour = plan_tour(stations, checker, solver, tsp_time_limit_s, 1.0, max_rounds=rounds, seed=seed)
+                tour = plan_tour(stations, checker, solver, tsp_time_limit_s, 1.0, max_rounds=rounds, seed=seed,
+                                 rrt_attempts=attempts)
                 fig = tour.figures()
                 rows.append({**base, "method": method, **fig,
                              "rrt_legs_in_tour": int(sum(len(leg) > 2 for leg in tour.legs)),

@@ -27,6 +27,7 @@ OMPL's termination condition.
 from __future__ import annotations
 
 import math
+import time
 from typing import Callable
 
 import numpy as np
@@ -251,7 +252,8 @@ def polyline_length(waypoints) -> float:
 
 
 def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: int = 0, cancel=None,
-              simplify_time_s: float | None = None, names: tuple[str, str] | None = None) -> np.ndarray:
+              simplify_time_s: float | None = None, names: tuple[str, str] | None = None,
+              attempts: int = 4) -> np.ndarray:
     """A collision-free polyline from ``a`` to ``b`` (k, 3), both ends included.
 
     The straight segment is returned as is when it is free. Otherwise OMPL's
@@ -259,7 +261,9 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     and a motion validator that is ``checker.segment_free``), the path is
     simplified (shortcuts, vertex reduction), and every segment of the result is
     checked again; a segment that fails is re-planned, so the result always
-    passes ``checker.polyline_free``. ``names`` name the two ends in messages
+    passes ``checker.polyline_free``. One RRTConnect run picks a way round at
+    random (over or under a wall), so up to ``attempts`` runs share the time
+    limit and the shortest simplified path is kept. ``names`` name the two ends in messages
     (e.g. "station 3"). Raises PlanningError, naming both ends, when an end is
     not free or no path is found within ``time_limit_s``; PlanningCancelled when
     ``cancel`` (an Event or a callable) is set while searching.
@@ -275,7 +279,15 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     if checker.segment_free(a, b):
         return np.stack([a, b])
     stop = _cancel_test(cancel)
+    deadline = time.perf_counter() + time_limit_s
     path = _rrt(a, b, checker, time_limit_s, seed, stop, simplify_time_s)
+    for _ in range(max(0, int(attempts) - 1)):
+        left = deadline - time.perf_counter()
+        if path is None or left <= 0.05 * time_limit_s or stop():
+            break
+        other = _rrt(a, b, checker, left, seed, stop, simplify_time_s)
+        if other is not None and polyline_length(other) < polyline_length(path):
+            path = other
     if path is None:
         if stop():
             raise PlanningCancelled()

@@ -46,8 +46,9 @@ class Tour:
     length. ``blocked_edges``: station pairs whose straight line was blocked and
     that RRT joined; ``unconnected_edges``: pairs that RRT could not join (the
     tour avoids them). ``rounds``: TSP solves; ``converged``: the last solve
-    used only checked edges. ``seconds``: time spent in collision checks, RRT
-    and the TSP solver.
+    used only checked edges. The tour kept is the shortest feasible one of all
+    rounds (a heuristic TSP solver may find it before the last round).
+    ``seconds``: time spent in collision checks, RRT and the TSP solver.
     """
 
     stations: np.ndarray
@@ -135,12 +136,13 @@ def _station_sentence(stations: np.ndarray, bad: list[tuple[int, str]]) -> str:
 
 def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None = None, tsp_time_limit_s: float = 1.0,
               rrt_time_limit_s: float = 1.0, max_rounds: int = 25, seed: int = 0, cancel=None,
-              emit: Callable = _no_emit) -> Tour:
+              emit: Callable = _no_emit, rrt_attempts: int = 4) -> Tour:
     """The shortest collision-free closed tour over ``stations`` (n, 3) that the
     TSP-and-repair loop finds (see the module docstring).
 
     ``tsp_solver(dist, time_limit_s, seed)`` returns an object with ``.order``
-    (default: core.tsp.solve_tsp). Raises PlanningError naming the stations
+    (default: core.tsp.solve_tsp). ``rrt_attempts``: RRT runs per blocked edge
+    within ``rrt_time_limit_s``, the shortest kept. Raises PlanningError naming the stations
     that are not free, or the station pairs of the final tour that RRT could
     not join; PlanningCancelled when ``cancel`` (an Event or a callable) is set.
     """
@@ -168,6 +170,16 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     failed: list[tuple[int, int]] = []
     seconds = {"collision_checks_s": 0.0, "rrt_s": 0.0, "tsp_s": 0.0}
     converged, rounds, order = False, 0, np.arange(n)
+    best, best_length = None, np.inf  # the shortest tour seen whose every leg is known and feasible
+
+    def keep_if_best(candidate: np.ndarray) -> None:
+        nonlocal best, best_length
+        edges = _edges(candidate)
+        if all(e in legs for e in edges):
+            length = float(sum(dist[i, j] for i, j in edges))
+            if length < best_length - 1e-9:
+                best, best_length = candidate, length
+
     for rounds in range(1, max_rounds + 1):
         if stop():
             raise PlanningCancelled()
@@ -178,6 +190,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
         new = [e for e in dict.fromkeys(_edges(order)) if e not in legs and e not in failed]
         if not new:
             converged = True
+            keep_if_best(order)
             break
         t0 = time.perf_counter()
         a, b = stations[[i for i, _ in new]], stations[[j for _, j in new]]
@@ -193,7 +206,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
                  f"Planning around the hull from station {i} to station {j}")
             try:
                 path = plan_path(stations[i], stations[j], checker, rrt_time_limit_s, seed, cancel,
-                                 names=(f"station {i}", f"station {j}"))
+                                 names=(f"station {i}", f"station {j}"), attempts=rrt_attempts)
             except PlanningCancelled:
                 raise
             except PlanningError:
@@ -204,7 +217,10 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
             blocked.append((i, j))
             dist[i, j] = dist[j, i] = polyline_length(path)
         seconds["rrt_s"] += time.perf_counter() - t0
+        keep_if_best(order)
 
+    if best is not None:
+        order = best
     bad = [e for e in dict.fromkeys(_edges(order)) if e in failed]
     if bad:
         i, j = bad[0]
@@ -226,14 +242,14 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
 def plan_tour_job(vertices, faces, stations, clearance_m: float = 0.5, workspace_low=None, workspace_high=None,
                   surface_z_m: float = 0.0, step_m: float | None = None, tsp_solver: Callable | None = None,
                   tsp_time_limit_s: float = 1.0, rrt_time_limit_s: float = 1.0, max_rounds: int = 25,
-                  seed: int = 0, cancel_event=None, emit: Callable = _no_emit) -> Tour:
+                  seed: int = 0, rrt_attempts: int = 4, cancel_event=None, emit: Callable = _no_emit) -> Tour:
     """``plan_tour`` for a worker process (pipeline.run_in_child, ui ProcessJob):
     every argument pickles (mesh arrays, not open3d objects; ``tsp_solver`` a
     module-level function); ``cancel_event`` a multiprocessing Event that OMPL's
     termination condition polls, so cancelling stops a running RRT search."""
     checker = ClearanceChecker((vertices, faces), clearance_m, workspace_low, workspace_high, surface_z_m, step_m)
     return plan_tour(stations, checker, tsp_solver, tsp_time_limit_s, rrt_time_limit_s, max_rounds, seed,
-                     cancel_event, emit)
+                     cancel_event, emit, rrt_attempts)
 
 
 def read_stations(path) -> np.ndarray:
