@@ -84,6 +84,26 @@ def test_free_space_and_segment_checks(wall_checker):
     assert c.segments_free(starts, ends).tolist() == [True, False, True]
 
 
+def test_segment_check_guarantee_on_random_segments():
+    """Passed segments keep clearance - step/2 (checked exactly); segments that keep
+    the full clearance everywhere always pass."""
+    lo, hi = np.array([-1.0, -1.0, -2.005]), np.array([1.0, 1.0, -1.995])  # a plate 1 cm thick
+    c = ClearanceChecker(box_mesh(lo, hi), 0.4, step_m=0.2, workspace_low=[-3, -3, -4], workspace_high=[3, 3, 0])
+    rng = np.random.default_rng(4)
+    a = rng.uniform([-2.5, -2.5, -3.5], [2.5, 2.5, -0.5], (300, 3))
+    b = rng.uniform([-2.5, -2.5, -3.5], [2.5, 2.5, -0.5], (300, 3))
+    ends_free = c.points_free(a) & c.points_free(b)
+    a, b = a[ends_free], b[ends_free]
+    passed = c.segments_free(a, b)
+    assert passed.tolist() == [c.segment_free(p, q) for p, q in zip(a, b)]
+    least = np.array([np.linalg.norm(np.maximum(np.maximum(lo - d, d - hi), 0), axis=1).min()
+                      for d in (dense(np.stack([p, q])) for p, q in zip(a, b))])
+    assert 20 < passed.sum() < len(a) - 20  # both outcomes occur
+    assert c.guaranteed_clearance_m == pytest.approx(0.3)
+    assert least[passed].min() >= 0.3 - 1e-6
+    assert passed[least >= 0.4 + 1e-6].all()
+
+
 def test_bad_checker_settings_are_one_sentence():
     wall = box_mesh(WALL_LO, WALL_HI)
     with pytest.raises(InputError, match="at most half the clearance"):
