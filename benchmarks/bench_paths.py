@@ -16,7 +16,10 @@ Rows per size and seed:
 Every leg of the two feasible tours is re-checked independently (a separate
 open3d scene, a sample every centimetre): the least clearance is reported.
 
-    .venv/bin/python benchmarks/bench_paths.py [--quick]
+    .venv/bin/python benchmarks/bench_paths.py [--quick] [--tsp-time-limit S]
+
+The first straight-line row of a run includes the TSP solver's one-off
+compilation (numba) in its seconds.
 """
 
 from __future__ import annotations
@@ -108,8 +111,9 @@ def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[d
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="100 stations, one seed (a smoke run)")
+    parser.add_argument("--tsp-time-limit", type=float, default=1.0, help="seconds per TSP solve (default 1)")
     args = parser.parse_args()
-    rows = run((100,), (1,)) if args.quick else run()
+    rows = run((100,), (1,), args.tsp_time_limit) if args.quick else run(tsp_time_limit_s=args.tsp_time_limit)
     print(f"{'n':>4} {'seed':>4} {'method':36} {'length m':>9} {'+%':>6} {'mission s':>9} {'blocked':>7} "
           f"{'rrt legs':>8} {'rounds':>6} {'conv':>4} {'check s':>7} {'rrt s':>6} {'tsp s':>6} {'total s':>7} "
           f"{'min clr':>7}")
