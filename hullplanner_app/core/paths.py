@@ -263,10 +263,16 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     checked again; a segment that fails is re-planned, so the result always
     passes ``checker.polyline_free``. One RRTConnect run picks a way round at
     random (over or under a wall), so up to ``attempts`` runs share the time
-    limit and the shortest simplified path is kept. ``names`` name the two ends in messages
-    (e.g. "station 3"). Raises PlanningError, naming both ends, when an end is
-    not free or no path is found within ``time_limit_s``; PlanningCancelled when
-    ``cancel`` (an Event or a callable) is set while searching.
+    limit and the shortest simplified path is kept; each run's simplification
+    gets at most a quarter of that run's time (or ``simplify_time_s``).
+
+    ``names`` name the two ends in messages (e.g. "station 3"). Raises
+    PlanningError, naming both ends, when an end is not free or no path is
+    found within ``time_limit_s``; PlanningCancelled when ``cancel`` (an Event
+    or a callable) is set while searching. ``seed`` seeds OMPL's generator on
+    the first search of the process (OMPL allows it only once); later searches
+    continue that stream, so a whole run in a fresh process (a worker, the CLI)
+    repeats, except where a search is cut by its time limit (machine speed).
     """
     a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
     label_a, label_b = (f"{n} {describe_point(p)}" for n, p in zip(names or ("the waypoint",) * 2, (a, b)))
