@@ -13,8 +13,10 @@ Rows per size and seed:
 - repair loop (HullPlanner): re-solve with the feasible costs until the tour
   stops changing; the shortest of up to 4 RRT runs per blocked edge (and, as a
   baseline, a single run).
-Every leg of the two feasible tours is re-checked independently (a separate
-open3d scene, a sample every centimetre): the least clearance is reported.
+A second table plans blocked edges between near stations on their own, with
+one RRTConnect run and with the shortest of four. Every leg of the feasible
+tours is re-checked independently (a separate open3d scene, a sample every
+centimetre): the least clearance is reported.
 
     .venv/bin/python benchmarks/bench_paths.py [--quick] [--tsp-time-limit S]
 
@@ -73,6 +75,35 @@ def dense_min_clearance(mesh, legs, spacing_m: float = 0.01) -> float:
     return float(distance_to(mesh, np.concatenate(pts)).min())
 
 
+def detours(n_edges: int = 30, seed: int = 3) -> list[dict]:
+    """RRT detours alone: blocked edges between near stations (the kind a tour
+    uses), each planned with 1 RRTConnect run and with the shortest of 4."""
+    from scipy.spatial import cKDTree
+
+    from hullplanner_app.core.paths import plan_path, polyline_length
+
+    mesh = build_stern("curtiss")
+    checker = ClearanceChecker(mesh, CLEARANCE_M)
+    stations = stations_around(mesh, checker, 300, seed)
+    _, near = cKDTree(stations).query(stations, 9)
+    pairs = np.unique(np.sort(np.stack([np.repeat(np.arange(len(stations)), 8), near[:, 1:].ravel()], 1), 1), axis=0)
+    blocked = pairs[~checker.segments_free(stations[pairs[:, 0]], stations[pairs[:, 1]])][:n_edges]
+    rows = []
+    for attempts in (1, 4):
+        lengths, seconds = [], []
+        for i, j in blocked:
+            started = time.perf_counter()
+            path = plan_path(stations[i], stations[j], checker, 1.0, seed, attempts=attempts)
+            seconds.append(time.perf_counter() - started)
+            lengths.append(polyline_length(path) / np.linalg.norm(stations[j] - stations[i]))
+        rows.append({"preset": "curtiss", "method": f"RRT detour, {attempts} run(s) per edge",
+                     "blocked_near_edges": int(len(blocked)), "of_near_edges": int(len(pairs)),
+                     "mean_length_over_straight": round(float(np.mean(lengths)), 3),
+                     "max_length_over_straight": round(float(np.max(lengths)), 3),
+                     "mean_s": round(float(np.mean(seconds)), 3), "max_s": round(float(np.max(seconds)), 3)})
+    return rows
+
+
 def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[dict]:
     mesh = build_stern("curtiss")
     solver, solver_name = tsp_solver()
@@ -129,6 +160,12 @@ def main() -> None:
               f"{r['dense_min_clearance_m']:7.3f}")
     print(f"TSP solver: {rows[0]['tsp_solver']}; clearance {CLEARANCE_M} m, guaranteed by the checker "
           f"{rows[1]['guaranteed_clearance_m']} m")
+    extra = detours()
+    for r in extra:
+        print(f"{r['method']}: {r['blocked_near_edges']} blocked of {r['of_near_edges']} edges to the 8 nearest "
+              f"stations; length / straight mean {r['mean_length_over_straight']}, max "
+              f"{r['max_length_over_straight']}; seconds mean {r['mean_s']}, max {r['max_s']}")
+    rows += extra
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     (out / "paths.json").write_text(json.dumps(rows, indent=2))

@@ -155,6 +155,9 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
         raise InputError("the stations hold coordinates that are not finite numbers")
     if max_rounds < 1:
         raise InputError("the tour repair needs at least one round")
+    if not (rrt_time_limit_s > 0 and tsp_time_limit_s >= 0):
+        raise InputError("the RRT time limit must be a positive and the TSP time limit a non-negative "
+                         "number of seconds")
     stop = _cancel_test(cancel)
     tsp_solver = _default_solver() if tsp_solver is None and len(stations) > 3 else tsp_solver
     n = len(stations)
