@@ -326,6 +326,9 @@ def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: 
     scene = checker._scene
 
     def valid(state) -> bool:
+        # clearance only: the state space is the box, and the inside test is not
+        # needed because a tree grows from the free ends through checked motions,
+        # which never cross the surface (module docstring)
         q = np.array([[state[0], state[1], state[2]]], np.float32)
         checker.distance_queries += 1
         return bool(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0] >= clearance)
