@@ -77,6 +77,9 @@ def _parser() -> argparse.ArgumentParser:
     mesh.add_argument("--two-sided", default="", metavar="NAMES",
                       help="comma-separated components seen from one side only, duplicated to their far side")
     mesh.add_argument("--subdivide", type=float, metavar="EDGE_M", help="subdivide the final mesh to this edge length")
+    mesh.add_argument("--triangles-per-point", type=float, metavar="F",
+                      help="simplify the final mesh to F triangles per cleaned point, keeping it closed "
+                           "(default 0.2, like the published meshes; 0 keeps every triangle)")
     mesh.add_argument("--ground-truth", type=Path, help="a true mesh (with per-face components) to score against")
     mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
     mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
@@ -313,7 +316,8 @@ def cmd_mesh(args) -> dict:
             raise InputError(f"is not a .npy array of component ids ({exc})", labels_path) from None
     points, sensor, labels, names = component_inputs(project, mode)
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
-                                     [n for n in args.two_sided.split(",") if n], args.subdivide)
+                                     [n for n in args.two_sided.split(",") if n], args.subdivide,
+                                     args.triangles_per_point)
     final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
     write_mesh(args.out, final)
     if args.components_out:

@@ -104,6 +104,9 @@ class MeshSettings:
     subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
     min_points: int = 50  # components with fewer points are refused
     final_cell_m: float | None = 0.01  # finest final Poisson cell (thin blades survive); None: final_depth
+    # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
+    # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
+    triangles_per_point: float | None = 0.2
 
     def __post_init__(self) -> None:
         if not 5 <= int(self.final_depth) <= 13:
@@ -114,6 +117,8 @@ class MeshSettings:
             raise InputError(f"min_points must be at least 10, not {self.min_points}")
         if self.final_cell_m is not None and self.final_cell_m <= 0:
             raise InputError(f"final_cell_m must be positive, not {self.final_cell_m}")
+        if self.triangles_per_point is not None and self.triangles_per_point <= 0:
+            raise InputError(f"triangles_per_point must be positive, not {self.triangles_per_point}")
         self.final_depth = int(self.final_depth)
         self.min_points = int(self.min_points)
 
@@ -128,6 +133,7 @@ class MeshSettings:
             "subdivide_edge_m": self.subdivide_edge_m,
             "min_points": self.min_points,
             "final_cell_m": self.final_cell_m,
+            "triangles_per_point": self.triangles_per_point,
         }
 
     @classmethod
@@ -408,7 +414,7 @@ def final_depth_for(points: np.ndarray, settings: MeshSettings) -> int:
     return depth
 
 
-def _subdivide(mesh: o3d.geometry.TriangleMesh, target: float, max_rounds: int = 3) -> o3d.geometry.TriangleMesh:
+def _subdivide(mesh: o3d.geometry.TriangleMesh, target: float, max_rounds: int = 6) -> o3d.geometry.TriangleMesh:
     for _ in range(max_rounds):
         v, t = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
         edges = np.linalg.norm(v[t[:, [1, 2, 0]]] - v[t], axis=2)
@@ -715,6 +721,29 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
     return np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]])
 
 
+def simplify_closed(mesh: TriangleMesh, target_triangles: int, attempts: int = 4) -> TriangleMesh:
+    """Quadric decimation to about ``target_triangles``, kept only if the result is
+    still one watertight, manifold piece; otherwise a gentler target is tried, and
+    in the end the mesh is returned as it was. Flat plating loses triangles, thin
+    blades and edges keep theirs (the quadric error follows the shape)."""
+    from hullplanner_app.core.mesh_quality import mesh_topology
+
+    if mesh.n_triangles <= target_triangles:
+        return mesh
+    target = int(target_triangles)
+    for _ in range(attempts):
+        if target >= mesh.n_triangles:
+            break
+        simple = _from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(target)))
+        topo = mesh_topology(simple.vertices, simple.faces)
+        if topo["watertight"] and topo["pieces"] == 1:
+            if signed_volume(simple) < 0:
+                simple.faces = simple.faces[:, ::-1].copy()
+            return simple
+        target = int(target * 1.3)
+    return mesh
+
+
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
                     names: dict[int, str] | None = None, seed: int = 0,
@@ -789,6 +818,13 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     timings["dropped_area_m2"] = round(float(areas[lost].sum()), 4)
     m = _clean(_largest_piece(_to_o3d(mesh)))
     final = repair_manifold(_from_o3d(m))
+    timings["repair_s"] = time.perf_counter() - clock
+    if settings.triangles_per_point is not None and labelled_points is not None:
+        step(0.9, "simplifying the final mesh")
+        clock = time.perf_counter()
+        final = simplify_closed(final, max(1000, int(settings.triangles_per_point * len(labelled_points))))
+        timings["simplify_s"] = time.perf_counter() - clock
+    clock = time.perf_counter()
     if settings.subdivide_edge_m is not None:
         final = _from_o3d(_subdivide(_to_o3d(final), settings.subdivide_edge_m))
     if signed_volume(final) < 0:
@@ -796,7 +832,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     if labelled_points is not None and labels is not None:
         final.vertex_attributes["component"] = label_vertices(final.vertices, labelled_points, labels)
         final.component_names = dict(names or {})
-    timings["repair_and_label_s"] = time.perf_counter() - clock
+    timings["subdivide_and_label_s"] = time.perf_counter() - clock
     timings["final_depth"] = depth
     timings["final_samples"] = len(pts)
     return final

@@ -80,7 +80,8 @@ def component_inputs(project: Project, mode=None):
     return points, sensor, labels, names
 
 
-def settings_from_options(subsample=None, depth=None, final_depth=None, two_sided=(), subdivide=None):
+def settings_from_options(subsample=None, depth=None, final_depth=None, two_sided=(), subdivide=None,
+                          triangles_per_point=None):
     """MeshSettings from the CLI's options (None keeps a default)."""
     from dataclasses import replace
 
@@ -106,6 +107,10 @@ def settings_from_options(subsample=None, depth=None, final_depth=None, two_side
         if subdivide <= 0:
             raise InputError("--subdivide must be a positive edge length in metres")
         changes["subdivide_edge_m"] = subdivide
+    if triangles_per_point is not None:
+        if triangles_per_point < 0:
+            raise InputError("--triangles-per-point must be positive (0 keeps every triangle)")
+        changes["triangles_per_point"] = triangles_per_point or None
     return replace(settings, **changes)
 
 

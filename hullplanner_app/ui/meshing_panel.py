@@ -49,6 +49,16 @@ class MeshingPanel(QtWidgets.QWidget):
         self.subdivide.setSpecialValueText("off")
         self.subdivide.setToolTip("Subdivide the final mesh until its edges are this short (inspection granularity)")
         form.addRow("Subdivide to", self.subdivide)
+        self.simplify = QtWidgets.QDoubleSpinBox()
+        self.simplify.setRange(0.0, 5.0)
+        self.simplify.setDecimals(2)
+        self.simplify.setSingleStep(0.05)
+        self.simplify.setValue(defaults.triangles_per_point or 0.0)
+        self.simplify.setSpecialValueText("off")
+        self.simplify.setToolTip("Simplify the final mesh to this many triangles per cleaned point (0.2 gives meshes "
+                                 "like the published ones); it stays closed. Smaller meshes make uncertainty and "
+                                 "planning faster")
+        form.addRow("Triangles per point", self.simplify)
         layout.addLayout(form)
         row = QtWidgets.QHBoxLayout()
         self.run_button = QtWidgets.QPushButton("Mesh (Ctrl+M)")
@@ -144,9 +154,9 @@ class MeshingPanel(QtWidgets.QWidget):
         from hullplanner_app.core.meshing import MeshSettings
 
         self._read_table()
-        sub = self.subdivide.value()
+        sub, simple = self.subdivide.value(), self.simplify.value()
         return MeshSettings(default=self._default, per_component=dict(self._per), final_depth=self.final_depth.value(),
-                            subdivide_edge_m=sub if sub > 0 else None)
+                            subdivide_edge_m=sub if sub > 0 else None, triangles_per_point=simple if simple > 0 else None)
 
     # -- running --------------------------------------------------------------
     @property

@@ -283,3 +283,17 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     assert q["p95_error_m"] < 0.12  # measured 0.092
     assert timings["dropped_area_m2"] < 0.5
     assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
+    # simplified to about the published density (0.2 triangles per cleaned point), still closed
+    assert "simplify_s" in timings and final.n_triangles <= 0.2 * 1.3 ** 3 * len(points)
+
+
+def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
+    from hullplanner_app.core.meshing import simplify_closed
+
+    fine = _ball_truth()
+    simple = simplify_closed(fine, 2000)
+    assert 1000 <= simple.n_triangles <= 2000 * 1.3 ** 3 < fine.n_triangles
+    topo = mesh_topology(simple.vertices, simple.faces)
+    assert topo["watertight"] and topo["pieces"] == 1 and signed_volume(simple) > 0
+    assert np.abs(np.linalg.norm(simple.vertices, axis=1) - 1.0).max() < 0.02
+    assert simplify_closed(fine, 10 * fine.n_triangles) is fine
