@@ -1,0 +1,625 @@
+"""Tour of the inspection views: a symmetric TSP solver (Christofides, then iterated local search).
+
+method.md section 5 orders the chosen views into the shortest closed tour. The first tour
+is Christofides' (minimum spanning tree, minimum-weight perfect matching of its odd-degree
+vertices, Euler circuit, shortcuts): within 1.5 times the optimum on metric costs, and a
+good start for the local search. The local search is 2-opt plus Or-opt (segments of one
+to three cities moved, either way round) with neighbour lists and don't-look bits; the
+tour is then kicked with random segment-local double bridges (a move that 2-opt and
+Or-opt cannot undo in one step) and polished again, keeping the better tour: an iterated
+local search in the manner of chained Lin-Kernighan, run until the time limit.
+
+The inner loops are compiled with numba (pure Python would be several hundred times
+slower); the matching uses PyMatching's sparse-blossom implementation of Edmonds' exact
+minimum-weight perfect matching (networkx's pure Python blossom takes 4 s for the 220 odd
+vertices of a 450-city tree, more than the whole time budget). Both are permissively
+licensed (BSD, Apache 2.0); LKH and Concorde are not and are not used.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from hullplanner_app.core.errors import InputError
+
+#: Neighbour-list length for the local search: the nearest cities tried for each move.
+NEIGHBOURS = 10
+
+
+@dataclass
+class Tour:
+    """A closed tour: ``order`` visits every city once, returning to ``order[0]``.
+
+    ``length`` is in the units of the cost matrix, ``seconds`` the wall time spent,
+    ``iterations`` the number of kicks of the local search. For an open path
+    (``solve_tsp(..., open_path=True)``) ``length`` omits the closing edge.
+    """
+
+    order: np.ndarray
+    length: float
+    seconds: float
+    iterations: int
+    christofides_length: float
+    open_path: bool = False
+
+
+def tour_length(dist: np.ndarray, order: np.ndarray, closed: bool = True) -> float:
+    """Length of ``order`` under ``dist``, with the closing edge when ``closed``."""
+    order = np.asarray(order, dtype=np.int64)
+    if order.size < 2:
+        return float(dist[order[0], order[0]]) * 0.0 if order.size else 0.0
+    legs = dist[order[:-1], order[1:]].sum()
+    return float(legs + (dist[order[-1], order[0]] if closed else 0.0))
+
+
+# --------------------------------------------------------------------------- Christofides
+
+def minimum_spanning_tree(dist: np.ndarray) -> np.ndarray:
+    """Prim's algorithm on the dense matrix: (n-1, 2) edges. O(n^2), vectorised per step.
+
+    Own code rather than scipy's csgraph, which reads zero entries as missing edges and
+    so breaks on coincident cities.
+    """
+    n = dist.shape[0]
+    in_tree = np.zeros(n, dtype=bool)
+    in_tree[0] = True
+    best = dist[0].astype(np.float64, copy=True)
+    parent = np.zeros(n, dtype=np.int64)
+    edges = np.empty((n - 1, 2), dtype=np.int64)
+    best[0] = np.inf
+    for k in range(n - 1):
+        masked = np.where(in_tree, np.inf, best)
+        v = int(np.argmin(masked))
+        edges[k] = (parent[v], v)
+        in_tree[v] = True
+        closer = (~in_tree) & (dist[v] < best)
+        best[closer] = dist[v][closer]
+        parent[closer] = v
+    return edges
+
+
+def minimum_weight_perfect_matching(dist: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Exact minimum-weight perfect matching of ``vertices`` (even count) on the complete graph.
+
+    Returns (len(vertices)/2, 2) pairs of original city indices.
+    """
+    import pymatching  # imported here: it pulls in scipy.sparse and matplotlib's colour maps
+
+    m = vertices.size
+    if m == 0:
+        return np.empty((0, 2), dtype=np.int64)
+    if m == 2:
+        return vertices.reshape(1, 2).astype(np.int64)
+    sub = dist[np.ix_(vertices, vertices)]
+    iu, ju = np.triu_indices(m, 1)
+    weights = sub[iu, ju]
+    # PyMatching discretises the weights internally (to a fine integer grid); the tests
+    # check its matchings against networkx's exact blossom.
+    matching = pymatching.Matching()
+    for a, b, w in zip(iu.tolist(), ju.tolist(), weights.tolist()):
+        matching.add_edge(a, b, weight=w, merge_strategy="smallest-weight")
+    pairs = matching.decode_to_matched_dets_array(np.ones(m, dtype=np.uint8))
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    if pairs.shape[0] != m // 2 or (pairs < 0).any():
+        raise RuntimeError("the perfect matching of the odd-degree vertices is incomplete")
+    return vertices[pairs]
+
+
+def _euler_circuit(n: int, edges: np.ndarray) -> list[int]:
+    """Hierholzer's algorithm on a connected multigraph with all degrees even."""
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+    for k, (a, b) in enumerate(edges.tolist()):
+        adj[a].append((b, k))
+        adj[b].append((a, k))
+    used = np.zeros(len(edges), dtype=bool)
+    ptr = [0] * n
+    stack = [int(edges[0, 0])]
+    circuit: list[int] = []
+    while stack:
+        v = stack[-1]
+        while ptr[v] < len(adj[v]) and used[adj[v][ptr[v]][1]]:
+            ptr[v] += 1
+        if ptr[v] == len(adj[v]):
+            circuit.append(stack.pop())
+        else:
+            w, k = adj[v][ptr[v]]
+            used[k] = True
+            stack.append(w)
+    return circuit
+
+
+def christofides(dist: np.ndarray) -> np.ndarray:
+    """Christofides' tour (an order of all cities) for a symmetric cost matrix."""
+    n = dist.shape[0]
+    if n <= 3:
+        return np.arange(n, dtype=np.int64)
+    tree = minimum_spanning_tree(dist)
+    degree = np.bincount(tree.ravel(), minlength=n)
+    odd = np.flatnonzero(degree % 2 == 1)
+    pairs = minimum_weight_perfect_matching(dist, odd)
+    circuit = _euler_circuit(n, np.vstack([tree, pairs]))
+    seen = np.zeros(n, dtype=bool)
+    order = []
+    for v in circuit:
+        if not seen[v]:
+            seen[v] = True
+            order.append(v)
+    return np.asarray(order, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- local search (numba)
+
+@njit(cache=True)
+def _succ(tour, pos, c):
+    i = pos[c] + 1
+    if i == tour.size:
+        i = 0
+    return tour[i]
+
+
+@njit(cache=True)
+def _pred(tour, pos, c):
+    i = pos[c] - 1
+    if i < 0:
+        i = tour.size - 1
+    return tour[i]
+
+
+@njit(cache=True)
+def _step(tour, pos, c, forward):
+    return _succ(tour, pos, c) if forward else _pred(tour, pos, c)
+
+
+@njit(cache=True)
+def _reverse(tour, pos, i, j):
+    """Reverse the cyclic stretch of positions i..j; reverses the complement when shorter."""
+    n = tour.size
+    length = j - i
+    if length < 0:
+        length += n
+    length += 1
+    if 2 * length > n:  # the complement j+1 .. i-1 gives the same cycle, cheaper
+        i, j = j + 1, i - 1
+        if i >= n:
+            i -= n
+        if j < 0:
+            j += n
+        length = n - length
+    for _ in range(length // 2):
+        a = tour[i]
+        b = tour[j]
+        tour[i] = b
+        pos[b] = i
+        tour[j] = a
+        pos[a] = j
+        i += 1
+        if i == n:
+            i = 0
+        j -= 1
+        if j < 0:
+            j = n - 1
+
+
+@njit(cache=True)
+def _move2(tour, pos, a, b, c, d):
+    """2-opt: remove edges (a,b), (c,d), add (a,c), (b,d); b follows a and d follows c in one direction."""
+    if _succ(tour, pos, a) == b:
+        _reverse(tour, pos, pos[b], pos[c])
+    else:
+        _reverse(tour, pos, pos[a], pos[d])
+
+
+@njit(cache=True)
+def _push(queue, in_queue, head_tail, c):
+    if not in_queue[c]:
+        in_queue[c] = True
+        n = queue.size
+        queue[head_tail[1] % n] = c
+        head_tail[1] += 1
+
+
+@njit(cache=True)
+def _local_search(dist, neigh, tour, pos, queue, in_queue, head_tail):
+    """2-opt + Or-opt from the cities in the queue until none improves. Returns the gain."""
+    n = tour.size
+    k_neigh = neigh.shape[1]
+    total_gain = 0.0
+    eps = 1e-9
+    while head_tail[0] < head_tail[1]:
+        a = queue[head_tail[0] % n]
+        head_tail[0] += 1
+        in_queue[a] = False
+        improved = True
+        while improved:
+            improved = False
+            # ---- 2-opt, both orientations
+            for fw in (True, False):
+                b = _step(tour, pos, a, fw)
+                dab = dist[a, b]
+                for k in range(k_neigh):
+                    c = neigh[a, k]
+                    g1 = dab - dist[a, c]
+                    if g1 <= eps:
+                        break
+                    d = _step(tour, pos, c, fw)
+                    if c == b or d == a:
+                        continue
+                    delta = g1 + dist[c, d] - dist[b, d]
+                    if delta > eps:
+                        _move2(tour, pos, a, b, c, d)
+                        total_gain += delta
+                        _push(queue, in_queue, head_tail, a)
+                        _push(queue, in_queue, head_tail, b)
+                        _push(queue, in_queue, head_tail, c)
+                        _push(queue, in_queue, head_tail, d)
+                        improved = True
+                        break
+                if improved:
+                    break
+            if improved:
+                continue
+            # ---- Or-opt: move the segment of 1..3 cities starting at a (in either direction)
+            for fw in (True, False):
+                for seg_len in range(1, 4):
+                    if seg_len + 3 > n:
+                        break
+                    s1 = a
+                    s2 = a
+                    for _ in range(seg_len - 1):
+                        s2 = _step(tour, pos, s2, fw)
+                    p = _step(tour, pos, s1, not fw)
+                    nx = _step(tour, pos, s2, fw)
+                    g_remove = dist[p, s1] + dist[s2, nx] - dist[p, nx]
+                    if g_remove <= eps:
+                        continue
+                    for end in range(2):
+                        s = s1 if end == 0 else s2
+                        for k in range(k_neigh):
+                            t = neigh[s, k]
+                            if dist[s, t] >= g_remove:
+                                break
+                            # skip cities inside the segment
+                            inside = False
+                            x = s1
+                            for _ in range(seg_len):
+                                if x == t:
+                                    inside = True
+                                x = _step(tour, pos, x, fw)
+                            if inside:
+                                continue
+                            for side in range(2):
+                                # insertion edge (c, cn) with cn following c in direction fw
+                                if side == 0:
+                                    c = t
+                                    cn = _step(tour, pos, t, fw)
+                                else:
+                                    cn = t
+                                    c = _step(tour, pos, t, not fw)
+                                if c == s2 or cn == s1 or cn == p or c == nx:
+                                    continue
+                                # c ... s2..s1 ... cn  (reversed) or  c s1..s2 cn (kept)
+                                add_rev = dist[c, s2] + dist[s1, cn] - dist[c, cn]
+                                add_fwd = dist[c, s1] + dist[s2, cn] - dist[c, cn]
+                                reverse_it = add_rev <= add_fwd
+                                add = add_rev if reverse_it else add_fwd
+                                delta = g_remove - add
+                                if delta > eps:
+                                    # tour (direction fw): p S nx ... c cn ... -> p nx ... c S' cn
+                                    _move2(tour, pos, p, s1, c, cn)      # p c ... nx s2..s1 cn
+                                    _move2(tour, pos, p, c, nx, s2)      # p nx ... c s2..s1 cn
+                                    if not reverse_it and seg_len > 1:
+                                        _move2(tour, pos, c, s2, s1, cn)  # c s1..s2 cn
+                                    total_gain += delta
+                                    _push(queue, in_queue, head_tail, p)
+                                    _push(queue, in_queue, head_tail, nx)
+                                    _push(queue, in_queue, head_tail, c)
+                                    _push(queue, in_queue, head_tail, cn)
+                                    _push(queue, in_queue, head_tail, s1)
+                                    _push(queue, in_queue, head_tail, s2)
+                                    improved = True
+                                    break
+                            if improved:
+                                break
+                        if improved:
+                            break
+                    if improved:
+                        break
+                if improved:
+                    break
+    return total_gain
+
+
+@njit(cache=True)
+def _tour_cost(dist, tour):
+    n = tour.size
+    total = 0.0
+    for i in range(n - 1):
+        total += dist[tour[i], tour[i + 1]]
+    return total + dist[tour[n - 1], tour[0]]
+
+
+@njit(cache=True)
+def _seed_numba(seed):
+    np.random.seed(seed)
+
+
+@njit(cache=True)
+def _optimise_all(dist, neigh, tour):
+    """Local search from every city (the first descent). Returns the tour's cost."""
+    n = tour.size
+    pos = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        pos[tour[i]] = i
+    queue = np.empty(n, dtype=np.int64)
+    in_queue = np.zeros(n, dtype=np.bool_)
+    head_tail = np.zeros(2, dtype=np.int64)
+    for i in range(n):
+        _push(queue, in_queue, head_tail, tour[i])
+    _local_search(dist, neigh, tour, pos, queue, in_queue, head_tail)
+    return _tour_cost(dist, tour)
+
+
+@njit(cache=True)
+def _kicks(dist, neigh, tour, cost, n_kicks, max_segment):
+    """``n_kicks`` rounds of: segment-local double bridge, local search, keep if not worse.
+
+    ``tour`` is updated in place with the best tour; returns its cost.
+    """
+    n = tour.size
+    pos = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        pos[tour[i]] = i
+    best_tour = tour.copy()
+    queue = np.empty(n, dtype=np.int64)
+    in_queue = np.zeros(n, dtype=np.bool_)
+    head_tail = np.zeros(2, dtype=np.int64)
+    buf = np.empty(n, dtype=np.int64)
+    for _ in range(n_kicks):
+        # Double bridge A B C D -> A C B D with B and C short segments after a random start:
+        # B = positions i+1 .. i+l1, C = i+l1+1 .. i+l1+l2.
+        l1 = 1 + np.random.randint(max_segment)
+        l2 = 1 + np.random.randint(max_segment)
+        i = np.random.randint(n)
+        a0 = tour[i]
+        b0 = tour[(i + 1) % n]
+        b1 = tour[(i + l1) % n]
+        c0 = tour[(i + l1 + 1) % n]
+        c1 = tour[(i + l1 + l2) % n]
+        d0 = tour[(i + l1 + l2 + 1) % n]
+        delta = (dist[a0, c0] + dist[c1, b0] + dist[b1, d0]
+                 - dist[a0, b0] - dist[b1, c0] - dist[c1, d0])
+        for k in range(l2):
+            buf[k] = tour[(i + l1 + 1 + k) % n]
+        for k in range(l1):
+            buf[l2 + k] = tour[(i + 1 + k) % n]
+        for k in range(l1 + l2):
+            j = (i + 1 + k) % n
+            tour[j] = buf[k]
+            pos[buf[k]] = j
+        for c in (a0, b0, b1, c0, c1, d0):
+            _push(queue, in_queue, head_tail, c)
+        gain = _local_search(dist, neigh, tour, pos, queue, in_queue, head_tail)
+        new_cost = cost + delta - gain
+        if new_cost <= cost + 1e-9:
+            if new_cost < cost - 1e-9:
+                # re-sum now and then so rounding cannot drift
+                new_cost = _tour_cost(dist, tour)
+            cost = new_cost
+            best_tour[:] = tour
+        else:
+            tour[:] = best_tour
+            for k in range(n):
+                pos[tour[k]] = k
+    return cost
+
+
+def neighbour_lists(dist: np.ndarray, k: int = NEIGHBOURS) -> np.ndarray:
+    """(n, k) nearest other cities of each city, nearest first."""
+    n = dist.shape[0]
+    k = min(k, n - 1)
+    d = dist.astype(np.float64, copy=True)
+    np.fill_diagonal(d, np.inf)
+    part = np.argpartition(d, k - 1, axis=1)[:, :k]
+    rows = np.arange(n)[:, None]
+    order = np.argsort(d[rows, part], axis=1, kind="stable")
+    return np.ascontiguousarray(part[rows, order].astype(np.int64))
+
+
+def local_search(dist: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """2-opt + Or-opt descent from ``order`` to a local optimum (no kicks)."""
+    dist = np.ascontiguousarray(dist, dtype=np.float64)
+    tour = np.ascontiguousarray(order, dtype=np.int64).copy()
+    if tour.size >= 5:
+        _optimise_all(dist, neighbour_lists(dist), tour)
+    return tour
+
+
+# --------------------------------------------------------------------------- public API
+
+def _validate(dist) -> np.ndarray:
+    try:
+        d = np.asarray(dist, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputError("the cost matrix is not numeric") from None
+    if d.ndim != 2 or d.shape[0] != d.shape[1] or d.shape[0] < 1:
+        raise InputError(f"the cost matrix must be square with at least one city, not of shape {d.shape}")
+    if not np.isfinite(d).all():
+        raise InputError("the cost matrix has entries that are not finite")
+    if (d < 0).any():
+        raise InputError("the cost matrix has negative entries")
+    scale = max(1.0, float(np.abs(d).max()))
+    if np.abs(d - d.T).max() > 1e-9 * scale:
+        raise InputError("the cost matrix is not symmetric (this solver is for symmetric tours)")
+    d = 0.5 * (d + d.T)
+    np.fill_diagonal(d, 0.0)
+    return np.ascontiguousarray(d)
+
+
+def _brute_force(d: np.ndarray) -> np.ndarray:
+    n = d.shape[0]
+    best, best_len = None, np.inf
+    for perm in itertools.permutations(range(1, n)):
+        if perm[0] > perm[-1]:
+            continue  # each cycle once, not in both directions
+        order = (0,) + perm
+        length = tour_length(d, np.asarray(order))
+        if length < best_len:
+            best, best_len = order, length
+    return np.asarray(best, dtype=np.int64)
+
+
+def _rotate(order: np.ndarray, start: int) -> np.ndarray:
+    k = int(np.flatnonzero(order == start)[0])
+    return np.roll(order, -k)
+
+
+def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, open_path: bool = False,
+              max_iterations: int | None = None) -> Tour:
+    """Shortest closed tour (or open path) through all cities of a symmetric cost matrix.
+
+    Christofides gives the first tour; 2-opt + Or-opt with double-bridge kicks improves it
+    until ``time_limit_s`` (wall seconds, the whole call) or ``max_iterations`` kicks.
+    The returned order starts at ``start``. With ``open_path`` the result is the shortest
+    Hamiltonian path found that starts at ``start`` (any end); ``length`` and
+    ``christofides_length`` then have no closing edge. The same seed and
+    ``max_iterations`` give the same tour; with only a time limit the result depends on
+    the machine's speed.
+    """
+    t0 = time.perf_counter()
+    d = _validate(dist)
+    n = d.shape[0]
+    try:
+        time_limit_s = float(time_limit_s)
+    except (TypeError, ValueError):
+        raise InputError("the time limit must be a number of seconds") from None
+    if not np.isfinite(time_limit_s) or time_limit_s < 0:
+        raise InputError("the time limit must be a non-negative number of seconds")
+    if not 0 <= int(start) < n:
+        raise InputError(f"the start city {start} is not one of the {n} cities")
+    if max_iterations is not None and max_iterations < 0:
+        raise InputError("the iteration limit cannot be negative")
+    start = int(start)
+    if not open_path:
+        order, first, iterations = _solve(d, t0 + time_limit_s, seed, max_iterations)
+        order = _rotate(order, start)
+        return Tour(order=order, length=tour_length(d, order), seconds=time.perf_counter() - t0,
+                    iterations=iterations, christofides_length=tour_length(d, first))
+    if n <= 2:
+        order = _rotate(np.arange(n, dtype=np.int64), start)
+        length = tour_length(d, order, closed=False)
+        return Tour(order=order, length=length, seconds=time.perf_counter() - t0, iterations=0,
+                    christofides_length=length, open_path=True)
+    # A dummy city joined to the start at no cost and to every other city at a cost M
+    # larger than any edge: the best tour through it is the best path from the start.
+    big = 2.0 * float(d.max()) + 1.0
+    ext = np.full((n + 1, n + 1), big)
+    ext[:n, :n] = d
+    ext[n, start] = ext[start, n] = 0.0
+    ext[n, n] = 0.0
+    cycle, first, iterations = _solve(ext, t0 + time_limit_s, seed, max_iterations)
+    paths = []
+    for c in (cycle, first):
+        path = _rotate(c, n)[1:]
+        if path[0] != start:
+            path = path[::-1]
+        if path[0] != start:  # the dummy ended up away from the start: cut the cycle at the start
+            path = _rotate(path, start)
+        paths.append(np.ascontiguousarray(path))
+    return Tour(order=paths[0], length=tour_length(d, paths[0], closed=False), seconds=time.perf_counter() - t0,
+                iterations=iterations, christofides_length=tour_length(d, paths[1], closed=False), open_path=True)
+
+
+def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None):
+    """(best order, Christofides order, kicks) for a validated symmetric matrix."""
+    n = d.shape[0]
+    if n <= 3:
+        order = np.arange(n, dtype=np.int64)
+        return order, order, 0
+    first = christofides(d)
+    if n <= 8:
+        return _brute_force(d), first, 0
+    neigh = neighbour_lists(d)
+    tour = first.copy()
+    cost = _optimise_all(d, neigh, tour)
+    _seed_numba(int(seed) % (2**32))
+    max_segment = max(1, min(50, n // 8))
+    iterations = 0
+    batch = 64
+    while True:
+        if max_iterations is not None:
+            batch = min(batch, max_iterations - iterations)
+            if batch <= 0:
+                break
+        now = time.perf_counter()
+        if now >= deadline:
+            break
+        cost = _kicks(d, neigh, tour, cost, batch, max_segment)
+        iterations += batch
+        spent = time.perf_counter() - now
+        # size the next batch to about 20 ms, or to what is left of the time
+        per_kick = max(spent / batch, 1e-7)
+        batch = int(max(1, min(0.02, deadline - time.perf_counter()) / per_kick))
+    return tour, first, iterations
+
+
+def two_opt_nearest_neighbour(dist, seed_city: int = 0) -> Tour:
+    """The baseline the benchmark compares against: nearest-neighbour tour, then plain 2-opt.
+
+    Plain means first-improvement 2-opt over all pairs until no move improves, with no
+    neighbour lists, Or-opt or kicks (the textbook method).
+    """
+    t0 = time.perf_counter()
+    d = _validate(dist)
+    n = d.shape[0]
+    order = _nearest_neighbour(d, int(seed_city))
+    first = tour_length(d, order)
+    if n >= 4:
+        _two_opt_full(d, order)
+    return Tour(order=order, length=tour_length(d, order), seconds=time.perf_counter() - t0, iterations=0,
+                christofides_length=first)
+
+
+def _nearest_neighbour(d: np.ndarray, first: int) -> np.ndarray:
+    n = d.shape[0]
+    visited = np.zeros(n, dtype=bool)
+    order = np.empty(n, dtype=np.int64)
+    c = first
+    for i in range(n):
+        order[i] = c
+        visited[c] = True
+        if i < n - 1:
+            row = np.where(visited, np.inf, d[c])
+            c = int(np.argmin(row))
+    return order
+
+
+@njit(cache=True)
+def _two_opt_full(d, tour):
+    n = tour.size
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n - 1):
+            a = tour[i]
+            b = tour[i + 1]
+            for j in range(i + 2, n if i > 0 else n - 1):
+                c = tour[j]
+                e = tour[(j + 1) % n]
+                delta = d[a, c] + d[b, e] - d[a, b] - d[c, e]
+                if delta < -1e-9:
+                    lo = i + 1
+                    hi = j
+                    while lo < hi:
+                        tmp = tour[lo]
+                        tour[lo] = tour[hi]
+                        tour[hi] = tmp
+                        lo += 1
+                        hi -= 1
+                    a = tour[i]
+                    b = tour[i + 1]
+                    improved = True
