@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh")
+COMMANDS = ("simulate", "info", "clean", "mesh", "tsp")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -83,6 +83,13 @@ def _parser() -> argparse.ArgumentParser:
     info.add_argument("file", type=Path)
     info.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     info.add_argument("--json", action="store_true")
+
+    tsp = sub.add_parser("tsp", help="solve a TSPLIB instance with the tour solver (to check it against published optima)")
+    tsp.add_argument("file", type=Path, help="a symmetric TSPLIB .tsp file")
+    tsp.add_argument("--time-limit", type=float, default=2.0, metavar="S", help="seconds for the search (default 2)")
+    tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
+    tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
+    tsp.add_argument("--json", action="store_true")
     return parser
 
 
@@ -297,6 +304,17 @@ def cmd_mesh(args) -> dict:
     return figures
 
 
+def cmd_tsp(args) -> dict:
+    from hullplanner_app.core.tsp import solve_tsplib_file
+
+    figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out)
+    if not args.json:
+        gap = f" ({figures['gap_pct']:+.2f} % from the optimum {figures['optimal']})" if figures["optimal"] else ""
+        print(f"{figures['name']}: {figures['n']} cities, length {figures['length']:g}{gap} in "
+              f"{figures['seconds']:.2f} s; Christofides {figures['christofides_length']:g}")
+    return figures
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
@@ -305,7 +323,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_gui(argv)
     args = _parser().parse_args(argv)
     try:
-        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh}[args.command](args)
+        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh,
+                   "tsp": cmd_tsp}[args.command](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2

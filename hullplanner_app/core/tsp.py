@@ -478,6 +478,35 @@ def _rotate(order: np.ndarray, start: int) -> np.ndarray:
     return np.roll(order, -k)
 
 
+_COMPILED = False
+
+
+def ensure_compiled() -> float:
+    """Compile (or load from numba's cache) the local-search kernels; returns the seconds spent.
+
+    The first call in a process costs about 0.5 s with a warm numba cache and 3 to 5 s
+    without one (a fresh install, or after an upgrade); later calls cost nothing.
+    solve_tsp calls it before it starts its clock, so that the time limit goes to the
+    search and not to this one-off step.
+    """
+    global _COMPILED
+    if _COMPILED:
+        return 0.0
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(0)
+    pts = rng.random((12, 2))
+    d = np.ascontiguousarray(np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1)))
+    neigh = neighbour_lists(d)
+    tour = np.arange(12, dtype=np.int64)
+    cost = _optimise_all(d, neigh, tour)
+    _seed_numba(0)
+    _kicks(d, neigh, tour, cost, 2, 1)
+    _two_opt_full(d, np.arange(12, dtype=np.int64))
+    minimum_weight_perfect_matching(d, np.arange(4))  # imports pymatching
+    _COMPILED = True
+    return time.perf_counter() - t0
+
+
 def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, open_path: bool = False,
               max_iterations: int | None = None) -> Tour:
     """Shortest closed tour (or open path) through all cities of a symmetric cost matrix.
@@ -488,8 +517,10 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
     Hamiltonian path found that starts at ``start`` (any end); ``length`` and
     ``christofides_length`` then have no closing edge. The same seed and
     ``max_iterations`` give the same tour; with only a time limit the result depends on
-    the machine's speed.
+    the machine's speed. The one-off compilation of the kernels (ensure_compiled) is
+    done before the clock starts and is not in ``seconds``.
     """
+    ensure_compiled()
     t0 = time.perf_counter()
     d = _validate(dist)
     n = d.shape[0]
@@ -623,3 +654,43 @@ def _two_opt_full(d, tour):
                     a = tour[i]
                     b = tour[i + 1]
                     improved = True
+
+
+def solve_tsplib_file(path, time_limit_s: float = 2.0, seed: int = 0, tour_out=None) -> dict:
+    """Solve a TSPLIB file and return the CLI's figures (lengths by the TSPLIB rules).
+
+    Keys: name, n, edge_weight_type, length, seconds (the solve), compile_seconds (the
+    one-off kernel compilation in this process, not in seconds), iterations,
+    christofides_length, optimal (published optimum or None), gap_pct and
+    christofides_gap_pct (or None), order (1-based, as TSPLIB).
+    """
+    from hullplanner_app.core.atomic import atomic_write
+    from hullplanner_app.core.tsplib import read_tsplib
+
+    if not np.isfinite(time_limit_s) or time_limit_s < 0:
+        raise InputError("--time-limit must be a non-negative number of seconds")
+    inst = read_tsplib(path)
+    compile_s = ensure_compiled()
+    tour = solve_tsp(inst.distance_matrix(), time_limit_s=time_limit_s, seed=seed)
+    length = int(round(tour.length))
+    optimal = inst.optimal_length
+    figures = {
+        "name": inst.name, "n": inst.dimension, "edge_weight_type": inst.edge_weight_type,
+        "length": length, "seconds": round(tour.seconds, 3), "iterations": tour.iterations,
+        "christofides_length": int(round(tour.christofides_length)), "optimal": optimal,
+        "gap_pct": None if not optimal else round(100.0 * (length - optimal) / optimal, 3),
+        "christofides_gap_pct": None if not optimal else
+        round(100.0 * (tour.christofides_length - optimal) / optimal, 3),
+        "compile_seconds": round(compile_s, 3),
+        "order": (tour.order + 1).tolist(),
+    }
+    if tour_out is not None:
+        lines = [f"NAME : {inst.name}.tour", "TYPE : TOUR", f"COMMENT : length {length}",
+                 f"DIMENSION : {inst.dimension}", "TOUR_SECTION", *map(str, figures["order"]), "-1", "EOF"]
+        try:
+            with atomic_write(tour_out, "w") as fh:
+                fh.write("\n".join(lines) + "\n")
+        except OSError as exc:
+            raise InputError(f"cannot be written ({exc.strerror or exc})", tour_out) from None
+        figures["tour_out"] = str(tour_out)
+    return figures
