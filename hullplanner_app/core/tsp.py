@@ -508,7 +508,8 @@ def ensure_compiled() -> float:
 
 
 def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, open_path: bool = False,
-              max_iterations: int | None = None) -> Tour:
+              max_iterations: int | None = None, stall_iterations: int | None = None,
+              initial_order=None) -> Tour:
     """Shortest closed tour (or open path) through all cities of a symmetric cost matrix.
 
     Christofides gives the first tour; 2-opt + Or-opt with double-bridge kicks improves it
@@ -519,6 +520,12 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
     ``max_iterations`` give the same tour; with only a time limit the result depends on
     the machine's speed. The one-off compilation of the kernels (ensure_compiled) is
     done before the clock starts and is not in ``seconds``.
+
+    ``stall_iterations`` stops early after about that many kicks in a row without a
+    shorter tour (useful when the tour is solved again and again, as when blocked legs
+    get new costs). ``initial_order`` (closed tours only) replaces Christofides as the
+    first tour, e.g. the previous tour when only some costs changed;
+    ``christofides_length`` is then that tour's length.
     """
     ensure_compiled()
     t0 = time.perf_counter()
@@ -534,9 +541,19 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
         raise InputError(f"the start city {start} is not one of the {n} cities")
     if max_iterations is not None and max_iterations < 0:
         raise InputError("the iteration limit cannot be negative")
+    if stall_iterations is not None and stall_iterations < 1:
+        raise InputError("the stall limit must be at least one kick")
+    if initial_order is not None:
+        initial_order = np.asarray(initial_order, dtype=np.int64).ravel()
+        if open_path:
+            raise InputError("an initial order can only be given for a closed tour")
+        if initial_order.size != n or np.unique(initial_order).size != n or initial_order.min() < 0 \
+                or initial_order.max() >= n:
+            raise InputError(f"the initial order must visit each of the {n} cities exactly once")
     start = int(start)
     if not open_path:
-        order, first, iterations = _solve(d, t0 + time_limit_s, seed, max_iterations)
+        order, first, iterations = _solve(d, t0 + time_limit_s, seed, max_iterations, stall_iterations,
+                                          initial_order)
         order = _rotate(order, start)
         return Tour(order=order, length=tour_length(d, order), seconds=time.perf_counter() - t0,
                     iterations=iterations, christofides_length=tour_length(d, first))
@@ -552,7 +569,7 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
     ext[:n, :n] = d
     ext[n, start] = ext[start, n] = 0.0
     ext[n, n] = 0.0
-    cycle, first, iterations = _solve(ext, t0 + time_limit_s, seed, max_iterations)
+    cycle, first, iterations = _solve(ext, t0 + time_limit_s, seed, max_iterations, stall_iterations, None)
     paths = []
     for c in (cycle, first):
         path = _rotate(c, n)[1:]
@@ -565,13 +582,14 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
                 iterations=iterations, christofides_length=tour_length(d, paths[1], closed=False), open_path=True)
 
 
-def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None):
-    """(best order, Christofides order, kicks) for a validated symmetric matrix."""
+def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None, stall_iterations: int | None,
+           initial_order: np.ndarray | None):
+    """(best order, first order, kicks) for a validated symmetric matrix."""
     n = d.shape[0]
     if n <= 3:
-        order = np.arange(n, dtype=np.int64)
+        order = np.arange(n, dtype=np.int64) if initial_order is None else initial_order.copy()
         return order, order, 0
-    first = christofides(d)
+    first = christofides(d) if initial_order is None else initial_order.copy()
     if n <= 8:
         return _brute_force(d), first, 0
     neigh = neighbour_lists(d)
@@ -580,16 +598,23 @@ def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None
     _seed_numba(int(seed) % (2**32))
     max_segment = max(1, min(50, n // 8))
     iterations = 0
+    stalled = 0
     batch = 64
     while True:
         if max_iterations is not None:
             batch = min(batch, max_iterations - iterations)
             if batch <= 0:
                 break
+        if stall_iterations is not None:
+            if stalled >= stall_iterations:
+                break
+            batch = min(batch, stall_iterations - stalled)
         now = time.perf_counter()
         if now >= deadline:
             break
-        cost = _kicks(d, neigh, tour, cost, batch, max_segment)
+        new_cost = _kicks(d, neigh, tour, cost, batch, max_segment)
+        stalled = 0 if new_cost < cost - 1e-9 else stalled + batch
+        cost = new_cost
         iterations += batch
         spent = time.perf_counter() - now
         # size the next batch to about 20 ms, or to what is left of the time

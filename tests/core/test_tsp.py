@@ -242,3 +242,18 @@ def test_cli_tsp_bad_file_exits_2_with_one_sentence(capsys, tmp_path):
     code = main(["tsp", str(TSPLIB / "berlin52.tsp"), "--time-limit", "-1"])
     _, err = capsys.readouterr()
     assert code == 2 and "--time-limit" in err
+
+
+def test_stall_limit_stops_early_and_initial_order_warm_starts():
+    d = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
+    tour = solve_tsp(d, time_limit_s=60, max_iterations=10**9, stall_iterations=3000, seed=0)
+    assert tour.iterations < 10**6 and tour.seconds < 30
+    # solved again after some costs rose (a blocked leg gets a detour), from the previous tour
+    a, b = int(tour.order[0]), int(tour.order[1])
+    d2 = d.copy()
+    d2[a, b] = d2[b, a] = d[a, b] + 50
+    again = solve_tsp(d2, time_limit_s=60, max_iterations=2000, initial_order=tour.order, seed=1)
+    assert again.christofides_length == pytest.approx(tour_length(d2, tour.order))
+    assert again.length < again.christofides_length  # the detoured leg is avoided
+    with pytest.raises(InputError, match="exactly once"):
+        solve_tsp(d, initial_order=np.zeros(51, dtype=int))
