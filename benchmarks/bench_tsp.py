@@ -6,7 +6,8 @@ final length and gap after the 2-opt + Or-opt iterated local search with a time 
 the same run: the nearest-neighbour tour from a random city (by the seed) improved by
 plain 2-opt (all pairs, first improvement, until no move helps), compiled with numba too
 so that only the method differs. The kernels are compiled before the first instance and
-that one-off time is reported separately.
+that one-off time is reported separately. An instance meets the target when every seed
+is within 1 % of the optimum in at most 2 s (10 ms allowed for the timer).
 
     .venv/bin/python benchmarks/bench_tsp.py [--time-limit S] [--seeds N] [--only NAME,...]
 """
@@ -70,7 +71,7 @@ def run(time_limit_s: float, seeds: int, only: set[str] | None) -> dict:
             "mean_gap_pct": round(float(np.mean(gaps)), 3), "worst_gap_pct": round(float(np.max(gaps)), 3),
             "worst_seconds": max(r["seconds"] for r in rs),
             "baseline_mean_gap_pct": round(float(np.mean([r["baseline_gap_pct"] for r in rs])), 3),
-            "meets_target": bool(max(gaps) <= TARGET_GAP_PCT and max(r["seconds"] for r in rs) <= TARGET_SECONDS + 0.05),
+            "meets_target": bool(max(gaps) <= TARGET_GAP_PCT and max(r["seconds"] for r in rs) <= TARGET_SECONDS + 0.01),
         }
     return {"time_limit_s": time_limit_s, "seeds": seeds, "compile_s": round(compile_s, 3),
             "machine": {"python": platform.python_version(), "processor": platform.machine()},

@@ -52,7 +52,7 @@ def tour_length(dist: np.ndarray, order: np.ndarray, closed: bool = True) -> flo
     """Length of ``order`` under ``dist``, with the closing edge when ``closed``."""
     order = np.asarray(order, dtype=np.int64)
     if order.size < 2:
-        return float(dist[order[0], order[0]]) * 0.0 if order.size else 0.0
+        return 0.0  # one city (or none): no legs
     legs = dist[order[:-1], order[1:]].sum()
     return float(legs + (dist[order[-1], order[0]] if closed else 0.0))
 
@@ -98,11 +98,16 @@ def minimum_weight_perfect_matching(dist: np.ndarray, vertices: np.ndarray) -> n
     sub = dist[np.ix_(vertices, vertices)]
     iu, ju = np.triu_indices(m, 1)
     weights = sub[iu, ju]
-    # PyMatching discretises the weights internally (to a fine integer grid); the tests
-    # check its matchings against networkx's exact blossom.
-    matching = pymatching.Matching()
-    for a, b, w in zip(iu.tolist(), ju.tolist(), weights.tolist()):
-        matching.add_edge(a, b, weight=w, merge_strategy="smallest-weight")
+    # One column per edge of the complete graph, with a 1 at each of its two ends: the
+    # check-matrix form builds the graph in one call (a Python loop of add_edge takes
+    # twice as long). PyMatching discretises the weights internally (to a fine integer
+    # grid); the tests check its matchings against networkx's exact blossom.
+    from scipy.sparse import csc_matrix
+
+    edges = np.arange(iu.size)
+    incidence = csc_matrix((np.ones(2 * iu.size, dtype=np.uint8),
+                            (np.concatenate([iu, ju]), np.concatenate([edges, edges]))), shape=(m, iu.size))
+    matching = pymatching.Matching(incidence, weights=weights)
     pairs = matching.decode_to_matched_dets_array(np.ones(m, dtype=np.uint8))
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     if pairs.shape[0] != m // 2 or (pairs < 0).any():
@@ -331,7 +336,62 @@ def _local_search(dist, neigh, tour, pos, queue, in_queue, head_tail):
                         break
                 if improved:
                     break
+            if improved:
+                continue
+            # ---- Or-3opt: the sequential 3-opt move that swaps two adjacent segments of any
+            # length without reversing them, t1 [t2..t5] [t6..t3] t4 -> t1 [t6..t3] [t2..t5] t4,
+            # searched as in Lin-Kernighan: t3 near t2, t5 near t4, each partial gain positive.
+            gain = _or3opt(dist, neigh, tour, pos, a, queue, in_queue, head_tail, eps)
+            if gain > 0.0:
+                improved = True
+                total_gain += gain
     return total_gain
+
+
+@njit(cache=True)
+def _offset(pos, n, base, x, forward):
+    """Steps from city ``base`` to city ``x`` walking in direction ``forward``."""
+    k = pos[x] - pos[base] if forward else pos[base] - pos[x]
+    return k + n if k < 0 else k
+
+
+@njit(cache=True)
+def _or3opt(dist, neigh, tour, pos, t1, queue, in_queue, head_tail, eps):
+    """Make the first improving Or-3opt move from t1; returns its gain (0.0 if none)."""
+    n = tour.size
+    k_neigh = neigh.shape[1]
+    for fw in (True, False):
+        t2 = _step(tour, pos, t1, fw)
+        d12 = dist[t1, t2]
+        for i in range(k_neigh):
+            t3 = neigh[t2, i]
+            g1 = d12 - dist[t2, t3]
+            if g1 <= eps:
+                break
+            if t3 == t1 or t3 == t2:
+                continue
+            t4 = _step(tour, pos, t3, fw)
+            if t4 == t1 or t4 == t2:
+                continue
+            off3 = _offset(pos, n, t2, t3, fw)
+            for j in range(k_neigh):
+                t5 = neigh[t4, j]
+                g2 = g1 + dist[t3, t4] - dist[t4, t5]
+                if g2 <= eps:
+                    break
+                # t5 must lie in t2 .. t3 (walking forward from t2), before t3
+                if _offset(pos, n, t2, t5, fw) >= off3:
+                    continue
+                t6 = _step(tour, pos, t5, fw)
+                gain = g2 + dist[t5, t6] - dist[t6, t1]
+                if gain > eps:
+                    _move2(tour, pos, t1, t2, t5, t6)   # t1 [t5..t2] t6 .. t3 t4
+                    _move2(tour, pos, t2, t6, t3, t4)   # t1 t5..t2 [t3..t6] t4
+                    _move2(tour, pos, t1, t5, t6, t4)   # t1 [t6..t3 t2..t5] t4
+                    for c in (t1, t2, t3, t4, t5, t6):
+                        _push(queue, in_queue, head_tail, c)
+                    return gain
+    return 0.0
 
 
 @njit(cache=True)
@@ -617,9 +677,13 @@ def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None
         cost = new_cost
         iterations += batch
         spent = time.perf_counter() - now
-        # size the next batch to about 20 ms, or to what is left of the time
+        # size the next batch to about 10 ms, and to half of what is left near the end,
+        # so that the last batch ends close to the deadline
         per_kick = max(spent / batch, 1e-7)
-        batch = int(max(1, min(0.02, deadline - time.perf_counter()) / per_kick))
+        left = deadline - time.perf_counter()
+        if left < 0.001:
+            break
+        batch = int(max(1, min(0.01, 0.5 * left) / per_kick))
     return tour, first, iterations
 
 
