@@ -677,13 +677,13 @@ def _solve(d: np.ndarray, deadline: float, seed: int, max_iterations: int | None
         cost = new_cost
         iterations += batch
         spent = time.perf_counter() - now
-        # size the next batch to about 10 ms, and to half of what is left near the end,
+        # size the next batch to about 5 ms, and to half of what is left near the end,
         # so that the last batch ends close to the deadline
         per_kick = max(spent / batch, 1e-7)
         left = deadline - time.perf_counter()
         if left < 0.001:
             break
-        batch = int(max(1, min(0.01, 0.5 * left) / per_kick))
+        batch = int(max(1, min(0.005, 0.5 * left) / per_kick))
     return tour, first, iterations
 
 
