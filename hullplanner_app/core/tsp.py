@@ -3,11 +3,14 @@
 method.md section 5 orders the chosen views into the shortest closed tour. The first tour
 is Christofides' (minimum spanning tree, minimum-weight perfect matching of its odd-degree
 vertices, Euler circuit, shortcuts): within 1.5 times the optimum on metric costs, and a
-good start for the local search. The local search is 2-opt plus Or-opt (segments of one
-to three cities moved, either way round) with neighbour lists and don't-look bits; the
-tour is then kicked with random segment-local double bridges (a move that 2-opt and
-Or-opt cannot undo in one step) and polished again, keeping the better tour: an iterated
-local search in the manner of chained Lin-Kernighan, run until the time limit.
+good start for the local search. The local search is 2-opt, Or-opt (segments of one to
+three cities moved, either way round) and Or-3opt (the sequential 3-opt move that swaps
+two adjacent segments of any length, searched as Lin-Kernighan searches: each next city
+from the neighbour list of the last, every partial gain positive), with neighbour lists
+and a queue of cities whose don't-look bit is off. The tour is then kicked with random
+segment-local double bridges and polished again from the kicked cities only, keeping
+the new tour when it is not longer: an iterated local search in the manner of chained
+Lin-Kernighan, run until the time limit.
 
 The inner loops are compiled with numba (pure Python would be several hundred times
 slower); the matching uses PyMatching's sparse-blossom implementation of Edmonds' exact
