@@ -257,3 +257,17 @@ def test_stall_limit_stops_early_and_initial_order_warm_starts():
     assert again.length < again.christofides_length  # the detoured leg is avoided
     with pytest.raises(InputError, match="exactly once"):
         solve_tsp(d, initial_order=np.zeros(51, dtype=int))
+
+
+def test_tour_is_saved_in_and_read_back_from_a_project(tmp_path):
+    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.tsp import Tour
+
+    d = read_tsplib(TSPLIB / "ulysses22.tsp").distance_matrix()
+    tour = solve_tsp(d, time_limit_s=30, max_iterations=200)
+    project = Project()
+    project.results["tour"] = tour.to_result()
+    path = project.save(tmp_path / "p.hullproj")
+    back = Tour.from_result(Project.load(path).results["tour"])
+    np.testing.assert_array_equal(back.order, tour.order)
+    assert back.length == tour.length and back.christofides_length == tour.christofides_length
