@@ -13,7 +13,7 @@ the new tour when it is not longer: an iterated local search in the manner of ch
 Lin-Kernighan, run until the time limit.
 
 The inner loops are compiled with numba (pure Python would be several hundred times
-slower); the matching uses PyMatching's sparse-blossom implementation of Edmonds' exact
+slower) and release the GIL, so a solve in a worker thread leaves the GUI responsive; the matching uses PyMatching's sparse-blossom implementation of Edmonds' exact
 minimum-weight perfect matching (networkx's pure Python blossom takes 4 s for the 220 odd
 vertices of a 450-city tree, more than the whole time budget). Both are permissively
 licensed (BSD, Apache 2.0); LKH and Concorde are not and are not used.
@@ -430,7 +430,7 @@ def _seed_numba(seed):
     np.random.seed(seed)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _optimise_all(dist, neigh, tour):
     """Local search from every city (the first descent). Returns the tour's cost."""
     n = tour.size
@@ -446,7 +446,7 @@ def _optimise_all(dist, neigh, tour):
     return _tour_cost(dist, tour)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _kicks(dist, neigh, tour, cost, n_kicks, max_segment):
     """``n_kicks`` rounds of: segment-local double bridge, local search, keep if not worse.
 
@@ -740,7 +740,7 @@ def _nearest_neighbour(d: np.ndarray, first: int) -> np.ndarray:
     return order
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _two_opt_full(d, tour):
     n = tour.size
     improved = True
