@@ -154,20 +154,24 @@ class VisibilityEngine:
         self.normals = mesh.face_normals()
         self.scene = raycasting_scene(mesh) if scene is None else scene
         extent = float(np.max(np.ptp(self.centroids, axis=0))) if len(self.centroids) > 1 else 1.0
-        # cells of about a quarter of the maximum range, but never more than ~64 per axis
-        self.grid = FaceGrid(self.centroids, max(model.max_range_m / 4, extent / 64, 1e-6))
+        # cells of an eighth of the maximum range (a narrow sector wastes little of a
+        # cell), but never more than ~128 per axis
+        self.grid = FaceGrid(self.centroids, max(model.max_range_m / 8, extent / 128, 1e-6))
 
-    def _candidates(self, view: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _candidates(self, view: np.ndarray, face_mask: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Faces passing the range, sector, pitch and incidence tests for one view:
-        (face indices, ray directions, distances)."""
+        (face indices, unit ray directions, distances). ``face_mask`` limits the faces."""
         m = self.model
         p = view[:3]
         h = view[3]
         forward = np.array([math.cos(h), math.sin(h), 0.0])
         lateral = np.array([-math.sin(h), math.cos(h), 0.0])
         faces = self.grid.faces_near(p, forward, lateral, m)
+        if face_mask is not None:
+            faces = faces[face_mask[faces]]
         r = self.centroids[faces] - p
-        dist = np.linalg.norm(r, axis=1)
+        dist = np.sqrt(np.einsum("ij,ij->i", r, r))
         ok = (dist >= m.min_range_m) & (dist <= m.max_range_m) & (dist > 0)
         faces, r, dist = faces[ok], r[ok], dist[ok]
         d = r / dist[:, None]
@@ -179,17 +183,19 @@ class VisibilityEngine:
             az = np.arctan2(d @ lateral, d @ forward)
             ok &= np.abs(az) <= m.heading_span_rad / 2
         if m.pitch_sweep_rad < 2 * math.pi:
-            fwd = d @ forward
-            up = d[:, 2]
-            pitch = np.arctan2(up, fwd)
-            ok &= np.abs(pitch) <= m.pitch_sweep_rad / 2 + 1e-12
+            half = m.pitch_sweep_rad / 2
+            if abs(half - math.pi / 2) < 1e-12:
+                ok &= d @ forward >= -1e-12  # the default: the whole half-space in front
+            else:
+                ok &= np.abs(np.arctan2(d[:, 2], d @ forward)) <= half + 1e-12
         if m.max_incidence_rad is not None:
             cos_inc = np.abs(np.einsum("ij,ij->i", self.normals[faces], d))
             ok &= cos_inc >= math.cos(m.max_incidence_rad) - 1e-12
         return faces[ok], d[ok], dist[ok]
 
-    def visible(self, views, chunk_rays: int = 2_000_000) -> list[np.ndarray]:
-        """For each view, the sorted indices of the faces it sees."""
+    def visible(self, views, face_mask: np.ndarray | None = None, chunk_rays: int = 2_000_000) -> list[np.ndarray]:
+        """For each view, the sorted indices of the faces it sees (only among
+        ``face_mask`` when given: cheaper when few faces matter)."""
         views = as_view_array(views)
         out: list[np.ndarray] = []
         pending: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
@@ -199,9 +205,12 @@ class VisibilityEngine:
             nonlocal pending, n_pending
             if not pending:
                 return
-            origins = np.concatenate([np.broadcast_to(p, (len(f), 3)) for p, f, _, _ in pending])
-            dirs = np.concatenate([d for _, _, d, _ in pending])
-            rays = np.hstack([origins, dirs]).astype(np.float32)
+            rays = np.empty((n_pending, 6), np.float32)
+            at = 0
+            for p, faces, d, _ in pending:
+                rays[at:at + len(faces), :3] = p
+                rays[at:at + len(faces), 3:] = d
+                at += len(faces)
             t_hit = self.scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
             at = 0
             for _, faces, _, dist in pending:
@@ -211,7 +220,7 @@ class VisibilityEngine:
             pending, n_pending = [], 0
 
         for view in views:
-            faces, d, dist = self._candidates(view)
+            faces, d, dist = self._candidates(view, face_mask)
             pending.append((view[:3], faces, d, dist))
             n_pending += len(faces)
             if n_pending >= chunk_rays:
