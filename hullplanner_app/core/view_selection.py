@@ -1,0 +1,462 @@
+"""Selecting waypoints from the redundant roadmap (method.md sections 4 and 5).
+
+Rules (already chosen views are never picked again):
+
+* ``coverage``: the view that sees the most face area not yet seen (the prior
+  state of the art). It stops when no view adds new area: it cannot go on after
+  full coverage, as published.
+* ``uncertainty``: the published exp(-v/alpha) shortcut. A face f of area a_f and
+  initial variance s_f that v_f chosen views already see keeps
+  a_f * s_f * exp(-v_f / alpha) of its value; one more view takes the fraction
+  (1 - exp(-1/alpha)) of that, so the expected gain of a view is
+  sum over the faces it sees of a_f * s_f * exp(-v_f / alpha) * (1 - exp(-1/alpha)).
+  The objective is J_avg (area-weighted variance), so gains are in m^2 x variance.
+* ``random``: uniform among the views not yet chosen.
+* ``cost-aware``: the uncertainty gain divided by the mission seconds the view adds
+  (scan time + the travel it adds by cheapest insertion into the current tour,
+  straight-line at the vehicle's speed). The tour module refines the tour later.
+* ``exact-gain``: greedy on the true reduction of J_avg computed by a variance
+  callable (the GP), evaluated lazily: reduction of variance is submodular, so a
+  view's gain from an earlier round bounds its gain now, and only views whose bound
+  tops the heap are re-evaluated. ``influence_radius_m`` limits each evaluation to
+  the faces near the view's faces (a local GP changes nothing farther away).
+
+Stops: ``n_views``, a mission-time budget (``budget_s``: scan time per view + tour
+length / speed, the tour estimated by cheapest insertion), or an expected-reduction
+threshold (``min_gain_fraction``: the next view's expected gain as a fraction of
+the initial objective, area for coverage). The published rules stop at the first
+pick that would overrun the budget; the cost-aware rule picks the best view that
+still fits.
+
+A variance callable is ``variance_fn(counts, faces) -> variance``: ``counts`` (F,)
+the number of chosen views that see each face, ``faces`` an index array (or None
+for all faces); it returns the posterior variance at those faces.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import minimize_scalar
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.roadmap import Roadmap
+
+RULES = ("coverage", "uncertainty", "random", "cost-aware", "exact-gain")
+
+VarianceFn = Callable[[np.ndarray, "np.ndarray | None"], np.ndarray]
+
+
+@dataclass(frozen=True)
+class MissionCost:
+    """Mission time = scan_s per view + path length / speed_m_s (method.md section 5)."""
+
+    scan_s: float = 5.0
+    speed_m_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.scan_s < 0 or not self.speed_m_s > 0:
+            raise InputError("the scan time must not be negative and the speed must be positive")
+
+    def mission_time_s(self, n_views: int, path_m: float) -> float:
+        return n_views * self.scan_s + path_m / self.speed_m_s
+
+
+@dataclass
+class Selection:
+    """Views picked from a roadmap, in the order picked.
+
+    ``order``: roadmap view indices; ``gains``: the rule's expected gain of each pick
+    (area for coverage, m^2 x variance otherwise, the exact reduction for exact-gain;
+    NaN for random); ``expected_reduction_pct``: cumulative expected reduction of
+    J_avg by the shortcut (exact for exact-gain), percent of its initial value;
+    ``mission_time_s``: estimated mission time after each pick; ``tour``: the
+    cheapest-insertion tour over ``order`` (positions into ``order``), ``tour_length_m``
+    its closed length (from ``start_xyz`` when given).
+    """
+
+    rule: str
+    order: np.ndarray
+    gains: np.ndarray
+    expected_reduction_pct: np.ndarray
+    mission_time_s: np.ndarray
+    tour: np.ndarray
+    tour_length_m: float
+    stop_reason: str
+    alpha: float
+    cost: MissionCost
+    seconds: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    def views(self, roadmap: Roadmap) -> np.ndarray:
+        """The picked views (k, 4) in the order picked."""
+        return roadmap.views[self.order]
+
+    def summary(self) -> dict:
+        return {"rule": self.rule, "views": int(len(self.order)), "stop_reason": self.stop_reason,
+                "alpha": self.alpha, "tour_length_m": round(float(self.tour_length_m), 3),
+                "mission_time_s": round(float(self.mission_time_s[-1]), 2) if len(self.order) else 0.0,
+                "expected_reduction_pct": round(float(self.expected_reduction_pct[-1]), 3) if len(self.order) else 0.0,
+                "seconds": round(self.seconds, 3), "cost": asdict(self.cost), **self.info}
+
+    def to_result(self) -> dict:
+        """As a Project.results entry."""
+        return {"meta": self.summary(),
+                "arrays": {"order": self.order, "gains": self.gains, "expected_reduction_pct": self.expected_reduction_pct,
+                           "mission_time_s": self.mission_time_s, "tour": self.tour}}
+
+
+def face_values(mesh: TriangleMesh, values: np.ndarray | None) -> np.ndarray:
+    """Variance per face from per-face or per-vertex values (vertex values are
+    averaged over each face's corners); None gives 1 everywhere (area weighting)."""
+    if values is None:
+        return np.ones(mesh.n_triangles)
+    values = np.asarray(values, np.float64).ravel()
+    if len(values) == mesh.n_triangles:
+        out = values
+    elif len(values) == len(mesh.vertices):
+        out = values[mesh.faces].mean(axis=1)
+    else:
+        raise InputError(f"the variance has {len(values)} values; the mesh has {mesh.n_triangles} faces "
+                         f"and {len(mesh.vertices)} vertices")
+    if not np.isfinite(out).all() or (out < 0).any():
+        raise InputError("the variance must be finite and not negative")
+    return out
+
+
+class _InsertionTour:
+    """A closed tour grown by cheapest insertion, with every candidate's insertion
+    cost kept up to date (straight-line metres)."""
+
+    def __init__(self, positions: np.ndarray, start_xyz: np.ndarray | None):
+        self.positions = positions
+        self.nodes: list[np.ndarray] = []  # tour node coordinates in tour order
+        self.ids: list[int] = []  # roadmap index per node, -1 for the start
+        self.length = 0.0
+        if start_xyz is not None:
+            self.nodes.append(np.asarray(start_xyz, np.float64))
+            self.ids.append(-1)
+
+    def insertion_costs(self, cand: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Added metres and the edge (insert after tour position i) per candidate."""
+        p = self.positions if cand is None else self.positions[cand]
+        k = len(self.nodes)
+        if k == 0:
+            return np.zeros(len(p)), np.zeros(len(p), np.int64)
+        nodes = np.array(self.nodes)
+        d = np.linalg.norm(p[:, None, :] - nodes[None, :, :], axis=2)
+        if k == 1:
+            return 2 * d[:, 0], np.zeros(len(p), np.int64)
+        nxt = np.roll(np.arange(k), -1)
+        edge = np.linalg.norm(nodes[nxt] - nodes, axis=1)
+        added = d + d[:, nxt] - edge[None, :]
+        best = np.argmin(added, axis=1)
+        return added[np.arange(len(p)), best], best
+
+    def insert(self, index: int, after: int, added_m: float) -> None:
+        pos = len(self.nodes) if len(self.nodes) <= 1 else after + 1
+        self.nodes.insert(pos, self.positions[index])
+        self.ids.insert(pos, index)
+        self.length += added_m
+
+
+class _FaceNeighbourhood:
+    """Faces within about a radius of a set of faces: cells of that size, dilated by one."""
+
+    def __init__(self, centroids: np.ndarray, radius_m: float):
+        self.radius = radius_m
+        self.origin = centroids.min(axis=0)
+        key = np.floor((centroids - self.origin) / radius_m).astype(np.int64)
+        self.dims = key.max(axis=0) + 3
+        key += 1
+        self.face_key = (key[:, 0] * self.dims[1] + key[:, 1]) * self.dims[2] + key[:, 2]
+        self.order = np.argsort(self.face_key, kind="stable")
+        self.cells, self.start, self.count = np.unique(self.face_key[self.order], return_index=True,
+                                                       return_counts=True)
+        off = np.array([(dx * self.dims[1] + dy) * self.dims[2] + dz
+                        for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)])
+        self.offsets = off
+
+    def around(self, faces: np.ndarray) -> np.ndarray:
+        keys = np.unique((np.unique(self.face_key[faces])[:, None] + self.offsets[None, :]).ravel())
+        at = np.searchsorted(self.cells, keys)
+        at = at[(at < len(self.cells))]
+        at = at[np.isin(self.cells[at], keys)]
+        lengths = self.count[at]
+        idx = np.repeat(self.start[at] - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
+        return np.sort(self.order[idx])
+
+
+def _check_stops(n_views, budget_s, min_gain_fraction, n_candidates):
+    if n_views is not None and n_views < 0:
+        raise InputError(f"the number of views must not be negative, not {n_views}")
+    if budget_s is not None and budget_s < 0:
+        raise InputError(f"the mission-time budget must not be negative, not {budget_s:g} s")
+    if min_gain_fraction is not None and not 0 <= min_gain_fraction <= 1:
+        raise InputError("the expected-reduction threshold must be a fraction within 0 to 1")
+    if n_candidates == 0:
+        raise InputError("the roadmap has no views to select from")
+
+
+def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None, *,
+                 n_views: int | None = None, budget_s: float | None = None,
+                 min_gain_fraction: float | None = None, alpha: float = 1.0,
+                 cost: MissionCost = MissionCost(), start_xyz=None, chosen=(), exclude=(),
+                 seed: int = 0, variance_fn: VarianceFn | None = None,
+                 influence_radius_m: float | None = None, lazy: bool = True) -> Selection:
+    """Pick views from ``roadmap`` by ``rule`` (one of RULES) until a stop is met.
+
+    ``variance``: initial variance per face (or per vertex; None: 1 everywhere) for
+    the shortcut rules. ``chosen``: views already in the mission (they count as
+    seen and are in the tour, never picked again); ``exclude``: views never to pick.
+    ``exact-gain`` needs ``variance_fn`` (see the module docstring)."""
+    started = time.perf_counter()
+    if rule not in RULES:
+        raise InputError(f"unknown selection rule {rule!r}; choose one of {', '.join(RULES)}")
+    if not alpha > 0:
+        raise InputError(f"alpha must be positive, not {alpha:g}")
+    m = roadmap.n_views
+    _check_stops(n_views, budget_s, min_gain_fraction, m)
+    if rule == "exact-gain" and variance_fn is None:
+        raise InputError("the exact-gain rule needs a variance function (the GP)")
+    areas = roadmap.face_areas
+    n_faces = len(areas)
+    s = np.ones(n_faces) if variance is None else np.asarray(variance, np.float64)
+    if len(s) != n_faces:
+        raise InputError(f"the variance has {len(s)} values for {n_faces} faces")
+    seen = roadmap.seen.astype(np.float64).tocsr()
+    seen_csc = seen.tocsc()
+    rng = np.random.default_rng(seed)
+    positions = roadmap.views[:, :3]
+    tour = _InsertionTour(positions, None if start_xyz is None else np.asarray(start_xyz, np.float64))
+    available = np.ones(m, bool)
+    available[np.asarray(list(exclude), np.int64)] = False
+    counts = np.zeros(n_faces, np.int64)
+    shrink = math.exp(-1.0 / alpha)
+    value0 = areas * s  # J_avg contribution per face
+    j0 = float(value0.sum())
+
+    def weights(c: np.ndarray, faces=slice(None)) -> np.ndarray:
+        if rule == "coverage":
+            return areas[faces] * (c == 0)
+        return value0[faces] * np.exp(-c / alpha) * (1 - shrink)
+
+    for v in chosen:
+        v = int(v)
+        added, after = tour.insertion_costs(np.array([v]))
+        tour.insert(v, int(after[0]), float(added[0]))
+        counts[seen.indices[seen.indptr[v]:seen.indptr[v + 1]]] += 1
+        available[v] = False
+
+    gains = seen @ weights(counts)
+    order: list[int] = []
+    picked_gain: list[float] = []
+    reduction: list[float] = []
+    times: list[float] = []
+    stop = "no views left"
+    base_count = len(chosen)
+    total_reduction = 0.0
+    # exact-gain state
+    if rule == "exact-gain":
+        var_cur = np.asarray(variance_fn(counts, None), np.float64)
+        j_exact0 = float((areas * var_cur).sum())
+        hood = None if influence_radius_m is None else _FaceNeighbourhood(roadmap.face_centroids, influence_radius_m)
+        bound = np.full(m, np.inf)
+        stamp = np.full(m, -1)
+        heap = [(-np.inf, v) for v in np.flatnonzero(available)]
+        heapq.heapify(heap)
+        evaluations = 0
+
+        def affected(v: int) -> np.ndarray | None:
+            faces = seen.indices[seen.indptr[v]:seen.indptr[v + 1]]
+            return None if hood is None else hood.around(faces)
+
+        def exact_gain(v: int) -> float:
+            nonlocal evaluations
+            evaluations += 1
+            c2 = counts.copy()
+            c2[seen.indices[seen.indptr[v]:seen.indptr[v + 1]]] += 1
+            faces = affected(v)
+            new = np.asarray(variance_fn(c2, faces), np.float64)
+            cur = var_cur if faces is None else var_cur[faces]
+            a = areas if faces is None else areas[faces]
+            return float((a * (cur - new)).sum())
+
+    while True:
+        k = len(order)
+        if n_views is not None and k >= n_views:
+            stop = "number of views"
+            break
+        if not available.any():
+            stop = "no views left"
+            break
+        if rule == "exact-gain":
+            pick, gain = None, 0.0
+            if lazy:
+                while heap:
+                    neg, v = heapq.heappop(heap)
+                    if not available[v]:
+                        continue
+                    if stamp[v] == k:
+                        pick, gain = v, -neg
+                        break
+                    g = exact_gain(v)
+                    stamp[v] = k
+                    heapq.heappush(heap, (-g, v))
+            else:
+                cand = np.flatnonzero(available)
+                g = np.array([exact_gain(v) for v in cand])
+                best = int(np.argmax(g))
+                pick, gain = int(cand[best]), float(g[best])
+            if pick is None:
+                stop = "no views left"
+                break
+            threshold = (min_gain_fraction or 0.0) * j_exact0
+            if gain <= threshold:
+                stop = "expected reduction below threshold"
+                break
+            added, after = tour.insertion_costs(np.array([pick]))
+            added_m, after_i = float(added[0]), int(after[0])
+        elif rule == "random":
+            pick = int(rng.choice(np.flatnonzero(available)))
+            gain = float("nan")
+            added, after = tour.insertion_costs(np.array([pick]))
+            added_m, after_i = float(added[0]), int(after[0])
+        elif rule == "cost-aware":
+            cand = np.flatnonzero(available)
+            added, after = tour.insertion_costs(cand)
+            seconds = cost.scan_s + added / cost.speed_m_s
+            score = gains[cand] / np.maximum(seconds, 1e-9)
+            if budget_s is not None:
+                fits = cost.mission_time_s(base_count + k + 1, tour.length + added) <= budget_s + 1e-9
+                score = np.where(fits, score, -np.inf)
+            best = int(np.argmax(score))
+            if not np.isfinite(score[best]):
+                stop = "mission-time budget"
+                break
+            pick, gain, added_m, after_i = int(cand[best]), float(gains[cand[best]]), float(added[best]), int(after[best])
+            if gain <= (min_gain_fraction or 0.0) * j0:
+                stop = "expected reduction below threshold"
+                break
+        else:
+            masked = np.where(available, gains, -np.inf)
+            pick = int(np.argmax(masked))
+            gain = float(masked[pick])
+            total = float(areas.sum()) if rule == "coverage" else j0
+            if gain <= (min_gain_fraction or 0.0) * total:
+                stop = "no new area" if rule == "coverage" and not min_gain_fraction else "expected reduction below threshold"
+                break
+            added, after = tour.insertion_costs(np.array([pick]))
+            added_m, after_i = float(added[0]), int(after[0])
+        t_new = cost.mission_time_s(base_count + k + 1, tour.length + added_m)
+        if budget_s is not None and t_new > budget_s + 1e-9:
+            stop = "mission-time budget"
+            break
+        # commit the pick
+        faces = seen.indices[seen.indptr[pick]:seen.indptr[pick + 1]]
+        shortcut = float((value0[faces] * np.exp(-counts[faces] / alpha) * (1 - shrink)).sum())
+        old_w = weights(counts[faces], faces)
+        counts[faces] += 1
+        gains += seen_csc[:, faces] @ (weights(counts[faces], faces) - old_w)
+        available[pick] = False
+        tour.insert(pick, after_i, added_m)
+        if rule == "exact-gain":
+            aff = affected(pick)
+            if aff is None:
+                var_cur = np.asarray(variance_fn(counts, None), np.float64)
+            else:
+                var_cur[aff] = variance_fn(counts, aff)
+            total_reduction = 100.0 * (1 - float((areas * var_cur).sum()) / j_exact0) if j_exact0 > 0 else 0.0
+        else:
+            total_reduction += 100.0 * shortcut / j0 if j0 > 0 else 0.0
+        order.append(pick)
+        picked_gain.append(gain)
+        reduction.append(total_reduction)
+        times.append(t_new)
+
+    ids = [i for i in tour.ids]
+    position_of = {v: i for i, v in enumerate(order)}
+    tour_order = np.array([position_of[v] for v in ids if v in position_of], np.int64)
+    info = {"stop_views": n_views, "stop_budget_s": budget_s, "stop_min_gain_fraction": min_gain_fraction}
+    if rule == "exact-gain":
+        info["gain_evaluations"] = int(evaluations) if lazy else None
+    return Selection(rule, np.array(order, np.int64), np.array(picked_gain), np.array(reduction), np.array(times),
+                     tour_order, tour.length, stop, float(alpha), cost, time.perf_counter() - started, info)
+
+
+def shortcut_reduction(roadmap: Roadmap, variance: np.ndarray, counts: np.ndarray, view: int, alpha: float) -> float:
+    """Expected reduction of J_avg (m^2 x variance) by one more view, by the shortcut."""
+    seen = roadmap.seen
+    faces = seen.indices[seen.indptr[view]:seen.indptr[view + 1]]
+    a = roadmap.face_areas[faces] * variance[faces]
+    return float((a * np.exp(-counts[faces] / alpha) * (1 - math.exp(-1 / alpha))).sum())
+
+
+def fit_alpha(roadmap: Roadmap, variance_fn: VarianceFn, *, runs: int = 3, steps: int = 15, seed: int = 0,
+              alpha0: float = 1.0, influence_radius_m: float | None = None,
+              bounds: tuple[float, float] = (0.05, 50.0), rounds: int = 2) -> tuple[float, dict]:
+    """Fit the shortcut's alpha against exact reductions, as published.
+
+    Each run starts at a random view (seeded) and goes on greedily by the
+    uncertainty rule with the current alpha for ``steps`` views; at each step the
+    exact reduction of J_avg (from ``variance_fn``) is recorded with the state the
+    view was picked in. alpha minimises the squared difference between the
+    shortcut's predicted reduction and the exact one over all steps; with the new
+    alpha the runs are repeated (``rounds`` times in all). Returns alpha and
+    {"alpha", "samples", "rmse", "r2", "history"}."""
+    if runs < 1 or steps < 1 or rounds < 1:
+        raise InputError("fitting alpha needs at least one run, one step and one round")
+    seen = roadmap.seen
+    areas = roadmap.face_areas
+    n_faces = len(areas)
+    counts0 = np.zeros(n_faces, np.int64)
+    var0 = np.asarray(variance_fn(counts0, None), np.float64)
+    hood = None if influence_radius_m is None else _FaceNeighbourhood(roadmap.face_centroids, influence_radius_m)
+    rng = np.random.default_rng(seed)
+    starts = rng.choice(roadmap.n_views, size=min(runs, roadmap.n_views), replace=False)
+    alpha = float(alpha0)
+    history = []
+    for _ in range(rounds):
+        records: list[tuple[np.ndarray, np.ndarray, float]] = []  # (faces, counts at faces, exact reduction)
+        for start in starts:
+            sel = select_views(roadmap, "uncertainty", var0, n_views=steps - 1, alpha=alpha, chosen=[int(start)])
+            sequence = [int(start)] + [int(v) for v in sel.order]
+            counts = counts0.copy()
+            var_cur = var0.copy()
+            for v in sequence:
+                faces = seen.indices[seen.indptr[v]:seen.indptr[v + 1]]
+                before = counts[faces].copy()
+                counts[faces] += 1
+                if hood is None:
+                    new = np.asarray(variance_fn(counts, None), np.float64)
+                    exact = float((areas * (var_cur - new)).sum())
+                    var_cur = new
+                else:
+                    aff = hood.around(faces)
+                    new = np.asarray(variance_fn(counts, aff), np.float64)
+                    exact = float((areas[aff] * (var_cur[aff] - new)).sum())
+                    var_cur[aff] = new
+                records.append((faces, before, exact))
+        exact = np.array([r[2] for r in records])
+        value = [areas[f] * var0[f] for f, _, _ in records]
+
+        def predicted(a: float) -> np.ndarray:
+            return np.array([(val * np.exp(-b / a)).sum() * (1 - math.exp(-1 / a))
+                             for val, (_, b, _) in zip(value, records)])
+
+        res = minimize_scalar(lambda la: float(((predicted(math.exp(la)) - exact) ** 2).sum()),
+                              bounds=(math.log(bounds[0]), math.log(bounds[1])), method="bounded")
+        alpha = float(math.exp(res.x))
+        pred = predicted(alpha)
+        rmse = float(np.sqrt(np.mean((pred - exact) ** 2)))
+        ss = float(((exact - exact.mean()) ** 2).sum())
+        r2 = 1 - float(((pred - exact) ** 2).sum()) / ss if ss > 0 else float("nan")
+        history.append({"alpha": alpha, "rmse": rmse, "r2": r2, "samples": len(records)})
+    return alpha, {**history[-1], "history": history}
