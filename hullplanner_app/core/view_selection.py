@@ -186,9 +186,8 @@ class _FaceNeighbourhood:
 
     def around(self, faces: np.ndarray) -> np.ndarray:
         keys = np.unique((np.unique(self.face_key[faces])[:, None] + self.offsets[None, :]).ravel())
-        at = np.searchsorted(self.cells, keys)
-        at = at[(at < len(self.cells))]
-        at = at[np.isin(self.cells[at], keys)]
+        at = np.minimum(np.searchsorted(self.cells, keys), len(self.cells) - 1)
+        at = at[self.cells[at] == keys]  # only the cells that hold faces
         lengths = self.count[at]
         idx = np.repeat(self.start[at] - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
         return np.sort(self.order[idx])
