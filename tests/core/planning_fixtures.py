@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import open3d as o3d
+from scipy.linalg import solve_triangular
 
 from hullplanner_app.core.geometry import TriangleMesh
 
@@ -58,5 +59,5 @@ def exact_gp_variance(train_points, train_normals, query_points, query_normals,
     kxx = k(x, x) + sigma_n ** 2 * np.eye(len(x))
     kxq = k(x, q)
     chol = np.linalg.cholesky(kxx)
-    v = np.linalg.solve(chol, kxq)
+    v = solve_triangular(chol, kxq, lower=True)
     return np.maximum(sigma_f ** 2 - (v * v).sum(0), 0.0)

@@ -1,0 +1,115 @@
+"""Evaluation: simulated measurements, coverage and reduction curves, files, executors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.evaluation import (EvaluationSettings, MeasurementPool, coverage_pct, evaluate,
+                                             nearest_neighbour_two_opt, reduction_pct)
+from hullplanner_app.core.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.roadmap import RoadmapSettings
+from tests.core.planning_fixtures import exact_gp_variance, sphere
+
+
+@pytest.fixture(scope="module")
+def ball():
+    mesh = sphere(1.0, (0, 0, -5), 6)
+    pts, face = sample_surface(mesh, 60, seed=3)
+    return mesh, pts, mesh.face_normals()[face]
+
+
+def test_measurements_lie_on_the_seen_faces_one_layer_per_sighting(ball):
+    mesh = ball[0]
+    pool = MeasurementPool(mesh, points_per_m2=40, seed=1)
+    counts = np.zeros(mesh.n_triangles, np.int64)
+    counts[: mesh.n_triangles // 2] = 1
+    once, normals = pool.measured(counts)
+    counts[: mesh.n_triangles // 2] = 2
+    twice, _ = pool.measured(counts)
+    assert len(once) > 0 and len(twice) > 1.6 * len(once)
+    assert distance_to(mesh, once).max() < 1e-5
+    # on the seen half only: points are nearer to those faces than to the others
+    seen_half = type(mesh)(mesh.vertices, mesh.faces[: mesh.n_triangles // 2])
+    assert distance_to(seen_half, twice).max() < 1e-5
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
+    # same seed, same points
+    np.testing.assert_array_equal(MeasurementPool(mesh, 40, 1).measured(counts)[0], twice)
+
+
+def test_coverage_and_reduction_figures(ball):
+    mesh, pts, nrm = ball
+    areas = mesh.face_areas()
+    half = np.arange(mesh.n_triangles) < mesh.n_triangles // 2
+    assert coverage_pct(areas, half) == pytest.approx(100 * areas[half].sum() / areas.sum())
+    assert coverage_pct(areas, half, inspectable=half) == pytest.approx(100.0)
+    new, new_n = MeasurementPool(mesh, 30, 0).measured(half)
+    r = reduction_pct(exact_gp_variance, pts, nrm, pts, nrm, new, new_n)
+    r_more = reduction_pct(exact_gp_variance, pts, nrm, pts, nrm, *MeasurementPool(mesh, 30, 0).measured(half * 3))
+    assert 0 < r < r_more < 100
+    assert reduction_pct(exact_gp_variance, pts, nrm, pts, nrm, np.zeros((0, 3)), np.zeros((0, 3))) == 0.0
+
+
+def test_two_opt_tour_finds_the_circle():
+    angles = np.random.default_rng(0).permutation(np.linspace(0, 2 * math.pi, 40, endpoint=False))
+    points = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(40)]) * 10
+    order, length = nearest_neighbour_two_opt(points)
+    assert sorted(order.tolist()) == list(range(40))
+    assert length == pytest.approx(40 * 2 * 10 * math.sin(math.pi / 40), rel=1e-9)
+
+
+def _settings(**kw):
+    base = dict(rules=("coverage", "uncertainty", "random", "cost-aware"), seeds=(0, 1), max_mission_s=400.0,
+                checkpoints=5, points_per_m2=3.0, roadmap=RoadmapSettings(redundancy=3))
+    base.update(kw)
+    return EvaluationSettings(**base)
+
+
+def test_evaluation_curves_files_and_summary(ball, tmp_path):
+    mesh, pts, nrm = ball
+    settings = _settings()
+    with ThreadPoolExecutor(2) as pool:
+        result = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings, executor=pool, out_dir=tmp_path)
+    rules = result["rules"]
+    assert set(rules) == set(settings.rules)
+    for run in result["runs"]:
+        rows = sorted(run["rows"], key=lambda r: r["views"])
+        times = [r["mission_time_s"] for r in rows]
+        cover = [r["coverage_pct"] for r in rows]
+        assert times == sorted(times) and times[-1] <= settings.max_mission_s + 1e-6
+        assert all(b >= a - 1e-9 for a, b in zip(cover, cover[1:]))  # coverage never drops
+        assert all(0 <= r["reduction_pct"] < 100 for r in rows)
+    # the coverage rule reaches full coverage of what can be seen, and reports when
+    assert rules["coverage"]["final_coverage_pct"] == pytest.approx(100.0)
+    assert rules["coverage"]["t99_coverage_s"] is not None and rules["coverage"]["t99_coverage_s"] > 0
+    assert set(rules["uncertainty"]["reduction_pct_at"]) == {f"{t:g}" for t in settings.times()}
+    # files
+    with open(tmp_path / "curves.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert {r["rule"] for r in rows} == set(settings.rules) and {r["seed"] for r in rows} == {"0", "1"}
+    for name in ("reduction.png", "coverage.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((tmp_path / "summary.json").read_text())["rules"] == json.loads(json.dumps(rules))
+
+
+def test_uncertainty_rule_reduces_more_than_coverage_after_full_coverage(ball):
+    mesh, pts, nrm = ball
+    settings = _settings(rules=("coverage", "uncertainty"), seeds=(0,), max_mission_s=600.0,
+                         report_times_s=(600.0,), checkpoints=4)
+    with ThreadPoolExecutor(1) as pool:
+        rules = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings, executor=pool)["rules"]
+    assert rules["uncertainty"]["reduction_pct_at"]["600"] > rules["coverage"]["reduction_pct_at"]["600"]
+
+
+@pytest.mark.slow
+def test_runs_in_the_default_process_pool(ball):
+    mesh, pts, nrm = ball
+    settings = _settings(rules=("random", "exact-gain"), seeds=(0,), checkpoints=2, max_mission_s=150.0)
+    result = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings)
+    assert {r["rule"] for r in result["runs"]} == {"random", "exact-gain"}
+    assert all(r["views"] > 0 for r in result["runs"])
