@@ -79,7 +79,9 @@ class Selection:
     J_avg by the shortcut (exact for exact-gain), percent of its initial value;
     ``mission_time_s``: estimated mission time after each pick; ``tour``: the
     cheapest-insertion tour over ``order`` (positions into ``order``), ``tour_length_m``
-    its closed length (from ``start_xyz`` when given).
+    the closed length of the whole insertion tour, which also passes the start and
+    the views already chosen (``info["tour_roadmap_ids"]``: roadmap ids in tour
+    order, -1 for the start).
     """
 
     rule: str
@@ -383,7 +385,8 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     ids = [i for i in tour.ids]
     position_of = {v: i for i, v in enumerate(order)}
     tour_order = np.array([position_of[v] for v in ids if v in position_of], np.int64)
-    info = {"stop_views": n_views, "stop_budget_s": budget_s, "stop_min_gain_fraction": min_gain_fraction}
+    info = {"stop_views": n_views, "stop_budget_s": budget_s, "stop_min_gain_fraction": min_gain_fraction,
+            "tour_roadmap_ids": [int(v) for v in ids]}
     if rule == "exact-gain":
         info["gain_evaluations"] = int(evaluations) if lazy else None
     return Selection(rule, np.array(order, np.int64), np.array(picked_gain), np.array(reduction), np.array(times),
@@ -409,7 +412,9 @@ def fit_alpha(roadmap: Roadmap, variance_fn: VarianceFn, *, runs: int = 3, steps
     view was picked in. alpha minimises the squared difference between the
     shortcut's predicted reduction and the exact one over all steps; with the new
     alpha the runs are repeated (``rounds`` times in all). Returns alpha and
-    {"alpha", "samples", "rmse", "r2", "history"}."""
+    {"alpha", "samples", "rmse", "r2", "at_bound", "history"}; ``at_bound`` says
+    alpha hit a bound (e.g. the first sighting removes nearly all the variance, as
+    dense measurements do: the shortcut then acts as coverage)."""
     if runs < 1 or steps < 1 or rounds < 1:
         raise InputError("fitting alpha needs at least one run, one step and one round")
     seen = roadmap.seen
@@ -457,5 +462,6 @@ def fit_alpha(roadmap: Roadmap, variance_fn: VarianceFn, *, runs: int = 3, steps
         rmse = float(np.sqrt(np.mean((pred - exact) ** 2)))
         ss = float(((exact - exact.mean()) ** 2).sum())
         r2 = 1 - float(((pred - exact) ** 2).sum()) / ss if ss > 0 else float("nan")
-        history.append({"alpha": alpha, "rmse": rmse, "r2": r2, "samples": len(records)})
+        at_bound = alpha <= bounds[0] * 1.01 or alpha >= bounds[1] / 1.01
+        history.append({"alpha": alpha, "rmse": rmse, "r2": r2, "samples": len(records), "at_bound": at_bound})
     return alpha, {**history[-1], "history": history}

@@ -65,6 +65,7 @@ def test_every_rule_picks_distinct_views_and_skips_excluded_and_chosen(ball, rul
     assert not set(sel.order.tolist()) & {0, 1, 2, 3}
     assert (np.diff(sel.mission_time_s) > 0).all()
     assert sorted(sel.tour.tolist()) == list(range(len(sel.order)))
+    assert sorted(sel.info["tour_roadmap_ids"]) == sorted(sel.order.tolist() + chosen)
 
 
 def test_coverage_rule_picks_the_view_seeing_most_area_first(ball):
