@@ -465,3 +465,21 @@ def fit_alpha(roadmap: Roadmap, variance_fn: VarianceFn, *, runs: int = 3, steps
         at_bound = alpha <= bounds[0] * 1.01 or alpha >= bounds[1] / 1.01
         history.append({"alpha": alpha, "rmse": rmse, "r2": r2, "samples": len(records), "at_bound": at_bound})
     return alpha, {**history[-1], "history": history}
+
+
+def plan_views(mesh: TriangleMesh, rule: str, variance: np.ndarray | None = None, *,
+               model=None, roadmap_settings=None, roadmap: Roadmap | None = None,
+               **select_kwargs) -> tuple[Roadmap, Selection]:
+    """Roadmap (built unless given) and selection in one call: what ``hullplanner
+    plan`` needs before the tour. ``variance`` per face or per vertex;
+    ``select_kwargs`` go to select_views (n_views, budget_s, min_gain_fraction,
+    alpha, cost, start_xyz, chosen, exclude, seed, variance_fn, influence_radius_m)."""
+    from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
+    from hullplanner_app.core.views import SonarViewModel
+
+    if roadmap is None:
+        roadmap = build_roadmap(mesh, model or SonarViewModel(), roadmap_settings or RoadmapSettings())
+    elif roadmap.seen.shape[1] != mesh.n_triangles:
+        raise InputError(f"the roadmap was built for {roadmap.seen.shape[1]} faces, the mesh has {mesh.n_triangles}")
+    values = face_values(mesh, variance) if variance is not None else None
+    return roadmap, select_views(roadmap, rule, values, **select_kwargs)

@@ -191,3 +191,16 @@ def test_bad_selection_input():
         select_views(roadmap, "exact-gain")
     with pytest.raises(InputError, match="budget"):
         select_views(roadmap, "coverage", budget_s=-1)
+
+
+def test_plan_views_takes_vertex_variance_and_a_budget():
+    from hullplanner_app.core.view_selection import plan_views
+
+    mesh = sphere(1.0, (0, 0, -5), 6)
+    vertex_variance = np.where(mesh.vertices[:, 0] > 0, 1.0, 0.1)  # the +x half is uncertain
+    roadmap, sel = plan_views(mesh, "uncertainty", vertex_variance, budget_s=60.0,
+                              roadmap_settings=RoadmapSettings(seed=1))
+    assert sel.mission_time_s[-1] <= 60.0
+    assert roadmap.views[sel.order[0], 0] > 0  # it starts on the uncertain side
+    with pytest.raises(InputError, match="variance has"):
+        plan_views(mesh, "uncertainty", np.ones(5), roadmap=roadmap)
