@@ -343,9 +343,8 @@ def write_csv(runs: list[dict], path: str | os.PathLike) -> Path:
 def plot_curves(runs: list[dict], settings: EvaluationSettings, folder: str | os.PathLike) -> list[Path]:
     """reduction.png (published Fig. 5) and coverage.png (Fig. 7): mean over seeds
     against mission time, shaded from the lowest to the highest seed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # a bare Figure renders with the Agg canvas and leaves pyplot's backend alone
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     folder = Path(folder)
@@ -354,6 +353,7 @@ def plot_curves(runs: list[dict], settings: EvaluationSettings, folder: str | os
     for key, name, label in (("reduction_pct", "reduction.png", "expected uncertainty reduction (%)"),
                              ("coverage_pct", "coverage.png", "coverage of the inspectable area (%)")):
         fig = Figure(figsize=(7, 4.5), dpi=110)
+        FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
         for rule in settings.rules:
             mine = [r for r in runs if r["rule"] == rule]
