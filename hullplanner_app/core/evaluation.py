@@ -9,8 +9,14 @@ the GP re-run with them, and
   a deck above the water or faces inside the hull cannot be seen by any feasible
   view and would cap every rule below 100 %) seen at least once; the percent of
   the whole mesh area is kept too;
-* expected reduction: the drop of the GP variance at the query points (by default
-  the original survey points) in percent of its value before the new measurements.
+* expected reduction: the drop of the summed GP variance at the query points in
+  percent of its value before the new measurements. By default the query points
+  are the mesh the variance was computed and shown on (face centroids with face
+  normals, sampled on large meshes), not the survey points themselves: at its own
+  training points the GP variance is already at its noise floor, and with the
+  k-nearest local approximation the drop there is within the approximation's noise
+  (measured on Nantucket: 40 % of the survey points *rise* when every face gets
+  new points). Pass ``query_points`` to measure elsewhere.
 
 Mission time at a checkpoint = scan time x views + tour length / speed, the tour
 from ``tour_fn(points) -> (order, length_m)`` (default: nearest neighbour + 2-opt
@@ -199,6 +205,7 @@ class EvaluationSettings:
     model: SonarViewModel = SonarViewModel()
     roadmap: RoadmapSettings = RoadmapSettings()
     report_times_s: tuple[float, ...] | None = None
+    max_query_points: int = 20_000
     influence_radius_m: float | None = None
     start_xyz: tuple[float, float, float] | None = None
 
@@ -382,7 +389,8 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
     """Run every rule with every seed and summarise.
 
     ``variance``: the GPIS variance per face or vertex for the shortcut rules (None:
-    predicted at the face centroids from the prior points). ``roadmaps``: a roadmap
+    predicted at the face centroids from the prior points). ``query_points`` and
+    ``query_normals``: where the reduction is measured (default: mesh_query_points). ``roadmaps``: a roadmap
     per seed to reuse (else one is built per seed, as tasks). Returns
     {"rules": summarise(...), "runs": [...], "files": [...], "seconds": ...}; with
     ``out_dir`` writes curves.csv, reduction.png, coverage.png and summary.json."""
@@ -392,7 +400,7 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
     if len(prior_points) != len(prior_normals):
         raise InputError("the prior points and their normals differ in number")
     if query_points is None:
-        query_points, query_normals = prior_points, prior_normals
+        query_points, query_normals = mesh_query_points(mesh, settings.max_query_points)
     elif query_normals is None or len(query_normals) != len(query_points):
         raise InputError("the query points need one normal each")
     variance_before = np.asarray(predict(prior_points, prior_normals, query_points, query_normals), np.float64)
@@ -431,6 +439,20 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
         summary["files"].append(str(folder / "summary.json"))
     summary["seconds"] = round(time.perf_counter() - started, 2)
     return summary
+
+
+def mesh_query_points(mesh: TriangleMesh, max_points: int = 20_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Where the reduction is measured by default: the mesh the variance is shown on
+    (face centroids with face normals; an area-weighted seeded sample of at most
+    ``max_points`` faces on large meshes)."""
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    normals = mesh.face_normals()
+    if mesh.n_triangles <= max_points:
+        return centroids, normals
+    areas = mesh.face_areas()
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(mesh.n_triangles, size=max_points, replace=False, p=areas / areas.sum())
+    return centroids[pick], normals[pick]
 
 
 def _with_seed(settings: RoadmapSettings, seed: int) -> RoadmapSettings:
