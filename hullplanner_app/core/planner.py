@@ -1,0 +1,168 @@
+"""The inspection plan in one call: roadmap, view selection, collision-free tour, mission.
+
+method.md section 5: sample feasible views until every face is seen ``redundancy``
+times (core/roadmap.py), pick views by a rule until a stop (core/view_selection.py),
+visit them on a TSP tour whose blocked legs are replaced by RRT paths
+(core/tour.py, core/paths.py), and write the mission the vehicle flies
+(core/mission.py). The GUI runs ``plan_job`` in a worker process: OMPL's solve
+and open3d hold the GIL.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, fields
+from typing import Callable
+
+import numpy as np
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+
+
+def _no_emit(*_args) -> None:
+    pass
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Every knob of the plan, with the published defaults (lengths in metres, times in seconds)."""
+
+    rule: str = "uncertainty"
+    n_views: int | None = None  # stop after this many views
+    budget_s: float | None = None  # stop before the mission would take longer
+    min_gain_fraction: float | None = None  # stop when a view adds less than this fraction
+    redundancy: int = 3
+    clearance_m: float = 1.0
+    min_range_m: float = 1.0
+    max_range_m: float = 4.0
+    heading_span_deg: float = 30.0
+    max_incidence_deg: float | None = None
+    water_surface_z_m: float | None = 0.0
+    scan_s: float = 5.0
+    speed_m_s: float = 0.25
+    alpha: float = 1.0
+    tsp_time_limit_s: float = 1.0
+    rrt_time_limit_s: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        from hullplanner_app.core.view_selection import RULES
+
+        if self.rule not in RULES:
+            raise InputError(f"the selection rule must be one of {', '.join(RULES)}, not {self.rule!r}")
+        if self.n_views is None and self.budget_s is None and self.min_gain_fraction is None:
+            raise InputError("say when to stop: a number of views, a mission-time budget or a gain threshold")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "PlanSettings":
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise InputError(f"unknown plan settings: {', '.join(sorted(unknown))}")
+        return cls(**data)
+
+    def view_model(self):
+        import math
+
+        from hullplanner_app.core.views import SonarViewModel
+
+        return SonarViewModel(heading_span_rad=math.radians(self.heading_span_deg), min_range_m=self.min_range_m,
+                              max_range_m=self.max_range_m,
+                              max_incidence_rad=None if self.max_incidence_deg is None
+                              else math.radians(self.max_incidence_deg))
+
+    def roadmap_settings(self):
+        from hullplanner_app.core.roadmap import RoadmapSettings
+
+        return RoadmapSettings(redundancy=self.redundancy, clearance_m=self.clearance_m,
+                               water_surface_z_m=self.water_surface_z_m, seed=self.seed)
+
+
+@dataclass
+class Plan:
+    roadmap: object  # core.roadmap.Roadmap
+    selection: object  # core.view_selection.Selection
+    tour: object  # core.tour.Tour
+    mission: object  # core.mission.Mission
+    figures: dict
+
+
+def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: PlanSettings,
+                 emit: Callable = _no_emit, cancel=None) -> Plan:
+    """Roadmap, selection by ``settings.rule``, tour and mission over ``mesh``.
+
+    ``variance`` per vertex or per face (the GP's, core/gpis.py) drives the
+    uncertainty rules; None counts every face alike. ``emit("progress", fraction,
+    message)`` reports; ``cancel`` (callable or Event) stops the tour search.
+    """
+    from hullplanner_app.core.mission import Mission, Sonar, Vehicle
+    from hullplanner_app.core.paths import ClearanceChecker
+    from hullplanner_app.core.roadmap import build_roadmap, workspace_box
+    from hullplanner_app.core.tour import plan_tour
+    from hullplanner_app.core.view_selection import MissionCost, face_values, select_views
+
+    if mesh.n_triangles == 0:
+        raise InputError("the mesh has no faces, so there is nothing to inspect")
+    if settings.rule in ("uncertainty", "cost-aware", "exact-gain") and variance is None:
+        raise InputError(f"the {settings.rule} rule needs the mesh's variance: run the uncertainty step first "
+                         "(or choose the coverage or random rule)")
+    if settings.rule == "exact-gain":
+        raise InputError("the exact-gain rule needs the GP itself; use `hullplanner evaluate` for it")
+    started = time.perf_counter()
+    figures: dict = {"rule": settings.rule}
+    emit("progress", 0.0, "Sampling feasible views (roadmap)")
+    model = settings.view_model()
+    road_settings = settings.roadmap_settings()
+    roadmap = build_roadmap(mesh, model, road_settings)
+    figures["roadmap"] = roadmap.summary()
+    emit("progress", 0.4, f"Selecting views ({settings.rule})")
+    cost = MissionCost(settings.scan_s, settings.speed_m_s)
+    values = face_values(mesh, variance) if variance is not None else None
+    selection = select_views(roadmap, settings.rule, values, n_views=settings.n_views, budget_s=settings.budget_s,
+                             min_gain_fraction=settings.min_gain_fraction, alpha=settings.alpha, cost=cost,
+                             seed=settings.seed)
+    figures["selection"] = selection.summary()
+    views = selection.views(roadmap)
+    if len(views) == 0:
+        raise InputError("no view was selected: loosen the stop (more views or a longer budget)")
+    emit("progress", 0.55, f"Planning a collision-free tour over {len(views)} stations")
+    lo, hi = workspace_box(mesh, model, road_settings)
+    checker = ClearanceChecker(mesh, settings.clearance_m, lo, hi,
+                               hi[2] if settings.water_surface_z_m is not None else np.inf)
+    tour = plan_tour(views[:, :3], checker, None, settings.tsp_time_limit_s, settings.rrt_time_limit_s,
+                     seed=settings.seed, cancel=cancel)
+    figures["tour"] = tour.figures(settings.scan_s, settings.speed_m_s)
+    vehicle = Vehicle(speed_m_s=settings.speed_m_s, scan_s=settings.scan_s, clearance_m=settings.clearance_m,
+                      sonar=Sonar(heading_sector_deg=settings.heading_span_deg, range_min_m=settings.min_range_m,
+                                  range_max_m=settings.max_range_m))
+    mission = Mission.from_tour(tour, views[:, 3], vehicle, planner_rule=settings.rule, settings=settings.to_dict())
+    seen = np.zeros(mesh.n_triangles, bool)
+    seen[np.unique(roadmap.seen[selection.order].indices)] = True
+    areas = mesh.face_areas()
+    inspectable = roadmap.counts > 0
+    figures.update({
+        "views": int(len(views)),
+        "path_length_m": round(float(tour.length_m), 3),
+        "mission_time_s": round(float(tour.mission_time_s(settings.scan_s, settings.speed_m_s)), 2),
+        "coverage_pct": round(100.0 * float(areas[seen].sum() / max(areas[inspectable].sum(), 1e-12)), 2),
+        "coverage_of_mesh_pct": round(100.0 * float(areas[seen].sum() / max(areas.sum(), 1e-12)), 2),
+        "expected_reduction_pct": (round(float(selection.expected_reduction_pct[-1]), 2)
+                                   if len(selection.expected_reduction_pct) else 0.0),
+        "unseeable": roadmap.unseeable_report(),
+        "seconds": round(time.perf_counter() - started, 2),
+    })
+    emit("progress", 1.0, "Done")
+    return Plan(roadmap, selection, tour, mission, figures)
+
+
+def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None):
+    """``plan_mission`` for a worker process (pipeline.run_in_child): arrays in,
+    the mission's dictionary and the figures out (everything pickles)."""
+    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
+    plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
+                        emit, cancel_event)
+    return plan.mission.to_dict(), plan.figures
