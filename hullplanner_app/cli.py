@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "tour")
+COMMANDS = ("simulate", "info", "clean", "mesh", "tour", "export")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -101,6 +101,21 @@ def _parser() -> argparse.ArgumentParser:
     tour.add_argument("--seed", type=int, default=0)
     tour.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of the mesh file")
     tour.add_argument("--json", action="store_true")
+
+    export = sub.add_parser("export", help="write a mission for the vehicle: HAUV mission, CSV, QGC WPL, QGC plan or "
+                                           "an HTML report")
+    export.add_argument("mission", type=Path, help="a HullPlanner mission (.json) or a project holding one")
+    export.add_argument("--format", required=True, choices=["hauv", "csv", "qgc-wpl", "qgc-plan", "html"])
+    export.add_argument("-o", "--out", type=Path, required=True, help="the file to write")
+    export.add_argument("--origin", metavar="LAT,LON,DEPTH", help="WGS84 position (deg) and depth (m) of the hull "
+                        "frame's origin (default: the mission's own)")
+    export.add_argument("--ship-heading", type=float, metavar="DEG", help="true bearing of the hull's +y (forward) "
+                        "axis, degrees clockwise from north (with --origin)")
+    export.add_argument("--mesh", type=Path, help="html: draw this hull mesh's outline under the tour")
+    export.add_argument("--plot", type=Path, action="append", default=[], metavar="PNG",
+                        help="html: add an evaluation curve image (repeatable)")
+    export.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh")
+    export.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
@@ -351,6 +366,33 @@ def cmd_tour(args) -> dict:
     return figures
 
 
+def cmd_export(args) -> dict:
+    from hullplanner_app.core.export import export_mission
+    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.geodesy import parse_origin
+    from hullplanner_app.core.mission import read_mission
+
+    mission = read_mission(args.mission)
+    if args.origin:
+        heading = args.ship_heading if args.ship_heading is not None else (
+            mission.origin.ship_heading_deg if mission.origin else None)
+        if heading is None:
+            raise InputError("--origin needs --ship-heading DEG (the true bearing of the hull's +y axis)")
+        mission = mission.georeferenced(parse_origin(args.origin, heading))
+    elif args.ship_heading is not None:
+        if mission.origin is None:
+            raise InputError("--ship-heading needs --origin LAT,LON,DEPTH, as the mission has no geodetic origin")
+        mission = mission.georeferenced(parse_origin(f"{mission.origin.lat_deg},{mission.origin.lon_deg},"
+                                                     f"{mission.origin.depth_m}", args.ship_heading))
+    mesh = read_mesh(args.mesh, units=args.units) if args.mesh else None
+    figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot)
+    figures["out"] = str(args.out)
+    if not args.json:
+        print(f"Wrote {args.out} ({args.format}): {figures['waypoints']} waypoints over {figures['stations']} "
+              f"stations, {figures['path_length_m']} m, {figures['mission_time_s']} s")
+    return figures
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
@@ -360,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh,
-                   "tour": cmd_tour}[args.command](args)
+                   "tour": cmd_tour, "export": cmd_export}[args.command](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2
