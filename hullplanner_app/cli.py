@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "plan", "tour", "tsp", "export")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -84,6 +84,26 @@ def _parser() -> argparse.ArgumentParser:
     mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
     mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     mesh.add_argument("--json", action="store_true")
+
+    plan = sub.add_parser("plan", help="plan the inspection: roadmap of views, selection, collision-free tour, mission")
+    plan.add_argument("mesh", type=Path, help="the closed mesh (e.g. from `hullplanner mesh` or `uncertainty`)")
+    plan.add_argument("--variance", type=Path,
+                      help="the variance per vertex: the PLY written by `hullplanner uncertainty` or a .npy "
+                           "(default: the mesh's own vertex attribute 'variance' when it has one)")
+    plan.add_argument("--method", default="uncertainty", choices=["coverage", "uncertainty", "random", "cost-aware"])
+    stop = plan.add_mutually_exclusive_group(required=True)
+    stop.add_argument("--views", type=int, help="stop after this many views")
+    stop.add_argument("--budget", type=float, metavar="SECONDS", help="stop before the mission takes longer")
+    stop.add_argument("--min-gain", type=float, metavar="F", help="stop when a view adds less than this fraction")
+    plan.add_argument("-o", "--out", type=Path, required=True, help="the mission file (hullplanner-mission JSON)")
+    plan.add_argument("--redundancy", type=int, default=3, help="roadmap: views that must see each face")
+    plan.add_argument("--clearance", type=float, default=1.0, metavar="M", help="distance kept from the hull")
+    plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
+    plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
+    plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
+    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    plan.add_argument("--json", action="store_true")
 
     tour = sub.add_parser("tour", help="a closed tour over stations, with RRT detours around the hull")
     tour.add_argument("mesh", type=Path, help="the hull mesh to keep clear of")
@@ -381,6 +401,51 @@ def cmd_tsp(args) -> dict:
         gap = f" ({figures['gap_pct']:+.2f} % from the optimum {figures['optimal']})" if figures["optimal"] else ""
         print(f"{figures['name']}: {figures['n']} cities, length {figures['length']:g}{gap} in "
               f"{figures['seconds']:.2f} s; Christofides {figures['christofides_length']:g}")
+    return figures
+
+
+def _variance_for(mesh, path: Path | None):
+    """The per-vertex variance for planning: from ``path`` (PLY with a 'variance'
+    vertex attribute, or .npy), else the mesh's own attribute, else None."""
+    import numpy as np
+
+    from hullplanner_app.core.fileio import read_mesh
+
+    if path is None:
+        return mesh.vertex_attributes.get("variance")
+    if path.suffix == ".npy":
+        try:
+            values = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            raise InputError("does not exist", path) from None
+        except (OSError, ValueError) as exc:
+            raise InputError(f"is not a .npy array of variances ({exc})", path) from None
+    else:
+        values = read_mesh(path).vertex_attributes.get("variance")
+        if values is None:
+            raise InputError("has no vertex attribute 'variance' (write it with `hullplanner uncertainty`)", path)
+    values = np.asarray(values, np.float64).ravel()
+    if len(values) not in (len(mesh.vertices), mesh.n_triangles) or not np.all(np.isfinite(values)):
+        raise InputError(f"must hold one finite variance per vertex ({len(mesh.vertices):,}) or face "
+                         f"({mesh.n_triangles:,}), not {len(values):,} values", path)
+    return values
+
+
+def cmd_plan(args) -> dict:
+    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.planner import PlanSettings, plan_mission
+
+    lo_r, hi_r = _floats(args.range, 2, "--range")
+    mesh = read_mesh(args.mesh, units=args.units)
+    settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
+                            redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
+                            scan_s=args.scan_s, speed_m_s=args.speed, seed=args.seed)
+    plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings)
+    plan.mission.write(args.out)
+    figures = dict(plan.figures, out=str(args.out))
+    if not args.json:
+        print(f"{figures['views']} views by the {args.method} rule: {figures['path_length_m']} m, "
+              f"{figures['mission_time_s']} s, coverage {figures['coverage_pct']} %; wrote {args.out}")
     return figures
 
 

@@ -1,0 +1,85 @@
+"""The plan command end to end: roadmap, selection, tour and the mission file, and an
+independent check that every leg of the exported tour keeps the clearance."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from hullplanner_app.cli import main
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.fileio import write_mesh
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.mission import Mission
+from hullplanner_app.core.planner import PlanSettings, plan_mission
+
+
+@pytest.fixture(scope="module")
+def small_stern(tmp_path_factory):
+    """The Nantucket stern's true surface, simplified to a few thousand triangles."""
+    from hullplanner_app.core.stern import build_stern
+
+    stern = build_stern("nantucket")
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
+                                  o3d.utility.Vector3iVector(stern.faces.astype(np.int32)))
+    m = m.simplify_quadric_decimation(3000)
+    mesh = TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))
+    path = tmp_path_factory.mktemp("plan") / "stern.ply"
+    write_mesh(path, mesh)
+    return mesh, path
+
+
+def _dense_clearance(mesh: TriangleMesh, polyline: np.ndarray, step_m: float = 0.01) -> float:
+    """Least distance from the mesh along a polyline sampled every centimetre (own scene)."""
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    samples = []
+    for a, b in zip(polyline[:-1], polyline[1:]):
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step_m)) + 1)
+        samples.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
+    pts = np.vstack(samples).astype(np.float32)
+    return float(scene.compute_distance(o3d.core.Tensor(pts)).numpy().min())
+
+
+def test_plan_command_writes_a_mission_whose_legs_keep_the_clearance(small_stern, tmp_path, capsys):
+    mesh, path = small_stern
+    out = tmp_path / "mission.json"
+    assert main(["plan", str(path), "--method", "coverage", "--views", "10", "--clearance", "0.8",
+                 "-o", str(out), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert figures["views"] == 10 and figures["coverage_pct"] > 30
+    mission = Mission.read(out)
+    assert len(mission.stations) == 10
+    assert abs(mission.path_length_m - figures["path_length_m"]) < 0.01
+    # mission time = 5 s per scan + path length at 0.25 m/s
+    assert abs(figures["mission_time_s"] - (10 * 5.0 + figures["path_length_m"] / 0.25)) < 0.1
+    for leg in mission.legs:
+        # the planner guarantees clearance - step/2 between samples; check every centimetre independently
+        assert _dense_clearance(mesh, np.asarray(leg.waypoints_m)) >= 0.8 - 0.8 / 4 / 2 - 1e-3
+    for station in mission.stations:
+        assert station.position_m[2] <= -0.5 + 1e-6  # below the surface margin
+
+
+def test_uncertainty_rule_needs_a_variance_and_says_so(small_stern, tmp_path, capsys):
+    _, path = small_stern
+    assert main(["plan", str(path), "--method", "uncertainty", "--views", "5", "-o", str(tmp_path / "m.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "needs the mesh's variance" in err and len(err.splitlines()) == 1
+
+
+def test_higher_variance_draws_the_uncertainty_rule(small_stern):
+    mesh, _ = small_stern
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    variance = np.where(centroids[:, 0] > 0, 1.0, 0.01)  # starboard is uncertain
+    plan = plan_mission(mesh, variance, PlanSettings(rule="uncertainty", n_views=6, clearance_m=0.8))
+    xs = np.array([s.position_m[0] for s in plan.mission.stations])
+    assert np.mean(xs > 0) > 0.6
+
+
+def test_a_plan_needs_a_stop():
+    with pytest.raises(InputError, match="Say when to stop"):
+        PlanSettings(rule="coverage")
