@@ -349,13 +349,7 @@ def cmd_mesh(args) -> dict:
     truth = read_mesh(args.ground_truth) if args.ground_truth else None
     mode = args.components
     if mode not in (None, "auto", "truth"):
-        labels_path = Path(mode)
-        try:
-            mode = np.load(labels_path, allow_pickle=False)
-        except FileNotFoundError:
-            raise InputError("does not exist", labels_path) from None
-        except (OSError, ValueError) as exc:
-            raise InputError(f"is not a .npy array of component ids ({exc})", labels_path) from None
+        mode = _load_npy(Path(mode), "component ids")
     points, sensor, labels, names = component_inputs(project, mode)
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
                                      [n for n in args.two_sided.split(",") if n], args.subdivide,
@@ -404,6 +398,18 @@ def cmd_tsp(args) -> dict:
     return figures
 
 
+def _load_npy(path: Path, what: str):
+    """A plain .npy array (never pickles), or one sentence naming the file."""
+    import numpy as np
+
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise InputError("does not exist", path) from None
+    except (OSError, ValueError) as exc:
+        raise InputError(f"is not a .npy array of {what} ({exc})", path) from None
+
+
 def _variance_for(mesh, path: Path | None):
     """The per-vertex variance for planning: from ``path`` (PLY with a 'variance'
     vertex attribute, or .npy), else the mesh's own attribute, else None."""
@@ -414,12 +420,7 @@ def _variance_for(mesh, path: Path | None):
     if path is None:
         return mesh.vertex_attributes.get("variance")
     if path.suffix == ".npy":
-        try:
-            values = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise InputError("does not exist", path) from None
-        except (OSError, ValueError) as exc:
-            raise InputError(f"is not a .npy array of variances ({exc})", path) from None
+        values = _load_npy(path, "variances")
     else:
         values = read_mesh(path).vertex_attributes.get("variance")
         if values is None:
