@@ -8,9 +8,10 @@ projected to latitude and longitude through Earth-centred coordinates.
 
 Why the exact plane and not the flat-earth formula ``dlat = north / M``,
 ``dlon = east / (N cos lat)`` (M, N the radii of curvature at the origin):
-the two agree to about 1 mm at 100 m, but the flat formula leaves which
-latitude the cosine belongs to open, so a round trip drifts; the tangent
-plane is defined exactly and inverts exactly (to micrometres).
+at 100 m the two differ by 0.9 mm at 45 degrees latitude, 1.6 mm at 60 and
+3.4 mm at 75 (benchmarks/bench_export.py), and the flat formula leaves open
+which latitude its cosine belongs to; the tangent plane is defined exactly and
+inverts exactly (to micrometres).
 
 Depth is measured from the sea surface, not from the tangent plane (a depth
 sensor reads pressure, which follows the curved surface): depth = origin depth

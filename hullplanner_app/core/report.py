@@ -24,7 +24,8 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.mission import Mission
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-MAX_OUTLINE_FACES = 30000  # faces drawn for the hull outline; more only slow the picture down
+OUTLINE_PIXELS = 400  # resolution of the hull's silhouette along its longer side
+MAX_LABELS = 60  # station numbers drawn per view; beyond that they overlap (the table lists every station)
 
 
 def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
@@ -32,42 +33,41 @@ def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
     optional (vertices (n, 3), faces (m, 3)) pair or an object with
     ``.vertices`` and ``.faces``, drawn as a grey silhouette."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import PolyCollection
+    from matplotlib.collections import LineCollection
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 5.2), dpi=dpi, layout="constrained")
+    fig = Figure(figsize=(11, 5.2), dpi=dpi)  # no constrained layout: it measures every label (seconds)
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.1, top=0.93, wspace=0.18)
     FigureCanvasAgg(fig)
     views = ((0, 1, "Top view (x starboard, y forward)", "x (m)", "y (m)"),
              (1, 2, "Side view from starboard (y forward, z up)", "y (m)", "z (m)"))
-    vertices = faces = None
+    surface = None
     if mesh is not None:
-        vertices, faces = (mesh.vertices, mesh.faces) if hasattr(mesh, "vertices") else mesh
-        vertices, faces = np.asarray(vertices, np.float64), np.asarray(faces, np.int64)
-        if len(faces) > MAX_OUTLINE_FACES:  # the largest faces carry the silhouette
-            area = np.linalg.norm(np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                                           vertices[faces[:, 2]] - vertices[faces[:, 0]]), axis=1)
-            faces = faces[np.argsort(area)[-MAX_OUTLINE_FACES:]]
+        surface = _surface_points(mesh)
     stations = np.array([s.position_m for s in mission.stations])
     headings = np.array([s.heading_rad for s in mission.stations])
+    detours = np.concatenate([leg.waypoints_m[1:-1] for leg in mission.legs] + [np.zeros((0, 3))])
+    label_every = max(1, math.ceil(len(mission.stations) / MAX_LABELS))
     reach = min(s.sonar.range_min_m for s in mission.stations) if mission.stations else 1.0
     for col, (a, b, title, xlabel, ylabel) in enumerate(views):
         ax = fig.add_subplot(1, 2, col + 1)
-        if faces is not None and len(faces):
-            tri = vertices[faces][:, :, [a, b]]
-            ax.add_collection(PolyCollection(tri, facecolors="0.82", edgecolors="none", rasterized=True, zorder=0))
+        if surface is not None and len(surface):
+            mask, extent = _silhouette(surface[:, [a, b]])
+            rgba = np.zeros(mask.shape + (4,))
+            rgba[mask] = (0.72, 0.72, 0.72, 1.0)
+            ax.imshow(rgba, extent=extent, origin="lower", interpolation="nearest", zorder=0)
         if a == 1:
             ax.axhline(0.0, color="tab:blue", lw=0.8, ls="--", zorder=1)
             ax.text(0.01, 0.99, "waterline z = 0", transform=ax.transAxes, va="top", fontsize=7, color="tab:blue")
-        for leg in mission.legs:
-            ax.plot(leg.waypoints_m[:, a], leg.waypoints_m[:, b], color="tab:orange", lw=1.2, zorder=2)
-            if len(leg.waypoints_m) > 2:
-                ax.plot(leg.waypoints_m[1:-1, a], leg.waypoints_m[1:-1, b], "o", color="tab:orange", ms=2.5,
-                        zorder=2)
+        ax.add_collection(LineCollection([leg.waypoints_m[:, [a, b]] for leg in mission.legs], colors="tab:orange",
+                                         linewidths=1.2, zorder=2))
+        if len(detours):
+            ax.plot(detours[:, a], detours[:, b], "o", color="tab:orange", ms=2.5, zorder=2)
         ax.plot(stations[:, a], stations[:, b], "o", color="tab:red", ms=4, zorder=3)
         if a == 0:  # heading arrows, as long as the sonar's near range
             ax.quiver(stations[:, 0], stations[:, 1], np.cos(headings) * reach, np.sin(headings) * reach,
                       angles="xy", scale_units="xy", scale=1, width=0.003, color="tab:red", alpha=0.6, zorder=3)
-        for s in mission.stations:
+        for s in mission.stations[::label_every]:
             ax.annotate(str(s.index), (s.position_m[a], s.position_m[b]), textcoords="offset points",
                         xytext=(3, 3), fontsize=7, zorder=4)
         ax.set_title(title, fontsize=10)
@@ -79,6 +79,38 @@ def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     return buffer.getvalue()
+
+
+def _surface_points(mesh) -> np.ndarray:
+    """The mesh's vertices and points spread over its faces, dense enough that
+    every pixel of the silhouette under the surface gets a few."""
+    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.mesh_quality import sample_surface
+
+    vertices, faces = (mesh.vertices, mesh.faces) if hasattr(mesh, "vertices") else mesh
+    tm = TriangleMesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
+    if not len(tm.faces):
+        return tm.vertices
+    span = float(np.ptp(tm.vertices, axis=0).max()) or 1.0
+    pixel_m = span / OUTLINE_PIXELS
+    n = int(min(1_000_000, tm.face_areas().sum() / pixel_m ** 2))  # about one per pixel; closing fills the rest
+    points, _ = sample_surface(tm, max(n, 1000), seed=0)
+    return np.concatenate([tm.vertices, points])
+
+
+def _silhouette(xy: np.ndarray):
+    """Occupancy image of 2-D points (closed, so sampling gaps do not show) and
+    its extent for imshow."""
+    from scipy import ndimage
+
+    lo, hi = xy.min(0), xy.max(0)
+    pixel = float((hi - lo).max()) / OUTLINE_PIXELS or 1.0
+    shape = np.maximum(np.ceil((hi - lo) / pixel).astype(int), 1) + 1
+    ij = np.minimum(((xy - lo) / pixel).astype(int), shape - 1)
+    mask = np.zeros((shape[1], shape[0]), bool)
+    mask[ij[:, 1], ij[:, 0]] = True
+    mask = ndimage.binary_closing(np.pad(mask, 2), iterations=2)[2:-2, 2:-2]
+    return mask, (lo[0], lo[0] + shape[0] * pixel, lo[1], lo[1] + shape[1] * pixel)
 
 
 def _png_data(path) -> bytes:
@@ -143,7 +175,7 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
         "<h2>Summary</h2><table class=\"summary\">" + "".join(
             f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in summary) + "</table>",
         "<h2>Tour</h2>", _img(tour_png(mission, mesh), "top and side views of the tour"),
-        "<p>Red: stations, numbered in visiting order, with their headings (arrow length: the sonar's near "
+        "<p>Red: stations, numbered in visiting order (every station up to 60, then evenly spaced), with their headings (arrow length: the sonar's near "
         "range). Orange: the legs, with RRT detour points. Grey: the hull.</p>"]
     if plots:
         parts.append("<h2>Evaluation</h2>")
