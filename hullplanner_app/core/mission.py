@@ -141,7 +141,7 @@ class Mission:
                 t += duration
         provenance = {"app": "HullPlanner", "app_version": __version__,
                       "created_utc": datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
-                      "planner_rule": planner_rule, "settings": dict(settings or {})}
+                      "planner_rule": planner_rule, "settings": _plain(dict(settings or {}))}
         return cls(stations, legs, vehicle, origin, provenance)
 
     def georeferenced(self, origin: GeoOrigin) -> "Mission":
@@ -268,6 +268,13 @@ def read_mission(path) -> Mission:
 # -- helpers ---------------------------------------------------------------------------
 def _r(value, digits: int = 4) -> float:
     return round(float(value), digits)
+
+
+def _plain(value):
+    """Planner settings as plain JSON values (numpy numbers and arrays become
+    numbers and lists, anything else its text), so writing never fails on them."""
+    return json.loads(json.dumps(value, allow_nan=False, default=lambda v: v.tolist() if hasattr(v, "tolist")
+                                 else str(v)))
 
 
 def _polyline_length(points: np.ndarray) -> float:

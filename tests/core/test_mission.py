@@ -44,7 +44,7 @@ def small_tour() -> Tour:
 @pytest.fixture
 def mission() -> Mission:
     return Mission.from_tour(small_tour(), [0.0, math.pi / 2, math.pi], origin=ORIGIN, planner_rule="uncertainty",
-                             settings={"views": 3, "alpha": 2.0})
+                             settings={"views": np.int64(3), "alpha": 2.0, "weights": np.ones(2)})
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,8 @@ def test_mission_json_round_trip(mission, tmp_path):
         assert np.allclose(a.waypoints_m, b.waypoints_m, atol=1e-4)
         assert b.length_m == pytest.approx(a.length_m, abs=1e-4)
     assert back.origin == mission.origin and back.vehicle == mission.vehicle
-    assert back.provenance["planner_rule"] == "uncertainty" and back.provenance["settings"]["views"] == 3
+    assert back.provenance["planner_rule"] == "uncertainty"
+    assert back.provenance["settings"] == {"views": 3, "alpha": 2.0, "weights": [1.0, 1.0]}
     assert back.mission_time_s == pytest.approx(mission.mission_time_s, abs=1e-3)
     doc = json.loads(path.read_text())
     assert (doc["format"], doc["version"]) == ("hullplanner-mission", 1)
