@@ -101,6 +101,21 @@ def test_mission_json_round_trip(mission, tmp_path):
     assert doc["items"][2]["compass_heading_deg"] == pytest.approx(37.0)
 
 
+def test_own_sonar_and_hover_times_round_trip(tmp_path):
+    vehicle = Vehicle(speed_m_s=0.5, scan_s=8.0, clearance_m=0.8, sonar=Sonar(-60.0, 45.0, 20.0, 0.5, 6.0))
+    tour = small_tour()
+    m = Mission.from_tour(tour, [0.0, 1.0, 2.0], vehicle, dwell_s=[3.0, 4.0, 12.0])
+    assert m.mission_time_s == pytest.approx(19.0 + tour.length_m / 0.5)
+    assert [s.arrival_s for s in m.stations] == pytest.approx(
+        [0.0, 3.0 + tour.leg_lengths_m[0] / 0.5, 7.0 + tour.leg_lengths_m[:2].sum() / 0.5])
+    m.write(tmp_path / "m.json")
+    back = Mission.read(tmp_path / "m.json")
+    assert back.vehicle == vehicle and [s.dwell_s for s in back.stations] == [3.0, 4.0, 12.0]
+    assert all(s.sonar == vehicle.sonar for s in back.stations)
+    with pytest.raises(InputError, match="sweeps pitch from 45 to -60 degrees"):
+        Mission.from_tour(tour, [0.0, 1.0, 2.0], Vehicle(sonar=Sonar(45.0, -60.0)))
+
+
 def test_mission_without_origin_round_trips_and_refuses_geodetic_exports(tmp_path):
     m = Mission.from_tour(small_tour(), [0.0, 1.0, 2.0])
     back = Mission.read(m.write(tmp_path / "m.json") and tmp_path / "m.json")
