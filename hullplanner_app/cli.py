@@ -114,6 +114,8 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--mesh", type=Path, help="html: draw this hull mesh's outline under the tour")
     export.add_argument("--plot", type=Path, action="append", default=[], metavar="PNG",
                         help="html: add an evaluation curve image (repeatable)")
+    export.add_argument("--yaw-commands", action="store_true", help="qgc-wpl, qgc-plan: add a MAV_CMD_CONDITION_YAW "
+                        "after each station (ArduSub turns by these, not by the waypoint's yaw)")
     export.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh")
     export.add_argument("--json", action="store_true")
 
@@ -385,7 +387,8 @@ def cmd_export(args) -> dict:
         mission = mission.georeferenced(parse_origin(f"{mission.origin.lat_deg},{mission.origin.lon_deg},"
                                                      f"{mission.origin.depth_m}", args.ship_heading))
     mesh = read_mesh(args.mesh, units=args.units) if args.mesh else None
-    figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot)
+    figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot,
+                             yaw_commands=args.yaw_commands)
     figures["out"] = str(args.out)
     if not args.json:
         print(f"Wrote {args.out} ({args.format}): {figures['waypoints']} waypoints over {figures['stations']} "

@@ -18,6 +18,14 @@ frame's geodetic origin (core.geodesy), altitude = -depth relative to home
 seconds (the station's dwell, 0 on transit), PARAM4 the yaw in degrees true
 (the station's heading; on transit, the direction of travel). The tour is
 closed, so the last waypoint brings the vehicle back over the first station.
+
+ArduSub (ArduSub/commands_logic.cpp) takes the position and the hold time of
+a NAV_WAYPOINT but not its yaw, and turns the vehicle with
+MAV_CMD_CONDITION_YAW (115) instead; ``yaw_commands=True`` adds one after each
+station (absolute heading, degrees true), which the vehicle runs while it
+travels to that station. It refuses waypoints above the surface and reads an
+altitude of 0 as "stay at the current depth", so every waypoint must lie at
+least MIN_DEPTH_M below the surface.
 """
 
 from __future__ import annotations
@@ -37,7 +45,9 @@ from hullplanner_app.core.geodesy import GeoOrigin
 from hullplanner_app.core.mission import Mission
 
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_CONDITION_YAW = 115
 MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_SUBMARINE = 12
@@ -46,6 +56,7 @@ WPL_HEADER = "QGC WPL 110"
 CSV_COLUMNS = ("index", "kind", "x", "y", "z", "heading_deg", "lat", "lon", "depth", "hold_s", "arrival_s",
                "compass_deg", "station")
 FORMATS = ("hauv", "csv", "qgc-wpl", "qgc-plan", "html")
+MIN_DEPTH_M = 0.01
 
 
 @dataclass
@@ -111,6 +122,30 @@ def _need_origin(mission: Mission, what: str) -> GeoOrigin:
     return mission.origin
 
 
+def _mavlink_route(mission: Mission, what: str) -> list[RoutePoint]:
+    _need_origin(mission, what)
+    points = route(mission)
+    for k, p in enumerate(points):
+        if p.depth_m < MIN_DEPTH_M:
+            where = f"station {p.station}" if p.kind == "station" else f"{p.kind} waypoint {k}"
+            raise InputError(f"{where} is {p.depth_m:.2f} m deep; MAVLink submarines need every waypoint at least "
+                             f"{MIN_DEPTH_M * 100:g} cm below the surface (an altitude of 0 means 'stay at the "
+                             f"current depth')")
+    return points
+
+
+def _mavlink_items(mission: Mission, what: str, yaw_commands: bool) -> list[tuple]:
+    """(command, frame, params[7]) for every mission item after home."""
+    items = []
+    for p in _mavlink_route(mission, what):
+        items.append((MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                      [p.hold_s, 0, 0, p.compass_deg, p.lat_deg, p.lon_deg, -p.depth_m]))
+        if yaw_commands and p.kind == "station":
+            # absolute heading (param4 0), shortest way round (param3 0), the vehicle's default rate (param2 0)
+            items.append((MAV_CMD_CONDITION_YAW, MAV_FRAME_MISSION, [p.compass_deg, 0, 0, 0, 0, 0, 0]))
+    return items
+
+
 def _num(value: float) -> str:
     """Shortest text that reads back to the same double (QGC reads with toDouble)."""
     value = float(value)
@@ -120,22 +155,21 @@ def _num(value: float) -> str:
 
 
 # -- QGC WPL 110 -------------------------------------------------------------------------
-def qgc_wpl_text(mission: Mission) -> str:
+def qgc_wpl_text(mission: Mission, yaw_commands: bool = False) -> str:
     origin = _need_origin(mission, "QGC WPL export")
     lines = [WPL_HEADER,
              "\t".join(_num(v) for v in (0, 1, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0, 0, 0, 0,
                                          origin.lat_deg, origin.lon_deg, 0.0, 1))]
-    for k, p in enumerate(route(mission), start=1):
-        lines.append("\t".join(_num(v) for v in (k, 0, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
-                                                 p.hold_s, 0, 0, p.compass_deg, p.lat_deg, p.lon_deg, -p.depth_m, 1)))
+    for k, (command, frame, params) in enumerate(_mavlink_items(mission, "QGC WPL export", yaw_commands), start=1):
+        lines.append("\t".join(_num(v) for v in (k, 0, frame, command, *params, 1)))
     return "\n".join(lines) + "\n"
 
 
-def write_qgc_wpl(mission: Mission, path) -> dict:
-    text = qgc_wpl_text(mission)
+def write_qgc_wpl(mission: Mission, path, yaw_commands: bool = False) -> dict:
+    text = qgc_wpl_text(mission, yaw_commands)
     with atomic_write(path, "w") as handle:
         handle.write(text)
-    return _figures(mission, "qgc-wpl", text.count("\n") - 2)
+    return _figures(mission, "qgc-wpl", len(route(mission)), text.count("\n") - 2)
 
 
 @dataclass
@@ -177,16 +211,17 @@ def read_qgc_wpl(path) -> tuple[MavlinkItem, list[MavlinkItem]]:
 
 
 # -- QGC .plan -------------------------------------------------------------------------------
-def qgc_plan_document(mission: Mission) -> dict:
+def qgc_plan_document(mission: Mission, yaw_commands: bool = False) -> dict:
     origin = _need_origin(mission, "QGroundControl plan export")
     items = []
-    for k, p in enumerate(route(mission), start=1):
-        altitude = -p.depth_m
-        items.append({"AMSLAltAboveTerrain": None, "Altitude": altitude, "AltitudeMode": QGC_ALTITUDE_MODE_RELATIVE,
-                      "autoContinue": True, "command": MAV_CMD_NAV_WAYPOINT, "doJumpId": k,
-                      "frame": MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                      "params": [p.hold_s, 0, 0, p.compass_deg, p.lat_deg, p.lon_deg, altitude],
-                      "type": "SimpleItem"})
+    for k, (command, frame, params) in enumerate(_mavlink_items(mission, "QGroundControl plan export", yaw_commands),
+                                                 start=1):
+        item = {"autoContinue": True, "command": command, "doJumpId": k, "frame": frame, "params": params,
+                "type": "SimpleItem"}
+        if command == MAV_CMD_NAV_WAYPOINT:  # QGroundControl stores these three for items with an altitude
+            item.update({"AMSLAltAboveTerrain": None, "Altitude": params[6],
+                         "AltitudeMode": QGC_ALTITUDE_MODE_RELATIVE})
+        items.append(dict(sorted(item.items())))
     speed = mission.vehicle.speed_m_s
     return {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
             "mission": {"version": 2, "firmwareType": MAV_AUTOPILOT_ARDUPILOTMEGA, "vehicleType": MAV_TYPE_SUBMARINE,
@@ -196,12 +231,12 @@ def qgc_plan_document(mission: Mission) -> dict:
             "rallyPoints": {"points": [], "version": 2}}
 
 
-def write_qgc_plan(mission: Mission, path) -> dict:
-    doc = qgc_plan_document(mission)
+def write_qgc_plan(mission: Mission, path, yaw_commands: bool = False) -> dict:
+    doc = qgc_plan_document(mission, yaw_commands)
     with atomic_write(path, "w") as handle:
         json.dump(doc, handle, indent=4, allow_nan=False)
         handle.write("\n")
-    return _figures(mission, "qgc-plan", len(doc["mission"]["items"]))
+    return _figures(mission, "qgc-plan", len(route(mission)), len(doc["mission"]["items"]))
 
 
 def read_qgc_plan(path) -> tuple[list, list[MavlinkItem]]:
@@ -301,9 +336,11 @@ def read_csv(path) -> list[dict]:
 
 
 # -- one entry point -------------------------------------------------------------------------
-def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=()) -> dict:
+def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=(), yaw_commands: bool = False) -> dict:
     """Write ``mission`` as ``fmt`` (one of FORMATS) to ``path``; returns the
-    figures the CLI prints (format, waypoints, path_length_m, mission_time_s)."""
+    figures the CLI prints (format, waypoints, path_length_m, mission_time_s).
+    ``mesh``, ``plot_paths``: for the HTML report; ``yaw_commands``: for the
+    QGC formats (see the module docstring)."""
     if os.path.isdir(path):
         raise InputError("is a folder; give the file to write", path)
     if fmt == "hauv":
@@ -312,9 +349,9 @@ def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=()) -
     if fmt == "csv":
         return write_csv(mission, path)
     if fmt == "qgc-wpl":
-        return write_qgc_wpl(mission, path)
+        return write_qgc_wpl(mission, path, yaw_commands)
     if fmt == "qgc-plan":
-        return write_qgc_plan(mission, path)
+        return write_qgc_plan(mission, path, yaw_commands)
     if fmt == "html":
         from hullplanner_app.core.report import write_report
 
@@ -323,9 +360,12 @@ def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=()) -
     raise InputError(f"the export format must be one of {', '.join(FORMATS)}, not {fmt!r}")
 
 
-def _figures(mission: Mission, fmt: str, waypoints: int) -> dict:
+def _figures(mission: Mission, fmt: str, waypoints: int, mission_items: int | None = None) -> dict:
+    """``waypoints``: the positions flown to; ``mission_items``: the MAVLink
+    items after home (waypoints plus any yaw commands)."""
     f = mission.figures()
-    return {"format": fmt, "waypoints": int(waypoints), "stations": f["stations"],
+    return {"format": fmt, "waypoints": int(waypoints),
+            "mission_items": int(waypoints if mission_items is None else mission_items), "stations": f["stations"],
             "path_length_m": f["path_length_m"], "mission_time_s": f["mission_time_s"],
             "georeferenced": f["georeferenced"]}
 

@@ -339,6 +339,39 @@ def test_plan_reader_rejects_what_qgroundcontrol_rejects(mission, tmp_path):
             read_qgc_plan(_write(tmp_path / "b.plan", json.dumps(_broken(doc, change))))
 
 
+def test_yaw_commands_for_ardusub(mission, tmp_path):
+    doc = qgc_plan_document(mission, yaw_commands=True)
+    items = doc["mission"]["items"]
+    points = route(mission)
+    stations = [p for p in points if p.kind == "station"]
+    assert len(items) == len(points) + len(stations)
+    yaw = [(k, item) for k, item in enumerate(items) if item["command"] == 115]
+    assert len(yaw) == len(stations)
+    for (k, item), p in zip(yaw, stations):
+        before = items[k - 1]  # right after the station's own waypoint
+        assert before["command"] == 16 and before["params"][0] == 5.0
+        assert item["frame"] == 2 and item["params"] == [pytest.approx(p.compass_deg), 0, 0, 0, 0, 0, 0]
+        assert "Altitude" not in item
+    assert [item["doJumpId"] for item in items] == list(range(1, len(items) + 1))
+    read_qgc_plan(_write(tmp_path / "y.plan", json.dumps(doc)))  # still what QGroundControl loads
+    path = tmp_path / "y.waypoints"
+    figures = export_mission(mission, "qgc-wpl", path, yaw_commands=True)
+    assert (figures["waypoints"], figures["mission_items"]) == (len(points), len(points) + len(stations))
+    _, wpl = read_qgc_wpl(path)
+    assert [i.command for i in wpl] == [16, 115, 16, 16, 115, 16, 115, 16]
+
+
+def test_waypoints_at_the_surface_are_refused(tmp_path):
+    st = np.array([[2.0, 0.0, -1.0], [0.0, 3.0, 0.0]])  # station 1 on the waterline
+    tour = Tour(st, np.arange(2), [st.copy(), st[::-1].copy()], np.full(2, np.linalg.norm(st[1] - st[0])))
+    m = Mission.from_tour(tour, [0.0, 1.0], origin=ORIGIN.__class__(42.0, -71.0, 0.0, 0.0))
+    with pytest.raises(InputError, match=r"^Station 1 is 0.00 m deep; MAVLink submarines need every waypoint"):
+        qgc_plan_document(m)
+    csv_text(m)  # the CSV has no such limit
+    # the same station is fine when the hull frame's origin sits 2 m down
+    assert qgc_wpl_text(m.georeferenced(GeoOrigin(42.0, -71.0, 2.0, 0.0))).count("\n") == 5
+
+
 # -- CSV and HTML -------------------------------------------------------------------------------------
 def test_csv_round_trip(mission, tmp_path):
     path = tmp_path / "m.csv"
