@@ -44,7 +44,7 @@ def small_tour() -> Tour:
 @pytest.fixture
 def mission() -> Mission:
     return Mission.from_tour(small_tour(), [0.0, math.pi / 2, math.pi], origin=ORIGIN, planner_rule="uncertainty",
-                             settings={"views": 3, "alpha": 2.0})
+                             settings={"views": np.int64(3), "alpha": 2.0, "weights": np.ones(2)})
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +90,8 @@ def test_mission_json_round_trip(mission, tmp_path):
         assert np.allclose(a.waypoints_m, b.waypoints_m, atol=1e-4)
         assert b.length_m == pytest.approx(a.length_m, abs=1e-4)
     assert back.origin == mission.origin and back.vehicle == mission.vehicle
-    assert back.provenance["planner_rule"] == "uncertainty" and back.provenance["settings"]["views"] == 3
+    assert back.provenance["planner_rule"] == "uncertainty"
+    assert back.provenance["settings"] == {"views": 3, "alpha": 2.0, "weights": [1.0, 1.0]}
     assert back.mission_time_s == pytest.approx(mission.mission_time_s, abs=1e-3)
     doc = json.loads(path.read_text())
     assert (doc["format"], doc["version"]) == ("hullplanner-mission", 1)
@@ -98,6 +99,21 @@ def test_mission_json_round_trip(mission, tmp_path):
     # compass heading: hull +x (starboard) on a ship heading 37 deg true points at 127 deg
     assert doc["items"][0]["compass_heading_deg"] == pytest.approx(127.0)
     assert doc["items"][2]["compass_heading_deg"] == pytest.approx(37.0)
+
+
+def test_own_sonar_and_hover_times_round_trip(tmp_path):
+    vehicle = Vehicle(speed_m_s=0.5, scan_s=8.0, clearance_m=0.8, sonar=Sonar(-60.0, 45.0, 20.0, 0.5, 6.0))
+    tour = small_tour()
+    m = Mission.from_tour(tour, [0.0, 1.0, 2.0], vehicle, dwell_s=[3.0, 4.0, 12.0])
+    assert m.mission_time_s == pytest.approx(19.0 + tour.length_m / 0.5)
+    assert [s.arrival_s for s in m.stations] == pytest.approx(
+        [0.0, 3.0 + tour.leg_lengths_m[0] / 0.5, 7.0 + tour.leg_lengths_m[:2].sum() / 0.5])
+    m.write(tmp_path / "m.json")
+    back = Mission.read(tmp_path / "m.json")
+    assert back.vehicle == vehicle and [s.dwell_s for s in back.stations] == [3.0, 4.0, 12.0]
+    assert all(s.sonar == vehicle.sonar for s in back.stations)
+    with pytest.raises(InputError, match="sweeps pitch from 45 to -60 degrees"):
+        Mission.from_tour(tour, [0.0, 1.0, 2.0], Vehicle(sonar=Sonar(45.0, -60.0)))
 
 
 def test_mission_without_origin_round_trips_and_refuses_geodetic_exports(tmp_path):
@@ -321,6 +337,39 @@ def test_plan_reader_rejects_what_qgroundcontrol_rejects(mission, tmp_path):
     for change, message in cases:
         with pytest.raises(InputError, match=re.escape(message)):
             read_qgc_plan(_write(tmp_path / "b.plan", json.dumps(_broken(doc, change))))
+
+
+def test_yaw_commands_for_ardusub(mission, tmp_path):
+    doc = qgc_plan_document(mission, yaw_commands=True)
+    items = doc["mission"]["items"]
+    points = route(mission)
+    stations = [p for p in points if p.kind == "station"]
+    assert len(items) == len(points) + len(stations)
+    yaw = [(k, item) for k, item in enumerate(items) if item["command"] == 115]
+    assert len(yaw) == len(stations)
+    for (k, item), p in zip(yaw, stations):
+        before = items[k - 1]  # right after the station's own waypoint
+        assert before["command"] == 16 and before["params"][0] == 5.0
+        assert item["frame"] == 2 and item["params"] == [pytest.approx(p.compass_deg), 0, 0, 0, 0, 0, 0]
+        assert "Altitude" not in item
+    assert [item["doJumpId"] for item in items] == list(range(1, len(items) + 1))
+    read_qgc_plan(_write(tmp_path / "y.plan", json.dumps(doc)))  # still what QGroundControl loads
+    path = tmp_path / "y.waypoints"
+    figures = export_mission(mission, "qgc-wpl", path, yaw_commands=True)
+    assert (figures["waypoints"], figures["mission_items"]) == (len(points), len(points) + len(stations))
+    _, wpl = read_qgc_wpl(path)
+    assert [i.command for i in wpl] == [16, 115, 16, 16, 115, 16, 115, 16]
+
+
+def test_waypoints_at_the_surface_are_refused(tmp_path):
+    st = np.array([[2.0, 0.0, -1.0], [0.0, 3.0, 0.0]])  # station 1 on the waterline
+    tour = Tour(st, np.arange(2), [st.copy(), st[::-1].copy()], np.full(2, np.linalg.norm(st[1] - st[0])))
+    m = Mission.from_tour(tour, [0.0, 1.0], origin=ORIGIN.__class__(42.0, -71.0, 0.0, 0.0))
+    with pytest.raises(InputError, match=r"^Station 1 is 0.00 m deep; MAVLink submarines need every waypoint"):
+        qgc_plan_document(m)
+    csv_text(m)  # the CSV has no such limit
+    # the same station is fine when the hull frame's origin sits 2 m down
+    assert qgc_wpl_text(m.georeferenced(GeoOrigin(42.0, -71.0, 2.0, 0.0))).count("\n") == 5
 
 
 # -- CSV and HTML -------------------------------------------------------------------------------------
