@@ -265,7 +265,8 @@ def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: f
     pc = _o3d_cloud(points, normals)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
-            pc, depth=int(depth), scale=float(scale), samples_per_node=float(samples_per_node))
+            pc, depth=int(depth), scale=float(scale), samples_per_node=float(samples_per_node),
+            n_threads=1)  # threaded Poisson differs run to run in the last bits: results must repeat
     density = np.asarray(density)
     if len(mesh.triangles) == 0:
         raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
