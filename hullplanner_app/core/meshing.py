@@ -722,27 +722,23 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
     return np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]])
 
 
-def simplify_closed(mesh: TriangleMesh, target_triangles: int, attempts: int = 4) -> TriangleMesh:
-    """Quadric decimation to about ``target_triangles``, kept only if the result is
-    still one watertight, manifold piece; otherwise a gentler target is tried, and
-    in the end the mesh is returned as it was. Flat plating loses triangles, thin
-    blades and edges keep theirs (the quadric error follows the shape)."""
+def simplify_closed(mesh: TriangleMesh, target_triangles: int) -> TriangleMesh:
+    """Quadric decimation to about ``target_triangles``, then the same local repair
+    as the final mesh (decimation leaves a few crossing triangles where thin parts
+    meet); kept only if the result is one watertight, manifold piece, otherwise the
+    mesh is returned as it was. Flat plating loses triangles, thin blades and edges
+    keep theirs (the quadric error follows the shape)."""
     from hullplanner_app.core.mesh_quality import mesh_topology
 
     if mesh.n_triangles <= target_triangles:
         return mesh
-    target = int(target_triangles)
-    for _ in range(attempts):
-        if target >= mesh.n_triangles:
-            break
-        simple = _from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(target)))
-        topo = mesh_topology(simple.vertices, simple.faces)
-        if topo["watertight"] and topo["pieces"] == 1:
-            if signed_volume(simple) < 0:
-                simple.faces = simple.faces[:, ::-1].copy()
-            return simple
-        target = int(target * 1.3)
-    return mesh
+    simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
+    topo = mesh_topology(simple.vertices, simple.faces)
+    if not (topo["watertight"] and topo["pieces"] == 1):
+        return mesh
+    if signed_volume(simple) < 0:
+        simple.faces = simple.faces[:, ::-1].copy()
+    return simple
 
 
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,

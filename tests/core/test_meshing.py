@@ -284,7 +284,7 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     assert timings["dropped_area_m2"] < 0.5
     assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
     # simplified to about the published density (0.2 triangles per cleaned point), still closed
-    assert "simplify_s" in timings and final.n_triangles <= 0.2 * 1.3 ** 3 * len(points)
+    assert "simplify_s" in timings and final.n_triangles <= 0.21 * len(points)
 
 
 def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
@@ -292,7 +292,7 @@ def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
 
     fine = _ball_truth()
     simple = simplify_closed(fine, 2000)
-    assert 1000 <= simple.n_triangles <= 2000 * 1.3 ** 3 < fine.n_triangles
+    assert 1800 <= simple.n_triangles <= 2000 < fine.n_triangles
     topo = mesh_topology(simple.vertices, simple.faces)
     assert topo["watertight"] and topo["pieces"] == 1 and signed_volume(simple) > 0
     assert np.abs(np.linalg.norm(simple.vertices, axis=1) - 1.0).max() < 0.02
