@@ -201,6 +201,7 @@ class EvaluationSettings:
     checkpoints: int = 12
     points_per_m2: float = 150.0
     alpha: float = 1.0
+    coverage_weight: float = 0.5
     cost: MissionCost = MissionCost()
     model: SonarViewModel = SonarViewModel()
     roadmap: RoadmapSettings = RoadmapSettings()
@@ -250,7 +251,7 @@ def run_rule(task: dict) -> dict:
                                        st.points_per_m2, seed)
     sel = select_views(roadmap, rule, task["variance"], budget_s=st.max_mission_s, alpha=st.alpha, cost=st.cost,
                        start_xyz=st.start_xyz, seed=seed, variance_fn=variance_fn,
-                       influence_radius_m=st.influence_radius_m)
+                       influence_radius_m=st.influence_radius_m, coverage_weight=st.coverage_weight)
     pool = MeasurementPool(mesh, st.points_per_m2, seed)
     areas = mesh.face_areas()
     inspectable = roadmap.counts > 0

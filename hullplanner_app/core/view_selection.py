@@ -12,9 +12,13 @@ Rules (already chosen views are never picked again):
   sum over the faces it sees of a_f * s_f * exp(-v_f / alpha) * (1 - exp(-1/alpha)).
   The objective is J_avg (area-weighted variance), so gains are in m^2 x variance.
 * ``random``: uniform among the views not yet chosen.
-* ``cost-aware``: the uncertainty gain divided by the mission seconds the view adds
+* ``cost-aware``: the expected gain divided by the mission seconds the view adds
   (scan time + the travel it adds by cheapest insertion into the current tour,
   straight-line at the vehicle's speed). The tour module refines the tour later.
+  The gain mixes the uncertainty shortcut's reduction and the new area, each as a
+  fraction of its total (``coverage_weight``, default 0.5): with the reduction
+  alone it covered the last faces late (Nantucket, stand-in GP, fitted alpha:
+  99 % coverage at 431 s against 343 s for the coverage rule; mixed: 327 s).
 * ``exact-gain``: greedy on the true reduction of J_avg computed by a variance
   callable (the GP), evaluated lazily: reduction of variance is submodular, so a
   view's gain from an earlier round bounds its gain now, and only views whose bound
@@ -211,16 +215,22 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
                  min_gain_fraction: float | None = None, alpha: float = 1.0,
                  cost: MissionCost = MissionCost(), start_xyz=None, chosen=(), exclude=(),
                  seed: int = 0, variance_fn: VarianceFn | None = None,
-                 influence_radius_m: float | None = None, lazy: bool = True) -> Selection:
+                 influence_radius_m: float | None = None, lazy: bool = True,
+                 coverage_weight: float = 0.5) -> Selection:
     """Pick views from ``roadmap`` by ``rule`` (one of RULES) until a stop is met.
 
     ``variance``: initial variance per face (or per vertex; None: 1 everywhere) for
     the shortcut rules. ``chosen``: views already in the mission (they count as
     seen and are in the tour, never picked again); ``exclude``: views never to pick.
-    ``exact-gain`` needs ``variance_fn`` (see the module docstring)."""
+    ``exact-gain`` needs ``variance_fn`` (see the module docstring).
+    ``coverage_weight`` (cost-aware only, 0 to 1): the gain mixes the shortcut's
+    reduction and the new area, each as a fraction of its total, so that the rule
+    also covers quickly."""
     started = time.perf_counter()
     if rule not in RULES:
         raise InputError(f"unknown selection rule {rule!r}; choose one of {', '.join(RULES)}")
+    if not 0 <= coverage_weight <= 1:
+        raise InputError(f"the coverage weight must be within 0 to 1, not {coverage_weight:g}")
     if not alpha > 0:
         raise InputError(f"alpha must be positive, not {alpha:g}")
     m = roadmap.n_views
@@ -244,10 +254,16 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     value0 = areas * s  # J_avg contribution per face
     j0 = float(value0.sum())
 
+    total_area = float(areas.sum())
+
     def weights(c: np.ndarray, faces=slice(None)) -> np.ndarray:
         if rule == "coverage":
             return areas[faces] * (c == 0)
-        return value0[faces] * np.exp(-c / alpha) * (1 - shrink)
+        w = value0[faces] * np.exp(-c / alpha) * (1 - shrink)
+        if rule == "cost-aware" and coverage_weight > 0:
+            # both objectives as fractions of their totals, in units of J0
+            w = (1 - coverage_weight) * w + coverage_weight * j0 * areas[faces] * (c == 0) / total_area
+        return w
 
     for v in chosen:
         v = int(v)

@@ -204,3 +204,16 @@ def test_plan_views_takes_vertex_variance_and_a_budget():
     assert roadmap.views[sel.order[0], 0] > 0  # it starts on the uncertain side
     with pytest.raises(InputError, match="variance has"):
         plan_views(mesh, "uncertainty", np.ones(5), roadmap=roadmap)
+
+
+def test_cost_aware_coverage_weight_trades_reduction_for_new_area():
+    # view 1 re-sees the uncertain faces view 0 saw; view 2 sees new but well-known faces
+    roadmap = _synthetic([[0, 0, -3], [2, 0, -3], [-2, 0, -3]],
+                         [np.arange(0, 10), np.arange(0, 10), np.arange(10, 20)], 20)
+    variance = np.r_[np.ones(10), np.full(10, 0.01)]
+    pure = select_views(roadmap, "cost-aware", variance, n_views=1, chosen=[0], coverage_weight=0.0)
+    covering = select_views(roadmap, "cost-aware", variance, n_views=1, chosen=[0], coverage_weight=1.0)
+    assert pure.order.tolist() == [1]
+    assert covering.order.tolist() == [2]
+    with pytest.raises(InputError, match="coverage weight"):
+        select_views(roadmap, "cost-aware", variance, coverage_weight=1.5)
