@@ -33,12 +33,11 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import multiprocessing
 import os
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 

@@ -22,7 +22,6 @@ stops once ``stall_batches`` batches in a row added no view.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import asdict, dataclass, field
 

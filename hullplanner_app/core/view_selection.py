@@ -46,7 +46,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 import numpy as np
-from scipy import sparse
 from scipy.optimize import minimize_scalar
 
 from hullplanner_app.core.errors import InputError

@@ -3,7 +3,6 @@ lazy exact-gain greedy against plain greedy, and fitting alpha."""
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
