@@ -1,0 +1,576 @@
+"""Uncertainty on the mesh: a Gaussian Process Implicit Surface (method.md section 3).
+
+Model. The implicit surface f is 0 on the hull, > 0 outside and < 0 inside. Every
+cleaned point is an observation f(x_i) = 0 with Gaussian noise of standard deviation
+``sn``. Inputs are augmented with the unit surface normal, x' = (x, y, z, nx, ny, nz),
+and the squared-exponential kernel k(a, b) = sf^2 exp(-sum_d w_d (a_d - b_d)^2) has one
+weight per input dimension: the spatial weight says how fast evidence fades with
+distance (sparsity), the normal weight how fast it fades with a change of surface
+orientation (variability). Multiplying every input by sqrt(w_d) turns the kernel into
+exp(-|a' - b'|^2) in that *weighted augmented space*; neighbours are searched there.
+
+Prior mean. The prior mean is the constant ``m0 = prior_mean`` (default ``sf``, one
+prior standard deviation outside the surface), so the GP regresses the residual
+0 - m0 at every point and the posterior mean is m0 + k*^T (K + sn^2 I)^-1 (0 - m0).
+Far from the data the mean returns to m0 > 0 ("outside"); a constant prior mean does
+not change the posterior variance, which is what the planner uses.
+
+Three ways to predict, all returning the posterior mean and the variance of the
+latent f (without the noise) at query points:
+
+* ``exact``: the full GP over all training points (one Cholesky of N x N); a
+  reference for small inputs.
+* ``local``: the published approximation: for each query, a GP over its k nearest
+  training points (in the weighted augmented space). Vectorised: batches of
+  (k+2) x (k+2) Cholesky factorisations, in chunks of bounded memory.
+* ``fast`` (the default): queries that are close in the weighted augmented space are
+  grouped (about ``group_size`` per group, by recursive median splits); each group
+  conditions on the *union* U of its members' k-neighbourhoods, with one Cholesky
+  factorisation of U and all of the group's queries in it at once.
+
+Bound of the fast path. Conditioning a Gaussian on more observations never increases
+its variance. U contains every member's own k-neighbourhood N(q) and is contained in
+the whole training set, so for every query q
+
+    var_exact(q) <= var_fast(q) <= var_local(q),
+
+that is 0 <= var_local(q) - var_fast(q) <= var_local(q) - var_exact(q): the fast
+path is never more uncertain than the published per-point local GP and never farther
+from the exact GP than it (tests check both inequalities to round-off; the
+benchmark reports the measured gap). The same inequality, var_exact <= var_local, is
+the bound of the local approximation itself: it only ever over-states uncertainty.
+The posterior mean has no such ordering; its measured difference is reported too.
+
+Numerics. One Cholesky factorisation per group, of the block matrix
+[[K_UU + sn^2 I, K_Uq, 1], [K_qU, K_qq + eps I, 0], [1^T, 0, c]], gives everything: the
+factor's query block L22 satisfies L22 L22^T = posterior covariance + eps I (so the
+variance is a sum of squares, never a cancelling subtraction), and its last row gives
+k_q^T (K_UU + sn^2 I)^-1 1 for the mean. Groups are padded to one size per chunk with
+identity rows, which change nothing.
+
+Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
+``GPISCancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
+ufuncs release the GIL, so the GUI runs this in a thread, and chunks run on up to
+``workers`` threads.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Callable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+
+METHODS = ("fast", "local", "exact")
+EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
+_JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
+_CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
+
+Cancel = Callable[[], bool]
+Progress = Callable[[float], None]
+
+
+class GPISCancelled(Exception):
+    """The caller asked to stop (a newer slider value arrived)."""
+
+
+@dataclass(frozen=True)
+class GPISettings:
+    """GP hyperparameters and the approximation's knobs (published defaults).
+
+    ``sf``: prior standard deviation of f; ``sn``: observation noise standard
+    deviation (units of f, which is a signed distance-like value in metres);
+    ``w_space`` (1/m^2) and ``w_normal`` (dimensionless): kernel weights of the
+    spatial and normal inputs; ``weights``: optional per-dimension weights (6 with
+    augmented inputs: x, y, z, nx, ny, nz; 3 without) that replace the two;
+    ``k``: neighbours per query of the local GP; ``augmented``: use normals as
+    inputs; ``prior_mean``: m0 (None: ``sf``); ``group_size``: queries per
+    factorisation of the fast path.
+    """
+
+    sf: float = 1.0
+    sn: float = 0.1
+    w_space: float = 1.0
+    w_normal: float = 1.0
+    weights: tuple[float, ...] | None = None
+    k: int = 100
+    augmented: bool = True
+    prior_mean: float | None = None
+    group_size: int = 16
+
+    def __post_init__(self) -> None:
+        if self.weights is not None:
+            object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+
+    def validate(self) -> "GPISettings":
+        """Self, or an InputError naming the first bad value."""
+        for name in ("sf", "sn"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise InputError(f"{name} must be a positive number, not {value}")
+        for name in ("w_space", "w_normal"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise InputError(f"{name} must be zero or a positive number, not {value}")
+        if self.weights is not None:
+            need = 6 if self.augmented else 3
+            if len(self.weights) != need or not all(np.isfinite(w) and w >= 0 for w in self.weights):
+                raise InputError(f"weights must be {need} numbers, zero or positive, one per input dimension")
+        if int(self.k) != self.k or self.k < 1:
+            raise InputError(f"k must be a whole number of neighbours of at least 1, not {self.k}")
+        if int(self.group_size) != self.group_size or self.group_size < 1:
+            raise InputError(f"group_size must be a whole number of at least 1, not {self.group_size}")
+        if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
+            raise InputError("the prior mean must be positive (outside the surface)")
+        return self
+
+    @property
+    def m0(self) -> float:
+        return float(self.sf if self.prior_mean is None else self.prior_mean)
+
+    def dimension_weights(self) -> np.ndarray:
+        """One kernel weight per input dimension (3 or 6)."""
+        if self.weights is not None:
+            return np.asarray(self.weights, np.float64)
+        spatial = [self.w_space] * 3
+        return np.asarray(spatial + [self.w_normal] * 3 if self.augmented else spatial, np.float64)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["weights"] = None if self.weights is None else list(self.weights)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GPISettings":
+        known = {f.name for f in fields(cls)}
+        values = {k: v for k, v in data.items() if k in known}
+        if values.get("weights") is not None:
+            values["weights"] = tuple(values["weights"])
+        return cls(**values)
+
+
+# -- geometry helpers --------------------------------------------------------
+def vertex_normals(mesh: TriangleMesh) -> np.ndarray:
+    """Area-weighted unit vertex normals (the sum of the adjacent faces' cross products)."""
+    v = mesh.vertices[mesh.faces]
+    cross = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # length = 2 x area
+    acc = np.zeros_like(mesh.vertices)
+    for corner in range(3):
+        np.add.at(acc, mesh.faces[:, corner], cross)
+    length = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.divide(acc, length, out=np.zeros_like(acc), where=length > 0)
+
+
+def vertex_areas(mesh: TriangleMesh) -> np.ndarray:
+    """Surface area (m^2) that each vertex stands for: one third of its faces' areas."""
+    areas = np.zeros(len(mesh.vertices))
+    third = mesh.face_areas() / 3.0
+    for corner in range(3):
+        np.add.at(areas, mesh.faces[:, corner], third)
+    return areas
+
+
+def nearest_face_normals(mesh: TriangleMesh, points: np.ndarray) -> np.ndarray:
+    """The unit normal of the mesh face nearest to each point (training normals)."""
+    import open3d as o3d
+
+    from hullplanner_app.core.mesh_quality import raycasting_scene
+
+    if len(points) == 0:
+        return np.zeros((0, 3))
+    scene = raycasting_scene(mesh)
+    hit = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, np.float32)))
+    face = hit["primitive_ids"].numpy().astype(np.int64)
+    return mesh.face_normals()[face]
+
+
+def normalized(variance: np.ndarray) -> np.ndarray:
+    """Variance scaled to 0..1 over the given values (min-max), for colouring."""
+    variance = np.asarray(variance, np.float64)
+    if len(variance) == 0:
+        return variance.copy()
+    lo, hi = float(variance.min()), float(variance.max())
+    if hi - lo <= 1e-15 * max(abs(hi), 1.0):
+        return np.zeros_like(variance)
+    return (variance - lo) / (hi - lo)
+
+
+def weighted_inputs(points: np.ndarray, normals: np.ndarray | None, settings: GPISettings) -> np.ndarray:
+    """Inputs in the weighted augmented space: each dimension times sqrt(w_d)."""
+    x = np.asarray(points, np.float64)
+    if settings.augmented:
+        if normals is None:
+            raise InputError("augmented inputs need a normal per point")
+        x = np.hstack([x, np.asarray(normals, np.float64)])
+    return x * np.sqrt(settings.dimension_weights())
+
+
+# -- the three predictors on weighted inputs ----------------------------------
+def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
+             cancel: Cancel | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and latent variance of the full GP (inputs already weighted)."""
+    from scipy.linalg import cho_factor, cho_solve, solve_triangular
+
+    n = len(train)
+    if n > EXACT_MAX_POINTS:
+        raise InputError(f"the exact GP is for at most {EXACT_MAX_POINTS:,} points, not {n:,}; use the fast method")
+    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
+    K = _kernel(train, train, sf2)
+    K[np.diag_indices(n)] += sn2
+    factor = cho_factor(K, lower=True, overwrite_a=True)
+    alpha = cho_solve(factor, np.full(n, -m0))
+    mean = np.empty(len(query))
+    var = np.empty(len(query))
+    step = max(1, 4_000_000 // max(n, 1))
+    for start in range(0, len(query), step):
+        _check(cancel)
+        ks = _kernel(train, query[start:start + step], sf2)
+        mean[start:start + step] = m0 + ks.T @ alpha
+        v = solve_triangular(factor[0], ks, lower=True, check_finite=False)
+        var[start:start + step] = np.maximum(sf2 - np.einsum("ij,ij->j", v, v), 0.0)
+    return mean, var
+
+
+def local_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
+             progress: Progress | None = None, workers: int | None = None,
+             tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The per-point local GP: one GP over each query's k nearest training points."""
+    k = min(int(settings.k), len(train))
+    tree = cKDTree(train) if tree is None else tree
+    _, nbr = _knn(tree, query, k, workers)
+    groups = np.arange(len(query))[:, None]
+    return _condition(train, query, nbr, groups, settings, cancel, progress, workers)
+
+
+def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
+            progress: Progress | None = None, workers: int | None = None,
+            tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Grouped local GP: one factorisation per group of nearby queries, over the union
+    of their k-neighbourhoods (see the module docstring for its bound)."""
+    k = min(int(settings.k), len(train))
+    tree = cKDTree(train) if tree is None else tree
+    groups = query_groups(query, int(settings.group_size))
+    members = groups.ravel()
+    _, nbr_members = _knn(tree, query[members[members >= 0]], k, workers)
+    nbr = np.full((len(members), k), -1, np.int64)
+    nbr[members >= 0] = nbr_members
+    union = _unions(nbr.reshape(len(groups), -1))
+    return _condition(train, query, union, groups, settings, cancel, progress, workers)
+
+
+def query_groups(query: np.ndarray, size: int) -> np.ndarray:
+    """Queries split into compact groups of at most ``size`` (rows of indices, -1 pad).
+
+    Recursive median splits along the widest dimension (a KD-tree's leaves), done
+    level by level for all segments at once."""
+    n = len(query)
+    if n == 0:
+        return np.zeros((0, size), np.int64)
+    perm = np.arange(n)
+    starts, lengths = np.array([0]), np.array([n])
+    while lengths.max() > size:
+        split = lengths > size
+        seg = np.repeat(np.arange(len(starts)), lengths)
+        zp = query[perm]
+        lo = np.minimum.reduceat(zp, starts, axis=0)
+        hi = np.maximum.reduceat(zp, starts, axis=0)
+        dim = np.argmax(hi - lo, axis=1)
+        key = np.where(split[seg], zp[np.arange(n), dim[seg]], 0.0)
+        perm = perm[np.lexsort((key, seg))]
+        half = lengths // 2
+        new_lengths = np.where(split[:, None], np.stack([half, lengths - half], 1), np.stack([lengths, 0 * lengths], 1))
+        new_lengths = new_lengths.ravel()
+        new_lengths = new_lengths[new_lengths > 0]
+        lengths = new_lengths
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    out = np.full((len(starts), size), -1, np.int64)
+    col = np.arange(n) - np.repeat(starts, lengths)
+    out[np.repeat(np.arange(len(starts)), lengths), col] = perm
+    return out
+
+
+def _knn(tree: cKDTree, query: np.ndarray, k: int, workers: int | None) -> tuple[np.ndarray, np.ndarray]:
+    d, i = tree.query(query, k=k, workers=_workers(workers))
+    if k == 1:
+        d, i = d[:, None], i[:, None]
+    return d, i.astype(np.int64)
+
+
+def _unions(nbr: np.ndarray) -> np.ndarray:
+    """Per row, the distinct non-negative indices first (sorted), then -1."""
+    if nbr.shape[1] == 0:
+        return nbr
+    s = np.sort(nbr, axis=1)
+    dup = np.zeros_like(s, dtype=bool)
+    dup[:, 1:] = s[:, 1:] == s[:, :-1]
+    dup |= s < 0
+    big = np.iinfo(np.int64).max
+    s = np.sort(np.where(dup, big, s), axis=1)
+    width = int((s != big).sum(axis=1).max())
+    s = s[:, :width]
+    s[s == big] = -1
+    return s
+
+
+def _kernel(a: np.ndarray, b: np.ndarray, sf2: float) -> np.ndarray:
+    d = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
+    return sf2 * np.exp(-np.maximum(d, 0.0))
+
+
+def _workers(workers: int | None) -> int:
+    return max(1, min(2, os.cpu_count() or 1)) if workers is None else max(1, int(workers))
+
+
+def _check(cancel: Cancel | None) -> None:
+    if cancel is not None and cancel():
+        raise GPISCancelled()
+
+
+def _condition(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
+               settings: GPISettings, cancel: Cancel | None, progress: Progress | None,
+               workers: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """For each row r: condition on training points ``sets[r]`` (-1 pad) and predict at
+    queries ``groups[r]`` (-1 pad). Rows are sorted by set size and run in chunks of
+    bounded memory, on up to ``workers`` threads, polling ``cancel`` between chunks."""
+    mean = np.full(len(query), np.nan)
+    var = np.full(len(query), np.nan)
+    if len(groups) == 0:
+        return mean, var
+    sizes = (sets >= 0).sum(1)
+    order = np.argsort(sizes, kind="stable")
+    g = groups.shape[1]
+    chunks = []
+    start = 0
+    while start < len(order):
+        # rows are sorted by set size, so the last row of a chunk sets its matrix size
+        count = max(1, _CHUNK_DOUBLES // (int(sizes[order[start]]) + g + 1) ** 2)
+        while True:
+            stop = min(len(order), start + count)
+            width = int(sizes[order[stop - 1]]) + g + 1
+            fits = max(1, _CHUNK_DOUBLES // width ** 2)
+            if fits >= stop - start:
+                break
+            count = fits
+        chunks.append(order[start:stop])
+        start = stop
+
+    def run(rows: np.ndarray) -> None:
+        width = int(sizes[rows].max())
+        mu, v = _condition_rows(train, query, sets[rows, :width], groups[rows], settings)
+        q = groups[rows]
+        ok = q >= 0
+        mean[q[ok]] = mu[ok]
+        var[q[ok]] = v[ok]
+
+    total = float(sum(len(c) for c in chunks))
+    done = 0
+    nworkers = _workers(workers)
+    if nworkers == 1 or len(chunks) == 1:
+        for rows in chunks:
+            _check(cancel)
+            run(rows)
+            done += len(rows)
+            if progress is not None:
+                progress(done / total)
+        return mean, var
+    with ThreadPoolExecutor(max_workers=nworkers) as pool:
+        pending = set()
+        it = iter(chunks)
+        try:
+            for rows in it:
+                _check(cancel)
+                fut = pool.submit(run, rows)
+                fut.rows = len(rows)
+                pending.add(fut)
+                if len(pending) >= nworkers:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        f.result()
+                        done += f.rows
+                    if progress is not None:
+                        progress(done / total)
+            for f in pending:
+                f.result()
+            pending = set()
+        finally:
+            for f in pending:
+                f.cancel()
+    if progress is not None:
+        progress(1.0)
+    return mean, var
+
+
+def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
+                    settings: GPISettings) -> tuple[np.ndarray, np.ndarray]:
+    """One chunk: a batched Cholesky of the block matrix in the module docstring.
+
+    The kernel is built as exp(2 a.b) * w_a * w_b with w = sf exp(-|a|^2) on inputs
+    centred per group (a few passes over memory instead of a distance matrix)."""
+    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
+    eps = _JITTER * sf2
+    G, M = sets.shape
+    g = groups.shape[1]
+    n = M + g + 1
+    valid_u, valid_q = sets >= 0, groups >= 0
+    valid = np.concatenate([valid_u, valid_q, np.zeros((G, 1), bool)], axis=1)
+    z = np.zeros((G, n, train.shape[1]))
+    z[:, :M] = train[np.where(valid_u, sets, 0)]
+    z[:, M:M + g] = query[np.where(valid_q, groups, 0)]
+    z -= z[:, M:M + 1]  # centre on the first query of each group (every group has one)
+    z[~valid] = 0.0
+    sq = np.einsum("gid,gid->gi", z, z)
+    if sq.max() > 300.0:  # exp(2 a.b) could overflow: distances the direct way
+        A = sq[:, :, None] + sq[:, None, :] - 2.0 * (z @ z.transpose(0, 2, 1))
+        np.maximum(A, 0.0, out=A)
+        np.negative(A, out=A)
+        np.exp(A, out=A)
+        A *= sf2
+        A *= valid[:, :, None]
+        A *= valid[:, None, :]
+    else:
+        A = np.matmul(2.0 * z, z.transpose(0, 2, 1))
+        np.exp(A, out=A)
+        w = np.exp(-sq) * valid
+        w *= settings.sf
+        A *= w[:, :, None]
+        A *= w[:, None, :]
+    last = n - 1
+    A[:, last, :M] = valid_u
+    A[:, :M, last] = valid_u
+    A[:, last, M:last] = 0.0
+    A[:, M:last, last] = 0.0
+    diag = np.concatenate([np.where(valid_u, sf2 + sn2, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
+    A[:, np.arange(last), np.arange(last)] = diag
+    # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
+    A[:, last, last] = 1e6 * (M / sn2 + g * 4.0 / eps) + 1.0
+    L = np.linalg.cholesky(A)
+    L22 = L[:, M:last, M:last]
+    var = np.einsum("gij,gij->gi", L22, L22) - eps
+    s = -np.einsum("gij,gj->gi", L22, L[:, last, M:last])
+    mean = m0 * (1.0 - s)
+    return mean, np.maximum(var, 0.0)
+
+
+# -- on a mesh -----------------------------------------------------------------
+@dataclass
+class UncertaintyResult:
+    """Posterior mean and variance at the mesh vertices, with the objective figures.
+
+    ``variance`` is the latent posterior variance (units of sf^2); ``j_avg`` is its
+    area-weighted integral over the mesh (sum of vertex variance x vertex area, m^2 x
+    units of sf^2; method.md section 4's J_avg); ``mean_variance`` is j_avg divided by
+    the mesh area; ``j_max`` the largest vertex variance.
+    """
+
+    mean: np.ndarray
+    variance: np.ndarray
+    variance_normalized: np.ndarray
+    j_avg: float
+    j_max: float
+    area_m2: float
+    settings: GPISettings
+    method: str
+    coarse: bool
+    seconds: float
+    points: int
+
+    @property
+    def mean_variance(self) -> float:
+        return self.j_avg / self.area_m2 if self.area_m2 > 0 else 0.0
+
+    def figures(self) -> dict:
+        return {"vertices": int(len(self.variance)), "points": self.points, "method": self.method,
+                "coarse": self.coarse, "seconds": round(self.seconds, 3), "j_avg": self.j_avg,
+                "j_max": self.j_max, "mean_variance": self.mean_variance, "area_m2": round(self.area_m2, 4),
+                "settings": self.settings.to_dict()}
+
+
+@dataclass
+class CoarseSettings:
+    """The live preview: GP at a subset of about ``fraction`` of the vertices with
+    at most ``k`` neighbours, interpolated back to all vertices (inverse distance
+    over the ``spread`` nearest computed vertices)."""
+
+    fraction: float = 0.125
+    k: int = 30
+    spread: int = 4
+
+
+class UncertaintyModel:
+    """A mesh and its measured points, ready for repeated predictions (slider drags).
+
+    What does not depend on the GP settings is computed once: the training normals
+    (normal of the nearest mesh face to each point), the vertex normals (area
+    weighted) and areas. ``predict`` then takes a GPISettings.
+    """
+
+    def __init__(self, mesh: TriangleMesh, points: np.ndarray, point_normals: np.ndarray | None = None):
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        if len(points) == 0:
+            raise InputError("the GP needs at least one measured point, and the cloud has none")
+        if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
+            raise InputError("the mesh has no triangles to put the uncertainty on")
+        if not np.isfinite(points).all():
+            raise InputError("the cloud has points that are not finite numbers")
+        self.mesh = mesh
+        self.points = points
+        self.point_normals = nearest_face_normals(mesh, points) if point_normals is None else np.asarray(point_normals)
+        self.vertex_normals = vertex_normals(mesh)
+        self.vertex_areas = vertex_areas(mesh)
+        self._coarse_cache: dict = {}
+
+    def predict(self, settings: GPISettings = GPISettings(), method: str = "fast", coarse: bool | CoarseSettings = False,
+                cancel: Cancel | None = None, progress: Progress | None = None,
+                workers: int | None = None) -> UncertaintyResult:
+        """Mean and variance at the mesh vertices with ``method`` (fast, local, exact).
+
+        ``coarse`` (True or a CoarseSettings): the quick preview for live sliders."""
+        started = time.perf_counter()
+        settings.validate()
+        if method not in METHODS:
+            raise InputError(f"the GP method must be one of {', '.join(METHODS)}, not {method!r}")
+        train = weighted_inputs(self.points, self.point_normals, settings)
+        query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
+        if coarse:
+            mean, var = self._coarse(train, query, settings, CoarseSettings() if coarse is True else coarse,
+                                     cancel, progress, workers)
+        else:
+            mean, var = _predict(train, query, settings, method, cancel, progress, workers)
+        area = float(self.vertex_areas.sum())
+        return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
+                                 area, settings, method, bool(coarse), time.perf_counter() - started,
+                                 len(self.points))
+
+    def _coarse(self, train, query, settings, cs: CoarseSettings, cancel, progress, workers):
+        key = (cs.fraction, cs.spread)
+        if key not in self._coarse_cache:
+            # representatives: one vertex per group of about 1/fraction (spatial groups)
+            size = max(1, int(round(1.0 / max(cs.fraction, 1e-6))))
+            groups = query_groups(self.mesh.vertices, size)
+            reps = groups[:, 0]
+            tree = cKDTree(self.mesh.vertices[reps])
+            d, i = tree.query(self.mesh.vertices, k=min(cs.spread, len(reps)), workers=_workers(workers))
+            if d.ndim == 1:
+                d, i = d[:, None], i[:, None]
+            w = 1.0 / np.maximum(d, 1e-6) ** 2
+            w /= w.sum(1, keepdims=True)
+            self._coarse_cache[key] = (reps, i, w)
+        reps, i, w = self._coarse_cache[key]
+        quick = replace(settings, k=min(settings.k, cs.k))
+        mean_r, var_r = _predict(train, query[reps], quick, "fast", cancel, progress, workers)
+        return (mean_r[i] * w).sum(1), (var_r[i] * w).sum(1)
+
+
+def _predict(train, query, settings, method, cancel, progress, workers):
+    if method == "exact":
+        return exact_gp(train, query, settings, cancel)
+    if method == "local":
+        return local_gp(train, query, settings, cancel, progress, workers)
+    return fast_gp(train, query, settings, cancel, progress, workers)
