@@ -114,11 +114,11 @@ class GPISettings:
         for name in ("sf", "sn"):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0:
-                raise InputError(f"{name} must be a positive number, not {value}")
+                raise InputError(f"the GP setting {name} must be a positive number, not {value}")
         for name in ("w_space", "w_normal"):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
-                raise InputError(f"{name} must be zero or a positive number, not {value}")
+                raise InputError(f"the GP setting {name} must be zero or a positive number, not {value}")
         if self.weights is not None:
             need = 6 if self.augmented else 3
             if len(self.weights) != need or not all(np.isfinite(w) and w >= 0 for w in self.weights):
@@ -246,7 +246,7 @@ def local_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel
     tree = cKDTree(train) if tree is None else tree
     _, nbr = _knn(tree, query, k, workers)
     groups = np.arange(len(query))[:, None]
-    return _condition(train, query, nbr, groups, settings, cancel, progress, workers)
+    return _condition(train, query, [(nbr, groups)], settings, cancel, progress, workers)
 
 
 def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
@@ -257,12 +257,26 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
     groups = query_groups(query, int(settings.group_size))
-    members = groups.ravel()
-    _, nbr_members = _knn(tree, query[members[members >= 0]], k, workers)
-    nbr = np.full((len(members), k), -1, np.int64)
-    nbr[members >= 0] = nbr_members
-    union = _unions(nbr.reshape(len(groups), -1))
-    return _condition(train, query, union, groups, settings, cancel, progress, workers)
+    _, nbr = _knn(tree, query, k, workers)
+    parts = []
+    while len(groups):
+        union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1).reshape(len(groups), -1))
+        members = (groups >= 0).sum(1)
+        width = (union >= 0).sum(1) + groups.shape[1] + 1
+        # a group pays off while its factorisation costs no more than its members' own
+        ok = (width.astype(np.float64) ** 3 <= members * float(k + 2) ** 3) | (groups.shape[1] == 1)
+        if ok.any():
+            parts.append((union[ok], groups[ok]))
+        bad = groups[~ok]
+        if not len(bad):
+            break
+        # halve the groups that did not: rows are ordered along their last median split
+        half = (bad.shape[1] + 1) // 2
+        second = np.full((len(bad), half), -1, np.int64)
+        second[:, :bad.shape[1] - half] = bad[:, half:]
+        groups = np.vstack([bad[:, :half], second])
+        groups = groups[(groups >= 0).any(1)]
+    return _condition(train, query, parts, settings, cancel, progress, workers)
 
 
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:
@@ -328,82 +342,96 @@ def _workers(workers: int | None) -> int:
     return max(1, min(2, os.cpu_count() or 1)) if workers is None else max(1, int(workers))
 
 
+_BLAS = None
+
+
+def _one_blas_thread():
+    """A context that keeps BLAS/LAPACK to one thread per caller.
+
+    The batched factorisations are small (about 100 x 100): OpenBLAS's own threads
+    only contend with our chunk threads and with the GUI (measured: the exact GP on
+    2,000 points took 6 s with OpenBLAS threads on a busy 2-core machine, 0.3 s
+    without), so the parallelism is ours, one chunk per worker thread."""
+    global _BLAS
+    if _BLAS is None:
+        import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so it is limited too)
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
 def _check(cancel: Cancel | None) -> None:
     if cancel is not None and cancel():
         raise GPISCancelled()
 
 
-def _condition(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
+def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarray, np.ndarray]],
                settings: GPISettings, cancel: Cancel | None, progress: Progress | None,
                workers: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """For each row r: condition on training points ``sets[r]`` (-1 pad) and predict at
-    queries ``groups[r]`` (-1 pad). Rows are sorted by set size and run in chunks of
-    bounded memory, on up to ``workers`` threads, polling ``cancel`` between chunks."""
+    """For each part (sets, groups) and row r: condition on training points ``sets[r]``
+    (-1 pad) and predict at queries ``groups[r]`` (-1 pad). Rows are sorted by set size
+    and run in chunks of bounded memory, on up to ``workers`` threads, polling
+    ``cancel`` between chunks."""
     mean = np.full(len(query), np.nan)
     var = np.full(len(query), np.nan)
-    if len(groups) == 0:
-        return mean, var
-    sizes = (sets >= 0).sum(1)
-    order = np.argsort(sizes, kind="stable")
-    g = groups.shape[1]
     chunks = []
-    start = 0
-    while start < len(order):
-        # rows are sorted by set size, so the last row of a chunk sets its matrix size
-        count = max(1, _CHUNK_DOUBLES // (int(sizes[order[start]]) + g + 1) ** 2)
-        while True:
-            stop = min(len(order), start + count)
-            width = int(sizes[order[stop - 1]]) + g + 1
-            fits = max(1, _CHUNK_DOUBLES // width ** 2)
-            if fits >= stop - start:
-                break
-            count = fits
-        chunks.append(order[start:stop])
-        start = stop
+    for sets, groups in parts:
+        sizes = (sets >= 0).sum(1)
+        order = np.argsort(sizes, kind="stable")
+        g = groups.shape[1]
+        start = 0
+        while start < len(order):
+            # rows are sorted by set size, so the last row of a chunk sets its matrix size
+            count = max(1, _CHUNK_DOUBLES // (int(sizes[order[start]]) + g + 1) ** 2)
+            while True:
+                stop = min(len(order), start + count)
+                width = int(sizes[order[stop - 1]]) + g + 1
+                fits = max(1, _CHUNK_DOUBLES // width ** 2)
+                if fits >= stop - start:
+                    break
+                count = fits
+            rows = order[start:stop]
+            m = int(sizes[rows].max())
+            chunks.append((sets[rows, :m], groups[rows]))
+            start = stop
 
-    def run(rows: np.ndarray) -> None:
-        width = int(sizes[rows].max())
-        mu, v = _condition_rows(train, query, sets[rows, :width], groups[rows], settings)
-        q = groups[rows]
+    def run(chunk) -> int:
+        sets, q = chunk
+        mu, v = _condition_rows(train, query, sets, q, settings)
         ok = q >= 0
         mean[q[ok]] = mu[ok]
         var[q[ok]] = v[ok]
+        return int(ok.sum())
 
-    total = float(sum(len(c) for c in chunks))
+    total = float(max(1, len(query)))
     done = 0
     nworkers = _workers(workers)
-    if nworkers == 1 or len(chunks) == 1:
-        for rows in chunks:
+    if nworkers == 1 or len(chunks) <= 1:
+        for chunk in chunks:
             _check(cancel)
-            run(rows)
-            done += len(rows)
+            done += run(chunk)
             if progress is not None:
                 progress(done / total)
         return mean, var
     with ThreadPoolExecutor(max_workers=nworkers) as pool:
-        pending = set()
-        it = iter(chunks)
+        pending: set = set()
         try:
-            for rows in it:
+            for chunk in chunks:
                 _check(cancel)
-                fut = pool.submit(run, rows)
-                fut.rows = len(rows)
-                pending.add(fut)
+                pending.add(pool.submit(run, chunk))
                 if len(pending) >= nworkers:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        f.result()
-                        done += f.rows
+                    done += sum(f.result() for f in finished)
                     if progress is not None:
                         progress(done / total)
-            for f in pending:
-                f.result()
+            done += sum(f.result() for f in pending)
             pending = set()
         finally:
             for f in pending:
                 f.cancel()
     if progress is not None:
-        progress(1.0)
+        progress(done / total)
     return mean, var
 
 
@@ -538,11 +566,12 @@ class UncertaintyModel:
             raise InputError(f"the GP method must be one of {', '.join(METHODS)}, not {method!r}")
         train = weighted_inputs(self.points, self.point_normals, settings)
         query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
-        if coarse:
-            mean, var = self._coarse(train, query, settings, CoarseSettings() if coarse is True else coarse,
-                                     cancel, progress, workers)
-        else:
-            mean, var = _predict(train, query, settings, method, cancel, progress, workers)
+        with _one_blas_thread():
+            if coarse:
+                mean, var = self._coarse(train, query, settings, CoarseSettings() if coarse is True else coarse,
+                                         cancel, progress, workers)
+            else:
+                mean, var = _predict(train, query, settings, method, cancel, progress, workers)
         area = float(self.vertex_areas.sum())
         return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
@@ -566,6 +595,23 @@ class UncertaintyModel:
         quick = replace(settings, k=min(settings.k, cs.k))
         mean_r, var_r = _predict(train, query[reps], quick, "fast", cancel, progress, workers)
         return (mean_r[i] * w).sum(1), (var_r[i] * w).sum(1)
+
+
+def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, query_points: np.ndarray,
+                   query_normals: np.ndarray | None, settings: GPISettings = GPISettings(), method: str = "fast",
+                   cancel: Cancel | None = None, progress: Progress | None = None,
+                   workers: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and latent variance at any query points (normals needed when
+    ``settings.augmented``). The mesh-free entry point; UncertaintyModel wraps it."""
+    settings.validate()
+    if method not in METHODS:
+        raise InputError(f"the GP method must be one of {', '.join(METHODS)}, not {method!r}")
+    if len(train_points) == 0:
+        raise InputError("the GP needs at least one measured point, and the cloud has none")
+    train = weighted_inputs(train_points, train_normals, settings)
+    query = weighted_inputs(query_points, query_normals, settings)
+    with _one_blas_thread():
+        return _predict(train, query, settings, method, cancel, progress, workers)
 
 
 def _predict(train, query, settings, method, cancel, progress, workers):

@@ -1,0 +1,213 @@
+"""GPIS uncertainty: the approximations against the exact GP, and what an operator sees."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.gpis import (GPISCancelled, GPISettings, UncertaintyModel, nearest_face_normals,
+                                       predict_points, vertex_areas, vertex_normals)
+
+TOL = 1e-9  # round-off allowance on variances of order 1e-3..1
+
+
+def _wavy_sheet(n: int, seed: int, extent=(3.0, 2.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Points on z = 0.3 sin(2x) cos(3y) with their unit normals (a curved plate)."""
+    rng = np.random.default_rng(seed)
+    x = rng.random(n) * extent[0]
+    y = rng.random(n) * extent[1]
+    z = 0.3 * np.sin(2 * x) * np.cos(3 * y)
+    grad = np.stack([-0.6 * np.cos(2 * x) * np.cos(3 * y), 0.9 * np.sin(2 * x) * np.sin(3 * y), np.ones(n)], 1)
+    return np.stack([x, y, z], 1), grad / np.linalg.norm(grad, axis=1, keepdims=True)
+
+
+def _grid_mesh(nx: int, ny: int, size=(3.0, 2.0)) -> TriangleMesh:
+    xs, ys = np.meshgrid(np.linspace(0, size[0], nx), np.linspace(0, size[1], ny), indexing="ij")
+    v = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], 1)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return TriangleMesh(v, faces)
+
+
+@pytest.fixture(scope="module")
+def sheet():
+    train, tn = _wavy_sheet(2000, 1)
+    query, qn = _wavy_sheet(300, 2)
+    return train, tn, query, qn
+
+
+def test_local_gp_never_understates_the_exact_variance(sheet):
+    """The stated bound of the local approximation: var_exact <= var_local; and with
+    k >= N it is the exact GP."""
+    train, tn, query, qn = sheet
+    s = GPISettings()
+    m_exact, v_exact = predict_points(train, tn, query, qn, s, "exact")
+    m_local, v_local = predict_points(train, tn, query, qn, s, "local")
+    assert np.all(v_exact <= v_local + TOL)
+    assert np.median(v_local - v_exact) > 1e-4  # k = 100 of 2,000 points is a real approximation
+    few, fn = train[:300], tn[:300]
+    m_small, v_small = predict_points(few, fn, query[:40], qn[:40], s, "exact")
+    m_all, v_all = predict_points(few, fn, query[:40], qn[:40], GPISettings(k=300), "local")
+    np.testing.assert_allclose(v_all, v_small, rtol=1e-6, atol=1e-10)
+    np.testing.assert_allclose(m_all, m_small, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("group_size", [4, 16, 64])
+def test_fast_path_lies_between_exact_and_per_point_local(sheet, group_size):
+    """The fast path's bound: var_exact <= var_fast <= var_local at every query."""
+    train, tn, query, qn = sheet
+    s = GPISettings(group_size=group_size)
+    _, v_exact = predict_points(train, tn, query, qn, s, "exact")
+    _, v_local = predict_points(train, tn, query, qn, s, "local")
+    m_fast, v_fast = predict_points(train, tn, query, qn, s, "fast")
+    assert np.all(v_exact <= v_fast + TOL)
+    assert np.all(v_fast <= v_local + TOL)
+    assert np.isfinite(m_fast).all()
+
+
+def test_group_of_one_is_the_per_point_local_gp(sheet):
+    train, tn, query, qn = sheet
+    m_local, v_local = predict_points(train, tn, query, qn, GPISettings(), "local")
+    m_fast, v_fast = predict_points(train, tn, query, qn, GPISettings(group_size=1), "fast")
+    np.testing.assert_allclose(v_fast, v_local, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(m_fast, m_local, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["exact", "local", "fast"])
+def test_normal_weight_zero_is_the_plain_spatial_gp(sheet, method):
+    train, tn, query, qn = sheet
+    m_aug, v_aug = predict_points(train, tn, query, qn, GPISettings(w_normal=0.0), method)
+    m_xyz, v_xyz = predict_points(train, None, query, None, GPISettings(augmented=False), method)
+    np.testing.assert_allclose(v_aug, v_xyz, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(m_aug, m_xyz, rtol=1e-9, atol=1e-12)
+    # and the normals matter once they have weight
+    _, v_n = predict_points(train, tn, query, qn, GPISettings(w_normal=1.0), method)
+    assert np.median(v_n / v_xyz) > 1.3
+
+
+def test_per_dimension_weights_replace_the_two_controls(sheet):
+    train, tn, query, qn = sheet
+    _, v_two = predict_points(train, tn, query, qn, GPISettings(w_space=2.0, w_normal=0.5), "fast")
+    _, v_dims = predict_points(train, tn, query, qn, GPISettings(weights=(2, 2, 2, 0.5, 0.5, 0.5)), "fast")
+    np.testing.assert_allclose(v_dims, v_two, rtol=1e-12)
+    with pytest.raises(InputError, match="6 numbers"):
+        GPISettings(weights=(1, 1, 1)).validate()
+
+
+def test_prior_mean_is_outside_far_from_the_data_and_zero_on_it(sheet):
+    train, tn, query, qn = sheet
+    far = query + np.array([0.0, 0.0, 5.0])
+    m_far, v_far = predict_points(train, tn, far, qn, GPISettings(), "fast")
+    m_on, v_on = predict_points(train, tn, query, qn, GPISettings(), "fast")
+    assert np.all(m_far > 0.9) and np.all(np.abs(m_on) < 0.1)
+    assert v_far.min() > 0.9 > 0.1 > v_on.max()
+
+
+def test_sparser_regions_are_more_uncertain():
+    """Half a plate measured densely, half sparsely: the sparse half has higher variance."""
+    rng = np.random.default_rng(3)
+    dense = rng.random((2000, 2)) * [1.5, 2.0]
+    sparse = rng.random((200, 2)) * [1.5, 2.0] + [1.5, 0.0]
+    xy = np.vstack([dense, sparse])
+    train = np.column_stack([xy, np.zeros(len(xy))])
+    normals = np.tile([0.0, 0.0, 1.0], (len(train), 1))
+    mesh = _grid_mesh(31, 21)
+    model = UncertaintyModel(mesh, train, normals)
+    result = model.predict(GPISettings())
+    x = mesh.vertices[:, 0]
+    inner = (mesh.vertices[:, 1] > 0.2) & (mesh.vertices[:, 1] < 1.8)
+    v_dense = result.variance[inner & (x > 0.2) & (x < 1.3)].mean()
+    v_sparse = result.variance[inner & (x > 1.7) & (x < 2.8)].mean()
+    assert v_sparse > 1.8 * v_dense
+
+
+@pytest.fixture(scope="module")
+def stern_sample():
+    """Points on the Nantucket truth, and query vertices of every component."""
+    from hullplanner_app.core.mesh_quality import sample_surface
+    from hullplanner_app.core.stern import build_stern
+
+    truth = build_stern("nantucket")
+    pts, face = sample_surface(truth, 6000, seed=4)
+    comp_face = truth.face_attributes["component"]
+    vcomp = np.full(len(truth.vertices), -1)
+    vcomp[truth.faces.ravel()] = np.repeat(comp_face, 3)
+    rng = np.random.default_rng(5)
+    pick = np.concatenate([rng.choice(np.flatnonzero(vcomp == c), 400, replace=False) for c in range(4)])
+    return truth, pts, nearest_face_normals(truth, pts), pick, vcomp[pick]
+
+
+def test_propeller_is_more_uncertain_than_hull_plating_with_augmented_inputs(stern_sample):
+    truth, pts, normals, pick, comp = stern_sample
+    qn = vertex_normals(truth)[pick]
+    _, var = predict_points(pts, normals, truth.vertices[pick], qn, GPISettings(), "fast")
+    nv = (var - var.min()) / (var.max() - var.min())
+    ratio = nv[comp == 2].mean() / nv[comp == 0].mean()
+    print(f"propeller / hull mean normalized variance: {ratio:.2f}")
+    assert ratio > 2.0
+
+
+def test_cancel_stops_between_chunks(sheet):
+    train, tn, query, qn = sheet
+    seen = []
+    calls = iter(range(1000))
+    with pytest.raises(GPISCancelled):
+        predict_points(train, tn, np.tile(query, (20, 1)), np.tile(qn, (20, 1)), GPISettings(group_size=1),
+                       "local", cancel=lambda: next(calls) >= 2, progress=seen.append, workers=1)
+    assert seen and max(seen) < 0.5
+
+
+def test_progress_reaches_one(sheet):
+    train, tn, query, qn = sheet
+    seen = []
+    predict_points(train, tn, query, qn, GPISettings(), "fast", progress=seen.append, workers=2)
+    assert seen[-1] == 1.0 and seen == sorted(seen)
+
+
+def test_fewer_points_than_k_uses_all_and_no_points_is_refused():
+    mesh = _grid_mesh(6, 5)
+    pts = mesh.vertices[::3] + [0.0, 0.0, 0.01]
+    result = UncertaintyModel(mesh, pts).predict(GPISettings(k=100))
+    exact = UncertaintyModel(mesh, pts).predict(GPISettings(k=100), method="exact")
+    np.testing.assert_allclose(result.variance, exact.variance, rtol=1e-7, atol=1e-12)
+    with pytest.raises(InputError, match="at least one measured point"):
+        UncertaintyModel(mesh, np.zeros((0, 3)))
+    with pytest.raises(InputError, match="GP setting sn must be a positive"):
+        UncertaintyModel(mesh, pts).predict(GPISettings(sn=0.0))
+
+
+def test_objective_is_the_area_weighted_integral_of_variance():
+    mesh = _grid_mesh(11, 9)
+    assert vertex_areas(mesh).sum() == pytest.approx(6.0)
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.random((300, 2)) * [1.0, 2.0], np.zeros(300)])  # only the left third seen
+    result = UncertaintyModel(mesh, pts).predict(GPISettings())
+    assert result.j_avg == pytest.approx(float(result.variance @ vertex_areas(mesh)))
+    assert result.j_max == pytest.approx(result.variance.max())
+    assert result.mean_variance == pytest.approx(result.j_avg / 6.0)
+    assert result.variance_normalized.min() == 0.0 and result.variance_normalized.max() == 1.0
+    # the unseen right edge is where the maximum is
+    assert mesh.vertices[np.argmax(result.variance), 0] > 2.5
+
+
+def test_vertex_normals_are_area_weighted_and_unit():
+    mesh = _grid_mesh(4, 4)
+    n = vertex_normals(mesh)
+    np.testing.assert_allclose(n, np.tile([0, 0, 1.0], (len(n), 1)), atol=1e-12)
+
+
+def test_coarse_preview_looks_like_the_full_result(stern_sample):
+    from hullplanner_app.core.mesh_quality import to_open3d
+
+    truth, pts, normals, _, _ = stern_sample
+    small = to_open3d(truth).simplify_quadric_decimation(6000)
+    mesh = TriangleMesh(np.asarray(small.vertices), np.asarray(small.triangles))
+    model = UncertaintyModel(mesh, pts)
+    full = model.predict(GPISettings())
+    preview = model.predict(GPISettings(), coarse=True)
+    assert preview.coarse and len(preview.variance) == len(full.variance)
+    rho = np.corrcoef(np.log(preview.variance), np.log(full.variance))[0, 1]
+    assert rho > 0.8
