@@ -263,8 +263,8 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
         union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1).reshape(len(groups), -1))
         members = (groups >= 0).sum(1)
         width = (union >= 0).sum(1) + groups.shape[1] + 1
-        # a group pays off while its factorisation costs no more than its members' own
-        ok = (width.astype(np.float64) ** 3 <= members * float(k + 2) ** 3) | (groups.shape[1] == 1)
+        # a group pays off while its factorisation and kernel cost no more than its members' own
+        ok = (_cost(width) <= members * _cost(k + 2)) | (groups.shape[1] == 1)
         if ok.any():
             parts.append((union[ok], groups[ok]))
         bad = groups[~ok]
@@ -308,6 +308,13 @@ def query_groups(query: np.ndarray, size: int) -> np.ndarray:
     col = np.arange(n) - np.repeat(starts, lengths)
     out[np.repeat(np.arange(len(starts)), lengths), col] = perm
     return out
+
+
+def _cost(n):
+    """Relative cost of one block of size n: LAPACK flops (n^3 / 3 at ~0.25 ns) plus
+    building the kernel (~8 ns per entry), measured on this machine."""
+    n = np.asarray(n, np.float64)
+    return n ** 3 + 96.0 * n ** 2
 
 
 def _knn(tree: cKDTree, query: np.ndarray, k: int, workers: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -620,3 +627,25 @@ def _predict(train, query, settings, method, cancel, progress, workers):
     if method == "local":
         return local_gp(train, query, settings, cancel, progress, workers)
     return fast_gp(train, query, settings, cancel, progress, workers)
+
+
+def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray, cloud_points: np.ndarray,
+                           labels: np.ndarray, names: dict[int, str], near_m: float = 0.25) -> dict[str, float]:
+    """Mean normalized variance on the mesh near each true component, keyed by name.
+
+    A vertex belongs to the component of its nearest labelled cloud point (labels
+    0..199 are component ids; noise kinds, >= 200, are ignored) when that point is
+    within ``near_m`` metres; vertices farther from every labelled point (caps over
+    unsurveyed openings) count for none. Components without vertices are left out."""
+    from hullplanner_app.core.survey import MAX_COMPONENTS
+
+    labels = np.asarray(labels).astype(np.int64)
+    surface = (labels >= 0) & (labels < MAX_COMPONENTS)
+    if not surface.any() or len(vertices) == 0:
+        return {}
+    d, j = cKDTree(np.asarray(cloud_points)[surface]).query(vertices, workers=_workers(None))
+    comp = np.where(d <= near_m, labels[surface][j], -1)
+    out = {}
+    for c in sorted(int(c) for c in np.unique(comp) if c >= 0):
+        out[names.get(c, f"component {c}")] = float(np.mean(variance_normalized[comp == c]))
+    return out
