@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,6 +78,23 @@ def _parser() -> argparse.ArgumentParser:
     mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
     mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     mesh.add_argument("--json", action="store_true")
+
+    unc = sub.add_parser("uncertainty", help="GPIS variance on the mesh (normals as extra inputs)")
+    unc.add_argument("mesh", type=Path, help="the final mesh (.ply, .obj, .stl, .off)")
+    unc.add_argument("cloud", type=Path, help="the cleaned cloud, a survey or a project (its kept points)")
+    unc.add_argument("-o", "--out", type=Path, required=True,
+                     help="the mesh with vertex attributes variance and variance_normalized (.ply), or a "
+                          "project (.hullproj) that stores the mesh and the variance")
+    unc.add_argument("--w-space", type=float, default=1.0, help="kernel weight of x, y, z (1/m^2)")
+    unc.add_argument("--w-normal", type=float, default=1.0, help="kernel weight of the normal's components")
+    unc.add_argument("--sigma-f", type=float, default=1.0, help="prior standard deviation of the implicit surface")
+    unc.add_argument("--sigma-n", type=float, default=0.1, help="measurement noise standard deviation")
+    unc.add_argument("--k", type=int, default=100, help="neighbours of the local GP per vertex")
+    unc.add_argument("--no-augment", action="store_true", help="spatial inputs only (no normals)")
+    unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
+                     help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
+    unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    unc.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
@@ -297,6 +314,40 @@ def cmd_mesh(args) -> dict:
     return figures
 
 
+def cmd_uncertainty(args) -> dict:
+    from hullplanner_app.core import gpis
+    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.fileio import read_mesh, write_mesh
+
+    mesh = read_mesh(args.mesh, units=args.units)
+    project = open_document(args.cloud, units=args.units).project
+    cloud = None if project is None else project.kept_cloud()
+    if cloud is None or len(cloud) == 0:
+        raise InputError("holds no measured points for the GP", args.cloud)
+    if args.out.suffix.lower() not in (".ply", ".hullproj"):
+        raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
+    settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,
+                                k=args.k, augmented=not args.no_augment)
+    result = gpis.UncertaintyModel(mesh, cloud.points).predict(settings, method=args.method)
+    figures = result.figures()
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        figures["per_component"] = gpis.per_component_variance(mesh.vertices, result.variance_normalized,
+                                                               cloud.points, truth, cloud.truth_names)
+    mesh.vertex_attributes.update(variance=result.variance, variance_normalized=result.variance_normalized)
+    if args.out.suffix.lower() == ".hullproj":
+        project.meshes["final mesh"] = mesh
+        gpis.store_result(project, result, "final mesh")
+        project.save(args.out)
+    else:
+        write_mesh(args.out, mesh)
+    figures["out"] = str(args.out)
+    if not args.json:
+        print(f"Variance on {figures['vertices']:,} vertices in {figures['seconds']} s: J_avg {result.j_avg:.4g}, "
+              f"J_max {result.j_max:.4g}; wrote {args.out}")
+    return figures
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
@@ -305,7 +356,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_gui(argv)
     args = _parser().parse_args(argv)
     try:
-        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh}[args.command](args)
+        figures = {"simulate": cmd_simulate, "info": cmd_info, "clean": cmd_clean, "mesh": cmd_mesh,
+                   "uncertainty": cmd_uncertainty}[args.command](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2

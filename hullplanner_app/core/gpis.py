@@ -124,9 +124,9 @@ class GPISettings:
             if len(self.weights) != need or not all(np.isfinite(w) and w >= 0 for w in self.weights):
                 raise InputError(f"weights must be {need} numbers, zero or positive, one per input dimension")
         if int(self.k) != self.k or self.k < 1:
-            raise InputError(f"k must be a whole number of neighbours of at least 1, not {self.k}")
+            raise InputError(f"the GP setting k must be a whole number of neighbours of at least 1, not {self.k}")
         if int(self.group_size) != self.group_size or self.group_size < 1:
-            raise InputError(f"group_size must be a whole number of at least 1, not {self.group_size}")
+            raise InputError(f"the GP setting group_size must be a whole number of at least 1, not {self.group_size}")
         if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
             raise InputError("the prior mean must be positive (outside the surface)")
         return self
@@ -649,3 +649,50 @@ def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray
     for c in sorted(int(c) for c in np.unique(comp) if c >= 0):
         out[names.get(c, f"component {c}")] = float(np.mean(variance_normalized[comp == c]))
     return out
+
+
+# -- the project document ---------------------------------------------------------
+RESULT_KEY = "uncertainty"
+
+
+def store_result(project, result: UncertaintyResult, mesh_name: str = "final mesh") -> None:
+    """Save the variance and its settings in ``project.results["uncertainty"]``.
+
+    ``meta`` holds the settings, the figures and which mesh the values belong to
+    (one value per vertex of ``project.meshes[mesh_name]``); ``arrays`` the
+    variance, its normalized form and the posterior mean."""
+    figures = result.figures()
+    figures.pop("settings")
+    project.results[RESULT_KEY] = {
+        "meta": {"settings": result.settings.to_dict(), "figures": figures, "mesh": mesh_name},
+        "arrays": {"variance": np.asarray(result.variance, np.float64),
+                   "variance_normalized": np.asarray(result.variance_normalized, np.float64),
+                   "mean": np.asarray(result.mean, np.float64)},
+    }
+    project.dirty = True
+
+
+def load_result(project) -> tuple[UncertaintyResult, str] | None:
+    """The stored uncertainty and the name of its mesh, or None if there is none.
+
+    Raises InputError when the stored values do not fit the mesh they name."""
+    entry = project.results.get(RESULT_KEY)
+    if not entry:
+        return None
+    meta, arrays = entry.get("meta") or {}, entry.get("arrays") or {}
+    try:
+        settings = GPISettings.from_dict(meta["settings"])
+        fig = meta["figures"]
+        variance = np.asarray(arrays["variance"], np.float64)
+        mean = np.asarray(arrays.get("mean", np.full(len(variance), np.nan)), np.float64)
+        mesh_name = str(meta.get("mesh", "final mesh"))
+        result = UncertaintyResult(mean, variance, normalized(variance), float(fig["j_avg"]), float(fig["j_max"]),
+                                   float(fig.get("area_m2", 0.0)), settings, str(fig.get("method", "fast")), False,
+                                   float(fig.get("seconds", 0.0)), int(fig.get("points", 0)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"the project's stored uncertainty is damaged ({exc.__class__.__name__}: {exc})") from None
+    mesh = project.meshes.get(mesh_name)
+    if mesh is not None and len(mesh.vertices) != len(variance):
+        raise InputError(f"the project's stored uncertainty has {len(variance):,} values but the mesh "
+                         f"{mesh_name!r} has {len(mesh.vertices):,} vertices")
+    return result, mesh_name

@@ -211,3 +211,101 @@ def test_coarse_preview_looks_like_the_full_result(stern_sample):
     assert preview.coarse and len(preview.variance) == len(full.variance)
     rho = np.corrcoef(np.log(preview.variance), np.log(full.variance))[0, 1]
     assert rho > 0.8
+
+
+# -- CLI and project ---------------------------------------------------------------
+@pytest.fixture(scope="module")
+def cli_inputs(small_survey, tmp_path_factory):
+    """A small decimated truth mesh and the surface points of a sparse simulated survey."""
+    from hullplanner_app.core.fileio import write_cloud, write_mesh
+    from hullplanner_app.core.mesh_quality import to_open3d
+
+    folder = tmp_path_factory.mktemp("gpis_cli")
+    small = to_open3d(small_survey.ground_truth).simplify_quadric_decimation(5000)
+    mesh = TriangleMesh(np.asarray(small.vertices), np.asarray(small.triangles))
+    write_mesh(folder / "mesh.ply", mesh)
+    cloud = small_survey.cloud
+    surface = np.flatnonzero(cloud.attributes["truth"] < 200)
+    pick = np.random.default_rng(0).choice(surface, min(4000, len(surface)), replace=False)
+    write_cloud(folder / "cloud.ply", cloud.subset(np.sort(pick)))
+    return folder, mesh
+
+
+def test_cli_uncertainty_json_and_mesh_with_variance(capsys, cli_inputs):
+    import json
+
+    from hullplanner_app.cli import main
+    from hullplanner_app.core.fileio import read_mesh
+
+    folder, mesh = cli_inputs
+    out = folder / "variance.ply"
+    code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o", str(out), "--json"])
+    stdout, err = capsys.readouterr()
+    assert code == 0, err
+    fig = json.loads(stdout)
+    assert fig["vertices"] == len(mesh.vertices) and fig["seconds"] > 0
+    assert 0 < fig["j_avg"] and 0 < fig["j_max"] <= 1.0
+    assert set(fig["per_component"]) == {"hull", "shaft", "propeller", "rudder"}
+    assert all(0 <= v <= 1 for v in fig["per_component"].values())
+    back = read_mesh(out)
+    assert back.vertex_attributes["variance"].max() == pytest.approx(fig["j_max"], rel=1e-5)
+    assert back.vertex_attributes["variance_normalized"].max() == pytest.approx(1.0)
+    # the normal weight is the operator's control: turning it off changes the figures
+    code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o", str(out), "--json",
+                 "--no-augment", "--k", "50"])
+    fig2 = json.loads(capsys.readouterr()[0])
+    assert code == 0 and fig2["settings"]["augmented"] is False and fig2["j_avg"] != fig["j_avg"]
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--k", "0"], "k must be a whole number"),
+    (["--sigma-n", "-1"], "sn must be a positive number"),
+    (["--w-normal", "-2"], "w_normal must be zero or a positive number"),
+])
+def test_cli_uncertainty_bad_settings_exit_2(capsys, cli_inputs, extra, fragment):
+    from hullplanner_app.cli import main
+
+    folder, _ = cli_inputs
+    code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o",
+                 str(folder / "x.ply"), *extra])
+    out, err = capsys.readouterr()
+    assert code == 2 and fragment in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_uncertainty_into_a_project_round_trips(capsys, cli_inputs):
+    from hullplanner_app.cli import main
+    from hullplanner_app.core.gpis import load_result
+    from hullplanner_app.core.project import Project
+
+    folder, mesh = cli_inputs
+    code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o", str(folder / "p.hullproj"),
+                 "--w-space", "2", "--json"])
+    assert code == 0, capsys.readouterr()[1]
+    project = Project.load(folder / "p.hullproj")
+    result, mesh_name = load_result(project)
+    assert mesh_name == "final mesh" and len(project.meshes[mesh_name].vertices) == len(mesh.vertices)
+    assert result.settings.w_space == 2.0 and len(result.variance) == len(mesh.vertices)
+
+
+def test_project_save_load_keeps_variance_and_settings(tmp_path):
+    from hullplanner_app.core.gpis import load_result, store_result
+    from hullplanner_app.core.project import Project
+
+    mesh = _grid_mesh(9, 7)
+    pts = mesh.vertices[::2] + [0.0, 0.0, 0.02]
+    settings = GPISettings(w_space=3.0, w_normal=0.25, k=20, sn=0.05)
+    result = UncertaintyModel(mesh, pts).predict(settings)
+    project = Project("p")
+    project.meshes["final mesh"] = mesh
+    store_result(project, result)
+    project.save(tmp_path / "p.hullproj")
+    back, name = load_result(Project.load(tmp_path / "p.hullproj"))
+    assert name == "final mesh" and back.settings == settings
+    np.testing.assert_array_equal(back.variance, result.variance)
+    np.testing.assert_array_equal(back.mean, result.mean)
+    assert back.j_avg == result.j_avg and back.j_max == result.j_max
+    # values that do not fit the mesh are refused with one sentence
+    project.meshes["final mesh"] = _grid_mesh(4, 4)
+    with pytest.raises(InputError, match="has 63 values but the mesh"):
+        load_result(project)
+    assert load_result(Project("empty")) is None
