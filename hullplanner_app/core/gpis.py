@@ -369,8 +369,11 @@ def _one_blas_thread():
 
 
 def _check(cancel: Cancel | None) -> None:
+    """Between chunks: stop if asked, and hand the GIL over (a GUI thread waiting for
+    it gets it now rather than at the next switch interval)."""
     if cancel is not None and cancel():
         raise GPISCancelled()
+    time.sleep(0)
 
 
 def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarray, np.ndarray]],

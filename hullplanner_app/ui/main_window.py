@@ -21,6 +21,7 @@ from hullplanner_app.ui.meshing_panel import MeshingPanel
 from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
 from hullplanner_app.ui.settings import app_settings
 from hullplanner_app.ui.survey_panel import SurveyPanel
+from hullplanner_app.ui.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.viewport import Viewport
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.obj *.stl *.off);;"
@@ -55,10 +56,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.cleaning_panel = CleaningPanel(self)
         self.components_panel = ComponentsPanel(self)
         self.meshing_panel = MeshingPanel(self)
+        self.uncertainty_panel = UncertaintyPanel(self)
         self.docks = {}
         for key, title, panel in (("survey", "Survey", self.survey_panel), ("cleaning", "Cleaning", self.cleaning_panel),
                                   ("components", "Components", self.components_panel),
-                                  ("meshing", "Meshing", self.meshing_panel)):
+                                  ("meshing", "Meshing", self.meshing_panel),
+                                  ("uncertainty", "Uncertainty", self.uncertainty_panel)):
             dock = QtWidgets.QDockWidget(title, self)
             dock.setObjectName(f"dock-{key}")
             scroll = QtWidgets.QScrollArea()
