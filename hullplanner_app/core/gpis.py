@@ -191,11 +191,21 @@ def nearest_face_normals(mesh: TriangleMesh, points: np.ndarray) -> np.ndarray:
     return mesh.face_normals()[face]
 
 
-def normalized(variance: np.ndarray) -> np.ndarray:
-    """Variance scaled to 0..1 over the given values (min-max), for colouring."""
+def normalized(variance: np.ndarray, scale: str = "linear") -> np.ndarray:
+    """Variance scaled to 0..1 over the given values, for colouring.
+
+    ``linear``: min-max (the published normalized variance). ``log``: min-max of
+    log10(variance): on a surveyed hull the variance spans about four decades (1e-4
+    on densely measured plating, near sf^2 on unsurveyed caps), so a linear scale
+    shows the caps and little else; the log scale shows the structure on the
+    measured surface too."""
     variance = np.asarray(variance, np.float64)
     if len(variance) == 0:
         return variance.copy()
+    if scale == "log":
+        variance = np.log10(np.maximum(variance, 1e-300))
+    elif scale != "linear":
+        raise InputError(f"the colour scale must be linear or log, not {scale!r}")
     lo, hi = float(variance.min()), float(variance.max())
     if hi - lo <= 1e-15 * max(abs(hi), 1.0):
         return np.zeros_like(variance)

@@ -23,7 +23,7 @@ from hullplanner_app.ui.meshing_panel import FINAL
 
 LAYER = "uncertainty"
 CMAP = "coolwarm"  # blue low, red high
-BAR_TITLE = "Normalized variance"
+BAR_TITLE = "Norm. variance"  # on the colour scale chosen in the panel (log by default)
 
 
 class LogSlider(QtWidgets.QWidget):
@@ -174,7 +174,16 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.show_box = QtWidgets.QCheckBox("Show the variance on the mesh")
         self.show_box.setChecked(True)
         self.show_box.toggled.connect(lambda *_: self._draw())
-        layout.addWidget(self.show_box)
+        self.scale = QtWidgets.QComboBox()
+        self.scale.addItem("log scale", "log")
+        self.scale.addItem("linear scale", "linear")
+        self.scale.setToolTip("Log: the variance spans decades, from densely measured plating to unsurveyed caps; "
+                              "linear: the published normalized variance")
+        self.scale.currentIndexChanged.connect(lambda *_: self._draw())
+        show_row = QtWidgets.QHBoxLayout()
+        show_row.addWidget(self.show_box, 1)
+        show_row.addWidget(self.scale)
+        layout.addLayout(show_row)
         bar = QtWidgets.QHBoxLayout()
         bar.addWidget(QtWidgets.QLabel("low"))
         bar.addWidget(ColourBar(), 1)
@@ -375,8 +384,10 @@ class UncertaintyPanel(QtWidgets.QWidget):
             self._poly = None
             viewport.set_visible(FINAL, True)
             return
+        from hullplanner_app.core.gpis import normalized
+
         mesh = self._inputs()[0]
-        values = np.asarray(self.result.variance_normalized, np.float64)
+        values = normalized(self.result.variance, self.scale.currentData())
         if len(values) != len(mesh.vertices):
             return
         if self._poly is not None and LAYER in viewport.actors and self._poly.n_points == len(values):
@@ -389,7 +400,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
             viewport.actors[LAYER] = viewport.plotter.add_mesh(
                 self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
                 name=LAYER, show_scalar_bar=True,
-                scalar_bar_args={"title": BAR_TITLE, "vertical": True, "position_x": 0.05, "position_y": 0.1,
+                scalar_bar_args={"title": BAR_TITLE, "vertical": True, "position_x": 0.04, "position_y": 0.1,
                                  "height": 0.7, "width": 0.06, "fmt": "%.1f", "color": "white"})
         viewport.set_visible(FINAL, False)
         viewport.plotter.render()
@@ -414,7 +425,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
         except InputError as exc:
             self.window.show_error(str(exc))
             return
-        dialog = CompareDialog(self, mesh)
+        dialog = CompareDialog(self, mesh, self.scale.currentData())
         self.compare_dialog = dialog
         dialog.show()
         signals = _Signals(dialog)
@@ -438,8 +449,9 @@ class UncertaintyPanel(QtWidgets.QWidget):
 class CompareDialog(QtWidgets.QDialog):
     """Two linked 3-D views of the mesh: with and without normals as GP inputs."""
 
-    def __init__(self, parent, mesh):
+    def __init__(self, parent, mesh, scale: str = "log"):
         super().__init__(parent)
+        self.scale = scale
         from pyvistaqt import QtInteractor
 
         from hullplanner_app.ui.viewport import mesh_to_polydata
@@ -470,8 +482,10 @@ class CompareDialog(QtWidgets.QDialog):
         layout.addWidget(self.label)
 
     def set_result(self, side: int, result) -> None:
+        from hullplanner_app.core.gpis import normalized
+
         self.results[side] = result
-        self.polys[side].point_data[BAR_TITLE][:] = result.variance_normalized
+        self.polys[side].point_data[BAR_TITLE][:] = normalized(result.variance, self.scale)
         self.polys[side].Modified()
         self.plotter.subplot(0, side)
         title = "With normals (augmented inputs)" if side == 0 else "Spatial inputs only"
