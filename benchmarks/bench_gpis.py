@@ -76,6 +76,31 @@ def straightforward_local(model: UncertaintyModel, settings: GPISettings, querie
     return (time.perf_counter() - started) / len(query)
 
 
+def main_thread_stalls(work) -> dict:
+    """How late a 10 ms sleep on the calling thread wakes while ``work`` runs on a
+    worker thread (what a GUI thread would feel), and with no work (the machine's
+    own noise, as the baseline). Milliseconds."""
+    import threading
+
+    def late(until) -> list[float]:
+        out = []
+        while not until():
+            t0 = time.perf_counter()
+            time.sleep(0.01)
+            out.append(1000 * (time.perf_counter() - t0 - 0.01))
+        return out
+
+    done = threading.Event()
+    thread = threading.Thread(target=lambda: (work(), done.set()))
+    thread.start()
+    busy = late(done.is_set)
+    thread.join()
+    stop = time.perf_counter() + 2.0
+    idle = late(lambda: time.perf_counter() > stop)
+    return {"max_ms": round(max(busy), 1), "p99_ms": round(float(np.percentile(busy, 99)), 1),
+            "idle_max_ms": round(max(idle), 1), "idle_p99_ms": round(float(np.percentile(idle, 99)), 1)}
+
+
 def run_preset(preset: str, seed: int, quick: bool) -> dict:
     pub = PUBLISHED[preset]
     n_points = pub["points"] // (4 if quick else 1)
@@ -117,12 +142,17 @@ def run_preset(preset: str, seed: int, quick: bool) -> dict:
     row["j_max"] = fast2.j_max
     row["j_avg_local"] = local.j_avg
 
+    started = time.perf_counter()
+    model.prepare_preview()  # as the panel does once, when it builds the model
+    row["preview_prepare_s"] = round(time.perf_counter() - started, 3)
     latencies = []
     for w in (0.5, 0.8, 1.25, 2.0, 3.0):
         latencies.append(model.predict(GPISettings(w_space=w), coarse=True).seconds)
     row["preview_s_median"] = round(float(np.median(latencies)), 3)
     row["preview_s_max"] = round(float(np.max(latencies)), 3)
     row["preview_target_met"] = bool(np.median(latencies) <= PREVIEW_TARGET_S)
+
+    row["gui_thread_stall"] = main_thread_stalls(lambda: model.predict(s))
 
     ratios = {}
     for augmented in (True, False):
@@ -153,7 +183,10 @@ def main() -> None:
     print("* straightforward per-point loop timed on", STRAIGHTFORWARD_QUERIES, "queries and extrapolated")
     for r in rows:
         print(f"{r['preset']}: per component (augmented) {r['normalized_variance']['augmented']['per_component']}, "
-              f"J_avg {r['j_avg']:.4g}, J_max {r['j_max']:.4g}, preview max {r['preview_s_max']} s")
+              f"J_avg {r['j_avg']:.4g}, J_max {r['j_max']:.4g}, preview max {r['preview_s_max']} s, "
+              f"calling-thread stall during a full run {r['gui_thread_stall']}, "
+              f"variance gap to local {r['variance_gap_to_local']}, mean difference max "
+              f"{r['mean_difference_to_local_max']:.3g}")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     (out / ("gpis_quick.json" if args.quick else "gpis.json")).write_text(json.dumps(rows, indent=2))

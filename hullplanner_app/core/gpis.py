@@ -542,11 +542,13 @@ class UncertaintyResult:
 
 @dataclass
 class CoarseSettings:
-    """The live preview: GP at a subset of about ``fraction`` of the vertices with
-    at most ``k`` neighbours, interpolated back to all vertices (inverse distance
-    over the ``spread`` nearest computed vertices)."""
+    """The live preview: GP at a subset of about ``fraction`` of the vertices (and at
+    most ``max_vertices``, so its cost does not grow with the mesh) with at most ``k``
+    neighbours, interpolated back to all vertices (inverse distance over the
+    ``spread`` nearest computed vertices, on log variance: it spans decades)."""
 
     fraction: float = 0.125
+    max_vertices: int = 3000
     k: int = 30
     spread: int = 4
 
@@ -597,11 +599,18 @@ class UncertaintyModel:
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
                                  len(self.points))
 
-    def _coarse(self, train, query, settings, cs: CoarseSettings, cancel, progress, workers):
-        key = (cs.fraction, cs.spread)
+    def prepare_preview(self, cs: CoarseSettings = CoarseSettings()) -> None:
+        """Do the settings-independent work of the preview now (which vertices it
+        computes and how they are interpolated), so the first slider move is quick."""
+        with _one_blas_thread():
+            self._preview_layout(cs)
+
+    def _preview_layout(self, cs: CoarseSettings, workers: int | None = None):
+        key = (cs.fraction, cs.max_vertices, cs.spread)
         if key not in self._coarse_cache:
             # representatives: one vertex per group of about 1/fraction (spatial groups)
-            size = max(1, int(round(1.0 / max(cs.fraction, 1e-6))))
+            size = max(1, int(round(1.0 / max(cs.fraction, 1e-6))),
+                       int(np.ceil(len(self.mesh.vertices) / max(cs.max_vertices, 1))))
             groups = query_groups(self.mesh.vertices, size)
             reps = groups[:, 0]
             tree = cKDTree(self.mesh.vertices[reps])
@@ -611,10 +620,14 @@ class UncertaintyModel:
             w = 1.0 / np.maximum(d, 1e-6) ** 2
             w /= w.sum(1, keepdims=True)
             self._coarse_cache[key] = (reps, i, w)
-        reps, i, w = self._coarse_cache[key]
+        return self._coarse_cache[key]
+
+    def _coarse(self, train, query, settings, cs: CoarseSettings, cancel, progress, workers):
+        reps, i, w = self._preview_layout(cs, workers)
         quick = replace(settings, k=min(settings.k, cs.k))
         mean_r, var_r = _predict(train, query[reps], quick, "fast", cancel, progress, workers)
-        return (mean_r[i] * w).sum(1), (var_r[i] * w).sum(1)
+        log_var = np.log(np.maximum(var_r, 1e-300))
+        return (mean_r[i] * w).sum(1), np.exp((log_var[i] * w).sum(1))
 
 
 def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, query_points: np.ndarray,

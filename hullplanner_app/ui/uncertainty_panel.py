@@ -299,6 +299,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
             try:
                 if model is None:
                     model = UncertaintyModel(mesh, cloud.points)
+                    model.prepare_preview()
                     signals.result.emit(job, model)  # cache it in the GUI thread
                 if cancel.is_set():
                     raise GPISCancelled()
