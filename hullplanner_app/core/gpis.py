@@ -292,8 +292,9 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:
     """Queries split into compact groups of at most ``size`` (rows of indices, -1 pad).
 
-    Recursive median splits along the widest dimension (a KD-tree's leaves), done
-    level by level for all segments at once."""
+    Recursive splits along the widest dimension (a KD-tree's leaves), done level by
+    level for all segments at once; each split is placed so that the leaves come out
+    as full as possible (a half-empty group wastes its factorisation)."""
     n = len(query)
     if n == 0:
         return np.zeros((0, size), np.int64)
@@ -308,7 +309,9 @@ def query_groups(query: np.ndarray, size: int) -> np.ndarray:
         dim = np.argmax(hi - lo, axis=1)
         key = np.where(split[seg], zp[np.arange(n), dim[seg]], 0.0)
         perm = perm[np.lexsort((key, seg))]
-        half = lengths // 2
+        # split where the leaves come out full: ceil(L / size) leaves, as even as can be
+        leaves = -(-lengths // size)
+        half = (lengths * (leaves // 2)) // np.maximum(leaves, 1)
         new_lengths = np.where(split[:, None], np.stack([half, lengths - half], 1), np.stack([lengths, 0 * lengths], 1))
         new_lengths = new_lengths.ravel()
         new_lengths = new_lengths[new_lengths > 0]
@@ -413,7 +416,8 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
                 count = fits
             rows = order[start:stop]
             m = int(sizes[rows].max())
-            chunks.append((sets[rows, :m], groups[rows]))
+            q = int((groups[rows] >= 0).sum(1).max())  # groups are left-packed: drop empty columns
+            chunks.append((sets[rows, :m], groups[rows, :q]))
             start = stop
 
     def run(chunk) -> int:
@@ -459,8 +463,8 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
                     settings: GPISettings) -> tuple[np.ndarray, np.ndarray]:
     """One chunk: a batched Cholesky of the block matrix in the module docstring.
 
-    The kernel is built as exp(2 a.b) * w_a * w_b with w = sf exp(-|a|^2) on inputs
-    centred per group (a few passes over memory instead of a distance matrix)."""
+    The kernel comes from one batched matmul of inputs extended by two columns
+    (see below) and one exp: two passes over memory instead of a distance matrix."""
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
     eps = _JITTER * sf2
     G, M = sets.shape
@@ -468,27 +472,27 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     n = M + g + 1
     valid_u, valid_q = sets >= 0, groups >= 0
     valid = np.concatenate([valid_u, valid_q, np.zeros((G, 1), bool)], axis=1)
-    z = np.zeros((G, n, train.shape[1]))
+    d = train.shape[1]
+    # a' = (2a, -|a|^2, ln sf^2, 1) and b' = (b, 1, 1, -|b|^2): a'.b' = ln sf^2 - |a - b|^2,
+    # so one batched matmul and one exp give the kernel; padding rows get -1e4 (exp: 0)
+    left = np.zeros((G, n, d + 3))
+    right = np.zeros((G, n, d + 3))
+    z = right[:, :, :d]
     z[:, :M] = train[np.where(valid_u, sets, 0)]
     z[:, M:M + g] = query[np.where(valid_q, groups, 0)]
-    z -= z[:, M:M + 1]  # centre on the first query of each group (every group has one)
+    z -= z[:, M:M + 1].copy()  # centre on the first query of each group (distances do not change)
     z[~valid] = 0.0
     sq = np.einsum("gid,gid->gi", z, z)
-    if sq.max() > 300.0:  # exp(2 a.b) could overflow: distances the direct way
-        A = sq[:, :, None] + sq[:, None, :] - 2.0 * (z @ z.transpose(0, 2, 1))
-        np.maximum(A, 0.0, out=A)
-        np.negative(A, out=A)
-        np.exp(A, out=A)
-        A *= sf2
-        A *= valid[:, :, None]
-        A *= valid[:, None, :]
-    else:
-        A = np.matmul(2.0 * z, z.transpose(0, 2, 1))
-        np.exp(A, out=A)
-        w = np.exp(-sq) * valid
-        w *= settings.sf
-        A *= w[:, :, None]
-        A *= w[:, None, :]
+    left[:, :, :d] = 2.0 * z
+    left[:, :, d] = np.where(valid, -sq, -1e4)
+    left[:, :, d + 1] = np.log(sf2)
+    left[:, :, d + 2] = 1.0
+    right[:, :, d] = 1.0
+    right[:, :, d + 1] = 1.0
+    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
+    A = np.matmul(left, right.transpose(0, 2, 1))
+    np.minimum(A, np.log(sf2), out=A)  # round-off could put a'.b' a hair above ln sf^2
+    np.exp(A, out=A)
     last = n - 1
     A[:, last, :M] = valid_u
     A[:, :M, last] = valid_u
