@@ -152,7 +152,9 @@ def run_preset(preset: str, seed: int, quick: bool) -> dict:
     row["preview_s_max"] = round(float(np.max(latencies)), 3)
     row["preview_target_met"] = bool(np.median(latencies) <= PREVIEW_TARGET_S)
 
-    row["gui_thread_stall"] = main_thread_stalls(lambda: model.predict(s))
+    stalls = [main_thread_stalls(lambda: model.predict(s)) for _ in range(3)]
+    row["gui_thread_stall"] = {key: float(np.median([st[key] for st in stalls])) for key in stalls[0]}
+    row["gui_thread_stall"]["note"] = "median over 3 full runs"
 
     ratios = {}
     for augmented in (True, False):

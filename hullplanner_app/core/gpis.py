@@ -24,9 +24,11 @@ latent f (without the noise) at query points:
   training points (in the weighted augmented space). Vectorised: batches of
   (k+2) x (k+2) Cholesky factorisations, in chunks of bounded memory.
 * ``fast`` (the default): queries that are close in the weighted augmented space are
-  grouped (about ``group_size`` per group, by recursive median splits); each group
-  conditions on the *union* U of its members' k-neighbourhoods, with one Cholesky
-  factorisation of U and all of the group's queries in it at once.
+  grouped (``group_size`` per group, by recursive splits along the widest dimension);
+  each group conditions on the *union* U of its members' k-neighbourhoods, with one
+  Cholesky factorisation of U and all of the group's queries in it at once. A group
+  whose union would cost more than its members' own GPs is halved, down to single
+  queries, which are then exactly the per-point local GP.
 
 Bound of the fast path. Conditioning a Gaussian on more observations never increases
 its variance. U contains every member's own k-neighbourhood N(q) and is contained in
@@ -280,7 +282,7 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
         bad = groups[~ok]
         if not len(bad):
             break
-        # halve the groups that did not: rows are ordered along their last median split
+        # halve the groups that did not: rows are ordered along their last split
         half = (bad.shape[1] + 1) // 2
         second = np.full((len(bad), half), -1, np.int64)
         second[:, :bad.shape[1] - half] = bad[:, half:]
@@ -379,6 +381,15 @@ def _one_blas_thread():
 
         _BLAS = ThreadpoolController()
     return _BLAS.limit(limits=1, user_api="blas")
+
+
+def warm_up() -> None:
+    """Load now, on the calling thread, what the first prediction would load (scipy's
+    LAPACK, the BLAS thread controller). The GUI calls it at start: loading shared
+    libraries holds the GIL, and on a worker thread it stalled the window for up to a
+    second at the first computation."""
+    with _one_blas_thread():
+        pass
 
 
 def _check(cancel: Cancel | None) -> None:

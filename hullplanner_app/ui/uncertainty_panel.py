@@ -89,8 +89,9 @@ class UncertaintyPanel(QtWidgets.QWidget):
 
     def __init__(self, window):
         super().__init__(window)
-        from hullplanner_app.core.gpis import GPISettings
+        from hullplanner_app.core.gpis import GPISettings, warm_up
 
+        warm_up()
         self.window = window
         self._signals = _Signals(self)
         self._signals.result.connect(self._on_result)
