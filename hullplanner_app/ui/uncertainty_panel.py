@@ -186,9 +186,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
         show_row.addWidget(self.scale)
         layout.addLayout(show_row)
         bar = QtWidgets.QHBoxLayout()
-        bar.addWidget(QtWidgets.QLabel("low"))
+        self.bar_low = QtWidgets.QLabel("low")
+        self.bar_high = QtWidgets.QLabel("high")
+        bar.addWidget(self.bar_low)
         bar.addWidget(ColourBar(), 1)
-        bar.addWidget(QtWidgets.QLabel("high"))
+        bar.addWidget(self.bar_high)
         layout.addLayout(bar)
         self.status = QtWidgets.QLabel("")
         self.status.setWordWrap(True)
@@ -196,8 +198,19 @@ class UncertaintyPanel(QtWidgets.QWidget):
         layout.addWidget(self.status)
         layout.addStretch(1)
         window.project_changed.connect(self.refresh)
-        self.destroyed.connect(lambda *_: self._executor.shutdown(wait=False, cancel_futures=True))
+        app = QtWidgets.QApplication.instance()
+        if app is not None:
+            app.aboutToQuit.connect(self.shutdown)
+        self.destroyed.connect(lambda *_: self.shutdown())
         self.refresh()
+
+    def shutdown(self) -> None:
+        """Stop the running job at its next chunk and drop queued ones (on quit; it
+        touches no widget, which may be gone by then)."""
+        if self._cancel is not None:
+            self._cancel.set()
+            self._cancel = None
+        self._executor.shutdown(wait=False, cancel_futures=True)
 
     # -- state ----------------------------------------------------------------
     @property
@@ -259,7 +272,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
         if stored is not None and self.project.meshes.get(stored[1]) is mesh:
             self.result = stored[0]
             self.set_settings(stored[0].settings)
-            self.status.setText(self._figures_text(stored[0], "Stored result"))
+            text = self._figures_text(stored[0], "Stored result")
+            if stored[0].points and stored[0].points != len(cloud):
+                text += (f" It was computed from {stored[0].points:,} points and {len(cloud):,} are kept now: "
+                         "press Compute to bring it up to date.")
+            self.status.setText(text)
         else:
             self.status.setText(f"Ready: {len(mesh.vertices):,} vertices, {len(cloud):,} kept points. "
                                 "Press Compute or move a slider.")
@@ -390,6 +407,10 @@ class UncertaintyPanel(QtWidgets.QWidget):
 
         mesh = self._inputs()[0]
         values = normalized(self.result.variance, self.scale.currentData())
+        self.bar_low.setText(f"{self.result.variance.min():.2g}")
+        self.bar_high.setText(f"{self.result.variance.max():.2g}")
+        self.bar_low.setToolTip("Lowest variance on the mesh (blue)")
+        self.bar_high.setToolTip("Highest variance on the mesh (red)")
         if len(values) != len(mesh.vertices):
             return
         if self._poly is not None and LAYER in viewport.actors and self._poly.n_points == len(values):
@@ -399,11 +420,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
             viewport.remove(LAYER)
             self._poly = mesh_to_polydata(mesh)
             self._poly.point_data[BAR_TITLE] = values
+            # the colour bar is the panel's own (ColourBar): the view's single scalar bar
+            # belongs to the cloud colouring, which removes it without a title
             viewport.actors[LAYER] = viewport.plotter.add_mesh(
                 self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
-                name=LAYER, show_scalar_bar=True,
-                scalar_bar_args={"title": BAR_TITLE, "vertical": True, "position_x": 0.04, "position_y": 0.1,
-                                 "height": 0.7, "width": 0.06, "fmt": "%.1f", "color": "white"})
+                name=LAYER, show_scalar_bar=False)
         viewport.set_visible(FINAL, False)
         viewport.plotter.render()
 

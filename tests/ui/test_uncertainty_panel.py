@@ -68,6 +68,12 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
     assert changed.mean() > 0.2
     assert window.project.results["uncertainty"]["meta"]["settings"]["w_space"] == pytest.approx(target)
     assert window.isWindowModified()
+    # cleaning away points afterwards: the stored result is shown, flagged as out of date
+    keep = window.project.layers["keep"].copy()
+    keep[:200] = False
+    window.record("keep", keep, "box", "Remove 200 points", {})
+    assert "press Compute" in panel.status.text() and panel.result is not None
+    assert panel.mesh_colours() is not None  # the cloud redraw left the coloured mesh in place
 
 
 def test_newer_slider_value_cancels_the_older_job(qtbot, window, stern_inputs, monkeypatch):
