@@ -43,18 +43,9 @@ CLEARANCE_M = 0.5
 
 
 def tsp_solver():
-    """core.tsp's solver once merged; until then the tests' NN + 2-opt stand-in."""
-    try:
-        from hullplanner_app.core.tsp import solve_tsp
+    from hullplanner_app.core.tsp import solve_tsp
 
-        return solve_tsp, "core.tsp.solve_tsp"
-    except ImportError:
-        import sys
-
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        from tests.core.tsp_standin import nn_two_opt
-
-        return nn_two_opt, "nearest neighbour + 2-opt stand-in (core.tsp not merged)"
+    return solve_tsp, "core.tsp.solve_tsp"
 
 
 def stations_around(mesh, checker: ClearanceChecker, n: int, seed: int) -> np.ndarray:

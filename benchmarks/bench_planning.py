@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.evaluation import nearest_neighbour_two_opt
+from hullplanner_app.core.evaluation import tsp_tour
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.mesh_quality import sample_surface, to_open3d
 from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
@@ -143,7 +143,7 @@ def run_preset(preset: str, quick: bool = False, seed: int = 0) -> dict:
         sel = select_views(roadmap, rule, variance, budget_s=budget, cost=cost, seed=seed)
         select_s = time.perf_counter() - t
         t = time.perf_counter()
-        _, length = nearest_neighbour_two_opt(sel.views(roadmap)[:, :3])
+        _, length = tsp_tour(sel.views(roadmap)[:, :3])
         tour_s = time.perf_counter() - t
         row["rules"][rule] = {
             "views": int(len(sel.order)), "stop": sel.stop_reason, "select_s": round(select_s, 3),

@@ -16,7 +16,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "plan", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -105,6 +105,21 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
 
+    ev = sub.add_parser("evaluate", help="compare the selection rules: coverage and uncertainty reduction against "
+                                         "mission time (curves as CSV and PNG)")
+    ev.add_argument("mesh", type=Path, help="the closed mesh")
+    ev.add_argument("cloud", type=Path, help="the cleaned cloud, a survey or a project: the GP's measured points")
+    ev.add_argument("--methods", default="coverage,uncertainty,random,cost-aware,exact-gain",
+                    help="comma-separated rules to compare")
+    ev.add_argument("--out", type=Path, required=True, help="folder for curves.csv, reduction.png, coverage.png, "
+                                                            "summary.json")
+    ev.add_argument("--seeds", type=int, default=3, help="independent runs per rule (roadmap and random picks)")
+    ev.add_argument("--budget", type=float, default=1800.0, metavar="SECONDS", help="mission time each rule may use")
+    ev.add_argument("--checkpoints", type=int, default=12, help="points per curve where the GP is re-run")
+    ev.add_argument("--workers", type=int, help="processes (default: one per core)")
+    ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    ev.add_argument("--json", action="store_true")
+
     tour = sub.add_parser("tour", help="a closed tour over stations, with RRT detours around the hull")
     tour.add_argument("mesh", type=Path, help="the hull mesh to keep clear of")
     tour.add_argument("stations", type=Path, help=".npy or .csv of station rows x, y, z[, heading] (m)")
@@ -138,6 +153,23 @@ def _parser() -> argparse.ArgumentParser:
                         "after each station (ArduSub turns by these, not by the waypoint's yaw)")
     export.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh")
     export.add_argument("--json", action="store_true")
+
+    unc = sub.add_parser("uncertainty", help="GPIS variance on the mesh (normals as extra inputs)")
+    unc.add_argument("mesh", type=Path, help="the final mesh (.ply, .obj, .stl, .off)")
+    unc.add_argument("cloud", type=Path, help="the cleaned cloud, a survey or a project (its kept points)")
+    unc.add_argument("-o", "--out", type=Path, required=True,
+                     help="the mesh with vertex attributes variance and variance_normalized (.ply), or a "
+                          "project (.hullproj) that stores the mesh and the variance")
+    unc.add_argument("--w-space", type=float, default=1.0, help="kernel weight of x, y, z (1/m^2)")
+    unc.add_argument("--w-normal", type=float, default=1.0, help="kernel weight of the normal's components")
+    unc.add_argument("--sigma-f", type=float, default=1.0, help="prior standard deviation of the implicit surface")
+    unc.add_argument("--sigma-n", type=float, default=0.1, help="measurement noise standard deviation")
+    unc.add_argument("--k", type=int, default=100, help="neighbours of the local GP per vertex")
+    unc.add_argument("--no-augment", action="store_true", help="spatial inputs only (no normals)")
+    unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
+                     help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
+    unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    unc.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
@@ -452,6 +484,38 @@ def cmd_plan(args) -> dict:
     return figures
 
 
+def cmd_evaluate(args) -> dict:
+    from hullplanner_app.core import gpis
+    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate
+    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.planner import gpis_variance
+
+    mesh = read_mesh(args.mesh, units=args.units)
+    cloud = _project_with_cloud(args.cloud, args.units, "evaluate").kept_cloud()
+    if len(cloud) == 0:
+        raise InputError("keeps no points for the GP", args.cloud)
+    rules = tuple(r.strip() for r in args.methods.split(",") if r.strip())
+    if args.seeds < 1:
+        raise InputError("--seeds must be at least 1")
+    settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
+                                  checkpoints=args.checkpoints)
+    normals = gpis.nearest_face_normals(mesh, cloud.points)
+    variance = gpis.UncertaintyModel(mesh, cloud.points).predict().variance
+    executor = default_executor(args.workers)
+    try:
+        result = evaluate(mesh, gpis_variance, cloud.points, normals, variance, settings, executor=executor,
+                          out_dir=args.out)
+    finally:
+        executor.shutdown()
+    figures = {"rules": result["rules"], "files": result["files"], "seconds": result["seconds"]}
+    if not args.json:
+        for rule, r in result["rules"].items():
+            t99 = "never" if r["t99_coverage_s"] is None else f"{r['t99_coverage_s']} s"
+            print(f"{rule:12} 99 % coverage: {t99:>9}; reduction {r['reduction_pct_at']}")
+        print(f"Wrote {', '.join(result['files'])}")
+    return figures
+
+
 def cmd_export(args) -> dict:
     from hullplanner_app.core.export import export_mission
     from hullplanner_app.core.fileio import read_mesh
@@ -477,6 +541,40 @@ def cmd_export(args) -> dict:
     if not args.json:
         print(f"Wrote {args.out} ({args.format}): {figures['waypoints']} waypoints over {figures['stations']} "
               f"stations, {figures['path_length_m']} m, {figures['mission_time_s']} s")
+    return figures
+
+
+def cmd_uncertainty(args) -> dict:
+    from hullplanner_app.core import gpis
+    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.fileio import read_mesh, write_mesh
+
+    mesh = read_mesh(args.mesh, units=args.units)
+    project = open_document(args.cloud, units=args.units).project
+    cloud = None if project is None else project.kept_cloud()
+    if cloud is None or len(cloud) == 0:
+        raise InputError("holds no measured points for the GP", args.cloud)
+    if args.out.suffix.lower() not in (".ply", ".hullproj"):
+        raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
+    settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,
+                                k=args.k, augmented=not args.no_augment)
+    result = gpis.UncertaintyModel(mesh, cloud.points).predict(settings, method=args.method)
+    figures = result.figures()
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        figures["per_component"] = gpis.per_component_variance(mesh.vertices, result.variance_normalized,
+                                                               cloud.points, truth, cloud.truth_names)
+    mesh.vertex_attributes.update(variance=result.variance, variance_normalized=result.variance_normalized)
+    if args.out.suffix.lower() == ".hullproj":
+        project.meshes["final mesh"] = mesh
+        gpis.store_result(project, result, "final mesh")
+        project.save(args.out)
+    else:
+        write_mesh(args.out, mesh)
+    figures["out"] = str(args.out)
+    if not args.json:
+        print(f"Variance on {figures['vertices']:,} vertices in {figures['seconds']} s: J_avg {result.j_avg:.4g}, "
+              f"J_max {result.j_max:.4g}; wrote {args.out}")
     return figures
 
 

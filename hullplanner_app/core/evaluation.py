@@ -19,8 +19,8 @@ the GP re-run with them, and
   new points). Pass ``query_points`` to measure elsewhere.
 
 Mission time at a checkpoint = scan time x views + tour length / speed, the tour
-from ``tour_fn(points) -> (order, length_m)`` (default: nearest neighbour + 2-opt
-here; the lead plugs in core/tsp.py). Independent runs (rule, seed) are tasks on a
+from ``tour_fn(points) -> (order, length_m)`` (default: core/tsp.py with a
+short time limit). Independent runs (rule, seed) are tasks on a
 concurrent.futures Executor (a spawn process pool by default; any Executor, e.g. a
 dask.distributed client's, works). Results go to CSV and PNG plots.
 
@@ -148,44 +148,18 @@ class MeasuredVariance:
 
 # --- a simple tour ---------------------------------------------------------------
 
-def nearest_neighbour_two_opt(points: np.ndarray, max_passes: int = 50) -> tuple[np.ndarray, float]:
-    """A closed tour through the points: nearest neighbour from point 0, then 2-opt
-    until no move shortens it. Returns (order, length in the points' units)."""
+def tsp_tour(points: np.ndarray, time_limit_s: float = 0.2) -> tuple[np.ndarray, float]:
+    """A closed tour through the points by the app's TSP solver (core/tsp.py:
+    Christofides, then local search for ``time_limit_s``). Returns (order, length
+    in the points' units)."""
+    from hullplanner_app.core.tsp import solve_tsp
+
     p = np.asarray(points, np.float64)
-    n = len(p)
-    if n <= 1:
-        return np.arange(n), 0.0
-    d = np.linalg.norm(p[:, None] - p[None], axis=2)
-    order = [0]
-    left = np.ones(n, bool)
-    left[0] = False
-    for _ in range(n - 1):
-        row = np.where(left, d[order[-1]], np.inf)
-        nxt = int(np.argmin(row))
-        order.append(nxt)
-        left[nxt] = False
-    tour = np.array(order)
-    for _ in range(max_passes):
-        improved = False
-        for i in range(n - 2):
-            a, b = tour[i], tour[i + 1]
-            c = tour[i + 2:]
-            dd = np.roll(tour, -1)[i + 2:]
-            delta = d[a, c] + d[b, dd] - d[a, b] - d[c, dd]
-            if i == 0:
-                delta[-1] = 0.0  # the edge back to the start shares node a
-            j = int(np.argmin(delta))
-            if delta[j] < -1e-9:
-                jj = i + 2 + j
-                tour[i + 1:jj + 1] = tour[i + 1:jj + 1][::-1]
-                improved = True
-        if not improved:
-            break
-    length = float(d[tour, np.roll(tour, -1)].sum())
-    return tour, length
+    if len(p) <= 1:
+        return np.arange(len(p)), 0.0
+    tour = solve_tsp(np.linalg.norm(p[:, None] - p[None], axis=2), time_limit_s=time_limit_s)
+    return np.asarray(tour.order), float(tour.length)
 
-
-# --- the evaluation ------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class EvaluationSettings:
@@ -243,7 +217,7 @@ def run_rule(task: dict) -> dict:
     st: EvaluationSettings = task["settings"]
     rule, seed = task["rule"], task["seed"]
     predict = task["predict"]
-    tour_fn = task.get("tour_fn") or nearest_neighbour_two_opt
+    tour_fn = task.get("tour_fn") or tsp_tour
     variance_fn = None
     if rule == "exact-gain":
         variance_fn = MeasuredVariance(mesh, predict, task["prior_points"], task["prior_normals"],

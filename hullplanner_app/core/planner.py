@@ -166,3 +166,13 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emi
     plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
                         emit, cancel_event)
     return plan.mission.to_dict(), plan.figures
+
+
+def gpis_variance(train_points, train_normals, query_points, query_normals, settings=None) -> np.ndarray:
+    """GPIS posterior variance at the query points (core/gpis.py, fast path): the
+    predictor of the evaluation. Module-level, so a process pool can run it."""
+    from hullplanner_app.core.gpis import GPISettings, predict_points
+
+    _, variance = predict_points(np.asarray(train_points), np.asarray(train_normals), np.asarray(query_points),
+                                 np.asarray(query_normals), settings or GPISettings())
+    return variance

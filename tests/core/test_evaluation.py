@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.evaluation import (EvaluationSettings, MeasurementPool, coverage_pct, evaluate,
-                                             nearest_neighbour_two_opt, reduction_pct)
+                                             tsp_tour, reduction_pct)
 from hullplanner_app.core.mesh_quality import distance_to, sample_surface
 from hullplanner_app.core.roadmap import RoadmapSettings
 from tests.core.planning_fixtures import exact_gp_variance, sphere
@@ -55,10 +55,10 @@ def test_coverage_and_reduction_figures(ball):
     assert reduction_pct(exact_gp_variance, pts, nrm, pts, nrm, np.zeros((0, 3)), np.zeros((0, 3))) == 0.0
 
 
-def test_two_opt_tour_finds_the_circle():
+def test_tour_finds_the_circle():
     angles = np.random.default_rng(0).permutation(np.linspace(0, 2 * math.pi, 40, endpoint=False))
     points = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(40)]) * 10
-    order, length = nearest_neighbour_two_opt(points)
+    order, length = tsp_tour(points)
     assert sorted(order.tolist()) == list(range(40))
     assert length == pytest.approx(40 * 2 * 10 * math.sin(math.pi / 40), rel=1e-9)
 

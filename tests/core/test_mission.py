@@ -27,7 +27,7 @@ from hullplanner_app.core.project import Project
 from hullplanner_app.core.report import report_html, tour_png
 from hullplanner_app.core.tour import Tour, plan_tour
 from tests.core.test_paths import BOX, box_mesh
-from tests.core.tsp_standin import nn_two_opt
+from hullplanner_app.core.tsp import solve_tsp
 
 ORIGIN = GeoOrigin(42.3601, -71.0589, 0.5, 37.0)  # a berth in Boston, hull's bow at 37 degrees true
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
@@ -52,7 +52,7 @@ def planned():
     """A real tour from the planner: stations on both sides of a wall, so RRT detours."""
     checker = ClearanceChecker(box_mesh(WALL_LO, WALL_HI), 0.5, **BOX)
     stations = np.array([[-1.5, 0.0, -1.5], [1.5, 0.5, -1.5], [1.5, -1.0, -2.0], [-1.5, -1.2, -1.0]])
-    tour = plan_tour(stations, checker, nn_two_opt, tsp_time_limit_s=0.1, rrt_time_limit_s=1.0, seed=1)
+    tour = plan_tour(stations, checker, solve_tsp, tsp_time_limit_s=0.1, rrt_time_limit_s=1.0, seed=1)
     headings = np.array([0.0, math.pi, math.pi, 0.0])  # every station faces the wall
     return tour, Mission.from_tour(tour, headings, Vehicle(clearance_m=0.5), ORIGIN, "coverage")
 

@@ -22,7 +22,7 @@ from hullplanner_app.core.pipeline import run_in_child
 from hullplanner_app.core.project import Project
 from hullplanner_app.core.stern import build_stern
 from hullplanner_app.core.tour import Tour, plan_tour, plan_tour_job
-from tests.core.tsp_standin import nn_two_opt
+from hullplanner_app.core.tsp import solve_tsp
 
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
 BOX = dict(workspace_low=[-3, -4, -4], workspace_high=[3, 4, 1])
@@ -161,7 +161,7 @@ def nantucket():
 
 def test_tour_repair_around_the_nantucket_stern(nantucket):
     mesh, checker, stations = nantucket
-    tour = plan_tour(stations, checker, nn_two_opt, tsp_time_limit_s=0.5, rrt_time_limit_s=1.0, seed=0)
+    tour = plan_tour(stations, checker, solve_tsp, tsp_time_limit_s=0.5, rrt_time_limit_s=1.0, seed=0)
     n = len(stations)
     assert n >= 10 and sorted(tour.order.tolist()) == list(range(n)) and tour.order[0] == 0
     assert tour.converged and tour.rounds >= 2  # the first straight-line tour crossed the hull
@@ -178,7 +178,7 @@ def test_tour_repair_around_the_nantucket_stern(nantucket):
     assert tour.mission_time_s(scan_s=2.0, speed_m_s=0.5) == pytest.approx(2.0 * n + tour.length_m / 0.5)
     # the repaired tour is no shorter than the straight-line tour it replaced
     dist = np.linalg.norm(stations[:, None] - stations[None], axis=2)
-    assert tour.length_m >= nn_two_opt(dist, 0.5, 0).length - 1e-6
+    assert tour.length_m >= solve_tsp(dist, 0.5, 0).length - 1e-6
 
 
 def test_two_stations_on_opposite_sides_detour_both_ways(nantucket):
@@ -198,7 +198,7 @@ def test_station_inside_the_hull_is_named(nantucket):
     mesh, checker, stations = nantucket
     bad = np.concatenate([stations[:2], [[0.0, 5.0, -1.0]], stations[2:4]])
     with pytest.raises(PlanningError) as info:
-        plan_tour(bad, checker, nn_two_opt)
+        plan_tour(bad, checker, solve_tsp)
     assert str(info.value) == ("Station 2 (0.00, 5.00, -1.00) m is inside the mesh (inside the hull), "
                                "so the tour cannot visit it.")
     assert info.value.stations == [2]
@@ -206,7 +206,7 @@ def test_station_inside_the_hull_is_named(nantucket):
 
 def test_tour_survives_the_project_file(nantucket, tmp_path):
     _, checker, stations = nantucket
-    tour = plan_tour(stations[:6], checker, nn_two_opt, tsp_time_limit_s=0.2)
+    tour = plan_tour(stations[:6], checker, solve_tsp, tsp_time_limit_s=0.2)
     project = Project("tour")
     project.results["tour"] = tour.to_result()
     back = Tour.from_result(Project.load(project.save(tmp_path / "t.hullproj")).results["tour"])

@@ -83,3 +83,25 @@ def test_higher_variance_draws_the_uncertainty_rule(small_stern):
 def test_a_plan_needs_a_stop():
     with pytest.raises(InputError, match="Say when to stop"):
         PlanSettings(rule="coverage")
+
+
+def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tmp_path, capsys):
+    from hullplanner_app.core.fileio import write_cloud
+    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.mesh_quality import sample_surface
+
+    mesh, path = small_stern
+    top = mesh.vertices[mesh.faces].mean(axis=1)[:, 0] < 0  # the survey saw the port side only
+    points, _ = sample_surface(mesh, 3000, seed=2, face_mask=top)
+    cloud_path = tmp_path / "cloud.ply"
+    write_cloud(cloud_path, PointCloud(points))
+    out = tmp_path / "evaluation"
+    assert main(["evaluate", str(path), str(cloud_path), "--methods", "coverage,random", "--seeds", "1",
+                 "--budget", "300", "--checkpoints", "3", "--workers", "1", "--out", str(out), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(figures["rules"]) == {"coverage", "random"}
+    for rule in figures["rules"].values():
+        assert "t99_coverage_s" in rule and rule["reduction_pct_at"]
+        assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance
+    for name in ("curves.csv", "reduction.png", "coverage.png", "summary.json"):
+        assert (out / name).stat().st_size > 0
