@@ -107,6 +107,8 @@ class MeshSettings:
     # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
     # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
     triangles_per_point: float | None = 0.2
+    min_triangles_per_m2: float = 250.0  # but never coarser than this (published: 280 and 440 per m^2): thin
+    # blades of a sparse survey would collapse
 
     def __post_init__(self) -> None:
         if not 5 <= int(self.final_depth) <= 13:
@@ -134,6 +136,7 @@ class MeshSettings:
             "min_points": self.min_points,
             "final_cell_m": self.final_cell_m,
             "triangles_per_point": self.triangles_per_point,
+            "min_triangles_per_m2": self.min_triangles_per_m2,
         }
 
     @classmethod
@@ -819,7 +822,9 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     if settings.triangles_per_point is not None and labelled_points is not None:
         step(0.9, "simplifying the final mesh")
         clock = time.perf_counter()
-        final = simplify_closed(final, max(1000, int(settings.triangles_per_point * len(labelled_points))))
+        area = float(final.face_areas().sum())
+        target = max(settings.triangles_per_point * len(labelled_points), settings.min_triangles_per_m2 * area, 1000)
+        final = simplify_closed(final, int(target))
         timings["simplify_s"] = time.perf_counter() - clock
     clock = time.perf_counter()
     if settings.subdivide_edge_m is not None:

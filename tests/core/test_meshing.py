@@ -283,8 +283,10 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     assert q["p95_error_m"] < 0.12  # measured 0.092
     assert timings["dropped_area_m2"] < 0.5
     assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
-    # simplified to about the published density (0.2 triangles per cleaned point), still closed
-    assert "simplify_s" in timings and final.n_triangles <= 0.21 * len(points)
+    # simplified to about the published density (0.2 triangles per cleaned point, but at least
+    # 250 per square metre for this sparse survey), still closed
+    target = max(0.2 * len(points), 250 * final.face_areas().sum())
+    assert "simplify_s" in timings and final.n_triangles <= 1.05 * target
 
 
 def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
