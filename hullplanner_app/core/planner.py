@@ -159,10 +159,23 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     return Plan(roadmap, selection, tour, mission, figures)
 
 
-def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None):
+def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None,
+             details: bool = False):
     """``plan_mission`` for a worker process (pipeline.run_in_child): arrays in,
-    the mission's dictionary and the figures out (everything pickles)."""
+    the mission's dictionary and the figures out (everything pickles).
+
+    ``details``: also return the arrays the Planner panel draws and edits with:
+    ``candidate_views`` (the roadmap's views, m x 4), ``seen_indptr`` and
+    ``seen_indices`` (CSR: the faces each chosen view sees, in selection order,
+    which is the missions' ``view`` index) and ``inspectable`` (faces some
+    feasible view sees)."""
     mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
     plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
                         emit, cancel_event)
-    return plan.mission.to_dict(), plan.figures
+    if not details:
+        return plan.mission.to_dict(), plan.figures
+    chosen = plan.roadmap.seen[np.asarray(plan.selection.order, np.int64)]
+    arrays = {"candidate_views": np.asarray(plan.roadmap.views, np.float64),
+              "seen_indptr": np.asarray(chosen.indptr, np.int64), "seen_indices": np.asarray(chosen.indices, np.int32),
+              "inspectable": np.asarray(plan.roadmap.counts > 0)}
+    return plan.mission.to_dict(), plan.figures, arrays

@@ -15,6 +15,7 @@ point outside the archive are refused. Writes are atomic.
 
 from __future__ import annotations
 
+import copy
 import io
 import json
 import os
@@ -37,6 +38,9 @@ PROJECT_VERSION = 1
 PROJECT_SUFFIX = ".hullproj"
 MANIFEST = "manifest.json"
 UNASSIGNED = -1
+# An edit whose layer starts with this replaces a result's "meta" (the plan's
+# mission after a waypoint edit) instead of values of a per-point layer.
+RESULT_EDIT_PREFIX = "results/"
 
 DEFAULT_COMPONENTS = [("hull", (0.35, 0.55, 0.85)), ("shaft", (0.85, 0.35, 0.3)),
                       ("propeller", (0.95, 0.7, 0.2)), ("rudder", (0.3, 0.75, 0.45))]
@@ -182,18 +186,41 @@ class Project:
         changed = np.flatnonzero(differs.reshape(len(differs), -1).any(axis=1))
         return self.set_layer(layer, changed, values[changed], kind, label, params)
 
+    def replace_result_meta(self, name: str, meta: dict, kind: str, label: str = "") -> Edit | None:
+        """Record replacing ``results[name]["meta"]`` by ``meta`` (JSON-able) as one
+        undoable edit; the result's arrays stay. None when nothing would change.
+        The old and new metas live in the edit's params, so the edit is saved
+        and undone like any other."""
+        entry = self.results.setdefault(name, {"meta": {}, "arrays": {}})
+        old = copy.deepcopy(entry.get("meta", {}))
+        if old == meta:
+            return None
+        empty = np.zeros(0, np.int32)
+        edit = Edit(kind, RESULT_EDIT_PREFIX + name, empty, empty.copy(), empty.copy(), label,
+                    {"old_meta": old, "new_meta": copy.deepcopy(meta)})
+        entry["meta"] = copy.deepcopy(meta)
+        self.history.push(edit)
+        self.dirty = True
+        return edit
+
+    def _apply(self, edit: Edit, undo: bool) -> None:
+        if edit.layer.startswith(RESULT_EDIT_PREFIX):
+            entry = self.results.setdefault(edit.layer[len(RESULT_EDIT_PREFIX):], {"meta": {}, "arrays": {}})
+            entry["meta"] = copy.deepcopy(edit.params["old_meta" if undo else "new_meta"])
+        else:
+            self.layers[edit.layer][edit.index] = edit.old if undo else edit.new
+        self.dirty = True
+
     def undo(self) -> Edit | None:
         edit = self.history.undo_edit()
         if edit is not None:
-            self.layers[edit.layer][edit.index] = edit.old
-            self.dirty = True
+            self._apply(edit, undo=True)
         return edit
 
     def redo(self) -> Edit | None:
         edit = self.history.redo_edit()
         if edit is not None:
-            self.layers[edit.layer][edit.index] = edit.new
-            self.dirty = True
+            self._apply(edit, undo=False)
         return edit
 
     def kept_cloud(self) -> PointCloud | None:
@@ -268,7 +295,10 @@ class Project:
             for e in hist.get("edits", []):
                 edit = Edit(str(e["kind"]), str(e["layer"]), reader.array(e["index"]), reader.array(e["old"]),
                             reader.array(e["new"]), str(e.get("label", "")), dict(e.get("params") or {}))
-                if edit.layer not in project.layers or len(edit.index) and edit.index.max() >= n:
+                if edit.layer.startswith(RESULT_EDIT_PREFIX):
+                    if not {"old_meta", "new_meta"} <= set(edit.params):
+                        raise InputError("is damaged: a result edit lacks its old or new values", path)
+                elif edit.layer not in project.layers or len(edit.index) and edit.index.max() >= n:
                     raise InputError("is damaged: an edit refers to points the cloud does not have", path)
                 edits.append(edit)
             position = int(hist.get("position", len(edits)))

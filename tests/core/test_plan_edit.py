@@ -1,0 +1,111 @@
+"""Hand edits of a mission (delete, add, re-solve) and their undo through the project."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.mission import Mission, Vehicle
+from hullplanner_app.core.plan_edit import (add_station, coverage_pct, delete_station, resolve_job,
+                                            station_from_pick)
+from hullplanner_app.core.project import Project
+
+
+def _square_mission() -> Mission:
+    """Four stations on a 4 m square at 2 m depth; the leg 1 -> 2 has a detour waypoint."""
+    xyz = np.array([[0.0, 0.0, -2.0], [4.0, 0.0, -2.0], [4.0, 4.0, -2.0], [0.0, 4.0, -2.0]])
+    legs = [np.stack([xyz[0], xyz[1]]), np.array([xyz[1], [5.0, 2.0, -2.0], xyz[2]]),
+            np.stack([xyz[2], xyz[3]]), np.stack([xyz[3], xyz[0]])]
+    tour = SimpleNamespace(stations=xyz, order=np.arange(4), legs=legs)
+    return Mission.from_tour(tour, [0.0, 0.5, 1.0, 1.5], Vehicle(speed_m_s=0.5, scan_s=10.0))
+
+
+def test_delete_joins_the_neighbours_with_one_unchecked_leg_and_keeps_the_others():
+    mission = _square_mission()
+    edited, unchecked = delete_station(mission, 2)
+    assert len(edited.stations) == 3
+    assert [s.view for s in edited.stations] == [0, 1, 3]
+    assert [round(s.heading_rad, 3) for s in edited.stations] == [0.0, 0.5, 1.5]
+    # 1 -> 3 is new (straight, unchecked); 0 -> 1 and 3 -> 0 are the old legs
+    assert unchecked == [1]
+    assert edited.path_length_m == pytest.approx(4.0 + math.hypot(4, 4) + 4.0)
+    assert edited.mission_time_s == pytest.approx(3 * 10.0 + edited.path_length_m / 0.5)
+    # the result is a valid mission file
+    again = Mission.from_dict(edited.to_dict())
+    assert len(again.legs) == 3 and again.stations[2].view == 3
+    with pytest.raises(InputError, match="no station 9"):
+        delete_station(mission, 8)
+
+
+def test_add_inserts_where_the_tour_grows_least_and_numbers_a_new_view():
+    mission = _square_mission()
+    edited, index, unchecked = add_station(mission, [2.0, -1.0, -2.0], math.pi / 2)
+    assert index == 1  # between the stations at (0, 0) and (4, 0)
+    assert edited.stations[1].view == 4 and edited.stations[1].dwell_s == 10.0
+    assert unchecked == [0, 1]
+    # the detour of the old leg 1 -> 2 is kept (now leg 2 -> 3)
+    assert len(edited.legs[2].waypoints_m) == 3
+    Mission.from_dict(edited.to_dict())
+
+
+def test_pick_places_the_station_out_along_the_normal_looking_back():
+    position, heading = station_from_pick([1.0, 2.0, -3.0], [0.0, -2.0, 0.0], clearance_m=1.5)
+    assert np.allclose(position, [1.0, -0.5, -3.0])
+    assert heading == pytest.approx(math.pi / 2)  # looking toward +y, at the point
+    position, heading = station_from_pick([0.0, 0.0, -3.0], [0.0, 0.0, -1.0], clearance_m=1.0)
+    assert np.allclose(position, [0.0, 0.0, -5.0]) and heading == 0.0
+
+
+def test_plan_edit_is_undone_redone_and_saved_with_the_project(tmp_path):
+    project = Project("p")
+    before = _square_mission().to_dict()
+    project.results["plan"] = {"meta": {"mission": before}, "arrays": {"candidate_views": np.zeros((5, 4))}}
+    after, _ = delete_station(Mission.from_dict(before), 0)
+    edit = project.replace_result_meta("plan", {"mission": after.to_dict()}, "plan", "deleted station 1")
+    assert edit is not None and project.history.can_undo
+    assert project.replace_result_meta("plan", {"mission": after.to_dict()}, "plan", "again") is None
+    project.undo()
+    assert len(project.results["plan"]["meta"]["mission"]["totals"]) and \
+        project.results["plan"]["meta"]["mission"]["totals"]["stations"] == 4
+    project.redo()
+    assert project.results["plan"]["meta"]["mission"]["totals"]["stations"] == 3
+    project.save(tmp_path / "p.hullproj")
+    loaded = Project.load(tmp_path / "p.hullproj")
+    assert loaded.results["plan"]["arrays"]["candidate_views"].shape == (5, 4)
+    assert loaded.results["plan"]["meta"]["mission"]["totals"]["stations"] == 3
+    loaded.undo()  # the loaded history still undoes the plan edit
+    assert loaded.results["plan"]["meta"]["mission"]["totals"]["stations"] == 4
+
+
+def test_resolve_routes_around_a_box_between_stations():
+    # a 2 m cube centred at (0, 0, -3); three stations around it, two on opposite sides
+    v = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-4, -2)], np.float64)
+    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    xyz = np.array([[-3.0, 0.0, -3.0], [3.0, 0.0, -3.0], [0.0, 3.0, -3.0]])
+    straight = SimpleNamespace(stations=xyz, order=np.arange(3),
+                               legs=[np.stack([xyz[k], xyz[(k + 1) % 3]]) for k in range(3)])
+    mission = Mission.from_tour(straight, [0.0, math.pi, -math.pi / 2], Vehicle(clearance_m=0.5))
+    doc = resolve_job(v, f, mission.to_dict(), {"clearance_m": 0.5, "workspace_low": np.array([-6, -6, -8.0]),
+                                                "workspace_high": np.array([6, 6, -0.5]), "surface_z_m": -0.5,
+                                                "rrt_time_limit_s": 1.0})
+    resolved = Mission.from_dict(doc)
+    blocked = [leg for leg in resolved.legs if {leg.from_station, leg.to_station} ==
+               {next(s.index for s in resolved.stations if s.view == 0),
+                next(s.index for s in resolved.stations if s.view == 1)}]
+    assert blocked and len(blocked[0].waypoints_m) > 2  # the leg through the cube became a detour
+    assert resolved.path_length_m > 6.0 + 2 * math.hypot(3, 3)
+    assert {s.view: round(s.heading_rad, 3) for s in resolved.stations}[1] == round(math.pi, 3)
+
+
+def test_coverage_counts_planned_views_only():
+    areas = np.array([1.0, 1.0, 2.0, 4.0])
+    indptr, indices = np.array([0, 2, 3]), np.array([0, 1, 2])
+    inspectable = np.array([True, True, True, False])
+    assert coverage_pct(indptr, indices, inspectable, areas, [0, 1]) == pytest.approx(100.0)
+    assert coverage_pct(indptr, indices, inspectable, areas, [1, 7]) == pytest.approx(50.0)
