@@ -203,6 +203,21 @@ class Project:
         self.dirty = True
         return edit
 
+    def forget_result_edits(self, name: str) -> int:
+        """Drop the recorded edits of ``results[name]`` from the history (a new
+        plan replaces the result, so undoing an edit of the old one would mix
+        two plans); layer edits and their undo position are kept. Returns how
+        many were dropped."""
+        key = RESULT_EDIT_PREFIX + name
+        kept, position = [], 0
+        for i, edit in enumerate(self.history.edits):
+            if edit.layer != key:
+                kept.append(edit)
+                position += i < self.history.position
+        dropped = len(self.history.edits) - len(kept)
+        self.history = EditHistory(kept, position)
+        return dropped
+
     def _apply(self, edit: Edit, undo: bool) -> None:
         if edit.layer.startswith(RESULT_EDIT_PREFIX):
             entry = self.results.setdefault(edit.layer[len(RESULT_EDIT_PREFIX):], {"meta": {}, "arrays": {}})

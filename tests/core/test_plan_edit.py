@@ -109,3 +109,17 @@ def test_coverage_counts_planned_views_only():
     inspectable = np.array([True, True, True, False])
     assert coverage_pct(indptr, indices, inspectable, areas, [0, 1]) == pytest.approx(100.0)
     assert coverage_pct(indptr, indices, inspectable, areas, [1, 7]) == pytest.approx(50.0)
+
+
+def test_a_new_plan_forgets_the_old_plans_edits_but_not_the_cleaning():
+    project = Project("p")
+    project.set_cloud(__import__("hullplanner_app.core.geometry", fromlist=["PointCloud"]).PointCloud(np.zeros((4, 3))))
+    project.set_layer("keep", [0], False, "crop")
+    project.results["plan"] = {"meta": {"mission": 1}, "arrays": {}}
+    project.replace_result_meta("plan", {"mission": 2}, "plan", "edit")
+    project.set_layer("keep", [1], False, "crop")
+    project.undo()  # the second crop is undone, the plan edit stays applied
+    assert project.forget_result_edits("plan") == 1
+    assert [e.kind for e in project.history.edits] == ["crop", "crop"] and project.history.position == 1
+    project.redo()
+    assert not project.layers["keep"][1]
