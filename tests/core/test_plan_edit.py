@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.geometry import PointCloud
 from hullplanner_app.core.mission import Mission, Vehicle
 from hullplanner_app.core.plan_edit import (add_station, coverage_pct, delete_station, resolve_job,
                                             station_from_pick)
@@ -113,7 +113,7 @@ def test_coverage_counts_planned_views_only():
 
 def test_a_new_plan_forgets_the_old_plans_edits_but_not_the_cleaning():
     project = Project("p")
-    project.set_cloud(__import__("hullplanner_app.core.geometry", fromlist=["PointCloud"]).PointCloud(np.zeros((4, 3))))
+    project.set_cloud(PointCloud(np.zeros((4, 3))))
     project.set_layer("keep", [0], False, "crop")
     project.results["plan"] = {"meta": {"mission": 1}, "arrays": {}}
     project.replace_result_meta("plan", {"mission": 2}, "plan", "edit")
