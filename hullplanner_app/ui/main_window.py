@@ -18,6 +18,7 @@ from hullplanner_app.core.survey import SPECKLE
 from hullplanner_app.ui.cleaning_panel import CleaningPanel
 from hullplanner_app.ui.components_panel import ComponentsPanel
 from hullplanner_app.ui.meshing_panel import MeshingPanel
+from hullplanner_app.ui.planner_panel import PlannerPanel
 from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
 from hullplanner_app.ui.settings import app_settings
 from hullplanner_app.ui.survey_panel import SurveyPanel
@@ -55,10 +56,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.cleaning_panel = CleaningPanel(self)
         self.components_panel = ComponentsPanel(self)
         self.meshing_panel = MeshingPanel(self)
+        self.planner_panel = PlannerPanel(self)
         self.docks = {}
         for key, title, panel in (("survey", "Survey", self.survey_panel), ("cleaning", "Cleaning", self.cleaning_panel),
                                   ("components", "Components", self.components_panel),
-                                  ("meshing", "Meshing", self.meshing_panel)):
+                                  ("meshing", "Meshing", self.meshing_panel),
+                                  ("planner", "Planner", self.planner_panel)):
             dock = QtWidgets.QDockWidget(title, self)
             dock.setObjectName(f"dock-{key}")
             scroll = QtWidgets.QScrollArea()
@@ -312,6 +315,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.cleaning_panel.refresh()
         self.components_panel.refresh()
         self.meshing_panel.refresh()
+        self.planner_panel.refresh()
         self._update_title()
         self.project_changed.emit()
 
@@ -378,6 +382,7 @@ class MainWindow(QtWidgets.QMainWindow):
         else:
             self.viewport.remove("ground truth")
         self._sync_meshes()
+        self.planner_panel.draw()
         self._update_status()
         if reset_camera:
             focus = None

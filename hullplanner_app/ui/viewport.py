@@ -79,6 +79,12 @@ class Viewport(QtWidgets.QWidget):
         self._shown[name] = key
         self.plotter.render()
 
+    def add_actor(self, name: str, actor) -> None:
+        """Keep an actor made with ``self.plotter`` (the plan's glyphs, labels) as
+        layer ``name``, so ``remove`` and ``clear`` treat it like the others."""
+        self.remove(name)
+        self.actors[name] = actor
+
     def mesh_layers(self) -> list[str]:
         return [n for n in self.actors if n in self._shown]
 
