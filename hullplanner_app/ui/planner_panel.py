@@ -86,7 +86,9 @@ class PlannerPanel(QtWidgets.QWidget):
 
         # -- parameters ---------------------------------------------------------
         group = QtWidgets.QGroupBox("Plan")
-        form = QtWidgets.QFormLayout(group)
+        outer = QtWidgets.QVBoxLayout(group)
+        form = QtWidgets.QFormLayout()
+        outer.addLayout(form)
         self.rule = QtWidgets.QComboBox()
         for key, label in RULE_LABELS.items():
             self.rule.addItem(label, key)
@@ -97,7 +99,6 @@ class PlannerPanel(QtWidgets.QWidget):
         self.variance_note = QtWidgets.QLabel("")
         self.variance_note.setWordWrap(True)
         self.variance_note.setStyleSheet("color: #b07000")
-        form.addRow(self.variance_note)
         self.stop = QtWidgets.QComboBox()
         for key, label in STOPS:
             self.stop.addItem(label, key)
@@ -140,11 +141,14 @@ class PlannerPanel(QtWidgets.QWidget):
         form.addRow("Speed", self.speed)
         self.seed = _ispin(d.seed, 0, 2**31 - 1, "Seed of the random sampling: the same seed gives the same plan")
         form.addRow("Seed", self.seed)
+        outer.addWidget(self.variance_note)
         layout.addWidget(group)
 
         row = QtWidgets.QHBoxLayout()
         self.plan_button = QtWidgets.QPushButton("Plan (Ctrl+P)")
-        self.plan_button.setShortcut("Ctrl+P")
+        # a window-wide shortcut: it works whichever panel is in front (run() brings this one forward)
+        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+P"), window)
+        shortcut.activated.connect(self.run)
         self.plan_button.setToolTip("Sample candidate views, choose stations by the rule and plan a collision-free "
                                     "tour over them (runs in the background)")
         self.plan_button.clicked.connect(self.run)
@@ -181,7 +185,7 @@ class PlannerPanel(QtWidgets.QWidget):
         self.table.verticalHeader().setVisible(False)
         self.table.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
         self.table.setSelectionBehavior(QtWidgets.QAbstractItemView.SelectRows)
-        self.table.setMinimumHeight(180)
+        self.table.setMinimumHeight(240)
         self.table.setToolTip("Stations in visiting order: leg is the transit to the next station (around the hull "
                               "where the straight line is blocked), arrival the time from the mission start")
         self.table.itemSelectionChanged.connect(lambda: self.draw(force=True) if self.show_seen.isChecked() else None)
@@ -249,6 +253,9 @@ class PlannerPanel(QtWidgets.QWidget):
         form.addRow(self.export_button)
         layout.addWidget(group)
         layout.addStretch(1)
+        for combo in self.findChildren(QtWidgets.QComboBox):  # long labels must not widen the dock
+            combo.setSizeAdjustPolicy(QtWidgets.QComboBox.AdjustToMinimumContentsLengthWithIcon)
+            combo.setMinimumContentsLength(12)
         self.refresh()
 
     @property
@@ -343,6 +350,9 @@ class PlannerPanel(QtWidgets.QWidget):
             return
         variance = self._variance() if settings["rule"] in NEEDS_VARIANCE else None
         self._settings = settings
+        dock = getattr(self.window, "docks", {}).get("planner")
+        if dock is not None:
+            dock.raise_()
         self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True)
 
     def resolve(self) -> None:
@@ -680,7 +690,7 @@ class PlannerPanel(QtWidgets.QWidget):
         cand = arrays.get("candidate_views")
         if self.show_candidates.isChecked() and cand is not None and len(cand):
             viewport.add_actor("plan: candidates", plotter.add_mesh(
-                pv.PolyData(np.asarray(cand)[:, :3]), color="#9fb3c8", opacity=0.35, point_size=4,
+                pv.PolyData(np.asarray(cand)[:, :3]), color="#a9bcd0", opacity=0.5, point_size=5,
                 render_points_as_spheres=True, reset_camera=False, pickable=False))
         path = [np.asarray(leg.waypoints_m) for leg in mission.legs]
         if path:
@@ -705,7 +715,7 @@ class PlannerPanel(QtWidgets.QWidget):
         sonar = mission.vehicle.sonar
         viewport.add_actor("plan: sectors", plotter.add_mesh(
             sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
-            color="#4ecdc4", opacity=0.45, reset_camera=False, pickable=False, show_edges=False))
+            color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
         viewport.add_actor("plan: labels", plotter.add_point_labels(
             xyz, [str(i + 1) for i in range(len(xyz))], font_size=14, text_color="white", shape_color="#28323f",
             shape_opacity=0.7, point_size=1, always_visible=True, reset_camera=False, pickable=False))

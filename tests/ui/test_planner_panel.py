@@ -90,8 +90,10 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
 
     panel.set_rule("coverage")
     panel.set_stop("views", 8)
-    qtbot.mouseClick(panel.plan_button, QtCore.Qt.LeftButton)
+    window.docks["meshing"].raise_()
+    qtbot.keyClick(window, QtCore.Qt.Key_P, QtCore.Qt.ControlModifier)  # works from any panel
     assert panel.running and not panel.plan_button.isEnabled()
+    assert not window.docks["planner"].visibleRegion().isEmpty()
     qtbot.waitUntil(lambda: not panel.running, timeout=180000)
     assert window.last_error is None, window.last_error
     result = project.results["plan"]
@@ -168,6 +170,9 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert panel.export_to(tmp_path / "mission.json", "hauv") is not None
     back = Mission.read(tmp_path / "mission.json")
     assert len(back.stations) == 8 and back.path_length_m == pytest.approx(resolved.path_length_m, abs=0.01)
+    figures = panel.export_to(tmp_path / "report.html", "html")
+    html = (tmp_path / "report.html").read_text()
+    assert figures["format"] == "html" and "<table" in html and "data:image/png;base64" in html
     panel.origin_lat.setText("not a number")
     panel.origin_lon.setText("1")
     assert panel.export_to(tmp_path / "bad.plan", "qgc-plan") is None
