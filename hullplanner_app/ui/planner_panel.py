@@ -173,7 +173,7 @@ class PlannerPanel(QtWidgets.QWidget):
         self.show_seen = QtWidgets.QCheckBox("Faces seen")
         self.show_seen.setToolTip("Colour the hull the chosen stations see (the selected rows only, when any)")
         for box in (self.show_candidates, self.show_seen):
-            box.toggled.connect(lambda *_: self.draw(force=True))
+            box.toggled.connect(lambda *_: self.draw())
             row.addWidget(box)
         layout.addLayout(row)
 
@@ -188,7 +188,7 @@ class PlannerPanel(QtWidgets.QWidget):
         self.table.setMinimumHeight(240)
         self.table.setToolTip("Stations in visiting order: leg is the transit to the next station (around the hull "
                               "where the straight line is blocked), arrival the time from the mission start")
-        self.table.itemSelectionChanged.connect(lambda: self.draw(force=True) if self.show_seen.isChecked() else None)
+        self.table.itemSelectionChanged.connect(lambda: self.draw() if self.show_seen.isChecked() else None)
         g.addWidget(self.table)
         delete = QtGui.QShortcut(QtGui.QKeySequence(QtGui.QKeySequence.StandardKey.Delete), self.table)
         delete.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
@@ -326,8 +326,9 @@ class PlannerPanel(QtWidgets.QWidget):
         self.job.finished.connect(self._on_finished)
         self.job.failed.connect(self._on_failed)
         self.job.cancelled.connect(self._on_cancelled)
-        self.plan_button.setEnabled(False)
-        self.resolve_button.setEnabled(False)
+        for b in (self.plan_button, self.resolve_button, self.delete_button, self.add_button):
+            b.setEnabled(False)  # no edit while the worker plans on the stations as they were
+        self.set_picking(False)
         self.cancel_button.setEnabled(True)
         self.progress.setValue(0)
         self.status.setText("Starting the planning worker…")
@@ -378,8 +379,8 @@ class PlannerPanel(QtWidgets.QWidget):
 
     def _done(self, message: str) -> None:
         self.plan_button.setEnabled(True)
-        self.resolve_button.setEnabled(True)
         self.cancel_button.setEnabled(False)
+        self.refresh()  # the edit buttons follow the plan again
         self.status.setText(message)
 
     def _on_progress(self, fraction: float, message: str) -> None:
@@ -457,6 +458,9 @@ class PlannerPanel(QtWidgets.QWidget):
     def delete_selected(self) -> None:
         from hullplanner_app.core.plan_edit import delete_station
 
+        if self.running:
+            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+            return
         mission = self.mission()
         rows = sorted({i.row() for i in self.table.selectedIndexes()}, reverse=True)
         if mission is None or not rows:
@@ -573,8 +577,9 @@ class PlannerPanel(QtWidgets.QWidget):
             self.summary.setText(self._summary_html(meta, mission))
         elif meta is None:
             self.summary.setText("No plan yet.")
-        for b in (self.delete_button, self.add_button, self.export_button):
-            b.setEnabled(mission is not None)
+        for b in (self.delete_button, self.add_button):
+            b.setEnabled(mission is not None and not self.running)
+        self.export_button.setEnabled(mission is not None)
         self.resolve_button.setEnabled(mission is not None and not self.running)
         self._draw_plots()
 
@@ -671,19 +676,20 @@ class PlannerPanel(QtWidgets.QWidget):
         axes[0].legend(fontsize=7, loc="lower right")
         self.canvas.draw_idle()
 
-    def draw(self, force: bool = True) -> None:
+    def draw(self) -> None:
         """Draw the plan in the 3-D view: candidates faint, stations as numbered
         sonar sectors along their heading, the tour with its detours, faces seen."""
         viewport = self.window.viewport
-        meta = self._meta()
         try:
             mission = self.mission()
         except InputError:
             mission = None
+        had = any(viewport.has_layer(name) for name in LAYERS)
         for name in LAYERS:
             viewport.remove(name)
         if mission is None:
-            viewport.plotter.render()
+            if had:
+                viewport.plotter.render()
             return
         plotter = viewport.plotter
         arrays = self.project.results[RESULT_NAME].get("arrays", {})
@@ -792,6 +798,9 @@ class PlannerPanel(QtWidgets.QWidget):
         try:
             mission = self.mission()
             origin = self.origin()
+            if origin is None and fmt in ("qgc-plan", "qgc-wpl"):
+                raise InputError("QGroundControl files need the hull's place on the Earth: fill in the origin "
+                                 "latitude, longitude and the ship heading")
             if origin is not None:
                 mission = mission.georeferenced(origin)
             plots = []

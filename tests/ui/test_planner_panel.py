@@ -185,13 +185,20 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert [e.kind for e in loaded.history.edits] == ["plan", "plan", "plan"]
 
 
-def test_cancel_planning_leaves_the_project_unchanged(qtbot, window, small_stern):
+def test_variance_enables_the_uncertainty_rules_and_cancel_leaves_the_project_unchanged(qtbot, window, small_stern):
     window.project.meshes["final mesh"] = small_stern
     window.project_edited()
     panel = window.planner_panel
+    assert not panel.rule.model().item(panel.rule.findData("cost-aware")).isEnabled()
+    # the Uncertainty step's variance per vertex of the final mesh
+    window.project.results["uncertainty"] = {"meta": {}, "arrays": {"variance": np.ones(len(small_stern.vertices))}}
+    window.project_edited()
+    assert panel.rule.model().item(panel.rule.findData("cost-aware")).isEnabled()
+    assert not panel.variance_note.isVisibleTo(panel)
+    panel.set_rule("uncertainty")
     panel.set_stop("views", 5)
     panel.run()
-    assert panel.running
+    assert panel.running and not panel.delete_button.isEnabled()
     qtbot.mouseClick(panel.cancel_button, QtCore.Qt.LeftButton)
     assert not panel.running and "cancelled" in panel.status.text()
     assert "plan" not in window.project.results and panel.table.rowCount() == 0
