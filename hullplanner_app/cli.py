@@ -497,8 +497,9 @@ def cmd_evaluate(args) -> dict:
     rules = tuple(r.strip() for r in args.methods.split(",") if r.strip())
     if args.seeds < 1:
         raise InputError("--seeds must be at least 1")
+    # exact-gain re-predicts only faces within 2 m of a candidate's view (the kernel is ~e^-4 there)
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
-                                  checkpoints=args.checkpoints)
+                                  checkpoints=args.checkpoints, influence_radius_m=2.0)
     normals = gpis.nearest_face_normals(mesh, cloud.points)
     variance = gpis.UncertaintyModel(mesh, cloud.points).predict().variance
     executor = default_executor(args.workers)
