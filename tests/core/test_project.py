@@ -157,3 +157,43 @@ def test_failed_save_leaves_the_previous_file_intact(tmp_path, monkeypatch):
     assert path.read_bytes() == before
     assert not list(tmp_path.glob("*.part"))
     assert project.dirty  # the edit is still unsaved
+
+
+def test_killing_the_writer_mid_save_leaves_the_previous_project(tmp_path):
+    """A project being saved is killed (SIGKILL) part-way: the file on disk is still
+    the previous, complete version."""
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    target = tmp_path / "job.hullproj"
+    first = Project("first")
+    first.set_cloud(PointCloud(np.zeros((10, 3))))
+    first.save(target)
+    before = target.read_bytes()
+    script = textwrap.dedent(f"""
+        import numpy as np, sys
+        from hullplanner_app.core.geometry import PointCloud
+        from hullplanner_app.core.project import Project
+        p = Project("second")
+        p.set_cloud(PointCloud(np.random.default_rng(0).normal(size=(3_000_000, 3))))
+        print("saving", flush=True)
+        while True:
+            p.save({str(target)!r})
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "saving"
+    # kill it while a temporary file is being written beside the project
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob(".job.hullproj.*.part")):
+        time.sleep(0.005)
+    assert list(tmp_path.glob(".job.hullproj.*.part")), "the writer never started a temporary file"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    loaded = Project.load(target)  # complete, whichever version it is
+    if target.read_bytes() == before:
+        assert loaded.name == "first"
+    else:  # the kill came after a rename: then it is the whole second version
+        assert loaded.name == "second" and len(loaded.cloud) == 3_000_000
