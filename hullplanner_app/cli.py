@@ -101,6 +101,8 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
     plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
     plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
+    plan.add_argument("--alpha", type=float, default=1.0,
+                      help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
@@ -116,6 +118,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=int, default=3, help="independent runs per rule (roadmap and random picks)")
     ev.add_argument("--budget", type=float, default=1800.0, metavar="SECONDS", help="mission time each rule may use")
     ev.add_argument("--checkpoints", type=int, default=12, help="points per curve where the GP is re-run")
+    ev.add_argument("--alpha", type=float, default=1.0,
+                    help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
@@ -474,7 +478,7 @@ def cmd_plan(args) -> dict:
     mesh = read_mesh(args.mesh, units=args.units)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
-                            scan_s=args.scan_s, speed_m_s=args.speed, seed=args.seed)
+                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=args.alpha, seed=args.seed)
     plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings)
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
@@ -499,7 +503,7 @@ def cmd_evaluate(args) -> dict:
         raise InputError("--seeds must be at least 1")
     # exact-gain re-predicts only faces within 2 m of a candidate's view (the kernel is ~e^-4 there)
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
-                                  checkpoints=args.checkpoints, influence_radius_m=2.0)
+                                  checkpoints=args.checkpoints, alpha=args.alpha, influence_radius_m=2.0)
     normals = gpis.nearest_face_normals(mesh, cloud.points)
     variance = gpis.UncertaintyModel(mesh, cloud.points).predict().variance
     executor = default_executor(args.workers)
