@@ -73,10 +73,9 @@ class MainWindow(QtWidgets.QMainWindow):
             dock.setWidget(scroll)
             dock.setMinimumWidth(360)
             dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea)
+            self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, dock)  # Qt tabifies docks already in the window
             if self.docks:
                 self.tabifyDockWidget(next(iter(self.docks.values())), dock)
-            else:
-                self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, dock)
             self.docks[key] = dock
         self.docks["survey"].raise_()
         self.docks["components"].visibilityChanged.connect(self._components_shown)
