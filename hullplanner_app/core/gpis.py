@@ -696,16 +696,21 @@ def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray
 RESULT_KEY = "uncertainty"
 
 
-def store_result(project, result: UncertaintyResult, mesh_name: str = "final mesh") -> None:
+def store_result(project, result: UncertaintyResult, mesh_name: str = "final mesh", inputs: str | None = None) -> None:
     """Save the variance and its settings in ``project.results["uncertainty"]``.
 
-    ``meta`` holds the settings, the figures and which mesh the values belong to
-    (one value per vertex of ``project.meshes[mesh_name]``); ``arrays`` the
-    variance, its normalized form and the posterior mean."""
+    ``meta`` holds the settings, the figures, which mesh the values belong to
+    (one value per vertex of ``project.meshes[mesh_name]``) and the fingerprint
+    of the inputs (core/workflow.py; taken now when ``inputs`` is None, pass the
+    one taken when the computation started otherwise); ``arrays`` the variance,
+    its normalized form and the posterior mean."""
+    from hullplanner_app.core.workflow import UNCERTAINTY, inputs_for
+
     figures = result.figures()
     figures.pop("settings")
     project.results[RESULT_KEY] = {
-        "meta": {"settings": result.settings.to_dict(), "figures": figures, "mesh": mesh_name},
+        "meta": {"settings": result.settings.to_dict(), "figures": figures, "mesh": mesh_name,
+                 "inputs": inputs_for(project, UNCERTAINTY) if inputs is None else inputs},
         "arrays": {"variance": np.asarray(result.variance, np.float64),
                    "variance_normalized": np.asarray(result.variance_normalized, np.float64),
                    "mean": np.asarray(result.mean, np.float64)},

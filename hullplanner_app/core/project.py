@@ -251,7 +251,17 @@ class Project:
             raise InputError("the project has no file name yet; use Save As")
         if target.suffix != PROJECT_SUFFIX:
             target = target.with_name(target.name + PROJECT_SUFFIX)
-        writer = _ArchiveWriter()
+        self.snapshot(copy_arrays=False).write(target)
+        self.path = target
+        self.dirty = False
+        return target
+
+    def snapshot(self, copy_arrays: bool = True) -> "ProjectSnapshot":
+        """Everything a save writes, taken now; with ``copy_arrays`` the arrays that
+        edits change in place (the layers, the point positions) are copied, so the
+        snapshot can be written on another thread while the operator keeps editing
+        (autosave). The project's path and unsaved mark are not touched."""
+        writer = _ArchiveWriter(copy_arrays)
         manifest = {
             "format": PROJECT_FORMAT,
             "version": PROJECT_VERSION,
@@ -277,11 +287,7 @@ class Project:
                             "arrays": {a: writer.add(f"results/{k}/{a}", v) for a, v in r.get("arrays", {}).items()}}
                         for k, r in self.results.items()},
         }
-        with atomic_write(target) as handle:
-            writer.write(handle, manifest)
-        self.path = target
-        self.dirty = False
-        return target
+        return ProjectSnapshot(writer, manifest)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Project":
@@ -340,18 +346,33 @@ class Project:
 
 
 # -- archive helpers ---------------------------------------------------------
+class ProjectSnapshot:
+    """A project as it was when :meth:`Project.snapshot` was called, ready to write."""
+
+    def __init__(self, writer: "_ArchiveWriter", manifest: dict):
+        self._writer, self.manifest = writer, manifest
+        self._manifest_text = json.dumps(manifest, indent=1, default=json_default)  # later edits cannot reach it
+
+    def write(self, path: str | os.PathLike) -> Path:
+        """Write atomically to ``path`` (write beside, fsync, rename)."""
+        with atomic_write(path) as handle:
+            self._writer.write(handle, self._manifest_text)
+        return Path(path)
+
+
 class _ArchiveWriter:
-    def __init__(self):
+    def __init__(self, copy_arrays: bool = False):
         self.arrays: dict[str, np.ndarray] = {}
+        self.copy_arrays = copy_arrays
 
     def add(self, name: str, array: np.ndarray) -> str:
         entry = f"{name}.npy"
-        self.arrays[entry] = np.ascontiguousarray(array)
+        self.arrays[entry] = np.array(array, order="C") if self.copy_arrays else np.ascontiguousarray(array)
         return entry
 
-    def write(self, handle, manifest: dict) -> None:
+    def write(self, handle, manifest_text: str) -> None:
         with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as z:
-            z.writestr(MANIFEST, json.dumps(manifest, indent=1, default=json_default))
+            z.writestr(MANIFEST, manifest_text)
             for entry, array in self.arrays.items():
                 with z.open(entry, "w", force_zip64=array.nbytes > 2**30) as out:
                     np.lib.format.write_array(out, array, allow_pickle=False)

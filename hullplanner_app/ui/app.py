@@ -22,7 +22,8 @@ def run_gui(argv: list[str]) -> int:
     app.setOrganizationName("HullPlanner")
     window = MainWindow()
     window.show()
-    if args.file:
+    recovered = False if args.screenshot else window.offer_recovery()
+    if args.file and not recovered:
         window.open_path(args.file)
     if args.screenshot:
         window.quiet = True  # errors go to stderr: nobody is there to close a message box

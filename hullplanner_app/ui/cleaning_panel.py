@@ -181,7 +181,8 @@ class CleaningPanel(QtWidgets.QWidget):
         if cloud is not None and "intensity" in cloud.attributes:
             counts, edges = cleaning.intensity_histogram(cloud.attributes["intensity"][self.project.layers["keep"]])
             self.axes.bar(edges[:-1], counts, width=np.diff(edges), align="edge", color="#4a7ab0")
-            self.axes.set_yscale("log")
+            if np.any(counts > 0):  # a log axis needs something to show
+                self.axes.set_yscale("log")
             self.axes.axvline(self.threshold.value(), color="#d04020")
             self.axes.set_xlim(0, 255)
             self.axes.tick_params(labelsize=7)

@@ -11,16 +11,19 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app import __version__
+from hullplanner_app.core.autosave import (DEFAULT_INTERVAL_S, DEFAULT_KEEP, AutosaveSession, discard, recover,
+                                           recoverable)
 from hullplanner_app.core.documents import Document, open_document
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.project import PROJECT_SUFFIX, Project
 from hullplanner_app.core.survey import SPECKLE
+from hullplanner_app.core.workflow import STEPS, step_states
 from hullplanner_app.ui.cleaning_panel import CleaningPanel
 from hullplanner_app.ui.components_panel import ComponentsPanel
 from hullplanner_app.ui.meshing_panel import MeshingPanel
 from hullplanner_app.ui.planner_panel import PlannerPanel
 from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
-from hullplanner_app.ui.settings import app_settings
+from hullplanner_app.ui.settings import app_settings, autosave_folder, setting
 from hullplanner_app.ui.survey_panel import SurveyPanel
 from hullplanner_app.ui.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.viewport import Viewport
@@ -29,12 +32,20 @@ OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz 
                "Projects (*.hullproj);;Surveys (survey.json);;"
                "Point clouds (*.ply *.pcd *.xyz *.txt *.csv *.npy *.npz);;Meshes (*.ply *.obj *.stl *.off);;All files (*)")
 MAX_RECENT = 8
+STEP_DOCKS = {"survey": "survey", "clean": "cleaning", "components": "components", "mesh": "meshing",
+              "uncertainty": "uncertainty", "plan": "planner", "export": "planner"}
+DOCK_TITLES = {"survey": "Survey", "cleaning": "Cleaning", "components": "Components", "meshing": "Meshing",
+               "uncertainty": "Uncertainty", "planner": "Planner"}
+STATUS_COLOURS = {"done": "#2e7d32", "stale": "#c77700", "ready": "#1565c0", "waiting": "#888888"}
+STATUS_WORDS = {"done": "done", "stale": "out of date (an earlier step changed)", "ready": "ready to run",
+                "waiting": "waiting for an earlier step"}
 
 
 class MainWindow(QtWidgets.QMainWindow):
     """One project at a time; every load runs off the GUI thread."""
 
     project_changed = QtCore.Signal()
+    autosave_failed = QtCore.Signal(str)
 
     def __init__(self):
         super().__init__()
@@ -60,12 +71,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.uncertainty_panel = UncertaintyPanel(self)
         self.planner_panel = PlannerPanel(self)
         self.docks = {}
-        for key, title, panel in (("survey", "Survey", self.survey_panel), ("cleaning", "Cleaning", self.cleaning_panel),
-                                  ("components", "Components", self.components_panel),
-                                  ("meshing", "Meshing", self.meshing_panel),
-                                  ("uncertainty", "Uncertainty", self.uncertainty_panel),
-                                  ("planner", "Planner", self.planner_panel)):
-            dock = QtWidgets.QDockWidget(title, self)
+        for key, panel in (("survey", self.survey_panel), ("cleaning", self.cleaning_panel),
+                           ("components", self.components_panel), ("meshing", self.meshing_panel),
+                           ("uncertainty", self.uncertainty_panel), ("planner", self.planner_panel)):
+            dock = QtWidgets.QDockWidget(DOCK_TITLES[key], self)
             dock.setObjectName(f"dock-{key}")
             scroll = QtWidgets.QScrollArea()
             scroll.setWidgetResizable(True)
@@ -86,6 +95,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._build_actions()
         self._restore_layout()
         self.setAcceptDrops(True)
+        self._start_autosave()
+        self._update_workflow()
         self._update_title()
 
     # -- actions and menus --------------------------------------------------
@@ -100,6 +111,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _build_actions(self) -> None:
         K = QtGui.QKeySequence.StandardKey
+        self.new_action = self._action("&New Project", self.new_project, K.New,
+                                       "Start an empty project (asks first when there is unsaved work)")
         self.open_action = self._action("&Open…", self.open_dialog, K.Open,
                                         "Open a project, a survey folder's survey.json, a point cloud or a mesh")
         self.save_action = self._action("&Save Project", self.save, K.Save, "Save the project")
@@ -115,6 +128,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.about_action = self._action("&About HullPlanner", self.about, None, "Versions of HullPlanner and its libraries")
 
         menu = self.menuBar().addMenu("&File")
+        menu.addAction(self.new_action)
         menu.addAction(self.open_action)
         self.recent_menu = menu.addMenu("Open &Recent")
         menu.addSeparator()
@@ -126,6 +140,8 @@ class MainWindow(QtWidgets.QMainWindow):
         edit = self.menuBar().addMenu("&Edit")
         edit.addAction(self.undo_action)
         edit.addAction(self.redo_action)
+        self.preferences_action = self._action("&Preferences…", self.preferences, K.Preferences,
+                                               "How often HullPlanner autosaves and how many versions it keeps")
         view = self.menuBar().addMenu("&View")
         view.addAction(self.reset_view_action)
         for dock in self.docks.values():
@@ -136,15 +152,56 @@ class MainWindow(QtWidgets.QMainWindow):
         edit.addSeparator()
         edit.addAction(self.lasso_action)
         edit.addAction(self.box_action)
+        edit.addSeparator()
+        edit.addAction(self.preferences_action)
         help_menu = self.menuBar().addMenu("&Help")
         help_menu.addAction(self.about_action)
 
         toolbar = self.addToolBar("Main")
         toolbar.setObjectName("toolbar-main")
-        for action in (self.open_action, self.save_action, self.undo_action, self.redo_action, self.reset_view_action,
-                       self.lasso_action, self.box_action):
+        for action in (self.new_action, self.open_action, self.save_action, self.undo_action, self.redo_action,
+                       self.reset_view_action, self.lasso_action, self.box_action):
             toolbar.addAction(action)
+        self._build_workflow_bar()
         self._update_recent_menu()
+
+    def _build_workflow_bar(self) -> None:
+        """One button per step of the job, in order, showing done / stale / ready / waiting;
+        a click brings that step's panel to the front."""
+        bar = QtWidgets.QToolBar("Workflow", self)
+        bar.setObjectName("toolbar-workflow")
+        bar.setMovable(False)
+        self.addToolBarBreak()
+        self.addToolBar(bar)
+        self.step_buttons: dict[str, QtWidgets.QToolButton] = {}
+        for i, (step, title) in enumerate(STEPS):
+            if i:
+                arrow = QtWidgets.QLabel("→")
+                arrow.setStyleSheet("color: #888; padding: 0 2px;")
+                bar.addWidget(arrow)
+            button = QtWidgets.QToolButton()
+            button.setObjectName(f"step-{step}")
+            button.setAutoRaise(True)
+            button.clicked.connect(lambda checked=False, s=step: self.show_step(s))
+            bar.addWidget(button)
+            self.step_buttons[step] = button
+        self.workflow_bar = bar
+
+    def show_step(self, step: str) -> None:
+        self.docks[STEP_DOCKS[step]].raise_()
+
+    def _update_workflow(self) -> None:
+        self.step_states = {s.step: s for s in step_states(self.project)}
+        for step, state in self.step_states.items():
+            button = self.step_buttons[step]
+            button.setText(f"{state.symbol} {state.title}")
+            button.setToolTip(f"{state.title}: {STATUS_WORDS[state.status]}. {state.detail}")
+            button.setStyleSheet(f"QToolButton {{ color: {STATUS_COLOURS[state.status]}; font-weight: "
+                                 f"{'bold' if state.status in ('stale', 'ready') else 'normal'}; }}")
+        for key, dock in self.docks.items():
+            steps = [self.step_states[s] for s, d in STEP_DOCKS.items() if d == key and s != "export"]
+            mark = steps[0].symbol if steps else ""
+            dock.setWindowTitle(f"{DOCK_TITLES[key]} {mark}".strip())
 
     # -- opening ------------------------------------------------------------
     def open_dialog(self) -> None:
@@ -213,14 +270,113 @@ class MainWindow(QtWidgets.QMainWindow):
                 return
             self.project = doc.project
         self._remember(doc.path)
+        self.set_project(self.project)
+        self.statusBar().showMessage(f"Opened {doc.path.name}", 5000)
+        if doc.warning:
+            QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
+
+    def new_project(self) -> bool:
+        """An empty project in place of the current one (after asking about unsaved work)."""
+        if self.busy or not self.confirm_discard():
+            return False
+        self.set_project(Project())
+        self.statusBar().showMessage("New project: open a survey, a point cloud or a mesh.", 5000)
+        return True
+
+    def set_project(self, project: Project) -> None:
+        """Show ``project`` in every panel and the view."""
+        self.project = project
         self.lasso.set_active(False)
         self.box.hide()
         self.survey_panel.set_project(self.project)
         self.refresh_view(reset_camera=True)
         self.project_edited()
-        self.statusBar().showMessage(f"Opened {doc.path.name}", 5000)
-        if doc.warning:
-            QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
+
+    # -- autosave and recovery -----------------------------------------------
+    def _start_autosave(self) -> None:
+        self._autosave_executor = concurrent.futures.ThreadPoolExecutor(max_workers=1,
+                                                                        thread_name_prefix="hullplanner-autosave")
+        self._autosave_future: concurrent.futures.Future | None = None
+        self._autosave_wanted = False
+        self.autosave = None
+        try:
+            self.autosave = AutosaveSession(autosave_folder(), setting("autosave/keep", DEFAULT_KEEP))
+        except (OSError, InputError) as exc:
+            self.statusBar().showMessage(f"Autosave is off: {autosave_folder()} cannot be written ({exc}).", 10000)
+        self.autosave_failed.connect(lambda text: self.statusBar().showMessage(text, 10000))
+        self.autosave_timer = QtCore.QTimer(self)
+        self.autosave_timer.timeout.connect(self._autosave_tick)
+        self.apply_autosave_settings()
+
+    def apply_autosave_settings(self) -> None:
+        interval_s = setting("autosave/interval_s", DEFAULT_INTERVAL_S)
+        if self.autosave is not None:
+            self.autosave.keep = max(1, setting("autosave/keep", DEFAULT_KEEP))
+        if interval_s > 0 and self.autosave is not None:
+            self.autosave_timer.start(int(interval_s * 1000))
+        else:
+            self.autosave_timer.stop()
+
+    def _autosave_tick(self) -> None:
+        if self._autosave_wanted and self.project.dirty:
+            self.autosave_now()
+
+    def autosave_now(self, wait: bool = False) -> concurrent.futures.Future | None:
+        """Write a version of the project beside the others (on a thread; ``wait`` for it).
+        The snapshot is taken here, so edits made while it is written are in the next one."""
+        if self.autosave is None:
+            return None
+        if self._autosave_future is not None and not self._autosave_future.done():
+            return self._autosave_future  # the previous one is still being written; the next tick follows up
+        snapshot, info = self.autosave.snapshot(self.project)
+        self._autosave_wanted = False
+        future = self._autosave_executor.submit(self.autosave.write, snapshot, info)
+        future.add_done_callback(self._autosaved)
+        self._autosave_future = future
+        if wait:
+            concurrent.futures.wait([future])
+        return future
+
+    def _autosaved(self, future: concurrent.futures.Future) -> None:
+        exc = future.exception()
+        if exc is not None:  # said in the status bar: an autosave failure must not interrupt the work
+            self._autosave_wanted = True
+            self.autosave_failed.emit(f"Autosave failed: {exc}")  # a queued signal: this runs on the writer thread
+
+    def offer_recovery(self) -> bool:
+        """After a crash: offer the newest autosaved project. True when one was recovered."""
+        found = recoverable(autosave_folder())
+        if not found:
+            return False
+        item = found[0]
+        others = f"\n\n{len(found) - 1} older session(s) are kept for later." if len(found) > 1 else ""
+        answer = QtWidgets.QMessageBox.question(
+            self, "Recover HullPlanner project",
+            f"HullPlanner did not close properly last time. Recover {item.describe()}?{others}\n\n"
+            "Yes opens it as unsaved work; No deletes the autosaved versions; Cancel asks again next time.",
+            QtWidgets.QMessageBox.Yes | QtWidgets.QMessageBox.No | QtWidgets.QMessageBox.Cancel,
+            QtWidgets.QMessageBox.Yes)
+        if answer == QtWidgets.QMessageBox.No:
+            discard(item)
+            return False
+        if answer != QtWidgets.QMessageBox.Yes or not self.confirm_discard():
+            return False
+        try:
+            project = recover(item)
+        except InputError as exc:
+            self.show_error(str(exc))
+            return False
+        discard(item)
+        self.set_project(project)
+        self._autosave_wanted = True
+        self.statusBar().showMessage(f"Recovered {project.name}: save it to keep it.", 8000)
+        return True
+
+    def preferences(self) -> None:
+        dialog = PreferencesDialog(self)
+        if dialog.exec() == QtWidgets.QDialog.Accepted:
+            dialog.store()
+            self.apply_autosave_settings()
 
     def show_error(self, sentence: str) -> None:
         self.last_error = sentence
@@ -318,6 +474,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.components_panel.refresh()
         self.meshing_panel.refresh()
         self.planner_panel.refresh()
+        self._autosave_wanted = True
+        self._update_workflow()
         self._update_title()
         self.project_changed.emit()
 
@@ -481,6 +639,10 @@ class MainWindow(QtWidgets.QMainWindow):
         settings.setValue("window/geometry", self.saveGeometry())
         settings.setValue("window/state", self.saveState())
         self._executor.shutdown(wait=False, cancel_futures=True)
+        self.autosave_timer.stop()
+        self._autosave_executor.shutdown(wait=True)
+        if self.autosave is not None:
+            self.autosave.close()  # a clean exit: nothing to recover
         self.viewport.close()
         event.accept()
 
@@ -491,3 +653,34 @@ def _as_list(value) -> list[str]:
     if isinstance(value, str):
         return [value]
     return [str(v) for v in value]
+
+
+class PreferencesDialog(QtWidgets.QDialog):
+    """Autosave interval and the number of versions kept (stored in the settings)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.setWindowTitle("Preferences")
+        form = QtWidgets.QFormLayout(self)
+        self.interval = QtWidgets.QSpinBox()
+        self.interval.setRange(0, 3600)
+        self.interval.setSuffix(" s")
+        self.interval.setSpecialValueText("off")
+        self.interval.setValue(setting("autosave/interval_s", DEFAULT_INTERVAL_S))
+        self.interval.setToolTip("Unsaved work is written to the autosave folder this often (0 turns autosave off)")
+        self.keep = QtWidgets.QSpinBox()
+        self.keep.setRange(1, 50)
+        self.keep.setValue(setting("autosave/keep", DEFAULT_KEEP))
+        self.keep.setToolTip("How many autosaved versions are kept; the oldest goes first")
+        form.addRow("Autosave every", self.interval)
+        form.addRow("Versions kept", self.keep)
+        form.addRow("Autosave folder", QtWidgets.QLabel(autosave_folder()))
+        buttons = QtWidgets.QDialogButtonBox(QtWidgets.QDialogButtonBox.Ok | QtWidgets.QDialogButtonBox.Cancel)
+        buttons.accepted.connect(self.accept)
+        buttons.rejected.connect(self.reject)
+        form.addRow(buttons)
+
+    def store(self) -> None:
+        settings = app_settings()
+        settings.setValue("autosave/interval_s", self.interval.value())
+        settings.setValue("autosave/keep", self.keep.value())

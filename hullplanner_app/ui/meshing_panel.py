@@ -9,9 +9,9 @@ from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.project import UNASSIGNED
-
-FINAL = "final mesh"
-PREFIX = "component: "
+from hullplanner_app.core.workflow import COMPONENT_PREFIX as PREFIX
+from hullplanner_app.core.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.workflow import MESHING, inputs_for, store_meshing
 
 
 class MeshingPanel(QtWidgets.QWidget):
@@ -183,6 +183,7 @@ class MeshingPanel(QtWidgets.QWidget):
             return
         self._partial = {}
         self._settings = settings
+        self._inputs = inputs_for(self.project, MESHING)  # what this mesh is made from, for the stale check
         self.job = ProcessJob(run_meshing, points, sensor, labels, names, settings.to_dict(),
                               truth=self.project.ground_truth, parent=self)
         self.job.progress.connect(self._on_progress)
@@ -219,14 +220,7 @@ class MeshingPanel(QtWidgets.QWidget):
 
     def _on_finished(self, result) -> None:
         final, meshes, report = result
-        project = self.project
-        for name in [n for n in project.meshes if n.startswith(PREFIX) or n == FINAL]:
-            del project.meshes[name]
-        for name, mesh in meshes.items():
-            project.meshes[PREFIX + name] = mesh
-        project.meshes[FINAL] = final
-        project.results["meshing"] = {"meta": {"settings": self._settings.to_dict(), "report": report}}
-        project.dirty = True
+        store_meshing(self.project, final, meshes, self._settings.to_dict(), report, self._inputs)
         self.progress.setValue(100)
         q = report["final"]
         self._done(f"Final mesh: {q['triangles']:,} triangles, "

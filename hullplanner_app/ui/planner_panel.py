@@ -28,7 +28,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.plan_edit import RESULT_NAME, coverage_pct
-from hullplanner_app.ui.meshing_panel import FINAL
+from hullplanner_app.core.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.workflow import PLAN, inputs_for, record_export, store_plan
 
 # what the rules need and what a planner calls them
 RULE_LABELS = {
@@ -351,6 +352,7 @@ class PlannerPanel(QtWidgets.QWidget):
             return
         variance = self._variance() if settings["rule"] in NEEDS_VARIANCE else None
         self._settings = settings
+        self._inputs = inputs_for(self.project, PLAN)  # what this plan is made from, for the stale check
         dock = getattr(self.window, "docks", {}).get("planner")
         if dock is not None:
             dock.raise_()
@@ -391,12 +393,7 @@ class PlannerPanel(QtWidgets.QWidget):
         self.progress.setValue(100)
         if self._job_kind == "plan":
             mission, figures, arrays = result
-            project = self.project
-            project.forget_result_edits(RESULT_NAME)
-            project.results[RESULT_NAME] = {
-                "meta": {"settings": self._settings, "figures": figures, "mission": mission, "unchecked_legs": []},
-                "arrays": arrays}
-            project.dirty = True
+            store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
             self._done(f"Planned {figures['views']} stations by the {figures['rule']} rule: "
                        f"{figures['path_length_m']:.1f} m, {figures['mission_time_s']:.0f} s.")
             self.window.project_edited()
@@ -815,6 +812,8 @@ class PlannerPanel(QtWidgets.QWidget):
         except OSError as exc:
             self.window.show_error(f"{path}: cannot be written ({exc.strerror or exc}).")
             return None
+        record_export(self.project, path, fmt)
+        self.window.project_edited()
         self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
         return figures
 

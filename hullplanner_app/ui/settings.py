@@ -1,4 +1,4 @@
-"""Settings that persist between runs (window layout, last folders, recent files)."""
+"""Settings that persist between runs (window layout, last folders, recent files, autosave)."""
 
 from __future__ import annotations
 
@@ -14,3 +14,21 @@ def app_settings() -> QtCore.QSettings:
     if folder:
         return QtCore.QSettings(os.path.join(folder, "hullplanner.ini"), QtCore.QSettings.IniFormat)
     return QtCore.QSettings("HullPlanner", "HullPlanner")
+
+
+def autosave_folder() -> str:
+    """Where autosaved versions live: beside the settings file when
+    ``HULLPLANNER_SETTINGS_DIR`` is set, else in the user's application data folder."""
+    folder = os.environ.get("HULLPLANNER_SETTINGS_DIR")
+    if not folder:
+        folder = QtCore.QStandardPaths.writableLocation(QtCore.QStandardPaths.AppDataLocation) or os.path.expanduser(
+            "~/.local/share/HullPlanner")
+    return os.path.join(folder, "autosave")
+
+
+def setting(key: str, default, kind=int):
+    """A typed value from the settings (QSettings hands back strings from INI files)."""
+    try:
+        return kind(app_settings().value(key, default))
+    except (TypeError, ValueError):
+        return default

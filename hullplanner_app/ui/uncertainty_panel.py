@@ -19,7 +19,8 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.ui.meshing_panel import FINAL
+from hullplanner_app.core.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.workflow import UNCERTAINTY, inputs_for
 
 LAYER = "uncertainty"
 CMAP = "coolwarm"  # blue low, red high
@@ -306,6 +307,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self._job += 1
         job, cancel = self._job, threading.Event()
         self._cancel = cancel
+        self._job_inputs = inputs_for(self.project, UNCERTAINTY)  # what this variance is made from
         self.jobs_started += 1
         model = self._model
         signals = self._signals
@@ -358,7 +360,8 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self._cancel = None
         self.cancel_button.setEnabled(False)
         self.progress.setValue(100)
-        store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name())
+        store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name(),
+                     inputs=self._job_inputs)
         self.status.setText(self._figures_text(payload, "Full result"))
         self.window.project_edited()
 

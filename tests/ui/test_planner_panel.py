@@ -60,12 +60,13 @@ def _good_pick_pixel(window, mesh):
     normals = mesh.face_normals()
     px, visible = project_to_pixels(centroids, m, w, h)
     for face in np.flatnonzero(visible)[np.argsort(np.linalg.norm(px[visible] - [w / 2, h / 2], axis=1))][:300]:
-        hit, point = _pick(window, *px[face])
+        pixel = (int(px[face][0]), int(px[face][1]))  # the whole pixel a click lands on
+        hit, point = _pick(window, *pixel)
         if hit is None or hit < 0:
             continue
         station = point + 2.0 * normals[hit]
         if station[2] < -0.8 and _distance(mesh, station)[0] > 1.3:
-            return px[face], hit, point
+            return pixel, hit, point
     raise AssertionError("no face of the view leaves room for a station")
 
 

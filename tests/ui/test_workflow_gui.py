@@ -1,0 +1,105 @@
+"""One application: the step bar follows the job, New project, autosave and recovery after a kill."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from PySide6 import QtWidgets
+
+from hullplanner_app.core import workflow
+from hullplanner_app.core.geometry import TriangleMesh
+from tests.ui.conftest import open_and_wait
+
+pytestmark = pytest.mark.gui
+
+
+def _labels(window):
+    return {step: button.text() for step, button in window.step_buttons.items()}
+
+
+def test_the_step_bar_follows_the_job_and_marks_a_mesh_stale_after_a_crop(qtbot, window, small_survey_folder):
+    assert _labels(window)["survey"] == "• Survey" and _labels(window)["mesh"] == "… Mesh"
+    open_and_wait(qtbot, window, small_survey_folder)
+    project = window.project
+    window.record("component", np.zeros(len(project.cloud), np.int16), "label", "All hull", {})
+    tetra = TriangleMesh(np.eye(4, 3), np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+    workflow.store_meshing(project, tetra, {}, {}, {}, workflow.inputs_for(project, workflow.MESHING))
+    window.project_edited()
+    labels = _labels(window)
+    assert labels["survey"] == "✓ Survey" and labels["components"] == "✓ Components"
+    assert labels["mesh"] == "✓ Mesh" and labels["uncertainty"] == "• Uncertainty" and labels["export"] == "… Export"
+    keep = project.layers["keep"].copy()
+    keep[:20] = False
+    window.record("keep", keep, "crop", "Crop 20 points", {})
+    assert _labels(window)["mesh"] == "⚠ Mesh"
+    assert "changed" in window.step_buttons["mesh"].toolTip()
+    assert window.docks["meshing"].windowTitle() == "Meshing ⚠"
+    window.undo_action.trigger()
+    assert _labels(window)["mesh"] == "✓ Mesh"
+    window.step_buttons["plan"].click()
+    qtbot.waitUntil(lambda: not window.docks["planner"].visibleRegion().isEmpty(), timeout=5000)
+
+
+def test_new_project_asks_about_unsaved_work_then_starts_empty(qtbot, window, monkeypatch, small_survey_folder):
+    open_and_wait(qtbot, window, small_survey_folder)
+    window.record("keep", np.zeros(len(window.project.cloud), bool), "crop", "Crop all", {})
+    asked = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question",
+                        lambda *a, **k: asked.append(a[2]) or QtWidgets.QMessageBox.Cancel)
+    window.new_action.trigger()
+    assert len(asked) == 1 and window.project.cloud is not None  # Cancel keeps the work
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question", lambda *a, **k: QtWidgets.QMessageBox.Discard)
+    window.new_action.trigger()
+    assert window.project.cloud is None and not window.viewport.has_layer("cloud")
+    assert window.windowTitle().startswith("Untitled")
+
+
+CHILD = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from PySide6 import QtWidgets
+    app = QtWidgets.QApplication([])
+    from hullplanner_app.ui.main_window import MainWindow
+    window = MainWindow()
+    window.quiet = True
+    window.show()
+    window.open_path(sys.argv[1])
+    while window.busy:
+        app.processEvents()
+        time.sleep(0.02)
+    keep = window.project.layers["keep"].copy()
+    keep[:25] = False
+    window.record("keep", keep, "crop", "Crop 25 points", {})
+    window.autosave_now(wait=True)
+    print("AUTOSAVED", len(window.project.history.edits), flush=True)
+    app.exec()  # works on until it is killed
+""")
+
+
+def test_a_killed_hullplanner_offers_its_autosave_and_the_work_comes_back(qtbot, window, monkeypatch,
+                                                                          small_survey_folder):
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(small_survey_folder)], stdout=subprocess.PIPE,
+                             text=True, env=dict(os.environ))
+    try:
+        line = child.stdout.readline()
+        assert line.startswith("AUTOSAVED"), line
+        assert window.offer_recovery() is False  # a HullPlanner that still runs is not offered (nor asked about)
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=30)
+    asked = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "question",
+                        lambda *a, **k: asked.append(a[2]) or QtWidgets.QMessageBox.Yes)
+    assert window.offer_recovery()
+    assert len(asked) == 1 and "did not close properly" in asked[0]
+    project = window.project
+    assert int((~project.layers["keep"]).sum()) == 25 and project.history.edits[-1].label == "Crop 25 points"
+    assert project.dirty and window.isWindowModified()
+    assert window.viewport.has_layer("cloud")
+    assert window.offer_recovery() is False  # offered once: the versions are gone once recovered
