@@ -67,7 +67,9 @@ def _parser() -> argparse.ArgumentParser:
 
     mesh = sub.add_parser("mesh", help="mesh each component with Poisson, then one closed mesh over all")
     mesh.add_argument("cloud", type=Path, help="a cleaned point cloud or a project (its kept points and labels)")
-    mesh.add_argument("-o", "--out", type=Path, required=True, help="the final mesh (.ply with a component per vertex)")
+    mesh.add_argument("-o", "--out", type=Path, required=True,
+                      help="the final mesh (.ply with a component per vertex), or a project (.hullproj) that keeps "
+                           "the cloud, its edits, the component meshes and the final mesh")
     mesh.add_argument("--components", default=None,
                       help="auto (automatic partition), truth (a simulated cloud's labels), or a .npy of one "
                            "component id per point (-1: none); default: the project's labels, else auto")
@@ -86,7 +88,8 @@ def _parser() -> argparse.ArgumentParser:
     mesh.add_argument("--json", action="store_true")
 
     plan = sub.add_parser("plan", help="plan the inspection: roadmap of views, selection, collision-free tour, mission")
-    plan.add_argument("mesh", type=Path, help="the closed mesh (e.g. from `hullplanner mesh` or `uncertainty`)")
+    plan.add_argument("mesh", type=Path, help="the closed mesh (e.g. from `hullplanner mesh` or `uncertainty`), or a "
+                                              "project: its final mesh and its stored variance")
     plan.add_argument("--variance", type=Path,
                       help="the variance per vertex: the PLY written by `hullplanner uncertainty` or a .npy "
                            "(default: the mesh's own vertex attribute 'variance' when it has one)")
@@ -96,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
     stop.add_argument("--budget", type=float, metavar="SECONDS", help="stop before the mission takes longer")
     stop.add_argument("--min-gain", type=float, metavar="F", help="stop when a view adds less than this fraction")
     plan.add_argument("-o", "--out", type=Path, required=True, help="the mission file (hullplanner-mission JSON)")
+    plan.add_argument("--project-out", type=Path, metavar="HULLPROJ",
+                      help="with a project as input: also save the project with the plan in it to this file")
     plan.add_argument("--redundancy", type=int, default=3, help="roadmap: views that must see each face")
     plan.add_argument("--clearance", type=float, default=1.0, metavar="M", help="distance kept from the hull")
     plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
@@ -159,8 +164,10 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("--json", action="store_true")
 
     unc = sub.add_parser("uncertainty", help="GPIS variance on the mesh (normals as extra inputs)")
-    unc.add_argument("mesh", type=Path, help="the final mesh (.ply, .obj, .stl, .off)")
-    unc.add_argument("cloud", type=Path, help="the cleaned cloud, a survey or a project (its kept points)")
+    unc.add_argument("mesh", type=Path, help="the final mesh (.ply, .obj, .stl, .off), or a project: its final mesh")
+    unc.add_argument("cloud", type=Path, nargs="?",
+                     help="the cleaned cloud, a survey or a project (its kept points); default: the project given "
+                          "as MESH")
     unc.add_argument("-o", "--out", type=Path, required=True,
                      help="the mesh with vertex attributes variance and variance_normalized (.ply), or a "
                           "project (.hullproj) that stores the mesh and the variance")
@@ -379,8 +386,10 @@ def cmd_mesh(args) -> dict:
 
     import numpy as np
 
+    from hullplanner_app.core import workflow
     from hullplanner_app.core.fileio import read_mesh, write_mesh
     from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
+    from hullplanner_app.core.project import PROJECT_SUFFIX
 
     started = time.perf_counter()
     project = _project_with_cloud(args.cloud, args.units, "mesh")
@@ -392,8 +401,13 @@ def cmd_mesh(args) -> dict:
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
                                      [n for n in args.two_sided.split(",") if n], args.subdivide,
                                      args.triangles_per_point)
+    inputs = workflow.inputs_for(project, workflow.MESHING)
     final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
-    write_mesh(args.out, final)
+    if args.out.suffix == PROJECT_SUFFIX:
+        workflow.store_meshing(project, final, components, settings.to_dict(), report, inputs)
+        project.save(args.out)
+    else:
+        write_mesh(args.out, final)
     if args.components_out:
         args.components_out.mkdir(parents=True, exist_ok=True)
         for name, mesh in components.items():
@@ -436,6 +450,21 @@ def cmd_tsp(args) -> dict:
     return figures
 
 
+def _mesh_or_project(path: Path, units: str):
+    """(project, its final mesh) for a project file, else (None, the mesh read from ``path``)."""
+    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.project import PROJECT_SUFFIX, Project
+    from hullplanner_app.core.workflow import FINAL_MESH
+
+    if path.suffix != PROJECT_SUFFIX:
+        return None, read_mesh(path, units=units)
+    project = Project.load(path)
+    mesh = project.meshes.get(FINAL_MESH)
+    if mesh is None:
+        raise InputError("has no final mesh yet; make one with `hullplanner mesh` (or the Meshing panel)", path)
+    return project, mesh
+
+
 def _load_npy(path: Path, what: str):
     """A plain .npy array (never pickles), or one sentence naming the file."""
     import numpy as np
@@ -471,17 +500,32 @@ def _variance_for(mesh, path: Path | None):
 
 
 def cmd_plan(args) -> dict:
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core import workflow
     from hullplanner_app.core.planner import PlanSettings, plan_mission
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
-    mesh = read_mesh(args.mesh, units=args.units)
+    project, mesh = _mesh_or_project(args.mesh, args.units)
+    if args.project_out and project is None:
+        raise InputError("--project-out needs a project as input, not a mesh file", args.mesh)
+    variance = _variance_for(mesh, args.variance)
+    if project is not None and args.variance is None:
+        variance = project.results.get(workflow.UNCERTAINTY, {}).get("arrays", {}).get("variance")
+        if variance is not None and len(variance) != len(mesh.vertices):
+            raise InputError("holds a variance made for another mesh; run `hullplanner uncertainty` on it again",
+                             args.mesh)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
                             scan_s=args.scan_s, speed_m_s=args.speed, alpha=args.alpha, seed=args.seed)
-    plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings)
+    inputs = None if project is None else workflow.inputs_for(project, workflow.PLAN)
+    plan = plan_mission(mesh, variance, settings)
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
+    if args.project_out:
+        chosen = plan.roadmap.seen[plan.selection.order]
+        arrays = {"candidate_views": plan.roadmap.views, "seen_indptr": chosen.indptr.astype("int64"),
+                  "seen_indices": chosen.indices.astype("int32"), "inspectable": plan.roadmap.counts > 0}
+        workflow.store_plan(project, plan.mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
+        figures["project_out"] = str(project.save(args.project_out))
     if not args.json:
         print(f"{figures['views']} views by the {args.method} rule: {figures['path_length_m']} m, "
               f"{figures['mission_time_s']} s, coverage {figures['coverage_pct']} %; wrote {args.out}")
@@ -552,13 +596,16 @@ def cmd_export(args) -> dict:
 def cmd_uncertainty(args) -> dict:
     from hullplanner_app.core import gpis
     from hullplanner_app.core.documents import open_document
-    from hullplanner_app.core.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.fileio import write_mesh
 
-    mesh = read_mesh(args.mesh, units=args.units)
-    project = open_document(args.cloud, units=args.units).project
+    project, mesh = _mesh_or_project(args.mesh, args.units)
+    if args.cloud is not None:
+        project = open_document(args.cloud, units=args.units).project
+    elif project is None:
+        raise InputError("is a mesh: give the cleaned cloud (or a project) as the second argument", args.mesh)
     cloud = None if project is None else project.kept_cloud()
     if cloud is None or len(cloud) == 0:
-        raise InputError("holds no measured points for the GP", args.cloud)
+        raise InputError("holds no measured points for the GP", args.cloud or args.mesh)
     if args.out.suffix.lower() not in (".ply", ".hullproj"):
         raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
     settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,

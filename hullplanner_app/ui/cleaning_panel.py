@@ -91,10 +91,11 @@ class CleaningPanel(QtWidgets.QWidget):
         form.addWidget(self.first_frame, 3, 1)
         form.addWidget(self.last_frame, 3, 2)
         form.addWidget(b, 3, 3)
-        auto = QtWidgets.QPushButton("Auto clean")
-        auto.setToolTip("Threshold, second returns, isolated points and outliers with the settings above, one edit each")
-        auto.clicked.connect(self.apply_auto)
-        form.addWidget(auto, 4, 0, 1, 4)
+        self.auto_button = QtWidgets.QPushButton("Auto clean")
+        self.auto_button.setToolTip("Threshold, second returns, isolated points and outliers with the settings above, "
+                                    "one edit each")
+        self.auto_button.clicked.connect(self.apply_auto)
+        form.addWidget(self.auto_button, 4, 0, 1, 4)
         layout.addWidget(group)
 
         # hand cropping

@@ -140,7 +140,7 @@ class MainWindow(QtWidgets.QMainWindow):
         edit = self.menuBar().addMenu("&Edit")
         edit.addAction(self.undo_action)
         edit.addAction(self.redo_action)
-        self.preferences_action = self._action("&Preferences…", self.preferences, K.Preferences,
+        self.preferences_action = self._action("&Preferences…", self.preferences, "Ctrl+,",
                                                "How often HullPlanner autosaves and how many versions it keeps")
         view = self.menuBar().addMenu("&View")
         view.addAction(self.reset_view_action)

@@ -142,6 +142,7 @@ class PlannerPanel(QtWidgets.QWidget):
         form.addRow("Speed", self.speed)
         self.seed = _ispin(d.seed, 0, 2**31 - 1, "Seed of the random sampling: the same seed gives the same plan")
         form.addRow("Seed", self.seed)
+        self._restore_vehicle()
         outer.addWidget(self.variance_note)
         layout.addWidget(group)
 
@@ -293,6 +294,24 @@ class PlannerPanel(QtWidgets.QWidget):
                             min_range_m=self.min_range.value(), max_range_m=self.max_range.value(),
                             scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value()).to_dict()
 
+    def _vehicle_fields(self) -> dict:
+        return {"redundancy": self.redundancy, "clearance_m": self.clearance, "min_range_m": self.min_range,
+                "max_range_m": self.max_range, "scan_s": self.scan, "speed_m_s": self.speed}
+
+    def _restore_vehicle(self) -> None:
+        """The vehicle and sonar values last planned with are the defaults of the next run."""
+        from hullplanner_app.ui.settings import setting
+
+        for key, widget in self._vehicle_fields().items():
+            widget.setValue(setting(f"planner/{key}", widget.value(), type(widget.value())))
+
+    def _remember_vehicle(self) -> None:
+        from hullplanner_app.ui.settings import app_settings
+
+        settings = app_settings()
+        for key, widget in self._vehicle_fields().items():
+            settings.setValue(f"planner/{key}", widget.value())
+
     def set_rule(self, rule: str) -> None:
         self.rule.setCurrentIndex(self.rule.findData(rule))
 
@@ -351,6 +370,7 @@ class PlannerPanel(QtWidgets.QWidget):
             self.window.show_error(str(exc))
             return
         variance = self._variance() if settings["rule"] in NEEDS_VARIANCE else None
+        self._remember_vehicle()
         self._settings = settings
         self._inputs = inputs_for(self.project, PLAN)  # what this plan is made from, for the stale check
         dock = getattr(self.window, "docks", {}).get("planner")

@@ -105,3 +105,32 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
         assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance
     for name in ("curves.csv", "reduction.png", "coverage.png", "summary.json"):
         assert (out / name).stat().st_size > 0
+
+
+def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small_stern, tmp_path, capsys):
+    from hullplanner_app.core import workflow
+    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.mesh_quality import sample_surface
+    from hullplanner_app.core.project import Project
+
+    mesh, _ = small_stern
+    project = Project("job")
+    points, _ = sample_surface(mesh, 2000, seed=3)
+    project.set_cloud(PointCloud(points))
+    project.save(tmp_path / "bare.hullproj")
+    assert main(["plan", str(tmp_path / "bare.hullproj"), "--views", "3", "-o", str(tmp_path / "m.json")]) == 2
+    assert "has no final mesh yet" in capsys.readouterr().err
+    workflow.store_meshing(project, mesh, {}, {}, {}, workflow.inputs_for(project, workflow.MESHING))
+    project.save(tmp_path / "meshed.hullproj")
+
+    assert main(["uncertainty", str(tmp_path / "meshed.hullproj"), "-o", str(tmp_path / "unc.hullproj"),
+                 "--k", "30"]) == 0
+    assert main(["plan", str(tmp_path / "unc.hullproj"), "--method", "uncertainty", "--views", "4",
+                 "--clearance", "0.8", "-o", str(tmp_path / "m.json"), "--project-out",
+                 str(tmp_path / "planned.hullproj")]) == 0
+    planned = Project.load(tmp_path / "planned.hullproj")
+    assert planned.results["plan"]["meta"]["mission"]["totals"]["stations"] == 4
+    assert [s.status for s in workflow.step_states(planned)][3:6] == ["done", "done", "done"]
+    assert Mission.read(tmp_path / "m.json").to_dict()["items"] == planned.results["plan"]["meta"]["mission"]["items"]
+    assert main(["plan", str(tmp_path / "m.json"), "--views", "3", "-o", str(tmp_path / "x.json"),
+                 "--project-out", str(tmp_path / "y.hullproj")]) == 2
