@@ -262,9 +262,12 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     simplified (shortcuts, vertex reduction), and every segment of the result is
     checked again; a segment that fails is re-planned, so the result always
     passes ``checker.polyline_free``. One RRTConnect run picks a way round at
-    random (over or under a wall), so up to ``attempts`` runs share the time
-    limit and the shortest simplified path is kept; each run's simplification
-    gets at most a quarter of that run's time (or ``simplify_time_s``).
+    random (over or under a wall), so ``attempts`` runs are made and the
+    shortest simplified path is kept. Each run stops at its first solution and
+    its simplification runs until it stops improving, so how much work is done
+    does not depend on the machine's speed; ``time_limit_s`` per run (and
+    ``simplify_time_s``, default the larger of 2 s and the run's limit) are
+    ceilings that only a path that cannot be found, or a pathological one, reaches.
 
     ``names`` name the two ends in messages (e.g. "station 3"). Raises
     PlanningError, naming both ends, when an end is not free or no path is
@@ -272,7 +275,7 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     or a callable) is set while searching. ``seed`` seeds OMPL's generator on
     the first search of the process (OMPL allows it only once); later searches
     continue that stream, so a whole run in a fresh process (a worker, the CLI)
-    repeats, except where a search is cut by its time limit (machine speed).
+    repeats.
     """
     a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
     label_a, label_b = (f"{n} {describe_point(p)}" for n, p in zip(names or ("the waypoint",) * 2, (a, b)))
@@ -285,13 +288,11 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
     if checker.segment_free(a, b):
         return np.stack([a, b])
     stop = _cancel_test(cancel)
-    deadline = time.perf_counter() + time_limit_s
     path = _rrt(a, b, checker, time_limit_s, seed, stop, simplify_time_s)
     for _ in range(max(0, int(attempts) - 1)):
-        left = deadline - time.perf_counter()
-        if path is None or left <= 0.05 * time_limit_s or stop():
+        if path is None or stop():
             break
-        other = _rrt(a, b, checker, left, seed, stop, simplify_time_s)
+        other = _rrt(a, b, checker, time_limit_s, seed, stop, simplify_time_s)
         if other is not None and polyline_length(other) < polyline_length(path):
             path = other
     if path is None:
@@ -359,7 +360,7 @@ def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: 
         return None
     path = setup.getSolutionPath()
     simplifier = og.PathSimplifier(si)
-    budget = max(0.05, 0.25 * time_limit_s) if simplify_time_s is None else float(simplify_time_s)
+    budget = max(2.0, time_limit_s) if simplify_time_s is None else float(simplify_time_s)
     simplifier.simplify(path, ob.plannerOrTerminationCondition(
         ob.PlannerTerminationCondition(stop), ob.timedPlannerTerminationCondition(budget)))
     w = np.array([[s[0], s[1], s[2]] for s in path.getStates()], np.float64)

@@ -42,7 +42,7 @@ class PlanSettings:
     scan_s: float = 5.0
     speed_m_s: float = 0.25
     alpha: float = 1.0
-    tsp_time_limit_s: float = 1.0
+    tsp_time_limit_s: float = 10.0  # a ceiling: each solve does a fixed number of kicks (tour.tsp_kicks)
     rrt_time_limit_s: float = 1.0
     seed: int = 0
 

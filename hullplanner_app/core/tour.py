@@ -101,10 +101,20 @@ class Tour:
                    int(meta["rounds"]), bool(meta["converged"]), dict(meta["seconds"]))
 
 
+def tsp_kicks(n: int) -> int:
+    """The local search's kicks per TSP solve of the tour loop: a fixed count, so the
+    same stations and seed give the same tour on any machine (a time limit would not);
+    about 0.1 s at 50 stations and 1 s at 450 on the development machine."""
+    return 2000 + 50 * int(n)
+
+
 def _default_solver():
     from hullplanner_app.core.tsp import solve_tsp
 
-    return solve_tsp
+    def solve(dist, time_limit_s, seed):
+        return solve_tsp(dist, time_limit_s, seed, max_iterations=tsp_kicks(len(dist)))
+
+    return solve
 
 
 def _solve(tsp_solver: Callable, dist: np.ndarray, time_limit_s: float, seed: int) -> np.ndarray:
@@ -141,7 +151,8 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     TSP-and-repair loop finds (see the module docstring).
 
     ``tsp_solver(dist, time_limit_s, seed)`` returns an object with ``.order``
-    (default: core.tsp.solve_tsp). ``rrt_attempts``: RRT runs per blocked edge
+    (default: core.tsp.solve_tsp with :func:`tsp_kicks` kicks, ``tsp_time_limit_s``
+    then being a ceiling). ``rrt_attempts``: RRT runs per blocked edge
     within ``rrt_time_limit_s``, the shortest kept. Raises PlanningError naming the stations
     that are not free, or the station pairs of the final tour that RRT could
     not join; PlanningCancelled when ``cancel`` (an Event or a callable) is set.

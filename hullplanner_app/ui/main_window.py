@@ -585,18 +585,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self._update_status()
 
     def about(self) -> None:
-        import numpy
-        import open3d
-        import pyvista
-        import PySide6
-        import scipy
-        import vtk
-
         QtWidgets.QMessageBox.about(self, "About HullPlanner", (
             f"<b>HullPlanner {__version__}</b><br>Uncertainty-driven sonar inspection planning for ship hulls."
-            f"<br><br>Qt {QtCore.qVersion()} (PySide6 {PySide6.__version__}), VTK {vtk.vtkVersion.GetVTKVersion()}, "
-            f"pyvista {pyvista.__version__}, open3d {open3d.__version__}, numpy {numpy.__version__}, "
-            f"scipy {scipy.__version__}"))
+            f"<br><br>Qt {QtCore.qVersion()}, " + ", ".join(f"{name} {library_version(dist)}" for name, dist in (
+                ("PySide6", "PySide6-Essentials"), ("VTK", "vtk"), ("pyvista", "pyvista"), ("open3d", "open3d"),
+                ("OMPL", "ompl"), ("numba", "numba"), ("PyMatching", "PyMatching"), ("numpy", "numpy"),
+                ("scipy", "scipy"), ("Python", None)))))
 
     # -- settings, recent files, drag and drop ------------------------------
     def _remember(self, path: Path) -> None:
@@ -645,6 +639,20 @@ class MainWindow(QtWidgets.QMainWindow):
             self.autosave.close()  # a clean exit: nothing to recover
         self.viewport.close()
         event.accept()
+
+
+def library_version(distribution: str | None) -> str:
+    """The installed version of a Python distribution (None: Python itself), or "?" when
+    its metadata is missing (a frozen bundle may leave it out)."""
+    import importlib.metadata
+    import platform
+
+    if distribution is None:
+        return platform.python_version()
+    try:
+        return importlib.metadata.version(distribution)
+    except importlib.metadata.PackageNotFoundError:
+        return "?"
 
 
 def _as_list(value) -> list[str]:

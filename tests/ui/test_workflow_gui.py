@@ -103,3 +103,48 @@ def test_a_killed_hullplanner_offers_its_autosave_and_the_work_comes_back(qtbot,
     assert project.dirty and window.isWindowModified()
     assert window.viewport.has_layer("cloud")
     assert window.offer_recovery() is False  # offered once: the versions are gone once recovered
+
+
+def test_vehicle_values_planned_with_are_the_next_runs_defaults(qtbot, window):
+    from hullplanner_app.ui.main_window import MainWindow
+
+    panel = window.planner_panel
+    panel.speed.setValue(0.4)
+    panel.clearance.setValue(1.5)
+    panel._remember_vehicle()  # what Plan does before it starts
+    other = MainWindow()
+    try:
+        assert other.planner_panel.speed.value() == pytest.approx(0.4)
+        assert other.planner_panel.clearance.value() == pytest.approx(1.5)
+        assert other.planner_panel.scan.value() == pytest.approx(5.0)  # untouched values keep the published default
+    finally:
+        other.close()
+
+
+def test_a_dropped_survey_opens_and_about_names_the_library_versions(qtbot, window, monkeypatch, small_survey_folder):
+    from PySide6 import QtCore, QtGui
+
+    mime = QtCore.QMimeData()
+    mime.setUrls([QtCore.QUrl.fromLocalFile(str(small_survey_folder / "survey.json"))])
+    event = QtGui.QDropEvent(QtCore.QPointF(200, 200), QtCore.Qt.CopyAction, mime, QtCore.Qt.LeftButton,
+                             QtCore.Qt.NoModifier)
+    window.dropEvent(event)
+    qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+    assert window.project.cloud is not None and window.step_states["survey"].status == "done"
+    shown = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "about", lambda parent, title, text: shown.append(text))
+    window.about_action.trigger()
+    assert len(shown) == 1
+    assert all(name in shown[0] for name in ("VTK 9", "open3d 0", "PySide6 6", "OMPL 2", "numpy"))
+
+
+def test_the_3d_view_is_saved_as_a_png(qtbot, window, monkeypatch, small_survey_folder, tmp_path):
+    from PySide6 import QtGui
+
+    open_and_wait(qtbot, window, small_survey_folder)
+    target = tmp_path / "view"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
+    window.screenshot_action.trigger()
+    image = QtGui.QImage(str(target) + ".png")
+    assert image.width() == window.viewport.plotter.width() or image.width() > 100
+    assert len({image.pixel(x, y) for x in range(0, image.width(), 9) for y in range(0, image.height(), 9)}) > 20
