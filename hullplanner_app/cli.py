@@ -8,12 +8,14 @@ the problem. ``hullplanner [FILE]`` with no command opens the GUI.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import traceback
 from pathlib import Path
 
 from hullplanner_app import __version__
+from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
 COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
@@ -192,7 +194,6 @@ def _parser() -> argparse.ArgumentParser:
 def cmd_simulate(args) -> dict:
     from dataclasses import replace
 
-    from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
     from hullplanner_app.core.stern import PRESETS, build_stern
 
@@ -208,7 +209,7 @@ def cmd_simulate(args) -> dict:
         pattern = PRESET_PATTERNS[args.preset]
         source = {"preset": args.preset, "stern": params.to_dict()}
     else:
-        mesh = read_mesh(args.mesh, units=args.units)
+        mesh = _read_mesh(args.mesh, args.units)
         if args.scale != 1.0:
             mesh.vertices *= args.scale
         pattern = SurveyPattern(closed_loop=args.closed_loop)
@@ -220,10 +221,7 @@ def cmd_simulate(args) -> dict:
             raise InputError("--standoff must be a positive distance in metres")
         pattern = replace(pattern, standoff_m=args.standoff)
     noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot be created ({exc.strerror or exc})", args.out) from None
+    make_folder(args.out)
     result = simulate(mesh, noise=noise, pattern=pattern, seed=args.seed, min_intensity=args.min_intensity)
     result.survey.meta["source"] = source
     manifest = save_simulation(result, args.out, compress=args.compress)
@@ -274,6 +272,38 @@ def cmd_info(args) -> dict:
     return figures
 
 
+_WARNINGS: list[str] = []
+
+
+def _warn(sentence: str | None, path=None) -> None:
+    """A problem that does not stop the command: one line on stderr (and in --json's "warnings")."""
+    if sentence:
+        text = str(InputError(sentence, path))
+        _WARNINGS.append(text)
+        print(f"Warning: {text}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _about(path: Path):
+    """A step that fails on the data of ``path`` (no surface, no path between two
+    stations) raises a sentence without a file; name the file the data came from."""
+    try:
+        yield
+    except InputError as exc:
+        if exc.path is not None:
+            raise
+        raise InputError(exc.problem, path) from None
+
+
+def _read_mesh(path: Path, units: str):
+    """read_mesh, warning when the mesh's size suggests the wrong --units."""
+    from hullplanner_app.core.fileio import extent_warning, read_mesh
+
+    mesh = read_mesh(path, units=units)
+    _warn(extent_warning(mesh.vertices, units), path)
+    return mesh
+
+
 def _floats(text: str, n: int, option: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -288,10 +318,11 @@ def _project_with_cloud(path: Path, units: str, verb: str):
     """The project of a cloud, survey or project file, refused when it holds no cloud."""
     from hullplanner_app.core.documents import open_document
 
-    project = open_document(path, units=units).project
-    if project is None or project.cloud is None:
+    doc = open_document(path, units=units)
+    _warn(doc.warning, path)
+    if doc.project is None or doc.project.cloud is None:
         raise InputError(f"holds no point cloud to {verb}", path)
-    return project
+    return doc.project
 
 
 def cmd_clean(args) -> dict:
@@ -304,6 +335,7 @@ def cmd_clean(args) -> dict:
     from hullplanner_app.core.fileio import write_cloud
 
     started = time.perf_counter()
+    check_writable(args.out)
     project = _project_with_cloud(args.cloud, args.units, "clean")
     changes = {}
     if args.min_intensity is not None:
@@ -337,13 +369,21 @@ def cmd_clean(args) -> dict:
             raise InputError(f"--frames needs FIRST:LAST as whole numbers, not {args.frames!r}") from None
         steps.append(("frames", f"Frames {first}-{last}", {"first": first, "last": last},
                       project.layers["keep"] & cleaning.frame_range_mask(cloud, first, last)))
+        cleaning.check_keeps_points(project.layers["keep"], steps[-1][3], f"--frames {first}:{last}",
+                                    path=args.cloud)
         project.replace_layer("keep", steps[-1][3], "frames", steps[-1][1], steps[-1][2])
     if args.crop_box:
         v = _floats(args.crop_box, 6, "--crop-box")
         inside = cleaning.box_mask(cloud.points, np.array(v[:3]), np.array(v[3:]))
+        cleaning.check_keeps_points(project.layers["keep"], project.layers["keep"] & inside,
+                                    f"--crop-box {args.crop_box}", cloud.points, args.cloud)
         project.replace_layer("keep", project.layers["keep"] & inside, "box", "Crop box (kept inside)",
                               {"lo": v[:3], "hi": v[3:], "mode": "keep-inside"})
     for step in cleaning.auto_clean(cloud, settings, keep=project.layers["keep"]):
+        if project.layers["keep"].any() and not step.keep.any():
+            raise InputError(f"the cleaning would keep no point: its {step.label.split(':')[0].lower()} "
+                             f"({', '.join(f'{k} {v:g}' for k, v in step.params.items())}) would remove the last "
+                             f"{step.removed:,}; loosen it (see hullplanner clean --help)", args.cloud)
         project.replace_layer("keep", step.keep, step.name, step.label, step.params)
     removed = [{"step": e.kind, "label": e.label, "removed": int(np.sum(e.old & ~e.new))}
                for e in project.history.edits if e.layer == "keep"]
@@ -379,12 +419,15 @@ def cmd_mesh(args) -> dict:
 
     import numpy as np
 
-    from hullplanner_app.core.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.fileio import write_mesh
     from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
 
     started = time.perf_counter()
+    check_writable(args.out)
+    if args.components_out:
+        make_folder(args.components_out)
     project = _project_with_cloud(args.cloud, args.units, "mesh")
-    truth = read_mesh(args.ground_truth) if args.ground_truth else None
+    truth = _read_mesh(args.ground_truth, "m") if args.ground_truth else None
     mode = args.components
     if mode not in (None, "auto", "truth"):
         mode = _load_npy(Path(mode), "component ids")
@@ -392,10 +435,10 @@ def cmd_mesh(args) -> dict:
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
                                      [n for n in args.two_sided.split(",") if n], args.subdivide,
                                      args.triangles_per_point)
-    final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
+    with _about(args.cloud):
+        final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
     write_mesh(args.out, final)
     if args.components_out:
-        args.components_out.mkdir(parents=True, exist_ok=True)
         for name, mesh in components.items():
             write_mesh(args.components_out / f"{name.replace(' ', '_')}.ply", mesh)
     figures = dict(report["final"])
@@ -409,15 +452,17 @@ def cmd_mesh(args) -> dict:
 
 
 def cmd_tour(args) -> dict:
-    from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.paths import ClearanceChecker
     from hullplanner_app.core.tour import plan_tour, read_stations, write_tour
 
     box = _floats(args.box, 6, "--box") if args.box else None
-    checker = ClearanceChecker(read_mesh(args.mesh, units=args.units), args.clearance, box and box[:3],
+    if args.out:
+        check_writable(args.out)
+    checker = ClearanceChecker(_read_mesh(args.mesh, args.units), args.clearance, box and box[:3],
                                box and box[3:], args.surface_z, args.step)
-    tour = plan_tour(read_stations(args.stations), checker, None, args.tsp_time_limit, args.rrt_time_limit,
-                     args.max_rounds, args.seed)
+    with _about(args.stations):
+        tour = plan_tour(read_stations(args.stations), checker, None, args.tsp_time_limit, args.rrt_time_limit,
+                         args.max_rounds, args.seed)
     figures = write_tour(args.out, tour, args.scan_s, args.speed) if args.out else tour.figures(args.scan_s, args.speed)
     if not args.json:
         print(f"Tour over {figures['stations']} stations: {figures['length_m']} m, {figures['mission_time_s']} s "
@@ -471,15 +516,20 @@ def _variance_for(mesh, path: Path | None):
 
 
 def cmd_plan(args) -> dict:
-    from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.planner import PlanSettings, plan_mission
 
+    from hullplanner_app.core.roadmap import unseeable_sentence
+
     lo_r, hi_r = _floats(args.range, 2, "--range")
-    mesh = read_mesh(args.mesh, units=args.units)
+    check_writable(args.out)
+    mesh = _read_mesh(args.mesh, args.units)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
                             scan_s=args.scan_s, speed_m_s=args.speed, alpha=args.alpha, seed=args.seed)
-    plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings)
+    variance = _variance_for(mesh, args.variance)
+    with _about(args.mesh):
+        plan = plan_mission(mesh, variance, settings)
+    _warn(unseeable_sentence(plan.figures.get("unseeable")), args.mesh)
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
     if not args.json:
@@ -491,10 +541,10 @@ def cmd_plan(args) -> dict:
 def cmd_evaluate(args) -> dict:
     from hullplanner_app.core import gpis
     from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate
-    from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.planner import gpis_variance
 
-    mesh = read_mesh(args.mesh, units=args.units)
+    make_folder(args.out)
+    mesh = _read_mesh(args.mesh, args.units)
     cloud = _project_with_cloud(args.cloud, args.units, "evaluate").kept_cloud()
     if len(cloud) == 0:
         raise InputError("keeps no points for the GP", args.cloud)
@@ -523,10 +573,10 @@ def cmd_evaluate(args) -> dict:
 
 def cmd_export(args) -> dict:
     from hullplanner_app.core.export import export_mission
-    from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.geodesy import parse_origin
     from hullplanner_app.core.mission import read_mission
 
+    check_writable(args.out)
     mission = read_mission(args.mission)
     if args.origin:
         heading = args.ship_heading if args.ship_heading is not None else (
@@ -539,7 +589,7 @@ def cmd_export(args) -> dict:
             raise InputError("--ship-heading needs --origin LAT,LON,DEPTH, as the mission has no geodetic origin")
         mission = mission.georeferenced(parse_origin(f"{mission.origin.lat_deg},{mission.origin.lon_deg},"
                                                      f"{mission.origin.depth_m}", args.ship_heading))
-    mesh = read_mesh(args.mesh, units=args.units) if args.mesh else None
+    mesh = _read_mesh(args.mesh, args.units) if args.mesh else None
     figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot,
                              yaw_commands=args.yaw_commands)
     figures["out"] = str(args.out)
@@ -552,18 +602,22 @@ def cmd_export(args) -> dict:
 def cmd_uncertainty(args) -> dict:
     from hullplanner_app.core import gpis
     from hullplanner_app.core.documents import open_document
-    from hullplanner_app.core.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.fileio import write_mesh
 
-    mesh = read_mesh(args.mesh, units=args.units)
-    project = open_document(args.cloud, units=args.units).project
+    if args.out.suffix.lower() not in (".ply", ".hullproj"):
+        raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
+    check_writable(args.out)
+    mesh = _read_mesh(args.mesh, args.units)
+    doc = open_document(args.cloud, units=args.units)
+    _warn(doc.warning, args.cloud)
+    project = doc.project
     cloud = None if project is None else project.kept_cloud()
     if cloud is None or len(cloud) == 0:
         raise InputError("holds no measured points for the GP", args.cloud)
-    if args.out.suffix.lower() not in (".ply", ".hullproj"):
-        raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
     settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,
                                 k=args.k, augmented=not args.no_augment)
     result = gpis.UncertaintyModel(mesh, cloud.points).predict(settings, method=args.method)
+    _warn(result.warning, args.cloud)
     figures = result.figures()
     truth = cloud.attributes.get("truth")
     if truth is not None:
@@ -590,6 +644,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return run_gui(argv)
     args = _parser().parse_args(argv)
+    _WARNINGS.clear()
     try:
         figures = globals()[f"cmd_{args.command}"](args)
     except InputError as exc:
@@ -603,6 +658,8 @@ def main(argv: list[str] | None = None) -> int:
         print("HullPlanner hit an internal error; please report it with the lines above.", file=sys.stderr)
         return 1
     if getattr(args, "json", False):
+        if _WARNINGS:
+            figures = dict(figures, warnings=list(_WARNINGS))
         print(json.dumps(figures, default=str))
     return 0
 

@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud
+from hullplanner_app.core.geometry import PointCloud, describe_point
 from hullplanner_app.core.survey import SPECKLE
 
 
@@ -232,6 +232,22 @@ def box_mask(points, lo, hi) -> np.ndarray:
     lo, hi = np.asarray(lo, float).reshape(3), np.asarray(hi, float).reshape(3)
     lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
     return np.all((pts >= lo) & (pts <= hi), axis=1)
+
+
+def check_keeps_points(old_keep: np.ndarray, new_keep: np.ndarray, step: str, points=None, path=None) -> None:
+    """Refuse an edit that would remove every point still kept: a crop drawn beside
+    the cloud (or a frame range past its end) is a slip, not what the operator meant,
+    and an empty cloud cannot be meshed. ``step`` names the edit in the sentence;
+    with ``points`` it says where the kept points lie, so the box can be moved."""
+    kept = int(np.count_nonzero(old_keep))
+    if kept == 0 or np.any(new_keep):
+        return
+    where = ""
+    if points is not None:
+        pts = np.asarray(points, np.float64).reshape(-1, 3)[np.asarray(old_keep, bool)]
+        where = f" (they lie within {describe_point(pts.min(axis=0))} to {describe_point(pts.max(axis=0))})"
+    raise InputError(f"{step} would remove every one of the {kept:,} kept points{where}, so nothing was changed",
+                     path)
 
 
 def project_to_pixels(points, view_projection: np.ndarray, width_px: float, height_px: float):

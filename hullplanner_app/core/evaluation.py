@@ -43,7 +43,7 @@ from typing import Callable
 
 import numpy as np
 
-from hullplanner_app.core.atomic import atomic_write
+from hullplanner_app.core.atomic import atomic_write, make_folder
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.mesh_quality import sample_surface
@@ -369,6 +369,7 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
     {"rules": summarise(...), "runs": [...], "files": [...], "seconds": ...}; with
     ``out_dir`` writes curves.csv, reduction.png, coverage.png and summary.json."""
     started = time.perf_counter()
+    folder = None if out_dir is None else make_folder(out_dir)  # before the runs: a bad folder fails at once
     prior_points = np.asarray(prior_points, np.float64).reshape(-1, 3)
     prior_normals = np.asarray(prior_normals, np.float64).reshape(-1, 3)
     if len(prior_points) != len(prior_normals):
@@ -402,9 +403,7 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
             executor.shutdown()
     summary = {"rules": summarise(runs, settings), "runs": runs,
                "roadmaps": {str(s): roadmaps[s].summary() for s in settings.seeds}, "files": []}
-    if out_dir is not None:
-        folder = Path(out_dir)
-        folder.mkdir(parents=True, exist_ok=True)
+    if folder is not None:
         files = [write_csv(runs, folder / "curves.csv"), *plot_curves(runs, settings, folder)]
         summary["files"] = [str(p) for p in files]
         with atomic_write(folder / "summary.json", "w") as handle:

@@ -111,3 +111,8 @@ class TriangleMesh:
             {k: np.concatenate([m.face_attributes[k] for m in meshes]) for k in fkeys},
             names,
         )
+
+
+def describe_point(p) -> str:
+    """A point as the operator reads it: ``(x, y, z) m`` to the centimetre."""
+    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ") m"

@@ -543,6 +543,7 @@ class UncertaintyResult:
     coarse: bool
     seconds: float
     points: int
+    warning: str | None = None  # a sentence for the operator (k larger than the cloud)
 
     @property
     def mean_variance(self) -> float:
@@ -552,7 +553,7 @@ class UncertaintyResult:
         return {"vertices": int(len(self.variance)), "points": self.points, "method": self.method,
                 "coarse": self.coarse, "seconds": round(self.seconds, 3), "j_avg": self.j_avg,
                 "j_max": self.j_max, "mean_variance": self.mean_variance, "area_m2": round(self.area_m2, 4),
-                "settings": self.settings.to_dict()}
+                "settings": self.settings.to_dict(), **({"warning": self.warning} if self.warning else {})}
 
 
 @dataclass
@@ -566,6 +567,20 @@ class CoarseSettings:
     max_vertices: int = 3000
     k: int = 30
     spread: int = 4
+
+
+def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str | None:
+    """The sentence when the local GP asks for more neighbours (k) than there are points.
+
+    k is clamped to the number of points rather than refused: each vertex's local GP
+    then conditions on every measured point, which is the exact GP over the data, the
+    best answer the data can give. Refusing would only make the operator lower k
+    and get the same variance; a sparse cloud is still worth a warning, because the
+    variance will be high almost everywhere."""
+    if method == "exact" or n_points >= settings.k:
+        return None
+    return (f"the GP setting k is {int(settings.k)} but the cloud has only {n_points:,} measured "
+            f"point{'s' if n_points != 1 else ''}, so each vertex uses all of them (the exact GP over the data)")
 
 
 class UncertaintyModel:
@@ -612,7 +627,7 @@ class UncertaintyModel:
         area = float(self.vertex_areas.sum())
         return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
-                                 len(self.points))
+                                 len(self.points), few_points_warning(len(self.points), settings, method))
 
     def prepare_preview(self, cs: CoarseSettings = CoarseSettings()) -> None:
         """Do the settings-independent work of the preview now (which vertices it

@@ -31,7 +31,7 @@ import open3d as o3d
 from scipy.spatial import cKDTree
 
 from hullplanner_app.core.errors import Cancelled, InputError
-from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.geometry import TriangleMesh, describe_point
 
 
 def kdtree(points: np.ndarray) -> cKDTree:
@@ -94,6 +94,26 @@ def default_per_component() -> dict[str, ComponentSettings]:
     }
 
 
+MIN_SUBSAMPLED = 10  # points a component must keep after sub-sampling (normals need neighbours)
+MIN_EXTENT_M = 0.01  # a component's points must spread at least this far: no ship part is smaller
+
+
+def check_component_sizes(labels: np.ndarray, names: dict[int, str], settings: "MeshSettings") -> None:
+    """Refuse, before any work, a component with too few points to mesh: the sentence
+    names the component, its point count and the minimum (and the way out)."""
+    ids, counts = np.unique(np.asarray(labels).reshape(-1), return_counts=True)
+    for cid, count in zip(ids.tolist(), counts.tolist()):
+        if cid < 0:
+            continue
+        name = names.get(cid, f"component {cid}")
+        need = settings.points_needed(name)
+        if count < need:
+            sub = settings.settings_for(name).subsample
+            raise InputError(f"component {name!r} has only {count:,} point{'s' if count != 1 else ''}; at least "
+                             f"{need:,} are needed to mesh it (at sub-sampling {sub:g}), so label more points "
+                             f"as {name} or give these to a neighbouring component")
+
+
 @dataclass
 class MeshSettings:
     """How the whole stern is meshed: per-component settings and the final pass."""
@@ -126,6 +146,11 @@ class MeshSettings:
 
     def settings_for(self, name: str) -> ComponentSettings:
         return self.per_component.get(name, self.default)
+
+    def points_needed(self, name: str) -> int:
+        """The fewest points component ``name`` can be meshed from: ``min_points``, and
+        enough that its sub-sample keeps MIN_SUBSAMPLED points for normals and Poisson."""
+        return max(self.min_points, math.ceil(MIN_SUBSAMPLED / self.settings_for(name).subsample))
 
     def to_dict(self) -> dict:
         return {
@@ -263,8 +288,14 @@ def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: f
     """Screened Poisson (open3d); vertices in the lowest ``density_trim`` quantile of
     the Poisson density (surface invented far from samples) are removed. The mesh
     keeps ``vertex_attributes['density']``."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 3:
-        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface: it had only "
+                         f"{len(points)} points")
+    extent = float(np.ptp(points, axis=0).max())
+    if not extent > 1e-6:  # open3d's Poisson crashes the process on points that all coincide
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface: its {len(points):,} points "
+                         f"all lie at one place ({describe_point(points[0])})")
     pc = _o3d_cloud(points, normals)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
@@ -272,13 +303,15 @@ def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: f
             n_threads=1)  # threaded Poisson differs run to run in the last bits: results must repeat
     density = np.asarray(density)
     if len(mesh.triangles) == 0:
-        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface from its "
+                         f"{len(points):,} points; their normals may be unusable (check the sensor positions)")
     if density_trim > 0:
         mask = density < np.quantile(density, density_trim)
         mesh.remove_vertices_by_mask(mask)
         density = density[~mask]
     if len(mesh.triangles) == 0:
-        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface from its "
+                         f"{len(points):,} points; their normals may be unusable (check the sensor positions)")
     out = _from_o3d(mesh)
     out.vertex_attributes["density"] = density.astype(np.float32)
     return out
@@ -320,11 +353,18 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 3:
         raise InputError(f"component {name!r} has only {len(points)} points; at least 3 are needed to mesh it")
+    extent = float(np.ptp(points, axis=0).max())
+    if not extent >= MIN_EXTENT_M:
+        raise InputError(f"Poisson reconstruction of {name!r} can make no surface: its {len(points):,} points lie "
+                         f"within {extent * 100:.1f} cm of {describe_point(points[0])}, so check the cloud's units "
+                         f"or the component labels")
     idx = even_subsample(points, settings.subsample, seed=seed)
     p = points[idx]
     s = None if sensor is None else np.asarray(sensor, np.float64).reshape(-1, 3)[idx]
-    if len(p) < 10:
-        raise InputError(f"component {name!r} keeps only {len(p)} points after sub-sampling; raise its sub-sampling fraction")
+    if len(p) < MIN_SUBSAMPLED:
+        raise InputError(f"component {name!r} keeps only {len(p)} of its {len(points):,} points after sub-sampling "
+                         f"at {settings.subsample:g}; at least {MIN_SUBSAMPLED} are needed, so raise its "
+                         f"sub-sampling fraction")
     normals = estimate_normals(p, s, settings.normal_neighbours)
     cell = poisson_cell(p, settings.depth)
     spacing = sample_spacing(p)
@@ -350,7 +390,8 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
         d_other, _ = kdtree(neighbours).query(centroids[near_own], distance_upper_bound=junction_m)
         keep[np.flatnonzero(near_own)[np.isfinite(d_other)]] = True
     if not keep.any():
-        raise InputError(f"Poisson reconstruction of {name!r} produced no surface")
+        raise InputError(f"Poisson reconstruction of {name!r} produced no surface from its "
+                         f"{len(points):,} points; their normals may be unusable (check the sensor positions)")
     return _keep_faces(mesh, keep)
 
 
@@ -872,10 +913,7 @@ def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
         return names.get(cid, f"component {cid}")
 
     counts = {cid: int((labels == cid).sum()) for cid in ids}
-    for cid in ids:
-        if counts[cid] < settings.min_points:
-            raise InputError(f"component {name_of(cid)!r} has only {counts[cid]} points; "
-                             f"at least {settings.min_points} are needed to mesh it")
+    check_component_sizes(labels, names, settings)
 
     def step(fraction: float, message: str) -> None:
         if cancel is not None and cancel():

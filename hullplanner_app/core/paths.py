@@ -36,7 +36,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.geometry import TriangleMesh, describe_point
 
 #: defaults: half a metre of clearance; the box reaches one sonar range (4 m) past the mesh
 DEFAULT_CLEARANCE_M = 0.5
@@ -63,11 +63,6 @@ class PlanningCancelled(InputError):
 
     def __init__(self):
         super().__init__("the path planning was cancelled")
-
-
-def describe_point(p) -> str:
-    """A point as the operator reads it: ``(x, y, z) m`` to the centimetre."""
-    return "(" + ", ".join(f"{float(v):.2f}" for v in p) + ") m"
 
 
 def _cancel_test(cancel) -> Callable[[], bool]:

@@ -122,7 +122,7 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     ``final`` (mesh_quality of the final mesh, scored against ``truth`` when given)
     and ``components`` (topology of each component mesh).
     """
-    from hullplanner_app.core.meshing import MeshSettings, merge_and_close, mesh_component
+    from hullplanner_app.core.meshing import MeshSettings, check_component_sizes, merge_and_close, mesh_component
     from hullplanner_app.core.mesh_quality import mesh_quality
 
     settings = MeshSettings.from_dict(settings)
@@ -131,6 +131,7 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     ids = [int(i) for i in np.unique(labels) if i >= 0]
     if not ids:
         raise InputError("no kept point belongs to a component; label some first (or use the automatic partition)")
+    check_component_sizes(labels, names, settings)
     steps = len(ids) + 2
     meshes: dict[str, TriangleMesh] = {}
     for k, cid in enumerate(ids):

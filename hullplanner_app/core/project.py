@@ -125,19 +125,20 @@ class Project:
     def from_survey_folder(cls, path: str | os.PathLike) -> "Project":
         """A new project from a survey folder (``survey.json``, frames, cloud, truth)."""
         from hullplanner_app.core.fileio import read_cloud, read_mesh
-        from hullplanner_app.core.survey import CLOUD_FILE, GROUND_TRUTH_FILE
+        from hullplanner_app.core.survey import CLOUD_FILE, GROUND_TRUTH_FILE, MANIFEST_FILE, safe_name
 
         survey = Survey.load(path)
         folder = Path(survey.meta["folder"])
         project = cls(folder.name)
         project.survey = survey
-        cloud_path = folder / survey.meta.get("cloud", CLOUD_FILE)
+        manifest = folder / MANIFEST_FILE  # the files it names must lie in its folder (no path traversal)
+        cloud_path = folder / safe_name(survey.meta.get("cloud", CLOUD_FILE), manifest)
         if cloud_path.exists():
             cloud = read_cloud(cloud_path)
         else:
             cloud = survey.extract_points(int(survey.meta.get("min_intensity", 35)))
         project.set_cloud(cloud)
-        truth_path = folder / survey.meta.get("ground_truth", GROUND_TRUTH_FILE)
+        truth_path = folder / safe_name(survey.meta.get("ground_truth", GROUND_TRUTH_FILE), manifest)
         if truth_path.exists():
             project.ground_truth = read_mesh(truth_path)
         project.source = {"survey": str(folder)}

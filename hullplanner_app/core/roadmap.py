@@ -274,3 +274,19 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
                    time.perf_counter() - started,
                    {"feasible_samples": int(feasible_samples), "workspace_min_m": [float(v) for v in lo],
                     "workspace_max_m": [float(v) for v in hi]})
+
+
+def unseeable_sentence(report: dict | None, max_places: int = 3) -> str | None:
+    """The warning for faces no collision-free view can see (``Roadmap.unseeable_report``):
+    how many, how much area, the box they lie in and the largest places; None when
+    every face can be seen. Planning goes on without them: the operator decides
+    whether to inspect them another way (a diver, a closer vehicle)."""
+    if not report or not report.get("faces"):
+        return None
+    from hullplanner_app.core.geometry import describe_point
+
+    n = int(report["faces"])
+    places = ", ".join(describe_point(p) for p in report.get("places_m", [])[:max_places])
+    return (f"{n:,} face{'s' if n != 1 else ''} ({report['area_m2']:.2f} m², {report['area_pct']:.1f} % of the "
+            f"area) cannot be seen from any collision-free view; they lie within "
+            f"{describe_point(report['bbox_min_m'])} to {describe_point(report['bbox_max_m'])}, most at {places}")

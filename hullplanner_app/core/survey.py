@@ -150,7 +150,7 @@ class Survey:
         if manifest_path.is_dir():
             manifest_path = manifest_path / MANIFEST_FILE
         manifest = read_manifest(manifest_path)
-        frames_path = manifest_path.parent / _safe_name(manifest.get("frames_file", FRAMES_FILE), manifest_path)
+        frames_path = manifest_path.parent / safe_name(manifest.get("frames_file", FRAMES_FILE), manifest_path)
         try:
             with np.load(frames_path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
@@ -189,7 +189,7 @@ def read_manifest(manifest_path: Path) -> dict:
     return manifest
 
 
-def _safe_name(name: object, manifest_path: Path) -> str:
+def safe_name(name: object, manifest_path: Path) -> str:
     """A file name inside the survey folder; anything pointing elsewhere is refused."""
     if not isinstance(name, str) or not name or Path(name).name != name or name in {".", ".."}:
         raise InputError(f"names a file outside its folder ({name!r}), which is refused", manifest_path)
