@@ -98,20 +98,40 @@ MIN_SUBSAMPLED = 10  # points a component must keep after sub-sampling (normals 
 MIN_EXTENT_M = 0.01  # a component's points must spread at least this far: no ship part is smaller
 
 
-def check_component_sizes(labels: np.ndarray, names: dict[int, str], settings: "MeshSettings") -> None:
-    """Refuse, before any work, a component with too few points to mesh: the sentence
-    names the component, its point count and the minimum (and the way out)."""
-    ids, counts = np.unique(np.asarray(labels).reshape(-1), return_counts=True)
+def check_component_sizes(labels: np.ndarray, names: dict[int, str], settings: "MeshSettings",
+                          floor: int = 0, points: np.ndarray | None = None) -> None:
+    """Refuse, before any work, a component with too few points to mesh (the sentence
+    names the component, its point count and the minimum, and the way out) or, with
+    ``points``, one whose points all lie in one spot (see _check_spread).
+
+    The minimum is what the steps need (MeshSettings.points_needed: MIN_SUBSAMPLED
+    points left after sub-sampling), and at least ``floor`` (``reconstruct`` passes
+    ``min_points``)."""
+    labels = np.asarray(labels).reshape(-1)
+    ids, counts = np.unique(labels, return_counts=True)
     for cid, count in zip(ids.tolist(), counts.tolist()):
         if cid < 0:
             continue
         name = names.get(cid, f"component {cid}")
-        need = settings.points_needed(name)
+        need = max(int(floor), settings.points_needed(name))
         if count < need:
             sub = settings.settings_for(name).subsample
             raise InputError(f"component {name!r} has only {count:,} point{'s' if count != 1 else ''}; at least "
                              f"{need:,} are needed to mesh it (at sub-sampling {sub:g}), so label more points "
                              f"as {name} or give these to a neighbouring component")
+        if points is not None:
+            _check_spread(np.asarray(points, np.float64).reshape(-1, 3)[labels == cid], name)
+
+
+def _check_spread(points: np.ndarray, name: str) -> None:
+    """Refuse points that all lie within MIN_EXTENT_M of each other (a stuck echo, a
+    wrong unit): no ship part is that small, and open3d's Poisson crashes the whole
+    process (segmentation fault) on points that coincide."""
+    extent = float(np.ptp(points, axis=0).max()) if len(points) else 0.0
+    if not extent >= MIN_EXTENT_M:
+        raise InputError(f"Poisson reconstruction of {name!r} can make no surface: its {len(points):,} points lie "
+                         f"within {extent * 100:.1f} cm of {describe_point(points[0])}, so check the cloud's units "
+                         f"or the component labels")
 
 
 @dataclass
@@ -148,9 +168,9 @@ class MeshSettings:
         return self.per_component.get(name, self.default)
 
     def points_needed(self, name: str) -> int:
-        """The fewest points component ``name`` can be meshed from: ``min_points``, and
-        enough that its sub-sample keeps MIN_SUBSAMPLED points for normals and Poisson."""
-        return max(self.min_points, math.ceil(MIN_SUBSAMPLED / self.settings_for(name).subsample))
+        """The fewest points component ``name`` can be meshed from: enough that its
+        sub-sample keeps MIN_SUBSAMPLED points for the normals and Poisson."""
+        return math.ceil(MIN_SUBSAMPLED / self.settings_for(name).subsample - 1e-9)
 
     def to_dict(self) -> dict:
         return {
@@ -295,7 +315,7 @@ def poisson(points: np.ndarray, normals: np.ndarray, depth: int, density_trim: f
     extent = float(np.ptp(points, axis=0).max())
     if not extent > 1e-6:  # open3d's Poisson crashes the process on points that all coincide
         raise InputError(f"Poisson reconstruction of {name!r} produced no surface: its {len(points):,} points "
-                         f"all lie at one place ({describe_point(points[0])})")
+                         f"all lie at one place, {describe_point(points[0])}")
     pc = _o3d_cloud(points, normals)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
@@ -353,11 +373,7 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 3:
         raise InputError(f"component {name!r} has only {len(points)} points; at least 3 are needed to mesh it")
-    extent = float(np.ptp(points, axis=0).max())
-    if not extent >= MIN_EXTENT_M:
-        raise InputError(f"Poisson reconstruction of {name!r} can make no surface: its {len(points):,} points lie "
-                         f"within {extent * 100:.1f} cm of {describe_point(points[0])}, so check the cloud's units "
-                         f"or the component labels")
+    _check_spread(points, name)
     idx = even_subsample(points, settings.subsample, seed=seed)
     p = points[idx]
     s = None if sensor is None else np.asarray(sensor, np.float64).reshape(-1, 3)[idx]
@@ -913,7 +929,7 @@ def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
         return names.get(cid, f"component {cid}")
 
     counts = {cid: int((labels == cid).sum()) for cid in ids}
-    check_component_sizes(labels, names, settings)
+    check_component_sizes(labels, names, settings, floor=settings.min_points, points=points)
 
     def step(fraction: float, message: str) -> None:
         if cancel is not None and cancel():

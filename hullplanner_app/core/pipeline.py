@@ -131,7 +131,7 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     ids = [int(i) for i in np.unique(labels) if i >= 0]
     if not ids:
         raise InputError("no kept point belongs to a component; label some first (or use the automatic partition)")
-    check_component_sizes(labels, names, settings)
+    check_component_sizes(labels, names, settings, points=points)
     steps = len(ids) + 2
     meshes: dict[str, TriangleMesh] = {}
     for k, cid in enumerate(ids):

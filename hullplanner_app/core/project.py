@@ -404,12 +404,26 @@ class _ArchiveReader:
             raise InputError(f"is damaged: the entry {entry!r} is missing", self.path)
         try:
             data = self.zip.read(entry)
+            if _holds_objects(data):
+                raise InputError(f"holds Python objects in {entry}, which are never loaded (a pickle can run code)",
+                                 self.path)
             return np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
         except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
             raise InputError(f"is damaged: {entry} cannot be read ({exc})", self.path) from None
 
     def close(self) -> None:
         self.zip.close()
+
+
+def _holds_objects(npy: bytes) -> bool:
+    """True when a .npy's header declares Python objects (stored as a pickle)."""
+    try:
+        buffer = io.BytesIO(npy)
+        version = np.lib.format.read_magic(buffer)
+        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        return bool(reader(buffer)[2].hasobject)
+    except (ValueError, OSError, SyntaxError, EOFError):
+        return False  # a damaged header: read_array says so below
 
 
 def _cloud_entry(writer: _ArchiveWriter, prefix: str, cloud: PointCloud) -> dict:

@@ -194,6 +194,12 @@ class CleaningPanel(QtWidgets.QWidget):
         return True
 
     def _record(self, new_keep: np.ndarray, kind: str, label: str, params: dict) -> None:
+        try:  # an edit that would leave no point is a slip (a box beside the cloud): refuse it
+            cleaning.check_keeps_points(self.project.layers["keep"], new_keep, label.split(":")[0],
+                                        self.project.cloud.points)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
         removed = int(self.project.layers["keep"].sum() - new_keep.sum())
         self.window.record("keep", new_keep, kind, label.format(removed=f"{removed:,}"), params)
 

@@ -164,6 +164,7 @@ class MeshingPanel(QtWidgets.QWidget):
         return self.job is not None and self.job.running
 
     def run(self) -> None:
+        from hullplanner_app.core.meshing import check_component_sizes
         from hullplanner_app.core.pipeline import component_inputs, run_meshing
         from hullplanner_app.ui.workers import ProcessJob
 
@@ -178,6 +179,7 @@ class MeshingPanel(QtWidgets.QWidget):
                                  "(Auto partition gives a first split)")
             points, sensor, labels, names = component_inputs(self.project, None)
             settings = self.settings()
+            check_component_sizes(labels, names, settings, points=points)  # at once, not in a worker
         except InputError as exc:
             self.window.show_error(str(exc))
             return

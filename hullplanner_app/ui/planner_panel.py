@@ -15,6 +15,7 @@ will not export such a mission.
 
 from __future__ import annotations
 
+import html
 import math
 import os
 import tempfile
@@ -636,8 +637,10 @@ class PlannerPanel(QtWidgets.QWidget):
             lines.append(f"Expected uncertainty reduction: <b>{f['expected_reduction_pct']:.1f} %</b>{note}")
         unseeable = meta.get("figures", {}).get("unseeable") or {}
         if unseeable.get("faces"):
-            lines.append(f"No feasible view sees {unseeable['area_pct']:.1f} % of the hull's area "
-                         f"({unseeable['area_m2']:.2f} m²)")
+            from hullplanner_app.core.roadmap import unseeable_sentence
+
+            sentence = unseeable_sentence(unseeable)
+            lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span>")
         if f["unchecked"]:
             lines.append("<span style='color:#c04000'>Edited: some legs are straight lines nobody checked against "
                          "the hull. Re-solve the tour before exporting.</span>")

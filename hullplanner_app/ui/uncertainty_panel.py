@@ -359,7 +359,10 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.cancel_button.setEnabled(False)
         self.progress.setValue(100)
         store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name())
-        self.status.setText(self._figures_text(payload, "Full result"))
+        text = self._figures_text(payload, "Full result")
+        if payload.warning:  # k clamped to a small cloud: the result stands, with a note
+            text += " Note: " + payload.warning[:1].upper() + payload.warning[1:] + "."
+        self.status.setText(text)
         self.window.project_edited()
 
     def _mesh_name(self) -> str:

@@ -277,7 +277,8 @@ def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):
     code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "inside.csv"), "--json"])
     out, err = capsys.readouterr()
     assert code == 2 and out == ""
-    assert err.strip() == "Station 1 (0.00, 5.00, -1.00) m is inside the mesh (inside the hull), so the tour cannot visit it."
+    assert err.strip() == (f"{tmp_path / 'inside.csv'}: station 1 (0.00, 5.00, -1.00) m is inside the mesh (inside "
+                           "the hull), so the tour cannot visit it.")
     code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "missing.csv"), "--box", "1,2,3", "--json"])
     assert code == 2 and "--box needs 6 numbers" in capsys.readouterr().err
     (tmp_path / "bad.csv").write_text("1,2\n3,4\n")

@@ -139,7 +139,7 @@ def test_pickled_arrays_are_never_loaded(tmp_path):
         entries["cloud/points.npy"] = buf.getvalue()
 
     _rewrite(path, plant)
-    with pytest.raises(InputError, match="damaged"):
+    with pytest.raises(InputError, match="holds Python objects in cloud/points.npy, which are never loaded"):
         Project.load(path)
 
 
