@@ -12,6 +12,15 @@ def run_gui(argv: list[str]) -> int:
     parser.add_argument("--screenshot", metavar="PNG",
                         help="open FILE, save a picture of the whole window to PNG and quit (exit 2 if FILE is bad)")
     args = parser.parse_args(argv)
+    if args.screenshot:  # before the window opens: say at once why the picture could not be written
+        from hullplanner_app.core.atomic import check_writable
+        from hullplanner_app.core.errors import InputError
+
+        try:
+            check_writable(args.screenshot)
+        except InputError as exc:
+            print(str(exc), file=sys.stderr)
+            return 2
 
     from PySide6 import QtCore, QtWidgets
 
@@ -37,7 +46,7 @@ def run_gui(argv: list[str]) -> int:
             if window.last_error or not window.grab().save(args.screenshot):
                 result["code"] = 2
                 if not window.last_error:
-                    print(f"{args.screenshot}: cannot be written.", file=sys.stderr)
+                    print(f"{args.screenshot}: cannot be written (not a picture format Qt knows).", file=sys.stderr)
             window.project.dirty = False
             window.close()
             app.quit()

@@ -264,6 +264,10 @@ class CleaningPanel(QtWidgets.QWidget):
         QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
         try:
             steps = cleaning.auto_clean(self.project.cloud, settings, keep=self.project.layers["keep"])
+            before = self.project.layers["keep"]
+            for step in steps:  # none is recorded when one of them would leave no point
+                cleaning.check_keeps_points(before, step.keep, step.label.split(":")[0])
+                before = step.keep
         except InputError as exc:
             QtWidgets.QApplication.restoreOverrideCursor()
             self.window.show_error(str(exc))
