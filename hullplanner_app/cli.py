@@ -517,7 +517,6 @@ def _variance_for(mesh, path: Path | None):
 
 def cmd_plan(args) -> dict:
     from hullplanner_app.core.planner import PlanSettings, plan_mission
-
     from hullplanner_app.core.roadmap import unseeable_sentence
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
