@@ -554,7 +554,9 @@ def cmd_evaluate(args) -> dict:
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
                                   checkpoints=args.checkpoints, alpha=args.alpha, influence_radius_m=2.0)
     normals = gpis.nearest_face_normals(mesh, cloud.points)
-    variance = gpis.UncertaintyModel(mesh, cloud.points).predict().variance
+    prior = gpis.UncertaintyModel(mesh, cloud.points).predict()
+    _warn(prior.warning, args.cloud)
+    variance = prior.variance
     executor = default_executor(args.workers)
     try:
         result = evaluate(mesh, gpis_variance, cloud.points, normals, variance, settings, executor=executor,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from PySide6 import QtCore
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.cleaning import polygon_mask
 from hullplanner_app.core.survey import SPECKLE
@@ -24,7 +24,7 @@ def _draw_lasso(qtbot, widget, polygon):
     qtbot.mouseRelease(widget, QtCore.Qt.LeftButton, pos=pts[-1])
 
 
-def test_threshold_lasso_undo_redo(qtbot, window):
+def test_threshold_lasso_undo_redo(qtbot, window, monkeypatch):
     open_and_wait(qtbot, window, SAMPLE)
     window.docks["cleaning"].raise_()
     panel = window.cleaning_panel
@@ -58,10 +58,14 @@ def test_threshold_lasso_undo_redo(qtbot, window):
     assert project.layers["keep"].sum() == after_threshold
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier | QtCore.Qt.ShiftModifier)
     assert project.layers["keep"].sum() == after_threshold - expected_inside.sum()
-    # keep-inside round two, then reset brings every point back (itself undoable)
+    # keep-inside round the same place: only removed points are inside, so it would remove every kept
+    # point: refused with a message, nothing changes (issue 8); then reset brings every point back (undoable)
+    shown = []
+    monkeypatch.setattr(QtWidgets.QMessageBox, "critical", lambda parent, title, text: shown.append(text))
     panel.keep_inside.setChecked(True)
     _draw_lasso(qtbot, plotter, polygon)
-    assert project.layers["keep"].sum() == 0  # only what was inside remained, and that was removed before
+    assert len(shown) == 1 and "would remove every one of the" in shown[0]
+    assert project.layers["keep"].sum() == after_threshold - expected_inside.sum()
     panel.reset()
     assert project.layers["keep"].all()
     window.undo()
@@ -130,6 +134,8 @@ def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey
     project.replace_layer("component", np.where(truth < SPECKLE, truth, -1), "truth-label", "labelled by truth")
     window._after_edit()
     mp = window.meshing_panel
+    for row in range(mp.table.rowCount()):  # a sparse test survey: too few points at the default 10 %
+        mp.table.cellWidget(row, 2).setValue(100.0)
     mp.run()
     assert mp.running
     mp.cancel()
