@@ -128,3 +128,18 @@ def test_unseeable_sentence_says_where():
                                "bbox_max_m": [0.5, 1.5, -1], "places_m": [[0.25, 1.25, -1.5]]})
     assert text.startswith("1 face (0.25 m², 1.5 % of the area) cannot be seen")
     assert "(0.00, 1.00, -2.00) m to (0.50, 1.50, -1.00) m" in text and "most at (0.25, 1.25, -1.50) m" in text
+
+
+def test_a_read_only_folder_is_named(tmp_path, monkeypatch):
+    """The table's runs are as root, for whom every folder is writable: a read-only
+    folder (a write-protected card, another user's folder) is checked through os.access."""
+    from hullplanner_app.core import atomic
+    from hullplanner_app.core.fileio import write_mesh
+    from tests.bad_inputs import _sphere
+
+    monkeypatch.setattr(atomic.os, "access", lambda path, mode: False)
+    with pytest.raises(InputError) as info:
+        write_mesh(tmp_path / "hull.ply", _sphere())
+    assert str(info.value) == f"{tmp_path / 'hull.ply'}: cannot be written because the folder {tmp_path} is not writable."
+    with pytest.raises(InputError, match="evaluation: is not writable"):
+        atomic.make_folder(tmp_path / "evaluation")
