@@ -125,19 +125,20 @@ class Project:
     def from_survey_folder(cls, path: str | os.PathLike) -> "Project":
         """A new project from a survey folder (``survey.json``, frames, cloud, truth)."""
         from hullplanner_app.core.fileio import read_cloud, read_mesh
-        from hullplanner_app.core.survey import CLOUD_FILE, GROUND_TRUTH_FILE
+        from hullplanner_app.core.survey import CLOUD_FILE, GROUND_TRUTH_FILE, MANIFEST_FILE, safe_name
 
         survey = Survey.load(path)
         folder = Path(survey.meta["folder"])
         project = cls(folder.name)
         project.survey = survey
-        cloud_path = folder / survey.meta.get("cloud", CLOUD_FILE)
+        manifest = folder / MANIFEST_FILE  # the files it names must lie in its folder (no path traversal)
+        cloud_path = folder / safe_name(survey.meta.get("cloud", CLOUD_FILE), manifest)
         if cloud_path.exists():
             cloud = read_cloud(cloud_path)
         else:
             cloud = survey.extract_points(int(survey.meta.get("min_intensity", 35)))
         project.set_cloud(cloud)
-        truth_path = folder / survey.meta.get("ground_truth", GROUND_TRUTH_FILE)
+        truth_path = folder / safe_name(survey.meta.get("ground_truth", GROUND_TRUTH_FILE), manifest)
         if truth_path.exists():
             project.ground_truth = read_mesh(truth_path)
         project.source = {"survey": str(folder)}
@@ -424,12 +425,26 @@ class _ArchiveReader:
             raise InputError(f"is damaged: the entry {entry!r} is missing", self.path)
         try:
             data = self.zip.read(entry)
+            if _holds_objects(data):
+                raise InputError(f"holds Python objects in {entry}, which are never loaded (a pickle can run code)",
+                                 self.path)
             return np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
         except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
             raise InputError(f"is damaged: {entry} cannot be read ({exc})", self.path) from None
 
     def close(self) -> None:
         self.zip.close()
+
+
+def _holds_objects(npy: bytes) -> bool:
+    """True when a .npy's header declares Python objects (stored as a pickle)."""
+    try:
+        buffer = io.BytesIO(npy)
+        version = np.lib.format.read_magic(buffer)
+        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        return bool(reader(buffer)[2].hasobject)
+    except (ValueError, OSError, SyntaxError, EOFError):
+        return False  # a damaged header: read_array says so below
 
 
 def _cloud_entry(writer: _ArchiveWriter, prefix: str, cloud: PointCloud) -> dict:

@@ -196,6 +196,12 @@ class CleaningPanel(QtWidgets.QWidget):
         return True
 
     def _record(self, new_keep: np.ndarray, kind: str, label: str, params: dict) -> None:
+        try:  # an edit that would leave no point is a slip (a box beside the cloud): refuse it
+            cleaning.check_keeps_points(self.project.layers["keep"], new_keep, label.split(":")[0],
+                                        self.project.cloud.points)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
         removed = int(self.project.layers["keep"].sum() - new_keep.sum())
         self.window.record("keep", new_keep, kind, label.format(removed=f"{removed:,}"), params)
 
@@ -260,6 +266,10 @@ class CleaningPanel(QtWidgets.QWidget):
         QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
         try:
             steps = cleaning.auto_clean(self.project.cloud, settings, keep=self.project.layers["keep"])
+            before = self.project.layers["keep"]
+            for step in steps:  # none is recorded when one of them would leave no point
+                cleaning.check_keeps_points(before, step.keep, step.label.split(":")[0])
+                before = step.keep
         except InputError as exc:
             QtWidgets.QApplication.restoreOverrideCursor()
             self.window.show_error(str(exc))
