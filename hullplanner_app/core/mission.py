@@ -203,8 +203,11 @@ class Mission:
                                   "heading_sector_deg": v.sonar.heading_sector_deg,
                                   "range_window_m": [v.sonar.range_min_m, v.sonar.range_max_m]}},
             "items": items,
-            "totals": {"stations": len(self.stations), "path_length_m": _r(self.path_length_m),
-                       "mission_time_s": _r(self.mission_time_s, 3)},
+            # totals of the rounded items, so that a mission read back writes the same file
+            "totals": {"stations": len(self.stations),
+                       "path_length_m": _r(sum(_r(leg.length_m) for leg in self.legs)),
+                       "mission_time_s": _r(sum(_r(s.dwell_s, 3) for s in self.stations)
+                                            + sum(_r(leg.duration_s, 3) for leg in self.legs), 3)},
             "provenance": dict(self.provenance)}
 
     def to_json(self) -> str:

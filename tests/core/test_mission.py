@@ -444,3 +444,16 @@ def test_export_command_errors_are_one_sentence(tmp_path, capsys):
                            "and --ship-heading DEG.")
     code, _, err = _run(capsys, "export", source, "--format", "csv", "-o", tmp_path / "m.csv", "--origin", "42,-71")
     assert code == 2 and "--origin needs --ship-heading" in err
+
+
+def test_a_mission_read_back_writes_the_same_file(tmp_path):
+    """The GUI exports the stored mission (read back from its dictionary), the CLI writes
+    the planned one: both must be the same file."""
+    rng = np.random.default_rng(5)
+    st = rng.normal(size=(6, 3)) * 3.3333
+    legs = [np.stack([st[k], st[(k + 1) % 6]]) for k in range(6)]
+    tour = Tour(st, np.arange(6), legs, np.array([np.linalg.norm(b - a) for a, b in legs]))
+    mission = Mission.from_tour(tour, rng.uniform(-3, 3, 6), Vehicle(speed_m_s=0.3))
+    mission.write(tmp_path / "a.json")
+    Mission.read(tmp_path / "a.json").write(tmp_path / "b.json")
+    assert (tmp_path / "a.json").read_text() == (tmp_path / "b.json").read_text()

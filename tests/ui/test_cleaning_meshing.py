@@ -86,7 +86,7 @@ def test_auto_clean_improves_noise_scores(qtbot, window):
     assert (truth[keep] >= SPECKLE).mean() < (truth >= SPECKLE).mean() / 2
 
 
-def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
+def test_label_with_lasso_and_undo(qtbot, window, small_survey_folder):
     open_and_wait(qtbot, window, small_survey_folder / "survey.json")
     project = window.project
     truth = project.cloud.attributes["truth"]
@@ -108,23 +108,7 @@ def test_label_with_lasso_and_mesh(qtbot, window, small_survey_folder):
     assert (project.layers["component"][inside] == 3).all() and inside.sum() > 0
     window.undo()
     assert (project.layers["component"] == -1).all()
-    # label everything by the truth and mesh it through the panel
-    project.replace_layer("component", np.where(truth < SPECKLE, truth, -1), "truth-label", "labelled by truth")
-    window._after_edit()
-    window.docks["meshing"].raise_()
-    mp = window.meshing_panel
-    assert mp.table.rowCount() == 4
-    for row in range(4):  # a sparse test survey: let Poisson see every point
-        mp.table.cellWidget(row, 2).setValue(100.0)
-    qtbot.mouseClick(mp.run_button, QtCore.Qt.LeftButton)
-    assert mp.running
-    qtbot.waitUntil(lambda: not mp.running, timeout=600000)
-    assert "final mesh" in project.meshes, mp.status.text()
-    final = project.meshes["final mesh"]
-    assert final.n_triangles > 1000
-    assert window.viewport.has_layer("final mesh")
-    assert "Final mesh" in mp.report.text() and "Against the truth" in mp.report.text()
-    assert project.results["meshing"]["meta"]["report"]["final"]["pieces"] == 1
+    # meshing through the panel is driven in tests/ui/test_end_to_end.py on the sample survey
 
 
 def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey_folder):

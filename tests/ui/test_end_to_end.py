@@ -135,6 +135,8 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     assert window.last_error is None, window.last_error
     final = project.meshes["final mesh"]
     assert project.results["meshing"]["meta"]["report"]["final"]["pieces"] == 1
+    assert window.viewport.has_layer("final mesh")
+    assert "Final mesh" in meshing.report.text() and "Against the truth" in meshing.report.text()
     assert window.step_states["mesh"].status == "done"
     _shot(qtbot, window, artefacts, "04-mesh")
 
