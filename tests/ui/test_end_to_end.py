@@ -143,8 +143,8 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     # -- uncertainty: move the two weight sliders ----------------------------------------------------
     window.show_step("uncertainty")
     unc = window.uncertainty_panel
-    unc.w_space.slider.setValue(unc.w_space.slider.value() + 40)
-    unc.w_normal.slider.setValue(unc.w_normal.slider.value() - 40)
+    unc.w_space.slider.setValue(unc.w_space.slider.value() + 8)  # 80 steps over four decades: x 2.5
+    unc.w_normal.slider.setValue(unc.w_normal.slider.value() - 6)  # x 0.5
     w_space, w_normal = unc.w_space.value(), unc.w_normal.value()
     assert w_space > 1.0 and w_normal < 1.0
 
