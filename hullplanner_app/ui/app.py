@@ -4,6 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+
+def icon_path() -> Path:
+    """The application icon, in the source tree or inside the bundle (sys._MEIPASS)."""
+    root = Path(getattr(sys, "_MEIPASS", Path(__file__).resolve().parents[2]))
+    return root / "resources" / "icons" / "hullplanner.png"
 
 
 def run_gui(argv: list[str]) -> int:
@@ -11,15 +18,25 @@ def run_gui(argv: list[str]) -> int:
     parser.add_argument("file", nargs="?", help="a project, survey (survey.json), point cloud or mesh to open")
     parser.add_argument("--screenshot", metavar="PNG",
                         help="open FILE, save a picture of the whole window to PNG and quit (exit 2 if FILE is bad)")
+    parser.add_argument("--self-test", action="store_true",
+                        help="open the window off-screen, mesh and plan the bundled sample survey through the panels, "
+                             "print the seconds per step and exit 0 (1 with one sentence on failure)")
     args = parser.parse_args(argv)
+    if args.self_test:
+        if args.file or args.screenshot:
+            parser.error("--self-test takes no FILE and no --screenshot")
+        from hullplanner_app.ui.selftest import main as self_test
 
-    from PySide6 import QtCore, QtWidgets
+        return self_test()
+
+    from PySide6 import QtCore, QtGui, QtWidgets
 
     from hullplanner_app.ui.main_window import MainWindow
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setApplicationName("HullPlanner")
     app.setOrganizationName("HullPlanner")
+    app.setWindowIcon(QtGui.QIcon(str(icon_path())))
     window = MainWindow()
     window.show()
     if args.file:
