@@ -37,6 +37,7 @@ def run_gui(argv: list[str]) -> int:
     app.setApplicationName("HullPlanner")
     app.setOrganizationName("HullPlanner")
     app.setWindowIcon(QtGui.QIcon(str(icon_path())))
+    app.setDesktopFileName("hullplanner")  # packaging/hullplanner.desktop: the desktop shows its icon and name
     window = MainWindow()
     window.show()
     if args.file:

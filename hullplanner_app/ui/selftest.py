@@ -13,9 +13,11 @@ Why each choice:
   the self-test starts itself again under ``xvfb-run -a`` (a private virtual screen: the
   window is off-screen for real); with a display it uses that one.
 - It must not touch the operator's settings, caches or files: settings go to a temporary
-  HULLPLANNER_SETTINGS_DIR, numba's compiled kernels and matplotlib's font cache to the
-  same temporary folder (numba caches into the user's home in a bundle), and the
-  exported mission too; the folder is removed at the end.
+  HULLPLANNER_SETTINGS_DIR, caches (numba's compiled kernels, which a bundle would keep
+  in the home folder, Qt's and Mesa's shader caches) to the same temporary folder, and
+  so does the exported mission; the folder is removed at the end. matplotlib reads the
+  user's font cache when there is one (building it costs seconds) and writes its own
+  into the temporary folder otherwise.
 - Meshing and planning run in spawned worker processes, as they do for a user; in a
   bundle that exercises multiprocessing's frozen start (freeze_support in the entry).
 - The sample survey is sparse (30 % of the preset's frames) and meshes with the panel's
@@ -117,9 +119,14 @@ def run_self_test(report: Callable[[str], None] = print) -> dict[str, float]:
     report(f"HullPlanner {__version__} self-test ({where}, display {display})")
     sample = sample_survey_path()
     with tempfile.TemporaryDirectory(prefix="hullplanner-selftest-") as folder:
+        matplotlib_cache = _matplotlib_cache()
         private = {"HULLPLANNER_SETTINGS_DIR": os.path.join(folder, "settings"),
                    "NUMBA_CACHE_DIR": os.path.join(folder, "numba-cache"),
-                   "MPLCONFIGDIR": os.path.join(folder, "matplotlib")}
+                   # Qt's shader cache, Mesa's, fontconfig's: all under XDG_CACHE_HOME
+                   "XDG_CACHE_HOME": os.path.join(folder, "cache"),
+                   # matplotlib's font cache is slow to build: read the user's when there is one
+                   "MPLCONFIGDIR": matplotlib_cache if os.path.isdir(matplotlib_cache)
+                   else os.path.join(folder, "matplotlib")}
         saved = {name: os.environ.get(name) for name in private}
         os.environ.update(private)  # read by this process's first imports and by every worker process
         try:
@@ -132,6 +139,14 @@ def run_self_test(report: Callable[[str], None] = print) -> dict[str, float]:
                     os.environ[name] = value
     report(f"Self-test passed in {time.monotonic() - start:.1f} s.")
     return seconds
+
+
+def _matplotlib_cache() -> str:
+    """The folder matplotlib keeps its font cache in (it reads, and only writes when missing)."""
+    if os.environ.get("MPLCONFIGDIR"):
+        return os.environ["MPLCONFIGDIR"]
+    return os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+                        "matplotlib")
 
 
 class _SelfTest:
