@@ -42,8 +42,12 @@ hiddenimports += ["vtkmodules.qt.QVTKRenderWindowInteractor", "vtkmodules.util.n
 excludes = [
     # other Qt bindings (qtpy, used by pyvistaqt, must find PySide6 and nothing else)
     "PyQt5", "PyQt6", "PySide2", "tkinter",
-    # open3d's optional machine-learning back ends and notebooks
+    # open3d's optional machine-learning back ends and notebooks (open3d does import
+    # plotly and dash for its notebook viewer, so those two stay)
     "torch", "tensorflow", "open3d.ml.tf", "open3d.ml.torch", "open3d._ml3d", "notebook", "jupyterlab", "ipywidgets",
+    "IPython", "jedi", "parso",
+    # test tools that conftest modules of numpy and scipy mention
+    "pytest", "_pytest", "pytestqt", "hypothesis",
 ]
 
 a = Analysis(  # noqa: F821

@@ -13,8 +13,8 @@ Why each choice:
   the self-test starts itself again under ``xvfb-run -a`` (a private virtual screen: the
   window is off-screen for real); with a display it uses that one.
 - It must not touch the operator's settings, caches or files: settings go to a temporary
-  HULLPLANNER_SETTINGS_DIR, caches (numba's compiled kernels, which a bundle would keep
-  in the home folder, Qt's and Mesa's shader caches) to the same temporary folder, and
+  HULLPLANNER_SETTINGS_DIR, caches (XDG_CACHE_HOME: Qt's and Mesa's shader caches, and
+  numba's compiled kernels, which a bundle keeps there) to the same temporary folder, and
   so does the exported mission; the folder is removed at the end. matplotlib reads the
   user's font cache when there is one (building it costs seconds) and writes its own
   into the temporary folder otherwise.
@@ -121,8 +121,8 @@ def run_self_test(report: Callable[[str], None] = print) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="hullplanner-selftest-") as folder:
         matplotlib_cache = _matplotlib_cache()
         private = {"HULLPLANNER_SETTINGS_DIR": os.path.join(folder, "settings"),
-                   "NUMBA_CACHE_DIR": os.path.join(folder, "numba-cache"),
-                   # Qt's shader cache, Mesa's, fontconfig's: all under XDG_CACHE_HOME
+                   # Qt's and Mesa's shader caches, fontconfig's, and numba's in a bundle (from the
+                   # source tree numba keeps its kernels in the tree's __pycache__, like .pyc files)
                    "XDG_CACHE_HOME": os.path.join(folder, "cache"),
                    # matplotlib's font cache is slow to build: read the user's when there is one
                    "MPLCONFIGDIR": matplotlib_cache if os.path.isdir(matplotlib_cache)
