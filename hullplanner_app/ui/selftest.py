@@ -9,9 +9,9 @@ built bundle, where a missing library shows up only when the code that needs it 
 (a worker process, the OpenGL view, numba's compiler, an exporter).
 
 Why each choice:
-- pyvistaqt's QtInteractor aborts under QT_QPA_PLATFORM=offscreen, so without a display
-  the self-test starts itself again under ``xvfb-run -a`` (a private virtual screen: the
-  window is off-screen for real); with a display it uses that one.
+- pyvistaqt's QtInteractor aborts under QT_QPA_PLATFORM=offscreen, so the self-test
+  starts itself again under ``xvfb-run -a`` (a private virtual screen: the window is
+  off-screen for real, even on a desktop); without xvfb-run it uses the display there is.
 - It must not touch the operator's settings, caches or files: settings go to a temporary
   HULLPLANNER_SETTINGS_DIR, caches (XDG_CACHE_HOME: Qt's and Mesa's shader caches, and
   numba's compiled kernels, which a bundle keeps there) to the same temporary folder, and
@@ -74,32 +74,38 @@ def self_test_command() -> list[str]:
     return [sys.executable, "-m", "hullplanner_app", "--self-test"]
 
 
-def _needs_virtual_display() -> bool:
+def _usable_display() -> bool:
     if os.environ.get("QT_QPA_PLATFORM", "") in ("offscreen", "minimal"):
-        return True  # the 3-D view cannot run on those
-    return not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        return False  # the 3-D view cannot run on those
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def main() -> int:
-    """Entry of ``hullplanner --self-test``: 0 when every step passed, else 1 (one sentence on stderr)."""
-    if _needs_virtual_display():
-        if os.environ.get(CHILD_ENV):
-            print("hullplanner self-test failed: xvfb-run started, but Qt still found no X display.", file=sys.stderr)
-            return 1
-        xvfb = shutil.which("xvfb-run")
-        if xvfb is None:
-            print("hullplanner self-test failed: there is no display and no xvfb-run to make a virtual one "
-                  "(install Xvfb, e.g. apt-get install xvfb xauth, or run it on a desktop).", file=sys.stderr)
-            return 1
+    """Entry of ``hullplanner --self-test``: 0 when every step passed, else 1 (one sentence on stderr).
+
+    The run goes to a private virtual screen (``xvfb-run -a``) whenever there is one to
+    be had, so that nothing flashes up on a desktop and no stray click can change a
+    step; without xvfb-run it uses the display there is, and without either it fails.
+    """
+    xvfb = shutil.which("xvfb-run")
+    if not os.environ.get(CHILD_ENV) and xvfb is not None:
         env = dict(os.environ, **{CHILD_ENV: "1"})
         if env.get("QT_QPA_PLATFORM") in ("offscreen", "minimal"):
             env.pop("QT_QPA_PLATFORM")
+        env.pop("WAYLAND_DISPLAY", None)  # Qt would prefer it to the virtual X screen
         code = subprocess.run([xvfb, "-a", "-s", "-screen 0 1600x1000x24", *self_test_command()], env=env).returncode
         if code not in (0, 1):
             print(f"hullplanner self-test failed: the run under xvfb-run ended with exit code {code}.",
                   file=sys.stderr)
             return 1
         return code
+    if not _usable_display():
+        if os.environ.get(CHILD_ENV):
+            print("hullplanner self-test failed: xvfb-run started, but Qt still found no X display.", file=sys.stderr)
+        else:
+            print("hullplanner self-test failed: there is no display and no xvfb-run to make a virtual one "
+                  "(install Xvfb, e.g. apt-get install xvfb xauth, or run it on a desktop).", file=sys.stderr)
+        return 1
     try:
         run_self_test()
     except SelfTestFailed as exc:
