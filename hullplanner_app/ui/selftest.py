@@ -20,10 +20,12 @@ Why each choice:
   into the temporary folder otherwise.
 - Meshing and planning run in spawned worker processes, as they do for a user; in a
   bundle that exercises multiprocessing's frozen start (freeze_support in the entry).
-- The sample survey is sparse (30 % of the preset's frames) and meshes with the panel's
-  default settings; the plan is kept to PLAN_VIEWS stations by the coverage rule (no
-  Uncertainty step, which a self-test does not need to prove the packaging) so the whole
-  run stays around a minute.
+- The sample survey (30 % of the preset's frames) is meshed with the panel's default
+  settings, which is the path an operator takes; its final Poisson at 1 cm cells is most
+  of the run (about 1.5 to 2.5 minutes in all on 2 cores). Cropping the survey did not
+  make it much faster, and lower component depths do not change the final pass, so the
+  defaults stay. The plan is kept to PLAN_VIEWS stations by the coverage rule (the
+  Uncertainty step proves nothing more about the packaging and would add a GP run).
 """
 
 from __future__ import annotations
@@ -114,7 +116,11 @@ def main() -> int:
     return 0
 
 
-def run_self_test(report: Callable[[str], None] = print) -> dict[str, float]:
+def _say(line: str) -> None:
+    print(line, flush=True)  # each step as it ends, also through a pipe (make package | tee)
+
+
+def run_self_test(report: Callable[[str], None] = _say) -> dict[str, float]:
     """Run every step in this process (a QApplication is made if there is none);
     returns seconds per step. Raises SelfTestFailed with one sentence."""
     from hullplanner_app import __version__
