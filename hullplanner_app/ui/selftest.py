@@ -22,9 +22,9 @@ Why each choice:
   bundle that exercises multiprocessing's frozen start (freeze_support in the entry).
 - The sample survey (30 % of the preset's frames) is meshed with the panel's default
   settings, which is the path an operator takes; its final Poisson at 1 cm cells is most
-  of the run (about 1.5 minutes in all on 2 quiet cores, up to 5 when they are busy). Cropping the survey did not
-  make it much faster, and lower component depths do not change the final pass, so the
-  defaults stay. The plan is kept to PLAN_VIEWS stations by the coverage rule (the
+  of the run (about 1.5 minutes in all on 2 quiet cores, up to 5 when they are busy).
+  Cropping the survey did not make it much faster, and lower component depths do not
+  change the final pass, so the defaults stay. The plan is kept to PLAN_VIEWS stations by the coverage rule (the
   Uncertainty step proves nothing more about the packaging and would add a GP run).
 """
 
