@@ -35,7 +35,7 @@ def _files_under(folder: Path) -> list[str]:
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
 
 
-@pytest.mark.slow  # the whole sample meshed (the final Poisson runs at 1 cm cells) and planned: minutes
+@pytest.mark.package  # the whole sample meshed and planned, as `make package` runs it in the bundle: minutes
 def test_self_test_passes_and_leaves_nothing_behind(tmp_path):
     env = _child_env(tmp_path)
     sample_before = {p.name: p.stat().st_mtime_ns for p in (ROOT / "resources" / "sample_survey").iterdir()}
