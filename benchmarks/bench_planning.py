@@ -1,29 +1,34 @@
-"""Planning (method.md section 5) at the published data-set scales: roadmap, selection, tour.
+"""Planning (method.md sections 5 and 6) at the published data-set scales, with the real GP.
 
-For each preset the stern is built and decimated with open3d's quadric decimation
-to the published triangle count (Nantucket 42,088; Curtiss 214,419, built at resolution 1.7
-first since the Curtiss preset has 177,876), then timed:
+Inputs per preset (the same as benchmarks/bench_gpis.py): the build_stern truth mesh
+decimated with open3d's quadric decimation to the published triangle count
+(Nantucket 42,088; Curtiss 214,419), and the surface points of a simulated survey
+(preset pattern, seed 21, truth labels < 200) sub-sampled to the published point
+count (21,246; 107,712). The variance is core/gpis.py's (fast path, published
+settings) at the mesh vertices. So the GP is the real one; the mesh is the decimated
+truth, not a reconstruction (a reconstruction takes 3-13 minutes per preset here;
+`hullplanner evaluate` runs the same comparison on any mesh and cloud).
 
-* the redundant roadmap (default view model and settings, redundancy 3);
-* selection by each rule up to a mission-time budget (coverage, uncertainty,
-  random, cost-aware; exact-gain on a capped number of views, see below);
-* a tour over the chosen views (nearest neighbour + 2-opt from core/evaluation.py,
-  the stand-in until core/tsp.py is merged) and the mission time from it;
-* "planning" = roadmap + selection + tour for the uncertainty and cost-aware rules:
-  the target is <= 60 s at Curtiss scale.
+Timed, seed 0 (the target: roadmap + selection + tour <= 60 s at Curtiss scale):
 
-Baselines in the same run: visibility of 200 stations with the face grid against
-every face tested per station (one cell), and the uncertainty rule with its
-incremental gain updates against recomputing every view's gain every round.
+* the redundant roadmap (default view model and settings, redundancy 3), with the
+  baseline of the same 200 stations' visibility tested against every face;
+* the alpha fit of the uncertainty rule against the GP's exact reductions
+  (evaluation.fit_alpha_measured: 3 runs of 12 views, 2 rounds);
+* the cost-aware rule's GP sighting model (evaluation.sighting_model);
+* selection by each rule up to the budget, and its tour (core/tsp.py); the
+  uncertainty rule's incremental gains against recomputing every gain every round;
+* one exact-gain evaluation with the real GP (the lazy greedy's first round needs
+  one per candidate view; its total is extrapolated, not run).
 
-The variance is a stand-in until core/gpis.py is merged: 1 - exp(-d^2 / 0.25 m^2),
-d the distance from a face centroid to the nearest of a sparse set of simulated
-survey points (the published point counts), so that faces far from data are
-uncertain. The exact-gain rule uses a local variance stand-in (a face's variance
-shrinks with its own sightings and those in its 0.5 m cell); only its cost is
-measured here.
+Then the rule comparison (core/evaluation.py with the real GP predictor,
+simulated measurements at 150 points/m^2 per sighting, ``--seeds`` seeds):
+coverage, uncertainty at the fitted alpha and at alpha 1 (the baseline before
+fitting), random and cost-aware; reduction at checkpoints and mission seconds to
+99 % coverage per rule. Curves and summaries go to benchmarks/results/planning_<preset>/,
+all figures to benchmarks/results/planning.json.
 
-    .venv/bin/python benchmarks/bench_planning.py [--quick]
+    .venv/bin/python benchmarks/bench_planning.py [--presets nantucket,curtiss] [--seeds 2] [--quick]
 """
 
 from __future__ import annotations
@@ -31,39 +36,32 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from hullplanner_app.core.evaluation import tsp_tour
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import sample_surface, to_open3d
-from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
-from hullplanner_app.core.stern import PRESETS, build_stern
-from hullplanner_app.core.view_selection import MissionCost, select_views
-from hullplanner_app.core.views import FaceGrid, VisibilityEngine
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_gpis import PUBLISHED, decimated_truth, survey_points  # noqa: E402
 
-SIZES = {"nantucket": (42_088, 21_246, 1.0), "curtiss": (214_419, 107_712, 1.7)}
-BUDGET_S = {"nantucket": 1500.0, "curtiss": 4000.0}
+from hullplanner_app.core import gpis  # noqa: E402
+from hullplanner_app.core.evaluation import (EvaluationSettings, MeasuredVariance, default_executor,  # noqa: E402
+                                             evaluate, fit_alpha_measured, sighting_model, tsp_tour)
+from hullplanner_app.core.planner import gpis_variance  # noqa: E402
+from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap  # noqa: E402
+from hullplanner_app.core.tsp import ensure_compiled  # noqa: E402
+from hullplanner_app.core.view_selection import MissionCost, face_values, select_views  # noqa: E402
+from hullplanner_app.core.views import FaceGrid, VisibilityEngine  # noqa: E402
+
+BUDGET_S = {"nantucket": 900.0, "curtiss": 3600.0}
+REPORT_S = {"nantucket": (150, 300, 450, 600, 900), "curtiss": (600, 1200, 1800, 2400, 3600)}
 TARGET_PLANNING_S = 60.0
+SURVEY_SEED = 21
 
 
-def decimated_stern(preset: str) -> TriangleMesh:
-    triangles, _, resolution = SIZES[preset]
-    mesh = build_stern(PRESETS[preset].scaled(resolution=resolution))
-    o3d_mesh = to_open3d(mesh).simplify_quadric_decimation(triangles)
-    return TriangleMesh(np.asarray(o3d_mesh.vertices), np.asarray(o3d_mesh.triangles))
-
-
-def stand_in_variance(mesh: TriangleMesh, n_points: int, seed: int) -> np.ndarray:
-    points, _ = sample_surface(mesh, n_points // 4, seed=seed)  # a sparse survey: a quarter of the points
-    d, _ = cKDTree(points).query(mesh.vertices[mesh.faces].mean(axis=1))
-    return 1.0 - np.exp(-(d ** 2) / 0.25)
-
-
-def _incremental_baseline(roadmap, variance, budget_s, cost, alpha=1.0) -> tuple[float, int]:
+def _incremental_baseline(roadmap, variance, budget_s, cost, alpha) -> tuple[float, int]:
     """The uncertainty rule recomputing S @ w for all views every round."""
     started = time.perf_counter()
     seen = roadmap.seen.astype(np.float64).tocsr()
@@ -101,26 +99,30 @@ def _incremental_baseline(roadmap, variance, budget_s, cost, alpha=1.0) -> tuple
     return time.perf_counter() - started, picks
 
 
-def run_preset(preset: str, quick: bool = False, seed: int = 0) -> dict:
-    triangles, n_points, _ = SIZES[preset]
+def inputs(preset: str) -> dict:
     started = time.perf_counter()
-    mesh = decimated_stern(preset)
-    build_s = time.perf_counter() - started
-    variance = stand_in_variance(mesh, n_points, seed)
-    cost = MissionCost()
-    settings = RoadmapSettings(seed=seed, max_samples=40_000 if quick else 200_000)
-    row: dict = {"preset": preset, "triangles": int(mesh.n_triangles), "mesh_build_s": round(build_s, 2)}
+    _, mesh = decimated_truth(preset, PUBLISHED[preset]["triangles"])
+    points, _, _ = survey_points(preset, PUBLISHED[preset]["points"], SURVEY_SEED)
+    prep_s = time.perf_counter() - started
+    t = time.perf_counter()
+    normals = gpis.nearest_face_normals(mesh, points)
+    variance = gpis.UncertaintyModel(mesh, points, normals).predict().variance
+    return {"mesh": mesh, "points": points, "normals": normals, "variance": variance,
+            "inputs_s": round(prep_s, 1), "gp_s": round(time.perf_counter() - t, 2)}
 
+
+def timings(preset: str, data: dict, quick: bool) -> tuple[dict, dict]:
+    """Planning times at seed 0; returns the row and the roadmap for the evaluation."""
+    mesh, cost = data["mesh"], MissionCost()
+    budget = BUDGET_S[preset]
+    row: dict = {"triangles": int(mesh.n_triangles), "points": int(len(data["points"])), "budget_s": budget}
     t = time.perf_counter()
     engine = VisibilityEngine(mesh)
-    engine_s = time.perf_counter() - t
-    t = time.perf_counter()
-    roadmap = build_roadmap(mesh, settings=settings, engine=engine)
-    roadmap_s = time.perf_counter() - t + engine_s
+    roadmap = build_roadmap(mesh, settings=RoadmapSettings(seed=0), engine=engine)
+    roadmap_s = time.perf_counter() - t
     row["roadmap_s"] = round(roadmap_s, 2)
     row["roadmap"] = roadmap.summary()
 
-    # baseline: the same 200 stations, every face tested per station
     sample = roadmap.views[np.linspace(0, roadmap.n_views - 1, min(200, roadmap.n_views)).astype(int)]
     t = time.perf_counter()
     grid_seen = engine.visible(sample)
@@ -132,77 +134,139 @@ def run_preset(preset: str, quick: bool = False, seed: int = 0) -> dict:
     brute_seen = brute.visible(sample)
     brute_s = time.perf_counter() - t
     assert all(np.array_equal(a, b) for a, b in zip(grid_seen, brute_seen))
-    row["visibility_200_views_s"] = {"face grid": round(grid_s, 3), "all faces (baseline)": round(brute_s, 3),
-                                     "speedup": round(brute_s / grid_s, 2)}
+    row["visibility_200_views_s"] = {"face grid": round(grid_s, 3), "all faces (baseline)": round(brute_s, 3)}
 
-    budget = BUDGET_S[preset]
-    row["budget_s"] = budget
+    t = time.perf_counter()
+    alpha, fit = fit_alpha_measured(mesh, roadmap, gpis_variance, data["points"], data["normals"],
+                                    runs=2 if quick else 3, steps=6 if quick else 12)
+    row["alpha_fit"] = {**{k: v for k, v in fit.items() if k != "history"}, "seconds": round(time.perf_counter() - t, 1)}
+    t = time.perf_counter()
+    sighting = sighting_model(mesh, gpis_variance, data["points"], data["normals"], 150.0, roadmap.counts > 0)
+    row["sighting_model_s"] = round(time.perf_counter() - t, 2)
+
+    variance = face_values(mesh, data["variance"])
+    ensure_compiled()  # numba compiles the TSP once per process: not part of any rule's time
     row["rules"] = {}
     for rule in ("coverage", "uncertainty", "random", "cost-aware"):
         t = time.perf_counter()
-        sel = select_views(roadmap, rule, variance, budget_s=budget, cost=cost, seed=seed)
+        sel = select_views(roadmap, rule, variance, budget_s=budget, cost=cost, alpha=alpha, sighting=sighting)
         select_s = time.perf_counter() - t
         t = time.perf_counter()
-        _, length = tsp_tour(sel.views(roadmap)[:, :3])
+        _, length = tsp_tour(sel.views(roadmap)[:, :3], time_limit_s=1.0)
         tour_s = time.perf_counter() - t
+        extra = row["sighting_model_s"] if rule == "cost-aware" else 0.0
         row["rules"][rule] = {
             "views": int(len(sel.order)), "stop": sel.stop_reason, "select_s": round(select_s, 3),
-            "tour_s": round(tour_s, 3), "insertion_tour_m": round(sel.tour_length_m, 1), "two_opt_tour_m": round(length, 1),
+            "tour_s": round(tour_s, 3), "insertion_tour_m": round(sel.tour_length_m, 1), "tsp_tour_m": round(length, 1),
             "mission_time_s": round(cost.mission_time_s(len(sel.order), length), 1),
-            "expected_reduction_pct": round(float(sel.expected_reduction_pct[-1]), 2) if len(sel.order) else 0.0,
-            "planning_s": round(roadmap_s + select_s + tour_s, 2),
+            "planning_s": round(roadmap_s + extra + select_s + tour_s, 2),
         }
-    base_s, base_picks = _incremental_baseline(roadmap, variance, budget, cost)
-    row["uncertainty_recompute_all_gains_baseline_s"] = round(base_s, 3)
-    assert base_picks == row["rules"]["uncertainty"]["views"], (base_picks, row["rules"]["uncertainty"]["views"])
-
-    # exact-gain: a local variance stand-in (each sighting of a face shrinks its variance, and
-    # sightings within its 0.5 m cell shrink it a little too), lazy greedy with local updates
-    key = np.floor((roadmap.face_centroids - roadmap.face_centroids.min(axis=0)) / 0.5).astype(np.int64)
-    _, cell = np.unique(key, axis=0, return_inverse=True)
-    cell = cell.ravel()
-    per_cell = np.bincount(cell).astype(np.float64)
-
-    def local_variance(counts, faces=None):
-        near = np.bincount(cell, weights=counts, minlength=len(per_cell)) / per_cell
-        q = slice(None) if faces is None else faces
-        return variance[q] / (1.0 + counts[q] + 0.5 * near[cell[q]])
-
-    n_exact = 10 if quick else 25
+    # incremental gain updates against recomputing every gain, at alpha 1 (at the fitted alpha nearly
+    # every seen face's weight is ~e^-20, and round-off decides among the resulting ties)
     t = time.perf_counter()
-    sel = select_views(roadmap, "exact-gain", variance, n_views=n_exact, variance_fn=local_variance,
-                       influence_radius_m=0.5)
-    row["exact_gain"] = {"views": int(len(sel.order)), "select_s": round(time.perf_counter() - t, 2),
-                         "gain_evaluations": sel.info["gain_evaluations"], "candidates": int(roadmap.n_views)}
+    incremental = select_views(roadmap, "uncertainty", variance, budget_s=budget, cost=cost, alpha=1.0)
+    incremental_s = time.perf_counter() - t
+    base_s, base_picks = _incremental_baseline(roadmap, variance, budget, cost, 1.0)
+    row["uncertainty_alpha1_select_s"] = {"incremental": round(incremental_s, 3),
+                                          "recompute all gains (baseline)": round(base_s, 3)}
+    assert base_picks == len(incremental.order), (base_picks, len(incremental.order))
+
+    # one exact-gain evaluation = the GP at the faces within 2 m of a candidate's faces, with its measurements added
+    from hullplanner_app.core.view_selection import _FaceNeighbourhood
+
+    variance_fn = MeasuredVariance(mesh, gpis_variance, data["points"], data["normals"], 150.0, 0)
+    hood = _FaceNeighbourhood(roadmap.face_centroids, 2.0)
+    seen = roadmap.seen
+    probes = np.linspace(0, roadmap.n_views - 1, 3).astype(int)
+    t = time.perf_counter()
+    for v in probes:
+        counts = np.zeros(mesh.n_triangles, np.int64)
+        faces = seen.indices[seen.indptr[v]:seen.indptr[v + 1]]
+        counts[faces] = 1
+        variance_fn(counts, hood.around(faces))
+    per_eval = (time.perf_counter() - t) / len(probes)
+    row["exact_gain"] = {"seconds_per_evaluation": round(per_eval, 2), "candidates": int(roadmap.n_views),
+                         "first_round_s_extrapolated": round(per_eval * roadmap.n_views, 0)}
     row["planning_target_met"] = all(row["rules"][r]["planning_s"] <= TARGET_PLANNING_S
                                      for r in ("uncertainty", "cost-aware"))
-    return row
+    return row, {"roadmap": roadmap, "alpha": alpha}
+
+
+def compare(preset: str, data: dict, roadmap0, alpha: float, seeds: int, quick: bool) -> dict:
+    """The rule comparison with the real GP; uncertainty at the fitted alpha and at 1."""
+    out = Path(__file__).parent / "results" / f"planning_{preset}"
+    budget = BUDGET_S[preset] if not quick else BUDGET_S[preset] / 3
+    report = tuple(t for t in REPORT_S[preset] if t <= budget) or (budget,)
+    base = EvaluationSettings(rules=("coverage", "uncertainty", "random", "cost-aware"), seeds=tuple(range(seeds)),
+                              max_mission_s=budget, checkpoints=4 if quick else 8, alpha=alpha,
+                              report_times_s=report, influence_radius_m=2.0)
+    executor = default_executor(2)
+    try:
+        t = time.perf_counter()
+        fitted = evaluate(data["mesh"], gpis_variance, data["points"], data["normals"], data["variance"], base,
+                          executor=executor, out_dir=out, roadmaps={0: roadmap0})
+        fitted_s = time.perf_counter() - t
+        t = time.perf_counter()
+        alpha1 = evaluate(data["mesh"], gpis_variance, data["points"], data["normals"], data["variance"],
+                          replace(base, rules=("uncertainty",), alpha=1.0), executor=executor,
+                          roadmaps={0: roadmap0})
+        alpha1_s = time.perf_counter() - t
+    finally:
+        executor.shutdown()
+    rules = dict(fitted["rules"])
+    rules["uncertainty, alpha 1"] = alpha1["rules"]["uncertainty"]
+    return {"alpha": alpha, "seeds": seeds, "budget_s": budget, "rules": rules, "files": fitted["files"],
+            "seconds": round(fitted_s + alpha1_s, 1)}
+
+
+def per_second(rule: dict) -> dict:
+    return {t: round(v / float(t), 4) for t, v in rule["reduction_pct_at"].items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="smaller sample budget and exact-gain run")
     parser.add_argument("--presets", default="nantucket,curtiss")
+    parser.add_argument("--seeds", type=int, default=2, help="seeds of the rule comparison")
+    parser.add_argument("--quick", action="store_true", help="smaller fit, shorter budget, fewer checkpoints")
     args = parser.parse_args()
-    rows = [run_preset(p, args.quick) for p in args.presets.split(",")]
-    print(f"{'preset':10} {'tris':>8} {'views':>6} {'unseen m2':>9} {'roadmap s':>9} {'vis grid/all s':>15} "
-          f"{'rule':12} {'views':>5} {'select s':>8} {'tour s':>7} {'mission s':>9} {'red %':>6} {'plan s':>7}")
-    for r in rows:
-        vis = r["visibility_200_views_s"]
-        head = (f"{r['preset']:10} {r['triangles']:8d} {r['roadmap']['views']:6d} "
-                f"{r['roadmap']['unseeable']['area_m2']:9.1f} {r['roadmap_s']:9.1f} "
-                f"{vis['face grid']:6.2f}/{vis['all faces (baseline)']:6.2f}  ")
-        for i, (rule, q) in enumerate(r["rules"].items()):
-            print((head if i == 0 else " " * len(head))
-                  + f"{rule:12} {q['views']:5d} {q['select_s']:8.2f} {q['tour_s']:7.2f} {q['mission_time_s']:9.0f} "
-                  f"{q['expected_reduction_pct']:6.1f} {q['planning_s']:7.1f}")
-        print(f"{'':10} uncertainty rule recomputing all gains (baseline): {r['uncertainty_recompute_all_gains_baseline_s']:.2f} s; "
-              f"exact-gain {r['exact_gain']['views']} views in {r['exact_gain']['select_s']:.1f} s "
-              f"({r['exact_gain']['gain_evaluations']} evaluations, {r['exact_gain']['candidates']} candidates); "
-              f"planning <= {TARGET_PLANNING_S:.0f} s: {'met' if r['planning_target_met'] else 'NOT met'}")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
-    (out / "planning.json").write_text(json.dumps(rows, indent=2))
+    path = out / "planning.json"
+    for preset in args.presets.split(","):
+        data = inputs(preset)
+        row, keep = timings(preset, data, args.quick)
+        row.update(inputs_s=data["inputs_s"], gp_s=data["gp_s"])
+        row["comparison"] = compare(preset, data, keep["roadmap"], keep["alpha"], args.seeds, args.quick)
+        results = json.loads(path.read_text()) if path.exists() else {}  # other presets' rows stay
+        results = results if isinstance(results, dict) else {}
+        results[preset] = row
+        path.write_text(json.dumps(results, indent=2))
+        print(f"\n{preset}: {row['triangles']:,} triangles, {row['points']:,} points, GP {row['gp_s']} s; "
+              f"roadmap {row['roadmap']['views']} views in {row['roadmap_s']} s "
+              f"(visibility of 200 views {row['visibility_200_views_s']['face grid']} s, "
+              f"every face tested {row['visibility_200_views_s']['all faces (baseline)']} s)")
+        fit = row["alpha_fit"]
+        print(f"  alpha fitted: {fit['alpha']:.3g} (r2 {fit['r2']:.2f}, {fit['samples']} steps, at bound: "
+              f"{fit['at_bound']}, {fit['seconds']} s); GP sighting model {row['sighting_model_s']} s; "
+              f"exact-gain {row['exact_gain']['seconds_per_evaluation']} s per evaluation "
+              f"(first round ~{row['exact_gain']['first_round_s_extrapolated']:.0f} s)")
+        print(f"  {'rule':12} {'views':>5} {'select s':>8} {'tour s':>7} {'mission s':>9} {'planning s':>10}")
+        for rule, q in row["rules"].items():
+            print(f"  {rule:12} {q['views']:5d} {q['select_s']:8.2f} {q['tour_s']:7.2f} {q['mission_time_s']:9.0f} "
+                  f"{q['planning_s']:10.1f}")
+        inc = row["uncertainty_alpha1_select_s"]
+        print(f"  uncertainty selection at alpha 1: incremental {inc['incremental']} s, recomputing all gains "
+              f"(baseline) {inc['recompute all gains (baseline)']} s; "
+              f"planning <= {TARGET_PLANNING_S:.0f} s: {'met' if row['planning_target_met'] else 'NOT met'}")
+        cmp_ = row["comparison"]
+        times = list(next(iter(cmp_["rules"].values()))["reduction_pct_at"])
+        print(f"  comparison ({cmp_['seeds']} seeds, budget {cmp_['budget_s']:.0f} s, {cmp_['seconds']} s): "
+              f"reduction % at {', '.join(times)} s; 99 % coverage")
+        for rule, q in cmp_["rules"].items():
+            red = " ".join(f"{q['reduction_pct_at'][t]:6.2f}" for t in times)
+            t99 = "never" if q["t99_coverage_s"] is None else f"{q['t99_coverage_s']:.0f} s"
+            print(f"  {rule:22} {red}   {t99:>8} {q['t99_coverage_s_per_seed']}")
+    print(f"\nwrote {path}")
 
 
 if __name__ == "__main__":

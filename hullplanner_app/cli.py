@@ -101,8 +101,11 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
     plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
     plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
-    plan.add_argument("--alpha", type=float, default=1.0,
-                      help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
+    plan.add_argument("--alpha", default="1",
+                      help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of its value; 'fit' fits it "
+                           "against the GP's exact reductions (needs --cloud)")
+    plan.add_argument("--cloud", type=Path, help="the GP's measured points (cloud, survey or project): for --alpha "
+                                                 "fit, and the cost-aware rule's GP sighting model")
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
@@ -118,8 +121,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=int, default=3, help="independent runs per rule (roadmap and random picks)")
     ev.add_argument("--budget", type=float, default=1800.0, metavar="SECONDS", help="mission time each rule may use")
     ev.add_argument("--checkpoints", type=int, default=12, help="points per curve where the GP is re-run")
-    ev.add_argument("--alpha", type=float, default=1.0,
-                    help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
+    ev.add_argument("--alpha", default="1", help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of "
+                                                 "its value; 'fit' fits it against the GP's exact reductions")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
@@ -470,16 +473,38 @@ def _variance_for(mesh, path: Path | None):
     return values
 
 
+def _alpha(text: str) -> tuple[float, bool]:
+    """--alpha: a positive number, or 'fit' (then 1 until fitted)."""
+    if text.strip().lower() == "fit":
+        return 1.0, True
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise InputError(f"--alpha must be a positive number or 'fit', not {text!r}")
+    return value, False
+
+
 def cmd_plan(args) -> dict:
     from hullplanner_app.core.fileio import read_mesh
     from hullplanner_app.core.planner import PlanSettings, plan_mission
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
     mesh = read_mesh(args.mesh, units=args.units)
+    alpha, fit = _alpha(args.alpha)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
-                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=args.alpha, seed=args.seed)
-    plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings)
+                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit, seed=args.seed)
+    if fit and args.cloud is None:
+        raise InputError("--alpha fit needs --cloud, the GP's measured points")
+    gp_points = None
+    if args.cloud is not None:
+        from hullplanner_app.core.gpis import nearest_face_normals
+
+        points = _project_with_cloud(args.cloud, args.units, "plan with").kept_cloud().points
+        gp_points = (points, nearest_face_normals(mesh, points))
+    plan = plan_mission(mesh, _variance_for(mesh, args.variance), settings, gp_points=gp_points)
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
     if not args.json:
@@ -502,8 +527,9 @@ def cmd_evaluate(args) -> dict:
     if args.seeds < 1:
         raise InputError("--seeds must be at least 1")
     # exact-gain re-predicts only faces within 2 m of a candidate's view (the kernel is ~e^-4 there)
+    alpha, fit = _alpha(args.alpha)
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
-                                  checkpoints=args.checkpoints, alpha=args.alpha, influence_radius_m=2.0)
+                                  checkpoints=args.checkpoints, alpha=alpha, fit_alpha=fit, influence_radius_m=2.0)
     normals = gpis.nearest_face_normals(mesh, cloud.points)
     variance = gpis.UncertaintyModel(mesh, cloud.points).predict().variance
     executor = default_executor(args.workers)
@@ -512,8 +538,11 @@ def cmd_evaluate(args) -> dict:
                           out_dir=args.out)
     finally:
         executor.shutdown()
-    figures = {"rules": result["rules"], "files": result["files"], "seconds": result["seconds"]}
+    figures = {"rules": result["rules"], "alpha": result["alpha"], "alpha_fit": result["alpha_fit"],
+               "files": result["files"], "seconds": result["seconds"]}
     if not args.json:
+        if result["alpha_fit"]:
+            print(f"alpha fitted against the GP's exact reductions: {result['alpha']:.3g} (r2 {result['alpha_fit']['r2']:.2f})")
         for rule, r in result["rules"].items():
             t99 = "never" if r["t99_coverage_s"] is None else f"{r['t99_coverage_s']} s"
             print(f"{rule:12} 99 % coverage: {t99:>9}; reduction {r['reduction_pct_at']}")

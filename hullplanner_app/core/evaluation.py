@@ -37,7 +37,7 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -48,7 +48,8 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.mesh_quality import sample_surface
 from hullplanner_app.core.roadmap import Roadmap, RoadmapSettings, build_roadmap
-from hullplanner_app.core.view_selection import RULES, MissionCost, face_values, select_views
+from hullplanner_app.core.view_selection import (RULES, MissionCost, SightingModel, face_values, fit_alpha,
+                                                 select_views)
 from hullplanner_app.core.views import SonarViewModel
 
 Predict = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -146,6 +147,75 @@ class MeasuredVariance:
                                        self.centroids[q], self.normals[q]), np.float64)
 
 
+def sighting_model(mesh: TriangleMesh, predict: Predict, prior_points, prior_normals, points_per_m2: float,
+                   inspectable: np.ndarray | None = None, seed: int = 0, max_faces: int = 20_000,
+                   share_k: int = 16, w_space: float = 1.0) -> SightingModel:
+    """The cost-aware rule's gains as the GP predicts them (view_selection.SightingModel).
+
+    The GP runs twice at face centroids: on the prior points, and on the prior
+    points plus one layer of simulated measurements (``points_per_m2``) on every
+    ``inspectable`` face (default all), which is what seeing everything once adds.
+    From the two variances s_0 and s_1:
+
+    * precision per face: 1/s_1 - 1/s_0, what a sighting adds there;
+    * first-sighting gain: the drop a_g (s_0 - s_1) at every face g, inspectable or
+      not, shared among the ``share_k`` nearest inspectable faces with the GP's own
+      spatial kernel exp(-w_space d^2) as weights: the measurements on those faces
+      are what lowers g.
+
+    On large meshes the GP runs at a seeded sample of ``max_faces`` faces and every
+    face takes the values of its nearest sampled face. The layer is drawn apart
+    from the evaluation's measurements (another seed), so the model does not know
+    the points it is judged with."""
+    from scipy.spatial import cKDTree
+
+    prior_points = np.asarray(prior_points, np.float64).reshape(-1, 3)
+    prior_normals = np.asarray(prior_normals, np.float64).reshape(-1, 3)
+    n_faces = mesh.n_triangles
+    inspectable = np.ones(n_faces, bool) if inspectable is None else np.asarray(inspectable, bool)
+    if len(inspectable) != n_faces or not inspectable.any():
+        raise InputError("the sighting model needs an inspectable-face mask with at least one face")
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    normals = mesh.face_normals()
+    areas = mesh.face_areas()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7919]))
+    sample = (np.arange(n_faces) if n_faces <= max_faces
+              else np.sort(rng.choice(n_faces, size=max_faces, replace=False)))
+    layer_points, layer_faces = sample_surface(mesh, int(round(points_per_m2 * float(areas.sum()))),
+                                               seed=int(rng.integers(2 ** 31)))
+    keep = inspectable[layer_faces]
+    s0 = np.asarray(predict(prior_points, prior_normals, centroids[sample], normals[sample]), np.float64)
+    s1 = np.asarray(predict(np.vstack([prior_points, layer_points[keep]]),
+                            np.vstack([prior_normals, normals[layer_faces[keep]]]),
+                            centroids[sample], normals[sample]), np.float64)
+    s1 = np.minimum(s1, s0)  # more data never raises the variance (to round-off)
+    tiny = 1e-12
+    precision = 1.0 / np.maximum(s1, tiny) - 1.0 / np.maximum(s0, tiny)
+    drop = s0 - s1
+    if len(sample) < n_faces:
+        _, nearest = cKDTree(centroids[sample]).query(centroids)
+        precision, drop = precision[nearest], drop[nearest]
+    targets = np.flatnonzero(inspectable)
+    k = min(share_k, len(targets))
+    d, j = cKDTree(centroids[targets]).query(centroids, k=k)
+    d, j = d.reshape(n_faces, k), j.reshape(n_faces, k)
+    w = np.exp(-w_space * d ** 2)
+    w /= w.sum(axis=1, keepdims=True)
+    first = np.bincount(targets[j].ravel(), weights=((areas * drop)[:, None] * w).ravel(), minlength=n_faces)
+    return SightingModel(first, np.where(inspectable, precision, 0.0))
+
+
+def fit_alpha_measured(mesh: TriangleMesh, roadmap: Roadmap, predict: Predict, prior_points, prior_normals,
+                       points_per_m2: float = 150.0, seed: int = 0, runs: int = 3, steps: int = 12,
+                       influence_radius_m: float | None = 2.0) -> tuple[float, dict]:
+    """The published fit of the shortcut's alpha (view_selection.fit_alpha) against
+    the exact reductions of the GP ``predict`` with simulated measurements
+    (MeasuredVariance), each step re-predicting only the faces within
+    ``influence_radius_m`` of the view's faces."""
+    variance_fn = MeasuredVariance(mesh, predict, prior_points, prior_normals, points_per_m2, seed)
+    return fit_alpha(roadmap, variance_fn, runs=runs, steps=steps, seed=seed, influence_radius_m=influence_radius_m)
+
+
 # --- a simple tour ---------------------------------------------------------------
 
 def tsp_tour(points: np.ndarray, time_limit_s: float = 0.2) -> tuple[np.ndarray, float]:
@@ -166,7 +236,10 @@ class EvaluationSettings:
     """What to evaluate. ``max_mission_s``: each rule's selection budget (the curves'
     time span); ``checkpoints``: points per curve where the GP is re-run;
     ``report_times_s``: mission times for ``reduction_pct_at`` (default: 6 evenly
-    spaced up to the budget); ``points_per_m2``: measurement density."""
+    spaced up to the budget); ``points_per_m2``: measurement density;
+    ``fit_alpha``: fit the uncertainty rule's alpha on the first seed's roadmap
+    against the GP's exact reductions first (fit_alpha_measured) and use it instead
+    of ``alpha``."""
 
     rules: tuple[str, ...] = RULES
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -174,7 +247,8 @@ class EvaluationSettings:
     checkpoints: int = 12
     points_per_m2: float = 150.0
     alpha: float = 1.0
-    coverage_weight: float = 0.5
+    fit_alpha: bool = False
+    coverage_weight: float = 0.25
     cost: MissionCost = MissionCost()
     model: SonarViewModel = SonarViewModel()
     roadmap: RoadmapSettings = RoadmapSettings()
@@ -224,7 +298,8 @@ def run_rule(task: dict) -> dict:
                                        st.points_per_m2, seed)
     sel = select_views(roadmap, rule, task["variance"], budget_s=st.max_mission_s, alpha=st.alpha, cost=st.cost,
                        start_xyz=st.start_xyz, seed=seed, variance_fn=variance_fn,
-                       influence_radius_m=st.influence_radius_m, coverage_weight=st.coverage_weight)
+                       influence_radius_m=st.influence_radius_m, coverage_weight=st.coverage_weight,
+                       sighting=task.get("sighting"))
     pool = MeasurementPool(mesh, st.points_per_m2, seed)
     areas = mesh.face_areas()
     inspectable = roadmap.counts > 0
@@ -257,7 +332,7 @@ def run_rule(task: dict) -> dict:
     if len(reach):
         k99 = int(reach[0]) + 1
         t99 = _tour_time(roadmap.views[sel.order[:k99]], tour_fn, st.cost, st.start_xyz)
-    return {"rule": rule, "seed": seed, "rows": rows, "t99_coverage_s": t99, "views": n,
+    return {"rule": rule, "seed": seed, "alpha": sel.alpha, "rows": rows, "t99_coverage_s": t99, "views": n,
             "stop_reason": sel.stop_reason, "selection_s": sel.seconds, "seconds": time.perf_counter() - started}
 
 
@@ -391,16 +466,26 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
                    for s in settings.seeds if s not in roadmaps}
         for s, f in futures.items():
             roadmaps[s] = f.result()
+        alpha_fit = None
+        if settings.fit_alpha and "uncertainty" in settings.rules:  # the only rule alpha defines
+            alpha, alpha_fit = fit_alpha_measured(mesh, roadmaps[settings.seeds[0]], predict, prior_points,
+                                                  prior_normals, settings.points_per_m2, settings.seeds[0],
+                                                  influence_radius_m=settings.influence_radius_m)
+            settings = replace(settings, alpha=alpha, fit_alpha=False)
+        sighting = None
+        if "cost-aware" in settings.rules:  # faces any seed's roadmap sees are inspectable
+            inspectable = np.logical_or.reduce([roadmaps[s].counts > 0 for s in settings.seeds])
+            sighting = sighting_model(mesh, predict, prior_points, prior_normals, settings.points_per_m2, inspectable)
         base = {"mesh": mesh, "predict": predict, "prior_points": prior_points, "prior_normals": prior_normals,
                 "query_points": query_points, "query_normals": query_normals, "variance_before": variance_before,
-                "variance": variance, "settings": settings, "tour_fn": tour_fn}
+                "variance": variance, "settings": settings, "tour_fn": tour_fn, "sighting": sighting}
         jobs = [executor.submit(run_rule, {**base, "roadmap": roadmaps[s], "rule": rule, "seed": s})
                 for s in settings.seeds for rule in settings.rules]
         runs = [j.result() for j in jobs]
     finally:
         if own:
             executor.shutdown()
-    summary = {"rules": summarise(runs, settings), "runs": runs,
+    summary = {"rules": summarise(runs, settings), "runs": runs, "alpha": settings.alpha, "alpha_fit": alpha_fit,
                "roadmaps": {str(s): roadmaps[s].summary() for s in settings.seeds}, "files": []}
     if out_dir is not None:
         folder = Path(out_dir)
@@ -408,7 +493,7 @@ def evaluate(mesh: TriangleMesh, predict: Predict, prior_points: np.ndarray, pri
         files = [write_csv(runs, folder / "curves.csv"), *plot_curves(runs, settings, folder)]
         summary["files"] = [str(p) for p in files]
         with atomic_write(folder / "summary.json", "w") as handle:
-            json.dump({"rules": summary["rules"], "roadmaps": summary["roadmaps"],
+            json.dump({"rules": summary["rules"], "roadmaps": summary["roadmaps"], "alpha_fit": alpha_fit,
                        "settings": _settings_dict(settings)}, handle, indent=2)
         summary["files"].append(str(folder / "summary.json"))
     summary["seconds"] = round(time.perf_counter() - started, 2)
@@ -430,8 +515,6 @@ def mesh_query_points(mesh: TriangleMesh, max_points: int = 20_000, seed: int = 
 
 
 def _with_seed(settings: RoadmapSettings, seed: int) -> RoadmapSettings:
-    from dataclasses import replace
-
     return replace(settings, seed=int(seed))
 
 

@@ -42,6 +42,8 @@ class PlanSettings:
     scan_s: float = 5.0
     speed_m_s: float = 0.25
     alpha: float = 1.0
+    fit_alpha: bool = False  # uncertainty rule: fit alpha against the GP's exact reductions (needs the points)
+    sighting_points_per_m2: float = 150.0  # measurement density of a sighting (alpha fit, cost-aware model)
     tsp_time_limit_s: float = 1.0
     rrt_time_limit_s: float = 1.0
     seed: int = 0
@@ -92,11 +94,15 @@ class Plan:
 
 
 def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: PlanSettings,
-                 emit: Callable = _no_emit, cancel=None) -> Plan:
+                 emit: Callable = _no_emit, cancel=None, gp_points=None) -> Plan:
     """Roadmap, selection by ``settings.rule``, tour and mission over ``mesh``.
 
     ``variance`` per vertex or per face (the GP's, core/gpis.py) drives the
-    uncertainty rules; None counts every face alike. ``emit("progress", fraction,
+    uncertainty rules; None counts every face alike. ``gp_points``: the GP's
+    measured points and normals (two (N, 3) arrays), needed for
+    ``settings.fit_alpha``; with them the cost-aware rule takes the GP's own
+    sighting model (evaluation.sighting_model), without them
+    view_selection.SightingModel.from_variance. ``emit("progress", fraction,
     message)`` reports; ``cancel`` (callable or Event) stops the tour search.
     """
     from hullplanner_app.core.mission import Mission, Sonar, Vehicle
@@ -112,6 +118,8 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
                          "(or choose the coverage or random rule)")
     if settings.rule == "exact-gain":
         raise InputError("the exact-gain rule needs the GP itself; use `hullplanner evaluate` for it")
+    if settings.fit_alpha and gp_points is None:
+        raise InputError("fitting alpha needs the GP's measured points: give the cloud the variance came from")
     started = time.perf_counter()
     figures: dict = {"rule": settings.rule}
     emit("progress", 0.0, "Sampling feasible views (roadmap)")
@@ -122,10 +130,25 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     emit("progress", 0.4, f"Selecting views ({settings.rule})")
     cost = MissionCost(settings.scan_s, settings.speed_m_s)
     values = face_values(mesh, variance) if variance is not None else None
+    alpha, sighting = settings.alpha, None
+    if gp_points is not None and settings.rule in ("uncertainty", "cost-aware"):
+        from hullplanner_app.core.evaluation import fit_alpha_measured, sighting_model
+
+        points, normals = (np.asarray(a, np.float64).reshape(-1, 3) for a in gp_points)
+        if settings.rule == "uncertainty" and settings.fit_alpha:
+            emit("progress", 0.3, "Fitting alpha against the GP's exact reductions")
+            alpha, fit = fit_alpha_measured(mesh, roadmap, gpis_variance, points, normals,
+                                            settings.sighting_points_per_m2, settings.seed)
+            figures["alpha_fit"] = fit
+        elif settings.rule == "cost-aware":
+            emit("progress", 0.3, "The GP's sighting model")
+            sighting = sighting_model(mesh, gpis_variance, points, normals, settings.sighting_points_per_m2,
+                                      roadmap.counts > 0, settings.seed)
     selection = select_views(roadmap, settings.rule, values, n_views=settings.n_views, budget_s=settings.budget_s,
-                             min_gain_fraction=settings.min_gain_fraction, alpha=settings.alpha, cost=cost,
-                             seed=settings.seed)
+                             min_gain_fraction=settings.min_gain_fraction, alpha=alpha, cost=cost,
+                             seed=settings.seed, sighting=sighting)
     figures["selection"] = selection.summary()
+    figures["alpha"] = alpha
     views = selection.views(roadmap)
     if len(views) == 0:
         raise InputError("no view was selected: loosen the stop (more views or a longer budget)")

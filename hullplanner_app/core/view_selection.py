@@ -12,13 +12,21 @@ Rules (already chosen views are never picked again):
   sum over the faces it sees of a_f * s_f * exp(-v_f / alpha) * (1 - exp(-1/alpha)).
   The objective is J_avg (area-weighted variance), so gains are in m^2 x variance.
 * ``random``: uniform among the views not yet chosen.
-* ``cost-aware``: the expected gain divided by the mission seconds the view adds
-  (scan time + the travel it adds by cheapest insertion into the current tour,
-  straight-line at the vehicle's speed). The tour module refines the tour later.
-  The gain mixes the uncertainty shortcut's reduction and the new area, each as a
-  fraction of its total (``coverage_weight``, default 0.5): with the reduction
-  alone it covered the last faces late (Nantucket, stand-in GP, fitted alpha:
-  99 % coverage at 431 s against 343 s for the coverage rule; mixed: 327 s).
+* ``cost-aware``: the expected reduction of J_avg divided by the mission seconds
+  the view adds (scan time + the travel it adds by cheapest insertion into the
+  current tour, straight-line at the vehicle's speed). The tour module refines the
+  tour later. The expected reduction is not the shortcut's but the GP's own
+  sighting model (``SightingModel``): the first sighting of a face removes what
+  the GP predicts one layer of measurements removes there and around it (the
+  coverage term: once seen, an uncertain face is worth less than an unseen
+  well-known one, so the rule covers), and a face seen again still pays what the
+  precision-additive model says a repeat removes (``sighting_variance``).
+  ``coverage_weight`` (default 0.25) mixes in the new area, valued at the initial
+  J_avg times its share of the mesh area: inspection also has to see every face, and the GP alone says the
+  last, well-surveyed faces are barely worth a visit (Nantucket, real GP, 2 seeds:
+  with weight 0 the rule has the most reduction, 42.0 % at 150 s, but reaches
+  99 % coverage at 630 s; with 0.25, 40.0 % and 320 s; the coverage rule 36.0 %
+  and 334 s).
 * ``exact-gain``: greedy on the true reduction of J_avg computed by a variance
   callable (the GP), evaluated lazily: reduction of variance is submodular, so a
   view's gain from an earlier round bounds its gain now, and only views whose bound
@@ -198,6 +206,63 @@ class _FaceNeighbourhood:
         return np.sort(self.order[idx])
 
 
+def sighting_variance(variance: np.ndarray, precision: np.ndarray | float, sightings: np.ndarray) -> np.ndarray:
+    """Variance of faces after ``sightings`` views saw them, by the precision-additive
+    sighting model: each sighting adds ``precision`` (1 / variance) to a face, as n
+    independent measurements of a Gaussian do, so s_v = s_0 / (1 + v s_0 beta).
+
+    For a GP this is exact for repeated measurements at one place and close for a
+    sonar view, which measures a patch densely: it keeps the GP's variance floor
+    and, unlike exp(-v/alpha), reduces a face by what it still has to lose."""
+    s0 = np.asarray(variance, np.float64)
+    return s0 / (1.0 + np.asarray(sightings, np.float64) * s0 * precision)
+
+
+@dataclass(frozen=True)
+class SightingModel:
+    """What one more sighting of a face removes from J_avg (m^2 x variance), as the
+    GP predicts it: the cost-aware rule's gain.
+
+    ``first_gain`` (F,): what the first sighting of each face removes, the face's
+    own drop and its share of the drop around it (the kernel reaches ~1 m, so
+    measuring plating next to an unseeable deck or gap lowers their variance too;
+    on the Nantucket stern 39 % of J_avg sits on faces no view sees).
+    ``precision`` (F,): 1 / variance a sighting adds to the face; a face seen
+    c >= 1 times gains a_f (s_c - s_{c+1}) by ``sighting_variance``.
+    evaluation.sighting_model computes both with the GP; ``from_variance`` is the
+    GP-free fallback."""
+
+    first_gain: np.ndarray
+    precision: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("first_gain", "precision"):
+            a = np.asarray(getattr(self, name), np.float64)
+            if a.ndim != 1 or not np.isfinite(a).all() or (a < 0).any():
+                raise InputError(f"the sighting model's {name.replace('_', ' ')} must be finite, not negative, "
+                                 "one value per face")
+            object.__setattr__(self, name, a)
+
+    @classmethod
+    def from_variance(cls, areas: np.ndarray, variance: np.ndarray) -> "SightingModel":
+        """Without the GP: one sighting measures a face as well as the survey measured
+        its best-measured faces (precision 1 / the 1st percentile of the variance),
+        and the first sighting removes the face's own drop only."""
+        s = np.asarray(variance, np.float64)
+        positive = s[s > 0]
+        floor = float(np.percentile(positive, 1.0)) if len(positive) else 1.0
+        precision = np.full(len(s), 1.0 / max(floor, 1e-12))
+        return cls(np.asarray(areas, np.float64) * (s - sighting_variance(s, precision, 1)), precision)
+
+    def gains(self, areas: np.ndarray, variance: np.ndarray, sightings: np.ndarray, faces=slice(None)) -> np.ndarray:
+        """What one more sighting removes (m^2 x variance) at ``faces`` (areas and
+        variance of all faces, ``sightings`` of those faces so far)."""
+        c = np.asarray(sightings)
+        a, s, b = areas[faces], variance[faces], self.precision[faces]
+        repeat = a * (sighting_variance(s, b, c) - sighting_variance(s, b, c + 1))
+        return np.where(c == 0, self.first_gain[faces], repeat)
+
+
 def _check_stops(n_views, budget_s, min_gain_fraction, n_candidates):
     if n_views is not None and n_views < 0:
         raise InputError(f"the number of views must not be negative, not {n_views}")
@@ -215,16 +280,18 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
                  cost: MissionCost = MissionCost(), start_xyz=None, chosen=(), exclude=(),
                  seed: int = 0, variance_fn: VarianceFn | None = None,
                  influence_radius_m: float | None = None, lazy: bool = True,
-                 coverage_weight: float = 0.5) -> Selection:
+                 coverage_weight: float = 0.25,
+                 sighting: "SightingModel | None" = None) -> Selection:
     """Pick views from ``roadmap`` by ``rule`` (one of RULES) until a stop is met.
 
     ``variance``: initial variance per face (or per vertex; None: 1 everywhere) for
     the shortcut rules. ``chosen``: views already in the mission (they count as
     seen and are in the tour, never picked again); ``exclude``: views never to pick.
     ``exact-gain`` needs ``variance_fn`` (see the module docstring).
-    ``coverage_weight`` (cost-aware only, 0 to 1): the gain mixes the shortcut's
-    reduction and the new area, each as a fraction of its total, so that the rule
-    also covers quickly."""
+    ``sighting`` (cost-aware only): the GP's SightingModel
+    (evaluation.sighting_model); None: ``SightingModel.from_variance``. ``coverage_weight`` (cost-aware only, 0
+    to 1): mix the new area into the gain (weight w: (1 - w) x the model's gain +
+    w x J0 x new area / mesh area)."""
     started = time.perf_counter()
     if rule not in RULES:
         raise InputError(f"unknown selection rule {rule!r}; choose one of {', '.join(RULES)}")
@@ -254,11 +321,18 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     j0 = float(value0.sum())
 
     total_area = float(areas.sum())
+    if rule == "cost-aware":
+        model = SightingModel.from_variance(areas, s) if sighting is None else sighting
+        if len(model.first_gain) != n_faces or len(model.precision) != n_faces:
+            raise InputError(f"the sighting model has {len(model.first_gain)} faces, the roadmap {n_faces}")
 
     def weights(c: np.ndarray, faces=slice(None)) -> np.ndarray:
         if rule == "coverage":
             return areas[faces] * (c == 0)
-        w = value0[faces] * np.exp(-c / alpha) * (1 - shrink)
+        if rule == "cost-aware":
+            w = model.gains(areas, s, c, faces)
+        else:
+            w = value0[faces] * np.exp(-c / alpha) * (1 - shrink)
         if rule == "cost-aware" and coverage_weight > 0:
             # both objectives as fractions of their totals, in units of J0
             w = (1 - coverage_weight) * w + coverage_weight * j0 * areas[faces] * (c == 0) / total_area
@@ -377,8 +451,11 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
             break
         # commit the pick
         faces = seen.indices[seen.indptr[pick]:seen.indptr[pick + 1]]
-        shortcut = float((value0[faces] * np.exp(-counts[faces] / alpha) * (1 - shrink)).sum())
         old_w = weights(counts[faces], faces)
+        if rule == "cost-aware":  # the sighting model's reduction
+            shortcut = float(model.gains(areas, s, counts[faces], faces).sum())
+        else:
+            shortcut = float((value0[faces] * np.exp(-counts[faces] / alpha) * (1 - shrink)).sum())
         counts[faces] += 1
         gains += seen_csc[:, faces] @ (weights(counts[faces], faces) - old_w)
         available[pick] = False

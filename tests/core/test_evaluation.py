@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.evaluation import (EvaluationSettings, MeasurementPool, coverage_pct, evaluate,
-                                             tsp_tour, reduction_pct)
+                                             reduction_pct, sighting_model, tsp_tour)
 from hullplanner_app.core.mesh_quality import distance_to, sample_surface
 from hullplanner_app.core.roadmap import RoadmapSettings
 from tests.core.planning_fixtures import exact_gp_variance, sphere
@@ -104,6 +104,38 @@ def test_uncertainty_rule_reduces_more_than_coverage_after_full_coverage(ball):
     with ThreadPoolExecutor(1) as pool:
         rules = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings, executor=pool)["rules"]
     assert rules["uncertainty"]["reduction_pct_at"]["600"] > rules["coverage"]["reduction_pct_at"]["600"]
+
+
+def test_evaluate_fits_alpha_and_runs_the_uncertainty_rule_with_it(ball):
+    mesh, pts, nrm = ball
+    from hullplanner_app.core.planner import gpis_variance  # the app's GP: the fit needs ~70 predictions
+
+    settings = _settings(rules=("coverage", "uncertainty"), seeds=(0,), checkpoints=2, max_mission_s=150.0,
+                         fit_alpha=True, points_per_m2=5.0)
+    with ThreadPoolExecutor(1) as pool:
+        result = evaluate(mesh, gpis_variance, pts, nrm, settings=settings, executor=pool)
+    fitted = result["alpha_fit"]["alpha"]
+    assert result["alpha"] == fitted and fitted != settings.alpha
+    assert result["alpha_fit"]["samples"] > 0
+    assert all(run["alpha"] == fitted for run in result["runs"])
+
+
+def test_sighting_model_credits_what_unseeable_faces_lose_to_the_seeable_faces_next_to_them():
+    from tests.core.planning_fixtures import plate
+
+    mesh = plate((0.0, 0.0, -5.0), normal_axis=2, half_m=2.0, n=8)  # 4 m x 4 m, no prior data: variance 1
+    x = mesh.vertices[mesh.faces].mean(axis=1)[:, 0]
+    inspectable = x < 0  # no view sees the half x > 0
+    none = np.zeros((0, 3))
+    model = sighting_model(mesh, exact_gp_variance, none, none, 20.0, inspectable)
+    gain = model.first_gain / mesh.face_areas()
+    assert (model.first_gain[~inspectable] == 0).all() and (model.precision[~inspectable] == 0).all()
+    assert (model.precision[inspectable] > 0).all()
+    # measuring next to the unseeable half also lowers its variance: those faces get the credit
+    assert gain[inspectable & (x > -0.5)].mean() > 1.5 * gain[inspectable & (x < -1.5)].mean()
+    # nothing is lost or made up: the credits add up to what seeing the inspectable half once removes
+    layer_free = sighting_model(mesh, exact_gp_variance, none, none, 20.0, inspectable, share_k=1)
+    assert model.first_gain.sum() == pytest.approx(layer_free.first_gain.sum(), rel=1e-9)
 
 
 @pytest.mark.slow

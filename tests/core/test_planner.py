@@ -105,3 +105,38 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
         assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance
     for name in ("curves.csv", "reduction.png", "coverage.png", "summary.json"):
         assert (out / name).stat().st_size > 0
+
+
+def test_plan_fits_alpha_against_the_gp_and_selects_with_it():
+    from hullplanner_app.core import gpis
+    from hullplanner_app.core.mesh_quality import sample_surface
+    from tests.core.planning_fixtures import sphere
+
+    mesh = sphere(1.0, (0, 0, -5), 8)
+    port = mesh.vertices[mesh.faces].mean(axis=1)[:, 0] < 0  # the survey saw the port half only
+    points, face = sample_surface(mesh, 400, seed=1, face_mask=port)
+    normals = mesh.face_normals()[face]
+    variance = gpis.UncertaintyModel(mesh, points, normals).predict().variance
+    settings = PlanSettings(rule="uncertainty", n_views=4, clearance_m=0.8, fit_alpha=True,
+                            sighting_points_per_m2=5.0)
+    plan = plan_mission(mesh, variance, settings, gp_points=(points, normals))
+    fitted = plan.figures["alpha_fit"]["alpha"]
+    assert fitted != settings.alpha and plan.figures["alpha_fit"]["samples"] > 0
+    assert plan.figures["alpha"] == fitted and plan.selection.alpha == fitted  # the selection used it
+    with pytest.raises(InputError, match="itting alpha needs the GP's measured points"):
+        plan_mission(mesh, variance, settings)
+    # the cost-aware rule takes the GP's sighting model from the same points and goes to the unseen side
+    aware = plan_mission(mesh, variance, PlanSettings(rule="cost-aware", n_views=3, clearance_m=0.8),
+                         gp_points=(points, normals))
+    assert np.mean([s.position_m[0] > 0 for s in aware.mission.stations]) > 0.5
+
+
+def test_plan_and_evaluate_refuse_a_bad_alpha_in_one_sentence(small_stern, tmp_path, capsys):
+    _, path = small_stern
+    out = str(tmp_path / "m.json")
+    assert main(["plan", str(path), "--method", "coverage", "--views", "3", "--alpha", "fit", "-o", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--alpha fit needs --cloud" in err and len(err.splitlines()) == 1
+    assert main(["plan", str(path), "--method", "coverage", "--views", "3", "--alpha", "-2", "-o", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "positive number or 'fit'" in err and len(err.splitlines()) == 1

@@ -10,7 +10,8 @@ from scipy import sparse
 
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.roadmap import Roadmap, RoadmapSettings, build_roadmap
-from hullplanner_app.core.view_selection import RULES, MissionCost, fit_alpha, select_views
+from hullplanner_app.core.view_selection import (RULES, MissionCost, SightingModel, fit_alpha, select_views,
+                                                 sighting_variance)
 from hullplanner_app.core.views import SonarViewModel
 from tests.core.planning_fixtures import exact_gp_variance, sphere
 
@@ -205,14 +206,57 @@ def test_plan_views_takes_vertex_variance_and_a_budget():
         plan_views(mesh, "uncertainty", np.ones(5), roadmap=roadmap)
 
 
-def test_cost_aware_coverage_weight_trades_reduction_for_new_area():
-    # view 1 re-sees the uncertain faces view 0 saw; view 2 sees new but well-known faces
+def test_cost_aware_picks_the_cheaper_view_when_gains_are_equal():
+    # views 1 and 2 see the same area at the same variance; view 1 is 3 m from the chosen view, view 2 is 8 m
+    roadmap = _synthetic([[0, 0, -3], [3, 0, -3], [0, 8, -3]], [np.arange(0, 10), np.arange(10, 20), np.arange(20, 30)],
+                         30)
+    variance = np.r_[np.full(10, 0.5), np.full(20, 0.2)]
+    sel = select_views(roadmap, "cost-aware", variance, n_views=1, chosen=[0])
+    assert sel.order.tolist() == [1]
+    # with the travel cost of the current tour, not just the scan time
+    assert sel.mission_time_s[0] == pytest.approx(2 * 5.0 + 2 * 3.0 / 0.25)
+
+
+def test_cost_aware_gp_sighting_model_prefers_an_unseen_face_to_a_revisit():
+    # view 1 re-sees the uncertain faces view 0 saw; view 2 sees new faces that the survey knows well
     roadmap = _synthetic([[0, 0, -3], [2, 0, -3], [-2, 0, -3]],
                          [np.arange(0, 10), np.arange(0, 10), np.arange(10, 20)], 20)
-    variance = np.r_[np.ones(10), np.full(10, 0.01)]
-    pure = select_views(roadmap, "cost-aware", variance, n_views=1, chosen=[0], coverage_weight=0.0)
-    covering = select_views(roadmap, "cost-aware", variance, n_views=1, chosen=[0], coverage_weight=1.0)
-    assert pure.order.tolist() == [1]
-    assert covering.order.tolist() == [2]
+    areas = np.ones(20)
+    precision = np.full(20, 1000.0)  # a sighting leaves a variance of about 1e-3
+
+    def model(variance):
+        return SightingModel(areas * (variance - sighting_variance(variance, precision, 1)), precision)
+
+    known = np.r_[np.ones(10), np.full(10, 0.01)]
+    # the published shortcut at alpha 1: a face seen once keeps e^-1 of its value, so it revisits
+    assert select_views(roadmap, "uncertainty", known, n_views=1, chosen=[0], alpha=1.0).order.tolist() == [1]
+    # the GP's sighting model: after one sighting the uncertain faces are at the floor, and new faces pay more
+    assert select_views(roadmap, "cost-aware", known, n_views=1, chosen=[0], coverage_weight=0.0,
+                        sighting=model(known)).order.tolist() == [2]
+    # when the new faces are already at the floor the model revisits; the coverage weight still covers
+    floor = np.r_[np.ones(10), np.full(10, 1e-4)]
+    assert select_views(roadmap, "cost-aware", floor, n_views=1, chosen=[0], coverage_weight=0.0,
+                        sighting=model(floor)).order.tolist() == [1]
+    assert select_views(roadmap, "cost-aware", floor, n_views=1, chosen=[0], coverage_weight=1.0,
+                        sighting=model(floor)).order.tolist() == [2]
     with pytest.raises(InputError, match="coverage weight"):
-        select_views(roadmap, "cost-aware", variance, coverage_weight=1.5)
+        select_views(roadmap, "cost-aware", known, coverage_weight=1.5)
+
+
+def test_sighting_model_gains_and_bad_input():
+    variance = np.array([1.0, 0.1, 0.01])
+    areas = np.array([1.0, 2.0, 0.5])
+    model = SightingModel.from_variance(areas, variance)
+    beta = model.precision
+    np.testing.assert_allclose(model.gains(areas, variance, np.zeros(3, int)),
+                               areas * (variance - variance / (1 + variance * beta)))
+    two = np.full(3, 2)
+    np.testing.assert_allclose(model.gains(areas, variance, two),
+                               areas * (sighting_variance(variance, beta, 2) - sighting_variance(variance, beta, 3)))
+    # more sightings never remove more than fewer did (diminishing returns)
+    assert (model.gains(areas, variance, two) < model.gains(areas, variance, np.ones(3, int))).all()
+    with pytest.raises(InputError, match="not negative"):
+        SightingModel(np.array([1.0, -1.0]), np.ones(2))
+    roadmap = _synthetic([[0, 0, -3]], [np.array([0])], 1)
+    with pytest.raises(InputError, match="sighting model has 3 faces"):
+        select_views(roadmap, "cost-aware", np.ones(1), n_views=1, sighting=model)
