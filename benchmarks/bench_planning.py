@@ -139,7 +139,8 @@ def timings(preset: str, data: dict, quick: bool) -> tuple[dict, dict]:
     t = time.perf_counter()
     alpha, fit = fit_alpha_measured(mesh, roadmap, gpis_variance, data["points"], data["normals"],
                                     runs=2 if quick else 3, steps=6 if quick else 12)
-    row["alpha_fit"] = {**{k: v for k, v in fit.items() if k != "history"}, "seconds": round(time.perf_counter() - t, 1)}
+    row["alpha_fit"] = {**{k: v for k, v in fit.items() if k != "history"},
+                        "seconds": round(time.perf_counter() - t, 1)}
     t = time.perf_counter()
     sighting = sighting_model(mesh, gpis_variance, data["points"], data["normals"], 150.0, roadmap.counts > 0)
     row["sighting_model_s"] = round(time.perf_counter() - t, 2)

@@ -542,7 +542,8 @@ def cmd_evaluate(args) -> dict:
                "files": result["files"], "seconds": result["seconds"]}
     if not args.json:
         if result["alpha_fit"]:
-            print(f"alpha fitted against the GP's exact reductions: {result['alpha']:.3g} (r2 {result['alpha_fit']['r2']:.2f})")
+            print(f"alpha fitted against the GP's exact reductions: {result['alpha']:.3g} "
+                  f"(r2 {result['alpha_fit']['r2']:.2f})")
         for rule, r in result["rules"].items():
             t99 = "never" if r["t99_coverage_s"] is None else f"{r['t99_coverage_s']} s"
             print(f"{rule:12} 99 % coverage: {t99:>9}; reduction {r['reduction_pct_at']}")

@@ -22,11 +22,11 @@ Rules (already chosen views are never picked again):
   well-known one, so the rule covers), and a face seen again still pays what the
   precision-additive model says a repeat removes (``sighting_variance``).
   ``coverage_weight`` (default 0.25) mixes in the new area, valued at the initial
-  J_avg times its share of the mesh area: inspection also has to see every face, and the GP alone says the
-  last, well-surveyed faces are barely worth a visit (Nantucket, real GP, 2 seeds:
-  with weight 0 the rule has the most reduction, 42.0 % at 150 s, but reaches
-  99 % coverage at 630 s; with 0.25, 40.0 % and 320 s; the coverage rule 36.0 %
-  and 334 s).
+  J_avg times its share of the mesh area: inspection also has to see every face,
+  and the GP alone says the last, well-surveyed faces are barely worth a visit
+  (Nantucket, real GP, 2 seeds: with weight 0 the rule has the most reduction,
+  42.0 % at 150 s, but reaches 99 % coverage at 630 s; with 0.25, 40.0 % and
+  320 s; the coverage rule 36.0 % and 334 s).
 * ``exact-gain``: greedy on the true reduction of J_avg computed by a variance
   callable (the GP), evaluated lazily: reduction of variance is submodular, so a
   view's gain from an earlier round bounds its gain now, and only views whose bound
@@ -87,7 +87,7 @@ class Selection:
     ``order``: roadmap view indices; ``gains``: the rule's expected gain of each pick
     (area for coverage, m^2 x variance otherwise, the exact reduction for exact-gain;
     NaN for random); ``expected_reduction_pct``: cumulative expected reduction of
-    J_avg by the shortcut (exact for exact-gain), percent of its initial value;
+    J_avg by the shortcut (the sighting model for cost-aware, exact for exact-gain), percent of its initial value;
     ``mission_time_s``: estimated mission time after each pick; ``tour``: the
     cheapest-insertion tour over ``order`` (positions into ``order``), ``tour_length_m``
     the closed length of the whole insertion tour, which also passes the start and
@@ -288,10 +288,10 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     the shortcut rules. ``chosen``: views already in the mission (they count as
     seen and are in the tour, never picked again); ``exclude``: views never to pick.
     ``exact-gain`` needs ``variance_fn`` (see the module docstring).
-    ``sighting`` (cost-aware only): the GP's SightingModel
-    (evaluation.sighting_model); None: ``SightingModel.from_variance``. ``coverage_weight`` (cost-aware only, 0
-    to 1): mix the new area into the gain (weight w: (1 - w) x the model's gain +
-    w x J0 x new area / mesh area)."""
+    ``sighting`` (cost-aware only): the GP's SightingModel (evaluation.sighting_model);
+    None: ``SightingModel.from_variance``. ``coverage_weight`` (cost-aware only, 0
+    to 1): mix the new area into the gain, (1 - w) x the model's gain +
+    w x J0 x new area / mesh area."""
     started = time.perf_counter()
     if rule not in RULES:
         raise InputError(f"unknown selection rule {rule!r}; choose one of {', '.join(RULES)}")
@@ -334,7 +334,7 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
         else:
             w = value0[faces] * np.exp(-c / alpha) * (1 - shrink)
         if rule == "cost-aware" and coverage_weight > 0:
-            # both objectives as fractions of their totals, in units of J0
+            # new area valued at J0 per mesh area
             w = (1 - coverage_weight) * w + coverage_weight * j0 * areas[faces] * (c == 0) / total_area
         return w
 

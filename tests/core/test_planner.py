@@ -97,9 +97,11 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
     write_cloud(cloud_path, PointCloud(points))
     out = tmp_path / "evaluation"
     assert main(["evaluate", str(path), str(cloud_path), "--methods", "coverage,random", "--seeds", "1",
-                 "--budget", "300", "--checkpoints", "3", "--workers", "1", "--out", str(out), "--json"]) == 0
+                 "--budget", "300", "--checkpoints", "3", "--workers", "1", "--alpha", "fit", "--out", str(out),
+                 "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(figures["rules"]) == {"coverage", "random"}
+    assert figures["alpha_fit"] is None and figures["alpha"] == 1.0  # alpha defines neither rule: nothing fitted
     for rule in figures["rules"].values():
         assert "t99_coverage_s" in rule and rule["reduction_pct_at"]
         assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance
