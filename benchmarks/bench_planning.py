@@ -216,12 +216,10 @@ def compare(preset: str, data: dict, roadmap0, alpha: float, seeds: int, quick: 
         executor.shutdown()
     rules = dict(fitted["rules"])
     rules["uncertainty, alpha 1"] = alpha1["rules"]["uncertainty"]
+    for q in rules.values():  # one figure for "reduction per mission second": the mean over the report times
+        q["mean_reduction_pct"] = round(float(np.mean(list(q["reduction_pct_at"].values()))), 3)
     return {"alpha": alpha, "seeds": seeds, "budget_s": budget, "rules": rules, "files": fitted["files"],
             "seconds": round(fitted_s + alpha1_s, 1)}
-
-
-def per_second(rule: dict) -> dict:
-    return {t: round(v / float(t), 4) for t, v in rule["reduction_pct_at"].items()}
 
 
 def main() -> None:
@@ -262,11 +260,11 @@ def main() -> None:
         cmp_ = row["comparison"]
         times = list(next(iter(cmp_["rules"].values()))["reduction_pct_at"])
         print(f"  comparison ({cmp_['seeds']} seeds, budget {cmp_['budget_s']:.0f} s, {cmp_['seconds']} s): "
-              f"reduction % at {', '.join(times)} s; 99 % coverage")
+              f"reduction % at {', '.join(times)} s, their mean; 99 % coverage")
         for rule, q in cmp_["rules"].items():
             red = " ".join(f"{q['reduction_pct_at'][t]:6.2f}" for t in times)
             t99 = "never" if q["t99_coverage_s"] is None else f"{q['t99_coverage_s']:.0f} s"
-            print(f"  {rule:22} {red}   {t99:>8} {q['t99_coverage_s_per_seed']}")
+            print(f"  {rule:22} {red}  {q['mean_reduction_pct']:6.2f}  {t99:>8} {q['t99_coverage_s_per_seed']}")
     print(f"\nwrote {path}")
 
 
