@@ -508,7 +508,8 @@ def cmd_plan(args) -> dict:
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
     if not args.json:
-        print(f"{figures['views']} views by the {args.method} rule: {figures['path_length_m']} m, "
+        fitted = f" (alpha fitted: {figures['alpha']:.3g})" if "alpha_fit" in figures else ""
+        print(f"{figures['views']} views by the {args.method} rule{fitted}: {figures['path_length_m']} m, "
               f"{figures['mission_time_s']} s, coverage {figures['coverage_pct']} %; wrote {args.out}")
     return figures
 
