@@ -28,7 +28,7 @@ fitting), random and cost-aware; reduction at checkpoints and mission seconds to
 99 % coverage per rule. Curves and summaries go to benchmarks/results/planning_<preset>/,
 all figures to benchmarks/results/planning.json.
 
-    .venv/bin/python benchmarks/bench_planning.py [--presets nantucket,curtiss] [--seeds 2] [--quick]
+    .venv/bin/python benchmarks/bench_planning.py [--presets nantucket,curtiss] [--seeds 2] [--quick] [--alpha A]
 """
 
 from __future__ import annotations
@@ -55,8 +55,9 @@ from hullplanner_app.core.tsp import ensure_compiled  # noqa: E402
 from hullplanner_app.core.view_selection import MissionCost, face_values, select_views  # noqa: E402
 from hullplanner_app.core.views import FaceGrid, VisibilityEngine  # noqa: E402
 
-BUDGET_S = {"nantucket": 900.0, "curtiss": 3600.0}
-REPORT_S = {"nantucket": (150, 300, 450, 600, 900), "curtiss": (600, 1200, 1800, 2400, 3600)}
+# budgets past the coverage rule's 99 % (Nantucket ~330 s, Curtiss ~1000 s): the reduction saturates after it
+BUDGET_S = {"nantucket": 900.0, "curtiss": 1500.0}
+REPORT_S = {"nantucket": (150, 300, 450, 600, 900), "curtiss": (150, 300, 600, 900, 1200, 1500)}
 TARGET_PLANNING_S = 60.0
 SURVEY_SEED = 21
 
@@ -111,7 +112,7 @@ def inputs(preset: str) -> dict:
             "inputs_s": round(prep_s, 1), "gp_s": round(time.perf_counter() - t, 2)}
 
 
-def timings(preset: str, data: dict, quick: bool) -> tuple[dict, dict]:
+def timings(preset: str, data: dict, quick: bool, alpha: float | None = None) -> tuple[dict, dict]:
     """Planning times at seed 0; returns the row and the roadmap for the evaluation."""
     mesh, cost = data["mesh"], MissionCost()
     budget = BUDGET_S[preset]
@@ -136,11 +137,14 @@ def timings(preset: str, data: dict, quick: bool) -> tuple[dict, dict]:
     assert all(np.array_equal(a, b) for a, b in zip(grid_seen, brute_seen))
     row["visibility_200_views_s"] = {"face grid": round(grid_s, 3), "all faces (baseline)": round(brute_s, 3)}
 
-    t = time.perf_counter()
-    alpha, fit = fit_alpha_measured(mesh, roadmap, gpis_variance, data["points"], data["normals"],
-                                    runs=2 if quick else 3, steps=6 if quick else 12)
-    row["alpha_fit"] = {**{k: v for k, v in fit.items() if k != "history"},
-                        "seconds": round(time.perf_counter() - t, 1)}
+    if alpha is None:
+        t = time.perf_counter()
+        alpha, fit = fit_alpha_measured(mesh, roadmap, gpis_variance, data["points"], data["normals"],
+                                        runs=2 if quick else 3, steps=6 if quick else 12)
+        row["alpha_fit"] = {**{k: v for k, v in fit.items() if k != "history"},
+                            "seconds": round(time.perf_counter() - t, 1)}
+    else:  # given (from an earlier run's fit): the fit takes 7-13 minutes on the shared machine
+        row["alpha_fit"] = {"alpha": alpha, "given": True}
     t = time.perf_counter()
     sighting = sighting_model(mesh, gpis_variance, data["points"], data["normals"], 150.0, roadmap.counts > 0)
     row["sighting_model_s"] = round(time.perf_counter() - t, 2)
@@ -227,13 +231,14 @@ def main() -> None:
     parser.add_argument("--presets", default="nantucket,curtiss")
     parser.add_argument("--seeds", type=int, default=2, help="seeds of the rule comparison")
     parser.add_argument("--quick", action="store_true", help="smaller fit, shorter budget, fewer checkpoints")
+    parser.add_argument("--alpha", type=float, help="use this alpha instead of fitting it (e.g. an earlier fit's)")
     args = parser.parse_args()
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     path = out / "planning.json"
     for preset in args.presets.split(","):
         data = inputs(preset)
-        row, keep = timings(preset, data, args.quick)
+        row, keep = timings(preset, data, args.quick, args.alpha)
         row.update(inputs_s=data["inputs_s"], gp_s=data["gp_s"])
         row["comparison"] = compare(preset, data, keep["roadmap"], keep["alpha"], args.seeds, args.quick)
         results = json.loads(path.read_text()) if path.exists() else {}  # other presets' rows stay
@@ -245,8 +250,9 @@ def main() -> None:
               f"(visibility of 200 views {row['visibility_200_views_s']['face grid']} s, "
               f"every face tested {row['visibility_200_views_s']['all faces (baseline)']} s)")
         fit = row["alpha_fit"]
-        print(f"  alpha fitted: {fit['alpha']:.3g} (r2 {fit['r2']:.2f}, {fit['samples']} steps, at bound: "
-              f"{fit['at_bound']}, {fit['seconds']} s); GP sighting model {row['sighting_model_s']} s; "
+        fitted = ("given" if fit.get("given") else f"fitted (r2 {fit['r2']:.2f}, {fit['samples']} steps, at bound: "
+                  f"{fit['at_bound']}, {fit['seconds']} s)")
+        print(f"  alpha {fit['alpha']:.3g} {fitted}; GP sighting model {row['sighting_model_s']} s; "
               f"exact-gain {row['exact_gain']['seconds_per_evaluation']} s per evaluation "
               f"(first round ~{row['exact_gain']['first_round_s_extrapolated']:.0f} s)")
         print(f"  {'rule':12} {'views':>5} {'select s':>8} {'tour s':>7} {'mission s':>9} {'planning s':>10}")
