@@ -108,8 +108,11 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
     plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
     plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
-    plan.add_argument("--alpha", type=float, default=1.0,
-                      help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
+    plan.add_argument("--alpha", default="1",
+                      help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of its value; 'fit' fits it "
+                           "against the GP's exact reductions (needs --cloud)")
+    plan.add_argument("--cloud", type=Path, help="the GP's measured points (cloud, survey or project): for --alpha "
+                                                 "fit, and the cost-aware rule's GP sighting model")
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
@@ -125,8 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seeds", type=int, default=3, help="independent runs per rule (roadmap and random picks)")
     ev.add_argument("--budget", type=float, default=1800.0, metavar="SECONDS", help="mission time each rule may use")
     ev.add_argument("--checkpoints", type=int, default=12, help="points per curve where the GP is re-run")
-    ev.add_argument("--alpha", type=float, default=1.0,
-                    help="uncertainty rules: a face seen v times keeps exp(-v/alpha) of its value")
+    ev.add_argument("--alpha", default="1", help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of "
+                                                 "its value; 'fit' fits it against the GP's exact reductions")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
@@ -543,9 +546,22 @@ def _variance_for(mesh, path: Path | None):
     return values
 
 
+def _alpha(text: str) -> tuple[float, bool]:
+    """--alpha: a positive number, or 'fit' (then 1 until fitted)."""
+    if text.strip().lower() == "fit":
+        return 1.0, True
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0:
+        raise InputError(f"--alpha must be a positive number or 'fit', not {text!r}")
+    return value, False
+
+
 def cmd_plan(args) -> dict:
     from hullplanner_app.core import workflow
-    from hullplanner_app.core.planner import PlanSettings, plan_mission
+    from hullplanner_app.core.planner import PlanSettings, gp_inputs, plan_mission
     from hullplanner_app.core.roadmap import unseeable_sentence
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
@@ -561,12 +577,19 @@ def cmd_plan(args) -> dict:
         if variance is not None and len(variance) != len(mesh.vertices):
             raise InputError("holds a variance made for another mesh; run `hullplanner uncertainty` on it again",
                              args.mesh)
+    alpha, fit = _alpha(args.alpha)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
-                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=args.alpha, seed=args.seed)
+                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit, seed=args.seed)
+    cloud = project.kept_cloud() if project is not None and project.cloud is not None else None
+    if args.cloud is not None:
+        cloud = _project_with_cloud(args.cloud, args.units, "plan with").kept_cloud()
+    if fit and cloud is None:
+        raise InputError("--alpha fit needs --cloud, the GP's measured points (or a project that holds them)")
+    gp_points = None if cloud is None or not len(cloud) else gp_inputs(mesh, cloud.points)
     inputs = None if project is None else workflow.inputs_for(project, workflow.PLAN)
     with _about(args.mesh):
-        plan = plan_mission(mesh, variance, settings)
+        plan = plan_mission(mesh, variance, settings, gp_points=gp_points)
     _warn(unseeable_sentence(plan.figures.get("unseeable")), args.mesh)
     plan.mission.write(args.out)
     figures = dict(plan.figures, out=str(args.out))
@@ -577,7 +600,8 @@ def cmd_plan(args) -> dict:
         workflow.store_plan(project, plan.mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
         figures["project_out"] = str(project.save(args.project_out))
     if not args.json:
-        print(f"{figures['views']} views by the {args.method} rule: {figures['path_length_m']} m, "
+        fitted = f" (alpha fitted: {figures['alpha']:.3g})" if "alpha_fit" in figures else ""
+        print(f"{figures['views']} views by the {args.method} rule{fitted}: {figures['path_length_m']} m, "
               f"{figures['mission_time_s']} s, coverage {figures['coverage_pct']} %; wrote {args.out}")
     return figures
 
@@ -596,8 +620,9 @@ def cmd_evaluate(args) -> dict:
     if args.seeds < 1:
         raise InputError("--seeds must be at least 1")
     # exact-gain re-predicts only faces within 2 m of a candidate's view (the kernel is ~e^-4 there)
+    alpha, fit = _alpha(args.alpha)
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
-                                  checkpoints=args.checkpoints, alpha=args.alpha, influence_radius_m=2.0)
+                                  checkpoints=args.checkpoints, alpha=alpha, fit_alpha=fit, influence_radius_m=2.0)
     normals = gpis.nearest_face_normals(mesh, cloud.points)
     prior = gpis.UncertaintyModel(mesh, cloud.points).predict()
     _warn(prior.warning, args.cloud)
@@ -608,8 +633,12 @@ def cmd_evaluate(args) -> dict:
                           out_dir=args.out)
     finally:
         executor.shutdown()
-    figures = {"rules": result["rules"], "files": result["files"], "seconds": result["seconds"]}
+    figures = {"rules": result["rules"], "alpha": result["alpha"], "alpha_fit": result["alpha_fit"],
+               "files": result["files"], "seconds": result["seconds"]}
     if not args.json:
+        if result["alpha_fit"]:
+            print(f"alpha fitted against the GP's exact reductions: {result['alpha']:.3g} "
+                  f"(r2 {result['alpha_fit']['r2']:.2f})")
         for rule, r in result["rules"].items():
             t99 = "never" if r["t99_coverage_s"] is None else f"{r['t99_coverage_s']} s"
             print(f"{rule:12} 99 % coverage: {t99:>9}; reduction {r['reduction_pct_at']}")

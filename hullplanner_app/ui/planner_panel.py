@@ -357,7 +357,7 @@ class PlannerPanel(QtWidgets.QWidget):
 
     def run(self) -> None:
         """Plan on the final mesh with the settings shown (in a worker process)."""
-        from hullplanner_app.core.planner import plan_job
+        from hullplanner_app.core.planner import gp_inputs, plan_job
 
         if self.running:
             return
@@ -377,7 +377,10 @@ class PlannerPanel(QtWidgets.QWidget):
         dock = getattr(self.window, "docks", {}).get("planner")
         if dock is not None:
             dock.raise_()
-        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True)
+        cloud = self.project.kept_cloud()
+        gp_points = gp_inputs(mesh, cloud.points) if cloud is not None and len(cloud) else None
+        # the GP's points as the CLI's plan on the project takes them: the cost-aware rule's sighting model
+        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points)
 
     def resolve(self) -> None:
         """Solve the tour again over the stations as edited (in a worker process)."""
