@@ -14,6 +14,7 @@ from PySide6 import QtWidgets
 
 from hullplanner_app.core import workflow
 from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.survey import SPECKLE
 from tests.ui.conftest import open_and_wait
 
 pytestmark = pytest.mark.gui
@@ -148,3 +149,34 @@ def test_the_3d_view_is_saved_as_a_png(qtbot, window, monkeypatch, small_survey_
     image = QtGui.QImage(str(target) + ".png")
     assert image.width() == window.viewport.plotter.width() or image.width() > 100
     assert len({image.pixel(x, y) for x in range(0, image.width(), 9) for y in range(0, image.height(), 9)}) > 20
+
+
+@pytest.mark.parametrize("step", ["mesh", "plan"])
+def test_a_killed_worker_is_an_error_not_a_hung_progress_bar(qtbot, window, small_survey_folder, step):
+    from tests.core.planning_fixtures import sphere
+
+    window.quiet = True
+    open_and_wait(qtbot, window, small_survey_folder)
+    project = window.project
+    truth = project.cloud.attributes["truth"]
+    window.record("component", np.where(truth < SPECKLE, truth, -1).astype(np.int16), "label", "by truth", {})
+    if step == "plan":
+        project.meshes["final mesh"] = sphere(1.0, (0, 0, -5), 8)
+        window.project_edited()
+        panel = window.planner_panel
+        panel.set_rule("coverage")
+        panel.set_stop("views", 3)
+        panel.run()
+    else:
+        panel = window.meshing_panel
+        for row in range(panel.table.rowCount()):  # a sparse test survey: let Poisson see every point
+            panel.table.cellWidget(row, 2).setValue(100.0)
+        panel.run()
+    assert panel.running
+    before = dict(project.meshes), dict(project.results)
+    qtbot.waitUntil(lambda: panel.job._process.pid is not None, timeout=10000)
+    os.kill(panel.job._process.pid, signal.SIGKILL)  # as the out-of-memory killer would
+    qtbot.waitUntil(lambda: not panel.running, timeout=30000)
+    assert "stopped unexpectedly" in (window.last_error or "")
+    assert panel.progress.value() == 0 and "unchanged" in panel.status.text()
+    assert (dict(project.meshes), dict(project.results)) == before
