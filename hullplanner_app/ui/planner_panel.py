@@ -98,6 +98,18 @@ class PlannerPanel(QtWidgets.QWidget):
                              "least certain (they need the Uncertainty step); coverage goes where nothing has been "
                              "seen yet; random is the baseline to compare against")
         form.addRow("Rule", self.rule)
+        self.alpha = _dspin(d.alpha, 0.01, 10.0, 0.05, 2, "", "Uncertainty rule: a face seen v times keeps "
+                            "exp(-v/alpha) of its value; small alpha: one look is enough, large: look again")
+        self.fit_alpha = QtWidgets.QCheckBox("Fit to the GP")
+        self.fit_alpha.setToolTip("Fit alpha against the GP's exact reductions on this mesh, as published "
+                                  "(slow: many GP runs; needs the kept survey points)")
+        self.fit_alpha.toggled.connect(lambda on: self.alpha.setEnabled(not on))
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.alpha)
+        row.addWidget(self.fit_alpha)
+        self.alpha_label = QtWidgets.QLabel("Alpha")
+        form.addRow(self.alpha_label, row)
+        self.rule.currentIndexChanged.connect(self._rule_changed)
         self.variance_note = QtWidgets.QLabel("")
         self.variance_note.setWordWrap(True)
         self.variance_note.setStyleSheet("color: #b07000")
@@ -259,6 +271,7 @@ class PlannerPanel(QtWidgets.QWidget):
         for combo in self.findChildren(QtWidgets.QComboBox):  # long labels must not widen the dock
             combo.setSizeAdjustPolicy(QtWidgets.QComboBox.AdjustToMinimumContentsLengthWithIcon)
             combo.setMinimumContentsLength(12)
+        self._rule_changed()
         self.refresh()
 
     @property
@@ -293,7 +306,15 @@ class PlannerPanel(QtWidgets.QWidget):
                             min_gain_fraction=self.min_gain.value() if stop == "gain" else None,
                             redundancy=self.redundancy.value(), clearance_m=self.clearance.value(),
                             min_range_m=self.min_range.value(), max_range_m=self.max_range.value(),
-                            scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value()).to_dict()
+                            scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value(),
+                            alpha=self.alpha.value(),
+                            fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
+
+    def _rule_changed(self, *_args) -> None:
+        """Alpha belongs to the uncertainty rule only."""
+        on = self.rule.currentData() == "uncertainty"
+        for widget in (self.alpha_label, self.alpha, self.fit_alpha):
+            widget.setVisible(on)
 
     def _vehicle_fields(self) -> dict:
         return {"redundancy": self.redundancy, "clearance_m": self.clearance, "min_range_m": self.min_range,
@@ -379,6 +400,9 @@ class PlannerPanel(QtWidgets.QWidget):
             dock.raise_()
         cloud = self.project.kept_cloud()
         gp_points = gp_inputs(mesh, cloud.points) if cloud is not None and len(cloud) else None
+        if settings["fit_alpha"] and gp_points is None:
+            self.window.show_error("Fitting alpha needs the survey's kept points; open the survey or clear Fit.")
+            return
         # the GP's points as the CLI's plan on the project takes them: the cost-aware rule's sighting model
         self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points)
 
@@ -655,6 +679,10 @@ class PlannerPanel(QtWidgets.QWidget):
         if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
             note = " (as planned, before the edits)" if f["edited"] else ""
             lines.append(f"Expected uncertainty reduction: <b>{f['expected_reduction_pct']:.1f} %</b>{note}")
+        fit = meta.get("figures", {}).get("alpha_fit")
+        if fit:
+            lines.append(f"Alpha fitted to the GP: <b>{fit['alpha']:.3g}</b> (r² {fit.get('r2', float('nan')):.2f}"
+                         f"{', at the bound of the search' if fit.get('at_bound') else ''})")
         unseeable = meta.get("figures", {}).get("unseeable") or {}
         if unseeable.get("faces"):
             from hullplanner_app.core.roadmap import unseeable_sentence

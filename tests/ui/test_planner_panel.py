@@ -204,3 +204,22 @@ def test_variance_enables_the_uncertainty_rules_and_cancel_leaves_the_project_un
     assert not panel.running and "cancelled" in panel.status.text()
     assert "plan" not in window.project.results and panel.table.rowCount() == 0
     assert panel.plan_button.isEnabled()
+
+
+def test_alpha_belongs_to_the_uncertainty_rule_and_a_fit_needs_the_survey(qtbot, window, small_stern):
+    window.quiet = True
+    window.project.meshes["final mesh"] = small_stern
+    window.project.results["uncertainty"] = {"meta": {}, "arrays": {"variance": np.ones(len(small_stern.vertices))}}
+    window.project_edited()
+    panel = window.planner_panel
+    panel.set_rule("coverage")
+    assert not panel.alpha.isVisibleTo(panel)
+    panel.set_rule("uncertainty")
+    assert panel.alpha.isVisibleTo(panel) and panel.fit_alpha.isVisibleTo(panel)
+    panel.alpha.setValue(0.3)
+    assert panel.settings_dict()["alpha"] == pytest.approx(0.3) and not panel.settings_dict()["fit_alpha"]
+    panel.fit_alpha.setChecked(True)
+    assert panel.settings_dict()["fit_alpha"] and not panel.alpha.isEnabled()
+    panel.set_stop("views", 3)
+    panel.run()  # no survey points in this project: the fit cannot run
+    assert not panel.running and "Fitting alpha needs the survey's kept points" in window.last_error
