@@ -249,6 +249,8 @@ class EvaluationSettings:
     alpha: float = 1.0
     fit_alpha: bool = False
     coverage_weight: float = 0.25
+    variance_floor: float | None = None
+    share_radius_m: float | None = None
     cost: MissionCost = MissionCost()
     model: SonarViewModel = SonarViewModel()
     roadmap: RoadmapSettings = RoadmapSettings()
@@ -299,7 +301,8 @@ def run_rule(task: dict) -> dict:
     sel = select_views(roadmap, rule, task["variance"], budget_s=st.max_mission_s, alpha=st.alpha, cost=st.cost,
                        start_xyz=st.start_xyz, seed=seed, variance_fn=variance_fn,
                        influence_radius_m=st.influence_radius_m, coverage_weight=st.coverage_weight,
-                       sighting=task.get("sighting"))
+                       sighting=task.get("sighting"), variance_floor=st.variance_floor,
+                       share_radius_m=st.share_radius_m)
     pool = MeasurementPool(mesh, st.points_per_m2, seed)
     areas = mesh.face_areas()
     inspectable = roadmap.counts > 0

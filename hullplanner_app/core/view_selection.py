@@ -63,6 +63,10 @@ from hullplanner_app.core.roadmap import Roadmap
 
 RULES = ("coverage", "uncertainty", "random", "cost-aware", "exact-gain")
 
+# the uncertainty rule's default variance floor: the measurement-noise variance sn^2 of
+# the GP the app runs (core/gpis.py GPISettings: sn 0.1, variance in units of sf^2 = 1)
+DEFAULT_VARIANCE_FLOOR = 0.01
+
 VarianceFn = Callable[[np.ndarray, "np.ndarray | None"], np.ndarray]
 
 
@@ -145,6 +149,24 @@ def face_values(mesh: TriangleMesh, values: np.ndarray | None) -> np.ndarray:
     return out
 
 
+def floored_variance(variance: np.ndarray, floor: float) -> np.ndarray:
+    """The variance the uncertainty rules see: ``variance`` clamped from below at
+    ``floor`` (variance units).
+
+    A GP posterior variance below the measurement-noise variance sn^2 says nothing a
+    sonar look could improve on: one more measurement there is itself that noisy, so
+    faces the survey saw at 1e-4 and at 1e-2 are equally (un)interesting, while the
+    raw values rank them two decades apart and leave the well-seen faces to the very
+    end of the mission (on the sterns the variance spans four decades; most of the
+    inspectable area is below sn^2). This changes the rules' input, not the rules:
+    the uncertainty rule is still exp(-v/alpha) on a_f x variance, the cost-aware
+    rule still gain per mission second. 0 leaves the variance as it is."""
+    if not (math.isfinite(floor) and floor >= 0):
+        raise InputError(f"the variance floor must be finite and not negative, not {floor:g}")
+    s = np.asarray(variance, np.float64)
+    return s if floor == 0 else np.maximum(s, floor)
+
+
 class _InsertionTour:
     """A closed tour grown by cheapest insertion, with every candidate's insertion
     cost kept up to date (straight-line metres)."""
@@ -205,6 +227,50 @@ class _FaceNeighbourhood:
         lengths = self.count[at]
         idx = np.repeat(self.start[at] - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
         return np.sort(self.order[idx])
+
+
+class _NearbyUnseen:
+    """Unseen inspectable area near each view's station (in the station's cell of
+    the radius and the 26 around it, so at least the radius in every direction),
+    and the unseen area each view sees, kept up to date as faces are seen: the
+    cost-aware rule's travel sharing."""
+
+    def __init__(self, roadmap: Roadmap, radius_m: float, counts: np.ndarray):
+        from scipy.sparse import csr_matrix
+
+        self.areas = roadmap.face_areas
+        inspectable = roadmap.counts > 0
+        pts = np.vstack([roadmap.face_centroids, roadmap.views[:, :3]])
+        key = np.floor((pts - pts.min(axis=0)) / radius_m).astype(np.int64) + 1
+        dims = key.max(axis=0) + 2
+        flat = (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2]
+        n_faces = len(self.areas)
+        face_key, view_key = flat[:n_faces], flat[n_faces:]
+        off = np.array([(dx * dims[1] + dy) * dims[2] + dz
+                        for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)])
+        cells, self.face_cell = np.unique(face_key, return_inverse=True)
+        near = (view_key[:, None] + off[None, :]).ravel()
+        at = np.minimum(np.searchsorted(cells, near), len(cells) - 1)
+        hit = cells[at] == near
+        rows = np.repeat(np.arange(len(view_key)), len(off))[hit]
+        self.view_cells = csr_matrix((np.ones(hit.sum()), (rows, at[hit])), shape=(len(view_key), len(cells)))
+        self.unseen_area = np.bincount(self.face_cell, weights=self.areas * (inspectable & (counts == 0)),
+                                       minlength=len(cells))
+        self.seen_new = roadmap.seen.astype(np.float64).tocsr() @ (self.areas * (counts == 0))
+        self.seen_csc = roadmap.seen.astype(np.float64).tocsc()
+
+    def seen(self, faces: np.ndarray) -> None:
+        """``faces`` were seen for the first time."""
+        np.subtract.at(self.unseen_area, self.face_cell[faces], self.areas[faces])
+        self.seen_new -= self.seen_csc[:, faces] @ self.areas[faces]
+
+    def share(self, views: np.ndarray) -> np.ndarray:
+        """The fraction (0 to 1) of the unseen area near each view that it sees: 1 when
+        it finishes what is left there (it pays its whole trip), 0 when it sees
+        nothing new (no discount for a view that adds no coverage)."""
+        near = self.view_cells[views] @ np.maximum(self.unseen_area, 0.0)
+        own = np.maximum(self.seen_new[views], 0.0)
+        return np.clip(own / np.maximum(near, 1e-12), 0.0, 1.0)
 
 
 def sighting_variance(variance: np.ndarray, precision: np.ndarray | float, sightings: np.ndarray) -> np.ndarray:
@@ -282,7 +348,9 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
                  seed: int = 0, variance_fn: VarianceFn | None = None,
                  influence_radius_m: float | None = None, lazy: bool = True,
                  coverage_weight: float = 0.25,
-                 sighting: "SightingModel | None" = None) -> Selection:
+                 sighting: "SightingModel | None" = None,
+                 variance_floor: float | None = None,
+                 share_radius_m: float | None = None) -> Selection:
     """Pick views from ``roadmap`` by ``rule`` (one of RULES) until a stop is met.
 
     ``variance``: initial variance per face (or per vertex; None: 1 everywhere) for
@@ -292,7 +360,15 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     ``sighting`` (cost-aware only): the GP's SightingModel (evaluation.sighting_model);
     None: ``SightingModel.from_variance``. ``coverage_weight`` (cost-aware only, 0
     to 1): mix the new area into the gain, (1 - w) x the model's gain +
-    w x J0 x new area / mesh area."""
+    w x J0 x new area / mesh area.
+    ``variance_floor`` (uncertainty only; variance units): the variance the rule
+    sees is clamped from below at it (``floored_variance``); None: the default GP's
+    measurement-noise variance sn^2 (DEFAULT_VARIANCE_FLOOR); 0 leaves it as given.
+    ``share_radius_m`` (cost-aware only; None: off): the travel a view adds is
+    charged to it in proportion to the share of the unseen inspectable area within
+    about this radius of its station that the view itself sees (``_NearbyUnseen``):
+    a trip to a far-off patch is paid once by the views that cover the patch
+    together, not in full by each of them, so the patch is not left to the end."""
     started = time.perf_counter()
     if rule not in RULES:
         raise InputError(f"unknown selection rule {rule!r}; choose one of {', '.join(RULES)}")
@@ -318,7 +394,10 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     available[np.asarray(list(exclude), np.int64)] = False
     counts = np.zeros(n_faces, np.int64)
     shrink = math.exp(-1.0 / alpha)
-    value0 = areas * s  # J_avg contribution per face
+    if variance_floor is None:
+        variance_floor = DEFAULT_VARIANCE_FLOOR
+    # J_avg contribution per face; the uncertainty rule sees the floored variance
+    value0 = areas * (floored_variance(s, variance_floor) if rule == "uncertainty" else s)
     j0 = float(value0.sum())
 
     total_area = float(areas.sum())
@@ -347,6 +426,11 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
         available[v] = False
 
     gains = seen @ weights(counts)
+    nearby = None
+    if rule == "cost-aware" and share_radius_m is not None:
+        if not (math.isfinite(share_radius_m) and share_radius_m > 0):
+            raise InputError(f"the travel-sharing radius must be positive, not {share_radius_m:g} m")
+        nearby = _NearbyUnseen(roadmap, share_radius_m, counts)
     order: list[int] = []
     picked_gain: list[float] = []
     reduction: list[float] = []
@@ -424,6 +508,8 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
             cand = np.flatnonzero(available)
             added, after = tour.insertion_costs(cand)
             seconds = cost.scan_s + added / cost.speed_m_s
+            if nearby is not None:
+                seconds = cost.scan_s + added * nearby.share(cand) / cost.speed_m_s
             score = gains[cand] / np.maximum(seconds, 1e-9)
             if budget_s is not None:
                 fits = cost.mission_time_s(base_count + k + 1, tour.length + added) <= budget_s + 1e-9
@@ -457,6 +543,8 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
             shortcut = float(model.gains(areas, s, counts[faces], faces).sum())
         else:
             shortcut = float((value0[faces] * np.exp(-counts[faces] / alpha) * (1 - shrink)).sum())
+        if nearby is not None:
+            nearby.seen(faces[counts[faces] == 0])
         counts[faces] += 1
         gains += seen_csc[:, faces] @ (weights(counts[faces], faces) - old_w)
         available[pick] = False
@@ -480,6 +568,10 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     tour_order = np.array([position_of[v] for v in ids if v in position_of], np.int64)
     info = {"stop_views": n_views, "stop_budget_s": budget_s, "stop_min_gain_fraction": min_gain_fraction,
             "tour_roadmap_ids": [int(v) for v in ids]}
+    if rule == "uncertainty":
+        info["variance_floor"] = float(variance_floor)
+    if rule == "cost-aware":
+        info["share_radius_m"] = share_radius_m
     if rule == "exact-gain":
         info["gain_evaluations"] = int(evaluations) if lazy else None
     return Selection(rule, np.array(order, np.int64), np.array(picked_gain), np.array(reduction), np.array(times),
@@ -523,7 +615,8 @@ def fit_alpha(roadmap: Roadmap, variance_fn: VarianceFn, *, runs: int = 3, steps
     for _ in range(rounds):
         records: list[tuple[np.ndarray, np.ndarray, float]] = []  # (faces, counts at faces, exact reduction)
         for start in starts:
-            sel = select_views(roadmap, "uncertainty", var0, n_views=steps - 1, alpha=alpha, chosen=[int(start)])
+            sel = select_views(roadmap, "uncertainty", var0, n_views=steps - 1, alpha=alpha, chosen=[int(start)],
+                               variance_floor=0.0)  # the published shortcut on the GP's own variance
             sequence = [int(start)] + [int(v) for v in sel.order]
             counts = counts0.copy()
             var_cur = var0.copy()

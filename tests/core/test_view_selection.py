@@ -260,3 +260,42 @@ def test_sighting_model_gains_and_bad_input():
     roadmap = _synthetic([[0, 0, -3]], [np.array([0])], 1)
     with pytest.raises(InputError, match="sighting model has 3 faces"):
         select_views(roadmap, "cost-aware", np.ones(1), n_views=1, sighting=model)
+
+
+def test_variance_floor_stops_the_uncertainty_rule_leaving_well_surveyed_faces_to_the_end():
+    # view 0 sees ten faces the survey measured to 1e-4; view 1 sees three faces at 2e-3: both are
+    # below the GP's noise variance sn^2 = 0.01, where one more sonar look cannot tell them apart
+    roadmap = _synthetic([[0, 0, -3], [1, 0, -3]], [np.arange(0, 10), np.arange(10, 13)], 13)
+    variance = np.r_[np.full(10, 1e-4), np.full(3, 2e-3)]
+    raw = select_views(roadmap, "uncertainty", variance, n_views=1, alpha=0.05, variance_floor=0.0)
+    assert raw.order.tolist() == [1]  # the raw variance ranks the three faces first
+    floored = select_views(roadmap, "uncertainty", variance, n_views=1, alpha=0.05)  # default floor: sn^2
+    assert floored.order.tolist() == [0]  # at the floor the rule covers the most area
+    assert floored.info["variance_floor"] == pytest.approx(0.01)
+    # above the floor the variance still decides
+    uncertain = np.r_[np.full(10, 0.02), np.full(3, 0.5)]
+    assert select_views(roadmap, "uncertainty", uncertain, n_views=1, alpha=0.05).order.tolist() == [1]
+    with pytest.raises(InputError, match="variance floor"):
+        select_views(roadmap, "uncertainty", variance, variance_floor=-1.0)
+
+
+def test_cost_aware_travel_sharing_covers_a_far_patch_in_one_trip():
+    # from the start view 0: 20 m east a lone view sees a small patch (6 faces); 20 m west two views
+    # 0.5 m apart each see half of a larger patch (10 faces)
+    positions = [[0, 0, -3], [20, 0, -3], [-20, 0, -3], [-20.5, 0, -3]]
+    seen = [np.arange(0, 2), np.arange(2, 8), np.arange(8, 13), np.arange(13, 18)]
+    roadmap = _synthetic(positions, seen, 18)
+    for v, faces in enumerate(seen):  # each patch 2 m below the views that see it
+        roadmap.face_centroids[faces] = np.add(positions[v], [0, 0, -2])
+    plain = select_views(roadmap, "cost-aware", n_views=2, chosen=[0])
+    shared = select_views(roadmap, "cost-aware", n_views=2, chosen=[0], share_radius_m=4.0)
+    assert plain.order.tolist()[0] == 1  # the bigger single view, though the trip serves nobody else
+    assert shared.order.tolist() == [2, 3]  # the trip west is paid once by the two views of the patch
+    area = roadmap.face_areas
+
+    def covered_per_second(sel):
+        seen_faces = np.unique(np.concatenate([seen[v] for v in sel.order]))
+        return area[seen_faces].sum() / sel.mission_time_s[-1]
+    assert covered_per_second(shared) > 1.5 * covered_per_second(plain)
+    with pytest.raises(InputError, match="travel-sharing radius"):
+        select_views(roadmap, "cost-aware", share_radius_m=0.0)
