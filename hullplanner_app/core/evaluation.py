@@ -239,7 +239,7 @@ class EvaluationSettings:
     spaced up to the budget); ``points_per_m2``: measurement density;
     ``fit_alpha``: fit the uncertainty rule's alpha on the first seed's roadmap
     against the GP's exact reductions first (fit_alpha_measured) and use it instead
-    of ``alpha``."""
+    of ``alpha``; ``variance_floor`` and ``share_radius_m``: view_selection.select_views."""
 
     rules: tuple[str, ...] = RULES
     seeds: tuple[int, ...] = (0, 1, 2)
@@ -249,8 +249,8 @@ class EvaluationSettings:
     alpha: float = 1.0
     fit_alpha: bool = False
     coverage_weight: float = 0.25
-    variance_floor: float | None = None
-    share_radius_m: float | None = None
+    variance_floor: float = 0.01
+    share_radius_m: float | None = 4.0
     cost: MissionCost = MissionCost()
     model: SonarViewModel = SonarViewModel()
     roadmap: RoadmapSettings = RoadmapSettings()

@@ -11,6 +11,9 @@ Rules (already chosen views are never picked again):
   (1 - exp(-1/alpha)) of that, so the expected gain of a view is
   sum over the faces it sees of a_f * s_f * exp(-v_f / alpha) * (1 - exp(-1/alpha)).
   The objective is J_avg (area-weighted variance), so gains are in m^2 x variance.
+  s_f is the variance floored at ``variance_floor`` (default the GP's noise
+  variance sn^2; ``floored_variance``): the rule is the published one, only its
+  variance input stops at what a measurement can resolve.
 * ``random``: uniform among the views not yet chosen.
 * ``cost-aware``: the expected reduction of J_avg divided by the mission seconds
   the view adds (scan time + the travel it adds by cheapest insertion into the
@@ -62,10 +65,6 @@ from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.roadmap import Roadmap
 
 RULES = ("coverage", "uncertainty", "random", "cost-aware", "exact-gain")
-
-# the uncertainty rule's default variance floor: the measurement-noise variance sn^2 of
-# the GP the app runs (core/gpis.py GPISettings: sn 0.1, variance in units of sf^2 = 1)
-DEFAULT_VARIANCE_FLOOR = 0.01
 
 VarianceFn = Callable[[np.ndarray, "np.ndarray | None"], np.ndarray]
 
@@ -349,8 +348,8 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
                  influence_radius_m: float | None = None, lazy: bool = True,
                  coverage_weight: float = 0.25,
                  sighting: "SightingModel | None" = None,
-                 variance_floor: float | None = None,
-                 share_radius_m: float | None = None) -> Selection:
+                 variance_floor: float = 0.01,
+                 share_radius_m: float | None = 4.0) -> Selection:
     """Pick views from ``roadmap`` by ``rule`` (one of RULES) until a stop is met.
 
     ``variance``: initial variance per face (or per vertex; None: 1 everywhere) for
@@ -362,9 +361,11 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     to 1): mix the new area into the gain, (1 - w) x the model's gain +
     w x J0 x new area / mesh area.
     ``variance_floor`` (uncertainty only; variance units): the variance the rule
-    sees is clamped from below at it (``floored_variance``); None: the default GP's
-    measurement-noise variance sn^2 (DEFAULT_VARIANCE_FLOOR); 0 leaves it as given.
-    ``share_radius_m`` (cost-aware only; None: off): the travel a view adds is
+    sees is clamped from below at it (``floored_variance``); default 0.01, the
+    measurement-noise variance sn^2 of the app's GP (core/gpis.py GPISettings: sn
+    0.1, variance in units of sf^2 = 1); 0 leaves it as given.
+    ``share_radius_m`` (cost-aware only; default 4 m, the sonar's maximum range,
+    None: off): the travel a view adds is
     charged to it in proportion to the share of the unseen inspectable area within
     about this radius of its station that the view itself sees (``_NearbyUnseen``):
     a trip to a far-off patch is paid once by the views that cover the patch
@@ -394,8 +395,6 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
     available[np.asarray(list(exclude), np.int64)] = False
     counts = np.zeros(n_faces, np.int64)
     shrink = math.exp(-1.0 / alpha)
-    if variance_floor is None:
-        variance_floor = DEFAULT_VARIANCE_FLOOR
     # J_avg contribution per face; the uncertainty rule sees the floored variance
     value0 = areas * (floored_variance(s, variance_floor) if rule == "uncertainty" else s)
     j0 = float(value0.sum())

@@ -287,8 +287,8 @@ def test_cost_aware_travel_sharing_covers_a_far_patch_in_one_trip():
     roadmap = _synthetic(positions, seen, 18)
     for v, faces in enumerate(seen):  # each patch 2 m below the views that see it
         roadmap.face_centroids[faces] = np.add(positions[v], [0, 0, -2])
-    plain = select_views(roadmap, "cost-aware", n_views=2, chosen=[0])
-    shared = select_views(roadmap, "cost-aware", n_views=2, chosen=[0], share_radius_m=4.0)
+    plain = select_views(roadmap, "cost-aware", n_views=2, chosen=[0], share_radius_m=None)
+    shared = select_views(roadmap, "cost-aware", n_views=2, chosen=[0])  # default: 4 m
     assert plain.order.tolist()[0] == 1  # the bigger single view, though the trip serves nobody else
     assert shared.order.tolist() == [2, 3]  # the trip west is paid once by the two views of the patch
     area = roadmap.face_areas
