@@ -24,7 +24,9 @@ Timed, seed 0 (the target: roadmap + selection + tour <= 60 s at Curtiss scale):
 Then the rule comparison (core/evaluation.py with the real GP predictor,
 simulated measurements at 150 points/m^2 per sighting, ``--seeds`` seeds):
 coverage, uncertainty at the fitted alpha and at alpha 1 (the baseline before
-fitting), random and cost-aware; reduction at checkpoints and mission seconds to
+fitting), random and cost-aware, and as baselines the uncertainty rule on the raw
+variance (variance_floor 0) and the cost-aware rule without travel sharing
+(share_radius_m None), the rules before the variance floor and the sharing; reduction at checkpoints and mission seconds to
 99 % coverage per rule. Curves and summaries go to benchmarks/results/planning_<preset>/,
 all figures to benchmarks/results/planning.json.
 
@@ -216,14 +218,21 @@ def compare(preset: str, data: dict, roadmap0, alpha: float, seeds: int, quick: 
                           replace(base, rules=("uncertainty",), alpha=1.0), executor=executor,
                           roadmaps={0: roadmap0})
         alpha1_s = time.perf_counter() - t
+        t = time.perf_counter()  # the rules' inputs before issue 5's tail: raw variance, full travel per view
+        before = evaluate(data["mesh"], gpis_variance, data["points"], data["normals"], data["variance"],
+                          replace(base, rules=("uncertainty", "cost-aware"), variance_floor=0.0, share_radius_m=None),
+                          executor=executor, roadmaps={0: roadmap0})
+        before_s = time.perf_counter() - t
     finally:
         executor.shutdown()
     rules = dict(fitted["rules"])
     rules["uncertainty, alpha 1"] = alpha1["rules"]["uncertainty"]
+    rules["uncertainty, raw variance (before)"] = before["rules"]["uncertainty"]
+    rules["cost-aware, no travel sharing (before)"] = before["rules"]["cost-aware"]
     for q in rules.values():  # one figure for "reduction per mission second": the mean over the report times
         q["mean_reduction_pct"] = round(float(np.mean(list(q["reduction_pct_at"].values()))), 3)
     return {"alpha": alpha, "seeds": seeds, "budget_s": budget, "rules": rules, "files": fitted["files"],
-            "seconds": round(fitted_s + alpha1_s, 1)}
+            "seconds": round(fitted_s + alpha1_s + before_s, 1)}
 
 
 def main() -> None:
@@ -270,7 +279,7 @@ def main() -> None:
         for rule, q in cmp_["rules"].items():
             red = " ".join(f"{q['reduction_pct_at'][t]:6.2f}" for t in times)
             t99 = "never" if q["t99_coverage_s"] is None else f"{q['t99_coverage_s']:.0f} s"
-            print(f"  {rule:22} {red}  {q['mean_reduction_pct']:6.2f}  {t99:>8} {q['t99_coverage_s_per_seed']}")
+            print(f"  {rule:38} {red}  {q['mean_reduction_pct']:6.2f}  {t99:>8} {q['t99_coverage_s_per_seed']}")
     print(f"\nwrote {path}")
 
 

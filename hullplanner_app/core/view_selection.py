@@ -30,7 +30,13 @@ Rules (already chosen views are never picked again):
   (Nantucket, real GP, 2 seeds: with weight 0 the rule has the most reduction,
   42.0 % at 150 s, but reaches 99 % coverage at 630 s; with 0.25, 40.0 % and
   320 s; with 0.5, 39.4 % and 330 s; the coverage rule 36.0 % and 334 s.
-  Curtiss: 0.25 reaches 99 % at 989 s, 0.5 at 1019 s, the coverage rule at 975 s).
+  Curtiss: 0.25 reaches 99 % at 989 s, 0.5 at 1019 s, the coverage rule at 975 s;
+  these figures are without travel sharing).
+  Travel sharing (``share_radius_m``, default 4 m): the travel a view adds is
+  charged in proportion to its share of the unseen inspectable area near it, so the
+  views that together cover a far-off patch pay for the trip once; without it the
+  greedy leaves far, small patches to the end (Curtiss: 99 % coverage at 989 s,
+  with it 955 s; the coverage rule 975 s).
 * ``exact-gain``: greedy on the true reduction of J_avg computed by a variance
   callable (the GP), evaluated lazily: reduction of variance is submodular, so a
   view's gain from an earlier round bounds its gain now, and only views whose bound
