@@ -155,7 +155,7 @@ def face_values(mesh: TriangleMesh, values: np.ndarray | None) -> np.ndarray:
 
 
 def floored_variance(variance: np.ndarray, floor: float) -> np.ndarray:
-    """The variance the uncertainty rules see: ``variance`` clamped from below at
+    """The variance the uncertainty rule sees: ``variance`` clamped from below at
     ``floor`` (variance units).
 
     A GP posterior variance below the measurement-noise variance sn^2 says nothing a
@@ -163,9 +163,12 @@ def floored_variance(variance: np.ndarray, floor: float) -> np.ndarray:
     faces the survey saw at 1e-4 and at 1e-2 are equally (un)interesting, while the
     raw values rank them two decades apart and leave the well-seen faces to the very
     end of the mission (on the sterns the variance spans four decades; most of the
-    inspectable area is below sn^2). This changes the rules' input, not the rules:
-    the uncertainty rule is still exp(-v/alpha) on a_f x variance, the cost-aware
-    rule still gain per mission second. 0 leaves the variance as it is."""
+    inspectable area is below sn^2). This changes the rule's input, not the rule:
+    it is still exp(-v/alpha) on a_f x variance, and its expected reduction and
+    threshold are relative to J_avg of the floored variance. 0 leaves the variance
+    as it is. (The cost-aware rule takes its gains from the GP's sighting model,
+    whose precision-additive repeats already stop at the GP's floor; flooring its
+    variance too was measured worse: Curtiss 99 % coverage 996 s against 989 s.)"""
     if not (math.isfinite(floor) and floor >= 0):
         raise InputError(f"the variance floor must be finite and not negative, not {floor:g}")
     s = np.asarray(variance, np.float64)
