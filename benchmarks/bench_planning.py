@@ -171,7 +171,8 @@ def timings(preset: str, data: dict, quick: bool, alpha: float | None = None) ->
     # incremental gain updates against recomputing every gain, at alpha 1 (at the fitted alpha nearly
     # every seen face's weight is ~e^-20, and round-off decides among the resulting ties)
     t = time.perf_counter()
-    incremental = select_views(roadmap, "uncertainty", variance, budget_s=budget, cost=cost, alpha=1.0)
+    incremental = select_views(roadmap, "uncertainty", variance, budget_s=budget, cost=cost, alpha=1.0,
+                               variance_floor=0.0)  # the baseline recomputes on the raw variance
     incremental_s = time.perf_counter() - t
     base_s, base_picks = _incremental_baseline(roadmap, variance, budget, cost, 1.0)
     row["uncertainty_alpha1_select_s"] = {"incremental": round(incremental_s, 3),
