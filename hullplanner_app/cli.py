@@ -113,6 +113,9 @@ def _parser() -> argparse.ArgumentParser:
                            "against the GP's exact reductions (needs --cloud)")
     plan.add_argument("--cloud", type=Path, help="the GP's measured points (cloud, survey or project): for --alpha "
                                                  "fit, and the cost-aware rule's GP sighting model")
+    plan.add_argument("--variance-floor", type=float, metavar="V",
+                      help="uncertainty rule: variances below V count as V (default the GP's noise variance "
+                           "sigma_n^2: the project's, else 0.01; 0 turns it off)")
     plan.add_argument("--seed", type=int, default=0)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
@@ -561,7 +564,7 @@ def _alpha(text: str) -> tuple[float, bool]:
 
 def cmd_plan(args) -> dict:
     from hullplanner_app.core import workflow
-    from hullplanner_app.core.planner import PlanSettings, gp_inputs, plan_mission
+    from hullplanner_app.core.planner import PlanSettings, gp_inputs, noise_floor, plan_mission
     from hullplanner_app.core.roadmap import unseeable_sentence
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
@@ -578,9 +581,15 @@ def cmd_plan(args) -> dict:
             raise InputError("holds a variance made for another mesh; run `hullplanner uncertainty` on it again",
                              args.mesh)
     alpha, fit = _alpha(args.alpha)
+    floor = args.variance_floor
+    if floor is None:
+        floor = PlanSettings.variance_floor if project is None else noise_floor(project)
+    if not floor >= 0:
+        raise InputError(f"--variance-floor must be zero or a positive variance, not {floor:g}")
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
-                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit, seed=args.seed)
+                            scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit,
+                            variance_floor=floor, seed=args.seed)
     cloud = project.kept_cloud() if project is not None and project.cloud is not None else None
     if args.cloud is not None:
         cloud = _project_with_cloud(args.cloud, args.units, "plan with").kept_cloud()

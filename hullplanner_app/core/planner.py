@@ -44,6 +44,7 @@ class PlanSettings:
     alpha: float = 1.0
     fit_alpha: bool = False  # uncertainty rule: fit alpha against the GP's exact reductions (needs the points)
     sighting_points_per_m2: float = 150.0  # measurement density of a sighting (alpha fit, cost-aware model)
+    variance_floor: float = 0.01  # uncertainty rule: the GP's noise variance sn^2 (noise_floor); 0 turns it off
     tsp_time_limit_s: float = 10.0  # a ceiling: each solve does a fixed number of kicks (tour.tsp_kicks)
     rrt_time_limit_s: float = 1.0
     seed: int = 0
@@ -146,7 +147,7 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
                                       roadmap.counts > 0, settings.seed)
     selection = select_views(roadmap, settings.rule, values, n_views=settings.n_views, budget_s=settings.budget_s,
                              min_gain_fraction=settings.min_gain_fraction, alpha=alpha, cost=cost,
-                             seed=settings.seed, sighting=sighting)
+                             seed=settings.seed, sighting=sighting, variance_floor=settings.variance_floor)
     figures["selection"] = selection.summary()
     figures["alpha"] = alpha
     views = selection.views(roadmap)
@@ -180,6 +181,16 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     })
     emit("progress", 1.0, "Done")
     return Plan(roadmap, selection, tour, mission, figures)
+
+
+def noise_floor(project) -> float:
+    """The uncertainty rule's variance floor for a project: the noise variance sn^2 of the
+    GP settings its variance was computed with (PlanSettings' default when it has none)."""
+    sn = project.results.get("uncertainty", {}).get("meta", {}).get("settings", {}).get("sn")
+    try:
+        return float(sn) ** 2 if sn is not None and float(sn) > 0 else PlanSettings.variance_floor
+    except (TypeError, ValueError):
+        return PlanSettings.variance_floor
 
 
 def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

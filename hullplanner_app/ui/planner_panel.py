@@ -297,7 +297,7 @@ class PlannerPanel(QtWidgets.QWidget):
 
     def settings_dict(self) -> dict:
         """The PlanSettings the controls describe (as a dictionary)."""
-        from hullplanner_app.core.planner import PlanSettings
+        from hullplanner_app.core.planner import PlanSettings, noise_floor
 
         stop = self.stop.currentData()
         return PlanSettings(rule=self.rule.currentData(),
@@ -307,7 +307,7 @@ class PlannerPanel(QtWidgets.QWidget):
                             redundancy=self.redundancy.value(), clearance_m=self.clearance.value(),
                             min_range_m=self.min_range.value(), max_range_m=self.max_range.value(),
                             scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value(),
-                            alpha=self.alpha.value(),
+                            alpha=self.alpha.value(), variance_floor=noise_floor(self.project),
                             fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
 
     def _rule_changed(self, *_args) -> None:

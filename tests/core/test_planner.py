@@ -126,10 +126,15 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
     project.save(tmp_path / "meshed.hullproj")
 
     assert main(["uncertainty", str(tmp_path / "meshed.hullproj"), "-o", str(tmp_path / "unc.hullproj"),
-                 "--k", "30"]) == 0
+                 "--k", "30", "--sigma-n", "0.2"]) == 0
     assert main(["plan", str(tmp_path / "unc.hullproj"), "--method", "uncertainty", "--views", "4",
                  "--clearance", "0.8", "-o", str(tmp_path / "m.json"), "--project-out",
                  str(tmp_path / "planned.hullproj")]) == 0
+    # the uncertainty rule's floor is the noise variance the project's GP was computed with
+    assert Mission.read(tmp_path / "m.json").provenance["settings"]["variance_floor"] == pytest.approx(0.04)
+    assert main(["plan", str(tmp_path / "unc.hullproj"), "--views", "3", "--variance-floor", "-1",
+                 "-o", str(tmp_path / "neg.json")]) == 2
+    assert "--variance-floor must be zero or a positive variance" in capsys.readouterr().err
     planned = Project.load(tmp_path / "planned.hullproj")
     assert planned.results["plan"]["meta"]["mission"]["totals"]["stations"] == 4
     assert [s.status for s in workflow.step_states(planned)][3:6] == ["done", "done", "done"]
