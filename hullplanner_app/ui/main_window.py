@@ -32,8 +32,9 @@ OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz 
                "Projects (*.hullproj);;Surveys (survey.json);;"
                "Point clouds (*.ply *.pcd *.xyz *.txt *.csv *.npy *.npz);;Meshes (*.ply *.obj *.stl *.off);;All files (*)")
 MAX_RECENT = 8
-STEP_DOCKS = {"survey": "survey", "clean": "cleaning", "components": "components", "mesh": "meshing",
-              "uncertainty": "uncertainty", "plan": "planner", "export": "planner"}
+DOCK_STEPS = {"survey": "survey", "cleaning": "clean", "components": "components", "meshing": "mesh",
+              "uncertainty": "uncertainty", "planner": "plan"}  # the step each panel does
+STEP_DOCKS = {step: dock for dock, step in DOCK_STEPS.items()} | {"export": "planner"}
 DOCK_TITLES = {"survey": "Survey", "cleaning": "Cleaning", "components": "Components", "meshing": "Meshing",
                "uncertainty": "Uncertainty", "planner": "Planner"}
 STATUS_COLOURS = {"done": "#2e7d32", "stale": "#c77700", "ready": "#1565c0", "waiting": "#888888"}
@@ -199,9 +200,7 @@ class MainWindow(QtWidgets.QMainWindow):
             button.setStyleSheet(f"QToolButton {{ color: {STATUS_COLOURS[state.status]}; font-weight: "
                                  f"{'bold' if state.status in ('stale', 'ready') else 'normal'}; }}")
         for key, dock in self.docks.items():
-            steps = [self.step_states[s] for s, d in STEP_DOCKS.items() if d == key and s != "export"]
-            mark = steps[0].symbol if steps else ""
-            dock.setWindowTitle(f"{DOCK_TITLES[key]} {mark}".strip())
+            dock.setWindowTitle(f"{DOCK_TITLES[key]} {self.step_states[DOCK_STEPS[key]].symbol}")
 
     # -- opening ------------------------------------------------------------
     def open_dialog(self) -> None:

@@ -12,6 +12,7 @@ from hullplanner_app.core.project import UNASSIGNED
 from hullplanner_app.core.workflow import COMPONENT_PREFIX as PREFIX
 from hullplanner_app.core.workflow import FINAL_MESH as FINAL
 from hullplanner_app.core.workflow import MESHING, inputs_for, store_meshing
+from hullplanner_app.ui.workers import job_controls
 
 
 class MeshingPanel(QtWidgets.QWidget):
@@ -60,24 +61,10 @@ class MeshingPanel(QtWidgets.QWidget):
                                  "planning faster")
         form.addRow("Triangles per point", self.simplify)
         layout.addLayout(form)
-        row = QtWidgets.QHBoxLayout()
-        self.run_button = QtWidgets.QPushButton("Mesh (Ctrl+M)")
+        self.run_button, self.cancel_button, self.progress, self.status = job_controls(
+            layout, "Mesh (Ctrl+M)", "Mesh every component, then close one watertight mesh over all of them",
+            self.run, self.cancel)
         self.run_button.setShortcut("Ctrl+M")
-        self.run_button.setToolTip("Mesh every component, then close one watertight mesh over all of them")
-        self.run_button.clicked.connect(self.run)
-        self.cancel_button = QtWidgets.QPushButton("Cancel")
-        self.cancel_button.setEnabled(False)
-        self.cancel_button.clicked.connect(self.cancel)
-        row.addWidget(self.run_button)
-        row.addWidget(self.cancel_button)
-        layout.addLayout(row)
-        self.progress = QtWidgets.QProgressBar()
-        self.progress.setRange(0, 100)
-        self.progress.setValue(0)
-        layout.addWidget(self.progress)
-        self.status = QtWidgets.QLabel("")
-        self.status.setWordWrap(True)
-        layout.addWidget(self.status)
         row = QtWidgets.QHBoxLayout()
         self.show_components = QtWidgets.QCheckBox("Show component meshes")
         self.show_components.setChecked(True)

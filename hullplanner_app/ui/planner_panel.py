@@ -31,6 +31,7 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.plan_edit import RESULT_NAME, coverage_pct
 from hullplanner_app.core.workflow import FINAL_MESH as FINAL
 from hullplanner_app.core.workflow import PLAN, inputs_for, record_export, store_plan
+from hullplanner_app.ui.workers import job_controls
 
 # what the rules need and what a planner calls them
 RULE_LABELS = {
@@ -159,27 +160,12 @@ class PlannerPanel(QtWidgets.QWidget):
         outer.addWidget(self.variance_note)
         layout.addWidget(group)
 
-        row = QtWidgets.QHBoxLayout()
-        self.plan_button = QtWidgets.QPushButton("Plan (Ctrl+P)")
+        self.plan_button, self.cancel_button, self.progress, self.status = job_controls(
+            layout, "Plan (Ctrl+P)", "Sample candidate views, choose stations by the rule and plan a collision-free "
+            "tour over them (runs in the background)", self.run, self.cancel)
         # a window-wide shortcut: it works whichever panel is in front (run() brings this one forward)
         shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+P"), window)
         shortcut.activated.connect(self.run)
-        self.plan_button.setToolTip("Sample candidate views, choose stations by the rule and plan a collision-free "
-                                    "tour over them (runs in the background)")
-        self.plan_button.clicked.connect(self.run)
-        self.cancel_button = QtWidgets.QPushButton("Cancel")
-        self.cancel_button.setEnabled(False)
-        self.cancel_button.clicked.connect(self.cancel)
-        row.addWidget(self.plan_button)
-        row.addWidget(self.cancel_button)
-        layout.addLayout(row)
-        self.progress = QtWidgets.QProgressBar()
-        self.progress.setRange(0, 100)
-        self.progress.setValue(0)
-        layout.addWidget(self.progress)
-        self.status = QtWidgets.QLabel("")
-        self.status.setWordWrap(True)
-        layout.addWidget(self.status)
 
         row = QtWidgets.QHBoxLayout()
         self.show_candidates = QtWidgets.QCheckBox("Candidate views")

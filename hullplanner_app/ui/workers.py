@@ -14,7 +14,7 @@ import multiprocessing
 import queue
 from typing import Callable
 
-from PySide6 import QtCore
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.pipeline import run_in_child
 
@@ -85,3 +85,26 @@ class ProcessJob(QtCore.QObject):
             self.failed.emit(message[1])
         else:
             self.partial.emit(kind, message[1:])
+
+
+def job_controls(layout, run_text: str, run_tip: str, run: Callable, cancel: Callable):
+    """The Run / Cancel row, the progress bar and the status line of a panel that runs a
+    ProcessJob, added to ``layout``; returns (run_button, cancel_button, progress, status)."""
+    row = QtWidgets.QHBoxLayout()
+    run_button = QtWidgets.QPushButton(run_text)
+    run_button.setToolTip(run_tip)
+    run_button.clicked.connect(run)
+    cancel_button = QtWidgets.QPushButton("Cancel")
+    cancel_button.setEnabled(False)
+    cancel_button.clicked.connect(cancel)
+    row.addWidget(run_button)
+    row.addWidget(cancel_button)
+    layout.addLayout(row)
+    progress = QtWidgets.QProgressBar()
+    progress.setRange(0, 100)
+    progress.setValue(0)
+    layout.addWidget(progress)
+    status = QtWidgets.QLabel("")
+    status.setWordWrap(True)
+    layout.addWidget(status)
+    return run_button, cancel_button, progress, status
