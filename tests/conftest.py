@@ -28,3 +28,9 @@ def small_survey_folder(small_survey, tmp_path_factory):
     folder = tmp_path_factory.mktemp("survey")
     save_simulation(small_survey, folder)
     return folder
+
+
+def pytest_collection_modifyitems(config, items):
+    """The longest tests first (slow, then the GUI ones), so that with several workers
+    (pytest-xdist, as packaging/test.sh runs the suite) none starts last and makes the tail."""
+    items.sort(key=lambda item: (item.get_closest_marker("slow") is None, item.get_closest_marker("gui") is None))
