@@ -60,7 +60,7 @@ def test_every_rule_picks_distinct_views_and_skips_excluded_and_chosen(ball, rul
     mesh, roadmap = ball
     exclude, chosen = [0, 1, 2], [3]
     sel = select_views(roadmap, rule, n_views=12, exclude=exclude, chosen=chosen, seed=1)
-    assert len(sel.order) == min(12, len(sel.order))
+    assert len(sel.order) == 12  # the ball's roadmap has 31 views, so every rule can pick 12
     assert len(set(sel.order.tolist())) == len(sel.order)
     assert not set(sel.order.tolist()) & {0, 1, 2, 3}
     assert (np.diff(sel.mission_time_s) > 0).all()

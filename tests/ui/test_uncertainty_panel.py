@@ -49,7 +49,8 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
     qtbot.waitUntil(lambda: _full_result(panel), timeout=60000)
     before = panel.mesh_colours()
     assert before is not None and len(before) == len(stern_inputs[0].vertices)
-    assert not window.viewport.actors["final mesh"].GetVisibility() if "final mesh" in window.viewport.actors else True
+    actors = window.viewport.actors
+    assert actors["uncertainty"].GetVisibility() and not actors["final mesh"].GetVisibility()
     stored = window.project.results["uncertainty"]
     assert stored["meta"]["settings"]["w_space"] == pytest.approx(1.0)
     # drag the spatial weight up by keyboard, as a person would: the preview, then the full result

@@ -147,7 +147,8 @@ def test_the_3d_view_is_saved_as_a_png(qtbot, window, monkeypatch, small_survey_
     monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
     window.screenshot_action.trigger()
     image = QtGui.QImage(str(target) + ".png")
-    assert image.width() == window.viewport.plotter.width() or image.width() > 100
+    plotter = window.viewport.plotter
+    assert (image.width(), image.height()) == (plotter.width(), plotter.height())
     assert len({image.pixel(x, y) for x in range(0, image.width(), 9) for y in range(0, image.height(), 9)}) > 20
 
 
