@@ -1,4 +1,4 @@
-"""Read and write point clouds and triangle meshes: PLY, OBJ, STL, OFF, PCD, XYZ/CSV, NPY/NPZ.
+"""Read and write point clouds and triangle meshes: PLY, OBJ, STL, OFF, PCD, XYZ/CSV, NPY/NPZ, LAS/LAZ, E57.
 
 numpy and the standard library only (never Qt), so the CLI runs headless. Every
 reading problem becomes one InputError sentence that names the file, so the
@@ -10,6 +10,9 @@ PLY is written binary little-endian with every attribute in its own dtype. PLY
 has no bool or 64-bit integer types, so those are stored as uchar / int (or
 double when the values do not fit) and a ``comment dtypes {...}`` header line
 restores the original dtype when this module reads the file back.
+
+LAS/LAZ and E57 (survey scanners, CloudCompare) are read and LAS/LAZ written by
+core/cloud_formats.py through laspy and pye57.
 """
 
 from __future__ import annotations
@@ -35,7 +38,9 @@ from hullplanner_app.core.geometry import PointCloud, TriangleMesh
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 UNIT_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches", "ft": "feet"}
 MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
-CLOUD_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".npy", ".npz")
+CLOUD_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".npy", ".npz", ".las", ".laz", ".e57")
+CLOUD_WRITE_EXTENSIONS = (".ply", ".las", ".laz")
+MESH_WRITE_EXTENSIONS = (".ply", ".obj", ".stl")
 ALL_EXTENSIONS = CLOUD_EXTENSIONS + MESH_EXTENSIONS[1:]
 POSITION_ATTRIBUTES = ("sensor",)  # coordinates too: scaled by ``units`` like the points
 
@@ -96,10 +101,18 @@ def read_any(path, units: str = "m") -> tuple[str, PointCloud | TriangleMesh]:
 
 
 def write_cloud(path, cloud: PointCloud) -> None:
-    """Binary little-endian PLY with every attribute and the truth names, written atomically."""
+    """Binary little-endian PLY with every attribute and the truth names, or LAS/LAZ 1.4 with the
+    intensity and the other attributes as extra dimensions; written atomically."""
     path = Path(path)
-    if path.suffix.lower() != ".ply":
-        raise InputError("cannot be written: point clouds are written as .ply", path)
+    ext = path.suffix.lower()
+    if ext in (".las", ".laz"):
+        from hullplanner_app.core.cloud_formats import write_las
+
+        with _writing(path), atomic_write(path) as handle:
+            write_las(handle, cloud.points, cloud.attributes, compress=ext == ".laz")
+        return
+    if ext != ".ply":
+        raise InputError(f"cannot be written: point clouds are written as .ply, .las or .laz, not '{ext}'", path)
     notes: dict = {}
     columns = _xyz_columns(cloud.points) + _ply_columns(cloud.attributes, path, notes, "vertex")
     comments = _ply_comments("truth_names", cloud.truth_names, notes)
@@ -170,8 +183,12 @@ def _read(path, units: str, extensions: tuple, what: str) -> _Data:
     if units not in UNITS:
         raise InputError(f"unknown units {units!r} (use one of {', '.join(UNITS)})")
     path = Path(path)
-    data = _load(path, extensions, what)
-    result = _PARSERS[path.suffix.lower()](data, path)
+    ext = path.suffix.lower()
+    if ext in _PATH_PARSERS:  # libE57Format reads the file itself
+        _load(path, extensions, what, read=False)
+        result = _PATH_PARSERS[ext](path)
+    else:
+        result = _PARSERS[ext](_load(path, extensions, what), path)
     _check(result, path)
     scale = UNITS[units]
     if scale != 1.0:
@@ -182,7 +199,7 @@ def _read(path, units: str, extensions: tuple, what: str) -> _Data:
     return result
 
 
-def _load(path: Path, extensions: tuple, what: str) -> bytes:
+def _load(path: Path, extensions: tuple, what: str, read: bool = True) -> bytes:
     if not path.exists():
         raise InputError("does not exist", path)
     if path.is_dir():
@@ -191,6 +208,10 @@ def _load(path: Path, extensions: tuple, what: str) -> bytes:
     if ext not in extensions:
         has = f"the extension '{ext}'" if ext else "no file extension"
         raise InputError(f"has {has}, which is not supported for {what} (use {', '.join(extensions)})", path)
+    if not read:
+        if path.stat().st_size == 0:
+            raise InputError("is empty", path)
+        return b""
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -990,5 +1011,18 @@ def _parse_npz(data: bytes, path) -> _Data:
     return result
 
 
-_PARSERS = {".ply": _parse_ply, ".obj": _parse_obj, ".stl": _parse_stl, ".off": _parse_off, ".pcd": _parse_pcd,
+def _parse_las(data: bytes, path) -> _Data:
+    from hullplanner_app.core.cloud_formats import read_las
+
+    return _Data(*read_las(data, path))
+
+
+def _parse_e57(path) -> _Data:
+    from hullplanner_app.core.cloud_formats import read_e57
+
+    return _Data(*read_e57(path))
+
+
+_PATH_PARSERS = {".e57": _parse_e57}
+_PARSERS = {".las": _parse_las, ".laz": _parse_las, ".ply": _parse_ply, ".obj": _parse_obj, ".stl": _parse_stl, ".off": _parse_off, ".pcd": _parse_pcd,
             ".xyz": _parse_text, ".txt": _parse_text, ".csv": _parse_text, ".npy": _parse_npy, ".npz": _parse_npz}
