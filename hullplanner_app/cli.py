@@ -18,7 +18,8 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
+            "export-cloud", "export-mesh")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -201,7 +202,52 @@ def _parser() -> argparse.ArgumentParser:
     tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
+
+    # -- interchange with CloudCompare, MeshLab, CAD (issue 13) --
+    xc = sub.add_parser("export-cloud", help="write the kept cloud as PLY or LAS/LAZ (for CloudCompare)")
+    xc.add_argument("input", type=Path, help="a project (its kept points), a survey or a cloud file")
+    xc.add_argument("-o", "--out", type=Path, required=True, help="the file to write: .ply (every attribute), "
+                    ".las or .laz (intensity; other attributes as extra dimensions)")
+    xc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of a cloud file")
+    xc.add_argument("--json", action="store_true")
+    xm = sub.add_parser("export-mesh", help="write the final mesh or the component meshes as PLY, OBJ or STL")
+    xm.add_argument("input", type=Path, help="a project (its final or component meshes) or a mesh file")
+    xm.add_argument("-o", "--out", type=Path, help="the mesh file to write (.ply, .obj or .stl): the final mesh, "
+                    "or the one --component names")
+    xm.add_argument("--component", metavar="NAME", help="write this component's mesh (e.g. rudder) instead of the "
+                    "final one")
+    xm.add_argument("--all-components", type=Path, metavar="DIR", help="write every component mesh into DIR as "
+                    "NAME.FORMAT")
+    xm.add_argument("--format", default="ply", choices=["ply", "obj", "stl"], help="format of the files in "
+                    "--all-components (default ply)")
+    xm.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of a mesh file")
+    xm.add_argument("--json", action="store_true")
+    _add_import_options(sub)
     return parser
+
+
+def _add_import_options(sub) -> None:
+    """--axes and --transform beside --units on every command that reads a cloud or mesh file;
+    main() turns the three into one ImportTransform in ``args.units`` (see _import_transform)."""
+    for command in sub.choices.values():
+        if not any("--units" in action.option_strings for action in command._actions):
+            continue
+        command.add_argument("--axes", metavar="FORWARD,UP", default="y,z",
+                             help="the file's axes that point forward and up, e.g. x,z for a CAD model with x "
+                                  "forward (default y,z: the hull frame, x starboard)")
+        command.add_argument("--transform", metavar="FILE|16 NUMBERS",
+                             help="a 4x4 matrix (a file of 16 numbers by rows, as CloudCompare saves it, or the "
+                                  "numbers separated by commas), applied after --units and --axes, in metres")
+
+
+def _import_transform(args):
+    """--units, --axes and --transform as one ImportTransform (units, then axes, then the matrix)."""
+    from hullplanner_app.core.import_transform import ImportTransform, parse_axes, parse_matrix
+
+    forward, up = parse_axes(getattr(args, "axes", None) or "y,z")
+    text = getattr(args, "transform", None)
+    matrix = None if text is None else tuple(parse_matrix(text).ravel().tolist())
+    return ImportTransform(units=args.units, forward=forward, up=up, matrix=matrix)
 
 
 def cmd_simulate(args) -> dict:
@@ -226,7 +272,8 @@ def cmd_simulate(args) -> dict:
         if args.scale != 1.0:
             mesh.vertices *= args.scale
         pattern = SurveyPattern(closed_loop=args.closed_loop)
-        source = {"mesh": str(args.mesh), "units": args.units, "scale": args.scale}
+        source = {"mesh": str(args.mesh), "units": args.units.units, "scale": args.scale,
+                  "import_transform": args.units.record(args.mesh)}
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / args.density,
                       closed_loop=pattern.closed_loop or args.closed_loop)
     if args.standoff is not None:
@@ -308,7 +355,7 @@ def _about(path: Path):
         raise InputError(exc.problem, path) from None
 
 
-def _read_mesh(path: Path, units: str):
+def _read_mesh(path: Path, units):
     """read_mesh, warning when the mesh's size suggests the wrong --units."""
     from hullplanner_app.core.fileio import extent_warning, read_mesh
 
@@ -683,6 +730,47 @@ def cmd_export(args) -> dict:
     return figures
 
 
+def cmd_export_cloud(args) -> dict:
+    from hullplanner_app.core.interchange import export_cloud
+
+    check_writable(args.out)
+    project = _project_with_cloud(args.input, args.units, "export")
+    figures = export_cloud(project, args.out)
+    if not args.json:
+        print(f"Wrote {args.out}: {figures['points']:,} of {figures['points_total']:,} points "
+              f"({', '.join(figures['attributes']) or 'no attributes'})")
+    return figures
+
+
+def cmd_export_mesh(args) -> dict:
+    from hullplanner_app.core.interchange import export_components, export_mesh, pick_mesh
+    from hullplanner_app.core.project import PROJECT_SUFFIX, Project
+
+    if args.out is None and args.all_components is None:
+        raise InputError("export-mesh needs -o OUT (a .ply, .obj or .stl file), --all-components DIR, or both")
+    if args.out is not None:
+        check_writable(args.out)
+    figures: dict = {}
+    if args.input.suffix.lower() == PROJECT_SUFFIX:
+        project = Project.load(args.input)
+        if args.out is not None:
+            name, mesh = pick_mesh(project, args.component, args.input)
+            figures.update(export_mesh(mesh, args.out), mesh=name)
+        if args.all_components is not None:
+            figures["components"] = export_components(project, args.all_components, args.format, args.input)
+    else:
+        if args.component is not None or args.all_components is not None:
+            raise InputError("is a mesh file: --component and --all-components need a project that holds "
+                             "component meshes", args.input)
+        figures.update(export_mesh(_read_mesh(args.input, args.units), args.out), mesh=str(args.input))
+    if not args.json:
+        if "out" in figures:
+            print(f"Wrote {figures['out']}: {figures['mesh']}, {figures['triangles']:,} triangles")
+        for part in figures.get("components", []):
+            print(f"Wrote {part['out']}: {part['triangles']:,} triangles")
+    return figures
+
+
 def cmd_uncertainty(args) -> dict:
     from hullplanner_app.core import gpis
     from hullplanner_app.core.documents import open_document
@@ -733,7 +821,9 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _WARNINGS.clear()
     try:
-        figures = globals()[f"cmd_{args.command}"](args)
+        if hasattr(args, "units"):
+            args.units = _import_transform(args)
+        figures = globals()[f"cmd_{args.command.replace('-', '_')}"](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)
         return 2

@@ -24,19 +24,31 @@ class Document:
     cloud: PointCloud | None = None
     mesh: TriangleMesh | None = None
     warning: str | None = None
+    import_transform: dict | None = None  # units, axes and matrix a cloud or mesh was read with
 
 
 def is_survey(path: Path) -> bool:
     return path.name == MANIFEST_FILE or (path.is_dir() and (path / MANIFEST_FILE).exists())
 
 
-def open_document(path: str | os.PathLike, units: str = "m") -> Document:
-    """Read ``path`` by its kind; raises InputError with one sentence if it cannot."""
+def open_document(path: str | os.PathLike, units="m") -> Document:
+    """Read ``path`` by its kind; raises InputError with one sentence if it cannot.
+
+    ``units`` is a unit name or an ImportTransform (units, axes, 4x4 matrix) for a
+    cloud or mesh file; it is recorded in the project (``source["import_transform"]``).
+    A project or survey is already in metres in the hull frame: it takes none."""
     from hullplanner_app.core.fileio import extent_warning, read_any
+    from hullplanner_app.core.import_transform import ImportTransform
 
     path = Path(path)
+    transform = ImportTransform.coerce(units)
     if not path.exists():
         raise InputError("does not exist", path)
+    if path.suffix.lower() == PROJECT_SUFFIX or is_survey(path):
+        if not transform.is_identity:
+            kind = "project" if path.suffix.lower() == PROJECT_SUFFIX else "survey"
+            raise InputError(f"is a {kind}, already in metres in the hull frame, so it takes no --units, --axes "
+                             "or --transform (they apply to cloud and mesh files)", path)
     if path.suffix.lower() == PROJECT_SUFFIX:
         return Document("project", path, project=Project.load(path))
     if is_survey(path):
@@ -45,17 +57,20 @@ def open_document(path: str | os.PathLike, units: str = "m") -> Document:
                         warning=extent_warning(project.cloud.points, "m") if project.cloud is not None else None)
     if path.is_dir():
         raise InputError(f"is a folder without a {MANIFEST_FILE}, so it is not a survey", path)
-    kind, data = read_any(path, units=units)
+    kind, data = read_any(path, units=transform)
+    record = transform.record(path)
     if kind == "mesh":
-        return Document("mesh", path, mesh=data, warning=extent_warning(data.vertices, units))
+        return Document("mesh", path, mesh=data, warning=extent_warning(data.vertices, transform.units),
+                        import_transform=record)
     project = Project(path.stem)
     project.set_cloud(data)
-    project.source = {"cloud": str(path), "units": units}
+    project.source = {"cloud": str(path), "units": transform.units, "import_transform": record}
     project.dirty = False
-    return Document("cloud", path, project=project, cloud=data, warning=extent_warning(data.points, units))
+    return Document("cloud", path, project=project, cloud=data, warning=extent_warning(data.points, transform.units),
+                    import_transform=record)
 
 
-def describe(path: str | os.PathLike, units: str = "m") -> dict:
+def describe(path: str | os.PathLike, units="m") -> dict:
     """Figures about a file, for ``hullplanner info``."""
     doc = open_document(path, units)
     out: dict = {"file": str(doc.path), "kind": doc.kind}
@@ -79,6 +94,9 @@ def describe(path: str | os.PathLike, units: str = "m") -> dict:
         out["meshes"] = sorted(project.meshes)
         if project.ground_truth is not None:
             out["ground_truth_triangles"] = project.ground_truth.n_triangles
+    record = doc.import_transform or (project.source.get("import_transform") if project is not None else None)
+    if record:
+        out["import_transform"] = record
     if doc.warning:
         out["warning"] = doc.warning
     return out

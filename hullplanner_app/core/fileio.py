@@ -78,13 +78,16 @@ class _Data:
 # ----------------------------------------------------------------------------- public API
 
 
-def read_cloud(path, units: str = "m") -> PointCloud:
-    """The points of any supported file in metres (a mesh file gives its vertices)."""
+def read_cloud(path, units="m") -> PointCloud:
+    """The points of any supported file in metres (a mesh file gives its vertices).
+
+    ``units`` (here and in read_mesh, read_any) is a unit name or an
+    import_transform.ImportTransform: units, axes and a 4x4 matrix, applied in that order."""
     with _reading(path):
         return _read(path, units, ALL_EXTENSIONS, "a point cloud").cloud()
 
 
-def read_mesh(path, units: str = "m") -> TriangleMesh:
+def read_mesh(path, units="m") -> TriangleMesh:
     """A triangle mesh in metres from .ply, .obj, .stl or .off; polygons are fan-triangulated."""
     with _reading(path):
         data = _read(path, units, MESH_EXTENSIONS, "a mesh")
@@ -93,7 +96,7 @@ def read_mesh(path, units: str = "m") -> TriangleMesh:
         return data.mesh()
 
 
-def read_any(path, units: str = "m") -> tuple[str, PointCloud | TriangleMesh]:
+def read_any(path, units="m") -> tuple[str, PointCloud | TriangleMesh]:
     """("mesh", TriangleMesh) when the file has faces, else ("cloud", PointCloud)."""
     with _reading(path):
         data = _read(path, units, ALL_EXTENSIONS, "a point cloud or a mesh")
@@ -144,6 +147,7 @@ def extent_warning(points, units: str = "m") -> str | None:
     likely read in the wrong unit. The unit suggested is one that brings the
     extent into the hull range.
     """
+    units = getattr(units, "units", units)  # an ImportTransform: its units
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if not len(pts) or units not in UNITS:
@@ -179,9 +183,13 @@ def _reading(path):
         raise InputError(f"could not be read ({type(exc).__name__}: {detail})", path) from None
 
 
-def _read(path, units: str, extensions: tuple, what: str) -> _Data:
-    if units not in UNITS:
+def _read(path, units, extensions: tuple, what: str) -> _Data:
+    """``units`` is a unit name or an ImportTransform (units, then axes, then a 4x4 matrix)."""
+    from hullplanner_app.core.import_transform import ImportTransform, apply_affine, transform_normals
+
+    if isinstance(units, str) and units not in UNITS:
         raise InputError(f"unknown units {units!r} (use one of {', '.join(UNITS)})")
+    transform = ImportTransform.coerce(units)
     path = Path(path)
     ext = path.suffix.lower()
     if ext in _PATH_PARSERS:  # libE57Format reads the file itself
@@ -190,12 +198,19 @@ def _read(path, units: str, extensions: tuple, what: str) -> _Data:
     else:
         result = _PARSERS[ext](_load(path, extensions, what), path)
     _check(result, path)
-    scale = UNITS[units]
-    if scale != 1.0:
-        result.points = result.points * scale
-        for key in POSITION_ATTRIBUTES:
-            if key in result.attributes:
-                result.attributes[key] = result.attributes[key] * scale
+    if transform.is_identity:
+        return result
+    affine = transform.affine()
+    result.points = apply_affine(result.points, affine)
+    for key in POSITION_ATTRIBUTES:
+        if key in result.attributes:
+            kept = result.attributes[key].dtype
+            result.attributes[key] = apply_affine(result.attributes[key], affine).astype(kept if kept.kind == "f"
+                                                                                         else np.float64)
+    if "normal" in result.attributes and transform.moves:
+        result.attributes["normal"] = transform_normals(result.attributes["normal"], affine)
+    if result.is_mesh and np.linalg.det(affine[:3, :3]) < 0:
+        result.faces = result.faces[:, ::-1]  # a mirror: keep the normals pointing out
     return result
 
 
