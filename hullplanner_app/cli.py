@@ -240,6 +240,15 @@ def _add_import_options(sub) -> None:
                                   "numbers separated by commas), applied after --units and --axes, in metres")
 
 
+def _input_file(args) -> Path | None:
+    """The file a command reads first (for sentences about its --units, --axes, --transform)."""
+    for key in ("input", "cloud", "mesh", "file", "mission"):
+        value = getattr(args, key, None)
+        if isinstance(value, Path):
+            return value
+    return None
+
+
 def _import_transform(args):
     """--units, --axes and --transform as one ImportTransform (units, then axes, then the matrix)."""
     from hullplanner_app.core.import_transform import ImportTransform, parse_axes, parse_matrix
@@ -822,7 +831,8 @@ def main(argv: list[str] | None = None) -> int:
     _WARNINGS.clear()
     try:
         if hasattr(args, "units"):
-            args.units = _import_transform(args)
+            with _about(_input_file(args)):
+                args.units = _import_transform(args)
         figures = globals()[f"cmd_{args.command.replace('-', '_')}"](args)
     except InputError as exc:
         print(str(exc), file=sys.stderr)

@@ -193,6 +193,19 @@ def _pickled(manifest, src, out):
     out.writestr(manifest["cloud"]["points"], buffer.getvalue())
 
 
+def _write_las_as(p: Path):
+    from hullplanner_app.core.fileio import write_cloud
+
+    write_cloud(p, _cloud(_points()))
+
+
+def _empty_e57(p: Path):
+    """An E57 file with its header but no scan (a scanner export that was cancelled)."""
+    import pye57
+
+    pye57.E57(str(p), mode="w").close()
+
+
 def _survey(name: str, manifest_extra: dict):
     """A tiny survey folder whose survey.json names a file outside the folder."""
     from hullplanner_app.core.survey import SonarConfig, Survey
@@ -282,8 +295,8 @@ CASES: list[Case] = [
     # -- reading ---------------------------------------------------------------------------------
     _c("missing-file", READ, "a file that does not exist",
        lambda s: ["info", "nowhere.ply"], "nowhere.ply", "does not exist", GUI_OPEN),
-    _c("unknown-extension", READ, "an extension HullPlanner does not read",
-       lambda s: ["info", _text("scan.las", "1 2 3\n")(s)], "scan.las", "not supported", GUI_OPEN),
+    _c("unknown-extension", READ, "an extension HullPlanner does not read (FARO's own .fls scan)",
+       lambda s: ["info", _text("scan.fls", "1 2 3\n")(s)], "scan.fls", "not supported", GUI_OPEN),
     _c("wrong-content", READ, "a PLY file saved with the extension .stl",
        lambda s: ["info", _text("hull.stl", "ply\nformat ascii 1.0\nelement vertex 0\nend_header\n")(s)],
        "hull.stl", "is not an STL file", GUI_OPEN),
@@ -328,7 +341,36 @@ CASES: list[Case] = [
        "cloud_mm.ply", "is it in millimetres? Use --units mm", GUI_OPEN_WARN, code=0),
     _c("metres-as-millimetres", READ, "a cloud in metres read with --units mm",
        lambda s: ["clean", s.cloud(), "--units", "mm", "-o", "out.ply", *OPEN_FILTERS], "cloud.ply",
-       "is it in metres? Use --units m", "the GUI reads clouds in metres (no units choice yet)", code=0),
+       "is it in metres? Use --units m", "File > Open: the import dialog suggests the units from the extent; "
+       "with the wrong ones chosen, a warning box with the same sentence", code=0),
+    _c("truncated-las", READ, "a LAS cloud cut in half",
+       lambda s: ["info", _truncated("cut.las", _write_las_as)(s)], "cut.las", "is truncated", GUI_OPEN),
+    _c("garbage-las", READ, "binary garbage with the extension .las",
+       lambda s: ["info", _bytes("garbage.las", np.random.default_rng(3).bytes(600))(s)], "garbage.las",
+       "is not a LAS/LAZ file", GUI_OPEN),
+    _c("truncated-laz", READ, "a LAZ (compressed LAS) cloud cut in half",
+       lambda s: ["info", _truncated("cut.laz", _write_las_as)(s)], "cut.laz", "its points cannot be decoded",
+       GUI_OPEN),
+    _c("e57-without-points", READ, "an E57 file that holds no scan",
+       lambda s: ["info", s.made("empty_scan.e57", _empty_e57)], "empty_scan.e57", "holds no scans", GUI_OPEN),
+    _c("garbage-e57", READ, "binary garbage with the extension .e57",
+       lambda s: ["info", _bytes("garbage.e57", np.random.default_rng(4).bytes(2048))(s)], "garbage.e57",
+       "is not a readable E57 file", GUI_OPEN),
+    _c("unknown-axes", READ, "--axes with an axis that does not exist",
+       lambda s: ["info", s.cloud(), "--axes", "x,q"], "cloud.ply", "--axes needs FORWARD,UP",
+       "the import dialog offers only the six axes and refuses forward = up"),
+    _c("parallel-axes", READ, "--axes with forward and up along the same axis",
+       lambda s: ["clean", s.cloud(), "--axes", "x,-x", "-o", "out.ply"], "cloud.ply", "two different axes",
+       "the import dialog offers only the six axes and refuses forward = up"),
+    _c("transform-file-short", READ, "--transform with a matrix file of 12 numbers (a 3x4 matrix)",
+       lambda s: ["info", s.cloud(), "--transform", _text("matrix.txt", "1 0 0 0\n0 1 0 0\n0 0 1 0\n")(s)],
+       "matrix.txt", "holds 12 values", "Import dialog or Edit > Apply Transformation…: the same sentence"),
+    _c("transform-not-affine", READ, "--transform whose last row is not 0 0 0 1",
+       lambda s: ["info", s.sphere(), "--transform", "1,0,0,0,0,1,0,0,0,0,1,0,0,0,1,1"], "sphere.ply",
+       "last row must be 0 0 0 1", "Import dialog or Edit > Apply Transformation…: the same sentence"),
+    _c("axes-on-survey", READ, "--axes given with a survey (already in the hull frame)",
+       lambda s: ["clean", _survey("survey_c", {})(s), "--axes", "x,z", "-o", "out.ply"], "survey_c/survey.json",
+       "takes no --units, --axes or --transform", "the import dialog is not shown for surveys and projects"),
     _c("mesh-without-faces", READ, "a point cloud given where a mesh is needed (plan)",
        lambda s: ["plan", s.cloud(), "--views", "3", "-o", "m.json"], "cloud.ply", "holds no faces",
        "a PLY without faces opens as a cloud (that is what it is)"),
@@ -414,6 +456,15 @@ CASES: list[Case] = [
          "Planner panel, Export…: a message box with the same sentence")
       for fmt, ext in [("hauv", "json"), ("csv", "csv"), ("qgc-wpl", "waypoints"), ("qgc-plan", "plan"),
                        ("html", "html")]],
+    _c("export-cloud-format", WRITE, "export-cloud -o a format clouds are not written in",
+       lambda s: ["export-cloud", s.project(), "-o", "kept.xyz"], "kept.xyz", "is written as .ply, .las, .laz",
+       "File > Export > Kept cloud…: the dialog offers only PLY, LAS and LAZ"),
+    _c("export-mesh-unknown-component", WRITE, "export-mesh --component that the project does not hold",
+       lambda s: ["export-mesh", s.project(), "--component", "keel", "-o", "keel.ply"], "job.hullproj",
+       "has no mesh called 'keel'", "File > Export > Component meshes…: offers the components the project has"),
+    _c("write-exported-cloud", WRITE, "export-cloud -o into a folder that does not exist",
+       lambda s: ["export-cloud", s.cloud(), "-o", "no_such_folder/kept.las"], "no_such_folder/kept.las",
+       "its folder does not exist", "File > Export > Kept cloud…: a message box with the same sentence"),
     _c("write-tour", WRITE, "tour -o where a file stands in for the folder",
        lambda s: ["tour", s.sphere(), _stations("stations.csv", [[3, 0, -4], [0, 3, -4], [-3, 0, -4]])(s),
                   "-o", f"{s.a_file()}/tour.json"], "notes.txt/tour.json", "is a file, not a folder", GUI_NONE),

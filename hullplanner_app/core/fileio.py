@@ -196,7 +196,8 @@ def _read(path, units, extensions: tuple, what: str) -> _Data:
         _load(path, extensions, what, read=False)
         result = _PATH_PARSERS[ext](path)
     else:
-        result = _PARSERS[ext](_load(path, extensions, what), path)
+        data = _load(path, extensions, what)
+        result = _PARSERS[ext](data, path)
     _check(result, path)
     if transform.is_identity:
         return result
