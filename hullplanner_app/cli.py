@@ -234,10 +234,11 @@ def _add_import_options(sub) -> None:
             continue
         command.add_argument("--axes", metavar="FORWARD,UP", default="y,z",
                              help="the file's axes that point forward and up, e.g. x,z for a CAD model with x "
-                                  "forward (default y,z: the hull frame, x starboard)")
+                                  "forward; write --axes=-x,z when it starts with a minus (default y,z: the hull frame, x starboard)")
         command.add_argument("--transform", metavar="FILE|16 NUMBERS",
                              help="a 4x4 matrix (a file of 16 numbers by rows, as CloudCompare saves it, or the "
-                                  "numbers separated by commas), applied after --units and --axes, in metres")
+                                  "numbers separated by commas; --transform=-1,0,... when the first is negative), applied after --units and "
+                                  "--axes, in metres")
 
 
 def _input_file(args) -> Path | None:
