@@ -70,6 +70,31 @@ def open_document(path: str | os.PathLike, units="m") -> Document:
                     import_transform=record)
 
 
+def reimport(doc: Document, transform) -> Document:
+    """``doc`` (a cloud or mesh read in metres in the hull frame) as if it had been read with
+    ``transform``: the GUI reads the file once, asks the import options with the extent in
+    hand, then applies them here."""
+    from hullplanner_app.core.fileio import extent_warning
+    from hullplanner_app.core.import_transform import ImportTransform, transform_cloud, transform_mesh
+
+    transform = ImportTransform.coerce(transform)
+    if doc.kind not in ("cloud", "mesh"):
+        return doc
+    record = transform.record(doc.path)
+    affine = transform.affine()
+    if doc.kind == "mesh":
+        mesh = doc.mesh if transform.is_identity else transform_mesh(doc.mesh, affine)
+        return Document("mesh", doc.path, mesh=mesh, warning=extent_warning(mesh.vertices, transform.units),
+                        import_transform=record)
+    cloud = doc.cloud if transform.is_identity else transform_cloud(doc.cloud, affine)
+    project = Project(doc.path.stem)
+    project.set_cloud(cloud)
+    project.source = {"cloud": str(doc.path), "units": transform.units, "import_transform": record}
+    project.dirty = False
+    return Document("cloud", doc.path, project=project, cloud=cloud,
+                    warning=extent_warning(cloud.points, transform.units), import_transform=record)
+
+
 def describe(path: str | os.PathLike, units="m") -> dict:
     """Figures about a file, for ``hullplanner info``."""
     doc = open_document(path, units)

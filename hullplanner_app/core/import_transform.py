@@ -231,17 +231,22 @@ def transform_normals(normals: np.ndarray, affine: np.ndarray) -> np.ndarray:
     return out.astype(normals.dtype if normals.dtype.kind == "f" else np.float64)
 
 
-def suggest_units(points) -> str:
+def suggest_units(points, preferred: str | None = None) -> str:
     """The unit that brings the file's extent into the range of ship hulls (1 m to 400 m), 'm' when
-    metres already fit: the default of the import dialog (a model 12,000 units long is in mm)."""
+    metres already fit: the default of the import dialog (a model 12,000 units long is in mm).
+    ``preferred`` (the last choice) wins whenever it fits too: 5,000 units may be cm or mm."""
     from hullplanner_app.core.fileio import UNITS
 
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if not len(pts):
-        return "m"
+        return preferred if preferred in UNITS else "m"
     span = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
-    if 0.5 <= span <= 2000.0 or not math.isfinite(span):
+    if not math.isfinite(span):
+        return "m"
+    if preferred in UNITS and 1.0 <= span * UNITS[preferred] <= 400.0:
+        return preferred
+    if 0.5 <= span <= 2000.0:
         return "m"
     order = ("mm", "cm", "in", "ft") if span > 2000.0 else ("m",)
     for unit in order:

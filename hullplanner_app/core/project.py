@@ -41,6 +41,9 @@ UNASSIGNED = -1
 # An edit whose layer starts with this replaces a result's "meta" (the plan's
 # mission after a waypoint edit) instead of values of a per-point layer.
 RESULT_EDIT_PREFIX = "results/"
+# An edit of this layer moves the whole project (cloud, sensor positions, meshes) by
+# the 4x4 matrix in its params (Edit > Apply Transformation); undo applies the inverse.
+TRANSFORM_EDIT = "transform"
 
 DEFAULT_COMPONENTS = [("hull", (0.35, 0.55, 0.85)), ("shaft", (0.85, 0.35, 0.3)),
                       ("propeller", (0.95, 0.7, 0.2)), ("rudder", (0.3, 0.75, 0.45))]
@@ -219,8 +222,39 @@ class Project:
         self.history = EditHistory(kept, position)
         return dropped
 
+    def apply_transform(self, matrix, label: str = "Apply transformation") -> Edit | None:
+        """Move the cloud (points, sensor positions, normals), every mesh and the ground truth by
+        the 4x4 affine ``matrix`` (metres, hull frame) as one undoable edit; None for the identity.
+        Results made before (variance, plan) become stale through their fingerprints."""
+        matrix = np.asarray(matrix, dtype=np.float64).reshape(4, 4)
+        if np.array_equal(matrix, np.eye(4)):
+            return None
+        empty = np.zeros(0, np.int32)
+        edit = Edit("transform", TRANSFORM_EDIT, empty, empty.copy(), empty.copy(), label,
+                    {"matrix": matrix.tolist()})
+        self._move(matrix)
+        self.history.push(edit)
+        self.dirty = True
+        return edit
+
+    def _move(self, matrix: np.ndarray) -> None:
+        from hullplanner_app.core.import_transform import transform_cloud, transform_mesh
+
+        if self.cloud is not None:
+            moved = transform_cloud(self.cloud, matrix)
+            self.cloud.points[...] = moved.points  # in place: layers["points"] is the same array
+            for key in ("sensor", "normal"):
+                if key in moved.attributes:
+                    self.cloud.attributes[key] = moved.attributes[key]
+        self.meshes = {name: transform_mesh(mesh, matrix) for name, mesh in self.meshes.items()}
+        if self.ground_truth is not None:
+            self.ground_truth = transform_mesh(self.ground_truth, matrix)
+
     def _apply(self, edit: Edit, undo: bool) -> None:
-        if edit.layer.startswith(RESULT_EDIT_PREFIX):
+        if edit.layer == TRANSFORM_EDIT:
+            matrix = np.asarray(edit.params["matrix"], dtype=np.float64)
+            self._move(np.linalg.inv(matrix) if undo else matrix)
+        elif edit.layer.startswith(RESULT_EDIT_PREFIX):
             entry = self.results.setdefault(edit.layer[len(RESULT_EDIT_PREFIX):], {"meta": {}, "arrays": {}})
             entry["meta"] = copy.deepcopy(edit.params["old_meta" if undo else "new_meta"])
         else:
@@ -317,7 +351,10 @@ class Project:
             for e in hist.get("edits", []):
                 edit = Edit(str(e["kind"]), str(e["layer"]), reader.array(e["index"]), reader.array(e["old"]),
                             reader.array(e["new"]), str(e.get("label", "")), dict(e.get("params") or {}))
-                if edit.layer.startswith(RESULT_EDIT_PREFIX):
+                if edit.layer == TRANSFORM_EDIT:
+                    if np.asarray(edit.params.get("matrix"), dtype=np.float64).shape != (4, 4):
+                        raise InputError("is damaged: a transformation edit lacks its 4x4 matrix", path)
+                elif edit.layer.startswith(RESULT_EDIT_PREFIX):
                     if not {"old_meta", "new_meta"} <= set(edit.params):
                         raise InputError("is damaged: a result edit lacks its old or new values", path)
                 elif edit.layer not in project.layers or len(edit.index) and edit.index.max() >= n:

@@ -20,6 +20,7 @@ from hullplanner_app.core.survey import SPECKLE
 from hullplanner_app.core.workflow import STEPS, step_states
 from hullplanner_app.ui.cleaning_panel import CleaningPanel
 from hullplanner_app.ui.components_panel import ComponentsPanel
+from hullplanner_app.ui.interchange import InterchangeMixin
 from hullplanner_app.ui.meshing_panel import MeshingPanel
 from hullplanner_app.ui.planner_panel import PlannerPanel
 from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
@@ -28,9 +29,10 @@ from hullplanner_app.ui.survey_panel import SurveyPanel
 from hullplanner_app.ui.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.viewport import Viewport
 
-OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.obj *.stl *.off);;"
-               "Projects (*.hullproj);;Surveys (survey.json);;"
-               "Point clouds (*.ply *.pcd *.xyz *.txt *.csv *.npy *.npz);;Meshes (*.ply *.obj *.stl *.off);;All files (*)")
+OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
+               "*.e57 *.obj *.stl *.off);;Projects (*.hullproj);;Surveys (survey.json);;"
+               "Point clouds (*.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz *.e57);;"
+               "Meshes (*.ply *.obj *.stl *.off);;All files (*)")
 MAX_RECENT = 8
 DOCK_STEPS = {"survey": "survey", "cleaning": "clean", "components": "components", "meshing": "mesh",
               "uncertainty": "uncertainty", "planner": "plan"}  # the step each panel does
@@ -42,7 +44,7 @@ STATUS_WORDS = {"done": "done", "stale": "out of date (an earlier step changed)"
                 "waiting": "waiting for an earlier step"}
 
 
-class MainWindow(QtWidgets.QMainWindow):
+class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
     """One project at a time; every load runs off the GUI thread."""
 
     project_changed = QtCore.Signal()
@@ -155,6 +157,7 @@ class MainWindow(QtWidgets.QMainWindow):
         edit.addAction(self.box_action)
         edit.addSeparator()
         edit.addAction(self.preferences_action)
+        self._build_interchange_menus(menu, edit, self.screenshot_action, self.preferences_action)  # Export, Transform
         help_menu = self.menuBar().addMenu("&Help")
         help_menu.addAction(self.about_action)
 
@@ -259,10 +262,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self._accept_document(doc)
 
     def _accept_document(self, doc: Document) -> None:
+        doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file
+        if doc is None:
+            self.statusBar().showMessage("Opening cancelled.", 4000)
+            return
         if doc.kind == "mesh":
             if self.project.cloud is None and not self.project.meshes:
                 self.project = Project(doc.path.stem)
             self.project.meshes[f"imported: {doc.path.name}"] = doc.mesh
+            self.project.source.setdefault("mesh_imports", {})[f"imported: {doc.path.name}"] = doc.import_transform
             self.project.dirty = True
         else:
             if not self.confirm_discard():
@@ -270,7 +278,9 @@ class MainWindow(QtWidgets.QMainWindow):
             self.project = doc.project
         self._remember(doc.path)
         self.set_project(self.project)
-        self.statusBar().showMessage(f"Opened {doc.path.name}", 5000)
+        imported = f" ({doc.import_transform['units']}, {doc.import_transform['forward']} forward, " \
+                   f"{doc.import_transform['up']} up)" if doc.import_transform else ""
+        self.statusBar().showMessage(f"Opened {doc.path.name}{imported}", 5000)
         if doc.warning:
             QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
 

@@ -18,6 +18,19 @@ COLOURINGS = {
 }
 
 
+def _imported(project: Project) -> str:
+    """The import options of the cloud (units, axes, matrix) and the transformations applied since."""
+    from hullplanner_app.core.import_transform import ImportTransform
+    from hullplanner_app.core.project import TRANSFORM_EDIT
+
+    record = project.source.get("import_transform")
+    text = ImportTransform.from_record(record).describe() if record else "–"
+    moved = sum(e.layer == TRANSFORM_EDIT for e in project.history.edits[:project.history.position])
+    if moved:
+        text += f"; then {moved} transformation{'s' if moved > 1 else ''} (Edit > Apply Transformation)"
+    return text
+
+
 class SurveyPanel(QtWidgets.QWidget):
     """Figures of the loaded survey and the display controls of its cloud."""
 
@@ -29,7 +42,8 @@ class SurveyPanel(QtWidgets.QWidget):
         form = QtWidgets.QFormLayout(self)
         self.labels: dict[str, QtWidgets.QLabel] = {}
         for key, text in (("source", "Source"), ("frames", "Frames"), ("duration", "Survey time"),
-                          ("points", "Points"), ("kept", "Kept"), ("bbox", "Extent"), ("noise", "Noise (truth)")):
+                          ("points", "Points"), ("kept", "Kept"), ("bbox", "Extent"), ("noise", "Noise (truth)"),
+                          ("imported", "Imported as")):
             label = QtWidgets.QLabel("–")
             label.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
             label.setWordWrap(True)
@@ -91,6 +105,7 @@ class SurveyPanel(QtWidgets.QWidget):
                 truth = p.cloud.attributes.get("truth")
                 if truth is not None:
                     values["noise"] = f"{100 * np.mean(truth >= SPECKLE):.1f} % of points"
+            values["imported"] = _imported(p)
         for key, text in values.items():
             self.labels[key].setText(str(text))
 

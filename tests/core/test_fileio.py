@@ -448,7 +448,7 @@ def truncated_binary_ply() -> bytes:
 
 
 ERRORS = [
-    ("scan.las", b"LASF....", read_cloud, "'.las', which is not supported"),
+    ("scan.fls", b"FARO....", read_cloud, "'.fls', which is not supported"),
     ("empty.ply", b"", read_any, "is empty"),
     ("notply.ply", b"hello there\n", read_any, "is not a PLY file (it does not start with 'ply')"),
     ("cut.ply", truncated_binary_ply(), read_cloud,

@@ -44,3 +44,18 @@ def window(qtbot):
 def open_and_wait(qtbot, window, path):
     window.open_path(path)
     qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+
+
+@pytest.fixture(autouse=True)
+def import_dialog_takes_its_defaults(monkeypatch):
+    """Opening a cloud or mesh file asks its units and axes; unless a test answers the
+    dialog itself, it takes the defaults (what Enter does), so no modal dialog waits."""
+    from PySide6 import QtWidgets
+
+    from hullplanner_app.ui.interchange import ImportDialog
+
+    def press_ok(self):
+        self.accept()
+        return self.result()
+
+    monkeypatch.setattr(ImportDialog, "exec", press_ok)
