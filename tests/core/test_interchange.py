@@ -279,3 +279,33 @@ def test_export_mesh_final_one_component_and_all_components(tmp_path, capsys):
 def test_export_mesh_needs_an_output(tmp_path, capsys):
     code, _, err = _run(capsys, "export-mesh", _project_with_meshes(tmp_path))
     assert code == 2 and "needs -o OUT" in err and len(err.strip().splitlines()) == 1
+
+
+def test_apply_transformation_is_one_undo_step_that_survives_saving(tmp_path):
+    points = _points()
+    project = Project("job")
+    project.set_cloud(PointCloud(points.copy(), {"sensor": (points + [0, 0, -2]).astype(np.float32)}))
+    project.meshes[FINAL_MESH] = _box_mesh()
+    turn = np.array([[0.0, -1, 0, 1], [1, 0, 0, 0], [0, 0, 1, -0.5], [0, 0, 0, 1]])
+    assert project.apply_transform(np.eye(4)) is None  # the identity is no edit
+    project.apply_transform(turn)
+    moved = np.column_stack([1.0 - points[:, 1], points[:, 0], points[:, 2] - 0.5])
+    np.testing.assert_allclose(project.cloud.points, moved, atol=1e-12)
+    np.testing.assert_allclose(project.layers["points"], moved, atol=1e-12)  # the layer is the cloud
+    np.testing.assert_allclose(project.meshes[FINAL_MESH].vertices[:, 1], _box_mesh().vertices[:, 0])
+    project.save(tmp_path / "job.hullproj")
+    again = Project.load(tmp_path / "job.hullproj")
+    np.testing.assert_allclose(again.cloud.points, moved, atol=1e-12)
+    assert again.undo().kind == "transform"
+    np.testing.assert_allclose(again.cloud.points, points, atol=1e-12)
+    np.testing.assert_allclose(again.cloud.attributes["sensor"], points + [0, 0, -2], atol=1e-5)
+    np.testing.assert_allclose(again.meshes[FINAL_MESH].vertices, _box_mesh().vertices, atol=1e-12)
+    again.redo()
+    np.testing.assert_allclose(again.cloud.points, moved, atol=1e-12)
+
+
+def test_the_last_units_win_when_they_fit_the_extent():
+    pts = _points() * 500.0  # about 5,000 units long: a 50 m hull in cm or a 5 m model in mm
+    assert suggest_units(pts, preferred="cm") == "cm"
+    assert suggest_units(pts, preferred="m") == "mm"
+    assert suggest_units(_points(), preferred="mm") == "m"  # metres fit, millimetres would not
