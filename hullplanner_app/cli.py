@@ -234,11 +234,12 @@ def _add_import_options(sub) -> None:
             continue
         command.add_argument("--axes", metavar="FORWARD,UP", default="y,z",
                              help="the file's axes that point forward and up, e.g. x,z for a CAD model with x "
-                                  "forward; write --axes=-x,z when it starts with a minus (default y,z: the hull frame, x starboard)")
+                                  "forward; write --axes=-x,z when it starts with a minus (default y,z: the hull "
+                                  "frame, x starboard)")
         command.add_argument("--transform", metavar="FILE|16 NUMBERS",
                              help="a 4x4 matrix (a file of 16 numbers by rows, as CloudCompare saves it, or the "
-                                  "numbers separated by commas; --transform=-1,0,... when the first is negative), applied after --units and "
-                                  "--axes, in metres")
+                                  "numbers separated by commas; --transform=-1,0,... when the first is negative), "
+                                  "applied after --units and --axes, in metres")
 
 
 def _input_file(args) -> Path | None:
@@ -753,8 +754,9 @@ def cmd_export_cloud(args) -> dict:
 
 
 def cmd_export_mesh(args) -> dict:
+    from hullplanner_app.core.documents import open_document
     from hullplanner_app.core.interchange import export_components, export_mesh, pick_mesh
-    from hullplanner_app.core.project import PROJECT_SUFFIX, Project
+    from hullplanner_app.core.project import PROJECT_SUFFIX
 
     if args.out is None and args.all_components is None:
         raise InputError("export-mesh needs -o OUT (a .ply, .obj or .stl file), --all-components DIR, or both")
@@ -762,7 +764,7 @@ def cmd_export_mesh(args) -> dict:
         check_writable(args.out)
     figures: dict = {}
     if args.input.suffix.lower() == PROJECT_SUFFIX:
-        project = Project.load(args.input)
+        project = open_document(args.input, units=args.units).project  # refuses --units, --axes on a project
         if args.out is not None:
             name, mesh = pick_mesh(project, args.component, args.input)
             figures.update(export_mesh(mesh, args.out), mesh=name)

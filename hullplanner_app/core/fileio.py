@@ -1040,5 +1040,6 @@ def _parse_e57(path) -> _Data:
 
 
 _PATH_PARSERS = {".e57": _parse_e57}
-_PARSERS = {".las": _parse_las, ".laz": _parse_las, ".ply": _parse_ply, ".obj": _parse_obj, ".stl": _parse_stl, ".off": _parse_off, ".pcd": _parse_pcd,
+_PARSERS = {".las": _parse_las, ".laz": _parse_las,
+            ".ply": _parse_ply, ".obj": _parse_obj, ".stl": _parse_stl, ".off": _parse_off, ".pcd": _parse_pcd,
             ".xyz": _parse_text, ".txt": _parse_text, ".csv": _parse_text, ".npy": _parse_npy, ".npz": _parse_npz}

@@ -83,7 +83,8 @@ def test_cloud_written_as_las_keeps_intensity_sensor_and_attributes(tmp_path, ex
                                 "frame": np.arange(300, dtype=np.int32) // 3})
     write_cloud(tmp_path / f"out.{ext}", cloud)
     las = laspy.read(tmp_path / f"out.{ext}")  # another reader: the file is standard LAS
-    assert las.header.point_count == 300 and (las.intensity == np.arange(300).astype(np.uint8).astype(np.uint16) * 257).all()
+    assert las.header.point_count == 300
+    assert (las.intensity == np.arange(300).astype(np.uint8).astype(np.uint16) * 257).all()
     assert {"sensor_x", "sensor_y", "sensor_z", "frame"} <= set(las.point_format.extra_dimension_names)
     back = read_cloud(tmp_path / f"out.{ext}")
     assert np.abs(back.points - points).max() < 1e-4
