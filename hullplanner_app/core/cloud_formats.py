@@ -10,7 +10,8 @@ writes). Other LAS extra dimensions become attributes by name.
 LAS intensity is a uint16. The LAS 1.4 specification asks writers to scale it to
 the full 16 bits, but many write the sensor's 8-bit value as it is: a file whose
 intensities all lie in 0-255 is taken as 8-bit, any other is divided by 257
-(65535 -> 255). E57 intensity is read against the file's own limits (the scan's
+(65535 -> 255); a file whose intensities are all 0 records none, and the cloud gets
+no ``intensity`` (so an intensity threshold does not remove every point). E57 intensity is read against the file's own limits (the scan's
 ``intensityLimits``, else the bounds declared in the point prototype, else the
 values' range) and mapped linearly to 0-255; a scan without intensity among scans
 with it reads as 255, so that an intensity threshold keeps it.
@@ -22,6 +23,7 @@ sentence naming the file.
 from __future__ import annotations
 
 import io
+import re
 import numpy as np
 
 from hullplanner_app.core.errors import InputError
@@ -77,8 +79,8 @@ def read_las(data: bytes, path) -> tuple[np.ndarray, dict]:
     points = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
     attributes: dict = {}
     names = set(las.point_format.dimension_names)
-    if "intensity" in names:
-        raw = np.asarray(las.intensity)
+    raw = np.asarray(las.intensity) if "intensity" in names else np.zeros(0, np.uint16)
+    if raw.any():  # all zero: the file records no intensity (photogrammetry, some converters)
         eight_bit = not len(raw) or int(raw.max()) <= 255
         attributes["intensity"] = raw.astype(np.uint8) if eight_bit else intensity_to_255(raw, 0, 65535)
     if "classification" in names:
@@ -92,8 +94,9 @@ def read_las(data: bytes, path) -> tuple[np.ndarray, dict]:
     extra = {}
     for name in las.point_format.extra_dimension_names:
         column = np.asarray(las[name])
-        if column.dtype.kind in "biuf" and column.ndim in (1, 2):
-            extra[name] = column.copy()
+        key = re.sub(r"\W+", "_", name).strip("_") or "extra"  # CloudCompare: "Original cloud index"
+        if column.dtype.kind in "biuf" and column.ndim in (1, 2) and key not in extra:
+            extra[key] = column.copy()
     from hullplanner_app.core.fileio import _attributes  # name_x/_y/_z join into one (N, 3) array
 
     attributes.update(_attributes(extra))
@@ -126,9 +129,9 @@ def write_las(handle, points: np.ndarray, attributes: dict, compress: bool) -> N
             continue
         if array.ndim == 2 and array.shape[1] == 3:
             for i, axis in enumerate("xyz"):
-                columns[f"{name}_{axis}"] = array[:, i]
+                columns[f"{name[:30]}_{axis}"] = array[:, i]
         elif array.ndim == 1:
-            columns[name] = array
+            columns[name[:32]] = array  # LAS extra dimension names have 32 bytes
     header.add_extra_dims([laspy.ExtraBytesParams(name=name, type=_las_type(column.dtype))
                            for name, column in columns.items()])
     las = laspy.LasData(header)

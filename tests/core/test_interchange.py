@@ -75,6 +75,22 @@ def test_las_with_8_bit_intensity_keeps_it_as_it_is(tmp_path):
     assert (read_cloud(tmp_path / "eight.las").attributes["intensity"] == np.arange(50) * 5).all()
 
 
+def test_las_without_intensity_and_with_cloudcompare_scalar_fields(tmp_path):
+    """Intensity all 0 means none was recorded (no threshold then removes every point); a
+    CloudCompare scalar field name with spaces becomes an attribute name PLY can hold."""
+    header = laspy.LasHeader(point_format=0, version="1.2")
+    header.add_extra_dims([laspy.ExtraBytesParams(name="Original cloud index", type=np.int32)])
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = _points(40).T
+    las["Original cloud index"] = np.arange(40)
+    las.write(tmp_path / "cc.las")
+    cloud = read_cloud(tmp_path / "cc.las")
+    assert "intensity" not in cloud.attributes
+    assert (cloud.attributes["Original_cloud_index"] == np.arange(40)).all()
+    write_cloud(tmp_path / "cc.ply", cloud)  # the name is a valid PLY property
+    assert (read_cloud(tmp_path / "cc.ply").attributes["Original_cloud_index"] == np.arange(40)).all()
+
+
 @pytest.mark.parametrize("ext", ["las", "laz"])
 def test_cloud_written_as_las_keeps_intensity_sensor_and_attributes(tmp_path, ext):
     points = _points()
