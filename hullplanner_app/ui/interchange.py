@@ -186,6 +186,7 @@ class TransformDialog(QtWidgets.QDialog):
     def __init__(self, parent=None):
         super().__init__(parent)
         self.setWindowTitle("Apply Transformation")
+        self.setMinimumWidth(440)
         layout = QtWidgets.QVBoxLayout(self)
         note = QtWidgets.QLabel("Moves the cloud (with its sonar positions) and every mesh by this matrix, in metres "
                                 "in the hull frame (x starboard, y forward, z up). One undo step.")
