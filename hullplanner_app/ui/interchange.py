@@ -96,13 +96,18 @@ class ImportDialog(QtWidgets.QDialog):
         self.setWindowTitle(f"Import {path.name}")
         self.setObjectName("import-dialog")
         self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        self.n_points = len(self.points)
+        if len(self.points) > 100_000:  # the preview follows every change: a sample, with the extremes kept
+            extremes = np.unique(np.r_[self.points.argmin(axis=0), self.points.argmax(axis=0)])
+            sample = np.random.default_rng(0).choice(len(self.points), 100_000, replace=False)
+            self.points = self.points[np.union1d(sample, extremes)]
         settings = app_settings()
         last_units = str(settings.value("import/units", "m"))
         self.suggested = suggest_units(self.points, preferred=last_units)
         form = QtWidgets.QFormLayout(self)
         span = np.ptp(self.points, axis=0) if len(self.points) else np.zeros(3)
         form.addRow(QtWidgets.QLabel(
-            f"<b>{path.name}</b>: {len(self.points):,} {'points' if len(self.points) != 1 else 'point'}, "
+            f"<b>{path.name}</b>: {self.n_points:,} {'points' if self.n_points != 1 else 'point'}, "
             f"extent {' × '.join(_size(v) for v in span)} in the file's units."))
         self.units = QtWidgets.QComboBox()
         for unit in UNITS:
@@ -302,19 +307,32 @@ class InterchangeMixin:
 
     # -- import ---------------------------------------------------------------
     def ask_import(self, doc):
-        """The document with the import options applied, or None when the operator cancels.
-        Surveys and projects are already in the hull frame and pass unchanged; so does
-        everything when nobody is there to answer (quiet: --screenshot)."""
+        """The document to accept now, or None: the operator cancelled the import dialog, or the
+        chosen transform is being applied on the loading thread (the document comes back through
+        _poll_open when it is done). Surveys and projects are already in the hull frame and pass
+        unchanged; so does everything when nobody is there to answer (quiet: --screenshot)."""
         from hullplanner_app.core.documents import reimport
 
-        if doc.kind not in ("cloud", "mesh") or self.quiet:
+        if doc.kind not in ("cloud", "mesh") or self.quiet or getattr(doc, "asked", False):
             return doc
         points = doc.mesh.vertices if doc.kind == "mesh" else doc.cloud.points
         dialog = ImportDialog(doc.path, points, self)
         self.import_dialog = dialog  # for tests and screenshots
         if dialog.exec() != QtWidgets.QDialog.Accepted:
+            self.statusBar().showMessage("Opening cancelled.", 4000)
             return None
-        return reimport(doc, dialog.transform())
+        transform = dialog.transform()
+        if transform.is_identity or len(points) < 200_000:  # a fraction of a second: no progress needed
+            return _asked(reimport(doc, transform))
+        self._pending = self._executor.submit(lambda: _asked(reimport(doc, transform)))
+        self._pending.path = doc.path  # type: ignore[attr-defined]
+        self._progress = QtWidgets.QProgressDialog(f"Importing {doc.path.name} ({transform.describe()})…",
+                                                   "Cancel", 0, 0, self)
+        self._progress.setWindowTitle("HullPlanner")
+        self._progress.setMinimumDuration(400)
+        self._progress.canceled.connect(self._cancel_open)
+        QtCore.QTimer.singleShot(20, self._poll_open)
+        return None
 
     # -- Apply Transformation ---------------------------------------------------
     def apply_transformation_dialog(self) -> None:
@@ -423,6 +441,12 @@ class InterchangeMixin:
     def _export_done(self, paths: list) -> None:
         self.statusBar().showMessage("Wrote " + ", ".join(Path(p).name for p in paths), 6000)
         self.last_export = paths
+
+
+def _asked(doc):
+    """Mark a document whose import options were answered (it is not asked again)."""
+    doc.asked = True
+    return doc
 
 
 def _one(figures: dict, final: Path) -> dict:

@@ -262,9 +262,8 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self._accept_document(doc)
 
     def _accept_document(self, doc: Document) -> None:
-        doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file
+        doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file (ui/interchange.py)
         if doc is None:
-            self.statusBar().showMessage("Opening cancelled.", 4000)
             return
         if doc.kind == "mesh":
             if self.project.cloud is None and not self.project.meshes:

@@ -31,7 +31,7 @@ def _box(size=(2.0, 6.0, 1.0), at=(0.0, 0.0, -3.0)) -> TriangleMesh:
 
 
 def test_open_a_millimetre_x_forward_las_through_the_import_dialog(qtbot, window, monkeypatch, tmp_path):
-    hull = _hull_points()
+    hull = _hull_points(250_000)  # large enough that the transform runs on the loading thread
     cad = np.column_stack([hull[:, 1], -hull[:, 0], hull[:, 2]]) * 1000.0  # x forward, y to port, mm
     las = laspy.LasData(laspy.LasHeader(point_format=1, version="1.2"))
     las.header.scales = [0.1, 0.1, 0.1]
