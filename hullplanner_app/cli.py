@@ -566,7 +566,9 @@ def _mesh_or_project(path: Path, units: str):
 
     if path.suffix != PROJECT_SUFFIX:
         return None, _read_mesh(path, units)
-    project = Project.load(path)
+    from hullplanner_app.core.documents import open_document
+
+    project = open_document(path, units=units).project  # refuses --units, --axes, --transform on a project
     mesh = project.meshes.get(FINAL_MESH)
     if mesh is None:
         raise InputError("has no final mesh yet; make one with `hullplanner mesh` (or the Meshing panel)", path)
