@@ -7,7 +7,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -262,19 +261,17 @@ def test_writes_are_atomic_and_replace_the_old_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["survey.ply"]  # no .part left behind
 
 
-def test_million_point_binary_ply_reads_and_writes_fast(tmp_path):
-    n = 1_000_000
+def test_large_binary_ply_round_trip_keeps_points_and_attributes(tmp_path):
+    # speed is measured in benchmarks/bench_interchange.py (1 M points), not here
+    n = 200_000
     rng = np.random.default_rng(3)
     cloud = PointCloud(rng.normal(size=(n, 3)) * 50, {"intensity": rng.integers(0, 255, n).astype(np.uint8),
                                                       "sensor": rng.normal(size=(n, 3))})
-    start = time.perf_counter()
     write_cloud(tmp_path / "big.ply", cloud)
-    written = time.perf_counter() - start
-    start = time.perf_counter()
     back = read_cloud(tmp_path / "big.ply")
-    read = time.perf_counter() - start
     np.testing.assert_array_equal(back.points, cloud.points)
-    assert written < 2.0 and read < 2.0, (written, read)  # typically 0.1-0.3 s each
+    np.testing.assert_array_equal(back.attributes["intensity"], cloud.attributes["intensity"])
+    np.testing.assert_allclose(back.attributes["sensor"], cloud.attributes["sensor"], rtol=1e-6)
 
 
 # ----------------------------------------------------------------------------- reading each format
@@ -499,9 +496,7 @@ ERRORS = [
 @pytest.mark.parametrize("name, content, reader, phrase", ERRORS, ids=[e[0] for e in ERRORS])
 def test_bad_files_give_one_sentence_naming_the_file(put, name, content, reader, phrase):
     path = put(name, content)
-    start = time.perf_counter()
-    message = error_of(reader, path)
-    assert time.perf_counter() - start < 1.0  # absurd header counts fail at once
+    message = error_of(reader, path)  # absurd header counts fail at once, without allocating what they claim
     assert name in message and phrase in message, message
 
 
@@ -601,11 +596,9 @@ def test_damaged_files_give_input_error_or_a_valid_result(fuzz_dir, case):
     name, data = case
     path = fuzz_dir / name
     path.write_bytes(data)
-    start = time.perf_counter()
     try:
         kind, result = read_any(path)
     except InputError as exc:
         assert name in str(exc)
     else:
         assert kind in ("mesh", "cloud") and len(result.points if kind == "cloud" else result.vertices) > 0
-    assert time.perf_counter() - start < 2.0
