@@ -18,7 +18,8 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
+            "models")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,6 +33,9 @@ def _parser() -> argparse.ArgumentParser:
     src = sim.add_mutually_exclusive_group(required=True)
     src.add_argument("--preset", choices=["nantucket", "curtiss"], help="a built-in stern at a published scale")
     src.add_argument("--mesh", type=Path, help="survey this triangle mesh (PLY, OBJ, STL, OFF)")
+    src.add_argument("--model", choices=list(_model_names()),
+                     help="a stern shaped like a CAD model (open hull, cut forward; see `hullplanner models`), "
+                          "surveyed in the app's frame and in metres")
     sim.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh (default m)")
     sim.add_argument("--scale", type=float, default=1.0, help="multiply the mesh's coordinates by this")
     sim.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same files")
@@ -201,7 +205,36 @@ def _parser() -> argparse.ArgumentParser:
     tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
+    models = sub.add_parser("models", help="write the CAD-like test sterns as files (open hull, mm, x forward, "
+                                           "rudder touching, separate blades, non-manifold)",
+                            description="Write sterns shaped like public CAD models (about 5.5 x 7.4 x 2.7 m, open at "
+                                        "the waterline and cut off forward, x forward, y to port, z up, z = 0 at the "
+                                        "waterline) as the files a user would get: " + "; ".join(
+                                            f"{name}: {spec.description} ({spec.file})"
+                                            for name, spec in _model_names().items())
+                                        + ". Survey one with `simulate --mesh FILE` (add --units mm for the mm "
+                                          "file) or directly with `simulate --model NAME`.")
+    models.add_argument("--out", type=Path, required=True, help="folder to write the files into")
+    models.add_argument("--name", action="append", choices=list(_model_names()), help="only this model (repeatable)")
+    models.add_argument("--json", action="store_true")
     return parser
+
+
+def _model_names() -> dict:
+    from hullplanner_app.core.model_sterns import MODELS
+
+    return MODELS
+
+
+def cmd_models(args) -> dict:
+    from hullplanner_app.core.model_sterns import write_models
+
+    make_folder(args.out)
+    figures = {"out": str(args.out), "models": write_models(args.out, args.name)}
+    if not args.json:
+        for name, fig in figures["models"].items():
+            print(f"{name}: {fig['file']} ({fig['triangles']:,} triangles, {fig['units']}, {fig['axes']})")
+    return figures
 
 
 def cmd_simulate(args) -> dict:
@@ -221,6 +254,12 @@ def cmd_simulate(args) -> dict:
         mesh = build_stern(params)
         pattern = PRESET_PATTERNS[args.preset]
         source = {"preset": args.preset, "stern": params.to_dict()}
+    elif args.model:
+        from hullplanner_app.core.model_sterns import build_model
+
+        mesh = build_model(args.model, frame="app")
+        pattern = SurveyPattern()
+        source = {"model": args.model}
     else:
         mesh = _read_mesh(args.mesh, args.units)
         if args.scale != 1.0:
