@@ -45,6 +45,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--min-intensity", type=int, default=35, help="threshold that makes points of echoes (0-255)")
     sim.add_argument("--standoff", type=float, help="horizontal stand-off from the hull in metres")
     sim.add_argument("--closed-loop", action="store_true", help="fly full circuits (for a free-standing object)")
+    sim.add_argument("--layout", choices=["fitted", "box"], default="fitted",
+                     help="survey of --mesh/--model: fitted (default: circuits at the stand-off from the hull's "
+                          "outline at each depth over the whole draft, open at the forward cut found on the mesh, "
+                          "lanes across its bottom, frames spaced to cover it as densely as the Nantucket preset) "
+                          "or box (circuits around the bounding box, open towards +y)")
     sim.add_argument("--no-noise", action="store_true", help="noise-free survey (geometry only)")
     sim.add_argument("--noise", action="append", default=[], metavar="NAME=VALUE",
                      help="change one noise level, e.g. range_noise_m=0.05 (repeatable; see the README's table)")
@@ -240,7 +245,8 @@ def cmd_models(args) -> dict:
 def cmd_simulate(args) -> dict:
     from dataclasses import replace
 
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
+    from hullplanner_app.core.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern,
+                                                save_simulation, simulate, survey_coverage)
     from hullplanner_app.core.stern import PRESETS, build_stern
 
     if args.density <= 0 or args.scale <= 0:
@@ -258,26 +264,32 @@ def cmd_simulate(args) -> dict:
         from hullplanner_app.core.model_sterns import build_model
 
         mesh = build_model(args.model, frame="app")
-        pattern = SurveyPattern()
         source = {"model": args.model}
     else:
         mesh = _read_mesh(args.mesh, args.units)
         if args.scale != 1.0:
             mesh.vertices *= args.scale
-        pattern = SurveyPattern(closed_loop=args.closed_loop)
         source = {"mesh": str(args.mesh), "units": args.units, "scale": args.scale}
+    if args.standoff is not None and args.standoff <= 0:
+        raise InputError("--standoff must be a positive distance in metres")
+    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
+    if not args.preset:  # any mesh: the fitted pattern, as dense as the Nantucket preset's survey
+        base = SurveyPattern(closed_loop=args.closed_loop)
+        if args.standoff is not None:
+            base = replace(base, standoff_m=args.standoff)
+        pattern = (base if args.layout == "box" else
+                   fitted_pattern(mesh, base, noise=noise, min_intensity=args.min_intensity))
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / args.density,
                       closed_loop=pattern.closed_loop or args.closed_loop)
     if args.standoff is not None:
-        if args.standoff <= 0:
-            raise InputError("--standoff must be a positive distance in metres")
         pattern = replace(pattern, standoff_m=args.standoff)
-    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
     make_folder(args.out)
     result = simulate(mesh, noise=noise, pattern=pattern, seed=args.seed, min_intensity=args.min_intensity)
     result.survey.meta["source"] = source
     manifest = save_simulation(result, args.out, compress=args.compress)
     figures = dict(result.figures)
+    figures["frame_spacing_m"] = round(pattern.frame_spacing_m, 4)
+    figures["coverage"] = survey_coverage(result)  # surface points per m2, % of the surface within 5 cm
     figures["out"] = str(args.out)
     figures["survey"] = str(manifest)
     if not args.json:

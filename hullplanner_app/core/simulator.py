@@ -14,7 +14,7 @@ rays are cast from the true one). Points are then the bins above a threshold.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -79,6 +79,10 @@ class SurveyPattern:
     closed_loop: bool = False  # False: a U around the stern, open at the forward cut
     speed_m_s: float = 0.25
     waterline_z: float | None = None  # None: the top of the mesh
+    # "box": circuits around the bounding box, open towards +y (the presets' pattern);
+    # "fitted": circuits that follow the hull's outline at each depth, open towards the
+    # forward cut found on the mesh (any horizontal orientation), lanes across its bottom
+    layout: str = "box"
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -126,6 +130,10 @@ def _offset_rectangle(lo: np.ndarray, hi: np.ndarray, s: float, closed: bool) ->
 
 def survey_track(mesh: TriangleMesh, pattern: SurveyPattern) -> dict[str, np.ndarray]:
     """Vehicle positions, headings, sonar pitch and times of every frame."""
+    if pattern.layout == "fitted":
+        return fitted_track(mesh, pattern)
+    if pattern.layout != "box":
+        raise InputError(f"the survey layout {pattern.layout!r} is not 'box' or 'fitted'")
     lo, hi = mesh.bounds()
     top = hi[2] if pattern.waterline_z is None else pattern.waterline_z
     s = pattern.standoff_m
@@ -152,16 +160,7 @@ def survey_track(mesh: TriangleMesh, pattern: SurveyPattern) -> dict[str, np.nda
         pos.append(track)
         yaw.append(np.full(len(track), -np.pi / 2 if i % 2 == 0 else np.pi / 2))
         kind.append(np.ones(len(track), int))
-    pos_a, yaw_a, kind_a = np.vstack(pos), np.concatenate(yaw), np.concatenate(kind)
-    # the sonar head nods: a triangle wave in pitch, its range set by the pass kind
-    phase = (np.arange(len(pos_a)) % pattern.pitch_period_frames) / pattern.pitch_period_frames
-    tri = 1 - np.abs(2 * phase - 1)
-    lo_p = np.where(kind_a == 0, pattern.pitch_min_deg, pattern.lane_pitch_deg[0])
-    hi_p = np.where(kind_a == 0, pattern.pitch_max_deg, pattern.lane_pitch_deg[1])
-    pitch = np.radians(lo_p + (hi_p - lo_p) * tri)
-    step = np.concatenate([[0.0], np.linalg.norm(np.diff(pos_a, axis=0), axis=1)])
-    return {"position": pos_a, "yaw": yaw_a, "pitch": pitch,
-            "distance": np.cumsum(step), "time_s": np.cumsum(step) / pattern.speed_m_s}
+    return _nodding(pattern, np.vstack(pos), np.concatenate(yaw), np.concatenate(kind))
 
 
 def mesh_components(mesh: TriangleMesh) -> tuple[np.ndarray, dict[int, str]]:
@@ -364,3 +363,295 @@ def save_simulation(result: SimulatedSurvey, out: str | Path, compress: bool = F
     write_mesh(out / GROUND_TRUTH_FILE, result.ground_truth)
     return result.survey.save(out, {"cloud": CLOUD_FILE, "ground_truth": GROUND_TRUTH_FILE,
                                     "figures": result.figures}, compress=compress)
+
+
+def surveyable_faces(mesh: TriangleMesh, waterline_z: float | None = None, tol_m: float = 0.01) -> np.ndarray:
+    """Faces a survey from the water can see: all but a deck lying on the waterline and a
+    cap across a forward cut (flat faces on the bounding box's forward side, for the
+    presets' closed sterns). Open models keep every face."""
+    lo, hi = mesh.bounds()
+    top = hi[2] if waterline_z is None else waterline_z
+    tri = mesh.vertices[mesh.faces]
+    normal = mesh.face_normals()
+    deck = (np.abs(tri[..., 2] - top).max(1) < tol_m) & (np.abs(normal[:, 2]) > 0.99)
+    forward = survey_frame(mesh).forward
+    along = tri @ forward
+    cut_at = (mesh.vertices @ forward).max()
+    cap = (np.abs(along - cut_at).max(1) < tol_m) & (np.abs(normal @ forward) > 0.99)
+    return ~(deck | cap)
+
+
+def coverage_density(mesh: TriangleMesh, points: np.ndarray, components: np.ndarray | None = None,
+                     names: dict[int, str] | None = None, within_m: float = 0.05,
+                     sample_spacing_m: float = 0.02, seed: int = 0) -> dict:
+    """How densely ``points`` (surface points of a survey) cover the mesh's surveyable surface.
+
+    ``points_per_m2``: points per square metre of surveyable true surface (all of it, one
+    side); ``area_within_pct``: percent of that area within ``within_m`` of a point,
+    measured on samples spread evenly over the faces (one per ``sample_spacing_m`` squared);
+    both also per component.
+    """
+    from scipy.spatial import cKDTree
+
+    keep = surveyable_faces(mesh)
+    area = mesh.face_areas() * keep
+    rng = np.random.default_rng(seed)
+    counts = rng.poisson(area / sample_spacing_m**2)
+    face = np.repeat(np.arange(len(mesh.faces)), counts)
+    r1, r2 = rng.random(len(face)), rng.random(len(face))
+    s = np.sqrt(r1)
+    tri = mesh.vertices[mesh.faces[face]]
+    samples = (1 - s)[:, None] * tri[:, 0] + (s * (1 - r2))[:, None] * tri[:, 1] + (s * r2)[:, None] * tri[:, 2]
+    if len(points):
+        dist, _ = cKDTree(points).query(samples, distance_upper_bound=within_m)
+        near = np.isfinite(dist)
+    else:
+        near = np.zeros(len(samples), bool)
+    comp = np.zeros(len(mesh.faces), np.int32) if components is None else components
+    names = names or {0: "all"}
+    out = {"surface_points": int(len(points)), "surveyable_area_m2": round(float(area.sum()), 3),
+           "points_per_m2": round(len(points) / max(area.sum(), 1e-9), 1),
+           "area_within_pct": round(100 * float(near.mean()) if len(near) else 0.0, 2),
+           "within_m": within_m, "per_component": {}}
+    sample_comp = comp[face]
+    for code, name in names.items():
+        mine = sample_comp == code
+        a = float(area[comp == code].sum())
+        if a <= 0:
+            continue
+        out["per_component"][name] = {"area_m2": round(a, 3),
+                                      "area_within_pct": round(100 * float(near[mine].mean()) if mine.any() else 0.0, 2)}
+    return out
+
+
+def survey_coverage(result: SimulatedSurvey, within_m: float = 0.05) -> dict:
+    """coverage_density of a simulated survey: its surface points (truth labels) on its truth."""
+    labels = result.cloud.attributes["truth"]
+    surface = labels < SPECKLE
+    truth = result.ground_truth
+    return coverage_density(truth, result.cloud.points[surface], truth.face_attributes["component"],
+                            truth.component_names, within_m)
+
+
+# ----------------------------------------------------------------------------- the fitted pattern
+
+
+@dataclass(frozen=True)
+class SurveyFrame:
+    """Which way a mesh faces: ``forward`` is a horizontal unit vector towards its forward
+    cut, ``cut_found`` says whether a cut (open boundary or flat cap) was found there."""
+
+    forward: np.ndarray
+    cut_found: bool
+    waterline_z: float
+
+
+def survey_frame(mesh: TriangleMesh, waterline_z: float | None = None) -> SurveyFrame:
+    """Find the forward cut of a stern in any horizontal orientation (z up): the side of the
+    bounding box (+-x, +-y) holding the most open boundary (an open CAD export) or the
+    largest flat cap (a closed stern); +y, the app's forward, when there is neither."""
+    lo, hi = mesh.bounds()
+    top = hi[2] if waterline_z is None else waterline_z
+    tol = 2e-3 * float(np.max(hi - lo)) + 1e-9
+    f = mesh.faces[mesh.faces[:, 0] != mesh.faces[:, 1]]
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    key, count = np.unique(e[:, 0] * len(mesh.vertices) + e[:, 1], return_counts=True)
+    once = key[count == 1]
+    boundary = mesh.vertices[np.stack([once // len(mesh.vertices), once % len(mesh.vertices)], -1)]  # (E, 2, 3)
+    blen = np.linalg.norm(boundary[:, 1] - boundary[:, 0], axis=1)
+    tri = mesh.vertices[mesh.faces]
+    normal, area = mesh.face_normals(), mesh.face_areas()
+    sides = [np.array(v, float) for v in ((0, 1, 0), (1, 0, 0), (0, -1, 0), (-1, 0, 0))]
+    open_len, cap_area = [], []
+    for d in sides:
+        plane = (mesh.vertices @ d).max()
+        open_len.append(float(blen[(np.abs(boundary @ d - plane) < tol).all(1)].sum()))
+        on_face = (np.abs(tri @ d - plane) < tol).all(1) & (np.abs(normal @ d) > 0.99)
+        cap_area.append(float(area[on_face].sum()))
+    # an open cut beats any cap (a transom is a cap too); the largest cap next; else +y
+    score = open_len if max(open_len) > 0 else cap_area
+    k = int(np.argmax(score))
+    if score[k] <= 0:
+        return SurveyFrame(np.array([0.0, 1.0, 0.0]), False, float(top))
+    return SurveyFrame(sides[k], True, float(top))
+
+
+def _surface_samples(mesh: TriangleMesh, spacing_m: float, seed: int = 0) -> np.ndarray:
+    """The vertices and points spread over the faces, about one per spacing squared."""
+    rng = np.random.default_rng(seed)
+    counts = rng.poisson(mesh.face_areas() / spacing_m**2)
+    face = np.repeat(np.arange(len(mesh.faces)), counts)
+    r1, r2 = rng.random(len(face)), rng.random(len(face))
+    s = np.sqrt(r1)
+    tri = mesh.vertices[mesh.faces[face]]
+    inside = (1 - s)[:, None] * tri[:, 0] + (s * (1 - r2))[:, None] * tri[:, 1] + (s * r2)[:, None] * tri[:, 2]
+    return np.vstack([mesh.vertices, inside])
+
+
+def _standoff_outline(points: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The outer curve at distance s from 2-D points (across, along): the footprint of what
+    the vehicle must clear, filled from side to side at every station, offset by the
+    stand-off (concave where the hull is); counter-clockwise, with the unit direction from
+    each curve point to the nearest footprint point (where the sonar looks)."""
+    import contourpy
+    from scipy.ndimage import distance_transform_edt
+
+    lo, hi = points.min(0), points.max(0)
+    cell = max(0.03, float((hi - lo).max() + 2 * s) / 600)
+    origin = lo - s - 3 * cell
+    shape = np.ceil((hi - origin + s + 3 * cell) / cell).astype(int) + 1
+    occupied = np.zeros(shape, bool)
+    ij = np.floor((points - origin) / cell).astype(int)
+    occupied[ij[:, 0], ij[:, 1]] = True
+    # the footprint of a shell is solid: fill each station across, from side to side
+    rows = np.flatnonzero(occupied.any(0))
+    first = np.argmax(occupied[:, rows], axis=0)
+    last = shape[0] - 1 - np.argmax(occupied[::-1, rows], axis=0)
+    across = np.arange(shape[0])[:, None]
+    occupied[:, rows] = (across >= first) & (across <= last)
+    dist, nearest = distance_transform_edt(~occupied, return_indices=True)
+    dist = dist * cell
+    lines = contourpy.contour_generator(z=dist, line_type="Separate").lines(s)
+    closed = [ln for ln in lines if len(ln) > 8 and np.allclose(ln[0], ln[-1])]
+    if not closed:
+        return None
+    # the outer curve: the longest; contourpy gives (column, row) = (y index, x index)
+    line = max(closed, key=len)[:-1][:, ::-1]
+    ring = origin + line * cell
+    x, y = ring[:, 0], ring[:, 1]
+    if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
+        ring = ring[::-1]
+        line = line[::-1]
+    k = np.clip(np.rint(line).astype(int), 0, np.array(shape) - 1)
+    target = origin + np.stack([nearest[0][k[:, 0], k[:, 1]], nearest[1][k[:, 0], k[:, 1]]], -1) * cell
+    look = target - ring
+    # smooth the heading over about a metre of track so that it does not jump at hollows
+    seg = np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1)
+    width = max(1, int(round(0.5 / max(seg.mean(), 1e-9))))
+    kernel = np.ones(2 * width + 1)
+    look = np.stack([np.convolve(np.pad(look[:, c], width, mode="wrap"), kernel, "valid") for c in range(2)], -1)
+    look /= np.maximum(np.linalg.norm(look, axis=1, keepdims=True), 1e-12)
+    return ring, look
+
+
+def fitted_track(mesh: TriangleMesh, pattern: SurveyPattern) -> dict[str, np.ndarray]:
+    """Circuits that keep the stand-off from the hull's own outline at each depth (as a
+    hull-relative vehicle flies), evenly spread over the whole draft, then lanes under the
+    keel across the hull's real bottom, in the frame of the forward cut found on the mesh."""
+    frame = survey_frame(mesh, pattern.waterline_z)
+    fwd = frame.forward[:2]
+    side = np.array([fwd[1], -fwd[0]])
+    basis = np.stack([side, fwd])  # rows: across (starboard for +y forward), along
+    v = mesh.vertices
+    lo, hi = mesh.bounds()
+    samples = _surface_samples(mesh, max(0.03, float((hi - lo).max()) / 300))
+    uv = samples[:, :2] @ basis.T  # (across, along)
+    top, bottom = frame.waterline_z, float(v[:, 2].min())
+    s = pattern.standoff_m
+    cut = (v[:, :2] @ fwd).max()
+    draft = top - bottom
+    n_depths = max(1, int(np.ceil(draft / pattern.depth_spacing_m)))
+    depths = top - (np.arange(n_depths) + 0.5) * draft / n_depths
+    slab = 0.5 * draft / n_depths + 0.3  # what the vehicle must clear at its depth
+    pos, yaw, kind = [], [], []
+    for i, z in enumerate(depths):
+        near = np.abs(samples[:, 2] - z) < slab
+        outline = _standoff_outline(uv[near] if near.sum() >= 3 else uv, s)
+        if outline is None:
+            continue
+        ring, look = outline
+        if not pattern.closed_loop:
+            inside = ring[:, 1] <= cut
+            if not inside.all():  # start just after the gap at the cut, on the port side, and go round aft
+                start = np.flatnonzero(~inside & np.roll(inside, -1))[0] + 1
+                order = np.roll(np.arange(len(ring)), -start)
+                order = order[inside[order]]
+                ring, look = ring[order], look[order]
+                ring = np.vstack([[ring[0, 0], cut], ring, [ring[-1, 0], cut]])  # end on the cut's plane
+                look = np.vstack([look[:1], look, look[-1:]])
+        else:
+            ring, look = np.vstack([ring, ring[:1]]), np.vstack([look, look[:1]])
+        seg = np.linalg.norm(np.diff(ring, axis=0), axis=1)
+        t = np.concatenate([[0.0], np.cumsum(seg)])
+        u = np.arange(0.0, t[-1] + 1e-9, pattern.frame_spacing_m)
+        track = np.stack([np.interp(u, t, ring[:, k]) for k in range(2)], -1)
+        heading = np.stack([np.interp(u, t, look[:, k]) for k in range(2)], -1)
+        if i % 2:
+            track, heading = track[::-1], heading[::-1]
+        world, look_w = track @ basis, heading @ basis
+        pos.append(np.column_stack([world, np.full(len(world), z)]))
+        yaw.append(np.arctan2(look_w[:, 1], look_w[:, 0]))
+        kind.append(np.zeros(len(world), int))
+    # lanes under the keel along the ship, spread across the beam of its lower half
+    z_lane = bottom - s
+    low = samples[:, 2] < bottom + 0.5 * draft
+    w_lo, w_hi = uv[low, 0].min(), uv[low, 0].max()
+    n_lanes = max(1, int(np.ceil((w_hi - w_lo) / pattern.lane_spacing_m)))
+    ws = w_lo + (np.arange(n_lanes) + 0.5) * (w_hi - w_lo) / n_lanes
+    aft = uv[:, 1].min() - 0.6 * s
+    for i, w in enumerate(ws):
+        line = np.array([[w, cut], [w, aft]])
+        heading = -fwd
+        if i % 2:
+            line, heading = line[::-1], fwd
+        track = _track_along(line, pattern.frame_spacing_m) @ basis
+        pos.append(np.column_stack([track, np.full(len(track), z_lane)]))
+        yaw.append(np.full(len(track), np.arctan2(heading[1], heading[0])))
+        kind.append(np.ones(len(track), int))
+    return _nodding(pattern, np.vstack(pos), np.concatenate(yaw), np.concatenate(kind))
+
+
+def _nodding(pattern: SurveyPattern, pos_a, yaw_a, kind_a) -> dict[str, np.ndarray]:
+    """The sonar head nods: a triangle wave in pitch, its range set by the pass kind."""
+    phase = (np.arange(len(pos_a)) % pattern.pitch_period_frames) / pattern.pitch_period_frames
+    tri = 1 - np.abs(2 * phase - 1)
+    lo_p = np.where(kind_a == 0, pattern.pitch_min_deg, pattern.lane_pitch_deg[0])
+    hi_p = np.where(kind_a == 0, pattern.pitch_max_deg, pattern.lane_pitch_deg[1])
+    pitch = np.radians(lo_p + (hi_p - lo_p) * tri)
+    step = np.concatenate([[0.0], np.linalg.norm(np.diff(pos_a, axis=0), axis=1)])
+    return {"position": pos_a, "yaw": yaw_a, "pitch": pitch,
+            "distance": np.cumsum(step), "time_s": np.cumsum(step) / pattern.speed_m_s}
+
+
+_REFERENCE_DENSITY: dict[tuple, float] = {}
+PILOT_FRAME_FACTOR = 4  # the pilot survey flies one frame in this many
+
+
+def _pilot_density(mesh: TriangleMesh, pattern: SurveyPattern, sonar: SonarConfig, noise: NoiseModel,
+                   min_intensity: int) -> float:
+    """Surface points per square metre of surveyable surface of a pilot survey flown with
+    one frame in PILOT_FRAME_FACTOR, scaled back to the full frame count."""
+    probe = replace(pattern, frame_spacing_m=PILOT_FRAME_FACTOR * pattern.frame_spacing_m)
+    result = simulate(mesh, sonar, noise, probe, seed=0, min_intensity=min_intensity)
+    density = survey_coverage(result)["points_per_m2"]
+    return PILOT_FRAME_FACTOR * density
+
+
+def reference_density(preset: str = "nantucket", sonar: SonarConfig = SonarConfig(),
+                      noise: NoiseModel = NoiseModel(), min_intensity: int = 35) -> float:
+    """Surface points per square metre that the preset's own survey gives (measured by a
+    pilot survey, once per process and settings)."""
+    key = (preset, sonar, noise, min_intensity)
+    if key not in _REFERENCE_DENSITY:
+        from hullplanner_app.core.stern import build_stern
+
+        _REFERENCE_DENSITY[key] = _pilot_density(build_stern(preset), PRESET_PATTERNS[preset], sonar, noise,
+                                                 min_intensity)
+    return _REFERENCE_DENSITY[key]
+
+
+def fitted_pattern(mesh: TriangleMesh, base: SurveyPattern | None = None, sonar: SonarConfig = SonarConfig(),
+                   noise: NoiseModel = NoiseModel(), min_intensity: int = 35,
+                   reference: str | None = "nantucket") -> SurveyPattern:
+    """The fitted survey of any mesh. With a ``reference`` preset, its frame spacing is set
+    from a pilot survey of this hull so that the hull is covered as densely as the preset
+    is by its own survey (surface points per square metre of surveyable surface)."""
+    pattern = replace(base or SurveyPattern(), layout="fitted")
+    if reference is None:
+        return pattern
+    have = _pilot_density(mesh, pattern, sonar, noise, min_intensity)
+    if have <= 0:
+        return pattern
+    spacing = pattern.frame_spacing_m * have / reference_density(reference, sonar, noise, min_intensity)
+    return replace(pattern, frame_spacing_m=float(np.clip(spacing, 0.005, 1.0)))
