@@ -189,6 +189,13 @@ class _Scene:
         self.scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
                                  o3d.core.Tensor(mesh.faces.astype(np.uint32)))
 
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        return self.scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy().astype(np.float64)
+
+    def closest(self, points: np.ndarray) -> np.ndarray:
+        ans = self.scene.compute_closest_points(o3d.core.Tensor(points.astype(np.float32)))
+        return ans["points"].numpy().astype(np.float64)
+
     def cast(self, origins: np.ndarray, dirs: np.ndarray):
         rays = np.hstack([origins, dirs]).astype(np.float32)
         ans = self.scene.cast_rays(o3d.core.Tensor(rays))
@@ -489,43 +496,62 @@ def _surface_samples(mesh: TriangleMesh, spacing_m: float, seed: int = 0) -> np.
     return np.vstack([mesh.vertices, inside])
 
 
-def _standoff_outline(points: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """The outer curve at distance s from 2-D points (across, along): the footprint of what
-    the vehicle must clear, filled from side to side at every station, offset by the
-    stand-off (concave where the hull is); counter-clockwise, with the unit direction from
-    each curve point to the nearest footprint point (where the sonar looks)."""
+def _standoff_outline(samples: np.ndarray, basis: np.ndarray, z: float, slab: float,
+                      s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The outer curve, in the horizontal plane at depth z, at 3-D distance s from the
+    surface ``samples`` (the hull above and below the vehicle counts as it comes nearer),
+    and outside the footprint of the samples within ``slab`` of z (filled from side to side
+    at every station, so an open shell is solid); counter-clockwise in (across, along),
+    with the horizontal unit direction from each curve point to the nearest sample."""
     import contourpy
     from scipy.ndimage import distance_transform_edt
+    from scipy.spatial import cKDTree
 
-    lo, hi = points.min(0), points.max(0)
-    cell = max(0.03, float((hi - lo).max() + 2 * s) / 600)
+    dz = np.abs(samples[:, 2] - z)
+    near = dz < s
+    if near.sum() < 3:
+        return None
+    uv = samples[:, :2] @ basis.T
+    lo, hi = uv[near].min(0), uv[near].max(0)
+    cell = max(0.04, float((hi - lo).max() + 2 * s) / 250)
     origin = lo - s - 3 * cell
     shape = np.ceil((hi - origin + s + 3 * cell) / cell).astype(int) + 1
-    occupied = np.zeros(shape, bool)
-    ij = np.floor((points - origin) / cell).astype(int)
-    occupied[ij[:, 0], ij[:, 1]] = True
-    # the footprint of a shell is solid: fill each station across, from side to side
-    rows = np.flatnonzero(occupied.any(0))
-    first = np.argmax(occupied[:, rows], axis=0)
-    last = shape[0] - 1 - np.argmax(occupied[::-1, rows], axis=0)
-    across = np.arange(shape[0])[:, None]
-    occupied[:, rows] = (across >= first) & (across <= last)
-    dist, nearest = distance_transform_edt(~occupied, return_indices=True)
-    dist = dist * cell
-    lines = contourpy.contour_generator(z=dist, line_type="Separate").lines(s)
+    ij = np.floor((uv - origin) / cell).astype(int)
+    # clearance: for samples at height dz the vehicle keeps sqrt(s^2 - dz^2) horizontally;
+    # samples binned by dz, each bin with the radius of its nearest height
+    edges = np.linspace(0.0, s, 7)
+    margin = np.full(shape, np.inf)
+    for k in range(len(edges) - 1):
+        mine = near & (dz >= edges[k]) & (dz < edges[k + 1])
+        occupied = np.zeros(shape, bool)
+        occupied[ij[mine, 0], ij[mine, 1]] = True
+        if k == 0:  # the footprint at the vehicle's depth, solid
+            solid = np.zeros(shape, bool)
+            flat = dz < slab
+            solid[ij[flat, 0], ij[flat, 1]] = True
+            rows = np.flatnonzero(solid.any(0))
+            first = np.argmax(solid[:, rows], axis=0)
+            last = shape[0] - 1 - np.argmax(solid[::-1, rows], axis=0)
+            across = np.arange(shape[0])[:, None]
+            solid[:, rows] = (across >= first) & (across <= last)
+            occupied |= solid
+        if not occupied.any():
+            continue
+        radius = np.sqrt(max(s**2 - edges[k] ** 2, 0.0))
+        margin = np.minimum(margin, distance_transform_edt(~occupied) * cell - radius + s)
+    margin[~np.isfinite(margin)] = 10 * s
+    lines = contourpy.contour_generator(z=margin, line_type="Separate").lines(s)
     closed = [ln for ln in lines if len(ln) > 8 and np.allclose(ln[0], ln[-1])]
     if not closed:
         return None
-    # the outer curve: the longest; contourpy gives (column, row) = (y index, x index)
-    line = max(closed, key=len)[:-1][:, ::-1]
+    line = max(closed, key=len)[:-1][:, ::-1]  # contourpy gives (column, row) = (along, across) indices
     ring = origin + line * cell
     x, y = ring[:, 0], ring[:, 1]
     if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
         ring = ring[::-1]
-        line = line[::-1]
-    k = np.clip(np.rint(line).astype(int), 0, np.array(shape) - 1)
-    target = origin + np.stack([nearest[0][k[:, 0], k[:, 1]], nearest[1][k[:, 0], k[:, 1]]], -1) * cell
-    look = target - ring
+    tree = cKDTree(samples[near])
+    _, idx = tree.query(np.column_stack([ring @ basis, np.full(len(ring), z)]))
+    look = uv[near][idx] - ring
     # smooth the heading over about a metre of track so that it does not jump at hollows
     seg = np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1)
     width = max(1, int(round(0.5 / max(seg.mean(), 1e-9))))
@@ -545,7 +571,7 @@ def fitted_track(mesh: TriangleMesh, pattern: SurveyPattern) -> dict[str, np.nda
     basis = np.stack([side, fwd])  # rows: across (starboard for +y forward), along
     v = mesh.vertices
     lo, hi = mesh.bounds()
-    samples = _surface_samples(mesh, max(0.03, float((hi - lo).max()) / 300))
+    samples = _surface_samples(mesh, max(0.04, float((hi - lo).max()) / 200))
     uv = samples[:, :2] @ basis.T  # (across, along)
     top, bottom = frame.waterline_z, float(v[:, 2].min())
     s = pattern.standoff_m
@@ -553,11 +579,10 @@ def fitted_track(mesh: TriangleMesh, pattern: SurveyPattern) -> dict[str, np.nda
     draft = top - bottom
     n_depths = max(1, int(np.ceil(draft / pattern.depth_spacing_m)))
     depths = top - (np.arange(n_depths) + 0.5) * draft / n_depths
-    slab = 0.5 * draft / n_depths + 0.3  # what the vehicle must clear at its depth
+    slab = 0.5 * draft / n_depths  # the footprint the vehicle stays outside at its depth
     pos, yaw, kind = [], [], []
     for i, z in enumerate(depths):
-        near = np.abs(samples[:, 2] - z) < slab
-        outline = _standoff_outline(uv[near] if near.sum() >= 3 else uv, s)
+        outline = _standoff_outline(samples, basis, z, slab, s)
         if outline is None:
             continue
         ring, look = outline
@@ -615,7 +640,7 @@ def _nodding(pattern: SurveyPattern, pos_a, yaw_a, kind_a) -> dict[str, np.ndarr
 
 
 _REFERENCE_DENSITY: dict[tuple, float] = {}
-PILOT_FRAME_FACTOR = 4  # the pilot survey flies one frame in this many
+PILOT_FRAME_FACTOR = 8  # the pilot survey flies one frame in this many
 
 
 def _pilot_density(mesh: TriangleMesh, pattern: SurveyPattern, sonar: SonarConfig, noise: NoiseModel,
@@ -643,15 +668,16 @@ def reference_density(preset: str = "nantucket", sonar: SonarConfig = SonarConfi
 
 def fitted_pattern(mesh: TriangleMesh, base: SurveyPattern | None = None, sonar: SonarConfig = SonarConfig(),
                    noise: NoiseModel = NoiseModel(), min_intensity: int = 35,
-                   reference: str | None = "nantucket") -> SurveyPattern:
-    """The fitted survey of any mesh. With a ``reference`` preset, its frame spacing is set
-    from a pilot survey of this hull so that the hull is covered as densely as the preset
-    is by its own survey (surface points per square metre of surveyable surface)."""
+                   reference: str | None = "nantucket", target_points_per_m2: float | None = None) -> SurveyPattern:
+    """The fitted survey of any mesh. With a ``reference`` preset (or an explicit target), its
+    frame spacing is set from a pilot survey of this hull so that the hull is covered as
+    densely as the preset is by its own survey (surface points per m2 of surveyable surface)."""
     pattern = replace(base or SurveyPattern(), layout="fitted")
-    if reference is None:
+    if reference is None and target_points_per_m2 is None:
         return pattern
     have = _pilot_density(mesh, pattern, sonar, noise, min_intensity)
     if have <= 0:
         return pattern
-    spacing = pattern.frame_spacing_m * have / reference_density(reference, sonar, noise, min_intensity)
+    target = target_points_per_m2 or reference_density(reference, sonar, noise, min_intensity)
+    spacing = pattern.frame_spacing_m * have / target
     return replace(pattern, frame_spacing_m=float(np.clip(spacing, 0.005, 1.0)))
