@@ -9,6 +9,12 @@ noise, speckle, echo strength falling with range and incidence, second returns
 beyond the surface, stray returns from the water column and the seafloor, and
 navigation drift (points are placed with the drifting navigation pose while the
 rays are cast from the true one). Points are then the bins above a threshold.
+
+Two survey layouts: "box" (the presets' calibrated pattern: circuits around the
+bounding box, open towards +y) and "fitted" (any mesh, e.g. an open CAD stern in
+any horizontal orientation: the forward cut is found on the mesh, circuits keep the
+stand-off from the hull itself over the whole draft, and a pilot survey sets the
+frame spacing so the hull gets the presets' surface points per square metre).
 """
 
 from __future__ import annotations
@@ -432,12 +438,20 @@ def coverage_density(mesh: TriangleMesh, points: np.ndarray, components: np.ndar
 
 
 def survey_coverage(result: SimulatedSurvey, within_m: float = 0.05) -> dict:
-    """coverage_density of a simulated survey: its surface points (truth labels) on its truth."""
-    labels = result.cloud.attributes["truth"]
-    surface = labels < SPECKLE
+    """coverage_density of a simulated survey: its surface points (truth labels) on its truth.
+
+    The points are placed with the vehicle's true pose (range noise and bins kept), so the
+    figure says what the survey saw; navigation drift is the reconstruction's problem and
+    would otherwise make a thin part's figure depend on which way the drift happened to go.
+    """
+    cloud, survey = result.cloud, result.survey
+    surface = cloud.attributes["truth"] < SPECKLE
+    f, b, k = (cloud.attributes[key][surface].astype(np.int64) for key in ("frame", "beam", "bin"))
+    pose = survey.true_pose[f]
+    dirs = beam_directions(pose[:, 3], survey.pitch_rad[f], survey.sonar.beam_azimuths()[b])
+    points = pose[:, :3] + survey.sonar.bin_ranges()[k][:, None] * dirs
     truth = result.ground_truth
-    return coverage_density(truth, result.cloud.points[surface], truth.face_attributes["component"],
-                            truth.component_names, within_m)
+    return coverage_density(truth, points, truth.face_attributes["component"], truth.component_names, within_m)
 
 
 # ----------------------------------------------------------------------------- the fitted pattern
