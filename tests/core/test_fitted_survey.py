@@ -134,3 +134,16 @@ def test_surface_points_only_count_towards_coverage():
     cov = survey_coverage(result)
     assert cov["surface_points"] == int((result.cloud.attributes["truth"] < SPECKLE).sum())
     assert 0 < cov["area_within_pct"] < 100
+
+
+def test_non_manifold_model_goes_through_simulate_and_clean(tmp_path, capsys):
+    assert main(["models", "--out", str(tmp_path / "m"), "--name", "non-manifold"]) == 0
+    capsys.readouterr()
+    survey = tmp_path / "s"
+    assert main(["simulate", "--mesh", str(tmp_path / "m" / "non-manifold.obj"), "--density", "0.15",
+                 "--out", str(survey), "--json"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["surface_points"] > 1000
+    assert main(["clean", str(survey / "survey.json"), "-o", str(tmp_path / "clean.ply"), "--json"]) == 0
+    cleaned = json.loads(capsys.readouterr().out)
+    assert 0 < cleaned["points_kept"] < figures["points"]
