@@ -18,8 +18,8 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
-            "models")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
+COMMANDS += ("models",)  # issue 14: the CAD-like test sterns (core/model_sterns.py)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -55,6 +55,19 @@ def _parser() -> argparse.ArgumentParser:
                      help="change one noise level, e.g. range_noise_m=0.05 (repeatable; see the README's table)")
     sim.add_argument("--compress", action="store_true", help="compress the frames file (smaller, slower)")
     sim.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+
+    models = sub.add_parser("models", help="write the CAD-like test sterns as files (open hull, mm, x forward, "
+                                           "rudder touching, separate blades, non-manifold)",
+                            description="Write sterns shaped like public CAD models (about 5.5 x 7.4 x 2.7 m, open at "
+                                        "the waterline and cut off forward, x forward, y to port, z up, z = 0 at the "
+                                        "waterline) as the files a user would get: " + "; ".join(
+                                            f"{name}: {spec.description} ({spec.file})"
+                                            for name, spec in _model_names().items())
+                                        + ". Survey one with `simulate --mesh FILE --axes x,z` (add --units mm "
+                                          "for the mm file) or directly with `simulate --model NAME`.")
+    models.add_argument("--out", type=Path, required=True, help="folder to write the files into")
+    models.add_argument("--name", action="append", choices=list(_model_names()), help="only this model (repeatable)")
+    models.add_argument("--json", action="store_true")
 
     clean = sub.add_parser("clean", help="remove noise: threshold, second returns, isolated points, outliers")
     clean.add_argument("cloud", type=Path, help="a point cloud, a survey (survey.json) or a project")
@@ -210,43 +223,14 @@ def _parser() -> argparse.ArgumentParser:
     tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
-    models = sub.add_parser("models", help="write the CAD-like test sterns as files (open hull, mm, x forward, "
-                                           "rudder touching, separate blades, non-manifold)",
-                            description="Write sterns shaped like public CAD models (about 5.5 x 7.4 x 2.7 m, open at "
-                                        "the waterline and cut off forward, x forward, y to port, z up, z = 0 at the "
-                                        "waterline) as the files a user would get: " + "; ".join(
-                                            f"{name}: {spec.description} ({spec.file})"
-                                            for name, spec in _model_names().items())
-                                        + ". Survey one with `simulate --mesh FILE` (add --units mm for the mm "
-                                          "file) or directly with `simulate --model NAME`.")
-    models.add_argument("--out", type=Path, required=True, help="folder to write the files into")
-    models.add_argument("--name", action="append", choices=list(_model_names()), help="only this model (repeatable)")
-    models.add_argument("--json", action="store_true")
     return parser
-
-
-def _model_names() -> dict:
-    from hullplanner_app.core.model_sterns import MODELS
-
-    return MODELS
-
-
-def cmd_models(args) -> dict:
-    from hullplanner_app.core.model_sterns import write_models
-
-    make_folder(args.out)
-    figures = {"out": str(args.out), "models": write_models(args.out, args.name)}
-    if not args.json:
-        for name, fig in figures["models"].items():
-            print(f"{name}: {fig['file']} ({fig['triangles']:,} triangles, {fig['units']}, {fig['axes']})")
-    return figures
 
 
 def cmd_simulate(args) -> dict:
     from dataclasses import replace
 
-    from hullplanner_app.core.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern,
-                                                save_simulation, simulate, survey_coverage)
+    from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
+    from hullplanner_app.core.simulator import fitted_pattern, survey_coverage
     from hullplanner_app.core.stern import PRESETS, build_stern
 
     if args.density <= 0 or args.scale <= 0:
@@ -264,25 +248,25 @@ def cmd_simulate(args) -> dict:
         from hullplanner_app.core.model_sterns import build_model
 
         mesh = build_model(args.model, frame="app")
+        pattern = SurveyPattern(closed_loop=args.closed_loop)
         source = {"model": args.model}
     else:
         mesh = _read_mesh(args.mesh, args.units)
         if args.scale != 1.0:
             mesh.vertices *= args.scale
+        pattern = SurveyPattern(closed_loop=args.closed_loop)
         source = {"mesh": str(args.mesh), "units": args.units, "scale": args.scale}
-    if args.standoff is not None and args.standoff <= 0:
-        raise InputError("--standoff must be a positive distance in metres")
-    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
-    if not args.preset:  # any mesh: the fitted pattern, as dense as the Nantucket preset's survey
-        base = SurveyPattern(closed_loop=args.closed_loop)
-        if args.standoff is not None:
-            base = replace(base, standoff_m=args.standoff)
-        pattern = (base if args.layout == "box" else
-                   fitted_pattern(mesh, base, noise=noise, min_intensity=args.min_intensity))
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / args.density,
                       closed_loop=pattern.closed_loop or args.closed_loop)
     if args.standoff is not None:
+        if args.standoff <= 0:
+            raise InputError("--standoff must be a positive distance in metres")
         pattern = replace(pattern, standoff_m=args.standoff)
+    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
+    if not args.preset and args.layout == "fitted":  # any mesh: covered as densely as the Nantucket preset
+        fitted = fitted_pattern(mesh, replace(pattern, frame_spacing_m=SurveyPattern().frame_spacing_m),
+                                noise=noise, min_intensity=args.min_intensity)
+        pattern = replace(fitted, frame_spacing_m=fitted.frame_spacing_m / args.density)
     make_folder(args.out)
     result = simulate(mesh, noise=noise, pattern=pattern, seed=args.seed, min_intensity=args.min_intensity)
     result.survey.meta["source"] = source
@@ -295,6 +279,23 @@ def cmd_simulate(args) -> dict:
     if not args.json:
         print(f"Simulated {figures['frames']} frames, {figures['points']:,} points "
               f"({100 * figures['noise_fraction']:.1f} % noise) into {args.out}")
+    return figures
+
+
+def _model_names() -> dict:
+    from hullplanner_app.core.model_sterns import MODELS
+
+    return MODELS
+
+
+def cmd_models(args) -> dict:
+    from hullplanner_app.core.model_sterns import write_models
+
+    make_folder(args.out)
+    figures = {"out": str(args.out), "models": write_models(args.out, args.name)}
+    if not args.json:
+        for name, fig in figures["models"].items():
+            print(f"{name}: {fig['file']} ({fig['triangles']:,} triangles, {fig['units']}, {fig['axes']})")
     return figures
 
 
