@@ -19,7 +19,6 @@ from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
 COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
-COMMANDS += ("models",)  # issue 14: the CAD-like test sterns (core/model_sterns.py)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -774,6 +773,9 @@ def cmd_uncertainty(args) -> dict:
         print(f"Variance on {figures['vertices']:,} vertices in {figures['seconds']} s: J_avg {result.j_avg:.4g}, "
               f"J_max {result.j_max:.4g}; wrote {args.out}")
     return figures
+
+
+COMMANDS += ("models",)  # issue 14: the CAD-like test sterns (core/model_sterns.py)
 
 
 def main(argv: list[str] | None = None) -> int:
