@@ -11,13 +11,22 @@ import pytest
 
 from hullplanner_app.cli import main
 from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.model_sterns import MODELS, build_model
+from hullplanner_app.core.model_sterns import MODELS
+from hullplanner_app.core.model_sterns import build_model as _build_model
 from hullplanner_app.core.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern, mesh_components,
                                             simulate, survey_coverage, survey_frame, survey_track)
 from hullplanner_app.core.stern import build_stern
 from hullplanner_app.core.survey import SPECKLE
 
 FAST = SurveyPattern(layout="fitted", frame_spacing_m=0.35)
+_BUILT: dict[tuple[str, str], TriangleMesh] = {}
+
+
+def build_model(name: str, frame: str = "model") -> TriangleMesh:
+    """model_sterns.build_model, built once per test process (the tests only read it)."""
+    if (name, frame) not in _BUILT:
+        _BUILT[name, frame] = _build_model(name, frame)
+    return _BUILT[name, frame]
 
 
 def _turned(mesh: TriangleMesh, quarter_turns: int) -> TriangleMesh:
@@ -140,10 +149,10 @@ def test_non_manifold_model_goes_through_simulate_and_clean(tmp_path, capsys):
     assert main(["models", "--out", str(tmp_path / "m"), "--name", "non-manifold"]) == 0
     capsys.readouterr()
     survey = tmp_path / "s"
-    assert main(["simulate", "--mesh", str(tmp_path / "m" / "non-manifold.obj"), "--density", "0.15",
+    assert main(["simulate", "--mesh", str(tmp_path / "m" / "non-manifold.obj"), "--density", "0.15", "--no-noise",
                  "--out", str(survey), "--json"]) == 0
     figures = json.loads(capsys.readouterr().out)
     assert figures["surface_points"] > 1000
     assert main(["clean", str(survey / "survey.json"), "-o", str(tmp_path / "clean.ply"), "--json"]) == 0
     cleaned = json.loads(capsys.readouterr().out)
-    assert 0 < cleaned["points_kept"] < figures["points"]
+    assert 0.9 * figures["points"] < cleaned["points_kept"] <= figures["points"]  # a noise-free survey keeps its points
