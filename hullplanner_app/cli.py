@@ -19,7 +19,7 @@ from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
 COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
-            "export-cloud", "export-mesh")
+            "export-cloud", "export-mesh", "models")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -877,7 +877,6 @@ def cmd_uncertainty(args) -> dict:
     return figures
 
 
-COMMANDS += ("models",)  # issue 14: the CAD-like test sterns (core/model_sterns.py)
 
 
 def main(argv: list[str] | None = None) -> int:
