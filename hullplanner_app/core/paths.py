@@ -6,8 +6,10 @@ OMPL's RRTConnect finds around the obstacle (method.md section 5, "Tour").
 
 Free space is what the vehicle may occupy: at least ``clearance_m`` from the
 mesh, inside the workspace box, at or below the water surface, and not inside
-a closed part of the mesh (a point deep inside the hull is far from its
-surface, so the distance alone would call it free).
+a solid part of the mesh (a point deep inside the hull is far from its
+surface, so the distance alone would call it free). An open model (no deck, a
+forward cut, many pieces) has its holes capped first (core/solids.py), and the
+clearance is kept from the caps too, so no path slips in through a hole.
 
 The guarantee of a segment check (``ClearanceChecker.segment_free``): the
 segment is sampled at a spacing h <= ``step_m`` <= ``clearance_m / 2``, both
@@ -32,8 +34,6 @@ from typing import Callable
 
 import numpy as np
 import open3d as o3d
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh, describe_point
@@ -76,32 +76,10 @@ def _cancel_test(cancel) -> Callable[[], bool]:
     raise TypeError("cancel must be None, a callable or an Event")
 
 
-def _closed_pieces(vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]:
-    """The faces of each connected piece whose every edge is shared by exactly two
-    faces: only such pieces have an inside."""
-    nv = len(vertices)
-    if not len(faces):
-        return []
-    rows = np.concatenate([faces[:, 0], faces[:, 1]])
-    cols = np.concatenate([faces[:, 1], faces[:, 2]])
-    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(nv, nv))
-    _, vlabel = connected_components(graph, directed=False)
-    flabel = vlabel[faces[:, 0]]
-    pieces = []
-    for lab in np.unique(flabel):
-        f = faces[flabel == lab]
-        e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-        _, counts = np.unique(e[:, 0].astype(np.int64) * nv + e[:, 1], return_counts=True)
-        if np.all(counts == 2):
-            pieces.append(f)
-    return pieces
-
-
 def _scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
-                        o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
-    return scene
+    from hullplanner_app.core.solids import scene_of
+
+    return scene_of(vertices, faces)
 
 
 class ClearanceChecker:
@@ -145,8 +123,11 @@ class ClearanceChecker:
         self.step_m = step_m
         self.low, self.high = low, high
         self.surface_z_m = float(surface_z_m)
-        self._scene = _scene(vertices, faces)
-        self._solids = [_scene(vertices, f) for f in _closed_pieces(vertices, faces)]
+        from hullplanner_app.core.solids import Solids
+
+        # an open model (no deck, a forward cut) is capped, so nobody slips in through its holes
+        self.solids = Solids(vertices, faces, float(surface_z_m) if np.isfinite(surface_z_m) else None)
+        self._scene = self.solids.obstacle
         self.distance_queries = 0
 
     @property
@@ -163,16 +144,10 @@ class ClearanceChecker:
         return self._scene.compute_distance(o3d.core.Tensor(p)).numpy().astype(np.float64)
 
     def inside(self, points) -> np.ndarray:
-        """True for points inside a closed piece of the mesh (each piece on its
-        own, so parts that overlap, like a rudder buried in the counter, still
-        count; three rays vote)."""
-        p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3), np.float32)
-        out = np.zeros(len(p), bool)
-        if len(p):
-            t = o3d.core.Tensor(p)
-            for scene in self._solids:
-                out |= scene.compute_occupancy(t, nsamples=3).numpy() > 0.5
-        return out
+        """True for points inside a solid piece of the mesh, closed or capped
+        (core/solids.py: each piece on its own, so parts that overlap, like a
+        rudder buried in the counter, still count; three rays vote)."""
+        return self.solids.inside(points)
 
     def in_box(self, points) -> np.ndarray:
         p = np.asarray(points, np.float64).reshape(-1, 3)

@@ -141,7 +141,7 @@ def tour_arguments(mesh, settings: dict) -> dict:
     s = PlanSettings.from_dict(settings)
     lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
     return {"clearance_m": s.clearance_m, "workspace_low": lo, "workspace_high": hi,
-            "surface_z_m": float(hi[2]) if s.water_surface_z_m is not None else float("inf"),
+            "surface_z_m": float(s.surface_z_m) if s.surface_z_m is not None else float("inf"),
             "tsp_time_limit_s": s.tsp_time_limit_s, "rrt_time_limit_s": s.rrt_time_limit_s, "seed": s.seed}
 
 

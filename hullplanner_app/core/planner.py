@@ -38,7 +38,8 @@ class PlanSettings:
     max_range_m: float = 4.0
     heading_span_deg: float = 30.0
     max_incidence_deg: float | None = None
-    water_surface_z_m: float | None = 0.0
+    surface_z_m: float | None = 0.0  # the water surface in the hull frame (None: open water, no surface)
+    seafloor_z_m: float | None = None  # the seafloor, if the vehicle must keep above one
     scan_s: float = 5.0
     speed_m_s: float = 0.25
     alpha: float = 1.0
@@ -56,6 +57,15 @@ class PlanSettings:
             raise InputError(f"the selection rule must be one of {', '.join(RULES)}, not {self.rule!r}")
         if self.n_views is None and self.budget_s is None and self.min_gain_fraction is None:
             raise InputError("say when to stop: a number of views, a mission-time budget or a gain threshold")
+        for name in ("surface_z_m", "seafloor_z_m"):
+            value = getattr(self, name)
+            if value is not None and not np.isfinite(value):
+                raise InputError(f"the {'water surface' if name == 'surface_z_m' else 'seafloor'} level must be "
+                                 f"a finite height in metres")
+        if self.surface_z_m is not None and self.seafloor_z_m is not None and \
+                self.seafloor_z_m >= self.surface_z_m - 1.0:
+            raise InputError(f"the seafloor (z = {self.seafloor_z_m:g} m) must lie more than 1 m below the water "
+                             f"surface (z = {self.surface_z_m:g} m): the vehicle keeps half a metre from each")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -63,6 +73,9 @@ class PlanSettings:
     @classmethod
     def from_dict(cls, data: dict) -> "PlanSettings":
         known = {f.name for f in fields(cls)}
+        data = dict(data)
+        if "water_surface_z_m" in data:  # the name before the surface level became a setting of the Planner
+            data.setdefault("surface_z_m", data.pop("water_surface_z_m"))
         unknown = set(data) - known
         if unknown:
             raise InputError(f"unknown plan settings: {', '.join(sorted(unknown))}")
@@ -82,7 +95,7 @@ class PlanSettings:
         from hullplanner_app.core.roadmap import RoadmapSettings
 
         return RoadmapSettings(redundancy=self.redundancy, clearance_m=self.clearance_m,
-                               water_surface_z_m=self.water_surface_z_m, seed=self.seed)
+                               water_surface_z_m=self.surface_z_m, seafloor_z_m=self.seafloor_z_m, seed=self.seed)
 
 
 @dataclass
@@ -156,7 +169,7 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     emit("progress", 0.55, f"Planning a collision-free tour over {len(views)} stations")
     lo, hi = workspace_box(mesh, model, road_settings)
     checker = ClearanceChecker(mesh, settings.clearance_m, lo, hi,
-                               hi[2] if settings.water_surface_z_m is not None else np.inf)
+                               settings.surface_z_m if settings.surface_z_m is not None else np.inf)
     tour = plan_tour(views[:, :3], checker, None, settings.tsp_time_limit_s, settings.rrt_time_limit_s,
                      seed=settings.seed, cancel=cancel)
     figures["tour"] = tour.figures(settings.scan_s, settings.speed_m_s)

@@ -8,9 +8,12 @@ A view is feasible when the vehicle can hover there: at least ``clearance_m`` fr
 the mesh, inside the workspace box (the mesh's box grown by the maximum range),
 below the water surface by a margin, above an optional seafloor, and not enclosed
 by the mesh (a station from which every one of 14 rays hits the mesh is inside a
-closed part or a cavity the vehicle cannot reach). Nothing assumes a hull shape:
-open, non-manifold or inconsistently oriented meshes and thin blades work, since
-stations are placed on either side of a face (more often on its normal's side).
+closed part or a cavity the vehicle cannot reach; a station inside a solid piece,
+closed or with its holes capped, core/solids.py, is refused too: an open model
+without a deck or with a forward cut lets the rays escape). Nothing assumes a
+hull shape: open, non-manifold or inconsistently oriented meshes and thin blades
+work, since stations are placed on either side of a face (more often on its
+normal's side).
 
 Sampling, seeded: most samples pick a face still seen fewer than r times and place
 a station at a random range along a jittered normal, heading towards the face;
@@ -174,8 +177,16 @@ def workspace_box(mesh: TriangleMesh, model: SonarViewModel, settings: RoadmapSe
     return lo, hi
 
 
-def feasible(points: np.ndarray, scene, lo: np.ndarray, hi: np.ndarray, clearance_m: float) -> np.ndarray:
-    """Mask of stations inside the box, with the clearance, and not enclosed by the mesh."""
+def feasible(points: np.ndarray, scene, lo: np.ndarray, hi: np.ndarray, clearance_m: float,
+             solids=None) -> np.ndarray:
+    """Mask of stations inside the box, with the clearance, and not enclosed by the mesh.
+
+    ``solids`` (core/solids.Solids): when given, its obstacle (the mesh and the
+    caps of its holes) replaces ``scene``, and stations inside a solid piece,
+    closed or capped, are refused too: the rays alone escape through the
+    missing deck or the forward cut of an open model."""
+    if solids is not None:
+        scene = solids.obstacle
     ok = np.all((points >= lo) & (points <= hi), axis=1)
     if not ok.any():
         return ok
@@ -189,7 +200,10 @@ def feasible(points: np.ndarray, scene, lo: np.ndarray, hi: np.ndarray, clearanc
     dirs = np.tile(_DIRECTIONS, (len(idx), 1))
     t_hit = scene.cast_rays(o3d.core.Tensor(np.hstack([origins, dirs]).astype(np.float32)))["t_hit"].numpy()
     enclosed = np.isfinite(t_hit).reshape(len(idx), len(_DIRECTIONS)).all(axis=1)
-    ok[idx[~enclosed]] = True
+    idx = idx[~enclosed]
+    if solids is not None and len(idx):
+        idx = idx[~solids.inside(points[idx])]
+    ok[idx] = True
     return ok
 
 
@@ -200,8 +214,11 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
     or the budgets run out. ``progress(fraction_redundant)`` is called after each
     batch and may return True to stop early (a cancel). Same settings, same roadmap."""
     started = time.perf_counter()
+    from hullplanner_app.core.solids import Solids
+
     engine = VisibilityEngine(mesh, model) if engine is None else engine
     scene = engine.scene
+    solids = Solids(mesh.vertices, mesh.faces, settings.water_surface_z_m)
     rng = np.random.default_rng(settings.seed)
     n_faces = mesh.n_triangles
     centroids, normals = engine.centroids, engine.normals
@@ -246,7 +263,7 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
         pts = np.vstack([pts_t, pts_u])
         heading = np.concatenate([heading_t, heading_u])
         samples += n
-        ok = feasible(pts, scene, lo, hi, settings.clearance_m)
+        ok = feasible(pts, scene, lo, hi, settings.clearance_m, solids)
         stalled += 1
         if not ok.any():
             continue
@@ -272,7 +289,8 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
     matrix = seen_lists_to_matrix(seen, n_faces)
     return Roadmap(view_arr, matrix, counts, r, model, settings, areas, centroids, samples,
                    time.perf_counter() - started,
-                   {"feasible_samples": int(feasible_samples), "workspace_min_m": [float(v) for v in lo],
+                   {"feasible_samples": int(feasible_samples), "mesh_pieces": dict(solids.info),
+                    "workspace_min_m": [float(v) for v in lo],
                     "workspace_max_m": [float(v) for v in hi]})
 
 

@@ -61,3 +61,23 @@ def exact_gp_variance(train_points, train_normals, query_points, query_normals,
     chol = np.linalg.cholesky(kxx)
     v = solve_triangular(chol, kxq, lower=True)
     return np.maximum(sigma_f ** 2 - (v * v).sum(0), 0.0)
+
+
+def open_stern(resolution: float = 0.35):
+    """(open, closed): the Nantucket preset stern (core/stern.py) at a coarse
+    resolution, and the same with its deck (the hull faces in the waterline)
+    and its forward cut (the hull faces at y = length) deleted, as a real
+    model from CAD or MeshLab comes: open, the hull and its appendages in
+    separate pieces."""
+    from hullplanner_app.core.stern import HULL, PRESETS, build_stern
+
+    p = PRESETS["nantucket"].scaled(resolution=resolution)
+    closed = build_stern(p)
+    tri = closed.vertices[closed.faces]
+    hull = closed.face_attributes["component"] == HULL
+    deck = hull & np.all(np.abs(tri[:, :, 2]) < 1e-9, axis=1)
+    forward = hull & np.all(np.abs(tri[:, :, 1] - p.length) < 1e-9, axis=1)
+    keep = ~(deck | forward)
+    opened = TriangleMesh(closed.vertices, closed.faces[keep],
+                          face_attributes={"component": closed.face_attributes["component"][keep]})
+    return opened, closed

@@ -1,0 +1,57 @@
+"""Open models: the holes of a hull without a deck or with a forward cut are
+capped, so nothing inside it counts as free space (core/solids.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.paths import ClearanceChecker
+from hullplanner_app.core.solids import Solids, boundary_edges
+from tests.core.planning_fixtures import open_stern, plate
+
+
+@pytest.fixture(scope="module")
+def sterns():
+    return open_stern()
+
+
+def test_the_open_stern_is_open(sterns):
+    opened, closed = sterns
+    assert len(boundary_edges(opened.faces, len(opened.vertices))) > 50
+    assert len(boundary_edges(closed.faces, len(closed.vertices))) == 0
+
+
+def test_inside_an_open_hull_is_inside(sterns):
+    """Random points in the stern's box: the open model's inside test agrees with
+    the closed model's (every point inside the closed hull is inside the open one)."""
+    opened, closed = sterns
+    rng = np.random.default_rng(0)
+    lo, hi = closed.bounds()
+    points = rng.uniform(lo, np.minimum(hi, [np.inf, np.inf, -0.05]), size=(3000, 3))
+    truth = Solids(closed.vertices, closed.faces, 0.0).inside(points)
+    solids = Solids(opened.vertices, opened.faces, 0.0)
+    assert solids.info["mirrored"] == 1 and solids.info["capped"] >= 1
+    found = solids.inside(points)
+    assert truth.sum() > 500
+    assert np.mean(found == truth) > 0.99
+    assert not (truth & ~found).any()  # no point inside the hull is called free
+
+
+def test_a_ray_test_alone_would_let_stations_in(sterns):
+    """Why the caps: without them, points inside the open hull are far from the
+    mesh and reachable through the missing deck (the old test found nothing inside)."""
+    opened, closed = sterns
+    inside_point = np.array([[0.0, 4.5, -1.5]])
+    assert Solids(closed.vertices, closed.faces).inside(inside_point)[0]
+    checker = ClearanceChecker(opened, 1.0, surface_z_m=0.0)
+    assert not checker.points_free(inside_point)[0]
+    assert checker.why_not_free(inside_point[0]) == "is inside the mesh (inside the hull)"
+    # the forward opening is capped: nothing gets in ahead of the cut either
+    assert checker.distance([[0.0, 7.4, -1.5]])[0] < 0.6
+
+
+def test_a_plate_stays_a_sheet():
+    solids = Solids(*(lambda m: (m.vertices, m.faces))(plate((0, 0, -3))), 0.0)
+    assert solids.info["sheets"] == 1 and solids.n_cap_faces == 0
+    assert not solids.inside([[0.0, 0.01, -3.0]]).any()
