@@ -117,6 +117,7 @@ def _parser() -> argparse.ArgumentParser:
                       help="uncertainty rule: variances below V count as V (default the GP's noise variance "
                            "sigma_n^2: the project's, else 0.01; 0 turns it off)")
     plan.add_argument("--seed", type=int, default=0)
+    _site_options(plan)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
 
@@ -144,7 +145,11 @@ def _parser() -> argparse.ArgumentParser:
     tour.add_argument("--clearance", type=float, default=0.5, help="least distance to the mesh (m, default 0.5)")
     tour.add_argument("--step", type=float, help="collision-check step (m, at most half the clearance)")
     tour.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", help="workspace box (m; default mesh + 4 m)")
-    tour.add_argument("--surface-z", type=float, default=0.0, help="water surface height (m, default 0)")
+    tour.add_argument("--surface-z", type=float, default=0.0, metavar="Z",
+                      help="the water surface's height in the mesh's frame (m, default 0), as for plan; no "
+                           "station or leg above it")
+    tour.add_argument("--seafloor-z", type=float, metavar="Z",
+                      help="the seafloor's height (m, default none), as for plan; no station or leg below it")
     tour.add_argument("--scan-s", type=float, default=5.0, help="scan time per station (s)")
     tour.add_argument("--speed", type=float, default=0.25, help="travel speed (m/s)")
     tour.add_argument("--tsp-time-limit", type=float, default=1.0, help="seconds per TSP solve")
@@ -479,7 +484,7 @@ def cmd_tour(args) -> dict:
     if args.out:
         check_writable(args.out)
     checker = ClearanceChecker(_read_mesh(args.mesh, args.units), args.clearance, box and box[:3],
-                               box and box[3:], args.surface_z, args.step)
+                               box and box[3:], args.surface_z, args.step, seafloor_z_m=args.seafloor_z)
     with _about(args.stations):
         tour = plan_tour(read_stations(args.stations), checker, None, args.tsp_time_limit, args.rrt_time_limit,
                          args.max_rounds, args.seed)
@@ -499,6 +504,63 @@ def cmd_tsp(args) -> dict:
         print(f"{figures['name']}: {figures['n']} cities, length {figures['length']:g}{gap} in "
               f"{figures['seconds']:.2f} s; Christofides {figures['christofides_length']:g}")
     return figures
+
+
+def _site_options(parser) -> None:
+    """The water levels and the georeference of the job (core/site.py), as plan takes them."""
+    parser.add_argument("--surface-z", type=float, metavar="Z",
+                        help="the water surface's height in the mesh's frame (m; default the project's, else 0): "
+                             "no station above it")
+    parser.add_argument("--seafloor-z", type=float, metavar="Z",
+                        help="the seafloor's height in the mesh's frame (m; default the project's, else none): "
+                             "no station below it")
+    parser.add_argument("--origin", metavar="LAT,LON[,DEPTH]",
+                        help="WGS84 position (deg) of the hull frame's origin and its depth below the surface (m; "
+                             "it is the surface level, so DEPTH sets --surface-z); kept in the mission and the "
+                             "project, used by every export")
+    parser.add_argument("--ship-heading", type=float, metavar="DEG",
+                        help="true bearing of the hull's +y (forward) axis, degrees clockwise from north")
+
+
+def _site_from_args(site, args):
+    """``site`` (core/site.Site) with the --surface-z, --seafloor-z, --origin and
+    --ship-heading given; the origin's depth and --surface-z are one fact."""
+    import math
+    from dataclasses import replace
+
+    from hullplanner_app.core.geodesy import parse_origin
+
+    if args.surface_z is not None:
+        site = replace(site, surface_z_m=args.surface_z)
+    if args.seafloor_z is not None:
+        site = replace(site, seafloor_z_m=args.seafloor_z)
+    if args.origin:
+        heading = args.ship_heading if args.ship_heading is not None else (
+            site.ship_heading_deg if site.georeferenced else None)
+        if heading is None:
+            raise InputError("--origin needs --ship-heading DEG (the true bearing of the hull's +y axis)")
+        given_depth = len(str(args.origin).split(",")) == 3
+        origin = parse_origin(args.origin, heading)
+        if given_depth and args.surface_z is not None and not math.isclose(origin.depth_m, args.surface_z,
+                                                                          abs_tol=1e-9):
+            raise InputError(f"--origin puts the hull frame's origin {origin.depth_m:g} m below the surface but "
+                             f"--surface-z puts the surface at z = {args.surface_z:g} m; they are the same fact, "
+                             f"give one of them")
+        site = replace(site, lat_deg=origin.lat_deg, lon_deg=origin.lon_deg, ship_heading_deg=origin.ship_heading_deg,
+                       surface_z_m=origin.depth_m if given_depth else site.surface_z_m)
+    elif args.ship_heading is not None:
+        if not site.georeferenced:
+            raise InputError("--ship-heading needs --origin LAT,LON,DEPTH, as there is no georeference yet")
+        if not math.isfinite(args.ship_heading):
+            raise InputError("--ship-heading must be a finite number of degrees")
+        site = replace(site, ship_heading_deg=args.ship_heading % 360.0)
+    return type(site)(**site.to_dict())  # checks the levels together
+
+
+def _default_site():
+    from hullplanner_app.core.site import Site
+
+    return Site()
 
 
 def _mesh_or_project(path: Path, units: str):
@@ -569,11 +631,17 @@ def cmd_plan(args) -> dict:
 
     lo_r, hi_r = _floats(args.range, 2, "--range")
     check_writable(args.out)
+    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.site import site_of, store_site
+
     project, mesh = _mesh_or_project(args.mesh, args.units)
-    if args.project_out and project is None:
-        raise InputError("--project-out needs a project as input, not a mesh file", args.mesh)
     if args.project_out:
         check_writable(args.project_out)
+        if project is None:  # a project around the model: the mesh is imported as the final mesh
+            project = Project(args.mesh.stem)
+            workflow.store_imported_model(project, mesh, str(args.mesh))
+            project.source = {"model": str(args.mesh), "units": args.units}
+    site = _site_from_args(site_of(project) if project is not None else _default_site(), args)
     variance = _variance_for(mesh, args.variance)
     if project is not None and args.variance is None:
         variance = project.results.get(workflow.UNCERTAINTY, {}).get("arrays", {}).get("variance")
@@ -586,27 +654,34 @@ def cmd_plan(args) -> dict:
         floor = PlanSettings.variance_floor if project is None else noise_floor(project)
     if not floor >= 0:
         raise InputError(f"--variance-floor must be zero or a positive variance, not {floor:g}")
+    if variance is None and args.method in ("uncertainty", "cost-aware"):
+        raise InputError(f"has no variance, and the {args.method} rule plans by the variance: give --variance FILE "
+                         f"(from `hullplanner uncertainty`), plan on a project that holds one, or choose "
+                         f"--method coverage or random", args.mesh)
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
                             scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit,
-                            variance_floor=floor, seed=args.seed)
+                            variance_floor=floor, seed=args.seed, **site.levels())
     cloud = project.kept_cloud() if project is not None and project.cloud is not None else None
     if args.cloud is not None:
         cloud = _project_with_cloud(args.cloud, args.units, "plan with").kept_cloud()
     if fit and cloud is None:
         raise InputError("--alpha fit needs --cloud, the GP's measured points (or a project that holds them)")
     gp_points = None if cloud is None or not len(cloud) else gp_inputs(mesh, cloud.points)
+    if project is not None:
+        store_site(project, site)  # before the fingerprint: the water levels are an input of the plan
     inputs = None if project is None else workflow.inputs_for(project, workflow.PLAN)
     with _about(args.mesh):
         plan = plan_mission(mesh, variance, settings, gp_points=gp_points)
     _warn(unseeable_sentence(plan.figures.get("unseeable")), args.mesh)
-    plan.mission.write(args.out)
-    figures = dict(plan.figures, out=str(args.out))
+    mission = plan.mission if site.origin() is None else plan.mission.georeferenced(site.origin())
+    mission.write(args.out)
+    figures = dict(plan.figures, out=str(args.out), georeferenced=site.georeferenced, site=site.to_dict())
     if args.project_out:
         chosen = plan.roadmap.seen[plan.selection.order]
         arrays = {"candidate_views": plan.roadmap.views, "seen_indptr": chosen.indptr.astype("int64"),
                   "seen_indices": chosen.indices.astype("int32"), "inspectable": plan.roadmap.counts > 0}
-        workflow.store_plan(project, plan.mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
+        workflow.store_plan(project, mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
         figures["project_out"] = str(project.save(args.project_out))
     if not args.json:
         fitted = f" (alpha fitted: {figures['alpha']:.3g})" if "alpha_fit" in figures else ""

@@ -54,7 +54,7 @@ MAV_TYPE_SUBMARINE = 12
 QGC_ALTITUDE_MODE_RELATIVE = 1  # QGroundControlQmlGlobal::AltitudeModeRelative
 WPL_HEADER = "QGC WPL 110"
 CSV_COLUMNS = ("index", "kind", "x", "y", "z", "heading_deg", "lat", "lon", "depth", "hold_s", "arrival_s",
-               "compass_deg", "station")
+               "compass_deg", "station", "bow_heading_deg")
 FORMATS = ("hauv", "csv", "qgc-wpl", "qgc-plan", "html")
 MIN_DEPTH_M = 0.01
 
@@ -65,7 +65,9 @@ class RoutePoint:
 
     ``kind``: "station" (hover and scan), "transit" (an RRT detour point) or
     "return" (back over the first station at the end). ``heading_rad``: hull
-    frame; ``compass_deg``, ``lat_deg``, ``lon_deg``: None without an origin.
+    frame; ``compass_deg`` (degrees true), ``lat_deg``, ``lon_deg``: None
+    without an origin; ``bow_deg``: degrees clockwise from the bow (always);
+    ``depth_m``: below the water surface, positive down.
     """
 
     kind: str
@@ -78,12 +80,18 @@ class RoutePoint:
     compass_deg: float | None = None
     lat_deg: float | None = None
     lon_deg: float | None = None
+    bow_deg: float | None = None
+
+    @property
+    def heading_label_deg(self) -> float:
+        """The heading an operator reads: compass (true) when georeferenced, else from the bow."""
+        return self.compass_deg if self.compass_deg is not None else self.bow_deg
 
 
 def route(mission: Mission) -> list[RoutePoint]:
     """The mission as the waypoints a MAVLink vehicle flies, in order."""
     origin = mission.origin
-    depth0 = origin.depth_m if origin else 0.0
+    depth0 = float(mission.depth_of(0.0))  # the origin's depth, else the surface level
     points: list[RoutePoint] = []
     legs = {leg.from_station: leg for leg in mission.legs}
     for s in mission.stations:
@@ -107,6 +115,11 @@ def route(mission: Mission) -> list[RoutePoint]:
             first = mission.stations[0]
             points.append(RoutePoint("return", 0, wp[-1], first.heading_rad, 0.0, leg.departure_s + leg.duration_s,
                                      depth0 - wp[-1][2]))
+    if points:
+        from hullplanner_app.core.site import bow_heading_deg
+
+        for p, b in zip(points, bow_heading_deg([p.heading_rad for p in points])):
+            p.bow_deg = float(b)
     if origin is not None and points:
         geo = origin.hull_to_geodetic(np.array([p.position_m for p in points]))
         compass = origin.compass_heading_deg([p.heading_rad for p in points])
@@ -299,7 +312,8 @@ def csv_text(mission: Mission) -> str:
         writer.writerow([k, p.kind, f"{p.position_m[0]:.4f}", f"{p.position_m[1]:.4f}", f"{p.position_m[2]:.4f}",
                          f"{math.degrees(p.heading_rad):.4f}", f"{p.lat_deg:.10f}" if geo else "",
                          f"{p.lon_deg:.10f}" if geo else "", f"{p.depth_m:.4f}", f"{p.hold_s:g}", f"{p.arrival_s:.3f}",
-                         f"{p.compass_deg:.4f}" if geo else "", "" if p.station is None else p.station])
+                         f"{p.compass_deg:.4f}" if geo else "", "" if p.station is None else p.station,
+                         f"{p.bow_deg:.4f}"])
     return out.getvalue()
 
 

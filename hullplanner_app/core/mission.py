@@ -1,7 +1,7 @@
 """The HAUV mission file: what the operator takes to the boat.
 
 No public mission format exists for the Bluefin-MIT HAUV class of vehicle, so
-this is HullPlanner's own, versioned JSON ("hullplanner-mission", version 1),
+this is HullPlanner's own, versioned JSON ("hullplanner-mission", version 2),
 described in docs/mission.md with a JSON Schema in docs/mission.schema.json.
 It holds everything a vehicle's mission layer needs to fly the inspection and
 everything a planner needs to check it: the hull frame and where it sits on
@@ -31,7 +31,7 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geodesy import GeoOrigin
 
 FORMAT = "hullplanner-mission"
-VERSION = 1
+VERSION = 2  # 2: the water surface may lie elsewhere than z = 0 (hull_frame.waterline_z_m), seafloor_z_m
 RESULT_NAME = "mission"  # the Project.results entry
 # A leg's ends must coincide with its stations, and its stated length with its
 # polyline's, to this tolerance (the file rounds coordinates to 0.1 mm).
@@ -99,11 +99,14 @@ class Mission:
     vehicle: Vehicle = field(default_factory=Vehicle)
     origin: GeoOrigin | None = None
     provenance: dict = field(default_factory=dict)
+    surface_z_m: float = 0.0  # the water surface in the hull frame: depth = surface_z_m - z
+    seafloor_z_m: float | None = None
 
     # -- building ---------------------------------------------------------------
     @classmethod
     def from_tour(cls, tour, views_heading_rad, vehicle: Vehicle | None = None, origin: GeoOrigin | None = None,
-                  planner_rule: str = "", settings: dict | None = None, dwell_s=None) -> "Mission":
+                  planner_rule: str = "", settings: dict | None = None, dwell_s=None,
+                  surface_z_m: float = 0.0, seafloor_z_m: float | None = None) -> "Mission":
         """A mission that flies ``tour`` (core.tour.Tour) from its first station.
 
         ``views_heading_rad[i]``: the heading of ``tour.stations[i]`` (hull
@@ -142,7 +145,8 @@ class Mission:
         provenance = {"app": "HullPlanner", "app_version": __version__,
                       "created_utc": datetime.now(timezone.utc).replace(microsecond=0).isoformat(),
                       "planner_rule": planner_rule, "settings": _plain(dict(settings or {}))}
-        return cls(stations, legs, vehicle, origin, provenance)
+        return cls(stations, legs, vehicle, origin, provenance, float(surface_z_m),
+                   None if seafloor_z_m is None else float(seafloor_z_m))
 
     def georeferenced(self, origin: GeoOrigin) -> "Mission":
         """The same mission with its hull frame placed at ``origin``."""
@@ -167,15 +171,25 @@ class Mission:
             return None
         return self.origin.compass_heading_deg([s.heading_rad for s in self.stations])
 
+    def depth_of(self, z_m):
+        """Depth below the water surface (metres, positive down) of heights ``z_m``:
+        from the georeference's origin depth when there is one, else from the surface level."""
+        top = self.origin.depth_m if self.origin is not None else self.surface_z_m
+        return top - np.asarray(z_m, np.float64)
+
     # -- JSON ---------------------------------------------------------------------
     def to_dict(self) -> dict:
+        from hullplanner_app.core.site import bow_heading_deg
+
         compass = self.compass_headings_deg()
         items = []
         for k, s in enumerate(self.stations):
             items.append({"type": "station", "index": s.index, "view": s.view,
                           "x_m": _r(s.position_m[0]), "y_m": _r(s.position_m[1]), "z_m": _r(s.position_m[2]),
+                          "depth_m": _r(self.depth_of(s.position_m[2])),
                           "heading_deg": _r(math.degrees(s.heading_rad), 6),
                           "compass_heading_deg": None if compass is None else _r(compass[k], 6),
+                          "bow_heading_deg": _r(bow_heading_deg(s.heading_rad), 6),
                           "dwell_s": _r(s.dwell_s, 3),
                           "sonar": {"pitch_from_deg": s.sonar.pitch_from_deg, "pitch_to_deg": s.sonar.pitch_to_deg,
                                     "range_min_m": s.sonar.range_min_m, "range_max_m": s.sonar.range_max_m},
@@ -190,9 +204,12 @@ class Mission:
         return {
             "format": FORMAT, "version": VERSION,
             "hull_frame": {
-                "axes": {"x": "starboard", "y": "forward", "z": "up"}, "units": "m", "waterline_z_m": 0.0,
+                "axes": {"x": "starboard", "y": "forward", "z": "up"}, "units": "m",
+                "waterline_z_m": _r(self.surface_z_m),
+                "seafloor_z_m": None if self.seafloor_z_m is None else _r(self.seafloor_z_m),
                 "heading": "heading_deg: degrees from +x (starboard) toward +y (forward); "
-                           "compass_heading_deg: degrees true, clockwise from north",
+                           "compass_heading_deg: degrees true, clockwise from north; "
+                           "bow_heading_deg: degrees clockwise from the bow (+y)",
                 "origin": None if self.origin is None else {"lat_deg": self.origin.lat_deg,
                                                             "lon_deg": self.origin.lon_deg,
                                                             "depth_m": self.origin.depth_m},
@@ -254,17 +271,32 @@ class Mission:
 
 def read_mission(path) -> Mission:
     """A mission from a mission file (.json) or from a project (.hullproj)
-    that holds one."""
+    that holds one: its plan's mission (results["plan"], as the Planner and
+    ``plan --project-out`` store it; an older results["mission"] too), placed
+    at the project's georeference (core/site.py) when it has one."""
     path = os.fspath(path)
     if path.lower().endswith(".hullproj"):
         from hullplanner_app.core.project import Project
+        from hullplanner_app.core.site import has_site, site_of
 
         if not os.path.exists(path):
             raise InputError("does not exist", path)
         project = Project.load(path)
-        if RESULT_NAME not in project.results:
+        plan = project.results.get("plan", {}).get("meta", {})
+        if "mission" in plan:
+            if plan.get("unchecked_legs"):
+                raise InputError("holds an edited tour whose straight legs nobody checked against the hull; "
+                                 "re-solve the tour in the Planner before exporting", path)
+            mission = Mission.from_dict(plan["mission"], path)
+        elif RESULT_NAME in project.results:
+            mission = Mission.from_result(project.results[RESULT_NAME], path)
+        else:
             raise InputError("holds no mission yet (plan one first)", path)
-        return Mission.from_result(project.results[RESULT_NAME], path)
+        if has_site(project):
+            site = site_of(project)
+            mission = replace(mission, origin=site.origin() or mission.origin, surface_z_m=site.surface_z_m,
+                              seafloor_z_m=site.seafloor_z_m)
+        return mission
     return Mission.read(path)
 
 
@@ -366,7 +398,10 @@ class _Reader:
         actual = sum(leg.length_m for leg in legs)
         if abs(length - actual) > TOLERANCE_M * max(1, len(legs)):
             self.fail(f"gives a path length of {length:g} m but its legs add up to {actual:.3f} m")
-        mission = Mission(stations, legs, vehicle, origin, dict(doc.get("provenance") or {}))
+        frame = doc["hull_frame"]
+        surface = self.num(frame, "waterline_z_m", "the hull frame") if frame.get("waterline_z_m") is not None else 0.0
+        floor = self.num(frame, "seafloor_z_m", "the hull frame") if frame.get("seafloor_z_m") is not None else None
+        mission = Mission(stations, legs, vehicle, origin, dict(doc.get("provenance") or {}), surface, floor)
         stated = self.num(totals, "mission_time_s", "the totals section")
         if abs(stated - mission.mission_time_s) > 0.01 * max(1, len(stations) + len(legs)):
             self.fail(f"gives a mission time of {stated:g} s but its stations and legs add up to "

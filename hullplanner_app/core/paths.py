@@ -90,12 +90,14 @@ class ClearanceChecker:
     distance to the mesh. ``workspace_low``/``workspace_high``: the box (3
     numbers each, metres); by default the mesh's bounding box grown by
     ``margin_m``. ``surface_z_m``: the water surface; free points have
-    z <= surface_z_m (the box top is lowered to it). ``step_m``: the sampling
+    z <= surface_z_m (the box top is lowered to it); ``seafloor_z_m``: the
+    seafloor, if any (the box bottom is raised to it). ``step_m``: the sampling
     step of segment checks, at most half the clearance (default a quarter).
     """
 
     def __init__(self, mesh, clearance_m: float = DEFAULT_CLEARANCE_M, workspace_low=None, workspace_high=None,
-                 surface_z_m: float = 0.0, step_m: float | None = None, margin_m: float = DEFAULT_MARGIN_M):
+                 surface_z_m: float = 0.0, step_m: float | None = None, margin_m: float = DEFAULT_MARGIN_M,
+                 seafloor_z_m: float | None = None):
         if isinstance(mesh, TriangleMesh):
             vertices, faces = mesh.vertices, mesh.faces
         else:
@@ -113,8 +115,10 @@ class ClearanceChecker:
         lo, hi = vertices.min(axis=0) - margin_m, vertices.max(axis=0) + margin_m
         low = lo if workspace_low is None else np.asarray(workspace_low, np.float64).reshape(3)
         high = hi if workspace_high is None else np.asarray(workspace_high, np.float64).reshape(3)
-        high = high.copy()
+        high, low = high.copy(), low.copy()
         high[2] = min(high[2], float(surface_z_m))
+        if seafloor_z_m is not None:
+            low[2] = max(low[2], float(seafloor_z_m))
         if not np.all(high > low):
             raise InputError("the workspace box is empty (below the water surface, every upper bound must "
                              "exceed its lower bound)")
@@ -123,6 +127,7 @@ class ClearanceChecker:
         self.step_m = step_m
         self.low, self.high = low, high
         self.surface_z_m = float(surface_z_m)
+        self.seafloor_z_m = None if seafloor_z_m is None else float(seafloor_z_m)
         from hullplanner_app.core.solids import Solids
 
         # an open model (no deck, a forward cut) is capped, so nobody slips in through its holes
@@ -170,6 +175,8 @@ class ClearanceChecker:
         p = np.asarray(point, np.float64).reshape(3)
         if p[2] > self.surface_z_m:
             return f"is above the water surface (z = {self.surface_z_m:g} m)"
+        if self.seafloor_z_m is not None and p[2] < self.seafloor_z_m:
+            return f"is below the seafloor (z = {self.seafloor_z_m:g} m)"
         if not self.in_box(p)[0]:
             return (f"is outside the workspace box {describe_point(self.low)} to {describe_point(self.high)}")
         if self.inside(p)[0]:

@@ -176,7 +176,9 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     vehicle = Vehicle(speed_m_s=settings.speed_m_s, scan_s=settings.scan_s, clearance_m=settings.clearance_m,
                       sonar=Sonar(heading_sector_deg=settings.heading_span_deg, range_min_m=settings.min_range_m,
                                   range_max_m=settings.max_range_m))
-    mission = Mission.from_tour(tour, views[:, 3], vehicle, planner_rule=settings.rule, settings=settings.to_dict())
+    mission = Mission.from_tour(tour, views[:, 3], vehicle, planner_rule=settings.rule, settings=settings.to_dict(),
+                                surface_z_m=0.0 if settings.surface_z_m is None else settings.surface_z_m,
+                                seafloor_z_m=settings.seafloor_z_m)
     seen = np.zeros(mesh.n_triangles, bool)
     seen[np.unique(roadmap.seen[selection.order].indices)] = True
     areas = mesh.face_areas()
@@ -190,6 +192,9 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
         "expected_reduction_pct": (round(float(selection.expected_reduction_pct[-1]), 2)
                                    if len(selection.expected_reduction_pct) else 0.0),
         "unseeable": roadmap.unseeable_report(),
+        "surface_z_m": settings.surface_z_m, "seafloor_z_m": settings.seafloor_z_m,
+        "shallowest_station_depth_m": round(float(mission.depth_of(views[:, 2]).min()), 3),
+        "deepest_station_depth_m": round(float(mission.depth_of(views[:, 2]).max()), 3),
         "seconds": round(time.perf_counter() - started, 2),
     })
     emit("progress", 1.0, "Done")

@@ -57,8 +57,11 @@ def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
             rgba[mask] = (0.72, 0.72, 0.72, 1.0)
             ax.imshow(rgba, extent=extent, origin="lower", interpolation="nearest", zorder=0)
         if a == 1:
-            ax.axhline(0.0, color="tab:blue", lw=0.8, ls="--", zorder=1)
-            ax.text(0.01, 0.99, "waterline z = 0", transform=ax.transAxes, va="top", fontsize=7, color="tab:blue")
+            ax.axhline(mission.surface_z_m, color="tab:blue", lw=0.8, ls="--", zorder=1)
+            ax.text(0.01, 0.99, f"water surface z = {mission.surface_z_m:g} m", transform=ax.transAxes, va="top",
+                    fontsize=7, color="tab:blue")
+            if mission.seafloor_z_m is not None:
+                ax.axhline(mission.seafloor_z_m, color="tab:brown", lw=0.8, ls="--", zorder=1)
         ax.add_collection(LineCollection([leg.waypoints_m[:, [a, b]] for leg in mission.legs], colors="tab:orange",
                                          linewidths=1.2, zorder=2))
         if len(detours):
@@ -155,15 +158,16 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
     if settings:
         summary.append(("Planner settings", ", ".join(f"{k} = {v}" for k, v in settings.items())))
     geo = o is not None
-    head = ["#", "kind", "station", "x (m)", "y (m)", "z (m)", "heading (deg)"] + \
-        (["compass (deg)", "lat", "lon"] if geo else []) + ["depth (m)", "hold (s)", "arrival (s)"]
+    head = ["#", "kind", "station", "x (m)", "y (m)", "depth (m)",
+            "heading (° true)" if geo else "heading (° clockwise from the bow)"] + \
+        (["lat", "lon"] if geo else []) + ["hold (s)", "arrival (s)"]
     rows = []
     for k, p in enumerate(points):
         cells = [k, p.kind, "" if p.station is None else p.station, f"{p.position_m[0]:.3f}", f"{p.position_m[1]:.3f}",
-                 f"{p.position_m[2]:.3f}", f"{math.degrees(p.heading_rad):.1f}"]
+                 f"{p.depth_m:.2f}", f"{p.heading_label_deg:.1f}"]
         if geo:
-            cells += [f"{p.compass_deg:.1f}", f"{p.lat_deg:.8f}", f"{p.lon_deg:.8f}"]
-        cells += [f"{p.depth_m:.2f}", f"{p.hold_s:g}", f"{p.arrival_s:.1f}"]
+            cells += [f"{p.lat_deg:.8f}", f"{p.lon_deg:.8f}"]
+        cells += [f"{p.hold_s:g}", f"{p.arrival_s:.1f}"]
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
     parts = [
         "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">', f"<title>{html.escape(title)}</title>",
@@ -182,8 +186,10 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
         parts += [f"<figure>{_img(data, Path(p).name)}<figcaption>{html.escape(Path(p).name)}</figcaption></figure>"
                   for p, data in plots]
     parts += ["<h2>Waypoints</h2>",
-              "<p>Hull frame: x starboard, y forward, z up, metres, z = 0 the waterline; heading from +x toward +y. "
-              "Compass: degrees true. Depth below the sea surface.</p>",
+              f"<p>Hull frame: x starboard, y forward, z up, metres, the water surface at z = {mission.surface_z_m:g} m. "
+              + ("Heading: compass, degrees true (clockwise from north). " if geo else
+                 "Heading: degrees clockwise from the bow (no georeference). ")
+              + "Depth: below the water surface, positive down.</p>",
               "<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>" + "".join(rows) +
               "</table>", "</body></html>"]
     return "\n".join(parts) + "\n"

@@ -256,12 +256,14 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
 def plan_tour_job(vertices, faces, stations, clearance_m: float = 0.5, workspace_low=None, workspace_high=None,
                   surface_z_m: float = 0.0, step_m: float | None = None, tsp_solver: Callable | None = None,
                   tsp_time_limit_s: float = 1.0, rrt_time_limit_s: float = 1.0, max_rounds: int = 25,
-                  seed: int = 0, rrt_attempts: int = 4, cancel_event=None, emit: Callable = _no_emit) -> Tour:
+                  seed: int = 0, rrt_attempts: int = 4, cancel_event=None, emit: Callable = _no_emit,
+                  seafloor_z_m: float | None = None) -> Tour:
     """``plan_tour`` for a worker process (pipeline.run_in_child, ui ProcessJob):
     every argument pickles (mesh arrays, not open3d objects; ``tsp_solver`` a
     module-level function); ``cancel_event`` a multiprocessing Event that OMPL's
     termination condition polls, so cancelling stops a running RRT search."""
-    checker = ClearanceChecker((vertices, faces), clearance_m, workspace_low, workspace_high, surface_z_m, step_m)
+    checker = ClearanceChecker((vertices, faces), clearance_m, workspace_low, workspace_high, surface_z_m, step_m,
+                               seafloor_z_m=seafloor_z_m)
     return plan_tour(stations, checker, tsp_solver, tsp_time_limit_s, rrt_time_limit_s, max_rounds, seed,
                      cancel_event, emit, rrt_attempts)
 

@@ -20,16 +20,20 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from hullplanner_app.core.project import UNASSIGNED, Project
+from hullplanner_app.core.site import Site, site_of
 
 FINAL_MESH = "final mesh"
 COMPONENT_PREFIX = "component: "
 MESHING, UNCERTAINTY, PLAN, EXPORT = "meshing", "uncertainty", "plan", "export"
 
 DONE, STALE, READY, WAITING = "done", "stale", "ready", "waiting"
+NO_SURVEY_SENTENCE = ("The uncertainty needs survey points and this project has only the model: open the survey "
+                      "too, or plan with the coverage or random rule.")
 STEPS = (("survey", "Survey"), ("clean", "Clean"), ("components", "Components"), ("mesh", "Mesh"),
          ("uncertainty", "Uncertainty"), ("plan", "Plan"), ("export", "Export"))
 
@@ -118,10 +122,17 @@ def inputs_for(project: Project, step: str) -> str | None:
         if mesh is None:
             return None
         variance = project.results.get(UNCERTAINTY, {}).get("arrays", {}).get("variance")
-        return fingerprint(mesh_fingerprint(mesh), None if variance is None else fingerprint(variance))
+        parts = [mesh_fingerprint(mesh), None if variance is None else fingerprint(variance)]
+        levels = site_of(project).levels()
+        if levels != Site().levels():  # water levels other than the defaults bound the views
+            parts.append(levels)
+        return fingerprint(*parts)
     if step == EXPORT:
         mission = project.results.get(PLAN, {}).get("meta", {}).get("mission")
-        return None if mission is None else fingerprint(mission)
+        if mission is None:
+            return None
+        origin = site_of(project).origin()  # the exports place the mission at the project's origin
+        return fingerprint(mission) if origin is None else fingerprint(mission, origin.to_dict())
     raise ValueError(f"no result is recorded for step {step!r}")
 
 
@@ -142,8 +153,48 @@ def store_meshing(project: Project, final, component_meshes: dict, settings: dic
     for name, mesh in component_meshes.items():
         project.meshes[COMPONENT_PREFIX + name] = mesh
     project.meshes[FINAL_MESH] = final
-    project.results[MESHING] = {"meta": stamp({"settings": settings, "report": report}, inputs), "arrays": {}}
+    points = None if project.cloud is None else int(project.layers["keep"].sum())
+    project.results[MESHING] = {"meta": stamp({"settings": settings, "report": report, "origin": "meshed",
+                                               "points": points}, inputs), "arrays": {}}
     project.dirty = True
+
+
+def store_imported_model(project: Project, mesh, source: str) -> None:
+    """An opened or dropped mesh (``source``: its file) becomes the model the
+    Uncertainty and Planner steps use, in place of a meshed one (the component
+    meshes of that meshing go with it). It is made from no survey data, so it
+    never goes stale when points are cropped; meshing the survey later
+    replaces it."""
+    for name in [n for n in project.meshes if n.startswith(COMPONENT_PREFIX) or n == FINAL_MESH]:
+        del project.meshes[name]
+    project.meshes[FINAL_MESH] = mesh
+    project.results[MESHING] = {"meta": {"origin": "imported", "source": str(source), "name": Path(source).name,
+                                         "triangles": int(mesh.n_triangles), "inputs": None}, "arrays": {}}
+    project.dirty = True
+
+
+def model_origin(project: Project) -> dict | None:
+    """Where the final mesh came from: {"origin": "imported", "name": file name}
+    or {"origin": "meshed", "points": kept points}; None without a final mesh."""
+    if FINAL_MESH not in project.meshes:
+        return None
+    meta = project.results.get(MESHING, {}).get("meta", {})
+    if meta.get("origin") == "imported":
+        return {"origin": "imported", "name": meta.get("name") or Path(meta.get("source", "")).name,
+                "triangles": meta.get("triangles")}
+    if MESHING not in project.results:
+        return {"origin": "imported", "name": None, "triangles": None}
+    return {"origin": "meshed", "points": meta.get("points")}
+
+
+def model_sentence(project: Project) -> str | None:
+    """'Model imported from hull.stl.' or 'Meshed from 12,345 kept points.' (None: no model)."""
+    origin = model_origin(project)
+    if origin is None:
+        return None
+    if origin["origin"] == "imported":
+        return f"Model imported from {origin['name']}." if origin["name"] else "The closed mesh was imported."
+    return f"Meshed from {origin['points']:,} kept points." if origin.get("points") else "Meshed from the survey."
 
 
 def store_plan(project: Project, mission: dict, figures: dict, arrays: dict, settings: dict,
@@ -205,12 +256,18 @@ def step_states(project: Project) -> list[StepState]:
     have_mesh = FINAL_MESH in project.meshes
     mesh_state = _result_state(project, "mesh", MESHING, titles["mesh"], have_mesh, "The closed mesh",
                                cloud is not None and out[2].status == DONE, "labelled components")
-    if have_mesh and MESHING not in project.results:
-        mesh_state = StepState("mesh", titles["mesh"], DONE, "The closed mesh was imported.")
+    origin = model_origin(project)
+    if origin is not None and origin["origin"] == "imported":
+        mesh_state = StepState("mesh", titles["mesh"], DONE, model_sentence(project))
+    elif mesh_state.status == DONE:
+        mesh_state = StepState("mesh", titles["mesh"], DONE, f"The closed mesh is up to date. {model_sentence(project)}")
     out.append(mesh_state)
     have_var = "variance" in project.results.get(UNCERTAINTY, {}).get("arrays", {})
-    out.append(_result_state(project, "uncertainty", UNCERTAINTY, titles["uncertainty"], have_var, "The variance",
-                             have_mesh and cloud is not None, "a closed mesh and a cleaned survey"))
+    unc_state = _result_state(project, "uncertainty", UNCERTAINTY, titles["uncertainty"], have_var, "The variance",
+                              have_mesh and cloud is not None, "a closed mesh and a cleaned survey")
+    if have_mesh and cloud is None and not have_var:
+        unc_state = StepState("uncertainty", titles["uncertainty"], WAITING, NO_SURVEY_SENTENCE)
+    out.append(unc_state)
     have_plan = "mission" in project.results.get(PLAN, {}).get("meta", {})
     out.append(_result_state(project, "plan", PLAN, titles["plan"], have_plan, "The plan", have_mesh,
                              "a closed mesh"))

@@ -94,7 +94,7 @@ def test_mission_json_round_trip(mission, tmp_path):
     assert back.provenance["settings"] == {"views": 3, "alpha": 2.0, "weights": [1.0, 1.0]}
     assert back.mission_time_s == pytest.approx(mission.mission_time_s, abs=1e-3)
     doc = json.loads(path.read_text())
-    assert (doc["format"], doc["version"]) == ("hullplanner-mission", 1)
+    assert (doc["format"], doc["version"]) == ("hullplanner-mission", 2)
     assert [i["type"] for i in doc["items"]] == ["station", "leg"] * 3
     # compass heading: hull +x (starboard) on a ship heading 37 deg true points at 127 deg
     assert doc["items"][0]["compass_heading_deg"] == pytest.approx(127.0)
@@ -149,8 +149,8 @@ def _broken(doc: dict, change) -> dict:
 
 BROKEN = [
     (lambda d: d["items"][6].pop("heading_deg"), "m.json: station 3 has no heading."),
-    (lambda d: d.update(version=2), "m.json: was written by a newer HullPlanner (mission format version 2; this "
-                                    "version reads up to 1), so update HullPlanner to read it."),
+    (lambda d: d.update(version=3), "m.json: was written by a newer HullPlanner (mission format version 3; this "
+                                    "version reads up to 2), so update HullPlanner to read it."),
     (lambda d: d["items"][1]["waypoints_m"][1].pop(), "m.json: leg 0 must list at least two waypoints of x, y, z "
                                                       "in metres."),
     (lambda d: d["items"][2].update(x_m="port"), "m.json: station 1 has a x_m that is not a finite number."),
