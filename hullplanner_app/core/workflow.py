@@ -32,8 +32,8 @@ COMPONENT_PREFIX = "component: "
 MESHING, UNCERTAINTY, PLAN, EXPORT = "meshing", "uncertainty", "plan", "export"
 
 DONE, STALE, READY, WAITING = "done", "stale", "ready", "waiting"
-NO_SURVEY_SENTENCE = ("The uncertainty needs survey points and this project has only the model: open the survey "
-                      "too, or plan with the coverage or random rule.")
+NO_SURVEY_SENTENCE = ("The uncertainty needs survey points and this project has only the model, so only the "
+                      "coverage and random rules are available; open the survey too for the others.")
 STEPS = (("survey", "Survey"), ("clean", "Clean"), ("components", "Components"), ("mesh", "Mesh"),
          ("uncertainty", "Uncertainty"), ("plan", "Plan"), ("export", "Export"))
 

@@ -259,11 +259,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self._accept_document(doc)
 
     def _accept_document(self, doc: Document) -> None:
-        if doc.kind == "mesh":
-            if self.project.cloud is None and not self.project.meshes:
-                self.project = Project(doc.path.stem)
-            self.project.meshes[f"imported: {doc.path.name}"] = doc.mesh
-            self.project.dirty = True
+        if doc.kind == "mesh":  # the mesh becomes the model the Uncertainty and Planner steps use
+            if not self._accept_model(doc):
+                return
         else:
             if not self.confirm_discard():
                 return
@@ -273,6 +271,25 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(f"Opened {doc.path.name}", 5000)
         if doc.warning:
             QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
+
+    def _accept_model(self, doc: Document) -> bool:
+        """An opened or dropped mesh as the project's model (workflow.store_imported_model),
+        after asking when it would replace a model the project has."""
+        from hullplanner_app.core.workflow import FINAL_MESH, model_sentence, store_imported_model
+
+        if self.project.cloud is None and not self.project.meshes:
+            self.project = Project(doc.path.stem)
+        elif FINAL_MESH in self.project.meshes:
+            answer = QtWidgets.QMessageBox.question(
+                self, "HullPlanner", f"{model_sentence(self.project)} Use {doc.path.name} as the model instead? "
+                "The plan and the uncertainty made on the old model are kept but go out of date.",
+                QtWidgets.QMessageBox.Yes | QtWidgets.QMessageBox.Cancel, QtWidgets.QMessageBox.Cancel)
+            if answer != QtWidgets.QMessageBox.Yes:
+                return False
+        store_imported_model(self.project, doc.mesh, str(doc.path))
+        if self.project.cloud is None:
+            self.project.source = {"model": str(doc.path)}
+        return True
 
     def new_project(self) -> bool:
         """An empty project in place of the current one (after asking about unsaved work)."""

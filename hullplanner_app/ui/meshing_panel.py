@@ -160,6 +160,8 @@ class MeshingPanel(QtWidgets.QWidget):
         if self.project.cloud is None:
             self.window.show_error("Open a survey or a point cloud first.")
             return
+        if not self._may_replace_model():
+            return
         try:
             if not np.any((self.project.layers["component"] != UNASSIGNED) & self.project.layers["keep"]):
                 raise InputError("no kept point belongs to a component; label them in the Components panel "
@@ -206,6 +208,19 @@ class MeshingPanel(QtWidgets.QWidget):
             name, mesh = payload
             self._partial[PREFIX + name] = mesh
             self.window.refresh_view()
+
+    def _may_replace_model(self) -> bool:
+        """Meshing the survey replaces an imported model: ask first."""
+        from hullplanner_app.core.workflow import model_origin, model_sentence
+
+        origin = model_origin(self.project)
+        if origin is None or origin["origin"] != "imported":
+            return True
+        answer = QtWidgets.QMessageBox.question(
+            self.window, "HullPlanner", f"{model_sentence(self.project)} Meshing the survey replaces it as the model "
+            "the Uncertainty and Planner steps use. Mesh the survey?",
+            QtWidgets.QMessageBox.Yes | QtWidgets.QMessageBox.Cancel, QtWidgets.QMessageBox.Cancel)
+        return answer == QtWidgets.QMessageBox.Yes
 
     def _on_finished(self, result) -> None:
         final, meshes, report = result

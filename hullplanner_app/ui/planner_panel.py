@@ -47,7 +47,9 @@ EXPORT_FORMATS = (("hauv", "HAUV mission (.json)", ".json"), ("qgc-plan", "QGrou
                   ("html", "Mission report (.html)", ".html"))
 LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: stations", "plan: sectors", "plan: labels",
           "plan: faces seen")
-TABLE_COLUMNS = ("#", "x (m)", "y (m)", "z (m)", "Heading (°)", "Leg (m)", "Arrival (s)")
+TABLE_COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Leg (m)", "Arrival (s)")
+HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
+NO_SEAFLOOR = -10000.0  # the seafloor box's "none"
 
 
 def _dspin(value, lo, hi, step, decimals, suffix, tip, special=None) -> QtWidgets.QDoubleSpinBox:
@@ -140,6 +142,18 @@ class PlannerPanel(QtWidgets.QWidget):
         self.clearance = _dspin(d.clearance_m, 0.1, 10.0, 0.1, 2, " m",
                                 "Closest the vehicle may come to the hull, at stations and on every leg")
         form.addRow("Clearance", self.clearance)
+        self.surface_z = _dspin(d.surface_z_m, -1000.0, 1000.0, 0.5, 2, " m",
+                                "Height of the water surface in the model's frame (z up): no station lies above it "
+                                "(less half a metre), depths are measured from it, and the hull frame's origin lies "
+                                "this far below it. Saved with the project.")
+        form.addRow("Water surface z", self.surface_z)
+        self.seafloor_z = _dspin(NO_SEAFLOOR, NO_SEAFLOOR, 1000.0, 0.5, 2, " m",
+                                 "Height of the seafloor in the model's frame, if the vehicle must keep above one "
+                                 "(plus half a metre); 'none' for open water below the hull. Saved with the project.",
+                                 special="none")
+        form.addRow("Seafloor z", self.seafloor_z)
+        for box in (self.surface_z, self.seafloor_z):
+            box.valueChanged.connect(lambda *_: self._store_site())
         self.min_range = _dspin(d.min_range_m, 0.0, 50.0, 0.25, 2, " m", "Nearest range at which the sonar images "
                                 "the hull well")
         self.max_range = _dspin(d.max_range_m, 0.5, 100.0, 0.25, 2, " m", "Farthest range at which the sonar images "
@@ -237,17 +251,26 @@ class PlannerPanel(QtWidgets.QWidget):
         self.origin_lon = QtWidgets.QLineEdit()
         self.origin_lon.setPlaceholderText("e.g. -71.0500 (not set)")
         self.origin_depth = QtWidgets.QLineEdit()
-        self.origin_depth.setPlaceholderText("0 (the origin on the waterline)")
+        self.origin_depth.setReadOnly(True)
         self.ship_heading = QtWidgets.QLineEdit()
         self.ship_heading.setPlaceholderText("true bearing of the bow, degrees")
         for edit, label, tip in (
-                (self.origin_lat, "Origin latitude", "WGS84 latitude of the hull frame's origin, degrees"),
+                (self.origin_lat, "Origin latitude", "WGS84 latitude of the hull frame's origin, degrees; saved with "
+                                                     "the project and used by every export"),
                 (self.origin_lon, "Origin longitude", "WGS84 longitude of the hull frame's origin, degrees"),
-                (self.origin_depth, "Origin depth", "Depth of the hull frame's origin below the surface, metres"),
+                (self.origin_depth, "Origin depth", "Depth of the hull frame's origin below the surface: the water "
+                                                    "surface level set above (one fact, so it cannot disagree)"),
                 (self.ship_heading, "Ship heading", "True bearing of the ship's bow (the hull's +y axis), degrees "
                                                     "clockwise from north")):
             edit.setToolTip(tip)
             form.addRow(label, edit)
+        for edit in (self.origin_lat, self.origin_lon, self.ship_heading):
+            edit.editingFinished.connect(self._store_site)
+        self.site_label = QtWidgets.QLabel("")
+        self.site_label.setWordWrap(True)
+        self.site_label.setToolTip("Where the job is: kept with the project, so every export uses it")
+        form.addRow(self.site_label)
+        self._site_loaded = None  # (project, Site) last shown in or taken from the fields
         self.export_button = QtWidgets.QPushButton("Export…")
         self.export_button.setToolTip("Write the mission in the chosen format")
         self.export_button.clicked.connect(self.export_dialog)
@@ -281,12 +304,80 @@ class PlannerPanel(QtWidgets.QWidget):
             return None
         return np.asarray(variance, np.float64)
 
+    # -- the site: water levels and georeference, kept with the project ------------------
+    def seafloor_value(self) -> float | None:
+        value = self.seafloor_z.value()
+        return None if value <= NO_SEAFLOOR else value
+
+    def site_from_fields(self):
+        """The Site (core/site.py) the fields describe; InputError naming the bad field."""
+        from hullplanner_app.core.site import Site
+
+        texts = [e.text().strip() for e in (self.origin_lat, self.origin_lon, self.ship_heading)]
+        values: list = []
+        for text, name in zip(texts, ("origin latitude", "origin longitude", "ship heading")):
+            try:
+                values.append(float(text) if text else None)
+            except ValueError:
+                raise InputError(f"the {name} must be a number, not {text!r}") from None
+        lat, lon, heading = values
+        if (lat is None) != (lon is None):
+            raise InputError("the origin latitude and longitude are both needed to place the mission on the Earth")
+        if lat is not None and heading is None:
+            raise InputError("the ship heading is needed to place the mission on the Earth")
+        return Site(self.surface_z.value(), self.seafloor_value(), lat, lon, (heading or 0.0) % 360.0)
+
+    def _store_site(self) -> bool:
+        """The fields into the project (core/site.store_site); False, with the reason
+        shown under the fields, when they do not describe a site."""
+        from hullplanner_app.core.site import store_site
+
+        if getattr(self, "_loading_site", False):
+            return True
+        try:
+            site = self.site_from_fields()
+        except InputError as exc:
+            self.site_label.setText(f"<span style='color:#c04000'>{html.escape(str(exc))}</span>")
+            return False
+        self._site_loaded = (self.project, site)
+        self._show_site(site)
+        if store_site(self.project, site):
+            self.window.project_edited()
+        return True
+
+    def _show_site(self, site) -> None:
+        self.origin_depth.setText(f"{site.surface_z_m:g} m (the water surface level)")
+        self.site_label.setText(html.escape(site.describe()[:1].upper() + site.describe()[1:]) + ".")
+
+    def _load_site(self) -> None:
+        """Fill the fields from the project's site when it changed (another project, an undo, the CLI)."""
+        from hullplanner_app.core.site import site_of
+
+        try:
+            site = site_of(self.project)
+        except InputError:
+            return
+        if self._site_loaded is not None and self._site_loaded[0] is self.project and self._site_loaded[1] == site:
+            return
+        self._loading_site = True
+        try:
+            self.surface_z.setValue(site.surface_z_m)
+            self.seafloor_z.setValue(NO_SEAFLOOR if site.seafloor_z_m is None else site.seafloor_z_m)
+            for edit, value in ((self.origin_lat, site.lat_deg), (self.origin_lon, site.lon_deg),
+                                (self.ship_heading, site.ship_heading_deg if site.georeferenced else None)):
+                edit.setText("" if value is None else f"{value:.8g}")
+        finally:
+            self._loading_site = False
+        self._site_loaded = (self.project, site)
+        self._show_site(site)
+
     def settings_dict(self) -> dict:
         """The PlanSettings the controls describe (as a dictionary)."""
         from hullplanner_app.core.planner import PlanSettings, noise_floor
 
         stop = self.stop.currentData()
-        return PlanSettings(rule=self.rule.currentData(),
+        return PlanSettings(rule=self.rule.currentData(), surface_z_m=self.surface_z.value(),
+                            seafloor_z_m=self.seafloor_value(),
                             n_views=self.n_views.value() if stop == "views" else None,
                             budget_s=self.budget.value() if stop == "budget" else None,
                             min_gain_fraction=self.min_gain.value() if stop == "gain" else None,
@@ -328,15 +419,23 @@ class PlannerPanel(QtWidgets.QWidget):
         {"views": self.n_views, "budget": self.budget, "gain": self.min_gain}[kind].setValue(value)
 
     def _update_rules(self) -> None:
+        from hullplanner_app.core.workflow import NO_SURVEY_SENTENCE
+
         has_variance = self._variance() is not None
+        no_survey = self._mesh() is not None and self.project.cloud is None and not has_variance
+        why = NO_SURVEY_SENTENCE if no_survey else "Needs the Uncertainty step's variance on this mesh."
         model = self.rule.model()
         for i in range(self.rule.count()):
             needs = self.rule.itemData(i) in NEEDS_VARIANCE
             model.item(i).setEnabled(has_variance or not needs)
+            model.item(i).setToolTip(why if needs and not has_variance else "")
         if not has_variance and self.rule.currentData() in NEEDS_VARIANCE:
             self.set_rule("coverage")
         if self._mesh() is None:
-            self.variance_note.setText("Mesh the survey first: the plan is made on the final mesh.")
+            self.variance_note.setText("Mesh the survey, or open a hull model (File > Open or a drop): the plan is "
+                                       "made on the model.")
+        elif no_survey:
+            self.variance_note.setText(NO_SURVEY_SENTENCE)
         elif not has_variance:
             self.variance_note.setText("No uncertainty for this mesh yet, so only the coverage and random rules "
                                        "are available; run the Uncertainty step for the others.")
@@ -370,7 +469,10 @@ class PlannerPanel(QtWidgets.QWidget):
             return
         mesh = self._mesh()
         if mesh is None:
-            self.window.show_error("Mesh the survey first: the plan is made on the final mesh.")
+            self.window.show_error("Mesh the survey, or open a hull model: the plan is made on the model.")
+            return
+        if not self._store_site():
+            self.window.show_error(self.site_label.text().split(">", 1)[-1].rsplit("<", 1)[0])
             return
         try:
             settings = self.settings_dict()
@@ -594,8 +696,9 @@ class PlannerPanel(QtWidgets.QWidget):
 
     # -- display -----------------------------------------------------------------------
     def refresh(self) -> None:
-        """Follow the project: rules on offer, the table, the summary, the plots."""
+        """Follow the project: rules on offer, the site, the table, the summary, the plots."""
         self._update_rules()
+        self._load_site()
         meta = self._meta()
         mission = None
         if meta is not None:
@@ -615,16 +718,31 @@ class PlannerPanel(QtWidgets.QWidget):
         self._draw_plots()
 
     def _fill_table(self, mission) -> None:
+        """Stations with their depth below the water surface and their heading as an
+        operator reads it: compass (degrees true) when the project is georeferenced,
+        else clockwise from the bow; the column header says which."""
+        from hullplanner_app.core.site import bow_heading_deg, site_of
+
         stations = [] if mission is None else mission.stations
         legs = {} if mission is None else {leg.from_station: leg for leg in mission.legs}
         selected = {i.row() for i in self.table.selectedIndexes()}
+        try:
+            site = site_of(self.project)
+        except InputError:
+            from hullplanner_app.core.site import Site
+
+            site = Site()
+        origin = site.origin()
+        self.table.horizontalHeaderItem(4).setText(TABLE_COLUMNS[4] if origin is not None else HEADING_FROM_BOW)
+        headings = np.array([s.heading_rad for s in stations])
+        shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
         self.table.blockSignals(True)
         self.table.setRowCount(len(stations))
         for r, s in enumerate(stations):
             leg = legs.get(s.index)
-            values = (f"{r + 1}", f"{s.position_m[0]:.2f}", f"{s.position_m[1]:.2f}", f"{s.position_m[2]:.2f}",
-                      f"{math.degrees(s.heading_rad) % 360:.1f}", "" if leg is None else f"{leg.length_m:.2f}",
-                      f"{s.arrival_s:.1f}")
+            values = (f"{r + 1}", f"{s.position_m[0]:.2f}", f"{s.position_m[1]:.2f}",
+                      f"{site.depth_m(s.position_m[2]):.2f}", f"{shown[r] % 360:.1f}",
+                      "" if leg is None else f"{leg.length_m:.2f}", f"{s.arrival_s:.1f}")
             for c, text in enumerate(values):
                 item = QtWidgets.QTableWidgetItem(text)
                 item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
@@ -789,25 +907,9 @@ class PlannerPanel(QtWidgets.QWidget):
 
     # -- export ---------------------------------------------------------------------------
     def origin(self):
-        """The geodetic origin typed in the fields (None when latitude and longitude are empty)."""
-        from hullplanner_app.core.geodesy import GeoOrigin
-
-        texts = [e.text().strip() for e in (self.origin_lat, self.origin_lon, self.origin_depth, self.ship_heading)]
-        if not texts[0] and not texts[1]:
-            return None
-        names = ("origin latitude", "origin longitude", "origin depth", "ship heading")
-        values = []
-        for text, name, default in zip(texts, names, (None, None, 0.0, None)):
-            if not text:
-                if default is None:
-                    raise InputError(f"the {name} is needed to place the mission on the Earth")
-                values.append(default)
-                continue
-            try:
-                values.append(float(text))
-            except ValueError:
-                raise InputError(f"the {name} must be a number, not {text!r}") from None
-        return GeoOrigin(values[0], values[1], values[2], values[3] % 360.0)
+        """The geodetic origin the fields describe (None when latitude and longitude are
+        empty); its depth is the water surface level."""
+        return self.site_from_fields().origin()
 
     def export_dialog(self) -> None:
         fmt = self.export_format.currentData()
@@ -832,9 +934,13 @@ class PlannerPanel(QtWidgets.QWidget):
             self.window.show_error("The edited tour has straight legs nobody checked against the hull: "
                                    "re-solve the tour before exporting.")
             return None
+        from dataclasses import replace
+
         try:
             mission = self.mission()
-            origin = self.origin()
+            site = self.site_from_fields()
+            origin = site.origin()
+            mission = replace(mission, surface_z_m=site.surface_z_m, seafloor_z_m=site.seafloor_z_m)
             if origin is None and fmt in ("qgc-plan", "qgc-wpl"):
                 raise InputError("QGroundControl files need the hull's place on the Earth: fill in the origin "
                                  "latitude, longitude and the ship heading")
@@ -852,6 +958,7 @@ class PlannerPanel(QtWidgets.QWidget):
         except OSError as exc:
             self.window.show_error(f"{path}: cannot be written ({exc.strerror or exc}).")
             return None
+        self._store_site()  # the origin exported with is the project's from now on
         record_export(self.project, path, fmt)
         self.window.project_edited()
         self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)

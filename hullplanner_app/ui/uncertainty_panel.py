@@ -244,7 +244,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
         if mesh is None:
             raise InputError("there is no final mesh yet; make one in the Meshing panel")
         cloud = self.project.kept_cloud()
-        if cloud is None or len(cloud) == 0:
+        if cloud is None:
+            from hullplanner_app.core.workflow import NO_SURVEY_SENTENCE
+
+            raise InputError(NO_SURVEY_SENTENCE[:1].lower() + NO_SURVEY_SENTENCE[1:].rstrip("."))
+        if len(cloud) == 0:
             raise InputError("there are no kept points to measure the mesh's support with")
         return mesh, cloud
 
@@ -260,7 +264,14 @@ class UncertaintyPanel(QtWidgets.QWidget):
                 self.result = None
                 self._draw()
             self.status.setText(str(exc)[:1].upper() + str(exc)[1:])
+            for button in (self.compute_button, self.compare_button):  # nothing to compute from: say why
+                button.setEnabled(False)
+                button.setToolTip(self.status.text())
             return
+        self.compute_button.setEnabled(True)
+        self.compare_button.setEnabled(True)
+        self.compute_button.setToolTip("Compute the variance on the final mesh from the kept points")
+        self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
         key = (id(mesh), len(mesh.vertices), id(self.project.cloud), int(self.project.layers["keep"].sum()))
         if key == self._model_key:
             return

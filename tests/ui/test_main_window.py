@@ -36,10 +36,11 @@ def test_open_through_the_file_menu_shows_the_file(qtbot, window, monkeypatch, s
     monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(target), ""))
     window.open_action.trigger()
     qtbot.waitUntil(lambda: not window.busy, timeout=60000)
-    name = "imported: ground_truth.ply"
+    name = "final mesh"  # an opened mesh is the model the Uncertainty and Planner steps use
     assert name in window.project.meshes
     assert window.viewport.has_layer(name)
     assert "1 mesh" in window.points_label.text()
+    assert "Model imported from ground_truth.ply" in window.step_buttons["mesh"].toolTip()
     # and it is remembered in Open Recent
     assert any(str(target) in a.text() for a in window.recent_menu.actions())
 
