@@ -131,7 +131,7 @@ class ClearanceChecker:
         from hullplanner_app.core.solids import Solids
 
         # an open model (no deck, a forward cut) is capped, so nobody slips in through its holes
-        self.solids = Solids(vertices, faces, float(surface_z_m) if np.isfinite(surface_z_m) else None)
+        self.solids = Solids(vertices, faces)
         self._scene = self.solids.obstacle
         self.distance_queries = 0
 

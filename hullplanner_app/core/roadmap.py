@@ -218,7 +218,7 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
 
     engine = VisibilityEngine(mesh, model) if engine is None else engine
     scene = engine.scene
-    solids = Solids(mesh.vertices, mesh.faces, settings.water_surface_z_m)
+    solids = Solids(mesh.vertices, mesh.faces)
     rng = np.random.default_rng(settings.seed)
     n_faces = mesh.n_triangles
     centroids, normals = engine.centroids, engine.normals

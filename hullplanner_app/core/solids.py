@@ -16,14 +16,16 @@ closed first:
 * a piece that is flat (a plate, a thin sheet: its smallest principal extent
   under 1 % of its largest) bounds no volume and stays a sheet.
 
-A hull model that stops at the waterline without a deck has its biggest hole
-on the water surface, and that hole is often not planar with the others (the
-deck and a forward cut make one L-shaped opening, which one fan would cap
-badly). So a piece that lies below the surface and reaches up to it is first
-joined with its mirror image in the surface (the faces lying in the surface
-dropped): the deck opening disappears, and what is left (the forward cut and
-its mirror) is one planar loop, capped exactly. The mirror half lies above the
-surface, where the vehicle never goes.
+A hull model without a deck is open at the top, in a horizontal plane (the
+waterline, or wherever the model was cut), and that hole is often joined to
+another one that is not in its plane (the deck and a forward cut make one
+L-shaped opening, which one fan would cap badly). So a piece whose boundary
+runs largely (a fifth of its length or more) in the horizontal plane of its
+highest point is first joined with its mirror image in that plane (faces lying
+in the plane dropped): the deck opening disappears, and what is left (the
+forward cut and its mirror) is one planar loop, capped exactly. The mirror half
+lies above the cut, where the real hull goes on up (or where the vehicle never
+goes, above the water).
 
 The caps are also kept clear of, like the mesh: where a model stops at a cut,
 the real ship goes on, so the vehicle must not slip in through the opening.
@@ -102,8 +104,15 @@ def _is_flat(points: np.ndarray) -> bool:
     return bool(s[-1] <= FLAT_RATIO * max(s[0], 1e-12))
 
 
-def solid_pieces(vertices: np.ndarray, faces: np.ndarray,
-                 surface_z_m: float | None = None) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict]:
+def _open_top(vertices: np.ndarray, edges: np.ndarray, top: float, tol: float) -> bool:
+    """True when a fifth or more of the boundary's length lies in the plane z = top."""
+    a, b = vertices[edges[:, 0]], vertices[edges[:, 1]]
+    length = np.linalg.norm(b - a, axis=1)
+    flat = (np.abs(a[:, 2] - top) <= tol) & (np.abs(b[:, 2] - top) <= tol)
+    return bool(length[flat].sum() >= 0.2 * max(length.sum(), 1e-300))
+
+
+def solid_pieces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict]:
     """The mesh's vertices with the mirror and cap vertices appended, the faces
     of each solid piece (closed, or mirrored and capped), the cap faces alone,
     and figures: pieces, closed, capped, mirrored, sheets, holes."""
@@ -124,7 +133,8 @@ def solid_pieces(vertices: np.ndarray, faces: np.ndarray,
 
     for piece in _pieces(vertices, faces):
         info["pieces"] += 1
-        if not len(boundary_edges(piece, n + sum(len(x) for x in extra))):
+        edges = boundary_edges(piece, n)
+        if not len(edges):
             solids.append(piece)
             info["closed"] += 1
             continue
@@ -133,18 +143,17 @@ def solid_pieces(vertices: np.ndarray, faces: np.ndarray,
             info["sheets"] += 1
             continue
         solid = piece
-        if surface_z_m is not None and np.isfinite(surface_z_m):
-            top = float(vertices[used, 2].max())
-            if abs(top - surface_z_m) <= tol:
-                on_plane = np.abs(vertices[:, 2] - surface_z_m) <= tol
-                kept = piece[~on_plane[piece].all(axis=1)]  # a deck lying in the surface falls inside
-                off = np.unique(kept[~on_plane[kept]])
-                mirror = np.arange(n)  # vertices in the surface are their own image
-                image = vertices[off].copy()
-                image[:, 2] = 2 * surface_z_m - image[:, 2]
-                mirror[off] = add(image)
-                solid = np.vstack([kept, mirror[kept][:, ::-1]])
-                info["mirrored"] += 1
+        top = float(vertices[used, 2].max())
+        if _open_top(vertices, edges, top, tol):
+            on_plane = np.abs(vertices[:, 2] - top) <= tol
+            kept = piece[~on_plane[piece].all(axis=1)]  # faces lying in the plane fall inside the union
+            off = np.unique(kept[~on_plane[kept]])
+            mirror = np.arange(n)  # vertices in the plane are their own image
+            image = vertices[off].copy()
+            image[:, 2] = 2 * top - image[:, 2]
+            mirror[off] = add(image)
+            solid = np.vstack([kept, mirror[kept][:, ::-1]])
+            info["mirrored"] += 1
         total = n + sum(len(x) for x in extra)
         every = np.vstack([vertices] + extra) if extra else vertices
         caps = []
@@ -171,16 +180,15 @@ def scene_of(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.Raycasti
 class Solids:
     """Inside tests and the obstacle surface (mesh plus caps) of a mesh.
 
-    ``surface_z_m``: the water surface (None: none), about which a piece that
-    reaches up to it is mirrored. ``obstacle``: a raycasting scene of the mesh and the caps, for distances
+    ``obstacle``: a raycasting scene of the mesh and the caps, for distances
     (clearance) and rays; ``inside(points)``: True inside any solid piece (each
     piece on its own, so parts that overlap, like a rudder buried in the
     counter, still count; three rays vote)."""
 
-    def __init__(self, vertices, faces, surface_z_m: float | None = None):
+    def __init__(self, vertices, faces):
         vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
         faces = np.asarray(faces, np.int64).reshape(-1, 3)
-        self.vertices, solids, cap_faces, self.info = solid_pieces(vertices, faces, surface_z_m)
+        self.vertices, solids, cap_faces, self.info = solid_pieces(vertices, faces)
         self.n_cap_faces = len(cap_faces)
         self.obstacle = scene_of(self.vertices, np.vstack([faces, cap_faces]) if len(cap_faces) else faces)
         self._scenes = [scene_of(self.vertices, s) for s in solids]

@@ -22,15 +22,21 @@ def test_the_open_stern_is_open(sterns):
     assert len(boundary_edges(closed.faces, len(closed.vertices))) == 0
 
 
-def test_inside_an_open_hull_is_inside(sterns):
+@pytest.mark.parametrize("lift_m", [0.0, 1.5, -0.7])  # deck cut at, above or below the water surface
+def test_inside_an_open_hull_is_inside(sterns, lift_m):
     """Random points in the stern's box: the open model's inside test agrees with
-    the closed model's (every point inside the closed hull is inside the open one)."""
+    the closed model's (every point inside the closed hull is inside the open one),
+    wherever the model was cut."""
+    from hullplanner_app.core.geometry import TriangleMesh
+
     opened, closed = sterns
+    up = np.array([0.0, 0.0, lift_m])
+    opened, closed = (TriangleMesh(m.vertices + up, m.faces) for m in (opened, closed))
     rng = np.random.default_rng(0)
     lo, hi = closed.bounds()
-    points = rng.uniform(lo, np.minimum(hi, [np.inf, np.inf, -0.05]), size=(3000, 3))
-    truth = Solids(closed.vertices, closed.faces, 0.0).inside(points)
-    solids = Solids(opened.vertices, opened.faces, 0.0)
+    points = rng.uniform(lo, hi - [0, 0, 0.05], size=(3000, 3))
+    truth = Solids(closed.vertices, closed.faces).inside(points)
+    solids = Solids(opened.vertices, opened.faces)
     assert solids.info["mirrored"] == 1 and solids.info["capped"] >= 1
     found = solids.inside(points)
     assert truth.sum() > 500
@@ -44,7 +50,7 @@ def test_a_ray_test_alone_would_let_stations_in(sterns):
     opened, closed = sterns
     inside_point = np.array([[0.0, 4.5, -1.5]])
     assert Solids(closed.vertices, closed.faces).inside(inside_point)[0]
-    checker = ClearanceChecker(opened, 1.0, surface_z_m=0.0)
+    checker = ClearanceChecker(opened, 1.0, surface_z_m=0.5)  # the model cut below the surface, as from CAD
     assert not checker.points_free(inside_point)[0]
     assert checker.why_not_free(inside_point[0]) == "is inside the mesh (inside the hull)"
     # the forward opening is capped: nothing gets in ahead of the cut either
@@ -52,6 +58,22 @@ def test_a_ray_test_alone_would_let_stations_in(sterns):
 
 
 def test_a_plate_stays_a_sheet():
-    solids = Solids(*(lambda m: (m.vertices, m.faces))(plate((0, 0, -3))), 0.0)
+    solids = Solids(*(lambda m: (m.vertices, m.faces))(plate((0, 0, -3))))
     assert solids.info["sheets"] == 1 and solids.n_cap_faces == 0
     assert not solids.inside([[0.0, 0.01, -3.0]]).any()
+
+
+def test_a_forward_cut_alone_is_capped_in_its_plane(sterns):
+    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.stern import PRESETS
+
+    _, closed = sterns
+    tri = closed.vertices[closed.faces]
+    forward = np.all(np.abs(tri[:, :, 1] - PRESETS["nantucket"].length) < 1e-9, axis=1)
+    cut = TriangleMesh(closed.vertices, closed.faces[~forward])
+    solids = Solids(cut.vertices, cut.faces)
+    assert solids.info["holes"] == 1
+    rng = np.random.default_rng(1)
+    lo, hi = closed.bounds()
+    points = rng.uniform(lo, hi, size=(2000, 3))
+    assert np.mean(solids.inside(points) == Solids(closed.vertices, closed.faces).inside(points)) > 0.99
