@@ -387,6 +387,15 @@ CASES: list[Case] = [
        lambda s: ["tour", _wall(s), _stations("on_wall.csv", [[0, -2, -2], [0, 0, -2], [0, 2, -2]])(s),
                   WALL_BOX, "-o", "tour.json"], "on_wall.csv", "closer than the clearance",
        "Planner panel: a message box naming the station; the plan is unchanged"),
+    _c("station-below-seafloor", STEP, "a station below the seafloor given with --seafloor-z",
+       lambda s: ["tour", s.sphere(), _stations("deep.csv", [[3, 0, -4], [0, 3, -9.5], [-3, 0, -4]])(s),
+                  "--seafloor-z", "-9", "-o", "tour.json"], "deep.csv", "is below the seafloor (z = -9 m)",
+       "Planner panel: no view is sampled below the Seafloor z set there (plus half a metre)"),
+    _c("rule-needs-variance", STEP, "plan a hull model by the uncertainty rule without a variance",
+       lambda s: ["plan", s.sphere(), "--views", "3", "-o", "m.json"], "sphere.ply",
+       "has no variance, and the uncertainty rule plans by the variance",
+       "Planner panel: the uncertainty rules are disabled; their tooltip and the note under the rule say why "
+       "(no Uncertainty step yet, or a model without survey points)"),
     # -- writing -----------------------------------------------------------------------------------
     _c("write-cloud", WRITE, "clean -o into a folder that does not exist",
        lambda s: ["clean", s.cloud(), "-o", "no_such_folder/clean.ply"], "no_such_folder/clean.ply",

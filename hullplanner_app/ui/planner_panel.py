@@ -153,6 +153,7 @@ class PlannerPanel(QtWidgets.QWidget):
                                  special="none")
         form.addRow("Seafloor z", self.seafloor_z)
         for box in (self.surface_z, self.seafloor_z):
+            box.setKeyboardTracking(False)  # kept when typed in full (Enter, leaving the box) or stepped
             box.valueChanged.connect(lambda *_: self._store_site())
         self.min_range = _dspin(d.min_range_m, 0.0, 50.0, 0.25, 2, " m", "Nearest range at which the sonar images "
                                 "the hull well")

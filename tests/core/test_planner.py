@@ -68,7 +68,7 @@ def test_uncertainty_rule_needs_a_variance_and_says_so(small_stern, tmp_path, ca
     _, path = small_stern
     assert main(["plan", str(path), "--method", "uncertainty", "--views", "5", "-o", str(tmp_path / "m.json")]) == 2
     err = capsys.readouterr().err.strip()
-    assert "needs the mesh's variance" in err and len(err.splitlines()) == 1
+    assert f"{path}: has no variance, and the uncertainty rule plans by the variance" in err and len(err.splitlines()) == 1
 
 
 def test_higher_variance_draws_the_uncertainty_rule(small_stern):
