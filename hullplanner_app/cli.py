@@ -164,8 +164,9 @@ def _parser() -> argparse.ArgumentParser:
     export.add_argument("mission", type=Path, help="a HullPlanner mission (.json) or a project holding one")
     export.add_argument("--format", required=True, choices=["hauv", "csv", "qgc-wpl", "qgc-plan", "html"])
     export.add_argument("-o", "--out", type=Path, required=True, help="the file to write")
-    export.add_argument("--origin", metavar="LAT,LON,DEPTH", help="WGS84 position (deg) and depth (m) of the hull "
-                        "frame's origin (default: the mission's own)")
+    export.add_argument("--origin", metavar="LAT,LON[,DEPTH]", help="WGS84 position (deg) and depth (m) of the hull "
+                        "frame's origin (default: the mission's own, or the project's georeference; DEPTH "
+                        "default: the mission's water surface level)")
     export.add_argument("--ship-heading", type=float, metavar="DEG", help="true bearing of the hull's +y (forward) "
                         "axis, degrees clockwise from north (with --origin)")
     export.add_argument("--mesh", type=Path, help="html: draw this hull mesh's outline under the tour")
@@ -742,7 +743,10 @@ def cmd_export(args) -> dict:
             mission.origin.ship_heading_deg if mission.origin else None)
         if heading is None:
             raise InputError("--origin needs --ship-heading DEG (the true bearing of the hull's +y axis)")
-        mission = mission.georeferenced(parse_origin(args.origin, heading))
+        origin = parse_origin(args.origin, heading)
+        if len(str(args.origin).split(",")) == 2:  # no depth given: the origin lies at the surface level's depth
+            origin = parse_origin(f"{args.origin},{float(mission.depth_of(0.0))}", heading)
+        mission = mission.georeferenced(origin)
     elif args.ship_heading is not None:
         if mission.origin is None:
             raise InputError("--ship-heading needs --origin LAT,LON,DEPTH, as the mission has no geodetic origin")

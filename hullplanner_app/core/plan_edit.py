@@ -67,7 +67,8 @@ def _rebuild(mission: Mission, stations: list[EditedStation]) -> tuple[Mission, 
     tour = SimpleNamespace(stations=np.array([s.position_m for s in stations], np.float64), order=np.arange(n),
                            legs=legs)
     rebuilt = Mission.from_tour(tour, [s.heading_rad for s in stations], mission.vehicle, mission.origin,
-                                dwell_s=[s.dwell_s for s in stations])
+                                dwell_s=[s.dwell_s for s in stations], surface_z_m=mission.surface_z_m,
+                                seafloor_z_m=mission.seafloor_z_m)
     for station, edited in zip(rebuilt.stations, stations):
         station.view = int(edited.view)
     provenance = dict(mission.provenance)
@@ -165,7 +166,8 @@ def resolved_mission(mission: Mission, tour) -> Mission:
     if len(tour.stations) != len(old):
         raise InputError(f"the tour has {len(tour.stations)} stations but the mission {len(old)}")
     rebuilt = Mission.from_tour(tour, [s.heading_rad for s in old], mission.vehicle, mission.origin,
-                                dwell_s=[s.dwell_s for s in old])
+                                dwell_s=[s.dwell_s for s in old], surface_z_m=mission.surface_z_m,
+                                seafloor_z_m=mission.seafloor_z_m)
     for station in rebuilt.stations:
         station.view = int(old[station.view].view)  # from_tour numbers views by tour station
     return replace(rebuilt, provenance=dict(mission.provenance, edited=True))

@@ -148,3 +148,16 @@ def test_csv_and_report_give_depth_from_the_surface_and_headings_from_the_bow(tm
     text = report_html(mission)
     assert "heading (° clockwise from the bow)" in text and "depth (m)" in text and "z (m)" not in text
     assert route(mission)[0].heading_label_deg == pytest.approx(270.0)
+
+
+def test_waypoint_edits_keep_the_water_levels():
+    from hullplanner_app.core.plan_edit import add_station, delete_station
+
+    mission = Mission.from_dict(_planned(None).results["plan"]["meta"]["mission"])
+    mission = Mission.from_dict(dict(mission.to_dict(), hull_frame=dict(mission.to_dict()["hull_frame"],
+                                                                      waterline_z_m=1.5, seafloor_z_m=-9.0)))
+    assert (mission.surface_z_m, mission.seafloor_z_m) == (1.5, -9.0)
+    edited, _ = delete_station(mission, 1)
+    assert (edited.surface_z_m, edited.seafloor_z_m) == (1.5, -9.0)
+    added, _, _ = add_station(edited, np.array([0.0, -3.0, -4.0]), 0.0)
+    assert added.to_dict()["hull_frame"]["waterline_z_m"] == 1.5
