@@ -791,7 +791,12 @@ def cmd_uncertainty(args) -> dict:
                                                                cloud.points, truth, cloud.truth_names)
     mesh.vertex_attributes.update(variance=result.variance, variance_normalized=result.variance_normalized)
     if args.out.suffix.lower() == ".hullproj":
-        project.meshes["final mesh"] = mesh
+        if args.mesh.suffix.lower() == ".hullproj":
+            project.meshes["final mesh"] = mesh
+        else:  # a mesh file given with the cloud: the model, imported
+            from hullplanner_app.core.workflow import store_imported_model
+
+            store_imported_model(project, mesh, str(args.mesh))
         gpis.store_result(project, result, "final mesh")
         project.save(args.out)
     else:

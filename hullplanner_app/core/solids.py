@@ -170,6 +170,29 @@ def solid_pieces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, l
     return all_vertices, solids, cap_faces, info
 
 
+def _disjoint_groups(vertices: np.ndarray, solids: list[np.ndarray]) -> list[list[np.ndarray]]:
+    """Solid pieces in groups whose bounding boxes do not overlap: a parity test on
+    a group's union is each piece's own test, and a model in thousands of pieces
+    needs a few scenes, not thousands. Overlapping pieces (a rudder buried in the
+    counter) go to different groups, so each is still tested on its own."""
+    groups: list[list[np.ndarray]] = []
+    boxes: list[list[np.ndarray]] = []
+    order = sorted(range(len(solids)), key=lambda k: -len(solids[k]))
+    for k in order:
+        used = vertices[np.unique(solids[k])]
+        lo, hi = used.min(axis=0), used.max(axis=0)
+        for group, members in zip(groups, boxes):
+            los, his = np.array([b[0] for b in members]), np.array([b[1] for b in members])
+            if not np.any(np.all((lo <= his) & (hi >= los), axis=1)):
+                group.append(solids[k])
+                members.append((lo, hi))
+                break
+        else:
+            groups.append([solids[k]])
+            boxes.append([(lo, hi)])
+    return groups
+
+
 def scene_of(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
@@ -182,8 +205,9 @@ class Solids:
 
     ``obstacle``: a raycasting scene of the mesh and the caps, for distances
     (clearance) and rays; ``inside(points)``: True inside any solid piece (each
-    piece on its own, so parts that overlap, like a rudder buried in the
-    counter, still count; three rays vote)."""
+    piece on its own, or with pieces whose boxes it does not touch, so parts
+    that overlap, like a rudder buried in the counter, still count; three rays
+    vote)."""
 
     def __init__(self, vertices, faces):
         vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
@@ -191,7 +215,7 @@ class Solids:
         self.vertices, solids, cap_faces, self.info = solid_pieces(vertices, faces)
         self.n_cap_faces = len(cap_faces)
         self.obstacle = scene_of(self.vertices, np.vstack([faces, cap_faces]) if len(cap_faces) else faces)
-        self._scenes = [scene_of(self.vertices, s) for s in solids]
+        self._scenes = [scene_of(self.vertices, np.vstack(g)) for g in _disjoint_groups(self.vertices, solids)]
 
     def inside(self, points) -> np.ndarray:
         p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3), np.float32)

@@ -77,3 +77,25 @@ def test_a_forward_cut_alone_is_capped_in_its_plane(sterns):
     lo, hi = closed.bounds()
     points = rng.uniform(lo, hi, size=(2000, 3))
     assert np.mean(solids.inside(points) == Solids(closed.vertices, closed.faces).inside(points)) > 0.99
+
+
+def test_a_model_in_many_pieces_some_open():
+    """200 separate boxes (a model exported part by part), every fifth with a face
+    missing: each is solid, and they share a handful of scenes, not 200."""
+    from hullplanner_app.core.geometry import TriangleMesh
+    from tests.core.planning_fixtures import box
+
+    parts, centres = [], []
+    for k in range(200):
+        centre = np.array([2.0 * (k % 10), 2.0 * (k // 10 % 10), -3.0 - 2.0 * (k // 100)])
+        b = box(1.0, centre)
+        if k % 5 == 0:
+            b = TriangleMesh(b.vertices, b.faces[2:])  # one side open
+        parts.append(b)
+        centres.append(centre)
+    mesh = TriangleMesh.concatenate(parts)
+    solids = Solids(mesh.vertices, mesh.faces)
+    assert solids.info["pieces"] == 200 and solids.info["capped"] == 40 and len(solids._scenes) <= 2
+    centres = np.array(centres)
+    assert solids.inside(centres).all()
+    assert not solids.inside(centres + [1.0, 1.0, 0.0]).any()  # between the boxes
