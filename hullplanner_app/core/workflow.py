@@ -123,7 +123,7 @@ def inputs_for(project: Project, step: str) -> str | None:
             return None
         variance = project.results.get(UNCERTAINTY, {}).get("arrays", {}).get("variance")
         parts = [mesh_fingerprint(mesh), None if variance is None else fingerprint(variance)]
-        levels = site_of(project).levels()
+        levels = _site(project).levels()
         if levels != Site().levels():  # water levels other than the defaults bound the views
             parts.append(levels)
         return fingerprint(*parts)
@@ -131,9 +131,20 @@ def inputs_for(project: Project, step: str) -> str | None:
         mission = project.results.get(PLAN, {}).get("meta", {}).get("mission")
         if mission is None:
             return None
-        origin = site_of(project).origin()  # the exports place the mission at the project's origin
+        origin = _site(project).origin()  # the exports place the mission at the project's origin
         return fingerprint(mission) if origin is None else fingerprint(mission, origin.to_dict())
     raise ValueError(f"no result is recorded for step {step!r}")
+
+
+def _site(project: Project) -> Site:
+    """The project's site for the fingerprints (a damaged one counts as the defaults
+    here; the Planner and the exports say what is wrong with it)."""
+    from hullplanner_app.core.errors import InputError
+
+    try:
+        return site_of(project)
+    except InputError:
+        return Site()
 
 
 def stamp(meta: dict, inputs: str | None) -> dict:
