@@ -79,6 +79,13 @@ def describe(path: str | os.PathLike, units: str = "m") -> dict:
         out["meshes"] = sorted(project.meshes)
         if project.ground_truth is not None:
             out["ground_truth_triangles"] = project.ground_truth.n_triangles
+        from hullplanner_app.core.site import has_site, site_of
+        from hullplanner_app.core.workflow import model_sentence
+
+        if model_sentence(project):
+            out["model"] = model_sentence(project)
+        if has_site(project):
+            out["site"] = site_of(project).to_dict()
     if doc.warning:
         out["warning"] = doc.warning
     return out

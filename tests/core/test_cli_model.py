@@ -50,6 +50,9 @@ def test_plan_on_an_open_stern_keeps_the_site_and_export_reuses_it(capsys, tmp_p
     project = Project.load(tmp_path / "job.hullproj")
     assert project.results["meshing"]["meta"]["origin"] == "imported"
     assert project.results["site"]["meta"]["lat_deg"] == 42.36
+    code, out, err = _run(capsys, "info", tmp_path / "job.hullproj", "--json")
+    info = json.loads(out)
+    assert info["model"] == "Model imported from open_stern.ply." and info["site"]["ship_heading_deg"] == 300.0
     # export from the project: no --origin, no --ship-heading
     code, out, err = _run(capsys, "export", tmp_path / "job.hullproj", "--format", "csv", "-o", tmp_path / "m.csv",
                           "--json")
