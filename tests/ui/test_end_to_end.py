@@ -192,6 +192,8 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     planner.origin_lon.setText("-71.05")
     planner.ship_heading.setText("90")
     assert planner.export_to(tmp_path / "mission.plan", "qgc-plan") is not None
+    geo = tmp_path / "mission-geo.json"  # the origin typed for the .plan is the project's from now on
+    assert planner.export_to(geo, "hauv") is not None and Mission.read(geo).origin.lat_deg == 42.3601
     assert len(Mission.read(hauv).stations) == 9
     assert json.loads((tmp_path / "mission.plan").read_text())["fileType"] == "Plan"
     assert [s.status for s in window.step_states.values()] == ["done"] * 7
@@ -218,8 +220,9 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
         assert np.array_equal(p.results["uncertainty"]["arrays"]["variance"], variance)
         assert {k: v.status for k, v in again.step_states.items()} == before["states"]
         assert again.planner_panel.table.rowCount() == 9
+        assert again.planner_panel.origin_lat.text() == "42.3601"  # the georeference came back with the job
         assert again.planner_panel.export_to(tmp_path / "again.json", "hauv") is not None
-        assert _mission_doc(tmp_path / "again.json") == _mission_doc(hauv)
+        assert _mission_doc(tmp_path / "again.json") == _mission_doc(geo)
         _shot(qtbot, again, artefacts, "08-reopened")
     finally:
         again.project.dirty = False
