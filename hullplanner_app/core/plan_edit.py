@@ -67,7 +67,8 @@ def _rebuild(mission: Mission, stations: list[EditedStation]) -> tuple[Mission, 
     tour = SimpleNamespace(stations=np.array([s.position_m for s in stations], np.float64), order=np.arange(n),
                            legs=legs)
     rebuilt = Mission.from_tour(tour, [s.heading_rad for s in stations], mission.vehicle, mission.origin,
-                                dwell_s=[s.dwell_s for s in stations])
+                                dwell_s=[s.dwell_s for s in stations], surface_z_m=mission.surface_z_m,
+                                seafloor_z_m=mission.seafloor_z_m)
     for station, edited in zip(rebuilt.stations, stations):
         station.view = int(edited.view)
     provenance = dict(mission.provenance)
@@ -141,7 +142,7 @@ def tour_arguments(mesh, settings: dict) -> dict:
     s = PlanSettings.from_dict(settings)
     lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
     return {"clearance_m": s.clearance_m, "workspace_low": lo, "workspace_high": hi,
-            "surface_z_m": float(hi[2]) if s.water_surface_z_m is not None else float("inf"),
+            "surface_z_m": float(s.surface_z_m) if s.surface_z_m is not None else float("inf"),
             "tsp_time_limit_s": s.tsp_time_limit_s, "rrt_time_limit_s": s.rrt_time_limit_s, "seed": s.seed}
 
 
@@ -165,7 +166,8 @@ def resolved_mission(mission: Mission, tour) -> Mission:
     if len(tour.stations) != len(old):
         raise InputError(f"the tour has {len(tour.stations)} stations but the mission {len(old)}")
     rebuilt = Mission.from_tour(tour, [s.heading_rad for s in old], mission.vehicle, mission.origin,
-                                dwell_s=[s.dwell_s for s in old])
+                                dwell_s=[s.dwell_s for s in old], surface_z_m=mission.surface_z_m,
+                                seafloor_z_m=mission.seafloor_z_m)
     for station in rebuilt.stations:
         station.view = int(old[station.view].view)  # from_tour numbers views by tour station
     return replace(rebuilt, provenance=dict(mission.provenance, edited=True))
