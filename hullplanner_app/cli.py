@@ -751,8 +751,8 @@ def cmd_plan(args) -> dict:
         check_writable(args.project_out)
         if project is None:  # a project around the model: the mesh is imported as the final mesh
             project = Project(args.mesh.stem)
-            workflow.store_imported_model(project, mesh, str(args.mesh))
-            project.source = {"model": str(args.mesh), "units": args.units}
+            workflow.store_imported_model(project, mesh, str(args.mesh), import_transform=args.units.record(args.mesh))
+            project.source = {"model": str(args.mesh)}
     site = _site_from_args(site_of(project) if project is not None else _default_site(), args)
     variance = _variance_for(mesh, args.variance)
     if project is not None and args.variance is None:
