@@ -31,7 +31,7 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import atomic_write
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import PointCloud, TriangleMesh
-from hullplanner_app.core.survey import SonarConfig, Survey, json_default
+from hullplanner_app.core.survey import SonarConfig, Survey, check_arrays, json_default
 
 PROJECT_FORMAT = "hullplanner-project"
 PROJECT_VERSION = 1
@@ -488,8 +488,9 @@ def _survey_entry(writer: _ArchiveWriter, survey: Survey) -> dict:
 
     arrays = {"time_s": survey.time_s, "nav_pose": survey.nav_pose, "pitch_rad": survey.pitch_rad,
               "intensity": survey.intensity}
-    if survey.true_pose is not None:
-        arrays["true_pose"] = survey.true_pose
+    for name in ("true_pose", "sonar_pose", "beam_vectors", "bin_ranges_m"):
+        if getattr(survey, name) is not None:
+            arrays[name] = getattr(survey, name)
     return {"sonar": asdict(survey.sonar), "meta": {k: v for k, v in survey.meta.items() if k != "folder"},
             "arrays": {k: writer.add(f"survey/{k}", v) for k, v in arrays.items()}}
 
@@ -497,9 +498,9 @@ def _survey_entry(writer: _ArchiveWriter, survey: Survey) -> dict:
 def _read_survey_entry(reader: _ArchiveReader, entry: dict) -> Survey:
     a = {k: reader.array(v) for k, v in entry["arrays"].items()}
     sonar = SonarConfig.from_dict(entry.get("sonar") or {})
-    n = len(a["time_s"])
-    if a["intensity"].shape != (n, sonar.n_beams, sonar.n_bins) or a["nav_pose"].shape != (n, 4):
+    missing = {"time_s", "nav_pose", "pitch_rad", "intensity"} - set(a)
+    if missing or check_arrays(sonar, a):
         raise InputError("is damaged: its survey frames do not match the sonar settings", reader.path)
     return Survey(sonar, a["time_s"], a["nav_pose"], a["pitch_rad"], a["intensity"], a.get("true_pose"),
-                  dict(entry.get("meta") or {}))
+                  dict(entry.get("meta") or {}), a.get("sonar_pose"), a.get("beam_vectors"), a.get("bin_ranges_m"))
 
