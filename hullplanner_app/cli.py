@@ -18,7 +18,7 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export", "import")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -105,7 +105,8 @@ def _parser() -> argparse.ArgumentParser:
                       help="with a project as input: also save the project with the plan in it to this file")
     plan.add_argument("--redundancy", type=int, default=3, help="roadmap: views that must see each face")
     plan.add_argument("--clearance", type=float, default=1.0, metavar="M", help="distance kept from the hull")
-    plan.add_argument("--range", metavar="MIN,MAX", default="1,4", help="sonar range window, metres")
+    plan.add_argument("--range", metavar="MIN,MAX", default=None,
+                      help="sonar range window, metres (default 1,4, or an imported survey's sonar in a project)")
     plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
     plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
     plan.add_argument("--alpha", default="1",
@@ -201,7 +202,69 @@ def _parser() -> argparse.ArgumentParser:
     tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
+
+    _import_parser(sub)
     return parser
+
+
+# -- hullplanner import: a sonar recording (ROS bag) into a survey ------------------------------------------
+def _import_parser(sub) -> None:
+    imp = sub.add_parser("import", help="read a sonar recording (ROS 1 .bag, ROS 2 bag folder: sqlite3 or MCAP) "
+                                        "into a survey folder or a project")
+    imp.add_argument("recording", type=Path, help="a ROS 1 .bag file or a ROS 2 bag folder (metadata.yaml)")
+    imp.add_argument("-o", "--out", type=Path, help="a survey folder (as `simulate` writes) or a project (.hullproj)")
+    imp.add_argument("--list", action="store_true", help="only list the topics: types, counts, time spans")
+    imp.add_argument("--sonar-topic", help="the ProjectedSonarImage topic (default: the one of that type)")
+    imp.add_argument("--nav-topic", help="the Odometry or PoseStamped topic (default: the one of those types)")
+    imp.add_argument("--mount", metavar="X,Y,Z,ROLL,PITCH,YAW",
+                     help="the sonar on the vehicle instead of /tf_static: metres in the body frame (x forward, "
+                          "y left, z up) and degrees (all zero: looking ahead, fan horizontal; + pitch looks down)")
+    imp.add_argument("--start", type=float, metavar="S", help="first ping, seconds from the recording's start")
+    imp.add_argument("--end", type=float, metavar="S", help="last ping, seconds from the recording's start")
+    imp.add_argument("--min-intensity", type=int, default=35, help="threshold that makes points of echoes (0-255)")
+    imp.add_argument("--full-scale", type=float, metavar="V",
+                     help="the image value shown as 255 (default: the data type's largest value; 1.0 for floats)")
+    imp.add_argument("--hull", type=Path, metavar="MESH",
+                     help="a closed model of the hull: the import refuses a mount that puts the sonar inside it")
+    imp.add_argument("--json", action="store_true")
+
+
+def cmd_import(args) -> dict:
+    from hullplanner_app.core.recording import ImportSettings, list_topics, mount_from_state, write_import
+
+    if args.list:
+        figures = list_topics(args.recording)
+        if not args.json:
+            print(f"{args.recording}: {figures['messages']:,} messages over {figures['duration_s']:.1f} s")
+            for t in figures["topics"]:
+                span = "" if t["start_s"] is None else f"  {t['start_s']:.1f} to {t['end_s']:.1f} s"
+                print(f"  {t['topic']}  {t['type']}  {t['count']:,}{span}" + (f"  ({t['role']})" if t["role"] else ""))
+        return figures
+    if args.out is None:
+        raise InputError("import needs -o OUT (a survey folder or a .hullproj), or --list")
+    if not 0 <= args.min_intensity <= 255:
+        raise InputError("--min-intensity must be between 0 and 255")
+    if args.full_scale is not None and not args.full_scale > 0:
+        raise InputError("--full-scale must be a positive number")
+    for name in ("start", "end"):
+        if getattr(args, name) is not None and getattr(args, name) < 0:
+            raise InputError(f"--{name} must be seconds from the recording's start (0 or more)")
+    mount = mount_from_state(*_floats(args.mount, 6, "--mount")) if args.mount else None
+    if args.hull is not None and not args.hull.exists():
+        raise InputError("does not exist", args.hull)
+    settings = ImportSettings(sonar_topic=args.sonar_topic, nav_topic=args.nav_topic, mount=mount,
+                              start_s=args.start, end_s=args.end, min_intensity=args.min_intensity,
+                              full_scale=args.full_scale, hull=None if args.hull is None else str(args.hull))
+    figures = write_import(args.recording, args.out, settings)
+    if figures["dropped_pings"]:
+        reasons = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in figures["dropped"].items() if n)
+        _warn(f"{figures['dropped_pings']} of {figures['pings_read']} pings were dropped ({reasons})", args.recording)
+    if not args.json:
+        g = figures["sonar_geometry"]
+        print(f"Imported {figures['frames']:,} pings ({g['beams']} beams x {g['bins']} bins, "
+              f"{g['horizontal_fov_deg']:.1f} deg fan, {g['range_min_m']:.2f} to {g['range_max_m']:.2f} m), "
+              f"{figures['points']:,} points, into {args.out} in {figures['seconds']:.1f} s")
+    return figures
 
 
 def cmd_simulate(args) -> dict:
@@ -564,12 +627,14 @@ def _alpha(text: str) -> tuple[float, bool]:
 
 def cmd_plan(args) -> dict:
     from hullplanner_app.core import workflow
-    from hullplanner_app.core.planner import PlanSettings, gp_inputs, noise_floor, plan_mission
+    from hullplanner_app.core.planner import PlanSettings, gp_inputs, noise_floor, plan_mission, survey_sonar_defaults
     from hullplanner_app.core.roadmap import unseeable_sentence
 
-    lo_r, hi_r = _floats(args.range, 2, "--range")
     check_writable(args.out)
     project, mesh = _mesh_or_project(args.mesh, args.units)
+    sonar = survey_sonar_defaults(project)  # the sonar that flew an imported survey
+    lo_r, hi_r = _floats(args.range, 2, "--range") if args.range else (
+        sonar.get("min_range_m", PlanSettings.min_range_m), sonar.get("max_range_m", PlanSettings.max_range_m))
     if args.project_out and project is None:
         raise InputError("--project-out needs a project as input, not a mesh file", args.mesh)
     if args.project_out:
@@ -589,7 +654,8 @@ def cmd_plan(args) -> dict:
     settings = PlanSettings(rule=args.method, n_views=args.views, budget_s=args.budget, min_gain_fraction=args.min_gain,
                             redundancy=args.redundancy, clearance_m=args.clearance, min_range_m=lo_r, max_range_m=hi_r,
                             scan_s=args.scan_s, speed_m_s=args.speed, alpha=alpha, fit_alpha=fit,
-                            variance_floor=floor, seed=args.seed)
+                            variance_floor=floor, seed=args.seed,
+                            heading_span_deg=sonar.get("heading_span_deg", PlanSettings.heading_span_deg))
     cloud = project.kept_cloud() if project is not None and project.cloud is not None else None
     if args.cloud is not None:
         cloud = _project_with_cloud(args.cloud, args.units, "plan with").kept_cloud()

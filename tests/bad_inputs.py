@@ -34,6 +34,7 @@ DOC = ROOT / "docs" / "bad_inputs.md"
 GUI_OPEN = "File > Open or a drop: a message box with the same sentence; the open project is kept"
 GUI_OPEN_WARN = "File > Open: the file opens, then a warning box with the same sentence"
 GUI_NONE = "not reachable from the GUI (the panels write no such file)"
+GUI_IMPORT = "File > Import Recording…: the dialog's status line shows the same sentence; nothing is written"
 
 
 # ----------------------------------------------------------------------------- small inputs
@@ -205,6 +206,62 @@ def _survey(name: str, manifest_extra: dict):
         survey.save(p.parent, extra_manifest=manifest_extra)
 
     return lambda s: s.made(f"{name}/survey.json", make)
+
+
+def _tiny_survey():
+    """12 frames of 8 beams x 16 bins, the sonar within 0.3 m of the sphere's centre."""
+    from hullplanner_app.core.survey import SonarConfig, Survey
+
+    n = 12
+    rng = np.random.default_rng(3)
+    intensity = rng.integers(0, 30, (n, 8, 16)).astype(np.uint8)
+    intensity[:, :, 9] = 200  # an echo in every beam
+    pos = np.column_stack([np.linspace(-0.3, 0.3, n), np.zeros(n), np.full(n, -4.0)])
+    return Survey(SonarConfig(n_beams=8, n_bins=16), np.arange(n) * 0.5, np.column_stack([pos, np.zeros(n)]),
+                  np.zeros(n), intensity)
+
+
+def _bag(name: str, **layout):
+    """A small ROS 1 bag (or ROS 2 folder: storage=...) of the tiny survey."""
+    from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
+
+    return lambda s: s.made(name, lambda p: write_survey_bag(_tiny_survey(), p, BagLayout(**layout)))
+
+
+def _vendor_bag(name: str):
+    """A bag whose sonar is logged in a vendor's own message, not ProjectedSonarImage."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import get_types_from_msg
+
+    from hullplanner_app.core.recording import typestore
+
+    def make(p: Path):
+        store = typestore(ros1=True)
+        store.register(get_types_from_msg("uint32 ping_id\nuint8[] data", "acme_sonar/msg/Ping"))
+        with Writer(p) as w:
+            conn = w.add_connection("/acme/ping", "acme_sonar/msg/Ping", typestore=store)
+            msg = store.types["acme_sonar/msg/Ping"](ping_id=1, data=np.zeros(4, np.uint8))
+            w.write(conn, 1_700_000_000_000_000_000, store.serialize_ros1(msg, "acme_sonar/msg/Ping"))
+
+    return lambda s: s.made(name, make)
+
+
+def _truncated_mcap(name: str):
+    """A ROS 2 MCAP bag folder whose .mcap file is cut in half."""
+    from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
+
+    def make(p: Path):
+        write_survey_bag(_tiny_survey(), p, BagLayout(storage="mcap"))
+        data = next(p.glob("*.mcap"))
+        data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+
+    return lambda s: s.made(name, make)
+
+
+def _write_bag_as(p: Path):
+    from hullplanner_app.core.bag_writer import write_survey_bag
+
+    write_survey_bag(_tiny_survey(), p)
 
 
 def _labels(name: str, *runs: tuple[int, int]):
@@ -428,6 +485,43 @@ CASES: list[Case] = [
        "is a file, not a folder",
        "this row is the GUI's own option, refused before the window opens; the menu's Save Screenshot… "
        "shows a message box with the image library's reason"),
+    # -- sonar recordings (hullplanner import) -------------------------------------------------------
+    _c("import-not-a-bag", READ, "import of a file that is not a ROS bag",
+       lambda s: ["import", s.a_file(), "-o", "imported"], "notes.txt", "is not a ROS bag", GUI_IMPORT),
+    _c("import-no-sonar", READ, "import of a bag without a sonar image topic",
+       lambda s: ["import", _bag("nosonar.bag", with_sonar=False)(s), "-o", "imported"], "nosonar.bag",
+       "has no sonar image topic", GUI_IMPORT),
+    _c("import-vendor-type", READ, "import of a bag whose sonar is a vendor's own message type",
+       lambda s: ["import", _vendor_bag("vendor.bag")(s), "-o", "imported"], "vendor.bag",
+       "has no sonar image topic", GUI_IMPORT),
+    _c("import-mismatched-type", READ, "import --sonar-topic naming a topic of another type",
+       lambda s: ["import", _bag("good.bag")(s), "--sonar-topic", "/nav/odom", "-o", "imported"], "good.bag",
+       "not sonar image messages", GUI_IMPORT),
+    _c("import-no-nav", READ, "import of a bag without navigation",
+       lambda s: ["import", _bag("nonav.bag", with_nav=False)(s), "-o", "imported"], "nonav.bag",
+       "has no navigation topic", GUI_IMPORT),
+    _c("import-outside-nav", READ, "import of a bag whose navigation ends before the first ping",
+       lambda s: ["import", _bag("earlynav.bag", nav_period_s=0.2, nav_until_s=-0.1)(s), "-o", "imported"], "earlynav.bag",
+       "outside the time span of the navigation", GUI_IMPORT),
+    _c("import-some-outside-nav", READ, "import of a bag whose navigation stops half-way (pings dropped)",
+       lambda s: ["import", _bag("halfnav.bag", nav_until_s=2.6)(s), "-o", "imported-half"], "halfnav.bag",
+       "pings were dropped (6 outside navigation)", "File > Import Recording…: the status line counts the "
+       "dropped pings", code=0),
+    _c("import-truncated-bag", READ, "import of a ROS 1 bag cut in half",
+       lambda s: ["import", _truncated("cut.bag", _write_bag_as)(s), "-o", "imported"], "cut.bag",
+       "truncated or damaged", GUI_IMPORT),
+    _c("import-truncated-mcap", READ, "import of a ROS 2 MCAP bag whose data file is cut in half",
+       lambda s: ["import", _truncated_mcap("cut_mcap")(s), "-o", "imported"], "cut_mcap",
+       "truncated or damaged", GUI_IMPORT),
+    _c("import-mount-far", READ, "import --mount 30 m from the vehicle (centimetres typed as metres?)",
+       lambda s: ["import", _bag("good.bag")(s), "--mount", "30,0,0,0,0,0", "-o", "imported"], "good.bag",
+       "puts the sonar 30.0 m from the vehicle", GUI_IMPORT),
+    _c("import-mount-in-hull", READ, "import --hull MESH with the sonar inside that hull",
+       lambda s: ["import", _bag("good.bag")(s), "--hull", s.sphere(), "-o", "imported"], "good.bag",
+       "puts the sonar inside the hull sphere.ply", GUI_IMPORT),
+    _c("write-import", WRITE, "import -o under a file",
+       lambda s: ["import", _bag("good.bag")(s), "-o", f"{s.a_file()}/survey"], "notes.txt/survey",
+       "is a file, not a folder", GUI_IMPORT),
     _c("write-survey", WRITE, "simulate --out under a file",
        lambda s: ["simulate", "--preset", "nantucket", "--out", f"{s.a_file()}/survey"], "notes.txt/survey",
        "is a file, not a folder", GUI_NONE),

@@ -40,6 +40,9 @@ class BagLayout:
     sonar_topic: str = "/sonar/image"
     nav_topic: str = "/nav/odom"
     vertical_beam_rad: float | None = None  # ping_info.tx_beamwidths; None: the survey's
+    with_sonar: bool = True  # False, or no navigation, or navigation ending early: for the bad-input cases
+    with_nav: bool = True
+    nav_until_s: float | None = None  # no navigation after this (seconds from the first ping)
 
 
 def _interp_track(times: np.ndarray, at: np.ndarray, xyz: np.ndarray, yaw: np.ndarray):
@@ -135,8 +138,11 @@ def write_survey_bag(survey: Survey, path: str | Path, layout: BagLayout = BagLa
     ping_ns = T0_NS + np.round(np.asarray(survey.time_s) * 1e9).astype(np.int64)
     nav_ns = T0_NS + np.round(nav_t * 1e9).astype(np.int64)
     events = []  # (time ns, order, kind, index)
-    events += [(int(t), 1, "nav", i) for i, t in enumerate(nav_ns)]
-    events += [(int(t), 2, "ping", i) for i, t in enumerate(ping_ns)]
+    last_nav = None if layout.nav_until_s is None else ping_ns[0] + int(layout.nav_until_s * 1e9)
+    if layout.with_nav:
+        events += [(int(t), 1, "nav", i) for i, t in enumerate(nav_ns) if last_nav is None or t <= last_nav]
+    if layout.with_sonar:
+        events += [(int(t), 2, "ping", i) for i, t in enumerate(ping_ns)]
     events.sort()
     start_ns = min(events[0][0], int(ping_ns[0])) - 1_000_000
 
@@ -150,8 +156,8 @@ def write_survey_bag(survey: Survey, path: str | Path, layout: BagLayout = BagLa
         kw = {"typestore": store}
         sonar_type = "marine_acoustic_msgs/msg/ProjectedSonarImage"
         nav_type = "nav_msgs/msg/Odometry" if layout.nav_type == "odometry" else "geometry_msgs/msg/PoseStamped"
-        c_sonar = writer.add_connection(layout.sonar_topic, sonar_type, **kw)
-        c_nav = writer.add_connection(layout.nav_topic, nav_type, **kw)
+        c_sonar = writer.add_connection(layout.sonar_topic, sonar_type, **kw) if layout.with_sonar else None
+        c_nav = writer.add_connection(layout.nav_topic, nav_type, **kw) if layout.with_nav else None
         if layout.tilt_in_tf:
             c_static = writer.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", **kw)
             c_tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", **kw)

@@ -24,6 +24,21 @@ def _no_emit(*_args) -> None:
     pass
 
 
+def survey_sonar_defaults(project) -> dict:
+    """The planner's sonar view model from the sonar that flew: an imported survey's
+    range window (first and last bin) and horizontal field of view, as PlanSettings
+    keys; {} for other projects (the published 1-4 m, 30 degrees stay)."""
+    survey = getattr(project, "survey", None)
+    geometry = survey.meta.get("sonar_geometry") if survey is not None else None
+    if not isinstance(geometry, dict):
+        return {}
+    try:
+        return {"min_range_m": float(geometry["range_min_m"]), "max_range_m": float(geometry["range_max_m"]),
+                "heading_span_deg": float(geometry["horizontal_fov_deg"])}
+    except (KeyError, TypeError, ValueError):
+        return {}
+
+
 @dataclass(frozen=True)
 class PlanSettings:
     """Every knob of the plan, with the published defaults (lengths in metres, times in seconds)."""

@@ -456,14 +456,19 @@ def _pick(reader, wanted: str | None, types: tuple[str, ...], what: str, option:
             raise InputError(f"has no topic {wanted!r} (topics: {', '.join(sorted(topics)) or 'none'})", path)
         msgtype = topics[wanted].msgtype or "(mixed types)"
         if msgtype not in types:
-            raise InputError(f"has {msgtype} messages on {wanted}, not {what} ({' or '.join(types)})", path)
+            raise InputError(f"has {_nice(msgtype)} messages on {wanted}, not {what} messages "
+                             f"({' or '.join(_nice(t) for t in types)})", path)
         return wanted, topics[wanted].connections
     found = sorted(name for name, info in topics.items() if info.msgtype in types and info.msgcount > 0)
     if not found:
-        raise InputError(f"has no {what} topic ({' or '.join(t.replace('/msg/', '/') for t in types)})", path)
+        raise InputError(f"has no {what} topic ({' or '.join(_nice(t) for t in types)})", path)
     if len(found) > 1:
         raise InputError(f"has several {what} topics ({', '.join(found)}); choose one with {option}", path)
     return found[0], topics[found[0]].connections
+
+
+def _nice(msgtype: str) -> str:
+    return msgtype.replace("/msg/", "/")
 
 
 def _sonar_geometry(msg, path) -> dict:
@@ -691,16 +696,16 @@ def write_import(path: str | os.PathLike, out: str | os.PathLike, settings: Impo
 
     out = Path(out)
     project_out = out.suffix == PROJECT_SUFFIX
-    if project_out:
-        check_writable(out)
-        parent = out.parent if str(out.parent) else Path(".")
-    else:
-        if out.exists() and not out.is_dir():
-            raise InputError("is a file, so it cannot be used as an output folder", out)
-        if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST_FILE).exists():
+    if not project_out and out.is_dir():
+        if any(out.iterdir()) and not (out / MANIFEST_FILE).exists():
             raise InputError("is a folder that holds other files and no survey; give a new or empty folder", out)
-        parent = out.parent if str(out.parent) else Path(".")
-        check_writable(parent / ".hullplanner-check")
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise InputError("is not writable", out)
+    else:
+        check_writable(out)  # a project file, or a survey folder still to make: its parent must take it
+        if not project_out and out.exists():
+            raise InputError("is a file, so it cannot be used as an output folder", out)
+    parent = out.parent if str(out.parent) else Path(".")
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=parent))
     try:
         result = import_recording(path, work, settings, progress, cancelled)
@@ -737,3 +742,35 @@ def _move_into(work: Path, out: Path) -> None:
     names = sorted((p.name for p in work.iterdir()), key=lambda n: n == MANIFEST_FILE)
     for name in names:
         os.replace(work / name, out / name)
+
+
+# ----------------------------------------------------------------------------- worker jobs (GUI)
+
+
+def settings_from_dict(data: dict) -> ImportSettings:
+    """ImportSettings from plain values (a worker process gets them pickled):
+    ``mount`` as the six numbers of --mount or None."""
+    data = dict(data)
+    mount = data.pop("mount", None)
+    return ImportSettings(mount=None if mount is None else mount_from_state(*mount), **data)
+
+
+def list_job(path: str, emit) -> dict:
+    """``list_topics`` in a worker process."""
+    emit("progress", 0.0, "Reading the topics…")
+    return list_topics(path)
+
+
+def import_job(path: str, out: str, settings: dict, emit) -> dict:
+    """``write_import`` in a worker process, with progress messages."""
+    return write_import(path, out, settings_from_dict(settings),
+                        progress=lambda f: emit("progress", float(f), "Importing pings…"))
+
+
+def remove_leftovers(out: str | os.PathLike) -> None:
+    """Delete the hidden work folders an import killed half-way leaves beside ``out``."""
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    for work in parent.glob(f".{out.name}.*.part"):
+        if work.is_dir():
+            shutil.rmtree(work, ignore_errors=True)

@@ -127,10 +127,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self.reset_view_action = self._action("&Reset View", self.reset_view, "Ctrl+R",
                                               "Frame the survey from aft, below and to port")
         self.about_action = self._action("&About HullPlanner", self.about, None, "Versions of HullPlanner and its libraries")
+        self.import_action = self._action("&Import Recording…", self.import_recording, "Ctrl+I",
+                                          "Read a sonar recording (ROS 1 bag, ROS 2 bag folder) into a survey")
 
         menu = self.menuBar().addMenu("&File")
         menu.addAction(self.new_action)
         menu.addAction(self.open_action)
+        menu.addAction(self.import_action)
         self.recent_menu = menu.addMenu("Open &Recent")
         menu.addSeparator()
         menu.addAction(self.save_action)
@@ -209,6 +212,18 @@ class MainWindow(QtWidgets.QMainWindow):
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open", folder, OPEN_FILTER)
         if path:
             self.open_path(path)
+
+    def import_recording(self, recording: str | None = None):
+        """File > Import Recording…: the dialog (ui/import_dialog.py); the survey it
+        writes opens as any survey does. Returns the dialog (shown, not modal-blocking)."""
+        from hullplanner_app.ui.import_dialog import ImportDialog
+
+        dialog = ImportDialog(self, recording)
+        dialog.imported.connect(lambda out, _figures: self.open_path(out))
+        dialog.setModal(True)
+        dialog.show()
+        self.import_dialog = dialog
+        return dialog
 
     @property
     def busy(self) -> bool:

@@ -292,6 +292,7 @@ class PlannerPanel(QtWidgets.QWidget):
                             min_gain_fraction=self.min_gain.value() if stop == "gain" else None,
                             redundancy=self.redundancy.value(), clearance_m=self.clearance.value(),
                             min_range_m=self.min_range.value(), max_range_m=self.max_range.value(),
+                            heading_span_deg=self._heading_span_deg,
                             scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value(),
                             alpha=self.alpha.value(), variance_floor=noise_floor(self.project),
                             fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
@@ -593,8 +594,23 @@ class PlannerPanel(QtWidgets.QWidget):
         return True
 
     # -- display -----------------------------------------------------------------------
+    def _follow_sonar(self) -> None:
+        """A project whose survey was imported plans with the sonar that flew (its
+        range window and fan width) until the operator changes the range."""
+        from hullplanner_app.core.planner import PlanSettings, survey_sonar_defaults
+
+        if getattr(self, "_sonar_of", None) is self.project:
+            return
+        self._sonar_of = self.project
+        sonar = survey_sonar_defaults(self.project)
+        self._heading_span_deg = sonar.get("heading_span_deg", PlanSettings.heading_span_deg)
+        if sonar:
+            self.max_range.setValue(sonar["max_range_m"])
+            self.min_range.setValue(sonar["min_range_m"])
+
     def refresh(self) -> None:
         """Follow the project: rules on offer, the table, the summary, the plots."""
+        self._follow_sonar()
         self._update_rules()
         meta = self._meta()
         mission = None
