@@ -258,7 +258,7 @@ def cmd_import(args) -> dict:
     figures = write_import(args.recording, args.out, settings)
     if figures["dropped_pings"]:
         reasons = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in figures["dropped"].items() if n)
-        _warn(f"{figures['dropped_pings']} of {figures['pings_read']} pings were dropped ({reasons})", args.recording)
+        _warn(f"{figures['dropped_pings']} of {figures['pings']} pings were dropped ({reasons})", args.recording)
     if not args.json:
         g = figures["sonar_geometry"]
         print(f"Imported {figures['frames']:,} pings ({g['beams']} beams x {g['bins']} bins, "

@@ -328,6 +328,8 @@ def _read_tf(reader, path) -> dict[str, dict]:
     """child frame -> {"parent", "static", times, xyz, quat} from /tf_static and /tf."""
     edges: dict[str, dict] = {}
     conns = [c for c in reader.connections if c.msgtype == TF_TYPE]
+    if not conns:  # (an empty list would make rosbags read every topic)
+        return edges
     try:
         for conn, stamp, raw in reader.messages(conns):
             msg = reader.deserialize(raw, conn.msgtype)
@@ -524,7 +526,7 @@ def import_recording(path: str | os.PathLike, workdir: str | os.PathLike, settin
 
         geometry, chain, writer = None, None, None
         times, sonar_pose, nav_pose, pitch = [], [], [], []
-        dropped = {"before_start": 0, "after_end": 0, "outside_navigation": 0, "outside_mount_tf": 0}
+        dropped = {"outside_time_window": 0, "outside_navigation": 0, "outside_mount_tf": 0}
         read = 0
         pending: list[tuple[int, np.ndarray]] = []
 
@@ -593,10 +595,8 @@ def import_recording(path: str | os.PathLike, workdir: str | os.PathLike, settin
                     raise InputError(f"has a sonar image of {image.shape[0]} beams x {image.shape[1]} bins on "
                                      f"{sonar_topic} where the beam directions and ranges give {shape[0]} x {shape[1]}",
                                      path)
-                if start_ns is not None and ping_ns < start_ns:
-                    dropped["before_start"] += 1
-                elif end_ns is not None and ping_ns > end_ns:
-                    dropped["after_end"] += 1
+                if (start_ns is not None and ping_ns < start_ns) or (end_ns is not None and ping_ns > end_ns):
+                    dropped["outside_time_window"] += 1
                 else:
                     pending.append((ping_ns, image))
                     if len(pending) >= settings.chunk_pings:
@@ -623,12 +623,13 @@ def import_recording(path: str | os.PathLike, workdir: str | os.PathLike, settin
                                                                    if settings.start_s or settings.end_s else ""), path)
     writer.close()
     kept = writer.frames
+    dropped["outside_time_window"] += max(total - read, 0)  # not even read: far outside --start/--end
     n_dropped = sum(dropped.values())
     if kept == 0:
-        why = ("before --start or after --end" if dropped["before_start"] + dropped["after_end"] == n_dropped else
+        why = ("before --start or after --end" if dropped["outside_time_window"] == n_dropped else
                f"outside the time span of the navigation on {nav_topic}"
                f" ({(nav.times_ns[0] - t0) / 1e9:.1f} to {(nav.times_ns[-1] - t0) / 1e9:.1f} s)")
-        raise InputError(f"has no sonar ping to import: all {read} pings on {sonar_topic} lie {why}", path)
+        raise InputError(f"has no sonar ping to import: all {total} pings on {sonar_topic} lie {why}", path)
     stamps = np.concatenate(times)
     sonar_pose_a = np.concatenate(sonar_pose)
     _check_hull(settings.hull, sonar_pose_a[:, :3], path)
@@ -655,7 +656,7 @@ def import_recording(path: str | os.PathLike, workdir: str | os.PathLike, settin
                     None, meta, sonar_pose_a, geometry["beams"].astype(np.float64), geometry["ranges"].astype(np.float64))
     if progress:
         progress(0.95)
-    figures = {"recording": str(path), "frames": int(kept), "pings_read": int(read),
+    figures = {"recording": str(path), "frames": int(kept), "pings": int(total),
                "dropped_pings": int(n_dropped), "dropped": dropped,
                "topics": {"sonar": sonar_topic, "navigation": nav_topic,
                           "mount": "--mount" if settings.mount is not None else "/tf_static" if all(
