@@ -152,14 +152,17 @@ class ImportDialog(QtWidgets.QDialog):
 
     def set_recording(self, path: str) -> None:
         self.recording.setText(str(path))
-        bag = Path(path)
-        self.out.setText(str(bag.with_name(f"{bag.stem if bag.is_file() else bag.name}-survey")))
         self._list()
 
     def _list(self) -> None:
         path = self.recording.text().strip()
-        if not path or self.running:
-            return
+        if not path or self.running or path == getattr(self, "_listed_path", None):
+            return  # (editingFinished comes again on every focus change)
+        self._listed_path = path
+        if not self.out.text().strip() or self.out.text() == getattr(self, "_auto_out", None):
+            bag = Path(path)  # a survey folder beside the recording, until the operator names one
+            self._auto_out = str(bag.with_name(f"{bag.stem if bag.is_file() else bag.name}-survey"))
+            self.out.setText(self._auto_out)
         self.import_button.setEnabled(False)
         self._run(ProcessJob(list_job, path, parent=self), self._listed)
 
@@ -235,6 +238,8 @@ class ImportDialog(QtWidgets.QDialog):
 
     def _failed(self, sentence: str) -> None:
         self._idle()
+        if self.table.rowCount() == 0:
+            self._listed_path = None  # a recording that could not be listed may be retried
         self.last_error = sentence
         self.status.setText(sentence)
 
