@@ -576,9 +576,11 @@ def import_recording(path: str | os.PathLike, workdir: str | os.PathLike, settin
                         shape = (len(geometry["beams"]), len(geometry["ranges"]))
                         writer = _GrowingNpy(workdir / INTENSITY_FILE, shape)
                         first_ranges, first_dirs = geometry["ranges"], msg.beam_directions
+                        first_ranges32 = np.asarray(msg.ranges)
                     image = to_intensity(msg.image, path, settings.full_scale)
                     same = (len(msg.ranges) == len(first_ranges) and len(msg.beam_directions) == len(first_dirs)
-                            and np.allclose(np.asarray(msg.ranges, np.float64), first_ranges, atol=1e-6)
+                            and (np.array_equal(msg.ranges, first_ranges32)
+                                 or np.allclose(np.asarray(msg.ranges, np.float64), first_ranges, atol=1e-6))
                             and (msg.beam_directions is first_dirs or all(
                                 abs(a.x - b.x) + abs(a.y - b.y) + abs(a.z - b.z) < 1e-6
                                 for a, b in zip(msg.beam_directions[::max(1, len(first_dirs) // 8)],

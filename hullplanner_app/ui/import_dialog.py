@@ -19,6 +19,13 @@ from hullplanner_app.ui.workers import ProcessJob
 MOUNT_FIELDS = (("X", " m"), ("Y", " m"), ("Z", " m"), ("Roll", "°"), ("Pitch", "°"), ("Yaw", "°"))
 
 
+def _buddy(text: str, widget) -> QtWidgets.QLabel:
+    """A form label whose Alt+letter focuses ``widget`` (rows holding a layout get none by themselves)."""
+    label = QtWidgets.QLabel(text)
+    label.setBuddy(widget)
+    return label
+
+
 class ImportDialog(QtWidgets.QDialog):
     """Signals: ``imported(out_folder, figures)``."""
 
@@ -95,7 +102,7 @@ class ImportDialog(QtWidgets.QDialog):
             box.setToolTip(tip)
             window_row.addWidget(box)
         window_row.insertWidget(1, QtWidgets.QLabel("to"))
-        form.addRow("&Time window", window_row)
+        form.addRow(_buddy("&Time window", self.start), window_row)
         self.threshold = QtWidgets.QSpinBox()
         self.threshold.setRange(0, 255)
         self.threshold.setValue(35)
@@ -108,7 +115,7 @@ class ImportDialog(QtWidgets.QDialog):
         out_button.clicked.connect(self._choose_out)
         out_row.addWidget(self.out, 1)
         out_row.addWidget(out_button)
-        form.addRow("Survey &folder", out_row)
+        form.addRow(_buddy("Survey &folder", self.out), out_row)
         layout.addLayout(form)
 
         self.progress = QtWidgets.QProgressBar()
