@@ -179,7 +179,10 @@ class Survey:
         for start in range(0, len(idx), 512):  # the intensity may be memory-mapped: a chunk at a time
             part = idx[start:start + 512]
             block = np.asarray(self.intensity[part])
-            fl, b, k = np.nonzero(block >= min_intensity)
+            _release(self.intensity)
+            flat = np.flatnonzero(block >= min_intensity)  # (faster than a 3-D nonzero)
+            fl, rest = np.divmod(flat, block.shape[1] * block.shape[2])
+            b, k = np.divmod(rest, block.shape[2])
             position, rotation = self.sonar_frames(part)
             dirs = np.einsum("nij,nj->ni", rotation[fl], beams[b])
             parts["points"].append(position[fl] + ranges[k][:, None] * dirs)
@@ -272,6 +275,20 @@ class Survey:
 
 
 FULL_FORM_ARRAYS = ("sonar_pose", "beam_vectors", "bin_ranges_m")
+
+
+def _release(array) -> None:
+    """Let the kernel drop the pages of a memory-mapped array read so far: they stay in
+    the page cache but leave the process's resident memory, so a pass over a large
+    survey holds one chunk, not the whole file."""
+    import mmap
+
+    handle = getattr(array, "_mmap", None)
+    if handle is not None and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            handle.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
 
 
 def check_arrays(sonar: SonarConfig, arrays: dict) -> str | None:
