@@ -196,9 +196,17 @@ def list_topics(path: str | os.PathLike) -> dict:
         t0 = reader.start_time
         spans: dict[str, list[int]] = {}
         try:
-            for conn, stamp, _ in reader.messages():
-                span = spans.setdefault(conn.topic, [stamp, stamp])
-                span[0], span[1] = min(span[0], stamp), max(span[1], stamp)
+            indexed = [getattr(r, "indexes", None) for r in reader.readers]
+            if all(isinstance(i, dict) for i in indexed):  # ROS 1: the bag's index has every time, no data read
+                for conn in reader.connections:
+                    times = [entry.time for entry in conn.owner.indexes.get(conn.id, ())]
+                    if times:
+                        span = spans.setdefault(conn.topic, [times[0], times[-1]])
+                        span[0], span[1] = min(span[0], times[0]), max(span[1], times[-1])
+            else:
+                for conn, stamp, _ in reader.messages():
+                    span = spans.setdefault(conn.topic, [stamp, stamp])
+                    span[0], span[1] = min(span[0], stamp), max(span[1], stamp)
         except Exception as exc:
             raise InputError(f"is truncated or damaged and cannot be read to its end ({_short(exc)})", path) from None
         topics = [TopicSummary(name, info.msgtype or "(mixed types)", int(info.msgcount),
@@ -362,7 +370,7 @@ def _mount_chain(edges: dict, sonar_frame: str, body: str | None, world: str, pa
             break  # without a named body frame, the chain stops below the world frame
         chain.append(edges[frame])
         frame = edges[frame]["parent"]
-    if (body is not None and frame != body) or (body is None and not chain and sonar_frame != frame):
+    if (body is not None and frame != body) or (body is None and not chain):
         named = f"the navigation's body frame {body!r}" if body else "the vehicle's body frame"
         raise InputError(f"has no transform from {named} to the sonar frame {sonar_frame!r} on /tf_static or /tf; "
                          "give the mount with --mount X,Y,Z,ROLL,PITCH,YAW", path)

@@ -220,3 +220,11 @@ def test_image_data_types_on_the_0_255_scale(values, code, big, full_scale, expe
 def test_image_whose_bytes_do_not_make_whole_beams_is_refused():
     with pytest.raises(InputError, match="do not make 3 beams"):
         to_intensity(_Image(np.arange(4, dtype=np.uint8), 0, beams=3))
+
+
+def test_pose_navigation_without_tf_needs_the_mount(small_survey, tmp_path, capsys):
+    """PoseStamped names no body frame: without TF the mount is unknown, never assumed."""
+    bag = _bag(small_survey, tmp_path / "p.bag", BagLayout(nav_type="pose", tilt_in_tf=False))
+    code, _, err = _run(capsys, "import", bag, "-o", tmp_path / "out")
+    assert code == 2 and "no transform from the vehicle's body frame to the sonar frame 'sonar'" in err
+    assert "--mount" in err and not (tmp_path / "out").exists()
