@@ -468,6 +468,10 @@ def cmd_mesh(args) -> dict:
     if not args.json:
         print(f"Wrote {args.out}: {figures['triangles']:,} triangles, watertight {figures['watertight']}, "
               f"{figures['pieces']} piece(s)")
+        if figures.get("invented_area_m2"):
+            print(f"Invented (not from the points, left out of planning): {figures['invented_area_m2']} m²")
+        if figures.get("simplification", {}).get("reason"):
+            print(figures["simplification"]["reason"])
     return figures
 
 

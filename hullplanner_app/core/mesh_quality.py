@@ -7,6 +7,12 @@ true surface the survey saw (truth within ``seen_radius_m`` of a measured point)
 reconstruction -> truth over the reconstruction near the data (within
 ``scored_radius_m`` of a measured point; the rest, caps that close unsurveyed
 openings such as the deck or the forward cut, is reported as unscored area).
+
+A mesh from ``meshing.reconstruct`` says where each face comes from
+(``face_attributes['origin']``): then only the faces reconstructed from the points
+are scored, in both directions (truth -> those faces, those faces -> truth), the
+invented ones (caps, welds, filled holes) are reported as ``invented_area_m2`` by
+kind, and ``mean_error_m`` / ``p95_error_m`` are the worse direction's.
 """
 
 from __future__ import annotations
@@ -191,6 +197,10 @@ def topology(mesh: TriangleMesh, self_intersection: bool = True) -> dict:
     return out
 
 
+def _keep(mesh: TriangleMesh, faces: np.ndarray) -> TriangleMesh:
+    return TriangleMesh(mesh.vertices, mesh.faces[faces])
+
+
 def _sample_count(area: float, per_m2: float, cap: int, floor: int = 2000) -> int:
     return int(min(cap, max(floor, area * per_m2)))
 
@@ -206,20 +216,34 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
     the whole truth and each component, the fraction of its seen area lying within
     ``recovered_within_m`` of the reconstruction.
     """
+    from hullplanner_app.core.meshing import invented_area, invented_mask
+
     out = topology(mesh, self_intersection)
+    invented = invented_area(mesh)
+    if invented is not None:
+        out["invented_area_m2"] = invented
     if truth is None or measured_points is None or mesh.n_triangles == 0:
         return out
+    reconstructed = ~invented_mask(mesh)
+    labelled = invented is not None and reconstructed.any()
     measured = np.asarray(measured_points, np.float64).reshape(-1, 3)
     tree = cKDTree(measured, balanced_tree=False, compact_nodes=False)
     # truth -> reconstruction, over the seen part of the truth
     t_area = float(truth.face_areas().sum())
     t_pts, t_face = sample_surface(truth, _sample_count(t_area, samples_per_m2, max_samples), seed)
     t_seen = np.isfinite(tree.query(t_pts, distance_upper_bound=seen_radius_m)[0])
-    d_truth = distance_to(mesh, t_pts[t_seen])
-    # reconstruction -> truth, over the reconstruction near the data
+    scored_mesh = _keep(mesh, reconstructed) if labelled else mesh
+    d_truth = distance_to(scored_mesh, t_pts[t_seen])
+    # reconstruction -> truth, over the reconstructed faces (or, unlabelled, the reconstruction near the data)
     r_area = float(mesh.face_areas().sum())
-    r_pts, _ = sample_surface(mesh, _sample_count(r_area, samples_per_m2, max_samples), seed + 1)
-    r_scored = np.isfinite(tree.query(r_pts, distance_upper_bound=scored_radius_m)[0])
+    r_pts, _ = sample_surface(mesh, _sample_count(r_area, samples_per_m2, max_samples), seed + 1,
+                              face_mask=reconstructed if labelled else None)
+    if labelled:
+        r_scored = np.ones(len(r_pts), bool)
+        unscored = float(mesh.face_areas()[~reconstructed].sum())
+    else:
+        r_scored = np.isfinite(tree.query(r_pts, distance_upper_bound=scored_radius_m)[0])
+        unscored = r_area * float(1 - r_scored.mean())
     d_rec = distance_to(truth, r_pts[r_scored])
     pooled = np.concatenate([d_truth, d_rec])
     names = dict(truth.component_names) if truth_labels_names is None else dict(truth_labels_names)
@@ -236,15 +260,22 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
             comp_area = float(truth.face_areas()[comp == cid].sum())
             in_comp = all_comp == cid
             seen_area[name] = round(comp_area * float(t_seen[in_comp].mean()) if in_comp.any() else 0.0, 3)
+    if labelled and len(d_truth) and len(d_rec):  # the worse direction
+        mean = max(float(d_truth.mean()), float(d_rec.mean()))
+        p95 = max(float(np.quantile(d_truth, 0.95)), float(np.quantile(d_rec, 0.95)))
+    else:  # pooled over both directions
+        mean = float(pooled.mean()) if len(pooled) else None
+        p95 = float(np.quantile(pooled, 0.95)) if len(pooled) else None
     out.update({
-        "mean_error_m": round(float(pooled.mean()), 4) if len(pooled) else None,
-        "p95_error_m": round(float(np.quantile(pooled, 0.95)), 4) if len(pooled) else None,
+        "mean_error_m": round(mean, 4) if mean is not None else None,
+        "p95_error_m": round(p95, 4) if p95 is not None else None,
+        "error_scored_on": "reconstructed faces, worse direction" if labelled else "faces near the data, both directions pooled",
         "truth_to_mesh_mean_m": round(float(d_truth.mean()), 4) if len(d_truth) else None,
         "truth_to_mesh_p95_m": round(float(np.quantile(d_truth, 0.95)), 4) if len(d_truth) else None,
         "mesh_to_truth_mean_m": round(float(d_rec.mean()), 4) if len(d_rec) else None,
         "mesh_to_truth_p95_m": round(float(np.quantile(d_rec, 0.95)), 4) if len(d_rec) else None,
         "seen_area_m2": seen_area,
-        "unscored_area_m2": round(r_area * float(1 - r_scored.mean()), 3),
+        "unscored_area_m2": round(unscored, 3),
         "recovered_fraction": recovered,
     })
     return out

@@ -94,6 +94,35 @@ def default_per_component() -> dict[str, ComponentSettings]:
     }
 
 
+CLOSINGS = ("data", "box")
+
+# Where each face of the final mesh comes from (face_attributes["origin"]): the points (through the
+# component meshes), a cap over an opening of the survey, a weld between detached parts, or a hole
+# filled by the manifold repair. Only ORIGIN_DATA faces are reconstructed; the others are invented.
+ORIGIN_DATA, ORIGIN_CAP, ORIGIN_WELD, ORIGIN_HOLE = 0, 1, 2, 3
+ORIGIN_NAMES = {ORIGIN_DATA: "data", ORIGIN_CAP: "cap", ORIGIN_WELD: "weld", ORIGIN_HOLE: "hole"}
+
+
+def invented_mask(mesh: TriangleMesh) -> np.ndarray:
+    """Faces not reconstructed from the points (caps, welds, filled holes); none
+    when the mesh carries no ``origin``."""
+    origin = mesh.face_attributes.get("origin")
+    if origin is None or len(origin) != mesh.n_triangles:
+        return np.zeros(mesh.n_triangles, bool)
+    return np.asarray(origin) != ORIGIN_DATA
+
+
+def invented_area(mesh: TriangleMesh) -> dict | None:
+    """Area (m^2) of the invented faces by kind, and their total; None without ``origin``."""
+    origin = mesh.face_attributes.get("origin")
+    if origin is None or len(origin) != mesh.n_triangles:
+        return None
+    areas = np.bincount(np.asarray(origin, np.int64), weights=mesh.face_areas(), minlength=len(ORIGIN_NAMES))
+    out = {ORIGIN_NAMES[k]: round(float(areas[k]), 3) for k in ORIGIN_NAMES if k != ORIGIN_DATA}
+    out["total"] = round(float(areas[1:].sum()), 3)
+    return out
+
+
 MIN_SUBSAMPLED = 10  # points a component must keep after sub-sampling (normals need neighbours)
 MIN_EXTENT_M = 0.01  # a component's points must spread at least this far: no ship part is smaller
 
@@ -149,6 +178,11 @@ class MeshSettings:
     triangles_per_point: float | None = 0.2
     min_triangles_per_m2: float = 250.0  # but never coarser than this (published: 280 and 440 per m^2): thin
     # blades of a sparse survey would collapse
+    # how the survey's openings are closed: "data" keeps a cap only where no data lies just behind it (a cap
+    # on the bounding box that would double a surveyed surface is left out) and simplification retries
+    # before it gives up; "box" is the earlier method (every box cap, one simplification attempt)
+    closing: str = "data"
+    cap_behind_m: float = 0.5  # "data": how far behind a cap sample data make it a duplicate (metres)
 
     def __post_init__(self) -> None:
         if not 5 <= int(self.final_depth) <= 13:
@@ -161,6 +195,10 @@ class MeshSettings:
             raise InputError(f"final_cell_m must be positive, not {self.final_cell_m}")
         if self.triangles_per_point is not None and self.triangles_per_point <= 0:
             raise InputError(f"triangles_per_point must be positive, not {self.triangles_per_point}")
+        if self.closing not in CLOSINGS:
+            raise InputError(f"closing must be one of {', '.join(CLOSINGS)}, not {self.closing!r}")
+        if self.cap_behind_m < 0:
+            raise InputError(f"cap_behind_m must not be negative, not {self.cap_behind_m}")
         self.final_depth = int(self.final_depth)
         self.min_points = int(self.min_points)
 
@@ -182,6 +220,8 @@ class MeshSettings:
             "final_cell_m": self.final_cell_m,
             "triangles_per_point": self.triangles_per_point,
             "min_triangles_per_m2": self.min_triangles_per_m2,
+            "closing": self.closing,
+            "cap_behind_m": self.cap_behind_m,
         }
 
     @classmethod
@@ -492,8 +532,8 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
 
 
 def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None,
-             cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0,
+             behind_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Oriented samples that close the openings of an open survey surface.
 
     open3d's Poisson has Neumann boundaries: over a surface with big openings (the
@@ -507,6 +547,12 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     of the coarse surface inside B but away from the data (the bridges between the
     data's rim and the walls) are added. Returns those samples, their normals and
     the mask of the input samples inside B (the others must be left out).
+
+    With ``behind_m`` > 0 a cap sample is also left out when data lie within
+    ``behind_m`` behind it (inward from its wall): there the wall is not an
+    opening but runs beside a surveyed surface (a flat bottom above the keel's
+    lowest point, the side of a hull narrower than its widest section), and a cap
+    there would add a second surface a little off the true one.
     """
     from scipy import ndimage
 
@@ -579,6 +625,13 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
         cap_p, cap_n = np.vstack(out_p), np.vstack(out_n)
         d, _ = far_tree.query(cap_p, distance_upper_bound=1.5 * h)
         cap_p, cap_n = cap_p[~np.isfinite(d)], cap_n[~np.isfinite(d)]
+        if behind_m > 0 and len(cap_p):
+            free = np.ones(len(cap_p), bool)
+            for t in np.arange(1.5 * h, behind_m + 1e-9, 1.5 * h):
+                idx = np.flatnonzero(free)
+                d, _ = far_tree.query(cap_p[idx] - t * cap_n[idx], distance_upper_bound=1.5 * h)
+                free[idx[np.isfinite(d)]] = False
+            cap_p, cap_n = cap_p[free], cap_n[free]
     else:
         cap_p, cap_n = np.zeros((0, 3)), np.zeros((0, 3))
     # the coarse surface's bridges between the data and the walls, at about h spacing
@@ -646,10 +699,12 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
     with local surgery: drop the triangles around every non-manifold edge or vertex
     and every crossing (a wider ring each round), keep the largest piece, and close
     each small hole left with a fan about its centroid (wound to match its
-    neighbours)."""
+    neighbours). The result's ``face_attributes['filled']`` marks the fan faces
+    (invented surface: see ORIGIN_HOLE)."""
     from hullplanner_app.core.mesh_quality import mesh_topology, self_intersections
 
     vertices, faces = mesh.vertices, mesh.faces
+    filled = np.asarray(mesh.face_attributes.get("filled", np.zeros(len(faces), bool)), bool)
     for k in range(rounds):
         topo = mesh_topology(vertices, faces, self_intersection=False, details=True)
         bad = topo["bad_vertices"]
@@ -670,10 +725,15 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
             for _ in range(k):  # widen
                 touch = ring[faces].any(axis=1)
                 ring[faces[touch].ravel()] = True
-            faces = faces[~ring[faces].any(axis=1)]
-        largest = _largest_piece(_to_o3d(TriangleMesh(vertices, faces)))
-        largest.remove_unreferenced_vertices()
-        vertices, faces = np.asarray(largest.vertices), np.asarray(largest.triangles).astype(np.int64)
+            drop = ring[faces].any(axis=1)
+            faces, filled = faces[~drop], filled[~drop]
+        if not len(faces):
+            break
+        clusters, counts, _ = _to_o3d(TriangleMesh(vertices, faces)).cluster_connected_triangles()
+        clusters = np.asarray(clusters)
+        keep = clusters == int(np.argmax(np.asarray(counts)))
+        piece = _keep_faces(TriangleMesh(vertices, faces), keep)
+        vertices, faces, filled = piece.vertices, piece.faces, filled[keep]
         loops, _ = _boundary_loops(faces)
         new_v, new_f = [vertices], [faces]
         n = len(vertices)
@@ -684,8 +744,10 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
             new_v.append(centre[None])
             new_f.append(np.stack([np.full(len(loop), n), np.roll(loop, -1), loop], -1))
             n += 1
+        added = sum(len(f) for f in new_f[1:])
         vertices, faces = np.vstack(new_v), np.vstack(new_f)
-    return TriangleMesh(vertices, faces)
+        filled = np.concatenate([filled, np.ones(added, bool)])
+    return TriangleMesh(vertices, faces, face_attributes={"filled": filled})
 
 
 def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np.ndarray]:
@@ -743,10 +805,12 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
     return welds
 
 
-def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int
-               ) -> tuple[np.ndarray, np.ndarray]:
+def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
+               kinds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The samples with a capsule over each weld: samples inside a capsule are
-    removed, capsule samples inside the (closed) mesh are not added."""
+    removed, capsule samples inside the (closed) mesh are not added. Also the kind
+    (ORIGIN_*) of each sample: ``kinds`` of the kept ones, ORIGIN_WELD for the new."""
+    kinds = np.zeros(len(pts), np.int8) if kinds is None else np.asarray(kinds, np.int8)
     rng = np.random.default_rng(seed + 7)
     add_p, add_n = [], []
     keep = np.ones(len(pts), bool)
@@ -779,26 +843,103 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
     outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
-    return np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]])
+    return (np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]]),
+            np.concatenate([kinds[keep], np.full(int(outside.sum()), ORIGIN_WELD, np.int8)]))
+
+
+def _decimate_closed(mesh: TriangleMesh, target_triangles: int) -> tuple[TriangleMesh, dict]:
+    """One quadric decimation and repair; the result and its topology."""
+    from hullplanner_app.core.mesh_quality import mesh_topology
+
+    simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
+    return simple, mesh_topology(simple.vertices, simple.faces)
+
+
+def _why_not_closed(topo: dict) -> str:
+    problems = [f"{topo['pieces']} pieces" if topo["pieces"] != 1 else "",
+                f"{topo['boundary_edges']} boundary edges" if topo["boundary_edges"] else "",
+                f"{topo['nonmanifold_edges'] + topo['nonmanifold_vertices']} non-manifold places"
+                if topo["nonmanifold_edges"] + topo["nonmanifold_vertices"] else "",
+                f"{topo.get('self_intersections', 0)} self-intersections" if topo.get("self_intersections") else "",
+                f"{topo['misoriented_edges']} misoriented edges" if topo["misoriented_edges"] else ""]
+    return ", ".join(p for p in problems if p) or "not watertight"
+
+
+def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = True) -> tuple[TriangleMesh, dict]:
+    """Quadric decimation to about ``target_triangles``, kept closed, and what happened.
+
+    Each attempt decimates, then repairs as the final mesh is repaired (decimation
+    leaves a few crossing triangles where thin parts meet) and is kept only if the
+    result is one watertight, manifold piece. When one step to the budget fails and
+    ``retry`` is set, the budget is approached in halving steps, each repaired and
+    checked, keeping the last closed mesh. The dict holds ``target_triangles``,
+    ``triangles``, ``reached`` (within 10 % of the budget), ``attempts`` and, when
+    not reached, ``reason``: the sentence the report shows."""
+    target = int(target_triangles)
+    info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0}
+    if mesh.n_triangles <= target:
+        return mesh, info
+    simple, topo = _decimate_closed(mesh, target)
+    info["attempts"] = 1
+    best, why = mesh, None
+    if topo["watertight"] and topo["pieces"] == 1:
+        best = simple
+    else:
+        why = _why_not_closed(topo)
+        if retry:
+            current = mesh
+            while current.n_triangles > 1.1 * target:
+                step = max(target, current.n_triangles // 2)
+                simple, topo = _decimate_closed(current, step)
+                info["attempts"] += 1
+                if not (topo["watertight"] and topo["pieces"] == 1):
+                    why = _why_not_closed(topo)
+                    break
+                current = simple
+            best = current
+    if best is not mesh and signed_volume(best) < 0:
+        best.faces = best.faces[:, ::-1].copy()
+    info["triangles"] = int(best.n_triangles)
+    info["reached"] = bool(best.n_triangles <= 1.1 * target)
+    if not info["reached"]:
+        info["reason"] = (f"the final mesh keeps {best.n_triangles:,} triangles, not the budget of {target:,}: "
+                          f"quadric decimation further than that left {why} that the repair could not mend")
+    return best, info
 
 
 def simplify_closed(mesh: TriangleMesh, target_triangles: int) -> TriangleMesh:
-    """Quadric decimation to about ``target_triangles``, then the same local repair
-    as the final mesh (decimation leaves a few crossing triangles where thin parts
-    meet); kept only if the result is one watertight, manifold piece, otherwise the
-    mesh is returned as it was. Flat plating loses triangles, thin blades and edges
-    keep theirs (the quadric error follows the shape)."""
-    from hullplanner_app.core.mesh_quality import mesh_topology
+    """Quadric decimation to about ``target_triangles`` in one step, kept only if
+    the result is one watertight, manifold piece, otherwise the mesh is returned as
+    it was (``simplify_to_budget`` without retries). Flat plating loses triangles,
+    thin blades and edges keep theirs (the quadric error follows the shape)."""
+    return simplify_to_budget(mesh, target_triangles, retry=False)[0]
 
-    if mesh.n_triangles <= target_triangles:
-        return mesh
-    simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
-    topo = mesh_topology(simple.vertices, simple.faces)
-    if not (topo["watertight"] and topo["pieces"] == 1):
-        return mesh
-    if signed_volume(simple) < 0:
-        simple.faces = simple.faces[:, ::-1].copy()
-    return simple
+
+def face_origin(mesh: TriangleMesh, samples: np.ndarray, kinds: np.ndarray, far_m: float) -> np.ndarray:
+    """ORIGIN_* of each face: the kind of the final Poisson's sample nearest its
+    centroid (component samples are the data; caps and welds were added), a face
+    farther than ``far_m`` from every sample is closing surface Poisson made up
+    (ORIGIN_CAP), and the repair's fans (``face_attributes['filled']``) are holes."""
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    d, nearest = kdtree(samples).query(centroids, workers=-1)
+    origin = np.asarray(kinds, np.int8)[nearest].copy()
+    origin[d > far_m] = ORIGIN_CAP
+    filled = mesh.face_attributes.get("filled")
+    if filled is not None and len(filled) == mesh.n_triangles:
+        origin[np.asarray(filled, bool)] = ORIGIN_HOLE
+    return origin
+
+
+def _transfer_origin(mesh: TriangleMesh, before: TriangleMesh, origin: np.ndarray) -> np.ndarray:
+    """Origins of a simplified or subdivided mesh: that of the nearest face of the
+    mesh it came from; its own repair's fans are holes."""
+    _, nearest = kdtree(before.vertices[before.faces].mean(axis=1)).query(
+        mesh.vertices[mesh.faces].mean(axis=1), workers=-1)
+    out = np.asarray(origin, np.int8)[nearest].copy()
+    filled = mesh.face_attributes.get("filled")
+    if filled is not None and len(filled) == mesh.n_triangles:
+        out[np.asarray(filled, bool)] = ORIGIN_HOLE
+    return out
 
 
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
@@ -848,8 +989,11 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
         nrm.append(n)
     pts, nrm = np.vstack(pts), np.vstack(nrm)
     step(0.05, "closing the survey's openings")
-    cap_p, cap_n, inside, _ = box_caps(pts, nrm, box, cell_m=2 * cell, seed=seed)
+    behind = settings.cap_behind_m if settings.closing == "data" else 0.0
+    cap_p, cap_n, inside, _ = box_caps(pts, nrm, box, cell_m=2 * cell, seed=seed, behind_m=behind)
+    n_data = int(inside.sum())
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
+    kinds = np.r_[np.full(n_data, ORIGIN_DATA, np.int8), np.full(len(cap_p), ORIGIN_CAP, np.int8)]
     timings["close_openings_s"] = time.perf_counter() - clock
     step(0.25, f"final Poisson reconstruction (depth {depth})")
     clock = time.perf_counter()
@@ -865,7 +1009,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
             break
         step(0.5, "joining detached parts")
         timings["welds"] += len(welds)
-        pts, nrm = _add_welds(mesh, pts, nrm, welds, cell, seed)
+        pts, nrm, kinds = _add_welds(mesh, pts, nrm, welds, cell, seed, kinds)
         mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
     timings["final_poisson_s"] = time.perf_counter() - clock
     step(0.8, "keeping one closed manifold piece")
@@ -875,19 +1019,26 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     timings["dropped_area_m2"] = round(float(areas[lost].sum()), 4)
     m = _clean(_largest_piece(_to_o3d(mesh)))
     final = repair_manifold(_from_o3d(m))
+    origin = face_origin(final, pts, kinds, far_m=max(0.05, 4 * cell))
     timings["repair_s"] = time.perf_counter() - clock
     if settings.triangles_per_point is not None and labelled_points is not None:
         step(0.9, "simplifying the final mesh")
         clock = time.perf_counter()
         area = float(final.face_areas().sum())
         target = max(settings.triangles_per_point * len(labelled_points), settings.min_triangles_per_m2 * area, 1000)
-        final = simplify_closed(final, int(target))
+        before = final
+        final, timings["simplification"] = simplify_to_budget(final, int(target), retry=settings.closing == "data")
+        if final is not before:
+            origin = _transfer_origin(final, before, origin)
         timings["simplify_s"] = time.perf_counter() - clock
     clock = time.perf_counter()
     if settings.subdivide_edge_m is not None:
+        before = final
         final = _from_o3d(_subdivide(_to_o3d(final), settings.subdivide_edge_m))
+        origin = _transfer_origin(final, before, origin)
     if signed_volume(final) < 0:
         final.faces = final.faces[:, ::-1].copy()
+    final.face_attributes = {"origin": origin.astype(np.int8)}
     if labelled_points is not None and labels is not None:
         final.vertex_attributes["component"] = label_vertices(final.vertices, labelled_points, labels)
         final.component_names = dict(names or {})

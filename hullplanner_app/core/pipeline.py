@@ -119,8 +119,9 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     """Mesh every labelled component, then close one mesh over all; with a report.
 
     Returns (final mesh, {component name: mesh}, report) where the report holds
-    ``final`` (mesh_quality of the final mesh, scored against ``truth`` when given)
-    and ``components`` (topology of each component mesh).
+    ``final`` (mesh_quality of the final mesh, scored against ``truth`` when given,
+    with ``invented_area_m2`` and ``simplification``) and ``components`` (topology
+    of each component mesh).
     """
     from hullplanner_app.core.meshing import MeshSettings, check_component_sizes, merge_and_close, mesh_component
     from hullplanner_app.core.mesh_quality import mesh_quality
@@ -143,9 +144,12 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
         emit("component", name, mesh)
     emit("progress", len(ids) / steps, "Closing the final mesh")
     name_of = {cid: names.get(cid, f"component {cid}") for cid in ids}
-    final = merge_and_close(meshes, settings, points, labels, name_of)
+    timings: dict = {}
+    final = merge_and_close(meshes, settings, points, labels, name_of, timings=timings)
     emit("progress", (len(ids) + 1) / steps, "Scoring the meshes")
     report = {"final": mesh_quality(final, truth, points if truth is not None else None),
               "components": {n: mesh_quality(m) for n, m in meshes.items()}}
+    if "simplification" in timings:  # reached the triangle budget, or why not
+        report["final"]["simplification"] = timings["simplification"]
     emit("progress", 1.0, "Done")
     return final, meshes, report
