@@ -877,33 +877,30 @@ def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = 
     not reached, ``reason``: the sentence the report shows."""
     target = int(target_triangles)
     info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0}
-    if mesh.n_triangles <= target:
-        return mesh, info
-    simple, topo = _decimate_closed(mesh, target)
-    info["attempts"] = 1
-    best, why = mesh, None
-    if topo["watertight"] and topo["pieces"] == 1:
-        best = simple
-    else:
-        why = _why_not_closed(topo)
-        if retry:
-            current = mesh
-            while current.n_triangles > 1.1 * target:
-                step = max(target, current.n_triangles // 2)
-                simple, topo = _decimate_closed(current, step)
-                info["attempts"] += 1
-                if not (topo["watertight"] and topo["pieces"] == 1):
-                    why = _why_not_closed(topo)
-                    break
-                current = simple
-            best = current
+    best, why, halve = mesh, None, False
+    while best.n_triangles > 1.1 * target and info["attempts"] < (8 if retry else 1):
+        goal = max(target, best.n_triangles // 2) if halve else target
+        simple, topo = _decimate_closed(best, goal)
+        info["attempts"] += 1
+        closed = topo["watertight"] and topo["pieces"] == 1
+        # the repair keeps the largest piece: a part that came off (a thin blade) must not vanish
+        lost = float(best.face_areas().sum() - simple.face_areas().sum())
+        whole = lost <= 0.02 * float(best.face_areas().sum())
+        if closed and whole and simple.n_triangles < best.n_triangles:
+            best = simple  # closer: go on from here (decimation may stop short of its goal)
+            continue
+        why = (f"{_why_not_closed(topo)} that the repair could not mend" if not closed else
+               f"pieces of {lost:.2f} m² split off" if not whole else f"no fewer triangles ({simple.n_triangles:,})")
+        if halve:
+            break
+        halve = True  # one step too far: approach the budget in halving steps
     if best is not mesh and signed_volume(best) < 0:
         best.faces = best.faces[:, ::-1].copy()
     info["triangles"] = int(best.n_triangles)
     info["reached"] = bool(best.n_triangles <= 1.1 * target)
     if not info["reached"]:
         info["reason"] = (f"the final mesh keeps {best.n_triangles:,} triangles, not the budget of {target:,}: "
-                          f"quadric decimation further than that left {why} that the repair could not mend")
+                          f"quadric decimation further than that left {why or 'a mesh no smaller'}")
     return best, info
 
 

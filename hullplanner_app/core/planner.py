@@ -202,7 +202,7 @@ def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None,
-             details: bool = False, gp_points=None):
+             details: bool = False, gp_points=None, origin=None):
     """``plan_mission`` for a worker process (pipeline.run_in_child): arrays in,
     the mission's dictionary and the figures out (everything pickles).
 
@@ -212,8 +212,10 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emi
     ``candidate_views`` (the roadmap's views, m x 4), ``seen_indptr`` and
     ``seen_indices`` (CSR: the faces each chosen view sees, in selection order,
     which is the missions' ``view`` index) and ``inspectable`` (faces some
-    feasible view sees)."""
-    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
+    feasible view sees). ``origin``: the faces' meshing origin (invented faces are
+    not inspected, see views.inspection_targets)."""
+    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces),
+                        face_attributes={} if origin is None else {"origin": np.asarray(origin)})
     plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
                         emit, cancel_event, gp_points=gp_points)
     if not details:

@@ -92,14 +92,19 @@ class Roadmap:
     samples: int = 0
     seconds: float = 0.0
     info: dict = field(default_factory=dict)
+    targets: np.ndarray | None = None  # faces to inspect (views.inspection_targets); None: all
 
     @property
     def n_views(self) -> int:
         return len(self.views)
 
+    def _targets(self) -> np.ndarray:
+        return np.ones(len(self.counts), bool) if self.targets is None else self.targets
+
     @property
     def unseeable(self) -> np.ndarray:
-        return np.flatnonzero(self.counts == 0)
+        """Faces to inspect that no view sees (invented faces are not to inspect)."""
+        return np.flatnonzero((self.counts == 0) & self._targets())
 
     @property
     def short(self) -> np.ndarray:
@@ -110,7 +115,7 @@ class Roadmap:
         bounding box and up to ``max_places`` centres of 0.5 m cells holding most of
         that area (largest first). JSON-able."""
         idx = self.unseeable
-        total = float(self.face_areas.sum())
+        total = float(self.face_areas[self._targets()].sum())
         area = float(self.face_areas[idx].sum())
         report = {"faces": int(len(idx)), "area_m2": round(area, 4),
                   "area_pct": round(100 * area / total, 3) if total > 0 else 0.0,
@@ -132,9 +137,11 @@ class Roadmap:
         return report
 
     def summary(self) -> dict:
+        targets = self._targets()
         return {"views": int(self.n_views), "faces": int(len(self.counts)), "redundancy": int(self.redundancy),
                 "samples": int(self.samples), "seconds": round(self.seconds, 3),
-                "faces_redundant_pct": round(100 * float(np.mean(self.counts >= self.redundancy)), 3),
+                "faces_redundant_pct": round(100 * float(np.mean(self.counts[targets] >= self.redundancy)), 3),
+                "invented_faces_left_out": int((~targets).sum()),
                 "unseeable": self.unseeable_report(), **self.info}
 
     def to_result(self) -> dict:
@@ -151,9 +158,11 @@ class Roadmap:
         seen = sparse.csr_matrix((np.ones(len(indices), bool), indices, np.asarray(arrays["seen_indptr"])),
                                  shape=(len(views), mesh.n_triangles))
         settings = RoadmapSettings(**meta["settings"])
+        from hullplanner_app.core.views import inspection_targets
+
         return cls(views, seen, np.asarray(seen.sum(axis=0)).ravel().astype(np.int64), settings.redundancy,
                    SonarViewModel(**meta["model"]), settings, mesh.face_areas(), mesh.vertices[mesh.faces].mean(axis=1),
-                   int(meta.get("samples", 0)), float(meta.get("seconds", 0.0)))
+                   int(meta.get("samples", 0)), float(meta.get("seconds", 0.0)), targets=inspection_targets(mesh))
 
 
 # 6 axis and 8 diagonal directions for the enclosure test
@@ -210,6 +219,7 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
     r = settings.redundancy
     counts = np.zeros(n_faces, np.int64)
     tries = np.zeros(n_faces, np.int64)
+    tries[~engine.targets] = settings.attempts_per_face  # invented faces: never aimed at
     views: list[np.ndarray] = []
     seen: list[np.ndarray] = []
     samples = 0
@@ -254,7 +264,7 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
         cand = np.column_stack([pts[ok], np.mod(heading[ok] + np.pi, 2 * np.pi) - np.pi])
         # first only among the faces still short of r views: most samples late in
         # the run see none of them and cost no full visibility computation
-        needy = counts < r
+        needy = (counts < r) & engine.targets
         if needy.mean() < 0.5:
             useful = [len(f) > 0 for f in engine.visible(cand, face_mask=needy)]
             cand = cand[np.array(useful, bool)]
@@ -266,14 +276,14 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
                 counts[faces] += 1
                 if len(views) >= settings.max_views:
                     break
-        if progress is not None and progress(float(np.mean(counts >= r))):
+        if progress is not None and progress(float(np.mean(counts[engine.targets] >= r))):
             break
     view_arr = np.array(views, np.float64).reshape(-1, 4)
     matrix = seen_lists_to_matrix(seen, n_faces)
     return Roadmap(view_arr, matrix, counts, r, model, settings, areas, centroids, samples,
                    time.perf_counter() - started,
                    {"feasible_samples": int(feasible_samples), "workspace_min_m": [float(v) for v in lo],
-                    "workspace_max_m": [float(v) for v in hi]})
+                    "workspace_max_m": [float(v) for v in hi]}, targets=engine.targets.copy())
 
 
 def unseeable_sentence(report: dict | None, max_places: int = 3) -> str | None:

@@ -141,14 +141,30 @@ class FaceGrid:
         return self.order[idx]
 
 
+def inspection_targets(mesh: TriangleMesh) -> np.ndarray:
+    """Faces worth inspecting: all but those the meshing invented (caps over the
+    survey's openings, welds, filled holes: ``face_attributes['origin']``), which
+    stand for no hull plating. No view sees the others, so they are in no roadmap,
+    coverage or uncertainty figure, as a deck above the water is in none."""
+    from hullplanner_app.core.meshing import invented_mask
+
+    return ~invented_mask(mesh)
+
+
 class VisibilityEngine:
     """Visibility of one mesh's faces from many stations, with the ray-casting scene,
-    centroids, normals and the cell grid built once."""
+    centroids, normals and the cell grid built once. Only ``targets`` (default:
+    ``inspection_targets``) are ever seen; every face occludes."""
 
-    def __init__(self, mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(), scene=None):
+    def __init__(self, mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(), scene=None,
+                 targets: np.ndarray | None = None):
         if mesh.n_triangles == 0:
             raise InputError("the mesh has no faces to plan views of")
         self.mesh = mesh
+        self.targets = inspection_targets(mesh) if targets is None else np.asarray(targets, bool)
+        if not self.targets.any():
+            raise InputError("every face of the mesh was invented by the meshing (caps, welds, filled holes), "
+                             "so there is nothing to plan views of")
         self.model = model
         self.centroids = mesh.vertices[mesh.faces].mean(axis=1)
         self.normals = mesh.face_normals()
@@ -168,6 +184,7 @@ class VisibilityEngine:
         forward = np.array([math.cos(h), math.sin(h), 0.0])
         lateral = np.array([-math.sin(h), math.cos(h), 0.0])
         faces = self.grid.faces_near(p, forward, lateral, m)
+        faces = faces[self.targets[faces]]
         if face_mask is not None:
             faces = faces[face_mask[faces]]
         r = self.centroids[faces] - p

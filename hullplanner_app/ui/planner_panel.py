@@ -390,7 +390,8 @@ class PlannerPanel(QtWidgets.QWidget):
             self.window.show_error("Fitting alpha needs the survey's kept points; open the survey or clear Fit.")
             return
         # the GP's points as the CLI's plan on the project takes them: the cost-aware rule's sighting model
-        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points)
+        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points,
+                    origin=mesh.face_attributes.get("origin"))
 
     def resolve(self) -> None:
         """Solve the tour again over the stations as edited (in a worker process)."""

@@ -1,0 +1,114 @@
+"""Issue 14: the final mesh says what it invented (face origins), stays on the data
+except where it is labelled invented, the planner leaves invented faces out, and
+the simplification reaches its triangle budget or says why."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.mesh_quality import mesh_quality, mesh_topology
+from hullplanner_app.core.meshing import (ORIGIN_CAP, ORIGIN_DATA, ORIGIN_NAMES, ComponentSettings, MeshSettings,
+                                          invented_area, kdtree, reconstruct, simplify_to_budget)
+from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
+from tests.core.planning_fixtures import sphere
+from tests.core.test_meshing import _ball_truth, _box_points
+
+FAST = MeshSettings(default=ComponentSettings(subsample=0.5, depth=7), per_component={}, final_depth=7,
+                    final_cell_m=None)
+
+
+@pytest.fixture(scope="module")
+def open_box():
+    """A box 1.2 x 1.0 x 0.6 m surveyed on every face but its top (a hull without
+    its deck), with a keel fin under it, meshed as the app meshes it."""
+    hull, hull_s = _box_points(6000, (-0.6, -0.5, -0.6), (0.6, 0.5, 0.0), noise=0.003)
+    keel, keel_s = _box_points(1000, (-0.03, -0.5, -0.7), (0.03, 0.3, -0.6), noise=0.002)
+    points, sensor = np.vstack([hull, keel]), np.vstack([hull_s, keel_s])
+    labels = np.r_[np.zeros(len(hull), int), np.ones(len(keel), int)]
+    timings: dict = {}
+    final, _ = reconstruct(points, sensor, labels, {0: "hull", 1: "keel"}, FAST, timings=timings)
+    return points, final, timings
+
+
+def test_every_face_records_where_it_comes_from(open_box):
+    points, final, _ = open_box
+    origin = final.face_attributes["origin"]
+    assert origin.dtype == np.int8 and len(origin) == final.n_triangles
+    assert set(np.unique(origin)) <= set(ORIGIN_NAMES)
+    c = final.vertices[final.faces].mean(axis=1)
+    areas = final.face_areas()
+    # the unsurveyed top is closed by a cap, labelled as one
+    top = (c[:, 2] > -0.01) & (np.abs(c[:, 0]) < 0.5) & (np.abs(c[:, 1]) < 0.4)
+    assert areas[top & (origin == ORIGIN_CAP)].sum() > 0.9 * areas[top].sum() > 0.7
+    # the surveyed sides and bottom are reconstructed
+    side = (np.abs(c[:, 2] + 0.3) < 0.2) & (np.abs(np.abs(c[:, 0]) - 0.6) < 0.02)
+    assert np.mean(origin[side] == ORIGIN_DATA) > 0.97
+    invented = invented_area(final)
+    assert abs(invented["cap"] - 1.2) < 0.25 and invented["total"] >= invented["cap"]
+
+
+def test_no_surface_far_from_the_data_unless_labelled_invented(open_box):
+    points, final, _ = open_box
+    c = final.vertices[final.faces].mean(axis=1)
+    d, _ = kdtree(points).query(c)
+    data = final.face_attributes["origin"] == ORIGIN_DATA
+    assert d[data].max() < 0.05  # the reconstructed faces lie on the points
+    far = d > 0.05
+    assert far.any() and not (far & data).any()  # what is far is the labelled cap
+    topo = mesh_topology(final.vertices, final.faces, self_intersection=False)
+    assert topo["watertight"] and topo["pieces"] == 1  # still closed for the planner and the GP
+
+
+def test_quality_scores_reconstructed_faces_both_ways_and_reports_invented_area():
+    truth = _ball_truth()
+    upper = truth.vertices[truth.faces].mean(axis=1)[:, 2] > 0
+    measured = truth.vertices[truth.vertices[:, 2] > 0.05]
+    # the lower half pushed 20 cm out and labelled a cap: invented, not scored
+    mesh = TriangleMesh(truth.vertices * np.where(truth.vertices[:, 2:] < -0.05, 1.2, 1.0), truth.faces,
+                        face_attributes={"origin": np.where(upper, ORIGIN_DATA, ORIGIN_CAP).astype(np.int8)})
+    q = mesh_quality(mesh, truth, measured, self_intersection=False)
+    assert q["invented_area_m2"]["cap"] > 2.0 and q["invented_area_m2"]["total"] == q["invented_area_m2"]["cap"]
+    assert q["mesh_to_truth_p95_m"] < 0.01 and q["error_scored_on"].startswith("reconstructed")
+    assert q["mean_error_m"] == max(q["truth_to_mesh_mean_m"], q["mesh_to_truth_mean_m"])
+    assert q["p95_error_m"] == max(q["truth_to_mesh_p95_m"], q["mesh_to_truth_p95_m"])
+    # the same faces called reconstructed: the bulge is scored
+    plain = TriangleMesh(mesh.vertices, mesh.faces, face_attributes={"origin": np.zeros(mesh.n_triangles, np.int8)})
+    assert mesh_quality(plain, truth, measured, self_intersection=False)["mesh_to_truth_p95_m"] > 0.05
+
+
+def test_the_planner_leaves_invented_faces_out():
+    mesh = sphere(1.0, (0, 0, -5), 10)
+    c = mesh.vertices[mesh.faces].mean(axis=1)
+    cap = c[:, 2] > -5.3  # the upper part: a cap over an opening
+    mesh.face_attributes["origin"] = np.where(cap, ORIGIN_CAP, ORIGIN_DATA).astype(np.int8)
+    roadmap = build_roadmap(mesh, settings=RoadmapSettings(redundancy=2, seed=4))
+    assert roadmap.counts[cap].max() == 0  # no view inspects it: not in coverage, not a target
+    assert roadmap.counts[~cap].min() >= 2
+    summary = roadmap.summary()
+    assert summary["unseeable"]["faces"] == 0 and summary["invented_faces_left_out"] == int(cap.sum())
+    plain = build_roadmap(TriangleMesh(mesh.vertices, mesh.faces), settings=RoadmapSettings(redundancy=2, seed=4))
+    assert plain.counts[cap].min() >= 2  # without the labels the same faces are inspected
+
+
+def test_simplification_reaches_its_budget_or_says_why():
+    fine = _ball_truth()
+    simple, info = simplify_to_budget(fine, 2000)
+    assert info["reached"] and simple.n_triangles <= 1.1 * 2000 and "reason" not in info
+    assert mesh_topology(simple.vertices, simple.faces)["watertight"]
+    # two parts: decimated and repaired, one would be dropped; kept whole, and the reason given
+    apart = TriangleMesh.concatenate([fine, TriangleMesh(fine.vertices * 0.5 + [3.0, 0, 0], fine.faces)])
+    kept, info = simplify_to_budget(apart, 1000)
+    assert not info["reached"] and kept is apart and info["triangles"] == apart.n_triangles
+    assert f"{apart.n_triangles:,}" in info["reason"] and "1,000" in info["reason"] and "split off" in info["reason"]
+
+
+def test_box_closing_setting_round_trips_and_is_checked():
+    settings = replace(MeshSettings(), closing="box")
+    assert MeshSettings.from_dict(settings.to_dict()).closing == "box"
+    with pytest.raises(InputError, match="(?i)closing must be one of"):
+        MeshSettings(closing="lid")
