@@ -11,6 +11,8 @@ from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.project import UNASSIGNED
 from hullplanner_app.core.workflow import COMPONENT_PREFIX as PREFIX
 from hullplanner_app.core.workflow import FINAL_MESH as FINAL
+
+INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
 from hullplanner_app.core.workflow import MESHING, inputs_for, store_meshing
 from hullplanner_app.ui.workers import job_controls
 
@@ -240,10 +242,27 @@ class MeshingPanel(QtWidgets.QWidget):
                     out[name] = (mesh, {"color": colours.get(name[len(PREFIX):], (0.8, 0.8, 0.8)), "opacity": 0.9})
             elif name == FINAL:
                 if self.show_final.isChecked() and not self.running:
-                    out[name] = (mesh, {"vertex_rgb": self._vertex_colours(mesh)})
+                    data, invented = self._split_invented(mesh)
+                    out[name] = (data, {"vertex_rgb": self._vertex_colours(data)})
+                    if invented is not None:  # caps, welds, filled holes: not hull plating, not inspected
+                        out[INVENTED] = (invented, {"color": "#8a8f99", "opacity": 0.3})
             else:
                 out[name] = (mesh, {})
         return out
+
+    def _split_invented(self, mesh):
+        """(reconstructed faces, invented faces or None) of the final mesh, kept while it is the same."""
+        from hullplanner_app.core.meshing import _keep_faces, invented_mask
+
+        cached = getattr(self, "_split", None)
+        if cached is None or cached[0] is not mesh:
+            invented = invented_mask(mesh)
+            if not invented.any() or invented.all():
+                cached = (mesh, mesh, None)
+            else:
+                cached = (mesh, _keep_faces(mesh, ~invented), _keep_faces(mesh, invented))
+            self._split = cached
+        return cached[1], cached[2]
 
     def _vertex_colours(self, mesh) -> np.ndarray | None:
         comp = mesh.vertex_attributes.get("component")
@@ -267,8 +286,18 @@ def _report_html(report: dict | None) -> str:
                      f"95 % within {100 * q['p95_error_m']:.1f} cm")
         rec = q.get("recovered_fraction", {})
         lines.append("Recovered within 10 cm: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in rec.items()))
-        if "unscored_area_m2" in q:
+        if "unscored_area_m2" in q and "invented_area_m2" not in q:
             lines.append(f"Unscored caps (over 0.5 m from any point): {q['unscored_area_m2']:.1f} m²")
+        if "truth_to_mesh_mean_m" in q:
+            lines.append(f"Truth → mesh {100 * q['truth_to_mesh_mean_m']:.1f} / {100 * q['truth_to_mesh_p95_m']:.1f} cm, "
+                         f"mesh → truth {100 * q['mesh_to_truth_mean_m']:.1f} / {100 * q['mesh_to_truth_p95_m']:.1f} cm "
+                         f"(mean / 95 %)")
+    inv = q.get("invented_area_m2")
+    if inv:
+        lines.append(f"Invented (grey, not inspected): {inv['total']:.1f} m² — caps {inv['cap']:.1f}, "
+                     f"welds {inv['weld']:.2f}, filled holes {inv['hole']:.2f} m²")
+    if q.get("simplification", {}).get("reason"):
+        lines.append(f"<span style='color:#b00'>{q['simplification']['reason']}</span>")
     for name, c in report.get("components", {}).items():
         lines.append(f"{name}: {c['triangles']:,} triangles, watertight {c['watertight']}, {c['pieces']} piece(s)")
     return "<br>".join(lines)

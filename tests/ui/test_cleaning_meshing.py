@@ -155,3 +155,27 @@ def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
     assert shift.max() > 0.005
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert np.array_equal(project.cloud.points, before)
+
+
+def test_invented_faces_are_drawn_apart_and_reported(qtbot, window, tmp_path):
+    from hullplanner_app.core.mesh_quality import mesh_quality
+    from hullplanner_app.core.meshing import ORIGIN_CAP, ORIGIN_DATA
+    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.workflow import store_meshing
+    from hullplanner_app.ui.meshing_panel import FINAL, INVENTED
+    from tests.core.planning_fixtures import sphere
+
+    mesh = sphere(1.0, (0, 0, -3), 12)
+    cap = mesh.vertices[mesh.faces].mean(axis=1)[:, 2] > -2.5
+    mesh.face_attributes["origin"] = np.where(cap, ORIGIN_CAP, ORIGIN_DATA).astype(np.int8)
+    project = Project()
+    store_meshing(project, mesh, {}, {}, {"final": mesh_quality(mesh), "components": {}}, None)
+    path = tmp_path / "capped.hullproj"
+    project.save(path)
+    open_and_wait(qtbot, window, path)
+    window.docks["meshing"].raise_()
+    qtbot.waitUntil(lambda: window.viewport.has_layer(INVENTED), timeout=10000)
+    cells = {name: window.viewport.actors[name].GetMapper().GetInput().GetNumberOfCells() for name in (FINAL, INVENTED)}
+    assert cells == {FINAL: int((~cap).sum()), INVENTED: int(cap.sum())}
+    assert window.viewport.actors[INVENTED].GetProperty().GetOpacity() < 0.5
+    assert "Invented" in window.meshing_panel.report.text() and "not inspected" in window.meshing_panel.report.text()

@@ -1,0 +1,200 @@
+"""Fidelity of the final mesh (issue 14): does it stay on the data and say what it invented?
+
+For each geometry the survey is simulated, cleaned as `clean` does (noise removed
+by the truth labels, navigation drift corrected), meshed with the true components
+and with the automatic partition, and scored against the ground truth on the
+faces reconstructed from the points (face_attributes['origin'] == data), in both
+directions: truth -> mesh over the seen truth, mesh -> truth over the
+reconstructed faces. Also: the fraction of each part's seen area recovered
+(within 10 cm), the invented area by kind (caps, welds, filled holes), the area
+lying > 10 cm from any true surface and how much of it is labelled invented,
+triangles against the budget, seconds.
+
+Baseline in the same run: the earlier method (MeshSettings(closing="box"): every
+box cap, one simplification attempt), scored as main scored it then (all faces
+within 0.5 m of the data, both directions pooled) and on its reconstructed faces.
+
+Geometries: the Nantucket preset, an open stern (the Nantucket stern without its
+deck and forward cut faces, as a CAD export of a real model comes: open at the
+waterline, cut forward, surveyed with the pattern `simulate --mesh` flies), and
+with --curtiss the Curtiss preset (slow on a busy machine).
+
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_fidelity.py [--density 0.34] [--curtiss]
+        [--only nantucket|open-stern|curtiss] [--no-baseline] [--no-auto]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
+
+from hullplanner_app.core.components import auto_partition  # noqa: E402
+from hullplanner_app.core.errors import InputError  # noqa: E402
+from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.mesh_quality import distance_to, mesh_quality  # noqa: E402
+from hullplanner_app.core.meshing import MeshSettings, _keep_faces, invented_mask, reconstruct  # noqa: E402
+from hullplanner_app.core.navigation import drift_corrected_points  # noqa: E402
+from hullplanner_app.core.simulator import PRESET_PATTERNS, SurveyPattern, simulate  # noqa: E402
+from hullplanner_app.core.stern import HULL, PRESETS, build_stern  # noqa: E402
+
+TARGETS = {"mean_m": 0.02, "p95_m": 0.06, "recovered": 0.95, "auto_within": 0.10}
+
+
+def open_stern(preset: str = "nantucket") -> TriangleMesh:
+    """The preset stern without its deck (hull faces at the waterline facing up)
+    and its forward cut (hull faces at y = length facing forward)."""
+    mesh = build_stern(preset)
+    length = PRESETS[preset].length
+    c = mesh.vertices[mesh.faces].mean(axis=1)
+    n = mesh.face_normals()
+    hull = mesh.face_attributes["component"] == HULL
+    deck = hull & (c[:, 2] > -0.02) & (n[:, 2] > 0.9)
+    cut = hull & (c[:, 1] > length - 0.02) & (n[:, 1] > 0.9)
+    return _keep_faces(mesh, ~(deck | cut))
+
+
+def survey(name: str, density: float, seed: int):
+    if name == "open-stern":
+        truth, pattern = open_stern(), SurveyPattern()  # what `simulate --mesh` flies
+    else:
+        truth, pattern = build_stern(name), PRESET_PATTERNS[name]
+    pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / density)
+    sim = simulate(truth, pattern=pattern, seed=seed)
+    cloud = sim.cloud
+    clean = cloud.attributes["truth"] < 200
+    try:
+        moved, _ = drift_corrected_points(cloud, clean)
+    except InputError:  # too sparse to align
+        moved = cloud.points
+    return (moved[clean], cloud.attributes["sensor"][clean], cloud.attributes["truth"][clean].astype(np.int32),
+            dict(sim.ground_truth.component_names), sim.ground_truth)
+
+
+def _far_from_truth(mesh: TriangleMesh, truth: TriangleMesh) -> tuple[float, float]:
+    """Area > 10 cm from any true surface, and the part of it labelled invented."""
+    c = mesh.vertices[mesh.faces].mean(axis=1)
+    far = distance_to(truth, c) > 0.10
+    areas = mesh.face_areas()
+    return float(areas[far].sum()), float(areas[far & invented_mask(mesh)].sum())
+
+
+def run_one(geometry, points, sensor, labels, names, truth, components, closing, auto_cache) -> dict:
+    if components == "auto":
+        if "labels" not in auto_cache:
+            started = time.perf_counter()
+            lab, nam = auto_partition(points, sensor)
+            auto_cache.update(labels=lab.astype(np.int32), names=dict(nam), seconds=time.perf_counter() - started)
+        labels, names = auto_cache["labels"], auto_cache["names"]
+    timings: dict = {}
+    started = time.perf_counter()
+    final, parts = reconstruct(points, sensor, labels, names, MeshSettings(closing=closing), timings=timings)
+    seconds = time.perf_counter() - started
+    q = mesh_quality(final, truth, points, self_intersection=False)
+    far, far_labelled = _far_from_truth(final, truth)
+    row = {"geometry": geometry, "components": components, "closing": closing,
+           "method": "HullPlanner (closing over the data)" if closing == "data" else "baseline: main's box caps",
+           "points": int(len(points)), "parts": sorted(parts), "mesh_s": round(seconds, 1),
+           "partition_s": round(auto_cache.get("seconds", 0.0), 1) if components == "auto" else 0.0,
+           "area_m2": q["area_m2"], "truth_area_m2": round(float(truth.face_areas().sum()), 2),
+           "far_from_truth_m2": round(far, 2), "far_from_truth_labelled_m2": round(far_labelled, 2),
+           "stages_s": {k: (round(v, 2) if isinstance(v, float) else v) for k, v in timings.items()}, **q}
+    if closing == "box":  # as main scored it: no origins, near-data faces, both directions pooled
+        plain = mesh_quality(TriangleMesh(final.vertices, final.faces), truth, points, self_intersection=False)
+        row["main_scoring"] = {k: plain[k] for k in ("mean_error_m", "p95_error_m", "truth_to_mesh_mean_m",
+                                                     "truth_to_mesh_p95_m", "mesh_to_truth_mean_m",
+                                                     "mesh_to_truth_p95_m", "unscored_area_m2")}
+    return row
+
+
+def check_targets(rows: list[dict]) -> None:
+    by = {(r["geometry"], r["components"], r["closing"]): r for r in rows}
+    for r in rows:
+        rec = {k: v for k, v in r["recovered_fraction"].items() if k != "overall" and v is not None}
+        met = {
+            "mean_both_directions": max(r["truth_to_mesh_mean_m"], r["mesh_to_truth_mean_m"]) <= TARGETS["mean_m"],
+            "p95_both_directions": max(r["truth_to_mesh_p95_m"], r["mesh_to_truth_p95_m"]) <= TARGETS["p95_m"],
+            "every_part_recovered": all(v >= TARGETS["recovered"] for v in rec.values()),
+            "invented_reported": "invented_area_m2" in r,
+            "budget_reached": bool(r.get("stages_s", {}).get("simplification", {}).get("reached", True)),
+        }
+        twin = by.get((r["geometry"], "truth", r["closing"]))
+        if r["components"] == "auto" and twin is not None:
+            within = []
+            for key in ("mean_error_m", "p95_error_m", "triangles"):
+                a, b = r[key], twin[key]
+                within.append(abs(a - b) <= TARGETS["auto_within"] * max(abs(b), 1e-9))
+            met["auto_within_10pct_of_truth"] = all(within)
+        r["targets_met"] = met
+
+
+def table(rows: list[dict]) -> str:
+    head = ("| geometry | components | method | truth→mesh mean / p95 | mesh→truth mean / p95 | main's pooled "
+            "mean / p95 | recovered (worst part) | invented m² (cap / weld / hole) | > 10 cm from truth m² "
+            "(labelled) | triangles (budget) | s |")
+    lines = [head, "|" + " --- |" * 11]
+    for r in rows:
+        rec = {k: v for k, v in r["recovered_fraction"].items() if k != "overall" and v is not None}
+        worst = min(rec, key=rec.get) if rec else "overall"
+        inv = r.get("invented_area_m2", {})
+        simp = r["stages_s"].get("simplification", {})
+        budget = f"{simp.get('target_triangles', 0):,}" + ("" if simp.get("reached", True) else ", not reached")
+        main = r.get("main_scoring")
+        pooled = f"{100 * main['mean_error_m']:.1f} / {100 * main['p95_error_m']:.1f} cm" if main else ""
+        lines.append(
+            f"| {r['geometry']} | {r['components']} | {r['method']} "
+            f"| {100 * r['truth_to_mesh_mean_m']:.1f} / {100 * r['truth_to_mesh_p95_m']:.1f} cm "
+            f"| {100 * r['mesh_to_truth_mean_m']:.1f} / {100 * r['mesh_to_truth_p95_m']:.1f} cm | {pooled} "
+            f"| {100 * rec.get(worst, r['recovered_fraction']['overall']):.1f} % ({worst}) "
+            f"| {inv.get('total', 0):.1f} ({inv.get('cap', 0):.1f} / {inv.get('weld', 0):.2f} / {inv.get('hole', 0):.2f}) "
+            f"| {r['far_from_truth_m2']:.1f} ({r['far_from_truth_labelled_m2']:.1f}) "
+            f"| {r['triangles']:,} ({budget}) | {r['mesh_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--density", type=float, default=0.34,
+                        help="frames per metre relative to the presets (default 0.34: a third, for a busy machine)")
+    parser.add_argument("--curtiss", action="store_true", help="also the Curtiss preset (slow)")
+    parser.add_argument("--only", choices=["nantucket", "open-stern", "curtiss"], help="one geometry only")
+    parser.add_argument("--no-baseline", action="store_true", help="skip main's box caps")
+    parser.add_argument("--no-auto", action="store_true", help="skip the automatic components")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "fidelity.json")
+    args = parser.parse_args()
+    geometries = ["nantucket", "open-stern"] + (["curtiss"] if args.curtiss else [])
+    if args.only:
+        geometries = [args.only]
+    seeds = {"nantucket": 21, "open-stern": 5, "curtiss": 22}
+    rows = []
+    for geometry in geometries:
+        started = time.perf_counter()
+        points, sensor, labels, names, truth = survey(geometry, args.density, seeds[geometry])
+        print(f"{geometry}: {len(points):,} cleaned points, simulated in {time.perf_counter() - started:.0f} s",
+              flush=True)
+        auto_cache: dict = {}
+        for components in ["truth"] + ([] if args.no_auto else ["auto"]):
+            for closing in ["data"] + ([] if args.no_baseline else ["box"]):
+                rows.append(run_one(geometry, points, sensor, labels, names, truth, components, closing, auto_cache))
+                r = rows[-1]
+                print(f"  {components:5} {closing:4} {r['mesh_s']:.0f} s, {r['triangles']:,} triangles, "
+                      f"invented {r.get('invented_area_m2')}", flush=True)
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(json.dumps(rows, indent=2, default=str))
+    check_targets(rows)
+    print(table(rows))
+    for r in rows:
+        print(f"{r['geometry']} {r['components']} {r['closing']}: targets {r['targets_met']}")
+    args.out.write_text(json.dumps(rows, indent=2, default=str))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
