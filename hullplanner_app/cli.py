@@ -18,7 +18,8 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import check_writable, make_folder
 from hullplanner_app.core.errors import InputError
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
+            "models")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,6 +33,9 @@ def _parser() -> argparse.ArgumentParser:
     src = sim.add_mutually_exclusive_group(required=True)
     src.add_argument("--preset", choices=["nantucket", "curtiss"], help="a built-in stern at a published scale")
     src.add_argument("--mesh", type=Path, help="survey this triangle mesh (PLY, OBJ, STL, OFF)")
+    src.add_argument("--model", choices=list(_model_names()),
+                     help="a stern shaped like a CAD model (open hull, cut forward; see `hullplanner models`), "
+                          "surveyed in the app's frame and in metres")
     sim.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh (default m)")
     sim.add_argument("--scale", type=float, default=1.0, help="multiply the mesh's coordinates by this")
     sim.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same files")
@@ -41,6 +45,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--min-intensity", type=int, default=35, help="threshold that makes points of echoes (0-255)")
     sim.add_argument("--standoff", type=float, help="horizontal stand-off from the hull in metres")
     sim.add_argument("--closed-loop", action="store_true", help="fly full circuits (for a free-standing object)")
+    sim.add_argument("--layout", choices=["fitted", "box"], default="fitted",
+                     help="survey of --mesh/--model: fitted (default: circuits at the stand-off from the hull's "
+                          "outline at each depth over the whole draft, open at the forward cut found on the mesh, "
+                          "lanes across its bottom, frames spaced to cover it as densely as the Nantucket preset) "
+                          "or box (circuits around the bounding box, open towards +y)")
     sim.add_argument("--no-noise", action="store_true", help="noise-free survey (geometry only)")
     sim.add_argument("--noise", action="append", default=[], metavar="NAME=VALUE",
                      help="change one noise level, e.g. range_noise_m=0.05 (repeatable; see the README's table)")
@@ -201,13 +210,43 @@ def _parser() -> argparse.ArgumentParser:
     tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
+    models = sub.add_parser("models", help="write the CAD-like test sterns as files (open hull, mm, x forward, "
+                                           "rudder touching, separate blades, non-manifold)",
+                            description="Write sterns shaped like public CAD models (about 5.5 x 7.4 x 2.7 m, open at "
+                                        "the waterline and cut off forward, x forward, y to port, z up, z = 0 at the "
+                                        "waterline) as the files a user would get: " + "; ".join(
+                                            f"{name}: {spec.description} ({spec.file})"
+                                            for name, spec in _model_names().items())
+                                        + ". Survey one with `simulate --mesh FILE` (add --units mm for the mm "
+                                          "file) or directly with `simulate --model NAME`.")
+    models.add_argument("--out", type=Path, required=True, help="folder to write the files into")
+    models.add_argument("--name", action="append", choices=list(_model_names()), help="only this model (repeatable)")
+    models.add_argument("--json", action="store_true")
     return parser
+
+
+def _model_names() -> dict:
+    from hullplanner_app.core.model_sterns import MODELS
+
+    return MODELS
+
+
+def cmd_models(args) -> dict:
+    from hullplanner_app.core.model_sterns import write_models
+
+    make_folder(args.out)
+    figures = {"out": str(args.out), "models": write_models(args.out, args.name)}
+    if not args.json:
+        for name, fig in figures["models"].items():
+            print(f"{name}: {fig['file']} ({fig['triangles']:,} triangles, {fig['units']}, {fig['axes']})")
+    return figures
 
 
 def cmd_simulate(args) -> dict:
     from dataclasses import replace
 
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
+    from hullplanner_app.core.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern,
+                                                save_simulation, simulate, survey_coverage)
     from hullplanner_app.core.stern import PRESETS, build_stern
 
     if args.density <= 0 or args.scale <= 0:
@@ -221,24 +260,36 @@ def cmd_simulate(args) -> dict:
         mesh = build_stern(params)
         pattern = PRESET_PATTERNS[args.preset]
         source = {"preset": args.preset, "stern": params.to_dict()}
+    elif args.model:
+        from hullplanner_app.core.model_sterns import build_model
+
+        mesh = build_model(args.model, frame="app")
+        source = {"model": args.model}
     else:
         mesh = _read_mesh(args.mesh, args.units)
         if args.scale != 1.0:
             mesh.vertices *= args.scale
-        pattern = SurveyPattern(closed_loop=args.closed_loop)
         source = {"mesh": str(args.mesh), "units": args.units, "scale": args.scale}
+    if args.standoff is not None and args.standoff <= 0:
+        raise InputError("--standoff must be a positive distance in metres")
+    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
+    if not args.preset:  # any mesh: the fitted pattern, as dense as the Nantucket preset's survey
+        base = SurveyPattern(closed_loop=args.closed_loop)
+        if args.standoff is not None:
+            base = replace(base, standoff_m=args.standoff)
+        pattern = (base if args.layout == "box" else
+                   fitted_pattern(mesh, base, noise=noise, min_intensity=args.min_intensity))
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / args.density,
                       closed_loop=pattern.closed_loop or args.closed_loop)
     if args.standoff is not None:
-        if args.standoff <= 0:
-            raise InputError("--standoff must be a positive distance in metres")
         pattern = replace(pattern, standoff_m=args.standoff)
-    noise = _noise_model(NoiseModel.clean() if args.no_noise else NoiseModel(), args.noise)
     make_folder(args.out)
     result = simulate(mesh, noise=noise, pattern=pattern, seed=args.seed, min_intensity=args.min_intensity)
     result.survey.meta["source"] = source
     manifest = save_simulation(result, args.out, compress=args.compress)
     figures = dict(result.figures)
+    figures["frame_spacing_m"] = round(pattern.frame_spacing_m, 4)
+    figures["coverage"] = survey_coverage(result)  # surface points per m2, % of the surface within 5 cm
     figures["out"] = str(args.out)
     figures["survey"] = str(manifest)
     if not args.json:
