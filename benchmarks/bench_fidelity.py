@@ -14,10 +14,11 @@ Baseline in the same run: the earlier method (MeshSettings(closing="box"): every
 box cap, one simplification attempt), scored as main scored it then (all faces
 within 0.5 m of the data, both directions pooled) and on its reconstructed faces.
 
-Geometries: the Nantucket preset, an open stern (the Nantucket stern without its
-deck and forward cut faces, as a CAD export of a real model comes: open at the
-waterline, cut forward, surveyed with the pattern `simulate --mesh` flies), and
-with --curtiss the Curtiss preset (slow on a busy machine).
+Geometries: the Nantucket preset; cad-stern, the CAD-like open stern of issue 14
+(core/model_sterns.py: 5.5 x 7.4 x 2.7 m, no deck, cut forward, four blades),
+surveyed with the fitted pattern `simulate --model open-stern` flies; open-stern,
+the Nantucket stern without its deck and forward-cut faces (box pattern); and with
+--curtiss the Curtiss preset (slow on a busy machine).
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_fidelity.py [--density 0.34] [--curtiss]
         [--only nantucket|open-stern|curtiss] [--no-baseline] [--no-auto]
@@ -63,7 +64,13 @@ def open_stern(preset: str = "nantucket") -> TriangleMesh:
 
 def survey(name: str, density: float, seed: int):
     if name == "open-stern":
-        truth, pattern = open_stern(), SurveyPattern()  # what `simulate --mesh` flies
+        truth, pattern = open_stern(), SurveyPattern()  # what `simulate --mesh --layout box` flies
+    elif name == "cad-stern":  # the CAD-like open stern of issue 14, surveyed as `simulate --model open-stern`
+        from hullplanner_app.core.model_sterns import build_model
+        from hullplanner_app.core.simulator import NoiseModel, fitted_pattern
+
+        truth = build_model("open-stern", frame="app")
+        pattern = fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())
     else:
         truth, pattern = build_stern(name), PRESET_PATTERNS[name]
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / density)
@@ -164,15 +171,23 @@ def main() -> None:
     parser.add_argument("--density", type=float, default=0.34,
                         help="frames per metre relative to the presets (default 0.34: a third, for a busy machine)")
     parser.add_argument("--curtiss", action="store_true", help="also the Curtiss preset (slow)")
-    parser.add_argument("--only", choices=["nantucket", "open-stern", "curtiss"], help="one geometry only")
+    parser.add_argument("--only", choices=["nantucket", "cad-stern", "open-stern", "curtiss"], action="append",
+                        help="only this geometry (repeatable)")
+    parser.add_argument("--table", type=Path, nargs="+", metavar="JSON",
+                        help="print the table of earlier runs' JSON files (one table) instead of running")
     parser.add_argument("--no-baseline", action="store_true", help="skip main's box caps")
     parser.add_argument("--no-auto", action="store_true", help="skip the automatic components")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "fidelity.json")
     args = parser.parse_args()
-    geometries = ["nantucket", "open-stern"] + (["curtiss"] if args.curtiss else [])
+    if args.table:
+        rows = [r for path in args.table for r in json.loads(path.read_text())]
+        check_targets(rows)
+        print(table(rows))
+        return
+    geometries = ["nantucket", "cad-stern", "open-stern"] + (["curtiss"] if args.curtiss else [])
     if args.only:
-        geometries = [args.only]
-    seeds = {"nantucket": 21, "open-stern": 5, "curtiss": 22}
+        geometries = args.only
+    seeds = {"nantucket": 21, "cad-stern": 6, "open-stern": 5, "curtiss": 22}
     rows = []
     for geometry in geometries:
         started = time.perf_counter()
