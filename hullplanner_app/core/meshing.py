@@ -16,6 +16,15 @@ as separate pieces that "keep the largest piece" would drop: they are welded to
 their nearest piece with a short capsule (gap up to 0.3 m) before a second final
 Poisson.
 
+What is not from the points is said (issue 14): every face of the final mesh gets
+``face_attributes['origin']`` (ORIGIN_*: data, cap, weld, filled hole) from the kind
+of the final Poisson's nearest sample, kept through simplification; the planner
+leaves the invented faces out and the quality report scores only the others. A
+box cap with surveyed surface just behind it (the bounding box of a real open hull
+runs beside its flat bottom and its widest side) is left out, so the closing
+surface covers the openings only. The simplification reaches its triangle budget
+or says why (``simplify_to_budget``).
+
 Every function is top level and takes plain arrays and dataclasses, so the GUI can
 run ``reconstruct`` in a spawned worker process.
 """
