@@ -112,3 +112,19 @@ def test_box_closing_setting_round_trips_and_is_checked():
     assert MeshSettings.from_dict(settings.to_dict()).closing == "box"
     with pytest.raises(InputError, match="(?i)closing must be one of"):
         MeshSettings(closing="lid")
+
+
+def test_origins_are_saved_with_the_project_and_the_ply(open_box, tmp_path):
+    from hullplanner_app.core.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.workflow import FINAL_MESH
+
+    _, final, _ = open_box
+    project = Project()
+    project.meshes[FINAL_MESH] = final
+    project.save(tmp_path / "p.hullproj")
+    loaded = Project.load(tmp_path / "p.hullproj").meshes[FINAL_MESH]
+    np.testing.assert_array_equal(loaded.face_attributes["origin"], final.face_attributes["origin"])
+    write_mesh(tmp_path / "final.ply", final)
+    np.testing.assert_array_equal(read_mesh(tmp_path / "final.ply").face_attributes["origin"],
+                                  final.face_attributes["origin"])
