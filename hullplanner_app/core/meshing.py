@@ -106,10 +106,11 @@ def default_per_component() -> dict[str, ComponentSettings]:
 CLOSINGS = ("data", "box")
 
 # Where each face of the final mesh comes from (face_attributes["origin"]): the points (through the
-# component meshes), a cap over an opening of the survey, a weld between detached parts, or a hole
-# filled by the manifold repair. Only ORIGIN_DATA faces are reconstructed; the others are invented.
-ORIGIN_DATA, ORIGIN_CAP, ORIGIN_WELD, ORIGIN_HOLE = 0, 1, 2, 3
-ORIGIN_NAMES = {ORIGIN_DATA: "data", ORIGIN_CAP: "cap", ORIGIN_WELD: "weld", ORIGIN_HOLE: "hole"}
+# component meshes), a cap over an opening of the survey, a weld between detached parts, a hole
+# filled by the manifold repair, or a gap: surface Poisson spanned farther than MeshSettings.data_reach_m
+# from every measured point. Only ORIGIN_DATA faces are reconstructed; the others are invented.
+ORIGIN_DATA, ORIGIN_CAP, ORIGIN_WELD, ORIGIN_HOLE, ORIGIN_GAP = 0, 1, 2, 3, 4
+ORIGIN_NAMES = {ORIGIN_DATA: "data", ORIGIN_CAP: "cap", ORIGIN_WELD: "weld", ORIGIN_HOLE: "hole", ORIGIN_GAP: "gap"}
 
 
 def invented_mask(mesh: TriangleMesh) -> np.ndarray:
@@ -192,6 +193,7 @@ class MeshSettings:
     # before it gives up; "box" is the earlier method (every box cap, one simplification attempt)
     closing: str = "data"
     cap_behind_m: float = 0.5  # "data": how far behind a cap sample data make it a duplicate (metres)
+    data_reach_m: float | None = 0.10  # a face farther than this from every point is invented (a gap); None: off
 
     def __post_init__(self) -> None:
         if not 5 <= int(self.final_depth) <= 13:
@@ -206,6 +208,8 @@ class MeshSettings:
             raise InputError(f"triangles_per_point must be positive, not {self.triangles_per_point}")
         if self.closing not in CLOSINGS:
             raise InputError(f"closing must be one of {', '.join(CLOSINGS)}, not {self.closing!r}")
+        if self.data_reach_m is not None and self.data_reach_m <= 0:
+            raise InputError(f"data_reach_m must be positive, not {self.data_reach_m}")
         if self.cap_behind_m < 0:
             raise InputError(f"cap_behind_m must not be negative, not {self.cap_behind_m}")
         self.final_depth = int(self.final_depth)
@@ -231,6 +235,7 @@ class MeshSettings:
             "min_triangles_per_m2": self.min_triangles_per_m2,
             "closing": self.closing,
             "cap_behind_m": self.cap_behind_m,
+            "data_reach_m": self.data_reach_m,
         }
 
     @classmethod
@@ -921,15 +926,22 @@ def simplify_closed(mesh: TriangleMesh, target_triangles: int) -> TriangleMesh:
     return simplify_to_budget(mesh, target_triangles, retry=False)[0]
 
 
-def face_origin(mesh: TriangleMesh, samples: np.ndarray, kinds: np.ndarray, far_m: float) -> np.ndarray:
+def face_origin(mesh: TriangleMesh, samples: np.ndarray, kinds: np.ndarray, far_m: float,
+                points: np.ndarray | None = None, reach_m: float | None = None) -> np.ndarray:
     """ORIGIN_* of each face: the kind of the final Poisson's sample nearest its
     centroid (component samples are the data; caps and welds were added), a face
     farther than ``far_m`` from every sample is closing surface Poisson made up
-    (ORIGIN_CAP), and the repair's fans (``face_attributes['filled']``) are holes."""
+    (ORIGIN_CAP), a data face farther than ``reach_m`` from every measured point
+    (``points``) spans a gap in the data (ORIGIN_GAP), and the repair's fans
+    (``face_attributes['filled']``) are holes."""
     centroids = mesh.vertices[mesh.faces].mean(axis=1)
     d, nearest = kdtree(samples).query(centroids, workers=-1)
     origin = np.asarray(kinds, np.int8)[nearest].copy()
     origin[d > far_m] = ORIGIN_CAP
+    if points is not None and reach_m is not None and len(points):
+        data = np.flatnonzero(origin == ORIGIN_DATA)
+        d_pts, _ = kdtree(points).query(centroids[data], distance_upper_bound=reach_m, workers=-1)
+        origin[data[~np.isfinite(d_pts)]] = ORIGIN_GAP
     filled = mesh.face_attributes.get("filled")
     if filled is not None and len(filled) == mesh.n_triangles:
         origin[np.asarray(filled, bool)] = ORIGIN_HOLE
@@ -1025,7 +1037,8 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     timings["dropped_area_m2"] = round(float(areas[lost].sum()), 4)
     m = _clean(_largest_piece(_to_o3d(mesh)))
     final = repair_manifold(_from_o3d(m))
-    origin = face_origin(final, pts, kinds, far_m=max(0.05, 4 * cell))
+    origin = face_origin(final, pts, kinds, far_m=max(0.05, 4 * cell), points=labelled_points,
+                         reach_m=settings.data_reach_m)
     timings["repair_s"] = time.perf_counter() - clock
     if settings.triangles_per_point is not None and labelled_points is not None:
         step(0.9, "simplifying the final mesh")

@@ -295,7 +295,8 @@ def _report_html(report: dict | None) -> str:
     inv = q.get("invented_area_m2")
     if inv:
         lines.append(f"Invented (grey, not inspected): {inv['total']:.1f} m² — caps {inv['cap']:.1f}, "
-                     f"welds {inv['weld']:.2f}, filled holes {inv['hole']:.2f} m²")
+                     f"gaps far from the points {inv.get('gap', 0):.1f}, welds {inv['weld']:.2f}, "
+                     f"filled holes {inv['hole']:.2f} m²")
     if q.get("simplification", {}).get("reason"):
         lines.append(f"<span style='color:#b00'>{q['simplification']['reason']}</span>")
     for name, c in report.get("components", {}).items():

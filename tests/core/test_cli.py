@@ -161,7 +161,7 @@ def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder,
     # what was invented (the deck and forward-cut caps at least), by kind, and the error both ways on the rest
     origin = final.face_attributes["origin"]
     invented = fig["invented_area_m2"]
-    assert set(invented) == {"cap", "weld", "hole", "total"} and invented["cap"] > 1.0
+    assert set(invented) == {"cap", "weld", "hole", "gap", "total"} and invented["cap"] > 1.0
     assert abs(invented["total"] - final.face_areas()[origin != 0].sum()) < 0.01
     assert fig["mean_error_m"] == max(fig["truth_to_mesh_mean_m"], fig["mesh_to_truth_mean_m"])
     assert fig["p95_error_m"] == max(fig["truth_to_mesh_p95_m"], fig["mesh_to_truth_p95_m"])

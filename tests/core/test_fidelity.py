@@ -12,8 +12,9 @@ import pytest
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.mesh_quality import mesh_quality, mesh_topology
-from hullplanner_app.core.meshing import (ORIGIN_CAP, ORIGIN_DATA, ORIGIN_NAMES, ComponentSettings, MeshSettings,
-                                          invented_area, kdtree, reconstruct, simplify_to_budget)
+from hullplanner_app.core.meshing import (ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_NAMES, ComponentSettings,
+                                          MeshSettings, face_origin, invented_area, kdtree, reconstruct,
+                                          simplify_to_budget)
 from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
 from tests.core.planning_fixtures import sphere
 from tests.core.test_meshing import _ball_truth, _box_points
@@ -25,8 +26,11 @@ FAST = MeshSettings(default=ComponentSettings(subsample=0.5, depth=7), per_compo
 @pytest.fixture(scope="module")
 def open_box():
     """A box 1.2 x 1.0 x 0.6 m surveyed on every face but its top (a hull without
-    its deck), with a keel fin under it, meshed as the app meshes it."""
+    its deck) and a 40 cm square on its starboard side, with a keel fin under it,
+    meshed as the app meshes it."""
     hull, hull_s = _box_points(6000, (-0.6, -0.5, -0.6), (0.6, 0.5, 0.0), noise=0.003)
+    hole = (hull[:, 0] > 0.59) & (np.abs(hull[:, 1]) < 0.2) & (np.abs(hull[:, 2] + 0.3) < 0.2)
+    hull, hull_s = hull[~hole], hull_s[~hole]
     keel, keel_s = _box_points(1000, (-0.03, -0.5, -0.7), (0.03, 0.3, -0.6), noise=0.002)
     points, sensor = np.vstack([hull, keel]), np.vstack([hull_s, keel_s])
     labels = np.r_[np.zeros(len(hull), int), np.ones(len(keel), int)]
@@ -45,11 +49,25 @@ def test_every_face_records_where_it_comes_from(open_box):
     # the unsurveyed top is closed by a cap, labelled as one
     top = (c[:, 2] > -0.01) & (np.abs(c[:, 0]) < 0.5) & (np.abs(c[:, 1]) < 0.4)
     assert areas[top & (origin == ORIGIN_CAP)].sum() > 0.9 * areas[top].sum() > 0.7
-    # the surveyed sides and bottom are reconstructed
-    side = (np.abs(c[:, 2] + 0.3) < 0.2) & (np.abs(np.abs(c[:, 0]) - 0.6) < 0.02)
+    # the surveyed side is reconstructed; the middle of the unsurveyed square on the other spans a gap
+    side = (np.abs(c[:, 2] + 0.3) < 0.2) & (np.abs(c[:, 0] + 0.6) < 0.02)
     assert np.mean(origin[side] == ORIGIN_DATA) > 0.97
+    gap = (np.abs(c[:, 0] - 0.6) < 0.03) & (np.abs(c[:, 1]) < 0.1) & (np.abs(c[:, 2] + 0.3) < 0.1)
+    assert gap.any() and np.all(origin[gap] != ORIGIN_DATA)
     invented = invented_area(final)
-    assert abs(invented["cap"] - 1.2) < 0.25 and invented["total"] >= invented["cap"]
+    assert abs(invented["cap"] - 1.2) < 0.25
+    assert invented["total"] == pytest.approx(sum(v for k, v in invented.items() if k != "total"), abs=0.002)
+
+
+def test_surface_spanning_a_gap_in_the_points_is_labelled_a_gap():
+    from tests.core.planning_fixtures import plate
+
+    sheet = plate((0, 0, 0), 2, 1.0, 40)  # 2 x 2 m, a Poisson surface from samples all over it
+    samples = sheet.vertices[sheet.faces].mean(axis=1)
+    measured = samples[samples[:, 0] < 0]  # but points only on one half
+    origin = face_origin(sheet, samples, np.zeros(len(samples), np.int8), far_m=0.05, points=measured, reach_m=0.10)
+    c = sheet.vertices[sheet.faces].mean(axis=1)
+    assert np.all(origin[c[:, 0] < 0.05] == ORIGIN_DATA) and np.all(origin[c[:, 0] > 0.15] == ORIGIN_GAP)
 
 
 def test_no_surface_far_from_the_data_unless_labelled_invented(open_box):
@@ -57,9 +75,9 @@ def test_no_surface_far_from_the_data_unless_labelled_invented(open_box):
     c = final.vertices[final.faces].mean(axis=1)
     d, _ = kdtree(points).query(c)
     data = final.face_attributes["origin"] == ORIGIN_DATA
-    assert d[data].max() < 0.05  # the reconstructed faces lie on the points
-    far = d > 0.05
-    assert far.any() and not (far & data).any()  # what is far is the labelled cap
+    assert np.quantile(d[data], 0.9) < 0.025  # the reconstructed faces lie on the points (6,000 of them: 2 cm apart)
+    far = d > MeshSettings().data_reach_m
+    assert far.any() and not (far & data).any()  # what is far (the top, the unsurveyed square) is labelled
     topo = mesh_topology(final.vertices, final.faces, self_intersection=False)
     assert topo["watertight"] and topo["pieces"] == 1  # still closed for the planner and the GP
 
