@@ -19,14 +19,19 @@ from hullplanner_app.core.project import Project
 from hullplanner_app.core.workflow import COMPONENT_PREFIX, FINAL_MESH
 
 
-def export_cloud(project: Project, path) -> dict:
-    """Write the project's kept points (after cleaning and alignment) to ``path``."""
+def _target(path, extensions, what: str) -> tuple[Path, str]:
+    """``path`` and its extension, refused unless it is one of ``extensions`` and writable."""
     path = Path(path)
     ext = path.suffix.lower()
-    if ext not in CLOUD_WRITE_EXTENSIONS:
-        raise InputError(f"cannot be written: the cloud is written as {', '.join(CLOUD_WRITE_EXTENSIONS)}, "
-                         f"not '{ext or 'no extension'}'", path)
+    if ext not in extensions:
+        raise InputError(f"cannot be written: {what} {', '.join(extensions)}, not '{ext or 'no extension'}'", path)
     check_writable(path)
+    return path, ext
+
+
+def export_cloud(project: Project, path) -> dict:
+    """Write the project's kept points (after cleaning and alignment) to ``path``."""
+    path, ext = _target(path, CLOUD_WRITE_EXTENSIONS, "the cloud is written as")
     cloud = project.kept_cloud()
     if cloud is None:
         raise InputError("the project holds no point cloud to export")
@@ -67,12 +72,7 @@ def _names(project: Project) -> str:
 
 def export_mesh(mesh: TriangleMesh, path) -> dict:
     """Write one mesh as .ply, .obj or .stl."""
-    path = Path(path)
-    ext = path.suffix.lower()
-    if ext not in MESH_WRITE_EXTENSIONS:
-        raise InputError(f"cannot be written: meshes are written as {', '.join(MESH_WRITE_EXTENSIONS)}, "
-                         f"not '{ext or 'no extension'}'", path)
-    check_writable(path)
+    path, ext = _target(path, MESH_WRITE_EXTENSIONS, "meshes are written as")
     write_mesh(path, mesh)
     return {"out": str(path), "format": ext[1:], "vertices": len(mesh.vertices), "triangles": mesh.n_triangles}
 
