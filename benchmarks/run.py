@@ -10,7 +10,7 @@ and rewrites the part of README.md between the ``benchmarks:begin`` and
 is the output of the current code, and a benchmark left out of a run (``--only``)
 keeps its last output with the commit that made it.
 
-    .venv/bin/python benchmarks/run.py [--quick] [--only NAME,...] [--render-only]
+    .venv/bin/python benchmarks/run.py [--quick] [--only NAME,...] [--pass NAME=ARGS] [--render-only]
 
 ``make benchmark`` runs them all at their full settings, which takes a long time on two
 cores (tens of minutes); ``--quick`` passes ``--quick`` to every benchmark that has it.
@@ -23,6 +23,7 @@ import datetime as dt
 import json
 import os
 import re
+import shlex
 import subprocess
 import sys
 import time
@@ -57,11 +58,12 @@ def _commit() -> str:
         return "unknown"
 
 
-def run_one(name: str, script: Path, quick: bool) -> dict:
+def run_one(name: str, script: Path, quick: bool, extra: list[str] = ()) -> dict:
     """Run one benchmark; return its record (also written to runs/<name>.json)."""
     args = [sys.executable, str(script)]
     if quick and "--quick" in script.read_text(encoding="utf-8"):
         args.append("--quick")
+    args += list(extra)
     env = dict(os.environ, OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"),
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     load_before = os.getloadavg()[0]
@@ -120,11 +122,17 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="pass --quick to the benchmarks that have it")
     parser.add_argument("--only", default="", help="comma-separated names (e.g. import,fidelity); the others keep "
                                                    "their last output")
+    parser.add_argument("--pass", dest="passed", action="append", default=[], metavar="NAME=ARGS",
+                        help="extra arguments for one benchmark, e.g. --pass 'fidelity=--only cad-stern'")
     parser.add_argument("--render-only", action="store_true", help="rewrite the README from the stored outputs")
     args = parser.parse_args()
+    extra: dict[str, list[str]] = {}
+    for item in args.passed:
+        name, _, rest = item.partition("=")
+        extra[name] = shlex.split(rest)
     scripts = benchmarks()
     only = [n for n in args.only.split(",") if n]
-    unknown = sorted(set(only) - set(scripts))
+    unknown = sorted((set(only) | set(extra)) - set(scripts))
     if unknown:
         print(f"benchmarks/run.py: no benchmark named {', '.join(unknown)} (have: {', '.join(scripts)})",
               file=sys.stderr)
@@ -133,7 +141,7 @@ def main() -> int:
     if not args.render_only:
         for name in only or list(scripts):
             print(f"== {name}", flush=True)
-            record = run_one(name, scripts[name], args.quick)
+            record = run_one(name, scripts[name], args.quick, extra.get(name, []))
             print(record["output"])
             print(f"   {record['seconds']:g} s, exit {record['exit_code']}", flush=True)
             if record["exit_code"]:
