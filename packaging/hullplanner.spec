@@ -37,6 +37,9 @@ datas += copy_metadata("hullplanner")
 hiddenimports = collect_submodules("hullplanner_app")
 hiddenimports += collect_submodules("ompl")
 hiddenimports += ["open3d.pybind", "pymatching._cpp_pymatching"]
+# real data in (issue 13): rosbags finds its message stores and storage plugins by
+# module name, laspy loads its LAZ back end (lazrs) only when a .laz is read
+hiddenimports += collect_submodules("rosbags") + ["lazrs", "pye57", "laspy.compression"]
 hiddenimports += ["vtkmodules.qt.QVTKRenderWindowInteractor", "vtkmodules.util.numpy_support"]
 
 excludes = [
