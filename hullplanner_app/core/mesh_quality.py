@@ -31,11 +31,16 @@ def to_open3d(mesh: TriangleMesh) -> o3d.geometry.TriangleMesh:
                                      o3d.utility.Vector3iVector(mesh.faces.astype(np.int32)))
 
 
-def raycasting_scene(mesh: TriangleMesh) -> o3d.t.geometry.RaycastingScene:
+def triangle_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """open3d's ray casting and distance scene over these triangles (e.g. some faces of a mesh)."""
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
+                        o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
     return scene
+
+
+def raycasting_scene(mesh: TriangleMesh) -> o3d.t.geometry.RaycastingScene:
+    return triangle_scene(mesh.vertices, mesh.faces)
 
 
 def distance_to(mesh: TriangleMesh, points: np.ndarray, scene=None) -> np.ndarray:

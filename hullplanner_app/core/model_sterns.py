@@ -24,7 +24,7 @@ import numpy as np
 
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.stern import (HULL, PROPELLER, RUDDER, SHAFT, SternParams, _propeller_blade,
-                                        _resample_open, _revolve, _rudder, _smoothstep)
+                                        _resample_open, _revolve, _rudder, _smoothstep, section_curves)
 
 # the real stern of issue 14: about 5.5 x 7.4 x 2.7 m, a four-blade propeller
 OPEN_STERN = SternParams(
@@ -81,17 +81,8 @@ def _open_hull(p: SternParams, skeg_end: float, n_stations: int, n_ring: int) ->
     x_fin = 1.8 * p.keel_half_width
     rings = []
     for k in range(n_stations):
-        e, b = exponent[k], half_b[k]
-        t = np.linspace(0.0, np.pi / 2, 4000)
-        xs = b * np.cos(t) ** (2 / e)
-        zs = -bottom[k] * np.sin(t) ** (2 / e)
-        keep = xs >= x_fin
-        side = np.stack([xs[keep], np.full(keep.sum(), ys[k]), zs[keep]], -1)
-        xf = np.linspace(x_fin, -x_fin, 1200)
-        zf = (-bottom[k] * np.clip(1 - np.abs(xf / b) ** e, 0, 1) ** (1 / e)
-              - fin_depth[k] * np.exp(-(xf / p.keel_half_width) ** 8))
-        fin = np.stack([xf, np.full_like(xf, ys[k]), zf], -1)
-        port = side[::-1] * np.array([-1.0, 1.0, 1.0])
+        side, fin, port = section_curves(ys[k], half_b[k], exponent[k], bottom[k], fin_depth[k], x_fin,
+                                         p.keel_half_width)
         rings.append(np.vstack([_resample_open(side, n_side + 1)[:-1], _resample_open(fin, n_fin + 1)[:-1],
                                 _resample_open(port, n_side + 1)]))
     rings = np.array(rings)  # (S, M, 3), open curves, ends on the waterline
@@ -125,8 +116,9 @@ def _hull_bottom_z(hull: TriangleMesh, x: float, y: float) -> float:
     """Height of the hull's underside above (x, y): where a ray going up meets it."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(hull.vertices.astype(np.float32)), o3d.core.Tensor(hull.faces.astype(np.uint32)))
+    from hullplanner_app.core.mesh_quality import raycasting_scene
+
+    scene = raycasting_scene(hull)
     ray = o3d.core.Tensor(np.array([[x, y, -50.0, 0.0, 0.0, 1.0]], np.float32))
     return -50.0 + float(scene.cast_rays(ray)["t_hit"].numpy()[0])
 

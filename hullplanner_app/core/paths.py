@@ -29,7 +29,6 @@ OMPL's termination condition.
 from __future__ import annotations
 
 import math
-import time
 from typing import Callable
 
 import numpy as np
@@ -74,12 +73,6 @@ def _cancel_test(cancel) -> Callable[[], bool]:
     if callable(cancel):
         return lambda: bool(cancel())
     raise TypeError("cancel must be None, a callable or an Event")
-
-
-def _scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
-    from hullplanner_app.core.solids import scene_of
-
-    return scene_of(vertices, faces)
 
 
 class ClearanceChecker:

@@ -683,10 +683,9 @@ def _check_hull(hull: str | None, sonar_xyz: np.ndarray, path) -> None:
     import open3d as o3d
 
     from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.mesh_quality import raycasting_scene
 
-    mesh = read_mesh(hull)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    scene = raycasting_scene(read_mesh(hull))
     inside = scene.compute_occupancy(o3d.core.Tensor(sonar_xyz.astype(np.float32))).numpy() > 0
     if inside.any():
         raise InputError(f"puts the sonar inside the hull {hull} at {int(inside.sum())} of {len(inside)} pings; "

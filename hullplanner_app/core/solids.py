@@ -38,6 +38,8 @@ import open3d as o3d
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from hullplanner_app.core.mesh_quality import triangle_scene
+
 FLAT_RATIO = 0.01
 
 
@@ -193,13 +195,6 @@ def _disjoint_groups(vertices: np.ndarray, solids: list[np.ndarray]) -> list[lis
     return groups
 
 
-def scene_of(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(vertices, np.float32)),
-                        o3d.core.Tensor(np.ascontiguousarray(faces, np.uint32)))
-    return scene
-
-
 class Solids:
     """Inside tests and the obstacle surface (mesh plus caps) of a mesh.
 
@@ -214,8 +209,8 @@ class Solids:
         faces = np.asarray(faces, np.int64).reshape(-1, 3)
         self.vertices, solids, cap_faces, self.info = solid_pieces(vertices, faces)
         self.n_cap_faces = len(cap_faces)
-        self.obstacle = scene_of(self.vertices, np.vstack([faces, cap_faces]) if len(cap_faces) else faces)
-        self._scenes = [scene_of(self.vertices, np.vstack(g)) for g in _disjoint_groups(self.vertices, solids)]
+        self.obstacle = triangle_scene(self.vertices, np.vstack([faces, cap_faces]) if len(cap_faces) else faces)
+        self._scenes = [triangle_scene(self.vertices, np.vstack(g)) for g in _disjoint_groups(self.vertices, solids)]
 
     def inside(self, points) -> np.ndarray:
         p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3), np.float32)

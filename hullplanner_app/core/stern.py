@@ -115,6 +115,25 @@ def _resample_open(line: np.ndarray, m: int) -> np.ndarray:
     return np.stack([np.interp(u, t, line[:, k]) for k in range(3)], -1)
 
 
+def section_curves(y: float, half_breadth: float, exponent: float, bottom: float, fin_depth: float, x_fin: float,
+                   keel_half_width: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One hull section at station ``y`` as three open curves (metres): the starboard
+    side from the waterline down the superellipse to the keel bar, the keel or skeg
+    bar across the centreline, and the port side mirrored from starboard."""
+    t = np.linspace(0.0, np.pi / 2, 4000)
+    xs = half_breadth * np.cos(t) ** (2 / exponent)
+    zs = -bottom * np.sin(t) ** (2 / exponent)
+    keep = xs >= x_fin
+    xs, zs = xs[keep], zs[keep]
+    side = np.stack([xs, np.full_like(xs, y), zs], -1)  # starboard, waterline down
+    xf = np.linspace(x_fin, -x_fin, 1200)
+    zf = (-bottom * np.clip(1 - np.abs(xf / half_breadth) ** exponent, 0, 1) ** (1 / exponent)
+          - fin_depth * np.exp(-(xf / keel_half_width) ** 8))
+    fin = np.stack([xf, np.full_like(xf, y), zf], -1)
+    port = side[::-1] * np.array([-1.0, 1.0, 1.0])
+    return side, fin, port
+
+
 def _hull(p: SternParams, y0: float, skeg_end: float, n_stations: int, n_ring: int) -> TriangleMesh:
     """Hull afterbody: superellipse sections with a rounded bilge, a keel bar that
     deepens into a centreline skeg forward of the propeller, a deck at the waterline."""
@@ -137,17 +156,8 @@ def _hull(p: SternParams, y0: float, skeg_end: float, n_stations: int, n_ring: i
     x_fin = 1.8 * p.keel_half_width
     rings = []
     for k in range(n_stations):
-        e, b = exponent[k], half_b[k]
-        t = np.linspace(0.0, np.pi / 2, 4000)
-        xs = b * np.cos(t) ** (2 / e)
-        zs = -bottom[k] * np.sin(t) ** (2 / e)
-        keep = xs >= x_fin
-        xs, zs = xs[keep], zs[keep]
-        side = np.stack([xs, np.full_like(xs, ys[k]), zs], -1)  # starboard, waterline down
-        xf = np.linspace(x_fin, -x_fin, 1200)
-        zf = -bottom[k] * np.clip(1 - np.abs(xf / b) ** e, 0, 1) ** (1 / e) - fin_depth[k] * np.exp(-(xf / p.keel_half_width) ** 8)
-        fin = np.stack([xf, np.full_like(xf, ys[k]), zf], -1)
-        port = side[::-1] * np.array([-1.0, 1.0, 1.0])
+        b = half_b[k]
+        side, fin, port = section_curves(ys[k], b, exponent[k], bottom[k], fin_depth[k], x_fin, p.keel_half_width)
         deck_x = np.linspace(-b, b, 200)
         deck = np.stack([deck_x, np.full_like(deck_x, ys[k]), np.zeros_like(deck_x)], -1)
         rings.append(np.vstack([
