@@ -19,10 +19,10 @@ import argparse
 import json
 import math
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of
 
 from hullplanner_app.core.export import read_csv, read_qgc_plan, read_qgc_wpl, route, write_csv, write_qgc_plan, \
     write_qgc_wpl
@@ -54,31 +54,22 @@ def synthetic_tour(mesh, n: int, seed: int) -> tuple[Tour, np.ndarray]:
     return Tour(st, np.arange(n), legs, lengths), np.arctan2(centre[1] - st[:, 1], centre[0] - st[:, 0])
 
 
-def timed(fn, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
 def run(preset: str, n: int, folder: Path, repeats: int) -> dict:
     mesh = build_stern(preset)
     tour, headings = synthetic_tour(mesh, n, seed=n)
     mission = Mission.from_tour(tour, headings, origin=ORIGIN, planner_rule="benchmark")
     f = folder / f"{preset}_{n}"
     row = {"preset": preset, "stations": n, "waypoints": len(route(mission)), "mesh_triangles": len(mesh.faces)}
-    row["baseline_write_tour_s"] = timed(lambda: write_tour(f.with_suffix(".tour.json"), tour), repeats)
-    row["hauv_write_s"] = timed(lambda: mission.write(f.with_suffix(".json")), repeats)
-    row["hauv_read_s"] = timed(lambda: Mission.read(f.with_suffix(".json")), repeats)
-    row["wpl_write_s"] = timed(lambda: write_qgc_wpl(mission, f.with_suffix(".waypoints")), repeats)
-    row["wpl_read_s"] = timed(lambda: read_qgc_wpl(f.with_suffix(".waypoints")), repeats)
-    row["plan_write_s"] = timed(lambda: write_qgc_plan(mission, f.with_suffix(".plan")), repeats)
-    row["plan_read_s"] = timed(lambda: read_qgc_plan(f.with_suffix(".plan")), repeats)
-    row["csv_write_s"] = timed(lambda: write_csv(mission, f.with_suffix(".csv")), repeats)
-    row["csv_read_s"] = timed(lambda: read_csv(f.with_suffix(".csv")), repeats)
-    row["html_s"] = timed(lambda: write_report(mission, f.with_suffix(".html"), mesh=mesh), 1)
+    row["baseline_write_tour_s"] = best_of(lambda: write_tour(f.with_suffix(".tour.json"), tour), repeats)
+    row["hauv_write_s"] = best_of(lambda: mission.write(f.with_suffix(".json")), repeats)
+    row["hauv_read_s"] = best_of(lambda: Mission.read(f.with_suffix(".json")), repeats)
+    row["wpl_write_s"] = best_of(lambda: write_qgc_wpl(mission, f.with_suffix(".waypoints")), repeats)
+    row["wpl_read_s"] = best_of(lambda: read_qgc_wpl(f.with_suffix(".waypoints")), repeats)
+    row["plan_write_s"] = best_of(lambda: write_qgc_plan(mission, f.with_suffix(".plan")), repeats)
+    row["plan_read_s"] = best_of(lambda: read_qgc_plan(f.with_suffix(".plan")), repeats)
+    row["csv_write_s"] = best_of(lambda: write_csv(mission, f.with_suffix(".csv")), repeats)
+    row["csv_read_s"] = best_of(lambda: read_csv(f.with_suffix(".csv")), repeats)
+    row["html_s"] = best_of(lambda: write_report(mission, f.with_suffix(".html"), mesh=mesh), 1)
     row["html_kb"] = round(f.with_suffix(".html").stat().st_size / 1024, 1)
     _, items = read_qgc_wpl(f.with_suffix(".waypoints"))
     back = ORIGIN.geodetic_to_hull([[i.params[4], i.params[5], -i.params[6]] for i in items])

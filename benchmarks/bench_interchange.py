@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of
 
 from hullplanner_app.core.fileio import read_cloud, write_cloud
 from hullplanner_app.core.geometry import PointCloud
@@ -46,15 +45,6 @@ def write_e57(path: Path, cloud: PointCloud) -> None:
                         "intensity": cloud.attributes["intensity"].astype(float)},
                        rotation=np.array([1.0, 0, 0, 0]), translation=scanner)
     e57.close()
-
-
-def best_of(fn, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main(argv=None) -> int:
