@@ -640,6 +640,7 @@ def cmd_mesh(args) -> dict:
             write_mesh(args.components_out / f"{name.replace(' ', '_')}.ply", mesh)
     figures = dict(report["final"])
     figures["components"] = report["components"]
+    figures["stage_seconds"] = report["timings"]
     figures["seconds"] = round(time.perf_counter() - started, 2)
     figures["out"] = str(args.out)
     if not args.json:

@@ -32,6 +32,7 @@ run ``reconstruct`` in a spawned worker process.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, dataclass, field, fields
 from typing import Callable
 
@@ -497,13 +498,14 @@ def sample_oriented(mesh: TriangleMesh, spacing_m: float, seed: int = 0, max_poi
     return pts, nrm
 
 
-def _largest_piece(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
-    clusters, counts, _ = mesh.cluster_connected_triangles()
-    clusters, counts = np.asarray(clusters), np.asarray(counts)
-    if len(counts) > 1:
-        mesh.remove_triangles_by_mask(clusters != int(np.argmax(counts)))
-        mesh.remove_unreferenced_vertices()
-    return mesh
+def _largest_piece(mesh: TriangleMesh) -> TriangleMesh:
+    """The piece (faces joined across edges) with the most faces."""
+    from hullplanner_app.core.mesh_quality import face_pieces
+
+    labels, n = face_pieces(mesh.faces)
+    if n <= 1:
+        return mesh
+    return _keep_faces(mesh, labels == int(np.argmax(np.bincount(labels))))
 
 
 def _clean(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
@@ -715,7 +717,7 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
     each small hole left with a fan about its centroid (wound to match its
     neighbours). The result's ``face_attributes['filled']`` marks the fan faces
     (invented surface: see ORIGIN_HOLE)."""
-    from hullplanner_app.core.mesh_quality import mesh_topology, self_intersections
+    from hullplanner_app.core.mesh_quality import face_pieces, mesh_topology, self_intersections
 
     vertices, faces = mesh.vertices, mesh.faces
     filled = np.asarray(mesh.face_attributes.get("filled", np.zeros(len(faces), bool)), bool)
@@ -743,9 +745,8 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
             faces, filled = faces[~drop], filled[~drop]
         if not len(faces):
             break
-        clusters, counts, _ = _to_o3d(TriangleMesh(vertices, faces)).cluster_connected_triangles()
-        clusters = np.asarray(clusters)
-        keep = clusters == int(np.argmax(np.asarray(counts)))
+        clusters, _ = face_pieces(faces)
+        keep = clusters == int(np.argmax(np.bincount(clusters)))
         piece = _keep_faces(TriangleMesh(vertices, faces), keep)
         vertices, faces, filled = piece.vertices, piece.faces, filled[keep]
         loops, _ = _boundary_loops(faces)
@@ -773,9 +774,10 @@ def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np
 
 def _pieces(mesh: TriangleMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Piece of each face, area and signed volume (x6) of each piece."""
-    o3m = _to_o3d(mesh)
-    clusters, _, areas = o3m.cluster_connected_triangles()
-    clusters, areas = np.asarray(clusters), np.asarray(areas)
+    from hullplanner_app.core.mesh_quality import face_pieces
+
+    clusters, n = face_pieces(mesh.faces)
+    areas = np.bincount(clusters, weights=mesh.face_areas(), minlength=n)
     tri = mesh.vertices[mesh.faces]
     vol = np.bincount(clusters, weights=np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])),
                       minlength=len(areas))
@@ -1008,7 +1010,8 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     pts, nrm = np.vstack(pts), np.vstack(nrm)
     step(0.05, "closing the survey's openings")
     behind = settings.cap_behind_m if settings.closing == "data" else 0.0
-    cap_p, cap_n, inside, _ = box_caps(pts, nrm, box, cell_m=2 * cell, seed=seed, behind_m=behind)
+    cap_cell = max(2 * cell, min(CAP_CELLS * cell, 0.01 * float(np.max(box[1] - box[0]))))
+    cap_p, cap_n, inside, _ = box_caps(pts, nrm, box, cell_m=cap_cell, seed=seed, behind_m=behind)
     n_data = int(inside.sum())
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
     kinds = np.r_[np.full(n_data, ORIGIN_DATA, np.int8), np.full(len(cap_p), ORIGIN_CAP, np.int8)]
@@ -1035,21 +1038,23 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     _, areas, vol = _pieces(mesh)
     lost = (np.arange(len(areas)) != np.argmax(areas)) & (vol > 0)  # inward pieces are bubbles inside
     timings["dropped_area_m2"] = round(float(areas[lost].sum()), 4)
-    m = _clean(_largest_piece(_to_o3d(mesh)))
-    final = repair_manifold(_from_o3d(m))
-    origin = face_origin(final, pts, kinds, far_m=max(0.05, 4 * cell), points=labelled_points,
+    piece = _largest_piece(_from_o3d(_clean(_to_o3d(mesh))))
+    origin = face_origin(piece, pts, kinds, far_m=max(0.05, 4 * cell), points=labelled_points,
                          reach_m=settings.data_reach_m)
-    timings["repair_s"] = time.perf_counter() - clock
+    final = None
     if settings.triangles_per_point is not None and labelled_points is not None:
-        step(0.9, "simplifying the final mesh")
-        clock = time.perf_counter()
-        area = float(final.face_areas().sum())
+        # decimate first, then repair the small mesh (each attempt is repaired and checked): the
+        # repair of the full Poisson mesh (~2 triangles per point) costs seconds for the same result
+        step(0.85, "simplifying the final mesh")
+        area = float(piece.face_areas().sum())
         target = max(settings.triangles_per_point * len(labelled_points), settings.min_triangles_per_m2 * area, 1000)
-        before = final
-        final, timings["simplification"] = simplify_to_budget(final, int(target), retry=settings.closing == "data")
-        if final is not before:
-            origin = _transfer_origin(final, before, origin)
-        timings["simplify_s"] = time.perf_counter() - clock
+        simple, timings["simplification"] = simplify_to_budget(piece, int(target), retry=settings.closing == "data")
+        if simple is not piece:
+            final, origin = simple, _transfer_origin(simple, piece, origin)
+    if final is None:  # no budget, or no simplification stayed closed: repair the full mesh
+        final = repair_manifold(piece)
+        origin = _transfer_origin(final, piece, origin)
+    timings["repair_and_simplify_s"] = time.perf_counter() - clock
     clock = time.perf_counter()
     if settings.subdivide_edge_m is not None:
         before = final
@@ -1067,20 +1072,44 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     return final
 
 
+# The box caps (and the coarse Poisson that finds the openings) are sampled on a grid of this many
+# final cells (8 x 7 mm = 5.6 cm on a 7 m stern), but no coarser than 1 % of the data's extent (a small
+# part keeps the earlier 2 cells): a flat cap needs no finer samples, and its samples were two thirds
+# of the final Poisson's. Measured against 2 cells (the earlier grid), CAD-like open
+# stern, truth components: final samples 122k -> 38k, meshing 136 -> 64 s on a busy machine, truth->mesh
+# 2.62/7.40 -> 2.33/6.52 cm, mesh->truth 2.15/6.25 -> 2.16/6.36 cm, shaft recovered 80 -> 90 %.
+CAP_CELLS = 8
+def _label_component(mesh: TriangleMesh, cid: int, name: str, on_component) -> None:
+    mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
+    mesh.component_names = {cid: name}
+    if on_component is not None:
+        on_component(name, mesh)
+
+
+def _timed_component(points, sensor, settings, name, keep_within_spacings, seed, neighbours):
+    import time
+
+    clock = time.perf_counter()
+    mesh = mesh_component(points, sensor, settings, name, keep_within_spacings, seed, neighbours)
+    return mesh, time.perf_counter() - clock
+
+
 def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarray, names: dict[int, str],
                 settings: MeshSettings | None = None,
                 progress: Callable[[float, str], None] | None = None,
                 cancel: Callable[[], bool] | None = None,
-                timings: dict | None = None) -> tuple[TriangleMesh, dict[str, TriangleMesh]]:
-    """The final closed mesh and the mesh of each component.
+                timings: dict | None = None,
+                on_component: Callable[[str, TriangleMesh], None] | None = None,
+                ) -> tuple[TriangleMesh, dict[str, TriangleMesh]]:
+    """The final closed mesh and the mesh of each component (the one meshing path
+    of the GUI, the CLI, the tests and the benchmarks).
 
     ``labels`` gives each point's component id (-1: ignored); ``names`` maps ids to
     names (settings are looked up by name). ``progress(fraction, message)`` is told
     what runs; ``cancel()`` is asked between steps and a True raises ``Cancelled``.
-    ``timings``, when given, is filled with seconds per stage.
+    ``timings``, when given, is filled with seconds per stage. ``on_component(name,
+    mesh)`` gets each component mesh as soon as it is made (the GUI draws it).
     """
-    import time
-
     timings = {} if timings is None else timings
     settings = settings or MeshSettings()
     points = np.asarray(points, np.float64).reshape(-1, 3)
@@ -1111,19 +1140,24 @@ def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     work = {cid: counts[cid] * settings.settings_for(name_of(cid)).subsample for cid in ids}
     total = sum(work.values())
     done = 0.0
-    component_meshes: dict[str, TriangleMesh] = {}
+    jobs = {}
     for cid in ids:
-        name = name_of(cid)
-        step(0.5 * done / total, f"meshing {name}")
-        clock = time.perf_counter()
         sel = labels == cid
-        mesh = mesh_component(points[sel], None if sensor is None else sensor[sel], settings.settings_for(name), name,
-                              neighbours=points[(labels != cid) & (labels != -1)])
-        mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
-        mesh.component_names = {cid: name}
-        component_meshes[name] = mesh
-        timings[f"component_{name}_s"] = time.perf_counter() - clock
+        jobs[cid] = (points[sel], None if sensor is None else sensor[sel], settings.settings_for(name_of(cid)),
+                     name_of(cid), 3.0, 0, points[(labels != cid) & (labels != -1)])
+    component_meshes: dict[str, TriangleMesh] = {}
+    clock = time.perf_counter()
+    results = {}
+    for cid in ids:
+        step(0.5 * done / total, f"meshing {name_of(cid)}")
+        results[cid] = _timed_component(*jobs[cid])
         done += work[cid]
+        _label_component(results[cid][0], cid, name_of(cid), on_component)
+    timings["components_s"] = time.perf_counter() - clock
+    for cid in ids:  # in id order, whatever order they finished in
+        mesh, seconds = results[cid]
+        component_meshes[name_of(cid)] = mesh
+        timings[f"component_{name_of(cid)}_s"] = seconds
     step(0.5, "merging the components into one closed mesh")
     keep = labels != -1
     final = merge_and_close(component_meshes, settings, points[keep], labels[keep],

@@ -123,33 +123,25 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     with ``invented_area_m2`` and ``simplification``) and ``components`` (topology
     of each component mesh).
     """
-    from hullplanner_app.core.meshing import MeshSettings, check_component_sizes, merge_and_close, mesh_component
+    from hullplanner_app.core.meshing import MeshSettings, reconstruct
     from hullplanner_app.core.mesh_quality import mesh_quality
 
     settings = MeshSettings.from_dict(settings)
     if sensor is None:
         raise InputError("the cloud has no sensor positions, so normals cannot be oriented towards the sonar")
-    ids = [int(i) for i in np.unique(labels) if i >= 0]
-    if not ids:
+    if not np.any(np.asarray(labels) >= 0):
         raise InputError("no kept point belongs to a component; label some first (or use the automatic partition)")
-    check_component_sizes(labels, names, settings, points=points)
-    steps = len(ids) + 2
-    meshes: dict[str, TriangleMesh] = {}
-    for k, cid in enumerate(ids):
-        name = names.get(cid, f"component {cid}")
-        emit("progress", k / steps, f"Meshing {name}")
-        sel = labels == cid
-        mesh = mesh_component(points[sel], sensor[sel], settings.settings_for(name), name)
-        meshes[name] = mesh
-        emit("component", name, mesh)
-    emit("progress", len(ids) / steps, "Closing the final mesh")
-    name_of = {cid: names.get(cid, f"component {cid}") for cid in ids}
     timings: dict = {}
-    final = merge_and_close(meshes, settings, points, labels, name_of, timings=timings)
-    emit("progress", (len(ids) + 1) / steps, "Scoring the meshes")
+    keep = np.asarray(labels) >= 0
+    final, meshes = reconstruct(points[keep], sensor[keep], np.asarray(labels)[keep], names, settings,
+                                progress=lambda f, m: emit("progress", 0.95 * f, m), timings=timings,
+                                on_component=lambda name, mesh: emit("component", name, mesh))
+    emit("progress", 0.95, "Scoring the meshes")
     report = {"final": mesh_quality(final, truth, points if truth is not None else None),
               "components": {n: mesh_quality(m) for n, m in meshes.items()}}
     if "simplification" in timings:  # reached the triangle budget, or why not
         report["final"]["simplification"] = timings["simplification"]
+    report["timings"] = {k: round(v, 3) if isinstance(v, float) else v for k, v in timings.items()
+                         if k != "simplification"}
     emit("progress", 1.0, "Done")
     return final, meshes, report

@@ -286,7 +286,7 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
     # simplified to about the published density (0.2 triangles per cleaned point, but at least
     # 250 per square metre for this sparse survey), still closed
     target = max(0.2 * len(points), 250 * final.face_areas().sum())
-    assert "simplify_s" in timings and final.n_triangles <= 1.05 * target
+    assert timings["simplification"]["reached"] and final.n_triangles <= 1.05 * target
 
 
 def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
