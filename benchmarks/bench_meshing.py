@@ -8,13 +8,22 @@ run: one Poisson over all the points at once, without components (what the metho
 says loses thin parts). A diagnostic row meshes a Nantucket survey flown without
 navigation drift, to show how much of the error is the drift's.
 
-    .venv/bin/python benchmarks/bench_meshing.py [--quick] [--no-diagnostic]
+First row, the user's path: the README's own commands on the bundled sample survey,
+`hullplanner clean resources/sample_survey` then `hullplanner mesh` with its defaults
+(automatic components), each timed as a separate process the way a user runs it, with
+one Poisson over all the cleaned points in the same run as the baseline. For the
+presets, ``end_to_end_s`` of the automatic row is align + partition + mesh.
+
+    .venv/bin/python benchmarks/bench_meshing.py [--quick] [--only sample|nantucket|curtiss]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -87,6 +96,7 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
         partition_s = time.perf_counter() - started
         hullplanner(points, auto_labels.astype(np.int32), dict(auto_names), "aligned, auto components (automatic pipeline)",
                     {"align_s": round(align_s, 2), "partition_s": round(partition_s, 2)})
+        rows[-1]["end_to_end_s"] = round(align_s + partition_s + rows[-1]["mesh_s"], 2)
     if baseline:
         # one Poisson over everything, default sub-sampling, at the final depth
         depth = final_depth_for(points, settings)
@@ -100,8 +110,46 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
     return rows
 
 
+SAMPLE = Path(__file__).resolve().parent.parent / "resources" / "sample_survey"
+
+
+def _cli(*args: str) -> tuple[dict, float]:
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "hullplanner_app", *args, "--json"], capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout), time.perf_counter() - started
+
+
+def run_sample() -> list[dict]:
+    """The bundled sample as a user meshes it: `clean`, then `mesh` (defaults)."""
+    from hullplanner_app.core.fileio import read_cloud, read_mesh
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cleaned = Path(tmp) / "clean.ply"
+        clean, clean_s = _cli("clean", str(SAMPLE), "-o", str(cleaned))
+        mesh, mesh_s = _cli("mesh", str(cleaned), "-o", str(Path(tmp) / "mesh.ply"), "--ground-truth",
+                            str(SAMPLE / "ground_truth.ply"))
+        cloud = read_cloud(cleaned)
+    truth = read_mesh(SAMPLE / "ground_truth.ply")
+    rows = [{"preset": "sample", "method": "the user's path: clean + mesh (CLI, automatic components)",
+             "points": clean.get("points"), "cleaned_points": int(len(cloud)), "clean_s": round(clean_s, 2),
+             "mesh_s": round(mesh_s, 2), "end_to_end_s": round(clean_s + mesh_s, 2),
+             "stages_s": mesh.get("stage_seconds", {}),
+             **{k: v for k, v in mesh.items() if k not in ("components", "stage_seconds", "out", "seconds")}}]
+    settings = MeshSettings()
+    depth = final_depth_for(cloud.points, settings)
+    started = time.perf_counter()
+    base = mesh_component(cloud.points, cloud.attributes["sensor"], ComponentSettings(depth=min(depth, 11)), "all points")
+    rows.append({"preset": "sample", "method": f"one Poisson over all points (baseline, depth {min(depth, 11)})",
+                 "cleaned_points": int(len(cloud)), "mesh_s": round(time.perf_counter() - started, 2),
+                 **_score(base, truth, cloud.points)})
+    return rows
+
+
 def run(quick: bool = False, only: str | None = None) -> list[dict]:
     rows = []
+    if only in (None, "sample"):
+        rows += run_sample()
     if only in (None, "nantucket"):
         rows += run_preset("nantucket", 21, quick)
     if only in (None, "curtiss"):
@@ -121,7 +169,7 @@ def run(quick: bool = False, only: str | None = None) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a third of the frames (a smoke run)")
-    parser.add_argument("--only", choices=["nantucket", "curtiss"], help="one preset only")
+    parser.add_argument("--only", choices=["sample", "nantucket", "curtiss"], help="one row group only")
     args = parser.parse_args()
     rows = run(args.quick, args.only)
     print(f"{'preset':12} {'method':52} {'tris':>9} {'wt':>3} {'mf':>3} {'pcs':>4} {'mean':>6} {'p95':>6} "
@@ -133,8 +181,12 @@ def main() -> None:
               + " ".join(f"{(rec.get(k) or 0):5.3f}" for k in ("hull", "shaft", "propeller", "rudder"))
               + f" {r['unscored_area_m2']:7.1f} {r['mesh_s']:6.1f}")
     for r in rows:
+        if "end_to_end_s" in r:
+            print(f"{r['preset']}, {r['method']}: end to end {r['end_to_end_s']} s")
+    for r in rows:
         if "stages_s" in r:
-            print(f"{r['preset']}: stages {r['stages_s']}, quality {r['quality_s']} s, simulate {r['simulate_s']} s")
+            print(f"{r['preset']}: stages {r['stages_s']}, quality {r.get('quality_s', '-')} s, "
+                  f"simulate {r.get('simulate_s', '-')} s")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     (out / f"meshing{'-' + args.only if args.only else ''}.json").write_text(json.dumps(rows, indent=2, default=str))

@@ -412,6 +412,22 @@ def sample_spacing(points: np.ndarray) -> float:
     return float(np.median(d[:, 1]))
 
 
+CELLS_PER_SPACING = 3  # a component's Poisson cell: no finer than a third of its sample spacing
+
+
+def component_depth(points: np.ndarray, spacing: float, depth: int) -> int:
+    """The Poisson depth of a component: ``depth`` (its settings), lowered until the
+    cells are no finer than a third of the sub-sampled points' spacing. Finer cells
+    fit the noise and cost time without detail (method.md: "the octree depth is
+    chosen to keep detail without fitting the noise"); a small part of a few dozen
+    sparse points, which auto partition makes, no longer costs a full-depth solve."""
+    if spacing <= 0:
+        return int(depth)
+    extent = 1.1 * float(np.ptp(points, axis=0).max())
+    supported = math.ceil(math.log2(max(extent * CELLS_PER_SPACING / spacing, 2.0)))
+    return int(max(4, min(int(depth), supported)))
+
+
 def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: ComponentSettings,
                    name: str = "component", keep_within_spacings: float = 3.0, seed: int = 0,
                    neighbours: np.ndarray | None = None, junction_m: float = 0.3) -> TriangleMesh:
@@ -419,7 +435,7 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
 
     Sub-sample evenly, estimate normals facing the sonar, optionally duplicate to
     the far side (by ``offset_m``, or three Poisson cells), Poisson at
-    ``settings.depth``, drop the lowest-density vertices away from the samples, then
+    ``component_depth`` (``settings.depth`` at most), drop the lowest-density vertices away from the samples, then
     the triangles farther than ``keep_within_spacings`` sample spacings (or Poisson
     cells, whichever is larger) from every input point. With ``neighbours`` (the
     points of the other components), surface within ``junction_m`` of them and of
@@ -437,14 +453,15 @@ def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: Comp
                          f"at {settings.subsample:g}; at least {MIN_SUBSAMPLED} are needed, so raise its "
                          f"sub-sampling fraction")
     normals = estimate_normals(p, s, settings.normal_neighbours)
-    cell = poisson_cell(p, settings.depth)
     spacing = sample_spacing(p)
+    depth = component_depth(p, spacing, settings.depth)
+    cell = poisson_cell(p, depth)
     reach = max(spacing, cell)
     if settings.duplicate_far_side:
         offset = settings.offset_m if settings.offset_m is not None else max(3.0 * cell, 0.5 * spacing)
         p, normals = duplicate_far_side(p, normals, offset)
         reach = max(reach, offset)  # the thin solid's rim rounds off about that far out
-    mesh = poisson(p, normals, settings.depth, 0.0, name, settings.samples_per_node)
+    mesh = poisson(p, normals, depth, 0.0, name, settings.samples_per_node)
     tree = kdtree(p)
     if settings.density_trim > 0:
         # low Poisson density far from the samples: bubbles. (The rims of thin parts
