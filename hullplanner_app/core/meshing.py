@@ -182,7 +182,7 @@ class MeshSettings:
     per_component: dict[str, ComponentSettings] = field(default_factory=default_per_component)
     final_depth: int = 10  # at least this; raised so that final cells are <= final_cell_m
     subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
-    min_points: int = 50  # components with fewer points are refused
+    min_points: int = 10  # components with fewer points are refused (the sub-sampling needs more: points_needed)
     final_cell_m: float | None = 0.01  # finest final Poisson cell (thin blades survive); None: final_depth
     # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
     # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
