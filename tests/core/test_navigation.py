@@ -28,11 +28,22 @@ def _surface(sim):
     return cloud.attributes["truth"] < 200
 
 
-def test_alignment_brings_points_back_to_the_hull(drifting_survey):
+@pytest.fixture(scope="module")
+def aligned(drifting_survey):
+    """The drifting survey aligned once, as drift_corrected_points (the Align step,
+    `clean`) aligns it: estimated on the surface points, applied to every point.
+    The alignment is the slow part, so the tests below share it."""
+    cloud, surface = drifting_survey.cloud, _surface(drifting_survey)
+    frame, sensor = cloud.attributes["frame"], cloud.attributes["sensor"]
+    correction = correct_drift(cloud.points[surface], frame[surface], sensor[surface], DriftSettings())
+    return correction.apply(cloud.points, frame, sensor), correction.figures, correction
+
+
+def test_alignment_brings_points_back_to_the_hull(drifting_survey, aligned):
     sim = drifting_survey
     surface = _surface(sim)
     cloud = sim.cloud
-    moved, figures = drift_corrected_points(cloud, surface, DriftSettings())
+    moved, figures, correction = aligned
     before = distance_to(sim.ground_truth, cloud.points[surface]).mean()
     after = distance_to(sim.ground_truth, moved[surface]).mean()
     assert after < 0.95 * before, (before, after, figures)
@@ -41,8 +52,7 @@ def test_alignment_brings_points_back_to_the_hull(drifting_survey):
     frames = np.unique(cloud.attributes["frame"][surface])
     survey = sim.survey
     true_shift = survey.true_pose[frames, :3] - survey.nav_pose[frames, :3]
-    correction = correct_drift(cloud.points[surface], cloud.attributes["frame"][surface],
-                               cloud.attributes["sensor"][surface], DriftSettings())
+    assert np.array_equal(correction.frames, frames)
     assert np.corrcoef(true_shift[:, 0], correction.shift_m[:, 0])[0, 1] > 0.5
 
 
@@ -64,11 +74,11 @@ def test_cancel_stops_the_alignment(drifting_survey):
         correct_drift(cloud.points, cloud.attributes["frame"], cloud.attributes["sensor"], cancel=lambda: True)
 
 
-def test_alignment_is_an_edit_that_undoes_and_survives_saving(drifting_survey, tmp_path):
+def test_alignment_is_an_edit_that_undoes_and_survives_saving(drifting_survey, aligned, tmp_path):
     project = Project("drift")
     project.set_cloud(PointCloud(drifting_survey.cloud.points.copy(), dict(drifting_survey.cloud.attributes)))
     original = project.cloud.points.copy()
-    moved, figures = drift_corrected_points(project.cloud, _surface(drifting_survey))
+    moved, figures, _ = aligned
     edit = project.replace_layer("points", moved, "align", ALIGN_LABEL, figures)
     assert edit is not None and edit.label == ALIGN_LABEL
     assert np.allclose(project.cloud.points, moved) and np.allclose(project.kept_cloud().points, moved)
