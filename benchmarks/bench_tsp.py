@@ -1,20 +1,20 @@
-"""Tour solver (method.md section 5) on TSPLIB instances with published optimal lengths.
+"""TSP solvers side by side on TSPLIB instances: fast-tsp against the own iterated local search.
 
-For each instance in benchmarks/tsplib/ and each seed: Christofides' length and gap, the
-final length and gap after the 2-opt + Or-opt + Or-3opt iterated local search, the
-seconds spent and the number of kicks. The time limit is 1.9 s so that the measured wall
-time stays within the 2 s target even when the process is descheduled during its last
-batch of kicks on a machine shared with other work (that has cost up to 0.08 s). Baseline in
-the same run: the nearest-neighbour tour from a random city (by the seed) improved by
-plain 2-opt (all pairs, first improvement, until no move helps), compiled with numba too
-so that only the method differs. The kernels are compiled before the first instance and
-that one-off time is reported separately. An instance meets the target when every seed
-is within 1 % of the optimum in at most 2 s of measured wall time.
+For each instance in benchmarks/tsplib/ (12, up to 442 cities), each budget (0.2 s, the
+target's, and 1.9 s, the default budget of the benchmark until now: the CLI's 2 s less a
+margin for descheduling) and each of three runs: the gap to the published optimum of
+* fast-tsp (PyPI fast-tsp, the default of ``solve_tsp`` with a time limit; no seed: every
+  run differs), with how many runs returned the same tour as the first;
+* the own search (core/tsp.py, ``method="ils"``, seeds 0, 1, 2), Christofides then
+  2-opt + Or-opt + Or-3opt with double-bridge kicks;
+* baseline in the same run: the nearest-neighbour tour from a random city improved by
+  plain 2-opt (all pairs, first improvement, until no move helps).
+The target (issue 15): mean gap <= 0.05 % in <= 0.2 s over the instances. The own
+search's one-off kernel compilation (numba) is done first and reported apart.
 
-    .venv/bin/python benchmarks/bench_tsp.py [--time-limit S] [--seeds N] [--only NAME,...]
+    .venv/bin/python benchmarks/bench_tsp.py [--quick] [--runs N] [--budgets S,S] [--only NAME,...]
 
-The machine's load average is recorded with the results, since the kicks per second
-(and so the gaps) depend on how much of the two cores the run gets.
+``--quick``: one run per solver at 0.2 s. Writes benchmarks/results/tsp.json.
 """
 
 from __future__ import annotations
@@ -31,9 +31,10 @@ import numpy as np
 from hullplanner_app.core.tsp import christofides, ensure_compiled, solve_tsp, tour_length, two_opt_nearest_neighbour
 from hullplanner_app.core.tsplib import read_tsplib
 
-TARGET_GAP_PCT = 1.0
-TARGET_SECONDS = 2.0
-TIME_LIMIT_S = 1.9
+TARGET_GAP_PCT = 0.05
+TARGET_SECONDS = 0.2
+BUDGETS_S = (0.2, 1.9)
+SOLVERS = ("fast-tsp", "ils")
 HERE = Path(__file__).parent
 
 
@@ -41,7 +42,7 @@ def _gap(length: float, optimal: int) -> float:
     return 100.0 * (length - optimal) / optimal
 
 
-def run(time_limit_s: float, seeds: int, only: set[str] | None) -> dict:
+def run(budgets, runs: int, only: set[str] | None) -> dict:
     compile_s = ensure_compiled()
     rows = []
     files = sorted(HERE.glob("tsplib/*.tsp"), key=lambda p: read_tsplib(p).dimension)
@@ -51,38 +52,37 @@ def run(time_limit_s: float, seeds: int, only: set[str] | None) -> dict:
             continue
         d = inst.distance_matrix()
         opt = inst.optimal_length
-        started = time.perf_counter()
-        first = christofides(d)
-        christofides_s = time.perf_counter() - started
-        first_len = tour_length(d, first)
-        for seed in range(seeds):
-            cpu0 = time.process_time()
-            tour = solve_tsp(d, time_limit_s=time_limit_s, seed=seed)
-            cpu_s = time.process_time() - cpu0
-            rng = np.random.default_rng(seed)
-            base = two_opt_nearest_neighbour(d, seed_city=int(rng.integers(inst.dimension)))
-            rows.append({
-                "instance": inst.name, "n": inst.dimension, "edge_weight_type": inst.edge_weight_type,
-                "seed": seed, "optimal": opt,
-                "christofides_length": first_len, "christofides_gap_pct": round(_gap(first_len, opt), 3),
-                "christofides_s": round(christofides_s, 4),
-                "length": tour.length, "gap_pct": round(_gap(tour.length, opt), 3),
-                "seconds": round(tour.seconds, 3), "cpu_seconds": round(cpu_s, 3), "kicks": tour.iterations,
-                "baseline_length": base.length, "baseline_gap_pct": round(_gap(base.length, opt), 3),
-                "baseline_s": round(base.seconds, 4),
-            })
+        first_len = tour_length(d, christofides(d))
+        rng = np.random.default_rng(0)
+        base = two_opt_nearest_neighbour(d, seed_city=int(rng.integers(inst.dimension)))
+        row = {"instance": inst.name, "n": inst.dimension, "optimal": opt,
+               "christofides_gap_pct": round(_gap(first_len, opt), 3),
+               "baseline_gap_pct": round(_gap(base.length, opt), 3), "baseline_s": round(base.seconds, 4)}
+        for budget in budgets:
+            for solver in SOLVERS:
+                gaps, seconds, orders = [], [], []
+                for r in range(runs):
+                    tour = solve_tsp(d, time_limit_s=budget, seed=r, method=solver)
+                    gaps.append(_gap(tour.length, opt))
+                    seconds.append(tour.seconds)
+                    orders.append(tour.order)
+                key = f"{solver}@{budget:g}"
+                row[key] = {"mean_gap_pct": round(float(np.mean(gaps)), 4), "worst_gap_pct": round(max(gaps), 4),
+                            "worst_s": round(max(seconds), 3),
+                            "same_tour_as_first_run": int(sum(np.array_equal(o, orders[0]) for o in orders))}
+        rows.append(row)
     summary = {}
-    for name in dict.fromkeys(r["instance"] for r in rows):
-        rs = [r for r in rows if r["instance"] == name]
-        gaps = [r["gap_pct"] for r in rs]
-        summary[name] = {
-            "n": rs[0]["n"], "optimal": rs[0]["optimal"], "christofides_gap_pct": rs[0]["christofides_gap_pct"],
-            "mean_gap_pct": round(float(np.mean(gaps)), 3), "worst_gap_pct": round(float(np.max(gaps)), 3),
-            "worst_seconds": max(r["seconds"] for r in rs),
-            "baseline_mean_gap_pct": round(float(np.mean([r["baseline_gap_pct"] for r in rs])), 3),
-            "meets_target": bool(max(gaps) <= TARGET_GAP_PCT and max(r["seconds"] for r in rs) <= TARGET_SECONDS),
-        }
-    return {"time_limit_s": time_limit_s, "seeds": seeds, "compile_s": round(compile_s, 3),
+    for budget in budgets:
+        for solver in SOLVERS:
+            key = f"{solver}@{budget:g}"
+            mean = float(np.mean([r[key]["mean_gap_pct"] for r in rows]))
+            summary[key] = {"mean_gap_pct": round(mean, 4),
+                            "worst_gap_pct": round(max(r[key]["worst_gap_pct"] for r in rows), 4),
+                            "worst_s": max(r[key]["worst_s"] for r in rows),
+                            "optimum_found_runs": int(sum(r[key]["worst_gap_pct"] <= 1e-9 for r in rows)),
+                            "meets_target": bool(budget <= TARGET_SECONDS and mean <= TARGET_GAP_PCT)}
+    summary["baseline (NN + 2-opt)"] = {"mean_gap_pct": round(float(np.mean([r["baseline_gap_pct"] for r in rows])), 4)}
+    return {"budgets_s": list(budgets), "runs": runs, "compile_s": round(compile_s, 3),
             "machine": {"python": platform.python_version(), "processor": platform.machine(),
                         "load_average_at_end": [round(x, 2) for x in os.getloadavg()]},
             "target": {"gap_pct": TARGET_GAP_PCT, "seconds": TARGET_SECONDS},
@@ -91,25 +91,30 @@ def run(time_limit_s: float, seeds: int, only: set[str] | None) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--time-limit", type=float, default=TIME_LIMIT_S, help="seconds per solve (default 1.9)")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds per instance (default 3)")
+    parser.add_argument("--quick", action="store_true", help="one run per solver at 0.2 s")
+    parser.add_argument("--runs", type=int, default=3, help="runs (seeds) per solver and budget (default 3)")
+    parser.add_argument("--budgets", default=",".join(f"{b:g}" for b in BUDGETS_S), help="seconds per solve")
     parser.add_argument("--only", default="", help="comma-separated instance names")
     args = parser.parse_args()
-    result = run(args.time_limit, args.seeds, set(filter(None, args.only.split(","))) or None)
-    print(f"kernels compiled/loaded in {result['compile_s']} s (once per process, not in the times below); "
-          f"time limit {result['time_limit_s']} s; load average at the end {result['machine']['load_average_at_end']}")
-    print(f"{'instance':10} {'n':>4} {'type':7} {'seed':>4} {'optimal':>8} {'christof':>8} {'gap%':>6} "
-          f"{'final':>8} {'gap%':>6} {'s':>5} {'cpu s':>5} {'kicks':>7} | {'2-opt NN':>8} {'gap%':>6} {'s':>6}")
+    budgets = (0.2,) if args.quick else tuple(float(b) for b in args.budgets.split(","))
+    result = run(budgets, 1 if args.quick else args.runs, set(filter(None, args.only.split(","))) or None)
+    keys = [f"{s}@{b:g}" for b in budgets for s in SOLVERS]
+    print(f"gap % to the TSPLIB optimum, mean of {result['runs']} run(s); own search's kernels compiled/loaded in "
+          f"{result['compile_s']} s first; load average at the end {result['machine']['load_average_at_end']}")
+    print(f"{'instance':10} {'n':>4} {'christof':>8} {'NN+2opt':>8} " + " ".join(f"{k:>14}" for k in keys)
+          + "  same tour (fast-tsp)")
     for r in result["rows"]:
-        print(f"{r['instance']:10} {r['n']:4d} {r['edge_weight_type']:7} {r['seed']:4d} {r['optimal']:8d} "
-              f"{r['christofides_length']:8.0f} {r['christofides_gap_pct']:6.2f} {r['length']:8.0f} "
-              f"{r['gap_pct']:6.2f} {r['seconds']:5.2f} {r['cpu_seconds']:5.2f} {r['kicks']:7d} | {r['baseline_length']:8.0f} "
-              f"{r['baseline_gap_pct']:6.2f} {r['baseline_s']:6.3f}")
+        same = " ".join(f"{r[k]['same_tour_as_first_run']}/{result['runs']}" for k in keys if k.startswith("fast"))
+        print(f"{r['instance']:10} {r['n']:4d} {r['christofides_gap_pct']:8.2f} {r['baseline_gap_pct']:8.2f} "
+              + " ".join(f"{r[k]['mean_gap_pct']:14.3f}" for k in keys) + f"  {same}")
     print()
-    print(f"{'instance':10} {'n':>4} {'mean gap%':>9} {'worst gap%':>10} {'worst s':>7} {'2-opt NN mean gap%':>18} target")
-    for name, s in result["summary"].items():
-        print(f"{name:10} {s['n']:4d} {s['mean_gap_pct']:9.2f} {s['worst_gap_pct']:10.2f} {s['worst_seconds']:7.2f} "
-              f"{s['baseline_mean_gap_pct']:18.2f} {'met' if s['meets_target'] else 'MISSED'}")
+    print(f"{'solver@budget s':18} {'mean gap %':>10} {'worst gap %':>11} {'worst s':>7} {'optimal on':>10} target "
+          f"(mean <= {TARGET_GAP_PCT} % in <= {TARGET_SECONDS} s)")
+    for k in keys:
+        s = result["summary"][k]
+        print(f"{k:18} {s['mean_gap_pct']:10.3f} {s['worst_gap_pct']:11.3f} {s['worst_s']:7.2f} "
+              f"{s['optimum_found_runs']:>4d} of {len(result['rows']):<3d} {'met' if s['meets_target'] else '-'}")
+    print(f"{'NN + 2-opt':18} {result['summary']['baseline (NN + 2-opt)']['mean_gap_pct']:10.3f}  (baseline)")
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / "tsp.json").write_text(json.dumps(result, indent=2))

@@ -227,7 +227,10 @@ def _parser() -> argparse.ArgumentParser:
     tsp = sub.add_parser("tsp", help="solve a TSPLIB instance with the tour solver (to check it against published optima)")
     tsp.add_argument("file", type=Path, help="a symmetric TSPLIB .tsp file")
     tsp.add_argument("--time-limit", type=float, default=2.0, metavar="S", help="seconds for the search (default 2)")
-    tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
+    tsp.add_argument("--seed", type=int, default=0, help="random seed of the own search's kicks (fast-tsp has none)")
+    tsp.add_argument("--method", choices=("fast-tsp", "ils"), default="fast-tsp",
+                     help="fast-tsp (default; spends the whole time limit, may differ run to run) or ils (the own "
+                          "iterated local search, seeded)")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
 
@@ -674,7 +677,8 @@ def cmd_tour(args) -> dict:
 def cmd_tsp(args) -> dict:
     from hullplanner_app.core.tsp import solve_tsplib_file
 
-    figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out)
+    figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out,
+                                method=args.method)
     if not args.json:
         gap = f" ({figures['gap_pct']:+.2f} % from the optimum {figures['optimal']})" if figures["optimal"] else ""
         print(f"{figures['name']}: {figures['n']} cities, length {figures['length']:g}{gap} in "

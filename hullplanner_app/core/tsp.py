@@ -1,6 +1,23 @@
-"""Tour of the inspection views: a symmetric TSP solver (Christofides, then iterated local search).
+"""Tour of the inspection views: a symmetric TSP solver.
 
-method.md section 5 orders the chosen views into the shortest closed tour. The first tour
+method.md section 5 orders the chosen views into the shortest closed tour. Two searches:
+
+* **fast-tsp** (PyPI ``fast-tsp``, MIT, Rust): the default whenever the budget is a time
+  limit (``solve_tsp(dist, time_limit_s)`` without ``max_iterations``): the CLI's ``tsp``
+  command and the evaluation's tours. Its Or-opt / 2-opt / Or-3opt local search with
+  perturbations, and for a few hundred cities an LKH-style alpha-nearness candidate set,
+  finds the published optimum of every TSPLIB instance up to 442 cities in 0.2 s nearly
+  every run (benchmarks/bench_tsp.py: 0.016 % mean gap at 0.2 s, against 0.087 % for the
+  own search below). It takes integer costs from 0 to 65,535; :func:`integer_costs` scales
+  metres to that range (see there). It has **no seed**: its random generator is seeded
+  from the clock, so two runs with the same budget may return different tours of (nearly)
+  the same length. Results that must repeat use the own search with a kick count.
+* **the own iterated local search** (below), used when the budget is a number of kicks
+  (``max_iterations``: a deterministic, time-free budget), so that the same cost matrix and
+  seed give the same tour on any machine; the tour loop (core/tour.py) uses it, because a
+  plan must repeat for the same seed.
+
+The own search: the first tour
 is Christofides' (minimum spanning tree, minimum-weight perfect matching of its odd-degree
 vertices, Euler circuit, shortcuts): within 1.5 times the optimum on metric costs, and a
 good start for the local search. The local search is 2-opt, Or-opt (segments of one to
@@ -10,13 +27,13 @@ from the neighbour list of the last, every partial gain positive), with neighbou
 and a queue of cities whose don't-look bit is off. The tour is then kicked with random
 segment-local double bridges and polished again from the kicked cities only, keeping
 the new tour when it is not longer: an iterated local search in the manner of chained
-Lin-Kernighan, run until the time limit.
+Lin-Kernighan, run until the time limit or the kick count.
 
 The inner loops are compiled with numba (pure Python would be several hundred times
 slower) and release the GIL, so a solve in a worker thread leaves the GUI responsive; the matching uses PyMatching's sparse-blossom implementation of Edmonds' exact
 minimum-weight perfect matching (networkx's pure Python blossom takes 4 s for the 220 odd
-vertices of a 450-city tree, more than the whole time budget). Both are permissively
-licensed (BSD, Apache 2.0); LKH and Concorde are not and are not used.
+vertices of a 450-city tree, more than the whole time budget). All three libraries are
+permissively licensed (MIT, BSD, Apache 2.0); LKH and Concorde are not and are not used.
 """
 
 from __future__ import annotations
@@ -54,7 +71,9 @@ class Tour:
     def to_result(self) -> dict:
         """This tour as a Project.results entry ({"meta": ..., "arrays": {"order": ...}})."""
         return {"meta": {"kind": "tour", "length": float(self.length), "seconds": float(self.seconds),
-                         "iterations": int(self.iterations), "christofides_length": float(self.christofides_length),
+                         "iterations": int(self.iterations),
+                         "christofides_length": (None if np.isnan(self.christofides_length)
+                                                 else float(self.christofides_length)),
                          "open_path": bool(self.open_path)},
                 "arrays": {"order": np.asarray(self.order, dtype=np.int64)}}
 
@@ -66,7 +85,8 @@ class Tour:
             raise InputError("the project result is not a tour")
         return cls(order=np.asarray(arrays["order"], dtype=np.int64), length=float(meta["length"]),
                    seconds=float(meta.get("seconds", 0.0)), iterations=int(meta.get("iterations", 0)),
-                   christofides_length=float(meta.get("christofides_length", np.nan)),
+                   christofides_length=float(np.nan if meta.get("christofides_length") is None
+                                                             else meta["christofides_length"]),
                    open_path=bool(meta.get("open_path", False)))
 
 
@@ -589,11 +609,102 @@ def ensure_compiled() -> float:
     return time.perf_counter() - t0
 
 
+#: fast-tsp's largest cost (its costs are unsigned 16-bit integers).
+FAST_TSP_MAX_COST = 65535
+#: Integer units per median nearest-neighbour distance at least, when scaling costs for fast-tsp.
+FAST_TSP_MIN_UNITS = 1000
+
+
+def integer_costs(d: np.ndarray) -> tuple[np.ndarray, float]:
+    """fast-tsp's integer cost matrix for a validated symmetric float matrix, and the scale.
+
+    Integer matrices within 0..65,535 (TSPLIB's rounded distances) are passed as they are
+    (scale 1). Otherwise the costs (metres, or any unit) are multiplied by
+    ``65535 / max(d)`` and rounded, so the longest entry maps to the top of fast-tsp's range;
+    when that leaves fewer than 1,000 units per median nearest-neighbour distance (a few
+    huge entries, e.g. a penalty for a forbidden leg), the scale is instead
+    ``1000 / median nearest-neighbour distance`` and entries beyond 65,535 units saturate
+    there (legs of more than about 65 neighbour spacings, which no short tour uses). Either
+    way a leg is rounded by at most half a unit, so a tour of n legs is off by at most n/2
+    units: about 0.05 % of a tour of nearest-neighbour legs, and far less at the first scale
+    (0.3 mm per leg for the 21 m of a Curtiss stern's stations). Lengths reported are always
+    recomputed on the float matrix.
+    """
+    dmax = float(d.max())
+    if dmax <= FAST_TSP_MAX_COST and np.array_equal(d, np.rint(d)):
+        return d.astype(np.int64), 1.0
+    if dmax <= 0:
+        return np.zeros(d.shape, np.int64), 1.0
+    scale = FAST_TSP_MAX_COST / dmax
+    off = d + np.diag(np.full(len(d), np.inf))
+    off[off <= 0] = np.inf  # coincident cities say nothing of the spacing
+    nearest = off.min(axis=1)
+    nearest = nearest[np.isfinite(nearest)]
+    if nearest.size and scale * float(np.median(nearest)) < FAST_TSP_MIN_UNITS:
+        scale = FAST_TSP_MIN_UNITS / float(np.median(nearest))
+    return np.minimum(np.rint(d * scale), FAST_TSP_MAX_COST).astype(np.int64), scale
+
+
+def _canonical(order: np.ndarray, start: int) -> np.ndarray:
+    """``order`` rotated to begin at ``start`` and run towards the smaller of its two neighbours."""
+    order = _rotate(np.asarray(order, dtype=np.int64), start)
+    if order.size > 2 and order[1] > order[-1]:
+        order = np.concatenate([order[:1], order[1:][::-1]])
+    return order
+
+
+def _fast_tsp_cycle(d: np.ndarray, deadline: float) -> np.ndarray:
+    import fast_tsp
+
+    n = d.shape[0]
+    if n <= 3:
+        return np.arange(n, dtype=np.int64)
+    costs, _scale = integer_costs(d)
+    budget = max(deadline - time.perf_counter(), 1e-3)
+    return np.asarray(fast_tsp.find_tour(costs, duration_seconds=budget), dtype=np.int64)
+
+
+def _solve_fast_tsp(d: np.ndarray, t0: float, time_limit_s: float, start: int, open_path: bool) -> Tour:
+    n = d.shape[0]
+    deadline = t0 + time_limit_s
+    if not open_path:
+        order = _canonical(_fast_tsp_cycle(d, deadline), start)
+        return Tour(order=order, length=tour_length(d, order), seconds=time.perf_counter() - t0, iterations=0,
+                    christofides_length=float("nan"))
+    if n <= 2:
+        order = _rotate(np.arange(n, dtype=np.int64), start)
+        return Tour(order=order, length=tour_length(d, order, closed=False), seconds=time.perf_counter() - t0,
+                    iterations=0, christofides_length=float("nan"), open_path=True)
+    # a dummy city at no cost from the start and a high cost from all others: the best
+    # cycle through it is the best path from the start, cut at the dummy
+    big = 2.0 * float(d.max()) + 1.0
+    ext = np.full((n + 1, n + 1), big)
+    ext[:n, :n] = d
+    ext[n, start] = ext[start, n] = 0.0
+    ext[n, n] = 0.0
+    path = _rotate(_fast_tsp_cycle(ext, deadline), n)[1:]
+    if path[0] != start:
+        path = path[::-1]
+    if path[0] != start:
+        path = _rotate(path, start)
+    return Tour(order=np.ascontiguousarray(path), length=tour_length(d, path, closed=False),
+                seconds=time.perf_counter() - t0, iterations=0, christofides_length=float("nan"), open_path=True)
+
+
 def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, open_path: bool = False,
               max_iterations: int | None = None, stall_iterations: int | None = None,
-              initial_order=None) -> Tour:
+              initial_order=None, method: str | None = None) -> Tour:
     """Shortest closed tour (or open path) through all cities of a symmetric cost matrix.
 
+    ``method``: ``"fast-tsp"`` or ``"ils"`` (the own search); by default fast-tsp when the
+    budget is only ``time_limit_s``, and the own search when ``max_iterations``,
+    ``stall_iterations`` or ``initial_order`` is given (fast-tsp has none of them). With
+    fast-tsp the whole time limit is spent (its search has no other stop), ``seed`` is not
+    used (it has none: the tour may differ run to run), ``iterations`` is 0 and
+    ``christofides_length`` NaN; the order starts at ``start`` and runs towards the
+    smaller-numbered of its two neighbours (so equal tours compare equal).
+
+    The own search:
     Christofides gives the first tour; 2-opt + Or-opt with double-bridge kicks improves it
     until ``time_limit_s`` (wall seconds, the whole call) or ``max_iterations`` kicks.
     The returned order starts at ``start``. With ``open_path`` the result is the shortest
@@ -609,7 +720,13 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
     first tour, e.g. the previous tour when only some costs changed;
     ``christofides_length`` is then that tour's length.
     """
-    ensure_compiled()
+    if method is None:
+        method = "ils" if (max_iterations is not None or stall_iterations is not None
+                           or initial_order is not None) else "fast-tsp"
+    if method not in ("fast-tsp", "ils"):
+        raise InputError(f"the TSP method must be fast-tsp or ils, not {method!r}")
+    if method == "ils":
+        ensure_compiled()
     t0 = time.perf_counter()
     d = _validate(dist)
     n = d.shape[0]
@@ -633,6 +750,10 @@ def solve_tsp(dist, time_limit_s: float = 2.0, seed: int = 0, start: int = 0, op
                 or initial_order.max() >= n:
             raise InputError(f"the initial order must visit each of the {n} cities exactly once")
     start = int(start)
+    if method == "fast-tsp":
+        if initial_order is not None or max_iterations is not None or stall_iterations is not None:
+            raise InputError("fast-tsp takes a time limit only (no kick count, stall limit or initial order)")
+        return _solve_fast_tsp(d, t0, time_limit_s, start, open_path)
     if not open_path:
         order, first, iterations = _solve(d, t0 + time_limit_s, seed, max_iterations, stall_iterations,
                                           initial_order)
@@ -767,13 +888,16 @@ def _two_opt_full(d, tour):
                     improved = True
 
 
-def solve_tsplib_file(path, time_limit_s: float = 2.0, seed: int = 0, tour_out=None) -> dict:
+def solve_tsplib_file(path, time_limit_s: float = 2.0, seed: int = 0, tour_out=None,
+                      method: str = "fast-tsp") -> dict:
     """Solve a TSPLIB file and return the CLI's figures (lengths by the TSPLIB rules).
 
-    Keys: name, n, edge_weight_type, length, seconds (the solve), compile_seconds (the
-    one-off kernel compilation in this process, not in seconds), iterations,
-    christofides_length, optimal (published optimum or None), gap_pct and
-    christofides_gap_pct (or None), order (1-based, as TSPLIB).
+    Keys: name, n, edge_weight_type, method, length, seconds (the solve), compile_seconds
+    (the own search's one-off kernel compilation in this process, not in seconds; 0 for
+    fast-tsp), iterations, christofides_length (Christofides' tour: the own search's first
+    tour, computed apart as a baseline for fast-tsp), optimal (published optimum or None),
+    gap_pct and christofides_gap_pct (or None), order (1-based, as TSPLIB). ``method``:
+    fast-tsp (the whole time limit spent, no seed) or ils (the own search, seeded).
     """
     from hullplanner_app.core.atomic import atomic_write
     from hullplanner_app.core.tsplib import read_tsplib
@@ -781,12 +905,15 @@ def solve_tsplib_file(path, time_limit_s: float = 2.0, seed: int = 0, tour_out=N
     if not np.isfinite(time_limit_s) or time_limit_s < 0:
         raise InputError("--time-limit must be a non-negative number of seconds")
     inst = read_tsplib(path)
-    compile_s = ensure_compiled()
-    tour = solve_tsp(inst.distance_matrix(), time_limit_s=time_limit_s, seed=seed)
+    compile_s = ensure_compiled() if method == "ils" else 0.0
+    dist = inst.distance_matrix()
+    tour = solve_tsp(dist, time_limit_s=time_limit_s, seed=seed, method=method)
+    if np.isnan(tour.christofides_length):
+        tour.christofides_length = tour_length(dist, christofides(_validate(dist)))
     length = int(round(tour.length))
     optimal = inst.optimal_length
     figures = {
-        "name": inst.name, "n": inst.dimension, "edge_weight_type": inst.edge_weight_type,
+        "name": inst.name, "n": inst.dimension, "edge_weight_type": inst.edge_weight_type, "method": method,
         "length": length, "seconds": round(tour.seconds, 3), "iterations": tour.iterations,
         "christofides_length": int(round(tour.christofides_length)), "optimal": optimal,
         "gap_pct": None if not optimal else round(100.0 * (length - optimal) / optimal, 3),

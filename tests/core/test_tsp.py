@@ -271,3 +271,83 @@ def test_tour_is_saved_in_and_read_back_from_a_project(tmp_path):
     back = Tour.from_result(Project.load(path).results["tour"])
     np.testing.assert_array_equal(back.order, tour.order)
     assert back.length == tour.length and back.christofides_length == tour.christofides_length
+
+
+# ------------------------------------------------------------------ fast-tsp (the default with a time limit)
+
+def test_fast_tsp_is_the_default_for_a_time_limit_and_nears_the_optimum():
+    d = read_tsplib(TSPLIB / "berlin52.tsp").distance_matrix()
+    tour = solve_tsp(d, time_limit_s=0.2)
+    assert tour.iterations == 0 and math.isnan(tour.christofides_length)  # fast-tsp's marks
+    assert sorted(tour.order.tolist()) == list(range(52)) and tour.order[0] == 0
+    assert tour.order[1] < tour.order[-1]  # canonical direction
+    assert 7542 <= tour.length <= 7542 * 1.01
+    assert tour.seconds < 1.0
+
+
+@pytest.mark.parametrize("n", [2, 3, 6, 9, 12])
+def test_fast_tsp_solves_small_float_instances_exactly_from_the_start(n):
+    rng = np.random.default_rng(100 + n)
+    pts = rng.random((n, 3)) * 7.3  # metres, not integers: scaled for fast-tsp
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    tour = solve_tsp(d, time_limit_s=0.05, start=n - 1, method="fast-tsp")
+    assert sorted(tour.order.tolist()) == list(range(n)) and tour.order[0] == n - 1
+    assert tour.length == pytest.approx(_optimal_length(d), rel=1e-9)
+
+
+def test_fast_tsp_open_path_from_the_start():
+    rng = np.random.default_rng(0)
+    xs = rng.permutation(30).astype(float) * 0.37
+    d = np.abs(xs[:, None] - xs[None, :])
+    start = int(np.argmin(xs))
+    path = solve_tsp(d, time_limit_s=0.1, start=start, open_path=True)
+    assert path.open_path and path.order[0] == start
+    np.testing.assert_allclose(xs[path.order], np.sort(xs))
+    assert path.length == pytest.approx(xs.max() - xs.min())
+
+
+def test_integer_costs_keep_integers_and_scale_metres_within_half_a_unit():
+    from hullplanner_app.core.tsp import FAST_TSP_MAX_COST, integer_costs
+
+    ints = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
+    costs, scale = integer_costs(ints)
+    assert scale == 1.0 and np.array_equal(costs, ints)
+    rng = np.random.default_rng(3)
+    pts = rng.random((40, 3)) * 21.0
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    costs, scale = integer_costs(d)
+    assert costs.max() == FAST_TSP_MAX_COST and scale == pytest.approx(FAST_TSP_MAX_COST / d.max())
+    assert np.abs(costs / scale - d).max() <= 0.5 / scale + 1e-12
+    # a huge penalty on one leg would leave too few units for the rest: it saturates instead
+    d2 = d.copy()
+    d2[0, 1] = d2[1, 0] = 1e6
+    costs2, scale2 = integer_costs(d2)
+    assert costs2[0, 1] == FAST_TSP_MAX_COST and costs2.max() == FAST_TSP_MAX_COST
+    off = d + np.diag(np.full(40, np.inf))
+    assert scale2 * np.median(off.min(1)) == pytest.approx(1000.0)
+    tour = solve_tsp(d2, time_limit_s=0.1)
+    legs = {tuple(sorted(e)) for e in zip(tour.order, np.roll(tour.order, -1))}
+    assert (0, 1) not in legs  # the penalised leg is still avoided
+
+
+def test_fast_tsp_takes_no_kick_count():
+    d = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
+    with pytest.raises(InputError, match="time limit only"):
+        solve_tsp(d, max_iterations=10, method="fast-tsp")
+    with pytest.raises(InputError, match="fast-tsp or ils"):
+        solve_tsp(d, method="lkh")
+
+
+def test_cli_tsp_own_search_and_a_fast_tsp_tour_in_a_project(capsys, tmp_path):
+    code = main(["tsp", str(TSPLIB / "eil51.tsp"), "--method", "ils", "--time-limit", "0.1", "--seed", "4", "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    fig = json.loads(out)
+    assert fig["method"] == "ils" and 426 <= fig["length"] <= fig["christofides_length"] and fig["iterations"] > 0
+    from hullplanner_app.core.tsp import Tour
+
+    d = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
+    tour = solve_tsp(d, time_limit_s=0.05)
+    stored = json.loads(json.dumps(tour.to_result()["meta"], allow_nan=False))  # strict JSON: no NaN
+    back = Tour.from_result({"meta": stored, "arrays": tour.to_result()["arrays"]})
+    assert math.isnan(back.christofides_length) and back.length == tour.length
