@@ -11,15 +11,20 @@ surface, so the distance alone would call it free). An open model (no deck, a
 forward cut, many pieces) has its holes capped first (core/solids.py), and the
 clearance is kept from the caps too, so no path slips in through a hole.
 
-The guarantee of a segment check (``ClearanceChecker.segment_free``): the
-segment is sampled at a spacing h <= ``step_m`` <= ``clearance_m / 2``, both
-ends included. The distance to a surface is 1-Lipschitz and every point of the
-segment lies within h / 2 of a sample, so when every sample is at least
-``clearance_m`` from the mesh, every point of the segment is at least
-``clearance_m - step_m / 2`` (>= 3/4 of the clearance) from it. The segment
-therefore never touches the mesh, so it stays on the outside like its ends;
-the box and the half-space below the surface are convex, so it stays in them
-like its ends. ``ClearanceChecker.guaranteed_clearance_m`` is that bound.
+The guarantee of a segment check (``ClearanceChecker.segment_free`` and
+``segments_free``): the distance to a surface is 1-Lipschitz, so on a piece of the
+segment of length l whose ends are at distances d0 and d1 from the mesh, every point is
+at least (d0 + d1 - l) / 2 from it. The check measures both ends, and halves every piece
+whose bound is below ``guaranteed_clearance_m`` = ``clearance_m - step_m / 2``, measuring
+the new midpoints, until every piece is bounded (the segment passes) or a measured point
+is closer than ``clearance_m`` (it fails). A piece no longer than ``step_m`` <=
+``clearance_m / 2`` with both ends at ``clearance_m`` or more is always bounded, so the
+halving ends, and every point of a passing segment is at least ``guaranteed_clearance_m``
+(>= 3/4 of the clearance) from the mesh. The segment therefore never touches the mesh, so
+it stays on the outside like its ends; the box and the half-space below the surface are
+convex, so it stays in them like its ends. In open water a leg metres from the hull is
+settled by its two ends, not by a sample every ``step_m`` (a distance query costs 10 to
+40 microseconds a point on a 180k-triangle stern, so this is what makes the checks fast).
 
 OMPL's ``solve`` holds the GIL: in the GUI, run ``plan_path`` (or
 ``tour.plan_tour_job``) in a worker process; cancellation is polled through
@@ -179,36 +184,47 @@ class ClearanceChecker:
             return f"is {d:.2f} m from the hull, closer than the clearance of {self.clearance_m:g} m"
         return None
 
-    def segment_samples(self, a, b) -> np.ndarray:
-        """Points along a->b at a spacing of at most ``step_m``, both ends included."""
-        a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self.step_m))
-        t = np.linspace(0.0, 1.0, n + 1)
-        return a + t[:, None] * (b - a)
-
     def segment_free(self, a, b) -> bool:
         """True when the straight segment a->b is free (see the module docstring for
         the guarantee: every point keeps ``guaranteed_clearance_m``)."""
-        p = self.segment_samples(a, b)
-        if not self.in_box(p[[0, -1]]).all():
-            return False
-        return bool(np.all(self.distance(p) >= self.clearance_m))
+        return bool(self.segments_free(np.asarray(a, np.float64).reshape(1, 3),
+                                       np.asarray(b, np.float64).reshape(1, 3))[0])
 
     def segments_free(self, starts, ends) -> np.ndarray:
-        """``segment_free`` for many segments in one distance query (a tour's edges)."""
+        """``segment_free`` for many segments (a tour's edges), one distance query per
+        halving round for all of them (module docstring: the bound and the halving)."""
         starts = np.asarray(starts, np.float64).reshape(-1, 3)
         ends = np.asarray(ends, np.float64).reshape(-1, 3)
         m = len(starts)
         if m == 0:
             return np.zeros(0, bool)
-        n = np.maximum(1, np.ceil(np.linalg.norm(ends - starts, axis=1) / self.step_m).astype(np.int64))
-        seg = np.repeat(np.arange(m), n + 1)
-        first = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
-        t = (np.arange(len(seg)) - first[seg]) / n[seg]
-        pts = starts[seg] + t[:, None] * (ends - starts)[seg]
-        ok_pt = self.distance(pts) >= self.clearance_m
-        ok = np.logical_and.reduceat(ok_pt, first)
-        return ok & self.in_box(starts) & self.in_box(ends)
+        ok = self.in_box(starts) & self.in_box(ends)
+        idx = np.flatnonzero(ok)
+        if not len(idx):
+            return ok
+        d = self.distance(np.concatenate([starts[idx], ends[idx]]))
+        d0, d1 = d[:len(idx)], d[len(idx):]
+        ok[idx] = (d0 >= self.clearance_m) & (d1 >= self.clearance_m)
+        keep = ok[idx]
+        # open pieces: segment, parameter range [t0, t1], distances at both ends
+        seg, t0, t1, d0, d1 = idx[keep], np.zeros(keep.sum()), np.ones(keep.sum()), d0[keep], d1[keep]
+        full = np.linalg.norm(ends - starts, axis=1)
+        bound = self.guaranteed_clearance_m
+        while len(seg):
+            length = (t1 - t0) * full[seg]
+            open_ = (d0 + d1 - length) / 2 < bound
+            open_ &= ok[seg]  # a segment already failed needs no more work
+            seg, t0, t1, d0, d1 = seg[open_], t0[open_], t1[open_], d0[open_], d1[open_]
+            if not len(seg):
+                break
+            tm = (t0 + t1) / 2
+            dm = self.distance(starts[seg] + tm[:, None] * (ends[seg] - starts[seg]))
+            close = dm < self.clearance_m
+            ok[seg[close]] = False
+            seg = np.concatenate([seg, seg])
+            t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+            d0, d1 = np.concatenate([d0, dm]), np.concatenate([dm, d1])
+        return ok
 
     def polyline_free(self, waypoints) -> bool:
         w = np.asarray(waypoints, np.float64).reshape(-1, 3)

@@ -284,3 +284,27 @@ def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):
     (tmp_path / "bad.csv").write_text("1,2\n3,4\n")
     code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "bad.csv")])
     assert code == 2 and "bad.csv: must hold rows of at least x, y, z" in capsys.readouterr().err
+
+
+def test_segment_halving_keeps_the_guarantee_near_a_curved_hull_and_settles_open_water_fast():
+    """Segments grazing a sphere: every passing one keeps clearance - step/2 (dense
+    exact check); a long leg far from it is settled by its two ends alone."""
+    centre, radius = np.array([0.0, 0.0, -5.0]), 1.0
+    from tests.core.planning_fixtures import sphere
+
+    m = sphere(radius, centre, 30)
+    c = ClearanceChecker(m, 0.4, step_m=0.2)
+    rng = np.random.default_rng(11)
+    a = centre + rng.uniform(-2.5, 2.5, (200, 3))
+    b = centre + rng.uniform(-2.5, 2.5, (200, 3))
+    ends_free = c.points_free(a) & c.points_free(b)
+    a, b = a[ends_free], b[ends_free]
+    passed = c.segments_free(a, b)
+    least = np.array([distance_to(m, dense(np.stack([p, q]), 0.005)).min() for p, q in zip(a, b)])
+    assert 10 < passed.sum() < len(a) - 10  # both outcomes occur
+    assert least[passed].min() >= c.guaranteed_clearance_m - 1e-4
+    assert passed[least >= 0.4 + 1e-3].all()
+    before = c.distance_queries
+    far = np.array([[-4.5, 3.0, -5.0], [4.5, 3.0, -5.0]])  # 9 m long, 2 m from the sphere at the closest
+    assert c.segment_free(*far)
+    assert c.distance_queries - before <= 8  # not 9 / 0.2 = 45 samples
