@@ -184,11 +184,37 @@ class ClearanceChecker:
             return f"is {d:.2f} m from the hull, closer than the clearance of {self.clearance_m:g} m"
         return None
 
-    def segment_free(self, a, b) -> bool:
+    def segment_free(self, a, b, d_a: float | None = None, d_b: float | None = None) -> bool:
         """True when the straight segment a->b is free (see the module docstring for
-        the guarantee: every point keeps ``guaranteed_clearance_m``)."""
-        return bool(self.segments_free(np.asarray(a, np.float64).reshape(1, 3),
-                                       np.asarray(b, np.float64).reshape(1, 3))[0])
+        the guarantee: every point keeps ``guaranteed_clearance_m``). ``d_a``, ``d_b``:
+        the ends' distances to the mesh when already measured (the RRT's states).
+
+        The same test as :meth:`segments_free`, written for one segment in plain Python
+        floats: OMPL calls it for every motion, where numpy's per-call overhead on
+        three-element arrays would cost more than the distance queries."""
+        ax, ay, az = (float(v) for v in np.asarray(a, np.float64).reshape(3))
+        bx, by, bz = (float(v) for v in np.asarray(b, np.float64).reshape(3))
+        lo, hi = self.low, self.high
+        for x, y, z in ((ax, ay, az), (bx, by, bz)):
+            if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]):
+                return False
+        clearance, bound = self.clearance_m, self.guaranteed_clearance_m
+        if d_a is None or d_b is None:
+            d = self.distance([[ax, ay, az], [bx, by, bz]])
+            d_a, d_b = float(d[0]), float(d[1])
+        if d_a < clearance or d_b < clearance:
+            return False
+        full = math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+        pieces = [(0.0, 1.0, d_a, d_b)]
+        while True:
+            pieces = [q for q in pieces if (q[2] + q[3] - (q[1] - q[0]) * full) / 2 < bound]
+            if not pieces:
+                return True
+            mids = [(q[0] + q[1]) / 2 for q in pieces]
+            dm = self.distance([[ax + t * (bx - ax), ay + t * (by - ay), az + t * (bz - az)] for t in mids])
+            if float(dm.min()) < clearance:
+                return False
+            pieces = [r for q, t, m in zip(pieces, mids, dm.tolist()) for r in ((q[0], t, q[2], m), (t, q[1], m, q[3]))]
 
     def segments_free(self, starts, ends) -> np.ndarray:
         """``segment_free`` for many segments (a tour's edges), one distance query per
@@ -312,20 +338,27 @@ def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: 
     clearance = checker.clearance_m
     scene = checker._scene
 
+    known: dict = {}  # state -> its distance to the mesh, measured by valid(): motions reuse it
+
     def valid(state) -> bool:
         # clearance only: the state space is the box, and the inside test is not
         # needed because a tree grows from the free ends through checked motions,
         # which never cross the surface (module docstring)
-        q = np.array([[state[0], state[1], state[2]]], np.float32)
+        key = (state[0], state[1], state[2])
+        q = np.array([key], np.float32)
         checker.distance_queries += 1
-        return bool(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0] >= clearance)
+        d = float(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0])
+        if len(known) < 200_000:
+            known[key] = d
+        return d >= clearance
 
     class SegmentValidator(ob.MotionValidator):
-        """OMPL's motion check as the checker's segment test: one vectorised query
-        per motion instead of one Python call per intermediate state."""
+        """OMPL's motion check as the checker's segment test (Lipschitz halving), with
+        the ends' distances from the validity checks when known."""
 
         def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
-            return checker.segment_free((s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2]))
+            a, b = (s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2])
+            return checker.segment_free(a, b, known.get(a), known.get(b))
 
     si.setStateValidityChecker(valid)
     validator = SegmentValidator(si)

@@ -61,7 +61,7 @@ class PlanSettings:
     fit_alpha: bool = False  # uncertainty rule: fit alpha against the GP's exact reductions (needs the points)
     sighting_points_per_m2: float = 150.0  # measurement density of a sighting (alpha fit, cost-aware model)
     variance_floor: float = 0.01  # uncertainty rule: the GP's noise variance sn^2 (noise_floor); 0 turns it off
-    tsp_time_limit_s: float = 10.0  # a ceiling: each solve does a fixed number of kicks (tour.tsp_kicks)
+    tsp_time_limit_s: float = 10.0  # a ceiling: each solve does a fixed number of kicks (tour.RepeatableSolver)
     rrt_time_limit_s: float = 1.0
     seed: int = 0
 

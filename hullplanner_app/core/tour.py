@@ -102,19 +102,35 @@ class Tour:
 
 
 def tsp_kicks(n: int) -> int:
-    """The local search's kicks per TSP solve of the tour loop: a fixed count, so the
-    same stations and seed give the same tour on any machine (a time limit would not);
-    about 0.1 s at 50 stations and 1 s at 450 on the development machine."""
-    return 2000 + 50 * int(n)
+    """The own search's kicks for the tour loop's first TSP solve: a fixed count, so the
+    same stations and seed give the same tour on any machine (a time limit would not, and
+    fast-tsp, the faster solver, has no seed). 1000 + 5 n: about 0.07 s at 300 stations,
+    where it finds the same tour as 17,000 kicks (the count until issue 15, 0.4 s)."""
+    return 1000 + 5 * int(n)
+
+
+class RepeatableSolver:
+    """The tour loop's default TSP solver: core.tsp's own search with :func:`tsp_kicks`
+    kicks for the first solve, then each later solve of the same cities warm-started from
+    the previous tour (only the costs of newly blocked legs changed) with a quarter of
+    them. Deterministic: the same matrices and seed give the same tours."""
+
+    def __init__(self):
+        self.last = None
+
+    def __call__(self, dist, time_limit_s, seed):
+        from hullplanner_app.core.tsp import solve_tsp
+
+        n = len(dist)
+        warm = self.last is not None and len(self.last) == n
+        tour = solve_tsp(dist, time_limit_s, seed, max_iterations=tsp_kicks(n) // (4 if warm else 1),
+                         initial_order=self.last if warm else None)
+        self.last = np.asarray(tour.order, np.int64)
+        return tour
 
 
 def _default_solver():
-    from hullplanner_app.core.tsp import solve_tsp
-
-    def solve(dist, time_limit_s, seed):
-        return solve_tsp(dist, time_limit_s, seed, max_iterations=tsp_kicks(len(dist)))
-
-    return solve
+    return RepeatableSolver()
 
 
 def _solve(tsp_solver: Callable, dist: np.ndarray, time_limit_s: float, seed: int) -> np.ndarray:
@@ -151,8 +167,8 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     TSP-and-repair loop finds (see the module docstring).
 
     ``tsp_solver(dist, time_limit_s, seed)`` returns an object with ``.order``
-    (default: core.tsp.solve_tsp with :func:`tsp_kicks` kicks, ``tsp_time_limit_s``
-    then being a ceiling). ``rrt_attempts``: RRT runs per blocked edge
+    (default: :class:`RepeatableSolver`, core.tsp's own search with a kick count,
+    warm-started after the first round; ``tsp_time_limit_s`` then being a ceiling). ``rrt_attempts``: RRT runs per blocked edge
     within ``rrt_time_limit_s``, the shortest kept. Raises PlanningError naming the stations
     that are not free, or the station pairs of the final tour that RRT could
     not join; PlanningCancelled when ``cancel`` (an Event or a callable) is set.

@@ -22,7 +22,7 @@ from hullplanner_app.core.pipeline import run_in_child
 from hullplanner_app.core.project import Project
 from hullplanner_app.core.stern import build_stern
 from hullplanner_app.core.tour import Tour, plan_tour, plan_tour_job
-from hullplanner_app.core.tsp import solve_tsp
+from hullplanner_app.core.tsp import solve_tsp, tour_length
 
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
 BOX = dict(workspace_low=[-3, -4, -4], workspace_high=[3, 4, 1])
@@ -308,3 +308,23 @@ def test_segment_halving_keeps_the_guarantee_near_a_curved_hull_and_settles_open
     far = np.array([[-4.5, 3.0, -5.0], [4.5, 3.0, -5.0]])  # 9 m long, 2 m from the sphere at the closest
     assert c.segment_free(*far)
     assert c.distance_queries - before <= 8  # not 9 / 0.2 = 45 samples
+
+
+def test_the_tour_loops_default_solver_repeats_and_warm_starts():
+    from hullplanner_app.core.tour import RepeatableSolver, tsp_kicks
+
+    rng = np.random.default_rng(5)
+    pts = rng.random((120, 3)) * [20.0, 8.0, 4.0]
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    first = [RepeatableSolver(), RepeatableSolver()]
+    a, b = (s(d, 10.0, 3) for s in first)
+    np.testing.assert_array_equal(a.order, b.order)  # same matrix and seed: same tour
+    assert a.iterations == tsp_kicks(120)
+    # a later round: the tour's first leg is blocked and costs a detour; both solvers agree again
+    d2 = d.copy()
+    i, j = int(a.order[0]), int(a.order[1])
+    d2[i, j] = d2[j, i] = 50.0
+    a2, b2 = (s(d2, 10.0, 3) for s in first)
+    np.testing.assert_array_equal(a2.order, b2.order)
+    assert a2.iterations == tsp_kicks(120) // 4 and a2.christofides_length == pytest.approx(tour_length(d2, a.order))
+    assert a2.length < tour_length(d2, a.order)  # the warm start left the detoured leg
