@@ -20,8 +20,10 @@ centimetre): the least clearance is reported.
 
     .venv/bin/python benchmarks/bench_paths.py [--quick] [--tsp-time-limit S]
 
-The first straight-line row of a run includes the TSP solver's one-off
-compilation (numba) in its seconds.
+The first row of each size is the tour as `hullplanner tour` and the GUI run it (defaults:
+tour.RepeatableSolver, 1 s RRT limit, 4 runs per blocked edge, the checker built in the
+time); the rows after it are the baselines and reduced settings. The first row of a run
+includes the own TSP search's one-off compilation (numba) in its seconds.
 """
 
 from __future__ import annotations
@@ -43,9 +45,10 @@ CLEARANCE_M = 0.5
 
 
 def tsp_solver():
-    from hullplanner_app.core.tsp import solve_tsp
+    """The tour loop's default (tour.RepeatableSolver: the own search with a kick count)."""
+    from hullplanner_app.core.tour import RepeatableSolver
 
-    return solve_tsp, "core.tsp.solve_tsp"
+    return RepeatableSolver(), "tour.RepeatableSolver (default)"
 
 
 def stations_around(mesh, checker: ClearanceChecker, n: int, seed: int) -> np.ndarray:
@@ -97,20 +100,32 @@ def detours(n_edges: int = 30, seed: int = 3) -> list[dict]:
 
 def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[dict]:
     mesh = build_stern("curtiss")
-    solver, solver_name = tsp_solver()
     rows = []
+    solver_name = tsp_solver()[1]
     for n in sizes:
         for seed in seeds:
             checker = ClearanceChecker(mesh, CLEARANCE_M)
             stations = stations_around(mesh, checker, n, seed)
+            base = {"preset": "curtiss", "stations": n, "seed": seed, "tsp_solver": solver_name,
+                    "tsp_time_limit_s": tsp_time_limit_s}
+            # first: the tour as `hullplanner tour` and the GUI run it, defaults throughout,
+            # the checker (its open3d scenes) built in the time
+            started = time.perf_counter()
+            checker = ClearanceChecker(mesh, CLEARANCE_M)
+            tour = plan_tour(stations, checker, None, 1.0, 1.0, 25, seed)
+            cli_s = time.perf_counter() - started
+            rows.append({**base, "method": "tour as the CLI runs it (defaults)", **tour.figures(),
+                         "with_checker_s": round(cli_s, 3), "rrt_legs_in_tour": int(sum(len(g) > 2 for g in tour.legs)),
+                         "distance_queries": int(checker.distance_queries),
+                         "dense_min_clearance_m": round(dense_min_clearance(mesh, tour.legs), 4),
+                         "guaranteed_clearance_m": checker.guaranteed_clearance_m})
             dist = np.linalg.norm(stations[:, None] - stations[None], axis=2)
+            solver, solver_name = tsp_solver()
             started = time.perf_counter()
             straight = solver(dist, tsp_time_limit_s, seed)
             straight_s = time.perf_counter() - started
             order = np.asarray(straight.order)
             crossing = int((~checker.segments_free(stations[order], stations[np.roll(order, -1)])).sum())
-            base = {"preset": "curtiss", "stations": n, "seed": seed, "tsp_solver": solver_name,
-                    "tsp_time_limit_s": tsp_time_limit_s}
             rows.append({**base, "method": "straight-line tour (baseline, infeasible)",
                          "length_m": round(float(straight.length), 2), "edges_through_the_stern": crossing,
                          "total_s": round(straight_s, 3)})
@@ -118,7 +133,7 @@ def run(sizes=(100, 300), seeds=(1, 2), tsp_time_limit_s: float = 1.0) -> list[d
                                              ("repair loop, 1 RRT run per edge", 25, 1),
                                              ("repair loop (HullPlanner)", 25, 4)):
                 checker = ClearanceChecker(mesh, CLEARANCE_M)
-                tour = plan_tour(stations, checker, solver, tsp_time_limit_s, 1.0, max_rounds=rounds, seed=seed,
+                tour = plan_tour(stations, checker, None, tsp_time_limit_s, 1.0, max_rounds=rounds, seed=seed,
                                  rrt_attempts=attempts)
                 fig = tour.figures()
                 rows.append({**base, "method": method, **fig,
@@ -140,6 +155,13 @@ def main() -> None:
           f"{'rrt legs':>8} {'rounds':>6} {'conv':>4} {'check s':>7} {'rrt s':>6} {'tsp s':>6} {'total s':>7} "
           f"{'min clr':>7}")
     for r in rows:
+        if "with_checker_s" in r:
+            print(f"{r['stations']:4d} {r['seed']:4d} {r['method'][:36]:36} {r['length_m']:9.2f} {'':>6} "
+                  f"{r['mission_time_s']:9.1f} {r['blocked_edges']:7d} {r['rrt_legs_in_tour']:8d} {r['rounds']:6d} "
+                  f"{'y' if r['converged'] else 'n':>4} {r['collision_checks_s']:7.2f} {r['rrt_s']:6.2f} "
+                  f"{r['tsp_s']:6.2f} {r['total_s']:7.2f} {r['dense_min_clearance_m']:7.3f}  "
+                  f"(with the checker's build: {r['with_checker_s']:.2f} s)")
+            continue
         if "mission_time_s" not in r:
             print(f"{r['stations']:4d} {r['seed']:4d} {r['method'][:36]:36} {r['length_m']:9.2f} {'':>6} {'':>9} "
                   f"{r['edges_through_the_stern']:7d} (edges through the stern) {'':>30} {r['total_s']:7.2f}")
@@ -150,7 +172,7 @@ def main() -> None:
               f"{r['collision_checks_s']:7.2f} {r['rrt_s']:6.2f} {r['tsp_s']:6.2f} {r['total_s']:7.2f} "
               f"{r['dense_min_clearance_m']:7.3f}")
     print(f"TSP solver: {rows[0]['tsp_solver']}; clearance {CLEARANCE_M} m, guaranteed by the checker "
-          f"{rows[1]['guaranteed_clearance_m']} m")
+          f"{rows[0]['guaranteed_clearance_m']} m")
     extra = detours()
     for r in extra:
         print(f"{r['method']}: {r['blocked_near_edges']} blocked of {r['of_near_edges']} edges to the 8 nearest "

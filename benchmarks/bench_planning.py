@@ -16,7 +16,9 @@ Timed, seed 0 (the target: roadmap + selection + tour <= 60 s at Curtiss scale):
 * the alpha fit of the uncertainty rule against the GP's exact reductions
   (evaluation.fit_alpha_measured: 3 runs of 12 views, 2 rounds);
 * the cost-aware rule's GP sighting model (evaluation.sighting_model);
-* selection by each rule up to the budget, and its tour (core/tsp.py); the
+* selection by each rule up to the budget, and its collision-free tour as `plan` runs it
+  (planner.plan's checker and tour loop: TSP, straight legs checked, RRT round blocked
+  ones; in the planning seconds), with the straight-line TSP alone beside it; the
   uncertainty rule's incremental gains against recomputing every gain every round;
 * one exact-gain evaluation with the real GP (the lazy greedy's first round needs
   one per candidate view; its total is extrapolated, not run).
@@ -51,8 +53,10 @@ from bench_gpis import PUBLISHED, decimated_truth, survey_points  # noqa: E402
 from hullplanner_app.core import gpis  # noqa: E402
 from hullplanner_app.core.evaluation import (EvaluationSettings, MeasuredVariance, default_executor,  # noqa: E402
                                              evaluate, fit_alpha_measured, sighting_model, tsp_tour)
-from hullplanner_app.core.planner import gpis_variance  # noqa: E402
-from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap  # noqa: E402
+from hullplanner_app.core.paths import ClearanceChecker  # noqa: E402
+from hullplanner_app.core.planner import PlanSettings, gpis_variance  # noqa: E402
+from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap, workspace_box  # noqa: E402
+from hullplanner_app.core.tour import plan_tour  # noqa: E402
 from hullplanner_app.core.tsp import ensure_compiled  # noqa: E402
 from hullplanner_app.core.view_selection import MissionCost, face_values, select_views  # noqa: E402
 from hullplanner_app.core.views import FaceGrid, VisibilityEngine  # noqa: E402
@@ -152,20 +156,32 @@ def timings(preset: str, data: dict, quick: bool, alpha: float | None = None) ->
     row["sighting_model_s"] = round(time.perf_counter() - t, 2)
 
     variance = face_values(mesh, data["variance"])
-    ensure_compiled()  # numba compiles the TSP once per process: not part of any rule's time
+    ensure_compiled()  # numba compiles the tour loop's TSP once per process: not part of any rule's time
+    plan_settings = PlanSettings()
+    plan_box = workspace_box(mesh, plan_settings.view_model(), plan_settings.roadmap_settings())
     row["rules"] = {}
     for rule in ("coverage", "uncertainty", "random", "cost-aware"):
         t = time.perf_counter()
         sel = select_views(roadmap, rule, variance, budget_s=budget, cost=cost, alpha=alpha, sighting=sighting)
         select_s = time.perf_counter() - t
+        # the collision-free tour as `plan` and the GUI run it (planner.plan: its checker, default solver)
+        t = time.perf_counter()
+        checker = ClearanceChecker(mesh, plan_settings.clearance_m, *plan_box,
+                                   plan_settings.surface_z_m if plan_settings.surface_z_m is not None else np.inf)
+        tour = plan_tour(sel.views(roadmap)[:, :3], checker, None, plan_settings.tsp_time_limit_s,
+                         plan_settings.rrt_time_limit_s, seed=plan_settings.seed)
+        tour_s = time.perf_counter() - t
+        # second: the straight-line TSP alone (fast-tsp, 1 s), what this figure timed until issue 15
         t = time.perf_counter()
         _, length = tsp_tour(sel.views(roadmap)[:, :3], time_limit_s=1.0)
-        tour_s = time.perf_counter() - t
+        straight_s = time.perf_counter() - t
         extra = row["sighting_model_s"] if rule == "cost-aware" else 0.0
         row["rules"][rule] = {
             "views": int(len(sel.order)), "stop": sel.stop_reason, "select_s": round(select_s, 3),
-            "tour_s": round(tour_s, 3), "insertion_tour_m": round(sel.tour_length_m, 1), "tsp_tour_m": round(length, 1),
-            "mission_time_s": round(cost.mission_time_s(len(sel.order), length), 1),
+            "tour_s": round(tour_s, 3), "tour": tour.figures(), "insertion_tour_m": round(sel.tour_length_m, 1),
+            "collision_free_tour_m": round(tour.length_m, 1),
+            "straight_tsp_s": round(straight_s, 3), "tsp_tour_m": round(length, 1),
+            "mission_time_s": round(cost.mission_time_s(len(sel.order), tour.length_m), 1),
             "planning_s": round(roadmap_s + extra + select_s + tour_s, 2),
         }
     # incremental gain updates against recomputing every gain, at alpha 1 (at the fitted alpha nearly
@@ -265,10 +281,11 @@ def main() -> None:
         print(f"  alpha {fit['alpha']:.3g} {fitted}; GP sighting model {row['sighting_model_s']} s; "
               f"exact-gain {row['exact_gain']['seconds_per_evaluation']} s per evaluation "
               f"(first round ~{row['exact_gain']['first_round_s_extrapolated']:.0f} s)")
-        print(f"  {'rule':12} {'views':>5} {'select s':>8} {'tour s':>7} {'mission s':>9} {'planning s':>10}")
+        print(f"  {'rule':12} {'views':>5} {'select s':>8} {'tour s':>7} {'blocked':>7} {'straight TSP s':>14} "
+              f"{'mission s':>9} {'planning s':>10}")
         for rule, q in row["rules"].items():
-            print(f"  {rule:12} {q['views']:5d} {q['select_s']:8.2f} {q['tour_s']:7.2f} {q['mission_time_s']:9.0f} "
-                  f"{q['planning_s']:10.1f}")
+            print(f"  {rule:12} {q['views']:5d} {q['select_s']:8.2f} {q['tour_s']:7.2f} {q['tour']['blocked_edges']:7d} "
+                  f"{q['straight_tsp_s']:14.2f} {q['mission_time_s']:9.0f} {q['planning_s']:10.1f}")
         inc = row["uncertainty_alpha1_select_s"]
         print(f"  uncertainty selection at alpha 1: incremental {inc['incremental']} s, recomputing all gains "
               f"(baseline) {inc['recompute all gains (baseline)']} s; "

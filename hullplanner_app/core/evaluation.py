@@ -219,9 +219,9 @@ def fit_alpha_measured(mesh: TriangleMesh, roadmap: Roadmap, predict: Predict, p
 # --- a simple tour ---------------------------------------------------------------
 
 def tsp_tour(points: np.ndarray, time_limit_s: float = 0.2) -> tuple[np.ndarray, float]:
-    """A closed tour through the points by the app's TSP solver (core/tsp.py:
-    Christofides, then local search for ``time_limit_s``). Returns (order, length
-    in the points' units)."""
+    """A closed tour through the points by the app's TSP solver (core/tsp.py: fast-tsp
+    for ``time_limit_s``; like any time-limited search, not bit-for-bit repeatable).
+    Returns (order, length in the points' units)."""
     from hullplanner_app.core.tsp import solve_tsp
 
     p = np.asarray(points, np.float64)
