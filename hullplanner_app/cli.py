@@ -158,6 +158,9 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--alpha", default="1", help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of "
                                                  "its value; 'fit' fits it against the GP's exact reductions")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
+    ev.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run the seeds x rules on a dask.distributed cluster, e.g. tcp://host:8786 (instead of "
+                         "local processes; the workers need HullPlanner installed)")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
 
@@ -877,7 +880,7 @@ def cmd_plan(args) -> dict:
 
 def cmd_evaluate(args) -> dict:
     from hullplanner_app.core import gpis
-    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate
+    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
     from hullplanner_app.core.planner import gpis_variance
 
     make_folder(args.out)
@@ -896,7 +899,7 @@ def cmd_evaluate(args) -> dict:
     prior = gpis.UncertaintyModel(mesh, cloud.points).predict()
     _warn(prior.warning, args.cloud)
     variance = prior.variance
-    executor = default_executor(args.workers)
+    executor = scheduler_executor(args.scheduler) if args.scheduler else default_executor(args.workers)
     try:
         result = evaluate(mesh, gpis_variance, cloud.points, normals, variance, settings, executor=executor,
                           out_dir=args.out)

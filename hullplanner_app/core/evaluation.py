@@ -21,8 +21,8 @@ the GP re-run with them, and
 Mission time at a checkpoint = scan time x views + tour length / speed, the tour
 from ``tour_fn(points) -> (order, length_m)`` (default: core/tsp.py with a
 short time limit). Independent runs (rule, seed) are tasks on a
-concurrent.futures Executor (a spawn process pool by default; any Executor, e.g. a
-dask.distributed client's, works). Results go to CSV and PNG plots.
+concurrent.futures Executor (a spawn process pool by default; any Executor works, e.g.
+``scheduler_executor(ADDRESS)``'s on a dask.distributed cluster, the CLI's --scheduler). Results go to CSV and PNG plots.
 
 A GP predictor is ``predict(train_points, train_normals, query_points,
 query_normals) -> variance at the query points`` (a picklable callable for a
@@ -347,6 +347,33 @@ def default_executor(max_workers: int | None = None) -> Executor:
     """A process pool with the spawn start method (safe with open3d and a GUI)."""
     workers = max_workers or max(1, min(2, os.cpu_count() or 1))
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def scheduler_executor(address: str, timeout_s: float = 10.0) -> Executor:
+    """A concurrent.futures Executor on a running dask.distributed scheduler at ``address``
+    (e.g. ``tcp://10.0.0.5:8786``): ``evaluate``'s tasks (one roadmap per seed, one run
+    per rule and seed) then run on that cluster's workers, which need HullPlanner and its
+    dependencies installed. Its ``shutdown`` also closes the connection. Raises
+    InputError naming the address when the scheduler cannot be reached."""
+    try:
+        from distributed import Client
+        from distributed.cfexecutor import ClientExecutor
+    except ImportError:
+        raise InputError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
+
+    class _ClusterExecutor(ClientExecutor):
+        def shutdown(self, wait=True, **kwargs):
+            try:
+                super().shutdown(wait=wait, **kwargs)
+            finally:
+                self._client.close()
+
+    try:
+        client = Client(address, timeout=timeout_s)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot reach the dask scheduler at {address} ({exc})") from None
+    # pure=False: every run is its own task (dask would otherwise hash the big arguments to dedupe them)
+    return _ClusterExecutor(client, pure=False)
 
 
 def _interp(rows: list[dict], key: str, t: float) -> float:

@@ -145,3 +145,37 @@ def test_runs_in_the_default_process_pool(ball):
     result = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings)
     assert {r["rule"] for r in result["runs"]} == {"random", "exact-gain"}
     assert all(r["views"] > 0 for r in result["runs"])
+
+
+@pytest.mark.slow  # about 10 s: the cluster's two worker processes start and import HullPlanner
+def test_runs_on_a_dask_cluster_through_the_scheduler_executor(ball):
+    """evaluate's seeds x rules as tasks on a dask.distributed LocalCluster (what
+    `evaluate --scheduler ADDRESS` does on a real one)."""
+    distributed = pytest.importorskip("distributed")
+    from hullplanner_app.core.evaluation import scheduler_executor
+
+    mesh, pts, nrm = ball
+    settings = _settings(rules=("coverage", "random"), seeds=(0, 1), checkpoints=2, max_mission_s=150.0)
+    with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+        executor = scheduler_executor(cluster.scheduler_address)
+        client = executor._client
+        try:
+            result = evaluate(mesh, exact_gp_variance, pts, nrm, settings=settings, executor=executor)
+            executed = client.run(lambda dask_worker: dask_worker.state.executed_count)
+        finally:
+            executor.shutdown()
+        assert client.status == "closed"
+    assert sorted((r["rule"], r["seed"]) for r in result["runs"]) == [("coverage", 0), ("coverage", 1),
+                                                                      ("random", 0), ("random", 1)]
+    assert all(r["views"] > 0 for r in result["runs"])
+    assert len(executed) == 2 and sum(executed.values()) >= 6  # 2 roadmaps + 4 runs, on the cluster's workers
+    assert result["rules"]["coverage"]["final_coverage_pct"] == pytest.approx(100.0)
+
+
+def test_an_unreachable_scheduler_is_one_sentence_naming_it():
+    pytest.importorskip("distributed")
+    from hullplanner_app.core.errors import InputError
+    from hullplanner_app.core.evaluation import scheduler_executor
+
+    with pytest.raises(InputError, match=r"(?i)cannot reach the dask scheduler at tcp://127\.0\.0\.1:9"):
+        scheduler_executor("tcp://127.0.0.1:9", timeout_s=1.0)
