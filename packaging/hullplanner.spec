@@ -33,6 +33,7 @@ datas = [
 datas += collect_data_files("pyvistaqt")
 datas += copy_metadata("pyvistaqt")
 datas += copy_metadata("hullplanner")
+datas += copy_metadata("fast-tsp")  # its version in the About box
 
 hiddenimports = collect_submodules("hullplanner_app")
 hiddenimports += collect_submodules("ompl")
@@ -51,6 +52,10 @@ excludes = [
     "IPython", "jedi", "parso",
     # test tools that conftest modules of numpy and scipy mention
     "pytest", "_pytest", "pytestqt", "hypothesis",
+    # evaluate --scheduler's cluster client: a command-line option for installs, not the
+    # bundle (there it says that it needs dask.distributed); fast-tsp, a plain extension
+    # module found by the import analysis, stays in
+    "distributed", "dask",
 ]
 
 a = Analysis(  # noqa: F821

@@ -628,7 +628,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             f"<b>HullPlanner {__version__}</b><br>Uncertainty-driven sonar inspection planning for ship hulls."
             f"<br><br>Qt {QtCore.qVersion()}, " + ", ".join(f"{name} {library_version(dist)}" for name, dist in (
                 ("PySide6", "PySide6-Essentials"), ("VTK", "vtk"), ("pyvista", "pyvista"), ("open3d", "open3d"),
-                ("OMPL", "ompl"), ("numba", "numba"), ("PyMatching", "PyMatching"), ("numpy", "numpy"),
+                ("OMPL", "ompl"), ("fast-tsp", "fast-tsp"), ("numba", "numba"), ("PyMatching", "PyMatching"), ("numpy", "numpy"),
                 ("scipy", "scipy"), ("Python", None)))))
 
     # -- settings, recent files, drag and drop ------------------------------
