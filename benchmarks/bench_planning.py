@@ -157,7 +157,7 @@ def timings(preset: str, data: dict, quick: bool, alpha: float | None = None) ->
 
     variance = face_values(mesh, data["variance"])
     ensure_compiled()  # numba compiles the tour loop's TSP once per process: not part of any rule's time
-    plan_settings = PlanSettings()
+    plan_settings = PlanSettings(budget_s=budget)  # its checker and tour settings, as planner.plan uses them
     plan_box = workspace_box(mesh, plan_settings.view_model(), plan_settings.roadmap_settings())
     row["rules"] = {}
     for rule in ("coverage", "uncertainty", "random", "cost-aware"):
