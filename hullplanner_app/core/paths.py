@@ -352,13 +352,21 @@ def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: 
             known[key] = d
         return d >= clearance
 
+    motions: dict = {}  # (a, b) -> free: the simplifier tries a fifth of its motions more than once
+
     class SegmentValidator(ob.MotionValidator):
         """OMPL's motion check as the checker's segment test (Lipschitz halving), with
         the ends' distances from the validity checks when known."""
 
         def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
             a, b = (s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2])
-            return checker.segment_free(a, b, known.get(a), known.get(b))
+            key = (a, b) if a <= b else (b, a)
+            free = motions.get(key)
+            if free is None:
+                free = checker.segment_free(a, b, known.get(a), known.get(b))
+                if len(motions) < 200_000:
+                    motions[key] = free
+            return free
 
     si.setStateValidityChecker(valid)
     validator = SegmentValidator(si)
