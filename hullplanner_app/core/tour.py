@@ -48,7 +48,8 @@ class Tour:
     tour avoids them). ``rounds``: TSP solves; ``converged``: the last solve
     used only checked edges. The tour kept is the shortest feasible one of all
     rounds (a heuristic TSP solver may find it before the last round).
-    ``seconds``: time spent in collision checks, RRT and the TSP solver.
+    ``seconds``: time spent in collision checks, RRT and the TSP solver, and with the
+    default solver ``tsp_load_s``, its one-off load in this process (0 after the first).
     """
 
     stations: np.ndarray
@@ -199,6 +200,14 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     blocked: list[tuple[int, int]] = []
     failed: list[tuple[int, int]] = []
     seconds = {"collision_checks_s": 0.0, "rrt_s": 0.0, "tsp_s": 0.0}
+    if isinstance(tsp_solver, RepeatableSolver):
+        # the own search's one-off load in this process (numba and its kernels, PyMatching),
+        # apart from the solves
+        t0 = time.perf_counter()
+        from hullplanner_app.core.tsp import ensure_compiled
+
+        ensure_compiled()
+        seconds["tsp_load_s"] = time.perf_counter() - t0
     converged, rounds, order = False, 0, np.arange(n)
     best, best_length = None, np.inf  # the shortest tour seen whose every leg is known and feasible
 
