@@ -23,7 +23,8 @@ centimetre): the least clearance is reported.
 The first row of each size is the tour as `hullplanner tour` and the GUI run it (defaults:
 tour.RepeatableSolver, 1 s RRT limit, 4 runs per blocked edge, the checker built in the
 time); the rows after it are the baselines and reduced settings. The first row of a run
-includes the own TSP search's one-off compilation (numba) in its seconds.
+includes the own TSP search's one-off load (numba's kernels, PyMatching) in its total,
+printed apart ("load").
 """
 
 from __future__ import annotations
@@ -160,7 +161,7 @@ def main() -> None:
                   f"{r['mission_time_s']:9.1f} {r['blocked_edges']:7d} {r['rrt_legs_in_tour']:8d} {r['rounds']:6d} "
                   f"{'y' if r['converged'] else 'n':>4} {r['collision_checks_s']:7.2f} {r['rrt_s']:6.2f} "
                   f"{r['tsp_s']:6.2f} {r['total_s']:7.2f} {r['dense_min_clearance_m']:7.3f}  "
-                  f"(with the checker's build: {r['with_checker_s']:.2f} s)")
+                  f"(with the checker's build: {r['with_checker_s']:.2f} s; load {r.get('tsp_load_s', 0.0):.2f} s)")
             continue
         if "mission_time_s" not in r:
             print(f"{r['stations']:4d} {r['seed']:4d} {r['method'][:36]:36} {r['length_m']:9.2f} {'':>6} {'':>9} "
