@@ -158,6 +158,9 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--alpha", default="1", help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of "
                                                  "its value; 'fit' fits it against the GP's exact reductions")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
+    ev.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run the seeds x rules on a dask.distributed cluster, e.g. tcp://host:8786 (instead of "
+                         "local processes; the workers need HullPlanner installed)")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
 
@@ -227,7 +230,10 @@ def _parser() -> argparse.ArgumentParser:
     tsp = sub.add_parser("tsp", help="solve a TSPLIB instance with the tour solver (to check it against published optima)")
     tsp.add_argument("file", type=Path, help="a symmetric TSPLIB .tsp file")
     tsp.add_argument("--time-limit", type=float, default=2.0, metavar="S", help="seconds for the search (default 2)")
-    tsp.add_argument("--seed", type=int, default=0, help="random seed of the kicks")
+    tsp.add_argument("--seed", type=int, default=0, help="random seed of the own search's kicks (fast-tsp has none)")
+    tsp.add_argument("--method", choices=("fast-tsp", "ils"), default="fast-tsp",
+                     help="fast-tsp (default; spends the whole time limit, may differ run to run) or ils (the own "
+                          "iterated local search, seeded)")
     tsp.add_argument("--tour-out", type=Path, help="also write the tour as a TSPLIB .tour file")
     tsp.add_argument("--json", action="store_true")
 
@@ -675,7 +681,8 @@ def cmd_tour(args) -> dict:
 def cmd_tsp(args) -> dict:
     from hullplanner_app.core.tsp import solve_tsplib_file
 
-    figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out)
+    figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out,
+                                method=args.method)
     if not args.json:
         gap = f" ({figures['gap_pct']:+.2f} % from the optimum {figures['optimal']})" if figures["optimal"] else ""
         print(f"{figures['name']}: {figures['n']} cities, length {figures['length']:g}{gap} in "
@@ -874,7 +881,7 @@ def cmd_plan(args) -> dict:
 
 def cmd_evaluate(args) -> dict:
     from hullplanner_app.core import gpis
-    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate
+    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
     from hullplanner_app.core.planner import gpis_variance
 
     make_folder(args.out)
@@ -893,7 +900,7 @@ def cmd_evaluate(args) -> dict:
     prior = gpis.UncertaintyModel(mesh, cloud.points).predict()
     _warn(prior.warning, args.cloud)
     variance = prior.variance
-    executor = default_executor(args.workers)
+    executor = scheduler_executor(args.scheduler) if args.scheduler else default_executor(args.workers)
     try:
         result = evaluate(mesh, gpis_variance, cloud.points, normals, variance, settings, executor=executor,
                           out_dir=args.out)

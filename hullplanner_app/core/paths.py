@@ -11,15 +11,20 @@ surface, so the distance alone would call it free). An open model (no deck, a
 forward cut, many pieces) has its holes capped first (core/solids.py), and the
 clearance is kept from the caps too, so no path slips in through a hole.
 
-The guarantee of a segment check (``ClearanceChecker.segment_free``): the
-segment is sampled at a spacing h <= ``step_m`` <= ``clearance_m / 2``, both
-ends included. The distance to a surface is 1-Lipschitz and every point of the
-segment lies within h / 2 of a sample, so when every sample is at least
-``clearance_m`` from the mesh, every point of the segment is at least
-``clearance_m - step_m / 2`` (>= 3/4 of the clearance) from it. The segment
-therefore never touches the mesh, so it stays on the outside like its ends;
-the box and the half-space below the surface are convex, so it stays in them
-like its ends. ``ClearanceChecker.guaranteed_clearance_m`` is that bound.
+The guarantee of a segment check (``ClearanceChecker.segment_free`` and
+``segments_free``): the distance to a surface is 1-Lipschitz, so on a piece of the
+segment of length l whose ends are at distances d0 and d1 from the mesh, every point is
+at least (d0 + d1 - l) / 2 from it. The check measures both ends, and halves every piece
+whose bound is below ``guaranteed_clearance_m`` = ``clearance_m - step_m / 2``, measuring
+the new midpoints, until every piece is bounded (the segment passes) or a measured point
+is closer than ``clearance_m`` (it fails). A piece no longer than ``step_m`` <=
+``clearance_m / 2`` with both ends at ``clearance_m`` or more is always bounded, so the
+halving ends, and every point of a passing segment is at least ``guaranteed_clearance_m``
+(>= 3/4 of the clearance) from the mesh. The segment therefore never touches the mesh, so
+it stays on the outside like its ends; the box and the half-space below the surface are
+convex, so it stays in them like its ends. In open water a leg metres from the hull is
+settled by its two ends, not by a sample every ``step_m`` (a distance query costs 10 to
+40 microseconds a point on a 180k-triangle stern, so this is what makes the checks fast).
 
 OMPL's ``solve`` holds the GIL: in the GUI, run ``plan_path`` (or
 ``tour.plan_tour_job``) in a worker process; cancellation is polled through
@@ -179,36 +184,73 @@ class ClearanceChecker:
             return f"is {d:.2f} m from the hull, closer than the clearance of {self.clearance_m:g} m"
         return None
 
-    def segment_samples(self, a, b) -> np.ndarray:
-        """Points along a->b at a spacing of at most ``step_m``, both ends included."""
-        a, b = np.asarray(a, np.float64).reshape(3), np.asarray(b, np.float64).reshape(3)
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / self.step_m))
-        t = np.linspace(0.0, 1.0, n + 1)
-        return a + t[:, None] * (b - a)
-
-    def segment_free(self, a, b) -> bool:
+    def segment_free(self, a, b, d_a: float | None = None, d_b: float | None = None) -> bool:
         """True when the straight segment a->b is free (see the module docstring for
-        the guarantee: every point keeps ``guaranteed_clearance_m``)."""
-        p = self.segment_samples(a, b)
-        if not self.in_box(p[[0, -1]]).all():
+        the guarantee: every point keeps ``guaranteed_clearance_m``). ``d_a``, ``d_b``:
+        the ends' distances to the mesh when already measured (the RRT's states).
+
+        The same test as :meth:`segments_free`, written for one segment in plain Python
+        floats: OMPL calls it for every motion, where numpy's per-call overhead on
+        three-element arrays would cost more than the distance queries."""
+        ax, ay, az = (float(v) for v in np.asarray(a, np.float64).reshape(3))
+        bx, by, bz = (float(v) for v in np.asarray(b, np.float64).reshape(3))
+        lo, hi = self.low, self.high
+        for x, y, z in ((ax, ay, az), (bx, by, bz)):
+            if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]):
+                return False
+        clearance, bound = self.clearance_m, self.guaranteed_clearance_m
+        if d_a is None or d_b is None:
+            d = self.distance([[ax, ay, az], [bx, by, bz]])
+            d_a, d_b = float(d[0]), float(d[1])
+        if d_a < clearance or d_b < clearance:
             return False
-        return bool(np.all(self.distance(p) >= self.clearance_m))
+        full = math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+        pieces = [(0.0, 1.0, d_a, d_b)]
+        while True:
+            pieces = [q for q in pieces if (q[2] + q[3] - (q[1] - q[0]) * full) / 2 < bound]
+            if not pieces:
+                return True
+            mids = [(q[0] + q[1]) / 2 for q in pieces]
+            dm = self.distance([[ax + t * (bx - ax), ay + t * (by - ay), az + t * (bz - az)] for t in mids])
+            if float(dm.min()) < clearance:
+                return False
+            pieces = [r for q, t, m in zip(pieces, mids, dm.tolist()) for r in ((q[0], t, q[2], m), (t, q[1], m, q[3]))]
 
     def segments_free(self, starts, ends) -> np.ndarray:
-        """``segment_free`` for many segments in one distance query (a tour's edges)."""
+        """``segment_free`` for many segments (a tour's edges), one distance query per
+        halving round for all of them (module docstring: the bound and the halving)."""
         starts = np.asarray(starts, np.float64).reshape(-1, 3)
         ends = np.asarray(ends, np.float64).reshape(-1, 3)
         m = len(starts)
         if m == 0:
             return np.zeros(0, bool)
-        n = np.maximum(1, np.ceil(np.linalg.norm(ends - starts, axis=1) / self.step_m).astype(np.int64))
-        seg = np.repeat(np.arange(m), n + 1)
-        first = np.concatenate([[0], np.cumsum(n + 1)[:-1]])
-        t = (np.arange(len(seg)) - first[seg]) / n[seg]
-        pts = starts[seg] + t[:, None] * (ends - starts)[seg]
-        ok_pt = self.distance(pts) >= self.clearance_m
-        ok = np.logical_and.reduceat(ok_pt, first)
-        return ok & self.in_box(starts) & self.in_box(ends)
+        ok = self.in_box(starts) & self.in_box(ends)
+        idx = np.flatnonzero(ok)
+        if not len(idx):
+            return ok
+        d = self.distance(np.concatenate([starts[idx], ends[idx]]))
+        d0, d1 = d[:len(idx)], d[len(idx):]
+        ok[idx] = (d0 >= self.clearance_m) & (d1 >= self.clearance_m)
+        keep = ok[idx]
+        # open pieces: segment, parameter range [t0, t1], distances at both ends
+        seg, t0, t1, d0, d1 = idx[keep], np.zeros(keep.sum()), np.ones(keep.sum()), d0[keep], d1[keep]
+        full = np.linalg.norm(ends - starts, axis=1)
+        bound = self.guaranteed_clearance_m
+        while len(seg):
+            length = (t1 - t0) * full[seg]
+            open_ = (d0 + d1 - length) / 2 < bound
+            open_ &= ok[seg]  # a segment already failed needs no more work
+            seg, t0, t1, d0, d1 = seg[open_], t0[open_], t1[open_], d0[open_], d1[open_]
+            if not len(seg):
+                break
+            tm = (t0 + t1) / 2
+            dm = self.distance(starts[seg] + tm[:, None] * (ends[seg] - starts[seg]))
+            close = dm < self.clearance_m
+            ok[seg[close]] = False
+            seg = np.concatenate([seg, seg])
+            t0, t1 = np.concatenate([t0, tm]), np.concatenate([tm, t1])
+            d0, d1 = np.concatenate([d0, dm]), np.concatenate([dm, d1])
+        return ok
 
     def polyline_free(self, waypoints) -> bool:
         w = np.asarray(waypoints, np.float64).reshape(-1, 3)
@@ -296,20 +338,35 @@ def _rrt(a, b, checker: ClearanceChecker, time_limit_s: float, seed: int, stop: 
     clearance = checker.clearance_m
     scene = checker._scene
 
+    known: dict = {}  # state -> its distance to the mesh, measured by valid(): motions reuse it
+
     def valid(state) -> bool:
         # clearance only: the state space is the box, and the inside test is not
         # needed because a tree grows from the free ends through checked motions,
         # which never cross the surface (module docstring)
-        q = np.array([[state[0], state[1], state[2]]], np.float32)
+        key = (state[0], state[1], state[2])
+        q = np.array([key], np.float32)
         checker.distance_queries += 1
-        return bool(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0] >= clearance)
+        d = float(scene.compute_distance(o3d.core.Tensor(q)).numpy()[0])
+        if len(known) < 200_000:
+            known[key] = d
+        return d >= clearance
+
+    motions: dict = {}  # (a, b) -> free: the simplifier tries a fifth of its motions more than once
 
     class SegmentValidator(ob.MotionValidator):
-        """OMPL's motion check as the checker's segment test: one vectorised query
-        per motion instead of one Python call per intermediate state."""
+        """OMPL's motion check as the checker's segment test (Lipschitz halving), with
+        the ends' distances from the validity checks when known."""
 
         def checkMotion(self, s1, s2) -> bool:  # noqa: N802 (OMPL's name)
-            return checker.segment_free((s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2]))
+            a, b = (s1[0], s1[1], s1[2]), (s2[0], s2[1], s2[2])
+            key = (a, b) if a <= b else (b, a)
+            free = motions.get(key)
+            if free is None:
+                free = checker.segment_free(a, b, known.get(a), known.get(b))
+                if len(motions) < 200_000:
+                    motions[key] = free
+            return free
 
     si.setStateValidityChecker(valid)
     validator = SegmentValidator(si)

@@ -22,7 +22,7 @@ from hullplanner_app.core.pipeline import run_in_child
 from hullplanner_app.core.project import Project
 from hullplanner_app.core.stern import build_stern
 from hullplanner_app.core.tour import Tour, plan_tour, plan_tour_job
-from hullplanner_app.core.tsp import solve_tsp
+from hullplanner_app.core.tsp import solve_tsp, tour_length
 
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
 BOX = dict(workspace_low=[-3, -4, -4], workspace_high=[3, 4, 1])
@@ -284,3 +284,47 @@ def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):
     (tmp_path / "bad.csv").write_text("1,2\n3,4\n")
     code = main(["tour", str(tmp_path / "stern.ply"), str(tmp_path / "bad.csv")])
     assert code == 2 and "bad.csv: must hold rows of at least x, y, z" in capsys.readouterr().err
+
+
+def test_segment_halving_keeps_the_guarantee_near_a_curved_hull_and_settles_open_water_fast():
+    """Segments grazing a sphere: every passing one keeps clearance - step/2 (dense
+    exact check); a long leg far from it is settled by its two ends alone."""
+    centre, radius = np.array([0.0, 0.0, -5.0]), 1.0
+    from tests.core.planning_fixtures import sphere
+
+    m = sphere(radius, centre, 30)
+    c = ClearanceChecker(m, 0.4, step_m=0.2)
+    rng = np.random.default_rng(11)
+    a = centre + rng.uniform(-2.5, 2.5, (200, 3))
+    b = centre + rng.uniform(-2.5, 2.5, (200, 3))
+    ends_free = c.points_free(a) & c.points_free(b)
+    a, b = a[ends_free], b[ends_free]
+    passed = c.segments_free(a, b)
+    least = np.array([distance_to(m, dense(np.stack([p, q]), 0.005)).min() for p, q in zip(a, b)])
+    assert 10 < passed.sum() < len(a) - 10  # both outcomes occur
+    assert least[passed].min() >= c.guaranteed_clearance_m - 1e-4
+    assert passed[least >= 0.4 + 1e-3].all()
+    before = c.distance_queries
+    far = np.array([[-4.5, 3.0, -5.0], [4.5, 3.0, -5.0]])  # 9 m long, 2 m from the sphere at the closest
+    assert c.segment_free(*far)
+    assert c.distance_queries - before <= 8  # not 9 / 0.2 = 45 samples
+
+
+def test_the_tour_loops_default_solver_repeats_and_warm_starts():
+    from hullplanner_app.core.tour import RepeatableSolver, tsp_kicks
+
+    rng = np.random.default_rng(5)
+    pts = rng.random((120, 3)) * [20.0, 8.0, 4.0]
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    first = [RepeatableSolver(), RepeatableSolver()]
+    a, b = (s(d, 10.0, 3) for s in first)
+    np.testing.assert_array_equal(a.order, b.order)  # same matrix and seed: same tour
+    assert a.iterations == tsp_kicks(120)
+    # a later round: the tour's first leg is blocked and costs a detour; both solvers agree again
+    d2 = d.copy()
+    i, j = int(a.order[0]), int(a.order[1])
+    d2[i, j] = d2[j, i] = 50.0
+    a2, b2 = (s(d2, 10.0, 3) for s in first)
+    np.testing.assert_array_equal(a2.order, b2.order)
+    assert a2.iterations == tsp_kicks(120) // 4 and a2.christofides_length == pytest.approx(tour_length(d2, a.order))
+    assert a2.length < tour_length(d2, a.order)  # the warm start left the detoured leg
