@@ -73,6 +73,7 @@ from hullplanner_app.core.geometry import TriangleMesh
 METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
+_EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -94,7 +95,10 @@ class GPISettings:
     augmented inputs: x, y, z, nx, ny, nz; 3 without) that replace the two;
     ``k``: neighbours per query of the local GP; ``augmented``: use normals as
     inputs; ``prior_mean``: m0 (None: ``sf``); ``group_size``: queries per
-    factorisation of the fast path.
+    factorisation of the fast path; ``points_per_vertex``: on a mesh, the training
+    points are an even sub-sample of the cloud of at most this many points per mesh
+    vertex (the published data sets had about one; see ``even_subsample``), 0 keeps
+    every point.
     """
 
     sf: float = 1.0
@@ -106,6 +110,7 @@ class GPISettings:
     augmented: bool = True
     prior_mean: float | None = None
     group_size: int = 16
+    points_per_vertex: float = 1.0
 
     def __post_init__(self) -> None:
         if self.weights is not None:
@@ -129,6 +134,9 @@ class GPISettings:
             raise InputError(f"the GP setting k must be a whole number of neighbours of at least 1, not {self.k}")
         if int(self.group_size) != self.group_size or self.group_size < 1:
             raise InputError(f"the GP setting group_size must be a whole number of at least 1, not {self.group_size}")
+        if not np.isfinite(self.points_per_vertex) or self.points_per_vertex < 0:
+            raise InputError("the GP setting points_per_vertex must be zero (every point) or a positive number, "
+                             f"not {self.points_per_vertex}")
         if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
             raise InputError("the prior mean must be positive (outside the surface)")
         return self
@@ -222,6 +230,51 @@ def weighted_inputs(points: np.ndarray, normals: np.ndarray | None, settings: GP
             raise InputError("augmented inputs need a normal per point")
         x = np.hstack([x, np.asarray(normals, np.float64)])
     return x * np.sqrt(settings.dimension_weights())
+
+
+def even_subsample(points: np.ndarray, count: int, area_m2: float | None = None) -> np.ndarray:
+    """Sorted indices of about ``count`` of the points, spread evenly over the surface.
+
+    The points are binned in cubes; each occupied cube keeps the one point nearest its
+    centre. The cube size is chosen so that about ``count`` cubes (within 10 %, never
+    more than ``count`` by more than that) are occupied: it starts from ``area_m2``
+    (the surface area the points cover; a sample on a surface of area A occupies about
+    A / h^2 cubes of side h) and is corrected a few times. This is the published data
+    sets' density (about one point per mesh vertex) taken from a denser survey: where
+    the survey is dense it keeps one point in each patch, where it is sparse it keeps
+    every point, so holes stay holes."""
+    points = np.asarray(points, np.float64)
+    n = len(points)
+    count = int(count)
+    if count >= n:
+        return np.arange(n)
+    if count < 1:
+        raise InputError("the even sub-sample needs at least one point")
+    lo = points.min(0)
+    span = np.maximum(points.max(0) - lo, 1e-9)
+    if area_m2 is None or area_m2 <= 0:
+        area_m2 = float(np.prod(np.sort(span)[1:]))  # the two largest extents: a surface
+    h = float(np.sqrt(area_m2 / count))
+    best = None
+    for _ in range(8):
+        cells = np.floor((points - lo) / h).astype(np.int64)
+        dims = cells.max(0) + 1
+        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        occupied = int(np.unique(key).size)
+        if occupied <= 1.1 * count and (best is None or occupied > best[0]):
+            best = (occupied, h, cells, key)
+        if 0.9 * count <= occupied <= 1.1 * count:
+            break
+        h *= float(np.sqrt(occupied / count)) if occupied > 0 else 0.5  # occupied cubes go as 1 / h^2
+    if best is None:  # always too many cubes: take the coarsest grid tried
+        best = (occupied, h, cells, key)
+    _, h, cells, key = best
+    centre_d2 = (((points - lo) / h - cells - 0.5) ** 2).sum(1)
+    order = np.lexsort((centre_d2, key))
+    ks = key[order]
+    first = np.ones(n, bool)
+    first[1:] = ks[1:] != ks[:-1]
+    return np.sort(order[first])
 
 
 # -- the three predictors on weighted inputs ----------------------------------
@@ -502,8 +555,14 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     right[:, :, d + 1] = 1.0
     right[:, :, d + 2] = np.where(valid, -sq, -1e4)
     A = np.matmul(left, right.transpose(0, 2, 1))
-    np.minimum(A, np.log(sf2), out=A)  # round-off could put a'.b' a hair above ln sf^2
-    np.exp(A, out=A)
+    # the Cholesky reads the lower triangle only: exponentiate that (in row blocks),
+    # the upper keeps the exponent. exp is most of this function's time (about 10 ns
+    # per entry in double precision on a CPU without AVX-512), so this saves ~40 %.
+    edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
+    for a, b in zip(edges[:-1], edges[1:]):
+        block = A[:, a:b, :b]
+        np.minimum(block, np.log(sf2), out=block)  # round-off could put a'.b' a hair above ln sf^2
+        np.exp(block, out=block)
     last = n - 1
     A[:, last, :M] = valid_u
     A[:, :M, last] = valid_u
@@ -544,6 +603,7 @@ class UncertaintyResult:
     seconds: float
     points: int
     warning: str | None = None  # a sentence for the operator (k larger than the cloud)
+    points_used: int | None = None  # training points after the even sub-sample (None: not recorded)
 
     @property
     def mean_variance(self) -> float:
@@ -551,6 +611,7 @@ class UncertaintyResult:
 
     def figures(self) -> dict:
         return {"vertices": int(len(self.variance)), "points": self.points, "method": self.method,
+                "points_used": self.points if self.points_used is None else self.points_used,
                 "coarse": self.coarse, "seconds": round(self.seconds, 3), "j_avg": self.j_avg,
                 "j_max": self.j_max, "mean_variance": self.mean_variance, "area_m2": round(self.area_m2, 4),
                 "settings": self.settings.to_dict(), **({"warning": self.warning} if self.warning else {})}
@@ -560,13 +621,17 @@ class UncertaintyResult:
 class CoarseSettings:
     """The live preview: GP at a subset of about ``fraction`` of the vertices (and at
     most ``max_vertices``, so its cost does not grow with the mesh) with at most ``k``
-    neighbours, interpolated back to all vertices (inverse distance over the
-    ``spread`` nearest computed vertices, on log variance: it spans decades)."""
+    neighbours among an even sub-sample of at most ``max_points`` training points,
+    interpolated back to all vertices (inverse distance over the ``spread`` nearest
+    computed vertices, on log variance: it spans decades). Everything but the GP at
+    the computed vertices is prepared once (``UncertaintyModel.prepare_preview``), so a
+    slider move costs the same on a 20k- and a 1M-vertex mesh."""
 
     fraction: float = 0.125
     max_vertices: int = 3000
     k: int = 30
     spread: int = 4
+    max_points: int = 20_000
 
 
 def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str | None:
@@ -586,9 +651,11 @@ def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str
 class UncertaintyModel:
     """A mesh and its measured points, ready for repeated predictions (slider drags).
 
-    What does not depend on the GP settings is computed once: the training normals
-    (normal of the nearest mesh face to each point), the vertex normals (area
-    weighted) and areas. ``predict`` then takes a GPISettings.
+    What does not depend on the GP settings is computed once: the vertex normals (area
+    weighted) and areas; per training set (the even sub-sample that
+    ``settings.points_per_vertex`` asks for, or every point), its indices and the
+    training normals (normal of the nearest mesh face to each point), on first use.
+    ``predict`` then takes a GPISettings.
     """
 
     def __init__(self, mesh: TriangleMesh, points: np.ndarray, point_normals: np.ndarray | None = None):
@@ -601,43 +668,81 @@ class UncertaintyModel:
             raise InputError("the cloud has points that are not finite numbers")
         self.mesh = mesh
         self.points = points
-        self.point_normals = nearest_face_normals(mesh, points) if point_normals is None else np.asarray(point_normals)
+        self._given_normals = None if point_normals is None else np.asarray(point_normals, np.float64)
         self.vertex_normals = vertex_normals(mesh)
         self.vertex_areas = vertex_areas(mesh)
+        self._training_cache: dict = {}
         self._coarse_cache: dict = {}
+
+    @property
+    def point_normals(self) -> np.ndarray:
+        """The training normal of every point (computed on first use)."""
+        return self.training(0)[2]
+
+    def training_count(self, points_per_vertex: float) -> int:
+        """How many training points ``points_per_vertex`` keeps (every point for 0)."""
+        if points_per_vertex <= 0:
+            return len(self.points)
+        return int(min(len(self.points), max(1, round(points_per_vertex * len(self.mesh.vertices)))))
+
+    def training(self, points_per_vertex: float = 0.0, count: int | None = None):
+        """(indices into ``points``, training points, their normals): the even sub-sample
+        of ``count`` points (default: ``training_count(points_per_vertex)``), cached."""
+        n = len(self.points)
+        count = self.training_count(points_per_vertex) if count is None else int(min(max(count, 1), n))
+        if count not in self._training_cache:
+            idx = np.arange(n) if count >= n else even_subsample(self.points, count, float(self.vertex_areas.sum()))
+            if self._given_normals is not None:
+                normals = self._given_normals[idx]
+            elif n in self._training_cache:  # every point's normal is known already
+                normals = self._training_cache[n][2][idx]
+            else:
+                normals = nearest_face_normals(self.mesh, self.points[idx])
+            self._training_cache[count] = (idx, self.points[idx], normals)
+        return self._training_cache[count]
 
     def predict(self, settings: GPISettings = GPISettings(), method: str = "fast", coarse: bool | CoarseSettings = False,
                 cancel: Cancel | None = None, progress: Progress | None = None,
                 workers: int | None = None) -> UncertaintyResult:
-        """Mean and variance at the mesh vertices with ``method`` (fast, local, exact).
+        """Mean and variance at the mesh vertices with ``method`` (fast, local, exact),
+        from the training set ``settings.points_per_vertex`` asks for.
 
         ``coarse`` (True or a CoarseSettings): the quick preview for live sliders."""
         started = time.perf_counter()
         settings.validate()
         if method not in METHODS:
             raise InputError(f"the GP method must be one of {', '.join(METHODS)}, not {method!r}")
-        train = weighted_inputs(self.points, self.point_normals, settings)
-        query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
         with _one_blas_thread():
             if coarse:
-                mean, var = self._coarse(train, query, settings, CoarseSettings() if coarse is True else coarse,
-                                         cancel, progress, workers)
+                cs = CoarseSettings() if coarse is True else coarse
+                mean, var, used = self._coarse(settings, cs, cancel, progress, workers)
             else:
+                _, pts, normals = self.training(settings.points_per_vertex)
+                used = len(pts)
+                train = weighted_inputs(pts, normals, settings)
+                query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
                 mean, var = _predict(train, query, settings, method, cancel, progress, workers)
         area = float(self.vertex_areas.sum())
         return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
-                                 len(self.points), few_points_warning(len(self.points), settings, method))
+                                 len(self.points), few_points_warning(used, settings, method), used)
 
-    def prepare_preview(self, cs: CoarseSettings = CoarseSettings()) -> None:
+    def prepare_preview(self, cs: CoarseSettings = CoarseSettings(), settings: GPISettings = GPISettings()) -> None:
         """Do the settings-independent work of the preview now (which vertices it
-        computes and how they are interpolated), so the first slider move is quick."""
+        computes, how they are interpolated, its training points and their normals),
+        so the first slider move is quick."""
         with _one_blas_thread():
             self._preview_layout(cs)
+            self.training(count=self._preview_count(settings, cs))
+
+    def _preview_count(self, settings: GPISettings, cs: CoarseSettings) -> int:
+        return min(self.training_count(settings.points_per_vertex), int(cs.max_points))
 
     def _preview_layout(self, cs: CoarseSettings, workers: int | None = None):
         key = (cs.fraction, cs.max_vertices, cs.spread)
         if key not in self._coarse_cache:
+            from scipy.sparse import csr_matrix
+
             # representatives: one vertex per group of about 1/fraction (spatial groups)
             size = max(1, int(round(1.0 / max(cs.fraction, 1e-6))),
                        int(np.ceil(len(self.mesh.vertices) / max(cs.max_vertices, 1))))
@@ -649,15 +754,22 @@ class UncertaintyModel:
                 d, i = d[:, None], i[:, None]
             w = 1.0 / np.maximum(d, 1e-6) ** 2
             w /= w.sum(1, keepdims=True)
-            self._coarse_cache[key] = (reps, i, w)
+            # the interpolation as a sparse (vertices x representatives) matrix: one
+            # sparse product per slider move instead of gathers over every vertex
+            rows = np.repeat(np.arange(len(self.mesh.vertices)), i.shape[1])
+            interp = csr_matrix((w.ravel(), (rows, i.ravel())), shape=(len(self.mesh.vertices), len(reps)))
+            self._coarse_cache[key] = (reps, interp)
         return self._coarse_cache[key]
 
-    def _coarse(self, train, query, settings, cs: CoarseSettings, cancel, progress, workers):
-        reps, i, w = self._preview_layout(cs, workers)
+    def _coarse(self, settings, cs: CoarseSettings, cancel, progress, workers):
+        reps, interp = self._preview_layout(cs, workers)
+        _, pts, normals = self.training(count=self._preview_count(settings, cs))
         quick = replace(settings, k=min(settings.k, cs.k))
-        mean_r, var_r = _predict(train, query[reps], quick, "fast", cancel, progress, workers)
+        train = weighted_inputs(pts, normals, settings)
+        query = weighted_inputs(self.mesh.vertices[reps], self.vertex_normals[reps], settings)
+        mean_r, var_r = _predict(train, query, quick, "fast", cancel, progress, workers)
         log_var = np.log(np.maximum(var_r, 1e-300))
-        return (mean_r[i] * w).sum(1), np.exp((log_var[i] * w).sum(1))
+        return interp @ mean_r, np.exp(interp @ log_var), len(pts)
 
 
 def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, query_points: np.ndarray,
@@ -749,7 +861,8 @@ def load_result(project) -> tuple[UncertaintyResult, str] | None:
         mesh_name = str(meta.get("mesh", "final mesh"))
         result = UncertaintyResult(mean, variance, normalized(variance), float(fig["j_avg"]), float(fig["j_max"]),
                                    float(fig.get("area_m2", 0.0)), settings, str(fig.get("method", "fast")), False,
-                                   float(fig.get("seconds", 0.0)), int(fig.get("points", 0)))
+                                   float(fig.get("seconds", 0.0)), int(fig.get("points", 0)),
+                                   points_used=fig.get("points_used"))
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"the project's stored uncertainty is damaged ({exc.__class__.__name__}: {exc})") from None
     mesh = project.meshes.get(mesh_name)
