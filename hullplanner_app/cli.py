@@ -214,6 +214,9 @@ def _parser() -> argparse.ArgumentParser:
     unc.add_argument("--sigma-n", type=float, default=0.1, help="measurement noise standard deviation")
     unc.add_argument("--k", type=int, default=100, help="neighbours of the local GP per vertex")
     unc.add_argument("--no-augment", action="store_true", help="spatial inputs only (no normals)")
+    unc.add_argument("--points-per-vertex", type=float, default=1.0,
+                     help="train on an even sub-sample of the cloud with about this many points per mesh vertex "
+                          "(default 1, the published data sets' density); 0 uses every kept point")
     unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
                      help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
     unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
@@ -1003,7 +1006,7 @@ def cmd_uncertainty(args) -> dict:
     if cloud is None or len(cloud) == 0:
         raise InputError("holds no measured points for the GP", args.cloud or args.mesh)
     settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,
-                                k=args.k, augmented=not args.no_augment)
+                                k=args.k, augmented=not args.no_augment, points_per_vertex=args.points_per_vertex)
     result = gpis.UncertaintyModel(mesh, cloud.points).predict(settings, method=args.method)
     _warn(result.warning, args.cloud or args.mesh)
     figures = result.figures()
@@ -1025,7 +1028,8 @@ def cmd_uncertainty(args) -> dict:
         write_mesh(args.out, mesh)
     figures["out"] = str(args.out)
     if not args.json:
-        print(f"Variance on {figures['vertices']:,} vertices in {figures['seconds']} s: J_avg {result.j_avg:.4g}, "
+        print(f"Variance on {figures['vertices']:,} vertices from {figures['points_used']:,} of "
+              f"{figures['points']:,} points in {figures['seconds']} s: J_avg {result.j_avg:.4g}, "
               f"J_max {result.j_max:.4g}; wrote {args.out}")
     return figures
 

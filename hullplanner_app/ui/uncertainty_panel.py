@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
@@ -109,6 +110,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.jobs_started = 0
         self.jobs_cancelled = 0
         self.compare_dialog = None
+        self._progress_shown = 0.0  # time.monotonic() of the last progress repaint
         self._debounce = QtCore.QTimer(self)
         self._debounce.setSingleShot(True)
         self._debounce.setInterval(40)
@@ -147,6 +149,12 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.augmented.setChecked(d.augmented)
         self.augmented.setToolTip("Use the surface normal as extra GP inputs, so complex parts light up")
         form.addRow(self.augmented)
+        self.subsample = QtWidgets.QCheckBox("Even sub-sample of the points (about one per vertex)")
+        self.subsample.setChecked(d.points_per_vertex > 0)
+        self.subsample.setToolTip("Train on an even sub-sample of the kept points, about one per mesh vertex (the "
+                                  "published data sets' density; several times faster on a dense survey). Off: "
+                                  "every kept point")
+        form.addRow(self.subsample)
         self.live = QtWidgets.QCheckBox("Recompute while the sliders move")
         self.live.setChecked(True)
         form.addRow(self.live)
@@ -155,6 +163,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
             slider.valueChanged.connect(self._changed)
         self.k.valueChanged.connect(lambda v: (self.k_label.setText(str(v)), self._changed()))
         self.augmented.toggled.connect(self._changed)
+        self.subsample.toggled.connect(self._changed)
 
         row = QtWidgets.QHBoxLayout()
         self.compute_button = QtWidgets.QPushButton("Compute")
@@ -222,25 +231,32 @@ class UncertaintyPanel(QtWidgets.QWidget):
         from hullplanner_app.core.gpis import GPISettings
 
         return GPISettings(sf=self.sf.value(), sn=self.sn.value(), w_space=self.w_space.value(),
-                           w_normal=self.w_normal.value(), k=self.k.value(), augmented=self.augmented.isChecked())
+                           w_normal=self.w_normal.value(), k=self.k.value(), augmented=self.augmented.isChecked(),
+                           points_per_vertex=1.0 if self.subsample.isChecked() else 0.0)
 
     def set_settings(self, s) -> None:
         for widget, value in ((self.w_space, s.w_space), (self.w_normal, s.w_normal), (self.sf, s.sf), (self.sn, s.sn)):
             widget.blockSignals(True)
             widget.setValue(value)
             widget.blockSignals(False)
-        for widget, value, setter in ((self.k, s.k, "setValue"), (self.augmented, s.augmented, "setChecked")):
+        for widget, value, setter in ((self.k, s.k, "setValue"), (self.augmented, s.augmented, "setChecked"),
+                                      (self.subsample, s.points_per_vertex > 0, "setChecked")):
             widget.blockSignals(True)
             getattr(widget, setter)(value)
             widget.blockSignals(False)
         self.k_label.setText(str(self.k.value()))
 
-    def _inputs(self):
-        """The final mesh and the kept points, or an InputError saying what is missing."""
+    def _mesh(self):
+        """The final mesh (or the one model mesh), or None."""
         mesh = self.project.meshes.get(FINAL)
         if mesh is None:
             others = [m for n, m in self.project.meshes.items() if not n.startswith("component: ")]
             mesh = others[-1] if len(others) == 1 else None
+        return mesh
+
+    def _inputs(self):
+        """The final mesh and the kept points, or an InputError saying what is missing."""
+        mesh = self._mesh()
         if mesh is None:
             raise InputError("there is no final mesh yet; make one in the Meshing panel")
         cloud = self.project.kept_cloud()
@@ -345,7 +361,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
                 signals.failed.emit(job, f"The GP computation failed ({exc.__class__.__name__}: {exc}).")
 
         self.cancel_button.setEnabled(True)
-        self.progress.setValue(0)
+        self._show_progress(0)
         self.status.setText("Computing the preview…")
         self._executor.submit(work)
 
@@ -370,7 +386,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
             return
         self._cancel = None
         self.cancel_button.setEnabled(False)
-        self.progress.setValue(100)
+        self._show_progress(100)
         store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name(),
                      inputs=self._job_inputs)
         text = self._figures_text(payload, "Full result")
@@ -380,31 +396,48 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.window.project_edited()
 
     def _mesh_name(self) -> str:
-        mesh = self._inputs()[0]
+        mesh = self._mesh()
         return next(n for n, m in self.project.meshes.items() if m is mesh)
 
+    def _show_progress(self, value: int) -> None:
+        """Set the bar without QProgressBar's synchronous repaint: in a window with the
+        3-D view, a synchronous repaint re-renders the whole scene (0.5-0.9 s with
+        software OpenGL on a busy machine); update() joins the next frame instead."""
+        self.progress.setUpdatesEnabled(False)
+        self.progress.setValue(value)
+        self.progress.setUpdatesEnabled(True)
+        self.progress.update()
+
     def _on_progress(self, job: int, fraction: float) -> None:
-        if job == self._job:
-            self.progress.setValue(int(100 * fraction))
+        """At most ten repaints a second: each repaint of the bar can redraw the 3-D
+        view too (measured: 30 ms a chunk on a software-rendered view, more than the
+        chunk's own work)."""
+        value = int(100 * fraction)
+        now = time.monotonic()
+        if job == self._job and value != self.progress.value() and (now - self._progress_shown >= 0.1 or value >= 100):
+            self._progress_shown = now
+            self._show_progress(value)
 
     def _on_cancelled(self, job: int) -> None:
         self.jobs_cancelled += 1
         if job == self._job:
-            self.progress.setValue(0)
+            self._show_progress(0)
             self.status.setText("Cancelled.")
 
     def _on_failed(self, job: int, sentence: str) -> None:
         if job == self._job:
             self._cancel = None
             self.cancel_button.setEnabled(False)
-            self.progress.setValue(0)
+            self._show_progress(0)
             self.status.setText("The computation failed.")
             self.window.show_error(sentence)
 
     @staticmethod
     def _figures_text(r, what: str) -> str:
         mode = "with normals" if r.settings.augmented else "spatial only"
-        return (f"{what} ({r.method}, {mode}, k {r.settings.k}) on {len(r.variance):,} vertices in "
+        used = "" if not r.points_used or r.points_used == r.points else \
+            f" from {r.points_used:,} of {r.points:,} points (even sub-sample)"
+        return (f"{what} ({r.method}, {mode}, k {r.settings.k}) on {len(r.variance):,} vertices{used} in "
                 f"{r.seconds:.2f} s: J_avg {r.j_avg:.4g} (mean variance {r.mean_variance:.3g}), "
                 f"J_max {r.j_max:.3g}.")
 
@@ -422,7 +455,9 @@ class UncertaintyPanel(QtWidgets.QWidget):
             return
         from hullplanner_app.core.gpis import normalized
 
-        mesh = self._inputs()[0]
+        mesh = self._mesh()
+        if mesh is None:
+            return
         values = normalized(self.result.variance, self.scale.currentData())
         self.bar_low.setText(f"{self.result.variance.min():.2g}")
         self.bar_high.setText(f"{self.result.variance.max():.2g}")
@@ -430,19 +465,24 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.bar_high.setToolTip("Highest variance on the mesh (red)")
         if len(values) != len(mesh.vertices):
             return
+        final = viewport.actors.get(FINAL)
+        if final is not None and final.GetVisibility():
+            final.SetVisibility(False)  # no render of its own: one render per recolour
         if self._poly is not None and LAYER in viewport.actors and self._poly.n_points == len(values):
+            # a recolour (every slider move): new scalars in place, and one frame at the
+            # next paint instead of a synchronous render and the paint's own render
             self._poly.point_data[BAR_TITLE][:] = values
             self._poly.Modified()
-        else:
-            viewport.remove(LAYER)
-            self._poly = mesh_to_polydata(mesh)
-            self._poly.point_data[BAR_TITLE] = values
-            # the colour bar is the panel's own (ColourBar): the view's single scalar bar
-            # belongs to the cloud colouring, which removes it without a title
-            viewport.actors[LAYER] = viewport.plotter.add_mesh(
-                self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
-                name=LAYER, show_scalar_bar=False)
-        viewport.set_visible(FINAL, False)
+            viewport.plotter.update()
+            return
+        viewport.remove(LAYER)
+        self._poly = mesh_to_polydata(mesh)
+        self._poly.point_data[BAR_TITLE] = values
+        # the colour bar is the panel's own (ColourBar): the view's single scalar bar
+        # belongs to the cloud colouring, which removes it without a title
+        viewport.actors[LAYER] = viewport.plotter.add_mesh(
+            self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
+            name=LAYER, show_scalar_bar=False)
         viewport.plotter.render()
 
     def mesh_colours(self) -> np.ndarray | None:
