@@ -215,8 +215,9 @@ def _parser() -> argparse.ArgumentParser:
     unc.add_argument("--k", type=int, default=100, help="neighbours of the local GP per vertex")
     unc.add_argument("--no-augment", action="store_true", help="spatial inputs only (no normals)")
     unc.add_argument("--points-per-vertex", type=float, default=1.0,
-                     help="train on an even sub-sample of the cloud with about this many points per mesh vertex "
-                          "(default 1, the published data sets' density); 0 uses every kept point")
+                     help="merge the kept points into about this many observations per mesh vertex (default 1, "
+                          "the published data sets' density; each stands for its points' measurements); 0 "
+                          "conditions on every kept point")
     unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
                      help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
     unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])

@@ -50,6 +50,21 @@ variance is a sum of squares, never a cancelling subtraction), and its last row 
 k_q^T (K_UU + sn^2 I)^-1 1 for the mean. Groups are padded to one size per chunk with
 identity rows, which change nothing.
 
+Training set. On a mesh (UncertaintyModel) the GP does not condition on every point of
+a dense survey: the points are merged into about ``points_per_vertex`` (default 1,
+the published data sets' density) observations per mesh vertex, one per occupied bin
+of a few centimetres (never across the two faces of a thin part), each at its points'
+centroid with noise variance sn^2 / (its number of points), which is what averaging
+them gives (``merge_observations``). A k = 100 neighbourhood then reaches as far as on
+the published data and still holds the survey's evidence; the groups of the fast path
+share their factorisations again (on a survey ten times denser than the mesh they do
+not pay, and the fast path was the per-point local GP). Measured on the Nantucket
+preset (215k kept points, 21.5k vertices): J_avg within 10 % of the full-cloud local
+GP's, log variance correlation 0.95, at about a third of its time (bench_gpis.py
+reports both rows and their gap). The bound above holds for the GP over the
+observations used (tests check it with and without merging); ``points_per_vertex=0``
+conditions on every point.
+
 Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
 ``GPISCancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
 ufuncs release the GIL, so the GUI runs this in a thread, and chunks run on up to
@@ -95,10 +110,9 @@ class GPISettings:
     augmented inputs: x, y, z, nx, ny, nz; 3 without) that replace the two;
     ``k``: neighbours per query of the local GP; ``augmented``: use normals as
     inputs; ``prior_mean``: m0 (None: ``sf``); ``group_size``: queries per
-    factorisation of the fast path; ``points_per_vertex``: on a mesh, the training
-    points are an even sub-sample of the cloud of at most this many points per mesh
-    vertex (the published data sets had about one; see ``even_subsample``), 0 keeps
-    every point.
+    factorisation of the fast path; ``points_per_vertex``: on a mesh, the points are
+    merged into about this many observations per mesh vertex (the published data
+    sets had about one; see ``merge_observations``), 0 conditions on every point.
     """
 
     sf: float = 1.0
@@ -232,24 +246,30 @@ def weighted_inputs(points: np.ndarray, normals: np.ndarray | None, settings: GP
     return x * np.sqrt(settings.dimension_weights())
 
 
-def even_subsample(points: np.ndarray, count: int, area_m2: float | None = None) -> np.ndarray:
-    """Sorted indices of about ``count`` of the points, spread evenly over the surface.
+def merge_observations(points: np.ndarray, count: int, area_m2: float | None = None,
+                       sides: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """About ``count`` observations that stand for the points: (centres, counts).
 
-    The points are binned in cubes; each occupied cube keeps the one point nearest its
-    centre. The cube size is chosen so that about ``count`` cubes (within 10 %, never
-    more than ``count`` by more than that) are occupied: it starts from ``area_m2``
-    (the surface area the points cover; a sample on a surface of area A occupies about
-    A / h^2 cubes of side h) and is corrected a few times. This is the published data
-    sets' density (about one point per mesh vertex) taken from a denser survey: where
-    the survey is dense it keeps one point in each patch, where it is sparse it keeps
-    every point, so holes stay holes."""
+    The points are binned in cubes (and by ``sides``, a small integer per point, so
+    that the two faces of a thin blade or rudder never share a bin); each occupied bin
+    becomes one observation at the centroid of its points, counting as ``counts``
+    measurements: its noise variance is sn^2 / counts, which is what averaging that
+    many measurements at one place gives. Bins are a few centimetres across against a
+    kernel length of tens of centimetres or more, so the merged observation carries
+    nearly all of its points' information, and the local GP's k neighbours then reach
+    as far as on the published data sets (about one point per mesh vertex) while
+    keeping the full survey's evidence. The cube size is chosen so that about
+    ``count`` bins (within 10 %) are occupied, starting from ``area_m2`` (a sample
+    on a surface of area A occupies about A / h^2 cubes of side h). Where the survey
+    is sparse every point keeps its own bin, so holes stay holes."""
     points = np.asarray(points, np.float64)
     n = len(points)
     count = int(count)
-    if count >= n:
-        return np.arange(n)
     if count < 1:
-        raise InputError("the even sub-sample needs at least one point")
+        raise InputError("merging the points needs at least one observation")
+    if count >= n:
+        return points.copy(), np.ones(n)
+    side = np.zeros(n, np.int64) if sides is None else np.asarray(sides, np.int64)
     lo = points.min(0)
     span = np.maximum(points.max(0) - lo, 1e-9)
     if area_m2 is None or area_m2 <= 0:
@@ -259,28 +279,28 @@ def even_subsample(points: np.ndarray, count: int, area_m2: float | None = None)
     for _ in range(8):
         cells = np.floor((points - lo) / h).astype(np.int64)
         dims = cells.max(0) + 1
-        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-        occupied = int(np.unique(key).size)
+        key = ((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]) * (int(side.max()) + 1) + side
+        uniq, inverse = np.unique(key, return_inverse=True)
+        occupied = len(uniq)
         if occupied <= 1.1 * count and (best is None or occupied > best[0]):
-            best = (occupied, h, cells, key)
+            best = (occupied, inverse)
         if 0.9 * count <= occupied <= 1.1 * count:
             break
-        h *= float(np.sqrt(occupied / count)) if occupied > 0 else 0.5  # occupied cubes go as 1 / h^2
-    if best is None:  # always too many cubes: take the coarsest grid tried
-        best = (occupied, h, cells, key)
-    _, h, cells, key = best
-    centre_d2 = (((points - lo) / h - cells - 0.5) ** 2).sum(1)
-    order = np.lexsort((centre_d2, key))
-    ks = key[order]
-    first = np.ones(n, bool)
-    first[1:] = ks[1:] != ks[:-1]
-    return np.sort(order[first])
+        h *= float(np.sqrt(occupied / count))  # occupied cubes go as 1 / h^2 on a surface
+    if best is None:  # always too many bins (many sides at one place): the coarsest grid tried
+        best = (occupied, inverse)
+    occupied, inverse = best
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse, minlength=occupied).astype(np.float64)
+    centres = np.stack([np.bincount(inverse, points[:, d], occupied) for d in range(3)], 1) / counts[:, None]
+    return centres, counts
 
 
 # -- the three predictors on weighted inputs ----------------------------------
 def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
-             cancel: Cancel | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior mean and latent variance of the full GP (inputs already weighted)."""
+             cancel: Cancel | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and latent variance of the full GP (inputs already weighted;
+    ``counts``: measurements each training point stands for, noise sn^2 / count)."""
     from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
     n = len(train)
@@ -288,7 +308,7 @@ def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
         raise InputError(f"the exact GP is for at most {EXACT_MAX_POINTS:,} points, not {n:,}; use the fast method")
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
     K = _kernel(train, train, sf2)
-    K[np.diag_indices(n)] += sn2
+    K[np.diag_indices(n)] += sn2 if counts is None else sn2 / np.asarray(counts, np.float64)
     factor = cho_factor(K, lower=True, overwrite_a=True)
     alpha = cho_solve(factor, np.full(n, -m0))
     mean = np.empty(len(query))
@@ -305,18 +325,18 @@ def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
 
 def local_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
              progress: Progress | None = None, workers: int | None = None,
-             tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+             tree: cKDTree | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The per-point local GP: one GP over each query's k nearest training points."""
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
     _, nbr = _knn(tree, query, k, workers)
     groups = np.arange(len(query))[:, None]
-    return _condition(train, query, [(nbr, groups)], settings, cancel, progress, workers)
+    return _condition(train, query, [(nbr, groups)], settings, cancel, progress, workers, counts)
 
 
 def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
             progress: Progress | None = None, workers: int | None = None,
-            tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+            tree: cKDTree | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Grouped local GP: one factorisation per group of nearby queries, over the union
     of their k-neighbourhoods (see the module docstring for its bound)."""
     k = min(int(settings.k), len(train))
@@ -341,7 +361,7 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
         second[:, :bad.shape[1] - half] = bad[:, half:]
         groups = np.vstack([bad[:, :half], second])
         groups = groups[(groups >= 0).any(1)]
-    return _condition(train, query, parts, settings, cancel, progress, workers)
+    return _condition(train, query, parts, settings, cancel, progress, workers, counts)
 
 
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:
@@ -455,7 +475,7 @@ def _check(cancel: Cancel | None) -> None:
 
 def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarray, np.ndarray]],
                settings: GPISettings, cancel: Cancel | None, progress: Progress | None,
-               workers: int | None) -> tuple[np.ndarray, np.ndarray]:
+               workers: int | None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For each part (sets, groups) and row r: condition on training points ``sets[r]``
     (-1 pad) and predict at queries ``groups[r]`` (-1 pad). Rows are sorted by set size
     and run in chunks of bounded memory, on up to ``workers`` threads, polling
@@ -486,7 +506,7 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
 
     def run(chunk) -> int:
         sets, q = chunk
-        mu, v = _condition_rows(train, query, sets, q, settings)
+        mu, v = _condition_rows(train, query, sets, q, settings, counts)
         ok = q >= 0
         mean[q[ok]] = mu[ok]
         var[q[ok]] = v[ok]
@@ -524,7 +544,7 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
 
 
 def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
-                    settings: GPISettings) -> tuple[np.ndarray, np.ndarray]:
+                    settings: GPISettings, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One chunk: a batched Cholesky of the block matrix in the module docstring.
 
     The kernel comes from one batched matmul of inputs extended by two columns
@@ -568,10 +588,15 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     A[:, :M, last] = valid_u
     A[:, last, M:last] = 0.0
     A[:, M:last, last] = 0.0
-    diag = np.concatenate([np.where(valid_u, sf2 + sn2, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
+    if counts is None:
+        noise, most = sn2, 1.0
+    else:  # a merged observation of c measurements has noise variance sn^2 / c
+        noise = sn2 / counts[np.where(valid_u, sets, 0)]
+        most = float(counts.max())
+    diag = np.concatenate([np.where(valid_u, sf2 + noise, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
     A[:, np.arange(last), np.arange(last)] = diag
     # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
-    A[:, last, last] = 1e6 * (M / sn2 + g * 4.0 / eps) + 1.0
+    A[:, last, last] = 1e6 * (M * most / sn2 + g * 4.0 / eps) + 1.0
     L = np.linalg.cholesky(A)
     L22 = L[:, M:last, M:last]
     var = np.einsum("gij,gij->gi", L22, L22) - eps
@@ -603,7 +628,7 @@ class UncertaintyResult:
     seconds: float
     points: int
     warning: str | None = None  # a sentence for the operator (k larger than the cloud)
-    points_used: int | None = None  # training points after the even sub-sample (None: not recorded)
+    points_used: int | None = None  # observations the GP conditioned on after merging (None: not recorded)
 
     @property
     def mean_variance(self) -> float:
@@ -672,34 +697,54 @@ class UncertaintyModel:
         self.vertex_normals = vertex_normals(mesh)
         self.vertex_areas = vertex_areas(mesh)
         self._training_cache: dict = {}
+        self._side_cache: np.ndarray | None = None
         self._coarse_cache: dict = {}
 
     @property
     def point_normals(self) -> np.ndarray:
         """The training normal of every point (computed on first use)."""
-        return self.training(0)[2]
+        return self.training(0)[1]
 
     def training_count(self, points_per_vertex: float) -> int:
-        """How many training points ``points_per_vertex`` keeps (every point for 0)."""
+        """How many observations ``points_per_vertex`` asks for (every point for 0)."""
         if points_per_vertex <= 0:
             return len(self.points)
         return int(min(len(self.points), max(1, round(points_per_vertex * len(self.mesh.vertices)))))
 
     def training(self, points_per_vertex: float = 0.0, count: int | None = None):
-        """(indices into ``points``, training points, their normals): the even sub-sample
-        of ``count`` points (default: ``training_count(points_per_vertex)``), cached."""
+        """(observations, their normals, measurements each stands for): every point, or
+        the points merged into about ``count`` observations (default:
+        ``training_count(points_per_vertex)``; see ``merge_observations``), cached."""
         n = len(self.points)
         count = self.training_count(points_per_vertex) if count is None else int(min(max(count, 1), n))
         if count not in self._training_cache:
-            idx = np.arange(n) if count >= n else even_subsample(self.points, count, float(self.vertex_areas.sum()))
-            if self._given_normals is not None:
-                normals = self._given_normals[idx]
-            elif n in self._training_cache:  # every point's normal is known already
-                normals = self._training_cache[n][2][idx]
+            if count >= n:
+                normals = self._given_normals if self._given_normals is not None else \
+                    nearest_face_normals(self.mesh, self.points)
+                self._training_cache[count] = (self.points, normals, None)
             else:
-                normals = nearest_face_normals(self.mesh, self.points[idx])
-            self._training_cache[count] = (idx, self.points[idx], normals)
+                centres, counts = merge_observations(self.points, count, float(self.vertex_areas.sum()),
+                                                     self._sides())
+                if self._given_normals is not None:  # the given normal nearest to each centre
+                    normals = self._given_normals[cKDTree(self.points).query(centres, workers=_workers(None))[1]]
+                else:
+                    normals = nearest_face_normals(self.mesh, centres)
+                self._training_cache[count] = (centres, normals, counts)
         return self._training_cache[count]
+
+    def _sides(self) -> np.ndarray:
+        """Per point, which way the surface under it faces (the signed axis nearest to
+        the normal of its nearest vertex, 0..5): merged bins never mix the two faces
+        of a thin part."""
+        if self._side_cache is None:
+            if self._given_normals is not None:
+                normal = self._given_normals
+            else:
+                nearest = cKDTree(self.mesh.vertices).query(self.points, workers=_workers(None))[1]
+                normal = self.vertex_normals[nearest]
+            axis = np.argmax(np.abs(normal), axis=1)
+            self._side_cache = 2 * axis + (normal[np.arange(len(normal)), axis] < 0)
+        return self._side_cache
 
     def predict(self, settings: GPISettings = GPISettings(), method: str = "fast", coarse: bool | CoarseSettings = False,
                 cancel: Cancel | None = None, progress: Progress | None = None,
@@ -717,11 +762,11 @@ class UncertaintyModel:
                 cs = CoarseSettings() if coarse is True else coarse
                 mean, var, used = self._coarse(settings, cs, cancel, progress, workers)
             else:
-                _, pts, normals = self.training(settings.points_per_vertex)
+                pts, normals, counts = self.training(settings.points_per_vertex)
                 used = len(pts)
                 train = weighted_inputs(pts, normals, settings)
                 query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
-                mean, var = _predict(train, query, settings, method, cancel, progress, workers)
+                mean, var = _predict(train, query, settings, method, cancel, progress, workers, counts)
         area = float(self.vertex_areas.sum())
         return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
@@ -763,11 +808,11 @@ class UncertaintyModel:
 
     def _coarse(self, settings, cs: CoarseSettings, cancel, progress, workers):
         reps, interp = self._preview_layout(cs, workers)
-        _, pts, normals = self.training(count=self._preview_count(settings, cs))
+        pts, normals, counts = self.training(count=self._preview_count(settings, cs))
         quick = replace(settings, k=min(settings.k, cs.k))
         train = weighted_inputs(pts, normals, settings)
         query = weighted_inputs(self.mesh.vertices[reps], self.vertex_normals[reps], settings)
-        mean_r, var_r = _predict(train, query, quick, "fast", cancel, progress, workers)
+        mean_r, var_r = _predict(train, query, quick, "fast", cancel, progress, workers, counts)
         log_var = np.log(np.maximum(var_r, 1e-300))
         return interp @ mean_r, np.exp(interp @ log_var), len(pts)
 
@@ -789,12 +834,12 @@ def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, q
         return _predict(train, query, settings, method, cancel, progress, workers)
 
 
-def _predict(train, query, settings, method, cancel, progress, workers):
+def _predict(train, query, settings, method, cancel, progress, workers, counts=None):
     if method == "exact":
-        return exact_gp(train, query, settings, cancel)
+        return exact_gp(train, query, settings, cancel, counts)
     if method == "local":
-        return local_gp(train, query, settings, cancel, progress, workers)
-    return fast_gp(train, query, settings, cancel, progress, workers)
+        return local_gp(train, query, settings, cancel, progress, workers, counts=counts)
+    return fast_gp(train, query, settings, cancel, progress, workers, counts=counts)
 
 
 def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray, cloud_points: np.ndarray,

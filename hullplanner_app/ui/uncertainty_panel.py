@@ -149,11 +149,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.augmented.setChecked(d.augmented)
         self.augmented.setToolTip("Use the surface normal as extra GP inputs, so complex parts light up")
         form.addRow(self.augmented)
-        self.subsample = QtWidgets.QCheckBox("Even sub-sample of the points (about one per vertex)")
+        self.subsample = QtWidgets.QCheckBox("Merge the points (about one observation per vertex)")
         self.subsample.setChecked(d.points_per_vertex > 0)
-        self.subsample.setToolTip("Train on an even sub-sample of the kept points, about one per mesh vertex (the "
-                                  "published data sets' density; several times faster on a dense survey). Off: "
-                                  "every kept point")
+        self.subsample.setToolTip("Merge the kept points into about one observation per mesh vertex, each standing "
+                                  "for its points' measurements (the published data sets' density; several times "
+                                  "faster on a dense survey). Off: the GP conditions on every kept point")
         form.addRow(self.subsample)
         self.live = QtWidgets.QCheckBox("Recompute while the sliders move")
         self.live.setChecked(True)
@@ -436,7 +436,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
     def _figures_text(r, what: str) -> str:
         mode = "with normals" if r.settings.augmented else "spatial only"
         used = "" if not r.points_used or r.points_used == r.points else \
-            f" from {r.points_used:,} of {r.points:,} points (even sub-sample)"
+            f" from {r.points:,} points merged into {r.points_used:,} observations"
         return (f"{what} ({r.method}, {mode}, k {r.settings.k}) on {len(r.variance):,} vertices{used} in "
                 f"{r.seconds:.2f} s: J_avg {r.j_avg:.4g} (mean variance {r.mean_variance:.3g}), "
                 f"J_max {r.j_max:.3g}.")

@@ -68,6 +68,96 @@ def test_fast_path_lies_between_exact_and_per_point_local(sheet, group_size):
     assert np.isfinite(m_fast).all()
 
 
+def _wavy_mesh(nx: int, ny: int, size=(3.0, 2.0)) -> TriangleMesh:
+    grid = _grid_mesh(nx, ny, size)
+    v = grid.vertices.copy()
+    v[:, 2] = 0.3 * np.sin(2 * v[:, 0]) * np.cos(3 * v[:, 1])
+    return TriangleMesh(v, grid.faces)
+
+
+@pytest.fixture(scope="module")
+def surveyed_plate():
+    """A curved plate meshed at 8 cm-class spacing (231 vertices) and measured as a
+    survey measures it: ten points per vertex with 2 cm of range noise, denser in
+    one half, training normals from the mesh, as the CLI and the panel get them."""
+    mesh = _wavy_mesh(21, 11)
+    rng = np.random.default_rng(11)
+    pts, _ = _wavy_sheet(2300, 12)
+    pts = pts[(pts[:, 0] < 1.5) | (rng.random(len(pts)) < 0.3)]  # the right half sparser
+    pts[:, 2] += rng.normal(0.0, 0.02, len(pts))
+    return mesh, pts
+
+
+@pytest.mark.parametrize("points_per_vertex", [0.0, 1.0])
+def test_bound_holds_both_ways_on_a_surveyed_mesh(surveyed_plate, points_per_vertex):
+    """exact <= fast <= local at every vertex, on the user's path (UncertaintyModel.predict),
+    with every point and with the merged observations (the bound is for the GP over
+    the observations used; exact is computable at this size)."""
+    mesh, pts = surveyed_plate
+    model = UncertaintyModel(mesh, pts)
+    s = GPISettings(points_per_vertex=points_per_vertex)
+    exact = model.predict(s, method="exact")
+    fast = model.predict(s)
+    local = model.predict(s, method="local")
+    assert exact.points_used == fast.points_used == local.points_used
+    assert np.all(exact.variance <= fast.variance + TOL)
+    assert np.all(fast.variance <= local.variance + TOL)
+    # and the approximation is real here: local is measurably above exact
+    assert np.median(local.variance - exact.variance) > 1e-5
+    if points_per_vertex:
+        # the groups share factorisations on the sub-sample: fast is strictly tighter somewhere
+        assert np.mean(fast.variance < local.variance - 1e-7) > 0.2
+        assert fast.points_used < 0.3 * len(pts)
+
+
+def test_merged_observations_keep_the_measurements_and_sparse_points():
+    """Dense parts become one observation per bin standing for its points (counts add
+    up to the cloud), a sparse part keeps its points, and the two faces of a thin
+    plate never merge."""
+    from scipy.spatial import cKDTree
+
+    from hullplanner_app.core.gpis import merge_observations
+
+    rng = np.random.default_rng(2)
+    dense = np.column_stack([rng.random((20000, 2)) * [2.0, 2.0], np.zeros(20000)])
+    sparse = np.column_stack([rng.random((100, 2)) * [2.0, 2.0] + [2.0, 0.0], np.zeros(100)])
+    pts = np.vstack([dense, sparse])
+    centres, counts = merge_observations(pts, 1000, area_m2=8.0)
+    assert 900 <= len(centres) <= 1100 and counts.sum() == len(pts)
+    right = centres[:, 0] > 2.0
+    assert right.sum() >= 95 and np.all(counts[right] <= 2)  # the sparse half: (nearly) every point its own
+    assert counts[~right].mean() > 15
+    d, _ = cKDTree(centres).query(dense)  # the bins tile the surface: every point is near an observation
+    assert d.max() < 1.8 * np.sqrt(8.0 / 1000)
+    # a plate 1 cm thick measured on both faces: with sides, no bin holds both faces
+    both = np.vstack([dense[:5000] + [0.0, 0.0, 0.005], dense[5000:10000] - [0.0, 0.0, 0.005]])
+    centres, counts = merge_observations(both, 400, area_m2=8.0, sides=np.repeat([4, 5], 5000))
+    assert np.all(np.abs(np.abs(centres[:, 2]) - 0.005) < 1e-12)
+    kept, ones = merge_observations(pts, len(pts) + 5)
+    assert len(kept) == len(pts) and np.all(ones == 1)
+
+
+def test_merged_cloud_variance_stays_near_the_full_clouds(surveyed_plate):
+    """The stated effect of the default (observations merged to about one per vertex):
+    on this surveyed plate the variance stays within tens of per cent of the
+    full-cloud local GP's, keeps its pattern, and the sparse half stays more uncertain
+    than the dense half."""
+    mesh, pts = surveyed_plate
+    model = UncertaintyModel(mesh, pts)
+    full = model.predict(GPISettings(points_per_vertex=0))
+    merged = model.predict(GPISettings())
+    assert full.points_used == len(pts) and merged.points_used < 0.3 * len(pts)
+    ratio = merged.variance / full.variance
+    print(f"merged / full variance: median {np.median(ratio):.2f}, 10-90 % {np.percentile(ratio, [10, 90])}")
+    assert 0.7 < np.median(ratio) < 1.5
+    assert np.corrcoef(np.log(merged.variance), np.log(full.variance))[0, 1] > 0.8
+    x = mesh.vertices[:, 0]
+    contrast = [np.median(r.variance[(x > 1.8) & (x < 2.7)]) / np.median(r.variance[(x > 0.3) & (x < 1.2)])
+                for r in (full, merged)]
+    print(f"sparse / dense half: full cloud {contrast[0]:.2f}, merged {contrast[1]:.2f}")
+    assert contrast[0] > 1.1 and contrast[1] > 1.1
+
+
 def test_group_of_one_is_the_per_point_local_gp(sheet):
     train, tn, query, qn = sheet
     m_local, v_local = predict_points(train, tn, query, qn, GPISettings(), "local")
