@@ -1,197 +1,306 @@
-"""GPIS uncertainty (method.md section 3) at the published data-set scales, k = 100.
+"""GPIS uncertainty (method.md section 3) as the CLI and the Uncertainty panel run it, k = 100.
 
-Inputs per preset: the build_stern truth mesh decimated (open3d quadric decimation,
-after one midpoint subdivision where the truth has fewer triangles) to the published
-triangle count, and the surface points of a simulated survey (preset pattern, truth
-labels < 200) sub-sampled to the published point count. Rows, all in the same run:
+Inputs per preset: a simulated survey (the preset's pattern), cleaned by
+`hullplanner clean` (run as a command, as a user does), and the build_stern truth mesh
+decimated (open3d quadric decimation) to the vertex count of a meshed survey (Nantucket
+21.5k, Curtiss 108k: meshing itself takes minutes and is bench_meshing's). Rows, all in
+the same run:
 
-* fast: the grouped local GP (HullPlanner's default), 2 worker threads and 1;
-* per-point local, vectorised: the published approximation, batched (the reference
-  for the fast path's bound: exact <= fast <= local);
-* per-point local, straightforward: a Python loop, one scipy Cholesky per query, run
-  on a subset of the queries and extrapolated (said so in the row);
-* preview: the coarse live-slider computation, median latency over slider values;
-* the propeller / hull ratio of mean normalized variance with and without augmented
-  inputs, and J_avg / J_max.
+* the user's path: `hullplanner uncertainty MESH CLEANED --k 100 --json` as a command
+  (wall time, Python start and imports included) and the same call in process
+  (UncertaintyModel(mesh, kept points).predict(), what the panel runs): the default
+  (the points merged into about one observation per vertex), every point
+  (points_per_vertex 0), and the implementation before this change (BASELINE, loaded
+  from git) on every point, the baseline; the effect of merging on the variance;
+* the reduced setting: the published point counts (21,246 / 107,712 surface points,
+  a random subset) on the published triangle counts, new and baseline;
+* the bound at scale, both ways: a patch of the Nantucket survey (about 5,000 kept
+  points on the hull and the mesh under them), exact, fast and local GP with every
+  point and merged: vertices where exact > fast or fast > local (beyond 1e-9);
+* 1 M vertices: the Curtiss truth subdivided and decimated to 1 M vertices, with the
+  Curtiss cleaned cloud (not in --quick);
+* the slider preview: what a slider move computes (the coarse GP and the colour
+  scale), median over five slider values, at every size.
 
-    .venv/bin/python benchmarks/bench_gpis.py [--quick]
+    .venv/bin/python benchmarks/bench_gpis.py [--quick] [--preset nantucket|curtiss] [--cache DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
-from scipy.spatial import cKDTree
 
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.gpis import GPISettings, UncertaintyModel, _one_blas_thread, per_component_variance, weighted_inputs
-from hullplanner_app.core.mesh_quality import to_open3d
-from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
-from hullplanner_app.core.stern import build_stern
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-PUBLISHED = {"nantucket": {"points": 21_246, "triangles": 42_088, "published_s": 60.0, "target_s": 3.0},
-             "curtiss": {"points": 107_712, "triangles": 214_419, "published_s": 180.0, "target_s": 15.0}}
-PREVIEW_TARGET_S = 0.3
-STRAIGHTFORWARD_QUERIES = 300
+from hullplanner_app.core import gpis  # noqa: E402
+from hullplanner_app.core.fileio import read_cloud, write_mesh  # noqa: E402
+from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.mesh_quality import to_open3d  # noqa: E402
+from hullplanner_app.core.stern import build_stern  # noqa: E402
+
+BASELINE = "de876e1"  # gpis.py before the merged observations (the fast path on every point)
+SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "published_triangles": 42_088,
+                       "target_s": 0.7, "seed": 1},
+         "curtiss": {"triangles": 216_000, "published_points": 107_712, "published_triangles": 214_419,
+                     "target_s": 3.0, "seed": 2}}
+MILLION_TARGET_S = 20.0
+PREVIEW_TARGET_S = 0.1
+SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
 
 
-def decimated_truth(preset: str, triangles: int) -> tuple[TriangleMesh, TriangleMesh]:
-    truth = build_stern(preset)
-    o3 = to_open3d(truth)
-    if len(truth.faces) < triangles:
-        o3 = o3.subdivide_midpoint(1)
+def baseline_module(folder: Path):
+    """gpis.py at BASELINE, importable (None without git or that commit)."""
+    try:
+        src = subprocess.run(["git", "show", f"{BASELINE}:hullplanner_app/core/gpis.py"], cwd=ROOT,
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = folder / "gpis_baseline.py"
+    path.write_text(src, encoding="utf-8")
+    spec = importlib.util.spec_from_file_location("gpis_baseline", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["gpis_baseline"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def cli(*args: str) -> tuple[dict, float]:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
+    started = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "hullplanner_app", *args, "--json"], cwd=ROOT, env=env,
+                          capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    if proc.returncode:
+        raise SystemExit(f"hullplanner {args[0]} failed: {proc.stderr.strip()[-400:]}")
+    return json.loads(proc.stdout), seconds
+
+
+def decimated(mesh: TriangleMesh, triangles: int, subdivide: int = 0) -> TriangleMesh:
+    o3 = to_open3d(mesh)
+    if subdivide or len(mesh.faces) < triangles:
+        o3 = o3.subdivide_midpoint(max(subdivide, 1))
     o3 = o3.simplify_quadric_decimation(triangles)
-    return truth, TriangleMesh(np.asarray(o3.vertices), np.asarray(o3.triangles))
+    return TriangleMesh(np.asarray(o3.vertices), np.asarray(o3.triangles))
 
 
-def survey_points(preset: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, dict]:
-    sim = simulate(build_stern(preset), pattern=PRESET_PATTERNS[preset], seed=seed)
-    truth = sim.cloud.attributes["truth"]
-    surface = np.flatnonzero(truth < 200)
-    pick = np.sort(np.random.default_rng(seed).choice(surface, size=min(n, len(surface)), replace=False))
-    return sim.cloud.points[pick], truth[pick], dict(sim.cloud.truth_names)
+def inputs(preset: str, cache: Path, quick: bool) -> dict:
+    """Survey, cleaned cloud and mesh files for a preset (made once per cache folder)."""
+    folder = cache / (preset + ("-quick" if quick else ""))
+    cleaned, mesh_path = folder / "cleaned.ply", folder / "mesh.ply"
+    size = SIZES[preset]
+    if not cleaned.exists():
+        options = ["--density", "0.3"] if quick else []
+        cli("simulate", "--preset", preset, "--seed", str(size["seed"]), *options, "--out", str(folder / "survey"))
+        cli("clean", str(folder / "survey" / "survey.json"), "-o", str(cleaned))
+    if not mesh_path.exists():
+        write_mesh(mesh_path, decimated(build_stern(preset), size["triangles"] // (4 if quick else 1)))
+    from hullplanner_app.core.fileio import read_mesh
+
+    return {"cleaned": cleaned, "mesh_path": mesh_path, "mesh": read_mesh(mesh_path), "cloud": read_cloud(cleaned)}
 
 
-def straightforward_local(model: UncertaintyModel, settings: GPISettings, queries: np.ndarray) -> float:
-    """Seconds per query of a plain loop: kNN, kernel, Cholesky, solve, one query at a time."""
-    train = weighted_inputs(model.points, model.point_normals, settings)
-    query = weighted_inputs(model.mesh.vertices[queries], model.vertex_normals[queries], settings)
-    tree = cKDTree(train)
-    sf2, sn2 = settings.sf ** 2, settings.sn ** 2
-    started = time.perf_counter()
-    with _one_blas_thread():
-        for q in query:
-            _, idx = tree.query(q, k=settings.k)
-            x = train[idx]
-            d = ((x[:, None, :] - x[None, :, :]) ** 2).sum(-1)
-            K = sf2 * np.exp(-d) + sn2 * np.eye(len(idx))
-            ks = sf2 * np.exp(-((x - q) ** 2).sum(-1))
-            f = cho_factor(K, lower=True)
-            _ = sf2 - ks @ cho_solve(f, ks)
-    return (time.perf_counter() - started) / len(query)
+def timed(fn):
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
-def main_thread_stalls(work) -> dict:
-    """How late a 10 ms sleep on the calling thread wakes while ``work`` runs on a
-    worker thread (what a GUI thread would feel), and with no work (the machine's
-    own noise, as the baseline). Milliseconds."""
-    import threading
-
-    def late(until) -> list[float]:
-        out = []
-        while not until():
-            t0 = time.perf_counter()
-            time.sleep(0.01)
-            out.append(1000 * (time.perf_counter() - t0 - 0.01))
-        return out
-
-    done = threading.Event()
-    thread = threading.Thread(target=lambda: (work(), done.set()))
-    thread.start()
-    busy = late(done.is_set)
-    thread.join()
-    stop = time.perf_counter() + 2.0
-    idle = late(lambda: time.perf_counter() > stop)
-    return {"max_ms": round(max(busy), 1), "p99_ms": round(float(np.percentile(busy, 99)), 1),
-            "idle_max_ms": round(max(idle), 1), "idle_p99_ms": round(float(np.percentile(idle, 99)), 1)}
+def preview_seconds(model, module) -> float:
+    """Median seconds of what one slider move computes: the coarse GP and the colours."""
+    model.prepare_preview()
+    seconds = []
+    for w in SLIDER_VALUES:
+        t0 = time.perf_counter()
+        r = model.predict(module.GPISettings(w_space=w), coarse=True)
+        gpis.normalized(r.variance, "log")
+        seconds.append(time.perf_counter() - t0)
+    return float(np.median(seconds))
 
 
-def run_preset(preset: str, seed: int, quick: bool) -> dict:
-    pub = PUBLISHED[preset]
-    n_points = pub["points"] // (4 if quick else 1)
-    started = time.perf_counter()
-    truth, mesh = decimated_truth(preset, pub["triangles"] // (4 if quick else 1))
-    points, labels, names = survey_points(preset, n_points, seed)
-    setup_s = time.perf_counter() - started
-    started = time.perf_counter()
-    model = UncertaintyModel(mesh, points)
-    model_s = time.perf_counter() - started
-    s = GPISettings()
-    row = {"preset": preset, "points": int(len(points)), "vertices": int(len(mesh.vertices)),
-           "triangles": int(len(mesh.faces)), "k": s.k, "setup_s": round(setup_s, 2),
-           "training_normals_s": round(model_s, 3)}
+def merging_effect(merged: np.ndarray, full: np.ndarray, mesh, cloud) -> dict:
+    ratio = merged / full
+    out = {"median_ratio": round(float(np.median(ratio)), 3),
+           "ratio_p10_p90": [round(float(v), 3) for v in np.percentile(ratio, [10, 90])],
+           "log_correlation": round(float(np.corrcoef(np.log(merged), np.log(full))[0, 1]), 4)}
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        comp = {}
+        for name, v in (("merged", merged), ("every point", full)):
+            per = gpis.per_component_variance(mesh.vertices, gpis.normalized(v, "log"), cloud.points, truth,
+                                              cloud.truth_names)
+            comp[name] = {k: round(x, 3) for k, x in per.items()}
+        out["per_component_log_normalized"] = comp
+    return out
 
-    fast2 = model.predict(s, workers=2)
-    fast1 = model.predict(s, workers=1)
-    local = model.predict(s, method="local", workers=2)
-    row["fast_s"] = round(fast2.seconds, 3)
-    row["fast_1_thread_s"] = round(fast1.seconds, 3)
-    row["local_vectorised_s"] = round(local.seconds, 3)
-    queries = np.random.default_rng(seed).choice(len(mesh.vertices), STRAIGHTFORWARD_QUERIES, replace=False)
-    per_query = straightforward_local(model, s, queries)
-    row["local_straightforward_s_extrapolated"] = round(per_query * len(mesh.vertices), 2)
-    row["local_straightforward_note"] = f"timed on {STRAIGHTFORWARD_QUERIES} queries, extrapolated"
-    row["speedup_vs_vectorised_local"] = round(local.seconds / fast2.seconds, 2)
-    row["speedup_vs_straightforward"] = round(per_query * len(mesh.vertices) / fast2.seconds, 1)
-    row["published_s"] = pub["published_s"]
-    row["target_s"] = pub["target_s"]
-    row["target_met"] = bool(fast2.seconds <= pub["target_s"])
 
-    # the bound: exact <= fast <= local; measured gap to the per-point local GP
-    gap = local.variance - fast2.variance
-    row["bound_violations"] = int(np.sum(gap < -1e-9))
-    row["variance_gap_to_local"] = {"max": float(gap.max()), "mean": float(gap.mean()),
-                                    "mean_relative": float(np.mean(gap / local.variance))}
-    row["mean_difference_to_local_max"] = float(np.abs(local.mean - fast2.mean).max())
-    row["j_avg"] = fast2.j_avg
-    row["j_max"] = fast2.j_max
-    row["j_avg_local"] = local.j_avg
-
-    started = time.perf_counter()
-    model.prepare_preview()  # as the panel does once, when it builds the model
-    row["preview_prepare_s"] = round(time.perf_counter() - started, 3)
-    latencies = []
-    for w in (0.5, 0.8, 1.25, 2.0, 3.0):
-        latencies.append(model.predict(GPISettings(w_space=w), coarse=True).seconds)
-    row["preview_s_median"] = round(float(np.median(latencies)), 3)
-    row["preview_s_max"] = round(float(np.max(latencies)), 3)
-    row["preview_target_met"] = bool(np.median(latencies) <= PREVIEW_TARGET_S)
-
-    stalls = [main_thread_stalls(lambda: model.predict(s)) for _ in range(3)]
-    row["gui_thread_stall"] = {key: float(np.median([st[key] for st in stalls])) for key in stalls[0]}
-    row["gui_thread_stall"]["note"] = "median over 3 full runs"
-
-    ratios = {}
-    for augmented in (True, False):
-        res = fast2 if augmented else model.predict(GPISettings(augmented=False))
-        comp = per_component_variance(mesh.vertices, res.variance_normalized, points, labels, names)
-        ratios["augmented" if augmented else "spatial_only"] = {
-            "per_component": {k: round(v, 4) for k, v in comp.items()},
-            "propeller_over_hull": round(comp["propeller"] / comp["hull"], 2)}
-    row["normalized_variance"] = ratios
+def user_path(preset: str, data: dict, old, quick: bool) -> dict:
+    mesh, cloud = data["mesh"], data["cloud"]
+    size = SIZES[preset]
+    row = {"preset": preset, "setting": "user path (full kept cloud)", "vertices": int(len(mesh.vertices)),
+           "points": int(len(cloud)), "target_s": size["target_s"]}
+    fig, wall = cli("uncertainty", str(data["mesh_path"]), str(data["cleaned"]), "-o",
+                    str(data["cleaned"].with_name("variance.ply")), "--k", "100")
+    row.update(cli_wall_s=round(wall, 2), cli_reported_s=fig["seconds"], observations=fig["points_used"])
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    new, row["new_s"], row["new_cpu_s"] = timed(lambda: model.predict(gpis.GPISettings(k=100)))
+    every, row["every_point_s"], row["every_point_cpu_s"] = timed(
+        lambda: model.predict(gpis.GPISettings(k=100, points_per_vertex=0)))
+    row["target_met"] = bool(row["new_s"] <= size["target_s"])
+    row["j_avg"] = {"merged": round(new.j_avg, 3), "every_point": round(every.j_avg, 3)}
+    if old is not None:
+        base, row["baseline_s"], row["baseline_cpu_s"] = timed(
+            lambda: old.UncertaintyModel(mesh, cloud.points).predict(old.GPISettings(k=100)))
+        row["speedup_vs_baseline"] = round(row["baseline_s"] / row["new_s"], 2)
+        row["j_avg"]["baseline"] = round(base.j_avg, 3)
+        row["every_point_matches_baseline_max_rel"] = float(np.max(np.abs(every.variance - base.variance)
+                                                                   / base.variance))
+    row["merging_vs_every_point"] = merging_effect(new.variance, every.variance, mesh, cloud)
+    row["preview_s"] = round(preview_seconds(model, gpis), 3)
+    if old is not None:
+        row["preview_baseline_s"] = round(preview_seconds(old.UncertaintyModel(mesh, cloud.points), old), 3)
+    for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s"):
+        if key in row:
+            row[key] = round(row[key], 2)
     return row
+
+
+def published_setting(preset: str, data: dict, old, quick: bool) -> dict:
+    """The reduced setting: published counts of surface points and triangles."""
+    size = SIZES[preset]
+    cloud = data["cloud"]
+    truth = cloud.attributes.get("truth")
+    surface = np.flatnonzero(truth < 200) if truth is not None else np.arange(len(cloud))
+    n = min(size["published_points"] // (4 if quick else 1), len(surface))
+    pick = np.sort(np.random.default_rng(size["seed"]).choice(surface, n, replace=False))
+    mesh = decimated(build_stern(preset), size["published_triangles"] // (4 if quick else 1))
+    points = cloud.points[pick]
+    model = gpis.UncertaintyModel(mesh, points)
+    row = {"preset": preset, "setting": "published sizes (points sub-sampled)", "vertices": int(len(mesh.vertices)),
+           "points": int(n)}
+    r, row["new_s"], _ = timed(lambda: model.predict(gpis.GPISettings(k=100)))
+    row["observations"] = r.points_used
+    if old is not None:
+        _, row["baseline_s"], _ = timed(lambda: old.UncertaintyModel(mesh, points).predict(old.GPISettings(k=100)))
+        row["speedup_vs_baseline"] = round(row["baseline_s"] / row["new_s"], 2)
+    row["new_s"] = round(row["new_s"], 2)
+    row["baseline_s"] = round(row.get("baseline_s", float("nan")), 2)
+    return row
+
+
+def bound_patch(data: dict) -> dict:
+    """exact <= fast <= local on a realistic patch (every point, and merged)."""
+    mesh, cloud = data["mesh"], data["cloud"]
+    pts = cloud.points
+    centre = mesh.vertices[np.argmin(np.abs(mesh.vertices[:, 2] - np.median(mesh.vertices[:, 2]))
+                                     + np.abs(mesh.vertices[:, 0] - np.median(mesh.vertices[:, 0])))]
+    d_pts = np.linalg.norm(pts - centre, axis=1)
+    radius = float(np.sort(d_pts)[min(len(d_pts) - 1, 5000)])
+    inside_v = np.linalg.norm(mesh.vertices - centre, axis=1) < radius
+    faces = mesh.faces[inside_v[mesh.faces].all(1)]
+    used = np.unique(faces)
+    remap = np.full(len(mesh.vertices), -1)
+    remap[used] = np.arange(len(used))
+    patch = TriangleMesh(mesh.vertices[used], remap[faces])
+    points = pts[d_pts < radius]
+    model = gpis.UncertaintyModel(patch, points)
+    out = {"vertices": int(len(patch.vertices)), "points": int(len(points)), "radius_m": round(radius, 2)}
+    reference = None
+    for label, ppv in (("every point", 0.0), ("merged", 1.0)):
+        s = gpis.GPISettings(k=100, points_per_vertex=ppv)
+        ex, fa, lo = (model.predict(s, method=m).variance for m in ("exact", "fast", "local"))
+        if reference is None:
+            reference = ex  # the exact GP over every point: what the approximations stand for
+        # how far the fast (default) result is from the exact GP over every point
+        out[f"{label}: fast / exact over every point, median"] = round(float(np.median(fa / reference)), 3)
+        out[label] = {"observations": model.predict(s).points_used,
+                      "exact_above_fast": int(np.sum(ex > fa + 1e-9)), "fast_above_local": int(np.sum(fa > lo + 1e-9)),
+                      "median_local_minus_exact": float(np.median(lo - ex)),
+                      "median_local_minus_fast": float(np.median(lo - fa)),
+                      "share_fast_tighter_than_local": round(float(np.mean(fa < lo - 1e-9)), 3)}
+    return out
+
+
+def million(data: dict) -> dict:
+    t0 = time.perf_counter()
+    mesh = decimated(build_stern("curtiss"), 2_000_000, subdivide=2)
+    build = time.perf_counter() - t0
+    cloud = data["cloud"]
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    r, wall, cpu = timed(lambda: model.predict(gpis.GPISettings(k=100)))
+    return {"vertices": int(len(mesh.vertices)), "points": int(len(cloud)), "observations": r.points_used,
+            "mesh_build_s": round(build, 1), "new_s": round(wall, 2), "new_cpu_s": round(cpu, 2),
+            "target_s": MILLION_TARGET_S, "target_met": bool(wall <= MILLION_TARGET_S),
+            "preview_s": round(preview_seconds(model, gpis), 3)}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a quarter of the published sizes (a smoke run)")
-    parser.add_argument("--preset", choices=sorted(PUBLISHED), action="append", help="only these presets")
+    parser.add_argument("--quick", action="store_true", help="Nantucket only, a sparser survey and a quarter of the "
+                                                             "mesh (a smoke run)")
+    parser.add_argument("--preset", choices=sorted(SIZES), action="append", help="only these presets")
+    parser.add_argument("--cache", type=Path, help="keep the surveys and meshes here between runs")
     args = parser.parse_args()
-    rows = [run_preset(p, seed, args.quick) for seed, p in enumerate(args.preset or ["nantucket", "curtiss"], 1)]
-    print(f"{'preset':10} {'points':>8} {'verts':>8} {'fast s':>7} {'1 thr':>7} {'local s':>8} {'loop s*':>8} "
-          f"{'target':>6} {'preview':>8} {'viol':>5} {'gap rel':>8} {'prop/hull aug':>13} {'xyz':>5}")
+    presets = args.preset or (["nantucket"] if args.quick else ["nantucket", "curtiss"])
+    with tempfile.TemporaryDirectory(prefix="bench_gpis_") as tmp:
+        cache = args.cache or Path(tmp)
+        cache.mkdir(parents=True, exist_ok=True)
+        old = baseline_module(Path(tmp))
+        data = {p: inputs(p, cache, args.quick) for p in presets}
+        rows = [user_path(p, data[p], old, args.quick) for p in presets]
+        reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
+        bound = bound_patch(data[presets[0]])
+        big = million(data["curtiss"]) if "curtiss" in data and not args.quick else None
+
+    base = f"baseline: gpis.py at {BASELINE}" if old is not None else "baseline: not available (no git)"
+    print(f"GPIS, k = 100; {base}; wall seconds (cpu seconds); machine load {os.getloadavg()[0]:.1f}")
+    print(f"{'preset':10} {'setting':36} {'verts':>8} {'points':>9} {'obs':>8} {'new s':>13} {'every pt s':>13} "
+          f"{'baseline s':>13} {'x':>5} {'target':>7} {'CLI wall':>8}")
     for r in rows:
-        nv = r["normalized_variance"]
-        print(f"{r['preset']:10} {r['points']:8d} {r['vertices']:8d} {r['fast_s']:7.2f} {r['fast_1_thread_s']:7.2f} "
-              f"{r['local_vectorised_s']:8.2f} {r['local_straightforward_s_extrapolated']:8.1f} "
-              f"{'met' if r['target_met'] else 'MISS':>6} {r['preview_s_median']:8.3f} {r['bound_violations']:5d} "
-              f"{r['variance_gap_to_local']['mean_relative']:8.3f} {nv['augmented']['propeller_over_hull']:13.2f} "
-              f"{nv['spatial_only']['propeller_over_hull']:5.2f}")
-    print("* straightforward per-point loop timed on", STRAIGHTFORWARD_QUERIES, "queries and extrapolated")
+        print(f"{r['preset']:10} {r['setting']:36} {r['vertices']:8d} {r['points']:9d} {r['observations']:8d} "
+              f"{r['new_s']:6.2f} ({r['new_cpu_s']:4.1f}) {r['every_point_s']:6.2f} ({r['every_point_cpu_s']:4.1f}) "
+              f"{r.get('baseline_s', float('nan')):6.2f} ({r.get('baseline_cpu_s', float('nan')):4.1f}) "
+              f"{r.get('speedup_vs_baseline', float('nan')):5.1f} "
+              f"{('met' if r['target_met'] else 'MISS') + ' ' + format(r['target_s'], 'g'):>7} {r['cli_wall_s']:8.2f}")
+    for r in reduced:
+        print(f"{r['preset']:10} {r['setting']:36} {r['vertices']:8d} {r['points']:9d} {r['observations']:8d} "
+              f"{r['new_s']:6.2f}        {'':13} {r['baseline_s']:6.2f}        {r.get('speedup_vs_baseline', 0):5.1f}")
+    if big:
+        print(f"{'curtiss':10} {'1 M vertices (subdivided truth)':36} {big['vertices']:8d} {big['points']:9d} "
+              f"{big['observations']:8d} {big['new_s']:6.2f} ({big['new_cpu_s']:4.1f}) {'':13} {'':13} {'':5} "
+              f"{('met' if big['target_met'] else 'MISS') + ' 20':>7}")
+    print("slider preview (coarse GP + colours, median of 5 values; target 0.1 s): "
+          + ", ".join(f"{r['preset']} {r['preview_s']:.3f} s (baseline {r.get('preview_baseline_s', float('nan')):.3f})"
+                      for r in rows) + (f", 1 M vertices {big['preview_s']:.3f} s" if big else ""))
     for r in rows:
-        print(f"{r['preset']}: per component (augmented) {r['normalized_variance']['augmented']['per_component']}, "
-              f"J_avg {r['j_avg']:.4g}, J_max {r['j_max']:.4g}, preview max {r['preview_s_max']} s, "
-              f"calling-thread stall during a full run {r['gui_thread_stall']}, "
-              f"variance gap to local {r['variance_gap_to_local']}, mean difference max "
-              f"{r['mean_difference_to_local_max']:.3g}")
+        m = r["merging_vs_every_point"]
+        print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
+              f"{m['ratio_p10_p90']}, log correlation {m['log_correlation']}; J_avg {r['j_avg']}; "
+              f"every point vs baseline max relative difference {r.get('every_point_matches_baseline_max_rel')}")
+        if "per_component_log_normalized" in m:
+            print(f"  per component (log-normalized variance): {m['per_component_log_normalized']}")
+    print(f"bound on a patch ({bound['vertices']} vertices, {bound['points']} points within {bound['radius_m']} m): "
+          + "; ".join(f"{k}: {v['observations']} observations, exact > fast at {v['exact_above_fast']}, "
+                      f"fast > local at {v['fast_above_local']} vertices, median local - exact "
+                      f"{v['median_local_minus_exact']:.3g}, local - fast {v['median_local_minus_fast']:.3g}"
+                      for k, v in bound.items() if isinstance(v, dict))
+          + "; fast / exact-over-every-point median: "
+          + ", ".join(f"{k.split(':')[0]} {v}" for k, v in bound.items() if k.endswith("median")))
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
-    (out / ("gpis_quick.json" if args.quick else "gpis.json")).write_text(json.dumps(rows, indent=2))
+    result = {"user_path": rows, "published_sizes": reduced, "bound_patch": bound, "million_vertices": big,
+              "baseline": BASELINE if old is not None else None, "load_average": os.getloadavg()[0]}
+    (out / ("gpis_quick.json" if args.quick else "gpis.json")).write_text(json.dumps(result, indent=2))
 
 
 if __name__ == "__main__":
