@@ -89,6 +89,7 @@ METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
 _EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
+_BLOCK_QUERIES = 16_384  # queries per neighbour search of the fast path
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -341,27 +342,45 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
     of their k-neighbourhoods (see the module docstring for its bound)."""
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
-    groups = query_groups(query, int(settings.group_size))
-    _, nbr = _knn(tree, query, k, workers)
-    parts = []
-    while len(groups):
-        union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1).reshape(len(groups), -1))
-        members = (groups >= 0).sum(1)
-        width = (union >= 0).sum(1) + groups.shape[1] + 1
-        # a group pays off while its factorisation and kernel cost no more than its members' own
-        ok = (_cost(width) <= members * _cost(k + 2)) | (groups.shape[1] == 1)
-        if ok.any():
-            parts.append((union[ok], groups[ok]))
-        bad = groups[~ok]
-        if not len(bad):
-            break
-        # halve the groups that did not: rows are ordered along their last split
-        half = (bad.shape[1] + 1) // 2
-        second = np.full((len(bad), half), -1, np.int64)
-        second[:, :bad.shape[1] - half] = bad[:, half:]
-        groups = np.vstack([bad[:, :half], second])
-        groups = groups[(groups >= 0).any(1)]
-    return _condition(train, query, parts, settings, cancel, progress, workers, counts)
+    all_groups = query_groups(query, int(settings.group_size))
+    mean = np.full(len(query), np.nan)
+    var = np.full(len(query), np.nan)
+    total, done = float(max(1, len(query))), 0
+    # blocks of spatially compact groups: bounded memory (a 1 M-vertex mesh needs 0.8 GB
+    # of neighbour lists at once) and a cancel check between neighbour searches
+    step = max(1, _BLOCK_QUERIES // all_groups.shape[1]) if len(all_groups) else 1
+    for start in range(0, len(all_groups), step):
+        _check(cancel)
+        block = all_groups[start:start + step]
+        members = block[block >= 0]
+        groups = np.full(block.shape, -1, np.int64)  # the block's queries, numbered 0..len(members)-1
+        groups[block >= 0] = np.arange(len(members))
+        _, nbr = _knn(tree, query[members], k, workers)
+        parts = []
+        while len(groups):
+            union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1)
+                            .reshape(len(groups), -1))
+            count = (groups >= 0).sum(1)
+            width = (union >= 0).sum(1) + groups.shape[1] + 1
+            # a group pays off while its factorisation and kernel cost no more than its members' own
+            ok = (_cost(width) <= count * _cost(k + 2)) | (groups.shape[1] == 1)
+            if ok.any():
+                parts.append((union[ok], groups[ok]))
+            bad = groups[~ok]
+            if not len(bad):
+                break
+            # halve the groups that did not: rows are ordered along their last split
+            half = (bad.shape[1] + 1) // 2
+            second = np.full((len(bad), half), -1, np.int64)
+            second[:, :bad.shape[1] - half] = bad[:, half:]
+            groups = np.vstack([bad[:, :half], second])
+            groups = groups[(groups >= 0).any(1)]
+        offset = done
+        sub = None if progress is None else (lambda f, o=offset, n=len(members): progress((o + f * n) / total))
+        mean[members], var[members] = _condition(train, query[members], parts, settings, cancel, sub, workers,
+                                                 counts)
+        done += len(members)
+    return mean, var
 
 
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:

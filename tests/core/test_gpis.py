@@ -250,6 +250,24 @@ def test_cancel_stops_between_chunks(sheet):
     assert seen and max(seen) < 0.5
 
 
+def test_fast_path_in_blocks_is_the_same_and_cancels_between_them(sheet, monkeypatch):
+    """Big meshes run in blocks of queries (bounded memory, a cancel check between
+    neighbour searches): the same numbers as one block, progress in order."""
+    from hullplanner_app.core import gpis
+
+    train, tn, query, qn = sheet
+    m_one, v_one = predict_points(train, tn, query, qn, GPISettings(), "fast")
+    monkeypatch.setattr(gpis, "_BLOCK_QUERIES", 48)
+    seen = []
+    m_blocks, v_blocks = predict_points(train, tn, query, qn, GPISettings(), "fast", progress=seen.append)
+    np.testing.assert_allclose(v_blocks, v_one, rtol=1e-9, atol=1e-14)  # chunks batch differently: round-off
+    np.testing.assert_allclose(m_blocks, m_one, rtol=1e-9, atol=1e-12)
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and len(seen) > 5
+    calls = iter(range(1000))
+    with pytest.raises(GPISCancelled):
+        predict_points(train, tn, query, qn, GPISettings(), "fast", cancel=lambda: next(calls) >= 1, workers=1)
+
+
 def test_progress_reaches_one(sheet):
     train, tn, query, qn = sheet
     seen = []
