@@ -365,6 +365,33 @@ def test_cli_uncertainty_json_and_mesh_with_variance(capsys, cli_inputs):
     assert code == 0 and fig2["settings"]["augmented"] is False and fig2["j_avg"] != fig["j_avg"]
 
 
+def test_cli_merges_a_dense_cloud_unless_told_not_to(capsys, tmp_path):
+    """A cloud ten times denser than the mesh: by default the GP conditions on about one
+    merged observation per vertex (said in the figures), --points-per-vertex 0 on every point."""
+    import json
+
+    from hullplanner_app.cli import main
+    from hullplanner_app.core.fileio import write_cloud, write_mesh
+    from hullplanner_app.core.geometry import PointCloud
+
+    mesh = _wavy_mesh(21, 11)
+    pts, _ = _wavy_sheet(2300, 12)
+    write_mesh(tmp_path / "mesh.ply", mesh)
+    write_cloud(tmp_path / "cloud.ply", PointCloud(pts))
+    args = ["uncertainty", str(tmp_path / "mesh.ply"), str(tmp_path / "cloud.ply"), "-o", str(tmp_path / "v.ply"),
+            "--json"]
+    assert main(args) == 0
+    merged = json.loads(capsys.readouterr()[0])
+    assert merged["points"] == 2300 and 0.8 * 231 < merged["points_used"] < 1.2 * 231
+    assert merged["settings"]["points_per_vertex"] == 1.0
+    assert main(args + ["--points-per-vertex", "0"]) == 0
+    every = json.loads(capsys.readouterr()[0])
+    assert every["points_used"] == 2300 and every["j_avg"] != merged["j_avg"]
+    assert main(args + ["--points-per-vertex", "-1"]) == 2
+    err = capsys.readouterr()[1].strip()
+    assert "points_per_vertex must be zero" in err and len(err.splitlines()) == 1
+
+
 @pytest.mark.parametrize("extra, fragment", [
     (["--k", "0"], "k must be a whole number"),
     (["--sigma-n", "-1"], "sn must be a positive number"),

@@ -117,3 +117,25 @@ def test_compare_dialog_shows_with_and_without_normals(qtbot, window, stern_inpu
     assert with_n.settings.augmented and not without.settings.augmented
     assert not np.allclose(with_n.variance_normalized, without.variance_normalized)
     dialog.close()
+
+
+def test_merge_checkbox_switches_between_merged_and_every_point(qtbot, window, stern_inputs):
+    """A survey denser than the mesh: by default the status says how many observations
+    the points were merged into; unticking the box recomputes on every point."""
+    from hullplanner_app.core.mesh_quality import sample_surface
+    from hullplanner_app.core.stern import build_stern
+
+    mesh = stern_inputs[0]
+    dense, _ = sample_surface(build_stern("nantucket"), 4 * len(mesh.vertices), seed=3)
+    panel = _load(window, (mesh, dense))
+    assert panel.subsample.isChecked()
+    qtbot.mouseClick(panel.compute_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: _full_result(panel), timeout=60000)
+    merged = panel.result
+    assert merged.points == len(dense) and merged.points_used < 0.5 * len(dense)
+    assert f"merged into {merged.points_used:,} observations" in panel.status.text()
+    panel.subsample.click()  # live: recomputes on every point
+    qtbot.waitUntil(lambda: _full_result(panel, points_per_vertex=0.0), timeout=60000)
+    assert panel.result.points_used == len(dense) and "merged" not in panel.status.text()
+    assert window.project.results["uncertainty"]["meta"]["settings"]["points_per_vertex"] == 0.0
+    assert not np.allclose(panel.result.variance, merged.variance)
