@@ -665,7 +665,7 @@ class UncertaintyResult:
 class CoarseSettings:
     """The live preview: GP at a subset of about ``fraction`` of the vertices (and at
     most ``max_vertices``, so its cost does not grow with the mesh) with at most ``k``
-    neighbours among an even sub-sample of at most ``max_points`` training points,
+    neighbours among the points merged into at most ``max_points`` observations,
     interpolated back to all vertices (inverse distance over the ``spread`` nearest
     computed vertices, on log variance: it spans decades). Everything but the GP at
     the computed vertices is prepared once (``UncertaintyModel.prepare_preview``), so a
@@ -696,9 +696,9 @@ class UncertaintyModel:
     """A mesh and its measured points, ready for repeated predictions (slider drags).
 
     What does not depend on the GP settings is computed once: the vertex normals (area
-    weighted) and areas; per training set (the even sub-sample that
-    ``settings.points_per_vertex`` asks for, or every point), its indices and the
-    training normals (normal of the nearest mesh face to each point), on first use.
+    weighted) and areas; per training set (the merged observations that
+    ``settings.points_per_vertex`` asks for, or every point) the observations, their
+    training normals (normal of the nearest mesh face) and counts, on first use.
     ``predict`` then takes a GPISettings.
     """
 
