@@ -672,10 +672,11 @@ class CoarseSettings:
     slider move costs the same on a 20k- and a 1M-vertex mesh."""
 
     fraction: float = 0.125
-    max_vertices: int = 3000
-    k: int = 30
+    max_vertices: int = 2000
+    k: int = 20
     spread: int = 4
-    max_points: int = 20_000
+    max_points: int = 10_000  # with k 20 and 2,000 vertices: 0.1 s on a busy 2-core machine, log-variance
+    # correlation with the full result 0.87 on Nantucket (3,000 vertices, k 30, 20k points: 0.17 s, 0.87)
 
 
 def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str | None:
