@@ -58,12 +58,15 @@ centroid with noise variance sn^2 / (its number of points), which is what averag
 them gives (``merge_observations``). A k = 100 neighbourhood then reaches as far as on
 the published data and still holds the survey's evidence; the groups of the fast path
 share their factorisations again (on a survey ten times denser than the mesh they do
-not pay, and the fast path was the per-point local GP). Measured on the Nantucket
-preset (215k kept points, 21.5k vertices): J_avg within 10 % of the full-cloud local
-GP's, log variance correlation 0.95, at about a third of its time (bench_gpis.py
-reports both rows and their gap). The bound above holds for the GP over the
-observations used (tests check it with and without merging); ``points_per_vertex=0``
-conditions on every point.
+not pay, and the fast path was the per-point local GP). Measured (bench_gpis.py) on
+the presets (Nantucket 215k kept points on 21.5k vertices, Curtiss 1.09 M on 108k):
+J_avg +9 % and +0.5 % against the fast path on every point, log-variance correlation
+0.95 and 0.94, the median vertex variance 0.33 and 0.47 of it (each observation now
+reaches ten times the evidence), at half the CPU time; on a survey patch where the
+exact GP over every point is computable, the merged result is nearer to it (median
+ratio 1.25) than the fast path on every point (1.40). The bound above holds for the
+GP over the observations used (tests check it with and without merging);
+``points_per_vertex=0`` conditions on every point.
 
 Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
 ``GPISCancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
