@@ -17,8 +17,8 @@ the same run:
 * the bound at scale, both ways: a patch of the Nantucket survey (about 5,000 kept
   points on the hull and the mesh under them), exact, fast and local GP with every
   point and merged: vertices where exact > fast or fast > local (beyond 1e-9);
-* 1 M vertices: the Curtiss truth subdivided and decimated to 1 M vertices, with the
-  Curtiss cleaned cloud (not in --quick);
+* 1 M vertices: the Curtiss truth decimated to 125k triangles and subdivided twice
+  (2 M triangles), with the Curtiss cleaned cloud (not in --quick);
 * the slider preview: what a slider move computes (the coarse GP and the colour
   scale), median over five slider values, at every size.
 
@@ -86,10 +86,10 @@ def cli(*args: str) -> tuple[dict, float]:
     return json.loads(proc.stdout), seconds
 
 
-def decimated(mesh: TriangleMesh, triangles: int, subdivide: int = 0) -> TriangleMesh:
+def decimated(mesh: TriangleMesh, triangles: int) -> TriangleMesh:
     o3 = to_open3d(mesh)
-    if subdivide or len(mesh.faces) < triangles:
-        o3 = o3.subdivide_midpoint(max(subdivide, 1))
+    if len(mesh.faces) < triangles:
+        o3 = o3.subdivide_midpoint(1)
     o3 = o3.simplify_quadric_decimation(triangles)
     return TriangleMesh(np.asarray(o3.vertices), np.asarray(o3.triangles))
 
@@ -233,7 +233,10 @@ def bound_patch(data: dict) -> dict:
 
 def million(data: dict) -> dict:
     t0 = time.perf_counter()
-    mesh = decimated(build_stern("curtiss"), 2_000_000, subdivide=2)
+    # decimate the truth to 125k triangles, then two midpoint subdivisions: 2 M triangles,
+    # 1 M vertices in seconds (decimating a twice-subdivided truth took 5 minutes)
+    o3 = to_open3d(build_stern("curtiss")).simplify_quadric_decimation(125_000).subdivide_midpoint(2)
+    mesh = TriangleMesh(np.asarray(o3.vertices), np.asarray(o3.triangles))
     build = time.perf_counter() - t0
     cloud = data["cloud"]
     model = gpis.UncertaintyModel(mesh, cloud.points)
