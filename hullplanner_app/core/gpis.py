@@ -50,6 +50,24 @@ variance is a sum of squares, never a cancelling subtraction), and its last row 
 k_q^T (K_UU + sn^2 I)^-1 1 for the mean. Groups are padded to one size per chunk with
 identity rows, which change nothing.
 
+Training set. On a mesh (UncertaintyModel) the GP does not condition on every point of
+a dense survey: the points are merged into about ``points_per_vertex`` (default 1,
+the published data sets' density) observations per mesh vertex, one per occupied bin
+of a few centimetres (never across the two faces of a thin part), each at its points'
+centroid with noise variance sn^2 / (its number of points), which is what averaging
+them gives (``merge_observations``). A k = 100 neighbourhood then reaches as far as on
+the published data and still holds the survey's evidence; the groups of the fast path
+share their factorisations again (on a survey ten times denser than the mesh they do
+not pay, and the fast path was the per-point local GP). Measured (bench_gpis.py) on
+the presets (Nantucket 215k kept points on 21.5k vertices, Curtiss 1.09 M on 108k):
+J_avg +9 % and +0.5 % against the fast path on every point, log-variance correlation
+0.95 and 0.94, the median vertex variance 0.33 and 0.47 of it (each observation now
+reaches ten times the evidence), at half the CPU time; on a survey patch where the
+exact GP over every point is computable, the merged result is nearer to it (median
+ratio 1.25) than the fast path on every point (1.40). The bound above holds for the
+GP over the observations used (tests check it with and without merging);
+``points_per_vertex=0`` conditions on every point.
+
 Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
 ``GPISCancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
 ufuncs release the GIL, so the GUI runs this in a thread, and chunks run on up to
@@ -73,6 +91,8 @@ from hullplanner_app.core.geometry import TriangleMesh
 METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
+_EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
+_BLOCK_QUERIES = 16_384  # queries per neighbour search of the fast path
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -94,7 +114,9 @@ class GPISettings:
     augmented inputs: x, y, z, nx, ny, nz; 3 without) that replace the two;
     ``k``: neighbours per query of the local GP; ``augmented``: use normals as
     inputs; ``prior_mean``: m0 (None: ``sf``); ``group_size``: queries per
-    factorisation of the fast path.
+    factorisation of the fast path; ``points_per_vertex``: on a mesh, the points are
+    merged into about this many observations per mesh vertex (the published data
+    sets had about one; see ``merge_observations``), 0 conditions on every point.
     """
 
     sf: float = 1.0
@@ -106,6 +128,7 @@ class GPISettings:
     augmented: bool = True
     prior_mean: float | None = None
     group_size: int = 16
+    points_per_vertex: float = 1.0
 
     def __post_init__(self) -> None:
         if self.weights is not None:
@@ -129,6 +152,9 @@ class GPISettings:
             raise InputError(f"the GP setting k must be a whole number of neighbours of at least 1, not {self.k}")
         if int(self.group_size) != self.group_size or self.group_size < 1:
             raise InputError(f"the GP setting group_size must be a whole number of at least 1, not {self.group_size}")
+        if not np.isfinite(self.points_per_vertex) or self.points_per_vertex < 0:
+            raise InputError("the GP setting points_per_vertex must be zero (every point) or a positive number, "
+                             f"not {self.points_per_vertex}")
         if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
             raise InputError("the prior mean must be positive (outside the surface)")
         return self
@@ -224,10 +250,61 @@ def weighted_inputs(points: np.ndarray, normals: np.ndarray | None, settings: GP
     return x * np.sqrt(settings.dimension_weights())
 
 
+def merge_observations(points: np.ndarray, count: int, area_m2: float | None = None,
+                       sides: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """About ``count`` observations that stand for the points: (centres, counts).
+
+    The points are binned in cubes (and by ``sides``, a small integer per point, so
+    that the two faces of a thin blade or rudder never share a bin); each occupied bin
+    becomes one observation at the centroid of its points, counting as ``counts``
+    measurements: its noise variance is sn^2 / counts, which is what averaging that
+    many measurements at one place gives. Bins are a few centimetres across against a
+    kernel length of tens of centimetres or more, so the merged observation carries
+    nearly all of its points' information, and the local GP's k neighbours then reach
+    as far as on the published data sets (about one point per mesh vertex) while
+    keeping the full survey's evidence. The cube size is chosen so that about
+    ``count`` bins (within 10 %) are occupied, starting from ``area_m2`` (a sample
+    on a surface of area A occupies about A / h^2 cubes of side h). Where the survey
+    is sparse every point keeps its own bin, so holes stay holes."""
+    points = np.asarray(points, np.float64)
+    n = len(points)
+    count = int(count)
+    if count < 1:
+        raise InputError("merging the points needs at least one observation")
+    if count >= n:
+        return points.copy(), np.ones(n)
+    side = np.zeros(n, np.int64) if sides is None else np.asarray(sides, np.int64)
+    lo = points.min(0)
+    span = np.maximum(points.max(0) - lo, 1e-9)
+    if area_m2 is None or area_m2 <= 0:
+        area_m2 = float(np.prod(np.sort(span)[1:]))  # the two largest extents: a surface
+    h = float(np.sqrt(area_m2 / count))
+    best = None
+    for _ in range(8):
+        cells = np.floor((points - lo) / h).astype(np.int64)
+        dims = cells.max(0) + 1
+        key = ((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]) * (int(side.max()) + 1) + side
+        uniq, inverse = np.unique(key, return_inverse=True)
+        occupied = len(uniq)
+        if occupied <= 1.1 * count and (best is None or occupied > best[0]):
+            best = (occupied, inverse)
+        if 0.9 * count <= occupied <= 1.1 * count:
+            break
+        h *= float(np.sqrt(occupied / count))  # occupied cubes go as 1 / h^2 on a surface
+    if best is None:  # always too many bins (many sides at one place): the coarsest grid tried
+        best = (occupied, inverse)
+    occupied, inverse = best
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse, minlength=occupied).astype(np.float64)
+    centres = np.stack([np.bincount(inverse, points[:, d], occupied) for d in range(3)], 1) / counts[:, None]
+    return centres, counts
+
+
 # -- the three predictors on weighted inputs ----------------------------------
 def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
-             cancel: Cancel | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior mean and latent variance of the full GP (inputs already weighted)."""
+             cancel: Cancel | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Posterior mean and latent variance of the full GP (inputs already weighted;
+    ``counts``: measurements each training point stands for, noise sn^2 / count)."""
     from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
     n = len(train)
@@ -235,7 +312,7 @@ def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
         raise InputError(f"the exact GP is for at most {EXACT_MAX_POINTS:,} points, not {n:,}; use the fast method")
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
     K = _kernel(train, train, sf2)
-    K[np.diag_indices(n)] += sn2
+    K[np.diag_indices(n)] += sn2 if counts is None else sn2 / np.asarray(counts, np.float64)
     factor = cho_factor(K, lower=True, overwrite_a=True)
     alpha = cho_solve(factor, np.full(n, -m0))
     mean = np.empty(len(query))
@@ -252,43 +329,61 @@ def exact_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings,
 
 def local_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
              progress: Progress | None = None, workers: int | None = None,
-             tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+             tree: cKDTree | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The per-point local GP: one GP over each query's k nearest training points."""
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
     _, nbr = _knn(tree, query, k, workers)
     groups = np.arange(len(query))[:, None]
-    return _condition(train, query, [(nbr, groups)], settings, cancel, progress, workers)
+    return _condition(train, query, [(nbr, groups)], settings, cancel, progress, workers, counts)
 
 
 def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel: Cancel | None = None,
             progress: Progress | None = None, workers: int | None = None,
-            tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+            tree: cKDTree | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Grouped local GP: one factorisation per group of nearby queries, over the union
     of their k-neighbourhoods (see the module docstring for its bound)."""
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
-    groups = query_groups(query, int(settings.group_size))
-    _, nbr = _knn(tree, query, k, workers)
-    parts = []
-    while len(groups):
-        union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1).reshape(len(groups), -1))
-        members = (groups >= 0).sum(1)
-        width = (union >= 0).sum(1) + groups.shape[1] + 1
-        # a group pays off while its factorisation and kernel cost no more than its members' own
-        ok = (_cost(width) <= members * _cost(k + 2)) | (groups.shape[1] == 1)
-        if ok.any():
-            parts.append((union[ok], groups[ok]))
-        bad = groups[~ok]
-        if not len(bad):
-            break
-        # halve the groups that did not: rows are ordered along their last split
-        half = (bad.shape[1] + 1) // 2
-        second = np.full((len(bad), half), -1, np.int64)
-        second[:, :bad.shape[1] - half] = bad[:, half:]
-        groups = np.vstack([bad[:, :half], second])
-        groups = groups[(groups >= 0).any(1)]
-    return _condition(train, query, parts, settings, cancel, progress, workers)
+    all_groups = query_groups(query, int(settings.group_size))
+    mean = np.full(len(query), np.nan)
+    var = np.full(len(query), np.nan)
+    total, done = float(max(1, len(query))), 0
+    # blocks of spatially compact groups: bounded memory (a 1 M-vertex mesh needs 0.8 GB
+    # of neighbour lists at once) and a cancel check between neighbour searches
+    step = max(1, _BLOCK_QUERIES // all_groups.shape[1]) if len(all_groups) else 1
+    for start in range(0, len(all_groups), step):
+        _check(cancel)
+        block = all_groups[start:start + step]
+        members = block[block >= 0]
+        groups = np.full(block.shape, -1, np.int64)  # the block's queries, numbered 0..len(members)-1
+        groups[block >= 0] = np.arange(len(members))
+        _, nbr = _knn(tree, query[members], k, workers)
+        parts = []
+        while len(groups):
+            union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1)
+                            .reshape(len(groups), -1))
+            count = (groups >= 0).sum(1)
+            width = (union >= 0).sum(1) + groups.shape[1] + 1
+            # a group pays off while its factorisation and kernel cost no more than its members' own
+            ok = (_cost(width) <= count * _cost(k + 2)) | (groups.shape[1] == 1)
+            if ok.any():
+                parts.append((union[ok], groups[ok]))
+            bad = groups[~ok]
+            if not len(bad):
+                break
+            # halve the groups that did not: rows are ordered along their last split
+            half = (bad.shape[1] + 1) // 2
+            second = np.full((len(bad), half), -1, np.int64)
+            second[:, :bad.shape[1] - half] = bad[:, half:]
+            groups = np.vstack([bad[:, :half], second])
+            groups = groups[(groups >= 0).any(1)]
+        offset = done
+        sub = None if progress is None else (lambda f, o=offset, n=len(members): progress((o + f * n) / total))
+        mean[members], var[members] = _condition(train, query[members], parts, settings, cancel, sub, workers,
+                                                 counts)
+        done += len(members)
+    return mean, var
 
 
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:
@@ -402,7 +497,7 @@ def _check(cancel: Cancel | None) -> None:
 
 def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarray, np.ndarray]],
                settings: GPISettings, cancel: Cancel | None, progress: Progress | None,
-               workers: int | None) -> tuple[np.ndarray, np.ndarray]:
+               workers: int | None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For each part (sets, groups) and row r: condition on training points ``sets[r]``
     (-1 pad) and predict at queries ``groups[r]`` (-1 pad). Rows are sorted by set size
     and run in chunks of bounded memory, on up to ``workers`` threads, polling
@@ -433,7 +528,7 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
 
     def run(chunk) -> int:
         sets, q = chunk
-        mu, v = _condition_rows(train, query, sets, q, settings)
+        mu, v = _condition_rows(train, query, sets, q, settings, counts)
         ok = q >= 0
         mean[q[ok]] = mu[ok]
         var[q[ok]] = v[ok]
@@ -471,7 +566,7 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
 
 
 def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
-                    settings: GPISettings) -> tuple[np.ndarray, np.ndarray]:
+                    settings: GPISettings, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One chunk: a batched Cholesky of the block matrix in the module docstring.
 
     The kernel comes from one batched matmul of inputs extended by two columns
@@ -502,17 +597,28 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     right[:, :, d + 1] = 1.0
     right[:, :, d + 2] = np.where(valid, -sq, -1e4)
     A = np.matmul(left, right.transpose(0, 2, 1))
-    np.minimum(A, np.log(sf2), out=A)  # round-off could put a'.b' a hair above ln sf^2
-    np.exp(A, out=A)
+    # the Cholesky reads the lower triangle only: exponentiate that (in row blocks),
+    # the upper keeps the exponent. exp is most of this function's time (about 10 ns
+    # per entry in double precision on a CPU without AVX-512), so this saves ~40 %.
+    edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
+    for a, b in zip(edges[:-1], edges[1:]):
+        block = A[:, a:b, :b]
+        np.minimum(block, np.log(sf2), out=block)  # round-off could put a'.b' a hair above ln sf^2
+        np.exp(block, out=block)
     last = n - 1
     A[:, last, :M] = valid_u
     A[:, :M, last] = valid_u
     A[:, last, M:last] = 0.0
     A[:, M:last, last] = 0.0
-    diag = np.concatenate([np.where(valid_u, sf2 + sn2, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
+    if counts is None:
+        noise, most = sn2, 1.0
+    else:  # a merged observation of c measurements has noise variance sn^2 / c
+        noise = sn2 / counts[np.where(valid_u, sets, 0)]
+        most = float(counts.max())
+    diag = np.concatenate([np.where(valid_u, sf2 + noise, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
     A[:, np.arange(last), np.arange(last)] = diag
     # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
-    A[:, last, last] = 1e6 * (M / sn2 + g * 4.0 / eps) + 1.0
+    A[:, last, last] = 1e6 * (M * most / sn2 + g * 4.0 / eps) + 1.0
     L = np.linalg.cholesky(A)
     L22 = L[:, M:last, M:last]
     var = np.einsum("gij,gij->gi", L22, L22) - eps
@@ -544,6 +650,7 @@ class UncertaintyResult:
     seconds: float
     points: int
     warning: str | None = None  # a sentence for the operator (k larger than the cloud)
+    points_used: int | None = None  # observations the GP conditioned on after merging (None: not recorded)
 
     @property
     def mean_variance(self) -> float:
@@ -551,6 +658,7 @@ class UncertaintyResult:
 
     def figures(self) -> dict:
         return {"vertices": int(len(self.variance)), "points": self.points, "method": self.method,
+                "points_used": self.points if self.points_used is None else self.points_used,
                 "coarse": self.coarse, "seconds": round(self.seconds, 3), "j_avg": self.j_avg,
                 "j_max": self.j_max, "mean_variance": self.mean_variance, "area_m2": round(self.area_m2, 4),
                 "settings": self.settings.to_dict(), **({"warning": self.warning} if self.warning else {})}
@@ -560,13 +668,18 @@ class UncertaintyResult:
 class CoarseSettings:
     """The live preview: GP at a subset of about ``fraction`` of the vertices (and at
     most ``max_vertices``, so its cost does not grow with the mesh) with at most ``k``
-    neighbours, interpolated back to all vertices (inverse distance over the
-    ``spread`` nearest computed vertices, on log variance: it spans decades)."""
+    neighbours among the points merged into at most ``max_points`` observations,
+    interpolated back to all vertices (inverse distance over the ``spread`` nearest
+    computed vertices, on log variance: it spans decades). Everything but the GP at
+    the computed vertices is prepared once (``UncertaintyModel.prepare_preview``), so a
+    slider move costs the same on a 20k- and a 1M-vertex mesh."""
 
     fraction: float = 0.125
-    max_vertices: int = 3000
-    k: int = 30
+    max_vertices: int = 2000
+    k: int = 20
     spread: int = 4
+    max_points: int = 10_000  # with k 20 and 2,000 vertices: 0.1 s on a busy 2-core machine, log-variance
+    # correlation with the full result 0.87 on Nantucket (3,000 vertices, k 30, 20k points: 0.17 s, 0.87)
 
 
 def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str | None:
@@ -586,9 +699,11 @@ def few_points_warning(n_points: int, settings: GPISettings, method: str) -> str
 class UncertaintyModel:
     """A mesh and its measured points, ready for repeated predictions (slider drags).
 
-    What does not depend on the GP settings is computed once: the training normals
-    (normal of the nearest mesh face to each point), the vertex normals (area
-    weighted) and areas. ``predict`` then takes a GPISettings.
+    What does not depend on the GP settings is computed once: the vertex normals (area
+    weighted) and areas; per training set (the merged observations that
+    ``settings.points_per_vertex`` asks for, or every point) the observations, their
+    training normals (normal of the nearest mesh face) and counts, on first use.
+    ``predict`` then takes a GPISettings.
     """
 
     def __init__(self, mesh: TriangleMesh, points: np.ndarray, point_normals: np.ndarray | None = None):
@@ -601,43 +716,101 @@ class UncertaintyModel:
             raise InputError("the cloud has points that are not finite numbers")
         self.mesh = mesh
         self.points = points
-        self.point_normals = nearest_face_normals(mesh, points) if point_normals is None else np.asarray(point_normals)
+        self._given_normals = None if point_normals is None else np.asarray(point_normals, np.float64)
         self.vertex_normals = vertex_normals(mesh)
         self.vertex_areas = vertex_areas(mesh)
+        self._training_cache: dict = {}
+        self._side_cache: np.ndarray | None = None
         self._coarse_cache: dict = {}
+
+    @property
+    def point_normals(self) -> np.ndarray:
+        """The training normal of every point (computed on first use)."""
+        return self.training(0)[1]
+
+    def training_count(self, points_per_vertex: float) -> int:
+        """How many observations ``points_per_vertex`` asks for (every point for 0)."""
+        if points_per_vertex <= 0:
+            return len(self.points)
+        return int(min(len(self.points), max(1, round(points_per_vertex * len(self.mesh.vertices)))))
+
+    def training(self, points_per_vertex: float = 0.0, count: int | None = None):
+        """(observations, their normals, measurements each stands for): every point, or
+        the points merged into about ``count`` observations (default:
+        ``training_count(points_per_vertex)``; see ``merge_observations``), cached."""
+        n = len(self.points)
+        count = self.training_count(points_per_vertex) if count is None else int(min(max(count, 1), n))
+        if count not in self._training_cache:
+            if count >= n:
+                normals = self._given_normals if self._given_normals is not None else \
+                    nearest_face_normals(self.mesh, self.points)
+                self._training_cache[count] = (self.points, normals, None)
+            else:
+                centres, counts = merge_observations(self.points, count, float(self.vertex_areas.sum()),
+                                                     self._sides())
+                if self._given_normals is not None:  # the given normal nearest to each centre
+                    normals = self._given_normals[cKDTree(self.points).query(centres, workers=_workers(None))[1]]
+                else:
+                    normals = nearest_face_normals(self.mesh, centres)
+                self._training_cache[count] = (centres, normals, counts)
+        return self._training_cache[count]
+
+    def _sides(self) -> np.ndarray:
+        """Per point, which way the surface under it faces (the signed axis nearest to
+        the normal of its nearest vertex, 0..5): merged bins never mix the two faces
+        of a thin part."""
+        if self._side_cache is None:
+            if self._given_normals is not None:
+                normal = self._given_normals
+            else:
+                nearest = cKDTree(self.mesh.vertices).query(self.points, workers=_workers(None))[1]
+                normal = self.vertex_normals[nearest]
+            axis = np.argmax(np.abs(normal), axis=1)
+            self._side_cache = 2 * axis + (normal[np.arange(len(normal)), axis] < 0)
+        return self._side_cache
 
     def predict(self, settings: GPISettings = GPISettings(), method: str = "fast", coarse: bool | CoarseSettings = False,
                 cancel: Cancel | None = None, progress: Progress | None = None,
                 workers: int | None = None) -> UncertaintyResult:
-        """Mean and variance at the mesh vertices with ``method`` (fast, local, exact).
+        """Mean and variance at the mesh vertices with ``method`` (fast, local, exact),
+        from the training set ``settings.points_per_vertex`` asks for.
 
         ``coarse`` (True or a CoarseSettings): the quick preview for live sliders."""
         started = time.perf_counter()
         settings.validate()
         if method not in METHODS:
             raise InputError(f"the GP method must be one of {', '.join(METHODS)}, not {method!r}")
-        train = weighted_inputs(self.points, self.point_normals, settings)
-        query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
         with _one_blas_thread():
             if coarse:
-                mean, var = self._coarse(train, query, settings, CoarseSettings() if coarse is True else coarse,
-                                         cancel, progress, workers)
+                cs = CoarseSettings() if coarse is True else coarse
+                mean, var, used = self._coarse(settings, cs, cancel, progress, workers)
             else:
-                mean, var = _predict(train, query, settings, method, cancel, progress, workers)
+                pts, normals, counts = self.training(settings.points_per_vertex)
+                used = len(pts)
+                train = weighted_inputs(pts, normals, settings)
+                query = weighted_inputs(self.mesh.vertices, self.vertex_normals, settings)
+                mean, var = _predict(train, query, settings, method, cancel, progress, workers, counts)
         area = float(self.vertex_areas.sum())
         return UncertaintyResult(mean, var, normalized(var), float(var @ self.vertex_areas), float(var.max()),
                                  area, settings, method, bool(coarse), time.perf_counter() - started,
-                                 len(self.points), few_points_warning(len(self.points), settings, method))
+                                 len(self.points), few_points_warning(used, settings, method), used)
 
-    def prepare_preview(self, cs: CoarseSettings = CoarseSettings()) -> None:
+    def prepare_preview(self, cs: CoarseSettings = CoarseSettings(), settings: GPISettings = GPISettings()) -> None:
         """Do the settings-independent work of the preview now (which vertices it
-        computes and how they are interpolated), so the first slider move is quick."""
+        computes, how they are interpolated, its training points and their normals),
+        so the first slider move is quick."""
         with _one_blas_thread():
             self._preview_layout(cs)
+            self.training(count=self._preview_count(settings, cs))
+
+    def _preview_count(self, settings: GPISettings, cs: CoarseSettings) -> int:
+        return min(self.training_count(settings.points_per_vertex), int(cs.max_points))
 
     def _preview_layout(self, cs: CoarseSettings, workers: int | None = None):
         key = (cs.fraction, cs.max_vertices, cs.spread)
         if key not in self._coarse_cache:
+            from scipy.sparse import csr_matrix
+
             # representatives: one vertex per group of about 1/fraction (spatial groups)
             size = max(1, int(round(1.0 / max(cs.fraction, 1e-6))),
                        int(np.ceil(len(self.mesh.vertices) / max(cs.max_vertices, 1))))
@@ -649,15 +822,22 @@ class UncertaintyModel:
                 d, i = d[:, None], i[:, None]
             w = 1.0 / np.maximum(d, 1e-6) ** 2
             w /= w.sum(1, keepdims=True)
-            self._coarse_cache[key] = (reps, i, w)
+            # the interpolation as a sparse (vertices x representatives) matrix: one
+            # sparse product per slider move instead of gathers over every vertex
+            rows = np.repeat(np.arange(len(self.mesh.vertices)), i.shape[1])
+            interp = csr_matrix((w.ravel(), (rows, i.ravel())), shape=(len(self.mesh.vertices), len(reps)))
+            self._coarse_cache[key] = (reps, interp)
         return self._coarse_cache[key]
 
-    def _coarse(self, train, query, settings, cs: CoarseSettings, cancel, progress, workers):
-        reps, i, w = self._preview_layout(cs, workers)
+    def _coarse(self, settings, cs: CoarseSettings, cancel, progress, workers):
+        reps, interp = self._preview_layout(cs, workers)
+        pts, normals, counts = self.training(count=self._preview_count(settings, cs))
         quick = replace(settings, k=min(settings.k, cs.k))
-        mean_r, var_r = _predict(train, query[reps], quick, "fast", cancel, progress, workers)
+        train = weighted_inputs(pts, normals, settings)
+        query = weighted_inputs(self.mesh.vertices[reps], self.vertex_normals[reps], settings)
+        mean_r, var_r = _predict(train, query, quick, "fast", cancel, progress, workers, counts)
         log_var = np.log(np.maximum(var_r, 1e-300))
-        return (mean_r[i] * w).sum(1), np.exp((log_var[i] * w).sum(1))
+        return interp @ mean_r, np.exp(interp @ log_var), len(pts)
 
 
 def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, query_points: np.ndarray,
@@ -677,12 +857,12 @@ def predict_points(train_points: np.ndarray, train_normals: np.ndarray | None, q
         return _predict(train, query, settings, method, cancel, progress, workers)
 
 
-def _predict(train, query, settings, method, cancel, progress, workers):
+def _predict(train, query, settings, method, cancel, progress, workers, counts=None):
     if method == "exact":
-        return exact_gp(train, query, settings, cancel)
+        return exact_gp(train, query, settings, cancel, counts)
     if method == "local":
-        return local_gp(train, query, settings, cancel, progress, workers)
-    return fast_gp(train, query, settings, cancel, progress, workers)
+        return local_gp(train, query, settings, cancel, progress, workers, counts=counts)
+    return fast_gp(train, query, settings, cancel, progress, workers, counts=counts)
 
 
 def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray, cloud_points: np.ndarray,
@@ -749,7 +929,8 @@ def load_result(project) -> tuple[UncertaintyResult, str] | None:
         mesh_name = str(meta.get("mesh", "final mesh"))
         result = UncertaintyResult(mean, variance, normalized(variance), float(fig["j_avg"]), float(fig["j_max"]),
                                    float(fig.get("area_m2", 0.0)), settings, str(fig.get("method", "fast")), False,
-                                   float(fig.get("seconds", 0.0)), int(fig.get("points", 0)))
+                                   float(fig.get("seconds", 0.0)), int(fig.get("points", 0)),
+                                   points_used=fig.get("points_used"))
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"the project's stored uncertainty is damaged ({exc.__class__.__name__}: {exc})") from None
     mesh = project.meshes.get(mesh_name)

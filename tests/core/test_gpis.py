@@ -68,6 +68,96 @@ def test_fast_path_lies_between_exact_and_per_point_local(sheet, group_size):
     assert np.isfinite(m_fast).all()
 
 
+def _wavy_mesh(nx: int, ny: int, size=(3.0, 2.0)) -> TriangleMesh:
+    grid = _grid_mesh(nx, ny, size)
+    v = grid.vertices.copy()
+    v[:, 2] = 0.3 * np.sin(2 * v[:, 0]) * np.cos(3 * v[:, 1])
+    return TriangleMesh(v, grid.faces)
+
+
+@pytest.fixture(scope="module")
+def surveyed_plate():
+    """A curved plate meshed at 8 cm-class spacing (231 vertices) and measured as a
+    survey measures it: ten points per vertex with 2 cm of range noise, denser in
+    one half, training normals from the mesh, as the CLI and the panel get them."""
+    mesh = _wavy_mesh(21, 11)
+    rng = np.random.default_rng(11)
+    pts, _ = _wavy_sheet(2300, 12)
+    pts = pts[(pts[:, 0] < 1.5) | (rng.random(len(pts)) < 0.3)]  # the right half sparser
+    pts[:, 2] += rng.normal(0.0, 0.02, len(pts))
+    return mesh, pts
+
+
+@pytest.mark.parametrize("points_per_vertex", [0.0, 1.0])
+def test_bound_holds_both_ways_on_a_surveyed_mesh(surveyed_plate, points_per_vertex):
+    """exact <= fast <= local at every vertex, on the user's path (UncertaintyModel.predict),
+    with every point and with the merged observations (the bound is for the GP over
+    the observations used; exact is computable at this size)."""
+    mesh, pts = surveyed_plate
+    model = UncertaintyModel(mesh, pts)
+    s = GPISettings(points_per_vertex=points_per_vertex)
+    exact = model.predict(s, method="exact")
+    fast = model.predict(s)
+    local = model.predict(s, method="local")
+    assert exact.points_used == fast.points_used == local.points_used
+    assert np.all(exact.variance <= fast.variance + TOL)
+    assert np.all(fast.variance <= local.variance + TOL)
+    # and the approximation is real here: local is measurably above exact
+    assert np.median(local.variance - exact.variance) > 1e-5
+    if points_per_vertex:
+        # the groups share factorisations on the sub-sample: fast is strictly tighter somewhere
+        assert np.mean(fast.variance < local.variance - 1e-7) > 0.2
+        assert fast.points_used < 0.3 * len(pts)
+
+
+def test_merged_observations_keep_the_measurements_and_sparse_points():
+    """Dense parts become one observation per bin standing for its points (counts add
+    up to the cloud), a sparse part keeps its points, and the two faces of a thin
+    plate never merge."""
+    from scipy.spatial import cKDTree
+
+    from hullplanner_app.core.gpis import merge_observations
+
+    rng = np.random.default_rng(2)
+    dense = np.column_stack([rng.random((20000, 2)) * [2.0, 2.0], np.zeros(20000)])
+    sparse = np.column_stack([rng.random((100, 2)) * [2.0, 2.0] + [2.0, 0.0], np.zeros(100)])
+    pts = np.vstack([dense, sparse])
+    centres, counts = merge_observations(pts, 1000, area_m2=8.0)
+    assert 900 <= len(centres) <= 1100 and counts.sum() == len(pts)
+    right = centres[:, 0] > 2.0
+    assert right.sum() >= 95 and np.all(counts[right] <= 2)  # the sparse half: (nearly) every point its own
+    assert counts[~right].mean() > 15
+    d, _ = cKDTree(centres).query(dense)  # the bins tile the surface: every point is near an observation
+    assert d.max() < 1.8 * np.sqrt(8.0 / 1000)
+    # a plate 1 cm thick measured on both faces: with sides, no bin holds both faces
+    both = np.vstack([dense[:5000] + [0.0, 0.0, 0.005], dense[5000:10000] - [0.0, 0.0, 0.005]])
+    centres, counts = merge_observations(both, 400, area_m2=8.0, sides=np.repeat([4, 5], 5000))
+    assert np.all(np.abs(np.abs(centres[:, 2]) - 0.005) < 1e-12)
+    kept, ones = merge_observations(pts, len(pts) + 5)
+    assert len(kept) == len(pts) and np.all(ones == 1)
+
+
+def test_merged_cloud_variance_stays_near_the_full_clouds(surveyed_plate):
+    """The stated effect of the default (observations merged to about one per vertex):
+    on this surveyed plate the variance stays within tens of per cent of the
+    full-cloud local GP's, keeps its pattern, and the sparse half stays more uncertain
+    than the dense half."""
+    mesh, pts = surveyed_plate
+    model = UncertaintyModel(mesh, pts)
+    full = model.predict(GPISettings(points_per_vertex=0))
+    merged = model.predict(GPISettings())
+    assert full.points_used == len(pts) and merged.points_used < 0.3 * len(pts)
+    ratio = merged.variance / full.variance
+    print(f"merged / full variance: median {np.median(ratio):.2f}, 10-90 % {np.percentile(ratio, [10, 90])}")
+    assert 0.7 < np.median(ratio) < 1.5
+    assert np.corrcoef(np.log(merged.variance), np.log(full.variance))[0, 1] > 0.8
+    x = mesh.vertices[:, 0]
+    contrast = [np.median(r.variance[(x > 1.8) & (x < 2.7)]) / np.median(r.variance[(x > 0.3) & (x < 1.2)])
+                for r in (full, merged)]
+    print(f"sparse / dense half: full cloud {contrast[0]:.2f}, merged {contrast[1]:.2f}")
+    assert contrast[0] > 1.1 and contrast[1] > 1.1
+
+
 def test_group_of_one_is_the_per_point_local_gp(sheet):
     train, tn, query, qn = sheet
     m_local, v_local = predict_points(train, tn, query, qn, GPISettings(), "local")
@@ -158,6 +248,24 @@ def test_cancel_stops_between_chunks(sheet):
         predict_points(train, tn, np.tile(query, (20, 1)), np.tile(qn, (20, 1)), GPISettings(group_size=1),
                        "local", cancel=lambda: next(calls) >= 2, progress=seen.append, workers=1)
     assert seen and max(seen) < 0.5
+
+
+def test_fast_path_in_blocks_is_the_same_and_cancels_between_them(sheet, monkeypatch):
+    """Big meshes run in blocks of queries (bounded memory, a cancel check between
+    neighbour searches): the same numbers as one block, progress in order."""
+    from hullplanner_app.core import gpis
+
+    train, tn, query, qn = sheet
+    m_one, v_one = predict_points(train, tn, query, qn, GPISettings(), "fast")
+    monkeypatch.setattr(gpis, "_BLOCK_QUERIES", 48)
+    seen = []
+    m_blocks, v_blocks = predict_points(train, tn, query, qn, GPISettings(), "fast", progress=seen.append)
+    np.testing.assert_allclose(v_blocks, v_one, rtol=1e-9, atol=1e-14)  # chunks batch differently: round-off
+    np.testing.assert_allclose(m_blocks, m_one, rtol=1e-9, atol=1e-12)
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and len(seen) > 5
+    calls = iter(range(1000))
+    with pytest.raises(GPISCancelled):
+        predict_points(train, tn, query, qn, GPISettings(), "fast", cancel=lambda: next(calls) >= 1, workers=1)
 
 
 def test_progress_reaches_one(sheet):
@@ -255,6 +363,33 @@ def test_cli_uncertainty_json_and_mesh_with_variance(capsys, cli_inputs):
                  "--no-augment", "--k", "50"])
     fig2 = json.loads(capsys.readouterr()[0])
     assert code == 0 and fig2["settings"]["augmented"] is False and fig2["j_avg"] != fig["j_avg"]
+
+
+def test_cli_merges_a_dense_cloud_unless_told_not_to(capsys, tmp_path):
+    """A cloud ten times denser than the mesh: by default the GP conditions on about one
+    merged observation per vertex (said in the figures), --points-per-vertex 0 on every point."""
+    import json
+
+    from hullplanner_app.cli import main
+    from hullplanner_app.core.fileio import write_cloud, write_mesh
+    from hullplanner_app.core.geometry import PointCloud
+
+    mesh = _wavy_mesh(21, 11)
+    pts, _ = _wavy_sheet(2300, 12)
+    write_mesh(tmp_path / "mesh.ply", mesh)
+    write_cloud(tmp_path / "cloud.ply", PointCloud(pts))
+    args = ["uncertainty", str(tmp_path / "mesh.ply"), str(tmp_path / "cloud.ply"), "-o", str(tmp_path / "v.ply"),
+            "--json"]
+    assert main(args) == 0
+    merged = json.loads(capsys.readouterr()[0])
+    assert merged["points"] == 2300 and 0.8 * 231 < merged["points_used"] < 1.2 * 231
+    assert merged["settings"]["points_per_vertex"] == 1.0
+    assert main(args + ["--points-per-vertex", "0"]) == 0
+    every = json.loads(capsys.readouterr()[0])
+    assert every["points_used"] == 2300 and every["j_avg"] != merged["j_avg"]
+    assert main(args + ["--points-per-vertex", "-1"]) == 2
+    err = capsys.readouterr()[1].strip()
+    assert "points_per_vertex must be zero" in err and len(err.splitlines()) == 1
 
 
 @pytest.mark.parametrize("extra, fragment", [
