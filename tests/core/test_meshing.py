@@ -135,7 +135,9 @@ def test_duplicating_the_far_side_closes_a_one_sided_plate():
 def test_too_few_points_is_refused():
     p, s = _sphere_points(500)
     labels = np.r_[np.zeros(488, int), np.ones(12, int)]
-    with pytest.raises(InputError, match=r"(?i)component 'x' has only 12 points; at least 50 are needed to mesh it"):
+    need = max(FAST.min_points, FAST.points_needed("x"))  # what the sub-sampling leaves must still mesh
+    assert need > 12
+    with pytest.raises(InputError, match=rf"(?i)component 'x' has only 12 points; at least {need} are needed to mesh it"):
         reconstruct(p, s, labels, {0: "ball", 1: "x"}, FAST)
     with pytest.raises(InputError, match="produced no surface"):
         poisson(np.zeros((2, 3)), np.zeros((2, 3)), 6, 0.0, "x")
