@@ -146,13 +146,13 @@ def run_sample() -> list[dict]:
     return rows
 
 
-def run(quick: bool = False, only: str | None = None) -> list[dict]:
+def run(quick: bool = False, only: list[str] | None = None) -> list[dict]:
     rows = []
-    if only in (None, "sample"):
+    if not only or "sample" in only:
         rows += run_sample()
-    if only in (None, "nantucket"):
+    if not only or "nantucket" in only:
         rows += run_preset("nantucket", 21, quick)
-    if only in (None, "curtiss"):
+    if not only or "curtiss" in only:
         rows += run_preset("curtiss", 22, quick)
     for r in rows:
         rec = r.get("recovered_fraction", {})
@@ -169,7 +169,8 @@ def run(quick: bool = False, only: str | None = None) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a third of the frames (a smoke run)")
-    parser.add_argument("--only", choices=["sample", "nantucket", "curtiss"], help="one row group only")
+    parser.add_argument("--only", choices=["sample", "nantucket", "curtiss"], action="append",
+                        help="these row groups only (repeat the option for several)")
     args = parser.parse_args()
     rows = run(args.quick, args.only)
     print(f"{'preset':12} {'method':52} {'tris':>9} {'wt':>3} {'mf':>3} {'pcs':>4} {'mean':>6} {'p95':>6} "
@@ -189,7 +190,7 @@ def main() -> None:
                   f"simulate {r.get('simulate_s', '-')} s")
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
-    (out / f"meshing{'-' + args.only if args.only else ''}.json").write_text(json.dumps(rows, indent=2, default=str))
+    (out / f"meshing{'-' + '-'.join(args.only) if args.only else ''}.json").write_text(json.dumps(rows, indent=2, default=str))
 
 
 if __name__ == "__main__":
