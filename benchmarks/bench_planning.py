@@ -40,17 +40,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_gpis import PUBLISHED, decimated_truth, survey_points  # noqa: E402
-
 from hullplanner_app.core import gpis  # noqa: E402
+from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.mesh_quality import to_open3d  # noqa: E402
+from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate  # noqa: E402
+from hullplanner_app.core.stern import build_stern  # noqa: E402
 from hullplanner_app.core.evaluation import (EvaluationSettings, MeasuredVariance, default_executor,  # noqa: E402
                                              evaluate, fit_alpha_measured, sighting_model, tsp_tour)
 from hullplanner_app.core.paths import ClearanceChecker  # noqa: E402
@@ -58,6 +58,29 @@ from hullplanner_app.core.planner import PlanSettings, gpis_variance  # noqa: E4
 from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap, workspace_box  # noqa: E402
 from hullplanner_app.core.tour import plan_tour  # noqa: E402
 from hullplanner_app.core.tsp import ensure_compiled  # noqa: E402
+
+# the published data-set sizes (method.md): the reduced setting this benchmark plans on
+PUBLISHED = {"nantucket": {"points": 21_246, "triangles": 42_088},
+             "curtiss": {"points": 107_712, "triangles": 214_419}}
+
+
+def decimated_truth(preset: str, triangles: int) -> tuple[TriangleMesh, TriangleMesh]:
+    """The preset's true mesh and a copy decimated to the published triangle count."""
+    truth = build_stern(preset)
+    o3 = to_open3d(truth)
+    if len(truth.faces) < triangles:
+        o3 = o3.subdivide_midpoint(1)
+    o3 = o3.simplify_quadric_decimation(triangles)
+    return truth, TriangleMesh(np.asarray(o3.vertices), np.asarray(o3.triangles))
+
+
+def survey_points(preset: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """``n`` surface points of a simulated preset survey, drawn at random."""
+    sim = simulate(build_stern(preset), pattern=PRESET_PATTERNS[preset], seed=seed)
+    truth = sim.cloud.attributes["truth"]
+    surface = np.flatnonzero(truth < 200)
+    pick = np.sort(np.random.default_rng(seed).choice(surface, size=min(n, len(surface)), replace=False))
+    return sim.cloud.points[pick], truth[pick], dict(sim.cloud.truth_names)
 from hullplanner_app.core.view_selection import MissionCost, face_values, select_views  # noqa: E402
 from hullplanner_app.core.views import FaceGrid, VisibilityEngine  # noqa: E402
 
