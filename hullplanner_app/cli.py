@@ -617,8 +617,6 @@ def cmd_clean(args) -> dict:
 def cmd_mesh(args) -> dict:
     import time
 
-    import numpy as np
-
     from hullplanner_app.core import workflow
     from hullplanner_app.core.fileio import write_mesh
     from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
