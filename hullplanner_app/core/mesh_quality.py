@@ -117,27 +117,36 @@ def self_intersections(vertices: np.ndarray, faces: np.ndarray, eps: float = 1e-
     return count
 
 
+def _edge_groups(faces: np.ndarray, nv: int):
+    """The faces' half-edges (a -> b, three per face, face f's k-th at 3 f + k) sorted
+    so that those of one undirected edge are together: (a, b, order, start, count)."""
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * nv + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    count = np.diff(np.r_[start, len(ks)])
+    return a, b, order, start, count
+
+
+def _pieces_of(nf: int, order: np.ndarray, start: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, int]:
+    """Piece of each face from the edge groups (all the faces of an edge are joined)."""
+    fo = order // 3
+    first = fo[start][np.repeat(np.arange(len(start)), count)]
+    n, labels = connected_components(coo_matrix((np.ones(len(fo), np.int8), (first, fo)), shape=(nf, nf)),
+                                     directed=False)
+    return labels.astype(np.int64), int(n)
+
+
 def face_pieces(faces: np.ndarray) -> tuple[np.ndarray, int]:
     """The piece of each face (faces joined across shared edges, as open3d's
     cluster_connected_triangles joins them, but vectorised: 0.1 s instead of 2 s at
     300k faces) and the number of pieces."""
     faces = np.asarray(faces, np.int64).reshape(-1, 3)
-    nf = len(faces)
-    if not nf:
+    if not len(faces):
         return np.zeros(0, np.int64), 0
-    nv = int(faces.max()) + 1
-    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
-    key = np.minimum(a, b) * nv + np.maximum(a, b)
-    f = np.repeat(np.arange(nf), 3)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-    count = np.diff(np.r_[start, len(ks)])
-    fo = f[order]
-    first = fo[start][np.repeat(np.arange(len(start)), count)]
-    n, labels = connected_components(coo_matrix((np.ones(len(fo), np.int8), (first, fo)), shape=(nf, nf)),
-                                     directed=False)
-    return labels.astype(np.int64), int(n)
+    _, _, order, start, count = _edge_groups(faces, int(faces.max()) + 1)
+    return _pieces_of(len(faces), order, start, count)
 
 
 def mesh_topology(vertices: np.ndarray, faces: np.ndarray, self_intersection: bool = True,
@@ -159,15 +168,9 @@ def mesh_topology(vertices: np.ndarray, faces: np.ndarray, self_intersection: bo
         return out
     k = np.tile(np.arange(3), nf)
     f = np.repeat(np.arange(nf), 3)
-    a = faces.ravel()
-    b = faces[:, [1, 2, 0]].ravel()
     ca = 3 * f + k
     cb = 3 * f + (k + 1) % 3
-    key = np.minimum(a, b) * nv + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-    count = np.diff(np.r_[start, len(ks)])
+    a, b, order, start, count = _edge_groups(faces, nv)
     boundary = int((count == 1).sum())
     nm_edge_groups = np.flatnonzero(count > 2)
     two = start[count == 2]
@@ -182,7 +185,7 @@ def mesh_topology(vertices: np.ndarray, faces: np.ndarray, self_intersection: bo
     pair = np.unique(corner_vertex * np.int64(3 * nf) + fan)
     fans_per_vertex = np.bincount(pair // (3 * nf), minlength=nv)
     nm_vertices = np.flatnonzero(fans_per_vertex > 1)
-    _, pieces = face_pieces(faces)  # faces joined across shared edges (all the faces of an edge)
+    _, pieces = _pieces_of(nf, order, start, count)
     edge_manifold = len(nm_edge_groups) == 0
     out = {
         "boundary_edges": boundary,

@@ -979,6 +979,15 @@ def _transfer_origin(mesh: TriangleMesh, before: TriangleMesh, origin: np.ndarra
     return out
 
 
+# The box caps (and the coarse Poisson that finds the openings) are sampled on a grid of this many
+# final cells (8 x 7 mm = 5.6 cm on a 7 m stern), but no coarser than 1 % of the data's extent (a small
+# part keeps the earlier 2 cells): a flat cap needs no finer samples, and its samples were two thirds
+# of the final Poisson's. Measured against 2 cells (the earlier grid), CAD-like open
+# stern, truth components: final samples 122k -> 38k, meshing 136 -> 64 s on a busy machine, truth->mesh
+# 2.62/7.40 -> 2.33/6.52 cm, mesh->truth 2.15/6.25 -> 2.16/6.36 cm, shaft recovered 80 -> 90 %.
+CAP_CELLS = 8
+
+
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
                     names: dict[int, str] | None = None, seed: int = 0,
@@ -999,7 +1008,6 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     ``vertex_attributes['component']`` from the nearest labelled point and
     ``component_names`` = ``names``.
     """
-    import time
 
     def step(fraction: float, message: str) -> None:
         if cancel is not None and cancel():
@@ -1089,28 +1097,6 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     return final
 
 
-# The box caps (and the coarse Poisson that finds the openings) are sampled on a grid of this many
-# final cells (8 x 7 mm = 5.6 cm on a 7 m stern), but no coarser than 1 % of the data's extent (a small
-# part keeps the earlier 2 cells): a flat cap needs no finer samples, and its samples were two thirds
-# of the final Poisson's. Measured against 2 cells (the earlier grid), CAD-like open
-# stern, truth components: final samples 122k -> 38k, meshing 136 -> 64 s on a busy machine, truth->mesh
-# 2.62/7.40 -> 2.33/6.52 cm, mesh->truth 2.15/6.25 -> 2.16/6.36 cm, shaft recovered 80 -> 90 %.
-CAP_CELLS = 8
-def _label_component(mesh: TriangleMesh, cid: int, name: str, on_component) -> None:
-    mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
-    mesh.component_names = {cid: name}
-    if on_component is not None:
-        on_component(name, mesh)
-
-
-def _timed_component(points, sensor, settings, name, keep_within_spacings, seed, neighbours):
-    import time
-
-    clock = time.perf_counter()
-    mesh = mesh_component(points, sensor, settings, name, keep_within_spacings, seed, neighbours)
-    return mesh, time.perf_counter() - clock
-
-
 def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarray, names: dict[int, str],
                 settings: MeshSettings | None = None,
                 progress: Callable[[float, str], None] | None = None,
@@ -1157,24 +1143,23 @@ def reconstruct(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     work = {cid: counts[cid] * settings.settings_for(name_of(cid)).subsample for cid in ids}
     total = sum(work.values())
     done = 0.0
-    jobs = {}
-    for cid in ids:
-        sel = labels == cid
-        jobs[cid] = (points[sel], None if sensor is None else sensor[sel], settings.settings_for(name_of(cid)),
-                     name_of(cid), 3.0, 0, points[(labels != cid) & (labels != -1)])
     component_meshes: dict[str, TriangleMesh] = {}
     clock = time.perf_counter()
-    results = {}
     for cid in ids:
-        step(0.5 * done / total, f"meshing {name_of(cid)}")
-        results[cid] = _timed_component(*jobs[cid])
+        name = name_of(cid)
+        step(0.5 * done / total, f"meshing {name}")
+        started = time.perf_counter()
+        sel = labels == cid
+        mesh = mesh_component(points[sel], None if sensor is None else sensor[sel], settings.settings_for(name), name,
+                              neighbours=points[(labels != cid) & (labels != -1)])
+        mesh.face_attributes["component"] = np.full(mesh.n_triangles, cid, np.int16)
+        mesh.component_names = {cid: name}
+        component_meshes[name] = mesh
+        timings[f"component_{name}_s"] = time.perf_counter() - started
         done += work[cid]
-        _label_component(results[cid][0], cid, name_of(cid), on_component)
+        if on_component is not None:
+            on_component(name, mesh)
     timings["components_s"] = time.perf_counter() - clock
-    for cid in ids:  # in id order, whatever order they finished in
-        mesh, seconds = results[cid]
-        component_meshes[name_of(cid)] = mesh
-        timings[f"component_{name_of(cid)}_s"] = seconds
     step(0.5, "merging the components into one closed mesh")
     keep = labels != -1
     final = merge_and_close(component_meshes, settings, points[keep], labels[keep],
