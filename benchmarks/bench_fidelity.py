@@ -41,7 +41,8 @@ from hullplanner_app.core.components import auto_partition  # noqa: E402
 from hullplanner_app.core.errors import InputError  # noqa: E402
 from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
 from hullplanner_app.core.mesh_quality import distance_to, mesh_quality  # noqa: E402
-from hullplanner_app.core.meshing import MeshSettings, _keep_faces, invented_mask, reconstruct  # noqa: E402
+from hullplanner_app.core.mesh_quality import invented_mask  # noqa: E402
+from hullplanner_app.core.meshing import MeshSettings, _keep_faces, reconstruct  # noqa: E402
 from hullplanner_app.core.navigation import drift_corrected_points  # noqa: E402
 from hullplanner_app.core.simulator import PRESET_PATTERNS, SurveyPattern, simulate  # noqa: E402
 from hullplanner_app.core.stern import HULL, PRESETS, build_stern  # noqa: E402

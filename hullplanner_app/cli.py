@@ -323,7 +323,8 @@ def _import_parser(sub) -> None:
 
 
 def cmd_import(args) -> dict:
-    from hullplanner_app.core.recording import ImportSettings, list_topics, mount_from_state, write_import
+    from hullplanner_app.core.recording import ImportSettings, list_topics, mount_from_state
+    from hullplanner_app.core.recording_import import write_import
 
     if args.list:
         figures = list_topics(args.recording)

@@ -37,12 +37,11 @@ import math
 import os
 from dataclasses import dataclass
 
-import numpy as np
-
 from hullplanner_app.core.atomic import atomic_write
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geodesy import GeoOrigin
-from hullplanner_app.core.mission import Mission
+from hullplanner_app.core.mission import Mission, RoutePoint, route
+from hullplanner_app.core.report import write_report
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_CONDITION_YAW = 115
@@ -57,75 +56,6 @@ CSV_COLUMNS = ("index", "kind", "x", "y", "z", "heading_deg", "lat", "lon", "dep
                "compass_deg", "station", "bow_heading_deg")
 FORMATS = ("hauv", "csv", "qgc-wpl", "qgc-plan", "html")
 MIN_DEPTH_M = 0.01
-
-
-@dataclass
-class RoutePoint:
-    """One waypoint the vehicle flies to, in visiting order.
-
-    ``kind``: "station" (hover and scan), "transit" (an RRT detour point) or
-    "return" (back over the first station at the end). ``heading_rad``: hull
-    frame; ``compass_deg`` (degrees true), ``lat_deg``, ``lon_deg``: None
-    without an origin; ``bow_deg``: degrees clockwise from the bow (always);
-    ``depth_m``: below the water surface, positive down.
-    """
-
-    kind: str
-    station: int | None
-    position_m: np.ndarray
-    heading_rad: float
-    hold_s: float
-    arrival_s: float
-    depth_m: float
-    compass_deg: float | None = None
-    lat_deg: float | None = None
-    lon_deg: float | None = None
-    bow_deg: float | None = None
-
-    @property
-    def heading_label_deg(self) -> float:
-        """The heading an operator reads: compass (true) when georeferenced, else from the bow."""
-        return self.compass_deg if self.compass_deg is not None else self.bow_deg
-
-
-def route(mission: Mission) -> list[RoutePoint]:
-    """The mission as the waypoints a MAVLink vehicle flies, in order."""
-    origin = mission.origin
-    depth0 = float(mission.depth_of(0.0))  # the origin's depth, else the surface level
-    points: list[RoutePoint] = []
-    legs = {leg.from_station: leg for leg in mission.legs}
-    for s in mission.stations:
-        points.append(RoutePoint("station", s.index, s.position_m, s.heading_rad, s.dwell_s, s.arrival_s,
-                                 depth0 - s.position_m[2]))
-        leg = legs.get(s.index)
-        if leg is None:
-            continue
-        wp = leg.waypoints_m
-        seg = np.linalg.norm(np.diff(wp, axis=0), axis=1)
-        distance = np.concatenate([[0.0], np.cumsum(seg)])
-        speed = leg.length_m / leg.duration_s if leg.duration_s > 0 else mission.vehicle.speed_m_s
-        heading = s.heading_rad
-        for j in range(1, len(wp) - 1):
-            d = wp[j + 1] - wp[j]
-            if math.hypot(d[0], d[1]) > 1e-6:  # a vertical step keeps the heading it had
-                heading = math.atan2(d[1], d[0])
-            points.append(RoutePoint("transit", None, wp[j], heading, 0.0, leg.departure_s + distance[j] / speed,
-                                     depth0 - wp[j][2]))
-        if leg.to_station == 0 and len(mission.stations) > 1:
-            first = mission.stations[0]
-            points.append(RoutePoint("return", 0, wp[-1], first.heading_rad, 0.0, leg.departure_s + leg.duration_s,
-                                     depth0 - wp[-1][2]))
-    if points:
-        from hullplanner_app.core.site import bow_heading_deg
-
-        for p, b in zip(points, bow_heading_deg([p.heading_rad for p in points])):
-            p.bow_deg = float(b)
-    if origin is not None and points:
-        geo = origin.hull_to_geodetic(np.array([p.position_m for p in points]))
-        compass = origin.compass_heading_deg([p.heading_rad for p in points])
-        for p, g, c in zip(points, geo, compass):
-            p.lat_deg, p.lon_deg, p.compass_deg = float(g[0]), float(g[1]), float(c)
-    return points
 
 
 def _need_origin(mission: Mission, what: str) -> GeoOrigin:
@@ -367,8 +297,6 @@ def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=(), y
     if fmt == "qgc-plan":
         return write_qgc_plan(mission, path, yaw_commands)
     if fmt == "html":
-        from hullplanner_app.core.report import write_report
-
         write_report(mission, path, mesh=mesh, plot_paths=plot_paths)
         return _figures(mission, "html", len(route(mission)))
     raise InputError(f"the export format must be one of {', '.join(FORMATS)}, not {fmt!r}")

@@ -26,6 +26,34 @@ from scipy.spatial import cKDTree
 from hullplanner_app.core.geometry import TriangleMesh
 
 
+# Where each face of the final mesh comes from (face_attributes["origin"]): the points (through the
+# component meshes), a cap over an opening of the survey, a weld between detached parts, a hole
+# filled by the manifold repair, or a gap: surface Poisson spanned farther than MeshSettings.data_reach_m
+# from every measured point. Only ORIGIN_DATA faces are reconstructed; the others are invented.
+ORIGIN_DATA, ORIGIN_CAP, ORIGIN_WELD, ORIGIN_HOLE, ORIGIN_GAP = 0, 1, 2, 3, 4
+ORIGIN_NAMES = {ORIGIN_DATA: "data", ORIGIN_CAP: "cap", ORIGIN_WELD: "weld", ORIGIN_HOLE: "hole", ORIGIN_GAP: "gap"}
+
+
+def invented_mask(mesh: TriangleMesh) -> np.ndarray:
+    """Faces not reconstructed from the points (caps, welds, filled holes); none
+    when the mesh carries no ``origin``."""
+    origin = mesh.face_attributes.get("origin")
+    if origin is None or len(origin) != mesh.n_triangles:
+        return np.zeros(mesh.n_triangles, bool)
+    return np.asarray(origin) != ORIGIN_DATA
+
+
+def invented_area(mesh: TriangleMesh) -> dict | None:
+    """Area (m^2) of the invented faces by kind, and their total; None without ``origin``."""
+    origin = mesh.face_attributes.get("origin")
+    if origin is None or len(origin) != mesh.n_triangles:
+        return None
+    areas = np.bincount(np.asarray(origin, np.int64), weights=mesh.face_areas(), minlength=len(ORIGIN_NAMES))
+    out = {ORIGIN_NAMES[k]: round(float(areas[k]), 3) for k in ORIGIN_NAMES if k != ORIGIN_DATA}
+    out["total"] = round(float(areas[1:].sum()), 3)
+    return out
+
+
 def to_open3d(mesh: TriangleMesh) -> o3d.geometry.TriangleMesh:
     return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
                                      o3d.utility.Vector3iVector(mesh.faces.astype(np.int32)))
@@ -242,7 +270,6 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
     the whole truth and each component, the fraction of its seen area lying within
     ``recovered_within_m`` of the reconstruction.
     """
-    from hullplanner_app.core.meshing import invented_area, invented_mask
 
     out = topology(mesh, self_intersection)
     invented = invented_area(mesh)

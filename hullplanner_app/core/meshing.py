@@ -42,6 +42,8 @@ from scipy.spatial import cKDTree
 
 from hullplanner_app.core.errors import Cancelled, InputError
 from hullplanner_app.core.geometry import TriangleMesh, describe_point
+from hullplanner_app.core.mesh_quality import (ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_HOLE, ORIGIN_WELD,
+                                               face_pieces, mesh_topology, sample_barycentric, self_intersections)
 
 
 def kdtree(points: np.ndarray) -> cKDTree:
@@ -105,34 +107,6 @@ def default_per_component() -> dict[str, ComponentSettings]:
 
 
 CLOSINGS = ("data", "box")
-
-# Where each face of the final mesh comes from (face_attributes["origin"]): the points (through the
-# component meshes), a cap over an opening of the survey, a weld between detached parts, a hole
-# filled by the manifold repair, or a gap: surface Poisson spanned farther than MeshSettings.data_reach_m
-# from every measured point. Only ORIGIN_DATA faces are reconstructed; the others are invented.
-ORIGIN_DATA, ORIGIN_CAP, ORIGIN_WELD, ORIGIN_HOLE, ORIGIN_GAP = 0, 1, 2, 3, 4
-ORIGIN_NAMES = {ORIGIN_DATA: "data", ORIGIN_CAP: "cap", ORIGIN_WELD: "weld", ORIGIN_HOLE: "hole", ORIGIN_GAP: "gap"}
-
-
-def invented_mask(mesh: TriangleMesh) -> np.ndarray:
-    """Faces not reconstructed from the points (caps, welds, filled holes); none
-    when the mesh carries no ``origin``."""
-    origin = mesh.face_attributes.get("origin")
-    if origin is None or len(origin) != mesh.n_triangles:
-        return np.zeros(mesh.n_triangles, bool)
-    return np.asarray(origin) != ORIGIN_DATA
-
-
-def invented_area(mesh: TriangleMesh) -> dict | None:
-    """Area (m^2) of the invented faces by kind, and their total; None without ``origin``."""
-    origin = mesh.face_attributes.get("origin")
-    if origin is None or len(origin) != mesh.n_triangles:
-        return None
-    areas = np.bincount(np.asarray(origin, np.int64), weights=mesh.face_areas(), minlength=len(ORIGIN_NAMES))
-    out = {ORIGIN_NAMES[k]: round(float(areas[k]), 3) for k in ORIGIN_NAMES if k != ORIGIN_DATA}
-    out["total"] = round(float(areas[1:].sum()), 3)
-    return out
-
 
 MIN_SUBSAMPLED = 10  # points a component must keep after sub-sampling (normals need neighbours)
 MIN_EXTENT_M = 0.01  # a component's points must spread at least this far: no ship part is smaller
@@ -498,7 +472,6 @@ def sample_oriented(mesh: TriangleMesh, spacing_m: float, seed: int = 0, max_poi
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Points spread uniformly over the area at about one per ``spacing_m`` squared,
     with normals interpolated from the vertex normals."""
-    from hullplanner_app.core.mesh_quality import sample_barycentric
 
     total = float(mesh.face_areas().sum())
     n = int(min(max_points, max(100, total / spacing_m ** 2)))
@@ -517,7 +490,6 @@ def sample_oriented(mesh: TriangleMesh, spacing_m: float, seed: int = 0, max_poi
 
 def _largest_piece(mesh: TriangleMesh) -> TriangleMesh:
     """The piece (faces joined across edges) with the most faces."""
-    from hullplanner_app.core.mesh_quality import face_pieces
 
     labels, n = face_pieces(mesh.faces)
     if n <= 1:
@@ -734,7 +706,6 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
     each small hole left with a fan about its centroid (wound to match its
     neighbours). The result's ``face_attributes['filled']`` marks the fan faces
     (invented surface: see ORIGIN_HOLE)."""
-    from hullplanner_app.core.mesh_quality import face_pieces, mesh_topology, self_intersections
 
     vertices, faces = mesh.vertices, mesh.faces
     filled = np.asarray(mesh.face_attributes.get("filled", np.zeros(len(faces), bool)), bool)
@@ -791,7 +762,6 @@ def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np
 
 def _pieces(mesh: TriangleMesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Piece of each face, area and signed volume (x6) of each piece."""
-    from hullplanner_app.core.mesh_quality import face_pieces
 
     clusters, n = face_pieces(mesh.faces)
     areas = np.bincount(clusters, weights=mesh.face_areas(), minlength=n)
@@ -882,7 +852,6 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
 
 def _decimate_closed(mesh: TriangleMesh, target_triangles: int) -> tuple[TriangleMesh, dict]:
     """One quadric decimation and repair; the result and its topology."""
-    from hullplanner_app.core.mesh_quality import mesh_topology
 
     simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
     return simple, mesh_topology(simple.vertices, simple.faces)

@@ -29,6 +29,7 @@ from hullplanner_app import __version__
 from hullplanner_app.core.atomic import atomic_write
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geodesy import GeoOrigin
+from hullplanner_app.core.site import bow_heading_deg, has_site, site_of
 
 FORMAT = "hullplanner-mission"
 VERSION = 2  # 2: the water surface may lie elsewhere than z = 0 (hull_frame.waterline_z_m), seafloor_z_m
@@ -179,8 +180,6 @@ class Mission:
 
     # -- JSON ---------------------------------------------------------------------
     def to_dict(self) -> dict:
-        from hullplanner_app.core.site import bow_heading_deg
-
         compass = self.compass_headings_deg()
         items = []
         for k, s in enumerate(self.stations):
@@ -277,7 +276,6 @@ def read_mission(path) -> Mission:
     path = os.fspath(path)
     if path.lower().endswith(".hullproj"):
         from hullplanner_app.core.project import Project
-        from hullplanner_app.core.site import has_site, site_of
 
         if not os.path.exists(path):
             raise InputError("does not exist", path)
@@ -511,3 +509,70 @@ class _Reader:
         if duration < 0:
             self.fail(f"leg {i} has a negative duration")
         return Leg(start, end, wp, length, departure, duration)
+
+
+@dataclass
+class RoutePoint:
+    """One waypoint the vehicle flies to, in visiting order.
+
+    ``kind``: "station" (hover and scan), "transit" (an RRT detour point) or
+    "return" (back over the first station at the end). ``heading_rad``: hull
+    frame; ``compass_deg`` (degrees true), ``lat_deg``, ``lon_deg``: None
+    without an origin; ``bow_deg``: degrees clockwise from the bow (always);
+    ``depth_m``: below the water surface, positive down.
+    """
+
+    kind: str
+    station: int | None
+    position_m: np.ndarray
+    heading_rad: float
+    hold_s: float
+    arrival_s: float
+    depth_m: float
+    compass_deg: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    bow_deg: float | None = None
+
+    @property
+    def heading_label_deg(self) -> float:
+        """The heading an operator reads: compass (true) when georeferenced, else from the bow."""
+        return self.compass_deg if self.compass_deg is not None else self.bow_deg
+
+
+def route(mission: Mission) -> list[RoutePoint]:
+    """The mission as the waypoints a MAVLink vehicle flies, in order."""
+    origin = mission.origin
+    depth0 = float(mission.depth_of(0.0))  # the origin's depth, else the surface level
+    points: list[RoutePoint] = []
+    legs = {leg.from_station: leg for leg in mission.legs}
+    for s in mission.stations:
+        points.append(RoutePoint("station", s.index, s.position_m, s.heading_rad, s.dwell_s, s.arrival_s,
+                                 depth0 - s.position_m[2]))
+        leg = legs.get(s.index)
+        if leg is None:
+            continue
+        wp = leg.waypoints_m
+        seg = np.linalg.norm(np.diff(wp, axis=0), axis=1)
+        distance = np.concatenate([[0.0], np.cumsum(seg)])
+        speed = leg.length_m / leg.duration_s if leg.duration_s > 0 else mission.vehicle.speed_m_s
+        heading = s.heading_rad
+        for j in range(1, len(wp) - 1):
+            d = wp[j + 1] - wp[j]
+            if math.hypot(d[0], d[1]) > 1e-6:  # a vertical step keeps the heading it had
+                heading = math.atan2(d[1], d[0])
+            points.append(RoutePoint("transit", None, wp[j], heading, 0.0, leg.departure_s + distance[j] / speed,
+                                     depth0 - wp[j][2]))
+        if leg.to_station == 0 and len(mission.stations) > 1:
+            first = mission.stations[0]
+            points.append(RoutePoint("return", 0, wp[-1], first.heading_rad, 0.0, leg.departure_s + leg.duration_s,
+                                     depth0 - wp[-1][2]))
+    if points:
+        for p, b in zip(points, bow_heading_deg([p.heading_rad for p in points])):
+            p.bow_deg = float(b)
+    if origin is not None and points:
+        geo = origin.hull_to_geodetic(np.array([p.position_m for p in points]))
+        compass = origin.compass_heading_deg([p.heading_rad for p in points])
+        for p, g, c in zip(points, geo, compass):
+            p.lat_deg, p.lon_deg, p.compass_deg = float(g[0]), float(g[1]), float(c)
+    return points

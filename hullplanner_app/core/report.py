@@ -21,7 +21,7 @@ import numpy as np
 
 from hullplanner_app.core.atomic import atomic_write
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.mission import Mission
+from hullplanner_app.core.mission import Mission, route
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 OUTLINE_PIXELS = 400  # resolution of the hull's silhouette along its longer side
@@ -134,8 +134,6 @@ def _img(data: bytes, alt: str) -> str:
 
 
 def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission") -> str:
-    from hullplanner_app.core.export import route
-
     plots = [(os.fspath(p), _png_data(p)) for p in plot_paths]  # check every plot before drawing anything
     points = route(mission)
     f = mission.figures()

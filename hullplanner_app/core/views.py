@@ -33,7 +33,7 @@ from scipy import sparse
 
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import raycasting_scene
+from hullplanner_app.core.mesh_quality import invented_mask, raycasting_scene
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,6 @@ def inspection_targets(mesh: TriangleMesh) -> np.ndarray:
     survey's openings, welds, filled holes: ``face_attributes['origin']``), which
     stand for no hull plating. No view sees the others, so they are in no roadmap,
     coverage or uncertainty figure, as a deck above the water is in none."""
-    from hullplanner_app.core.meshing import invented_mask
 
     return ~invented_mask(mesh)
 

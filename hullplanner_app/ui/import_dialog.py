@@ -13,7 +13,8 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.recording import NAV_TYPES, SONAR_TYPES, import_job, list_job, remove_leftovers
+from hullplanner_app.core.recording import NAV_TYPES, SONAR_TYPES
+from hullplanner_app.core.recording_import import import_job, list_job, remove_leftovers
 from hullplanner_app.ui.workers import ProcessJob
 
 MOUNT_FIELDS = (("X", " m"), ("Y", " m"), ("Z", " m"), ("Roll", "°"), ("Pitch", "°"), ("Yaw", "°"))

@@ -267,7 +267,8 @@ class MeshingPanel(QtWidgets.QWidget):
 
     def _split_invented(self, mesh):
         """(reconstructed faces, invented faces or None) of the final mesh, kept while it is the same."""
-        from hullplanner_app.core.meshing import _keep_faces, invented_mask
+        from hullplanner_app.core.meshing import _keep_faces
+        from hullplanner_app.core.mesh_quality import invented_mask
 
         cached = getattr(self, "_split", None)
         if cached is None or cached[0] is not mesh:

@@ -12,8 +12,8 @@ import pytest
 from hullplanner_app.core.errors import InputError
 from hullplanner_app.core.geometry import TriangleMesh
 from hullplanner_app.core.mesh_quality import mesh_quality, mesh_topology
-from hullplanner_app.core.meshing import (ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_NAMES, ComponentSettings,
-                                          MeshSettings, face_origin, invented_area, kdtree, reconstruct,
+from hullplanner_app.core.mesh_quality import ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_NAMES, invented_area
+from hullplanner_app.core.meshing import (ComponentSettings, MeshSettings, face_origin, kdtree, reconstruct,
                                           simplify_to_budget)
 from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
 from tests.core.planning_fixtures import sphere

@@ -12,7 +12,8 @@ import pytest
 from hullplanner_app.cli import main
 from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
 from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.recording import ImportSettings, mount_from_state, to_intensity, write_import
+from hullplanner_app.core.recording import ImportSettings, mount_from_state, to_intensity
+from hullplanner_app.core.recording_import import write_import
 from hullplanner_app.core.survey import Survey, compact_rotations
 
 N = 60

@@ -159,7 +159,7 @@ def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
 
 def test_invented_faces_are_drawn_apart_and_reported(qtbot, window, tmp_path):
     from hullplanner_app.core.mesh_quality import mesh_quality
-    from hullplanner_app.core.meshing import ORIGIN_CAP, ORIGIN_DATA
+    from hullplanner_app.core.mesh_quality import ORIGIN_CAP, ORIGIN_DATA
     from hullplanner_app.core.project import Project
     from hullplanner_app.core.workflow import store_meshing
     from hullplanner_app.ui.meshing_panel import FINAL, INVENTED
