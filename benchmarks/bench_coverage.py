@@ -19,10 +19,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from hullplanner_app.core.model_sterns import build_model
-from hullplanner_app.core.simulator import (PILOT_FRAME_FACTOR, PRESET_PATTERNS, NoiseModel, SurveyPattern,
+from hullplanner_app.core.survey.model_sterns import build_model
+from hullplanner_app.core.survey.simulator import (PILOT_FRAME_FACTOR, PRESET_PATTERNS, NoiseModel, SurveyPattern,
                                             fitted_pattern, simulate, survey_coverage)
-from hullplanner_app.core.stern import build_stern
+from hullplanner_app.core.survey.stern import build_stern
 
 
 def _row(geometry: str, pattern_name: str, mesh, pattern, seconds_fit: float = 0.0) -> dict:
@@ -69,7 +69,7 @@ def run(quick: bool = False, models: list[str] | None = None, curtiss: bool = Fa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a frame in four everywhere (a smoke run)")
-    parser.add_argument("--models", help="comma-separated models of core/model_sterns.py (default: open-stern, "
+    parser.add_argument("--models", help="comma-separated models of core/survey/model_sterns.py (default: open-stern, "
                                          "separate-blades)")
     parser.add_argument("--curtiss", action="store_true", help="add the Curtiss preset's row (slow)")
     args = parser.parse_args()

@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 from timing import best_of
 
-from hullplanner_app.core.export import read_csv, read_qgc_plan, read_qgc_wpl, route, write_csv, write_qgc_plan, \
+from hullplanner_app.core.mission.export import read_csv, read_qgc_plan, read_qgc_wpl, route, write_csv, write_qgc_plan, \
     write_qgc_wpl
-from hullplanner_app.core.geodesy import GeoOrigin, meridian_radius_m, prime_vertical_radius_m
-from hullplanner_app.core.mission import Mission
-from hullplanner_app.core.report import write_report
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.tour import Tour, write_tour
+from hullplanner_app.core.base.geodesy import GeoOrigin, meridian_radius_m, prime_vertical_radius_m
+from hullplanner_app.core.mission.mission import Mission
+from hullplanner_app.core.mission.report import write_report
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.planning.tour import Tour, write_tour
 
 ORIGIN = GeoOrigin(41.5, -71.3, 0.0, 123.0)
 

@@ -15,7 +15,7 @@ box cap, one simplification attempt), scored as main scored it then (all faces
 within 0.5 m of the data, both directions pooled) and on its reconstructed faces.
 
 Geometries: the Nantucket preset; cad-stern, the CAD-like open stern of issue 14
-(core/model_sterns.py: 5.5 x 7.4 x 2.7 m, no deck, cut forward, four blades),
+(core/survey/model_sterns.py: 5.5 x 7.4 x 2.7 m, no deck, cut forward, four blades),
 surveyed with the fitted pattern `simulate --model open-stern` flies; open-stern,
 the Nantucket stern without its deck and forward-cut faces (box pattern); and with
 --curtiss the Curtiss preset (slow on a busy machine).
@@ -37,15 +37,15 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
 
-from hullplanner_app.core.components import auto_partition  # noqa: E402
-from hullplanner_app.core.errors import InputError  # noqa: E402
-from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
-from hullplanner_app.core.mesh_quality import distance_to, mesh_quality  # noqa: E402
-from hullplanner_app.core.mesh_quality import invented_mask  # noqa: E402
-from hullplanner_app.core.meshing import MeshSettings, _keep_faces, reconstruct  # noqa: E402
-from hullplanner_app.core.navigation import drift_corrected_points  # noqa: E402
-from hullplanner_app.core.simulator import PRESET_PATTERNS, SurveyPattern, simulate  # noqa: E402
-from hullplanner_app.core.stern import HULL, PRESETS, build_stern  # noqa: E402
+from hullplanner_app.core.cleaning.components import auto_partition  # noqa: E402
+from hullplanner_app.core.base.errors import InputError  # noqa: E402
+from hullplanner_app.core.base.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.base.mesh_quality import distance_to, mesh_quality  # noqa: E402
+from hullplanner_app.core.base.mesh_quality import invented_mask  # noqa: E402
+from hullplanner_app.core.meshing.meshing import MeshSettings, _keep_faces, reconstruct  # noqa: E402
+from hullplanner_app.core.survey.navigation import drift_corrected_points  # noqa: E402
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, SurveyPattern, simulate  # noqa: E402
+from hullplanner_app.core.survey.stern import HULL, PRESETS, build_stern  # noqa: E402
 
 TARGETS = {"mean_m": 0.02, "p95_m": 0.06, "recovered": 0.95, "auto_within": 0.10}
 
@@ -67,8 +67,8 @@ def survey(name: str, density: float, seed: int):
     if name == "open-stern":
         truth, pattern = open_stern(), SurveyPattern()  # what `simulate --mesh --layout box` flies
     elif name == "cad-stern":  # the CAD-like open stern of issue 14, surveyed as `simulate --model open-stern`
-        from hullplanner_app.core.model_sterns import build_model
-        from hullplanner_app.core.simulator import NoiseModel, fitted_pattern
+        from hullplanner_app.core.survey.model_sterns import build_model
+        from hullplanner_app.core.survey.simulator import NoiseModel, fitted_pattern
 
         truth = build_model("open-stern", frame="app")
         pattern = fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())

@@ -42,11 +42,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hullplanner_app.core import gpis  # noqa: E402
-from hullplanner_app.core.fileio import read_cloud, write_mesh  # noqa: E402
-from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
-from hullplanner_app.core.mesh_quality import to_open3d  # noqa: E402
-from hullplanner_app.core.stern import build_stern  # noqa: E402
+from hullplanner_app.core.uncertainty import gpis  # noqa: E402
+from hullplanner_app.core.io.fileio import read_cloud, write_mesh  # noqa: E402
+from hullplanner_app.core.base.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.base.mesh_quality import to_open3d  # noqa: E402
+from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
 
 BASELINE = "de876e1"  # gpis.py before the merged observations (the fast path on every point)
 SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "published_triangles": 42_088,
@@ -105,7 +105,7 @@ def inputs(preset: str, cache: Path, quick: bool) -> dict:
         cli("clean", str(folder / "survey" / "survey.json"), "-o", str(cleaned))
     if not mesh_path.exists():
         write_mesh(mesh_path, decimated(build_stern(preset), size["triangles"] // (4 if quick else 1)))
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.io.fileio import read_mesh
 
     return {"cleaned": cleaned, "mesh_path": mesh_path, "mesh": read_mesh(mesh_path), "cloud": read_cloud(cleaned)}
 

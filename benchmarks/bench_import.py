@@ -40,8 +40,8 @@ def write_bag(path: Path, pings: int) -> float:
     from rosbags.rosbag1 import Writer
     from scipy.spatial.transform import Rotation
 
-    from hullplanner_app.core.recording import typestore
-    from hullplanner_app.core.survey import FLU_FROM_SONAR, fan_beam_vectors
+    from hullplanner_app.core.survey.recording import typestore
+    from hullplanner_app.core.survey.survey import FLU_FROM_SONAR, fan_beam_vectors
 
     started = time.perf_counter()
     store = typestore(ros1=True)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 from timing import best_of
 
-from hullplanner_app.core.fileio import read_cloud, write_cloud
-from hullplanner_app.core.geometry import PointCloud
-from hullplanner_app.core.import_transform import ImportTransform
+from hullplanner_app.core.io.fileio import read_cloud, write_cloud
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.io.import_transform import ImportTransform
 
 
 def survey_cloud(n: int, seed: int = 0) -> PointCloud:
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
         cloud = survey_cloud(sizes[-1])
         transform = ImportTransform(units="mm", forward="x", up="z",
                                     matrix=(0, -1, 0, 1, 1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1))
-        from hullplanner_app.core.import_transform import transform_cloud
+        from hullplanner_app.core.io.import_transform import transform_cloud
 
         transform_s = best_of(lambda: transform_cloud(cloud, transform.affine()), repeats)
     base = {r["points"]: r for r in rows if r["format"] == "ply"}

@@ -30,13 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hullplanner_app.core.components import auto_partition
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.mesh_quality import mesh_quality
-from hullplanner_app.core.meshing import ComponentSettings, MeshSettings, final_depth_for, mesh_component, reconstruct
-from hullplanner_app.core.navigation import drift_corrected_points
-from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, simulate
-from hullplanner_app.core.stern import build_stern
+from hullplanner_app.core.cleaning.components import auto_partition
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.mesh_quality import mesh_quality
+from hullplanner_app.core.meshing.meshing import ComponentSettings, MeshSettings, final_depth_for, mesh_component, reconstruct
+from hullplanner_app.core.survey.navigation import drift_corrected_points
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, simulate
+from hullplanner_app.core.survey.stern import build_stern
 
 TARGETS = {"mean_error_m": 0.03, "p95_error_m": 0.10, "recovered_thin": 0.90}
 
@@ -122,7 +122,7 @@ def _cli(*args: str) -> tuple[dict, float]:
 
 def run_sample() -> list[dict]:
     """The bundled sample as a user meshes it: `clean`, then `mesh` (defaults)."""
-    from hullplanner_app.core.fileio import read_cloud, read_mesh
+    from hullplanner_app.core.io.fileio import read_cloud, read_mesh
 
     with tempfile.TemporaryDirectory() as tmp:
         cleaned = Path(tmp) / "clean.ply"

@@ -1,6 +1,6 @@
-"""Open hull models: what capping their holes costs and what it buys (core/solids.py).
+"""Open hull models: what capping their holes costs and what it buys (core/planning/solids.py).
 
-The Nantucket stern (core/stern.py) closed, and open as a CAD model comes (deck
+The Nantucket stern (core/survey/stern.py) closed, and open as a CAD model comes (deck
 and forward cut deleted). For each: the time to build the solids (pieces,
 mirror, caps), the inside test on 20,000 points, and the roadmap (redundancy 1)
 with the solids; baseline in the same run: the closed stern, and the feasibility
@@ -22,10 +22,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hullplanner_app.core.planner import PlanSettings  # noqa: E402
-from hullplanner_app.core.roadmap import build_roadmap, feasible, workspace_box  # noqa: E402
-from hullplanner_app.core.solids import Solids  # noqa: E402
-from hullplanner_app.core.views import VisibilityEngine  # noqa: E402
+from hullplanner_app.core.planning.planner import PlanSettings  # noqa: E402
+from hullplanner_app.core.planning.roadmap import build_roadmap, feasible, workspace_box  # noqa: E402
+from hullplanner_app.core.planning.solids import Solids  # noqa: E402
+from hullplanner_app.core.planning.views import VisibilityEngine  # noqa: E402
 from tests.core.planning_fixtures import open_stern  # noqa: E402
 
 

@@ -36,10 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hullplanner_app.core.mesh_quality import distance_to, sample_surface
-from hullplanner_app.core.paths import ClearanceChecker
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.tour import plan_tour
+from hullplanner_app.core.base.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.planning.paths import ClearanceChecker
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.planning.tour import plan_tour
 
 STANDOFF_M = 2.0
 CLEARANCE_M = 0.5
@@ -47,7 +47,7 @@ CLEARANCE_M = 0.5
 
 def tsp_solver():
     """The tour loop's default (tour.RepeatableSolver: the own search with a kick count)."""
-    from hullplanner_app.core.tour import RepeatableSolver
+    from hullplanner_app.core.planning.tour import RepeatableSolver
 
     return RepeatableSolver(), "tour.RepeatableSolver (default)"
 
@@ -75,7 +75,7 @@ def detours(n_edges: int = 30, seed: int = 3) -> list[dict]:
     uses), each planned with 1 RRTConnect run and with the shortest of 4."""
     from scipy.spatial import cKDTree
 
-    from hullplanner_app.core.paths import plan_path, polyline_length
+    from hullplanner_app.core.planning.paths import plan_path, polyline_length
 
     mesh = build_stern("curtiss")
     checker = ClearanceChecker(mesh, CLEARANCE_M)

@@ -4,7 +4,7 @@ Inputs per preset (the same as benchmarks/bench_gpis.py): the build_stern truth 
 decimated with open3d's quadric decimation to the published triangle count
 (Nantucket 42,088; Curtiss 214,419), and the surface points of a simulated survey
 (preset pattern, seed 21, truth labels < 200) sub-sampled to the published point
-count (21,246; 107,712). The variance is core/gpis.py's (fast path, published
+count (21,246; 107,712). The variance is core/uncertainty/gpis.py's (fast path, published
 settings) at the mesh vertices. So the GP is the real one; the mesh is the decimated
 truth, not a reconstruction (a reconstruction takes 3-13 minutes per preset here;
 `hullplanner evaluate` runs the same comparison on any mesh and cloud).
@@ -23,7 +23,7 @@ Timed, seed 0 (the target: roadmap + selection + tour <= 60 s at Curtiss scale):
 * one exact-gain evaluation with the real GP (the lazy greedy's first round needs
   one per candidate view; its total is extrapolated, not run).
 
-Then the rule comparison (core/evaluation.py with the real GP predictor,
+Then the rule comparison (core/planning/evaluation.py with the real GP predictor,
 simulated measurements at 150 points/m^2 per sighting, ``--seeds`` seeds):
 coverage, uncertainty at the fitted alpha and at alpha 1 (the baseline before
 fitting), random and cost-aware, and as baselines the uncertainty rule on the raw
@@ -46,18 +46,18 @@ from pathlib import Path
 
 import numpy as np
 
-from hullplanner_app.core import gpis  # noqa: E402
-from hullplanner_app.core.geometry import TriangleMesh  # noqa: E402
-from hullplanner_app.core.mesh_quality import to_open3d  # noqa: E402
-from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate  # noqa: E402
-from hullplanner_app.core.stern import build_stern  # noqa: E402
-from hullplanner_app.core.evaluation import (EvaluationSettings, MeasuredVariance, default_executor,  # noqa: E402
+from hullplanner_app.core.uncertainty import gpis  # noqa: E402
+from hullplanner_app.core.base.geometry import TriangleMesh  # noqa: E402
+from hullplanner_app.core.base.mesh_quality import to_open3d  # noqa: E402
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate  # noqa: E402
+from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
+from hullplanner_app.core.planning.evaluation import (EvaluationSettings, MeasuredVariance, default_executor,  # noqa: E402
                                              evaluate, fit_alpha_measured, sighting_model, tsp_tour)
-from hullplanner_app.core.paths import ClearanceChecker  # noqa: E402
-from hullplanner_app.core.planner import PlanSettings, gpis_variance  # noqa: E402
-from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap, workspace_box  # noqa: E402
-from hullplanner_app.core.tour import plan_tour  # noqa: E402
-from hullplanner_app.core.tsp import ensure_compiled  # noqa: E402
+from hullplanner_app.core.planning.paths import ClearanceChecker  # noqa: E402
+from hullplanner_app.core.planning.planner import PlanSettings, gpis_variance  # noqa: E402
+from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap, workspace_box  # noqa: E402
+from hullplanner_app.core.planning.tour import plan_tour  # noqa: E402
+from hullplanner_app.core.planning.tsp import ensure_compiled  # noqa: E402
 
 # the published data-set sizes (method.md): the reduced setting this benchmark plans on
 PUBLISHED = {"nantucket": {"points": 21_246, "triangles": 42_088},
@@ -81,8 +81,8 @@ def survey_points(preset: str, n: int, seed: int) -> tuple[np.ndarray, np.ndarra
     surface = np.flatnonzero(truth < 200)
     pick = np.sort(np.random.default_rng(seed).choice(surface, size=min(n, len(surface)), replace=False))
     return sim.cloud.points[pick], truth[pick], dict(sim.cloud.truth_names)
-from hullplanner_app.core.view_selection import MissionCost, face_values, select_views  # noqa: E402
-from hullplanner_app.core.views import FaceGrid, VisibilityEngine  # noqa: E402
+from hullplanner_app.core.planning.view_selection import MissionCost, face_values, select_views  # noqa: E402
+from hullplanner_app.core.planning.views import FaceGrid, VisibilityEngine  # noqa: E402
 
 # budgets past the coverage rule's 99 % (Nantucket ~330 s, Curtiss ~1000 s): the reduction saturates after it
 BUDGET_S = {"nantucket": 900.0, "curtiss": 1500.0}
@@ -219,7 +219,7 @@ def timings(preset: str, data: dict, quick: bool, alpha: float | None = None) ->
     assert base_picks == len(incremental.order), (base_picks, len(incremental.order))
 
     # one exact-gain evaluation = the GP at the faces within 2 m of a candidate's faces, with its measurements added
-    from hullplanner_app.core.view_selection import _FaceNeighbourhood
+    from hullplanner_app.core.planning.view_selection import _FaceNeighbourhood
 
     variance_fn = MeasuredVariance(mesh, gpis_variance, data["points"], data["normals"], 150.0, 0)
     hood = _FaceNeighbourhood(roadmap.face_centroids, 2.0)

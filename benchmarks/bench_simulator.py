@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hullplanner_app.core.simulator import PRESET_PATTERNS, _Scene, simulate, survey_track
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.survey import SonarConfig, beam_directions
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, _Scene, simulate, survey_track
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.survey.survey import SonarConfig, beam_directions
 
 
 def bare_ray_casting(mesh, pattern) -> tuple[float, int]:

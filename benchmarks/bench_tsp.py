@@ -5,7 +5,7 @@ target's, and 1.9 s, the default budget of the benchmark until now: the CLI's 2 
 margin for descheduling) and each of three runs: the gap to the published optimum of
 * fast-tsp (PyPI fast-tsp, the default of ``solve_tsp`` with a time limit; no seed: every
   run differs), with how many runs returned the same tour as the first;
-* the own search (core/tsp.py, ``method="ils"``, seeds 0, 1, 2), Christofides then
+* the own search (core/planning/tsp.py, ``method="ils"``, seeds 0, 1, 2), Christofides then
   2-opt + Or-opt + Or-3opt with double-bridge kicks;
 * baseline in the same run: the nearest-neighbour tour from a random city improved by
   plain 2-opt (all pairs, first improvement, until no move helps).
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hullplanner_app.core.tsp import christofides, ensure_compiled, solve_tsp, tour_length, two_opt_nearest_neighbour
-from hullplanner_app.core.tsplib import read_tsplib
+from hullplanner_app.core.planning.tsp import christofides, ensure_compiled, solve_tsp, tour_length, two_opt_nearest_neighbour
+from hullplanner_app.core.planning.tsplib import read_tsplib
 
 TARGET_GAP_PCT = 0.05
 TARGET_SECONDS = 0.2

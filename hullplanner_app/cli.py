@@ -15,8 +15,8 @@ import traceback
 from pathlib import Path
 
 from hullplanner_app import __version__
-from hullplanner_app.core.atomic import check_writable, make_folder
-from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.base.atomic import check_writable, make_folder
+from hullplanner_app.core.base.errors import InputError
 
 COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
             "export-cloud", "export-mesh", "models", "import")
@@ -292,7 +292,7 @@ def _input_file(args) -> Path | None:
 
 def _import_transform(args):
     """--units, --axes and --transform as one ImportTransform (units, then axes, then the matrix)."""
-    from hullplanner_app.core.import_transform import ImportTransform, parse_axes, parse_matrix
+    from hullplanner_app.core.io.import_transform import ImportTransform, parse_axes, parse_matrix
 
     forward, up = parse_axes(getattr(args, "axes", None) or "y,z")
     text = getattr(args, "transform", None)
@@ -323,8 +323,8 @@ def _import_parser(sub) -> None:
 
 
 def cmd_import(args) -> dict:
-    from hullplanner_app.core.recording import ImportSettings, list_topics, mount_from_state
-    from hullplanner_app.core.recording_import import write_import
+    from hullplanner_app.core.survey.recording import ImportSettings, list_topics, mount_from_state
+    from hullplanner_app.core.document.recording_import import write_import
 
     if args.list:
         figures = list_topics(args.recording)
@@ -364,9 +364,9 @@ def cmd_import(args) -> dict:
 def cmd_simulate(args) -> dict:
     from dataclasses import replace
 
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
-    from hullplanner_app.core.simulator import fitted_pattern, survey_coverage
-    from hullplanner_app.core.stern import PRESETS, build_stern
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, save_simulation, simulate
+    from hullplanner_app.core.survey.simulator import fitted_pattern, survey_coverage
+    from hullplanner_app.core.survey.stern import PRESETS, build_stern
 
     if args.density <= 0 or args.scale <= 0:
         raise InputError("--density and --scale must be positive numbers")
@@ -380,7 +380,7 @@ def cmd_simulate(args) -> dict:
         pattern = PRESET_PATTERNS[args.preset]
         source = {"preset": args.preset, "stern": params.to_dict()}
     elif args.model:
-        from hullplanner_app.core.model_sterns import build_model
+        from hullplanner_app.core.survey.model_sterns import build_model
 
         mesh = build_model(args.model, frame="app")
         pattern = SurveyPattern(closed_loop=args.closed_loop)
@@ -419,13 +419,13 @@ def cmd_simulate(args) -> dict:
 
 
 def _model_names() -> dict:
-    from hullplanner_app.core.model_sterns import MODELS
+    from hullplanner_app.core.survey.model_sterns import MODELS
 
     return MODELS
 
 
 def cmd_models(args) -> dict:
-    from hullplanner_app.core.model_sterns import write_models
+    from hullplanner_app.core.survey.model_sterns import write_models
 
     make_folder(args.out)
     figures = {"out": str(args.out), "models": write_models(args.out, args.name)}
@@ -464,7 +464,7 @@ def _noise_model(base, settings: list[str]):
 
 
 def cmd_info(args) -> dict:
-    from hullplanner_app.core.documents import describe
+    from hullplanner_app.core.document.documents import describe
 
     figures = describe(args.file, units=args.units)
     if not args.json:
@@ -498,7 +498,7 @@ def _about(path: Path):
 
 def _read_mesh(path: Path, units):
     """read_mesh, warning when the mesh's size suggests the wrong --units."""
-    from hullplanner_app.core.fileio import extent_warning, read_mesh
+    from hullplanner_app.core.io.fileio import extent_warning, read_mesh
 
     mesh = read_mesh(path, units=units)
     _warn(extent_warning(mesh.vertices, units), path)
@@ -517,7 +517,7 @@ def _floats(text: str, n: int, option: str) -> list[float]:
 
 def _project_with_cloud(path: Path, units: str, verb: str):
     """The project of a cloud, survey or project file, refused when it holds no cloud."""
-    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.document.documents import open_document
 
     doc = open_document(path, units=units)
     _warn(doc.warning, path)
@@ -532,8 +532,8 @@ def cmd_clean(args) -> dict:
 
     import numpy as np
 
-    from hullplanner_app.core import cleaning
-    from hullplanner_app.core.fileio import write_cloud
+    from hullplanner_app.core.cleaning import cleaning
+    from hullplanner_app.core.io.fileio import write_cloud
 
     started = time.perf_counter()
     check_writable(args.out)
@@ -593,7 +593,7 @@ def cmd_clean(args) -> dict:
         raise InputError("every point was removed by the cleaning; loosen the settings", args.cloud)
     drift = None
     if not args.no_align and {"frame", "sensor"} <= cloud.attributes.keys():
-        from hullplanner_app.core.navigation import ALIGN_LABEL, drift_corrected_points
+        from hullplanner_app.core.survey.navigation import ALIGN_LABEL, drift_corrected_points
 
         try:
             moved, drift = drift_corrected_points(cloud, keep)
@@ -618,10 +618,10 @@ def cmd_clean(args) -> dict:
 def cmd_mesh(args) -> dict:
     import time
 
-    from hullplanner_app.core import workflow
-    from hullplanner_app.core.fileio import write_mesh
-    from hullplanner_app.core.pipeline import component_inputs, run_meshing, settings_from_options
-    from hullplanner_app.core.project import PROJECT_SUFFIX
+    from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.io.fileio import write_mesh
+    from hullplanner_app.core.meshing.pipeline import component_inputs, run_meshing, settings_from_options
+    from hullplanner_app.core.document.project import PROJECT_SUFFIX
 
     started = time.perf_counter()
     check_writable(args.out)
@@ -663,8 +663,8 @@ def cmd_mesh(args) -> dict:
 
 
 def cmd_tour(args) -> dict:
-    from hullplanner_app.core.paths import ClearanceChecker
-    from hullplanner_app.core.tour import plan_tour, read_stations, write_tour
+    from hullplanner_app.core.planning.paths import ClearanceChecker
+    from hullplanner_app.core.planning.tour import plan_tour, read_stations, write_tour
 
     box = _floats(args.box, 6, "--box") if args.box else None
     if args.out:
@@ -682,7 +682,7 @@ def cmd_tour(args) -> dict:
 
 
 def cmd_tsp(args) -> dict:
-    from hullplanner_app.core.tsp import solve_tsplib_file
+    from hullplanner_app.core.planning.tsp import solve_tsplib_file
 
     figures = solve_tsplib_file(args.file, time_limit_s=args.time_limit, seed=args.seed, tour_out=args.tour_out,
                                 method=args.method)
@@ -694,7 +694,7 @@ def cmd_tsp(args) -> dict:
 
 
 def _site_options(parser) -> None:
-    """The water levels and the georeference of the job (core/site.py), as plan takes them."""
+    """The water levels and the georeference of the job (core/survey/site.py), as plan takes them."""
     parser.add_argument("--surface-z", type=float, metavar="Z",
                         help="the water surface's height in the mesh's frame (m; default the project's, else 0): "
                              "no station above it")
@@ -715,7 +715,7 @@ def _site_from_args(site, args):
     import math
     from dataclasses import replace
 
-    from hullplanner_app.core.geodesy import parse_origin
+    from hullplanner_app.core.base.geodesy import parse_origin
 
     if args.surface_z is not None:
         site = replace(site, surface_z_m=args.surface_z)
@@ -745,19 +745,19 @@ def _site_from_args(site, args):
 
 
 def _default_site():
-    from hullplanner_app.core.site import Site
+    from hullplanner_app.core.survey.site import Site
 
     return Site()
 
 
 def _mesh_or_project(path: Path, units: str):
     """(project, its final mesh) for a project file, else (None, the mesh read from ``path``)."""
-    from hullplanner_app.core.project import PROJECT_SUFFIX, Project
-    from hullplanner_app.core.workflow import FINAL_MESH
+    from hullplanner_app.core.document.project import PROJECT_SUFFIX, Project
+    from hullplanner_app.core.document.workflow import FINAL_MESH
 
     if path.suffix != PROJECT_SUFFIX:
         return None, _read_mesh(path, units)
-    from hullplanner_app.core.documents import open_document
+    from hullplanner_app.core.document.documents import open_document
 
     project = open_document(path, units=units).project  # refuses --units, --axes, --transform on a project
     mesh = project.meshes.get(FINAL_MESH)
@@ -783,7 +783,7 @@ def _variance_for(mesh, path: Path | None):
     vertex attribute, or .npy), else the mesh's own attribute, else None."""
     import numpy as np
 
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.io.fileio import read_mesh
 
     if path is None:
         return mesh.vertex_attributes.get("variance")
@@ -814,13 +814,13 @@ def _alpha(text: str) -> tuple[float, bool]:
 
 
 def cmd_plan(args) -> dict:
-    from hullplanner_app.core import workflow
-    from hullplanner_app.core.planner import PlanSettings, gp_inputs, noise_floor, plan_mission, survey_sonar_defaults
-    from hullplanner_app.core.roadmap import unseeable_sentence
+    from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.planning.planner import PlanSettings, gp_inputs, noise_floor, plan_mission, survey_sonar_defaults
+    from hullplanner_app.core.planning.roadmap import unseeable_sentence
 
     check_writable(args.out)
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.site import site_of, store_site
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.survey.site import site_of, store_site
 
     project, mesh = _mesh_or_project(args.mesh, args.units)
     sonar = survey_sonar_defaults(project)  # the sonar that flew an imported survey
@@ -883,9 +883,9 @@ def cmd_plan(args) -> dict:
 
 
 def cmd_evaluate(args) -> dict:
-    from hullplanner_app.core import gpis
-    from hullplanner_app.core.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
-    from hullplanner_app.core.planner import gpis_variance
+    from hullplanner_app.core.uncertainty import gpis
+    from hullplanner_app.core.planning.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
+    from hullplanner_app.core.planning.planner import gpis_variance
 
     make_folder(args.out)
     mesh = _read_mesh(args.mesh, args.units)
@@ -923,9 +923,9 @@ def cmd_evaluate(args) -> dict:
 
 
 def cmd_export(args) -> dict:
-    from hullplanner_app.core.export import export_mission
-    from hullplanner_app.core.geodesy import parse_origin
-    from hullplanner_app.core.mission import read_mission
+    from hullplanner_app.core.mission.export import export_mission
+    from hullplanner_app.core.base.geodesy import parse_origin
+    from hullplanner_app.core.mission.mission import read_mission
 
     check_writable(args.out)
     mission = read_mission(args.mission)
@@ -954,7 +954,7 @@ def cmd_export(args) -> dict:
 
 
 def cmd_export_cloud(args) -> dict:
-    from hullplanner_app.core.interchange import export_cloud
+    from hullplanner_app.core.document.interchange import export_cloud
 
     check_writable(args.out)
     project = _project_with_cloud(args.input, args.units, "export")
@@ -966,9 +966,9 @@ def cmd_export_cloud(args) -> dict:
 
 
 def cmd_export_mesh(args) -> dict:
-    from hullplanner_app.core.documents import open_document
-    from hullplanner_app.core.interchange import export_components, export_mesh, pick_mesh
-    from hullplanner_app.core.project import PROJECT_SUFFIX
+    from hullplanner_app.core.document.documents import open_document
+    from hullplanner_app.core.document.interchange import export_components, export_mesh, pick_mesh
+    from hullplanner_app.core.document.project import PROJECT_SUFFIX
 
     if args.out is None and args.all_components is None:
         raise InputError("export-mesh needs -o OUT (a .ply, .obj or .stl file), --all-components DIR, or both")
@@ -996,9 +996,9 @@ def cmd_export_mesh(args) -> dict:
 
 
 def cmd_uncertainty(args) -> dict:
-    from hullplanner_app.core import gpis
-    from hullplanner_app.core.documents import open_document
-    from hullplanner_app.core.fileio import write_mesh
+    from hullplanner_app.core.uncertainty import gpis
+    from hullplanner_app.core.document.documents import open_document
+    from hullplanner_app.core.io.fileio import write_mesh
 
     if args.out.suffix.lower() not in (".ply", ".hullproj"):
         raise InputError("cannot be written: the uncertainty is written as a .ply mesh or a .hullproj project", args.out)
@@ -1027,7 +1027,7 @@ def cmd_uncertainty(args) -> dict:
         if args.mesh.suffix.lower() == ".hullproj":
             project.meshes["final mesh"] = mesh
         else:  # a mesh file given with the cloud: the model, imported
-            from hullplanner_app.core.workflow import store_imported_model
+            from hullplanner_app.core.document.workflow import store_imported_model
 
             store_imported_model(project, mesh, str(args.mesh))
         gpis.store_result(project, result, "final mesh")

@@ -43,7 +43,7 @@ GUI_IMPORT = "File > Import Recording…: the dialog's status line shows the sam
 def _sphere():
     import open3d as o3d
 
-    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.base.geometry import TriangleMesh
 
     m = o3d.geometry.TriangleMesh.create_sphere(1.0, 10)
     m.translate((0.0, 0.0, -4.0))
@@ -56,7 +56,7 @@ def _points(n: int = 400, seed: int = 0) -> np.ndarray:
 
 
 def _cloud(points: np.ndarray):
-    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.base.geometry import PointCloud
 
     sensor = (points + [0.0, 0.0, -3.0]).astype(np.float32)  # the sonar below the points
     return PointCloud(points, {"sensor": sensor})
@@ -81,12 +81,12 @@ class Scratch:
 
     # the good inputs the bad ones are made from
     def sphere(self) -> str:
-        from hullplanner_app.core.fileio import write_mesh
+        from hullplanner_app.core.io.fileio import write_mesh
 
         return self.made("sphere.ply", lambda p: write_mesh(p, _sphere()))
 
     def cloud(self) -> str:
-        from hullplanner_app.core.fileio import write_cloud
+        from hullplanner_app.core.io.fileio import write_cloud
 
         return self.made("cloud.ply", lambda p: write_cloud(p, _cloud(_points())))
 
@@ -95,7 +95,7 @@ class Scratch:
         return self.made("notes.txt", lambda p: p.write_text("a file, not a folder\n"))
 
     def project(self) -> str:
-        from hullplanner_app.core.project import Project
+        from hullplanner_app.core.document.project import Project
 
         def make(p):
             project = Project("job")
@@ -144,7 +144,7 @@ def _truncated(name: str, write: Callable[[Path], None]):
 
 
 def _write_mesh_as(p: Path):
-    from hullplanner_app.core.fileio import write_mesh
+    from hullplanner_app.core.io.fileio import write_mesh
 
     write_mesh(p, _sphere())
 
@@ -155,8 +155,8 @@ def _write_project_as(p: Path):
 
 
 def _cloud_file(name: str, points: np.ndarray, sensor: bool = False):
-    from hullplanner_app.core.fileio import write_cloud
-    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.io.fileio import write_cloud
+    from hullplanner_app.core.base.geometry import PointCloud
 
     return lambda s: s.made(name, lambda p: write_cloud(p, _cloud(points) if sensor else PointCloud(points)))
 
@@ -195,7 +195,7 @@ def _pickled(manifest, src, out):
 
 
 def _write_las_as(p: Path):
-    from hullplanner_app.core.fileio import write_cloud
+    from hullplanner_app.core.io.fileio import write_cloud
 
     write_cloud(p, _cloud(_points()))
 
@@ -209,7 +209,7 @@ def _empty_e57(p: Path):
 
 def _survey(name: str, manifest_extra: dict):
     """A tiny survey folder whose survey.json names a file outside the folder."""
-    from hullplanner_app.core.survey import SonarConfig, Survey
+    from hullplanner_app.core.survey.survey import SonarConfig, Survey
 
     def make(p: Path):
         sonar = SonarConfig(n_beams=4, n_bins=8)
@@ -223,7 +223,7 @@ def _survey(name: str, manifest_extra: dict):
 
 def _tiny_survey():
     """12 frames of 8 beams x 16 bins, the sonar within 0.3 m of the sphere's centre."""
-    from hullplanner_app.core.survey import SonarConfig, Survey
+    from hullplanner_app.core.survey.survey import SonarConfig, Survey
 
     n = 12
     rng = np.random.default_rng(3)
@@ -236,7 +236,7 @@ def _tiny_survey():
 
 def _bag(name: str, **layout):
     """A small ROS 1 bag (or ROS 2 folder: storage=...) of the tiny survey."""
-    from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
+    from hullplanner_app.core.survey.bag_writer import BagLayout, write_survey_bag
 
     return lambda s: s.made(name, lambda p: write_survey_bag(_tiny_survey(), p, BagLayout(**layout)))
 
@@ -246,7 +246,7 @@ def _vendor_bag(name: str):
     from rosbags.rosbag1 import Writer
     from rosbags.typesys import get_types_from_msg
 
-    from hullplanner_app.core.recording import typestore
+    from hullplanner_app.core.survey.recording import typestore
 
     def make(p: Path):
         store = typestore(ros1=True)
@@ -261,7 +261,7 @@ def _vendor_bag(name: str):
 
 def _truncated_mcap(name: str):
     """A ROS 2 MCAP bag folder whose .mcap file is cut in half."""
-    from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
+    from hullplanner_app.core.survey.bag_writer import BagLayout, write_survey_bag
 
     def make(p: Path):
         write_survey_bag(_tiny_survey(), p, BagLayout(storage="mcap"))
@@ -272,7 +272,7 @@ def _truncated_mcap(name: str):
 
 
 def _write_bag_as(p: Path):
-    from hullplanner_app.core.bag_writer import write_survey_bag
+    from hullplanner_app.core.survey.bag_writer import write_survey_bag
 
     write_survey_bag(_tiny_survey(), p)
 
@@ -287,8 +287,8 @@ def _box_at_surface(s: Scratch) -> str:
     """A 2 m box whose top is 10 cm below the water: no view 0.5 m below the surface sees it."""
     import open3d as o3d
 
-    from hullplanner_app.core.fileio import write_mesh
-    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.io.fileio import write_mesh
+    from hullplanner_app.core.base.geometry import TriangleMesh
 
     def make(p):
         m = o3d.geometry.TriangleMesh.create_box(2.0, 2.0, 2.0)
@@ -300,8 +300,8 @@ def _box_at_surface(s: Scratch) -> str:
 
 def _wall(s: Scratch) -> str:
     """A 20 m plate across the whole workspace box: nothing joins its two sides."""
-    from hullplanner_app.core.fileio import write_mesh
-    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.io.fileio import write_mesh
+    from hullplanner_app.core.base.geometry import TriangleMesh
 
     def make(p):
         a, b = np.meshgrid(np.linspace(-10, 10, 5), np.linspace(-13, 7, 5), indexing="ij")

@@ -14,8 +14,8 @@ os.environ.setdefault("HULLPLANNER_SETTINGS_DIR", os.path.join(os.path.dirname(_
 @pytest.fixture(scope="session")
 def small_survey():
     """A quick Nantucket-scale survey (sparse frames) and its truth."""
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.survey.stern import build_stern
 
     pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.6)
     return simulate(build_stern("nantucket"), pattern=pattern, seed=5)
@@ -23,7 +23,7 @@ def small_survey():
 
 @pytest.fixture(scope="session")
 def small_survey_folder(small_survey, tmp_path_factory):
-    from hullplanner_app.core.simulator import save_simulation
+    from hullplanner_app.core.survey.simulator import save_simulation
 
     folder = tmp_path_factory.mktemp("survey")
     save_simulation(small_survey, folder)

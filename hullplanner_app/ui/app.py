@@ -29,8 +29,8 @@ def run_gui(argv: list[str]) -> int:
 
         return self_test()
     if args.screenshot:  # before the window opens: say at once why the picture could not be written
-        from hullplanner_app.core.atomic import check_writable
-        from hullplanner_app.core.errors import InputError
+        from hullplanner_app.core.base.atomic import check_writable
+        from hullplanner_app.core.base.errors import InputError
 
         try:
             check_writable(args.screenshot)

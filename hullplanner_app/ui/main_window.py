@@ -11,23 +11,23 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app import __version__
-from hullplanner_app.core.autosave import (DEFAULT_INTERVAL_S, DEFAULT_KEEP, AutosaveSession, discard, recover,
+from hullplanner_app.core.document.autosave import (DEFAULT_INTERVAL_S, DEFAULT_KEEP, AutosaveSession, discard, recover,
                                            recoverable)
-from hullplanner_app.core.documents import Document, open_document
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.project import PROJECT_SUFFIX, Project
-from hullplanner_app.core.survey import SPECKLE
-from hullplanner_app.core.workflow import STEPS, step_states
-from hullplanner_app.ui.cleaning_panel import CleaningPanel
-from hullplanner_app.ui.components_panel import ComponentsPanel
-from hullplanner_app.ui.interchange import InterchangeMixin
-from hullplanner_app.ui.meshing_panel import MeshingPanel
-from hullplanner_app.ui.planner_panel import PlannerPanel
-from hullplanner_app.ui.selection import BoxTool, LassoTool, points_in_lasso
-from hullplanner_app.ui.settings import app_settings, autosave_folder, setting
-from hullplanner_app.ui.survey_panel import SurveyPanel
-from hullplanner_app.ui.uncertainty_panel import UncertaintyPanel
-from hullplanner_app.ui.viewport import Viewport
+from hullplanner_app.core.document.documents import Document, open_document
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.document.project import PROJECT_SUFFIX, Project
+from hullplanner_app.core.survey.survey import SPECKLE
+from hullplanner_app.core.document.workflow import STEPS, step_states
+from hullplanner_app.ui.panels.cleaning_panel import CleaningPanel
+from hullplanner_app.ui.panels.components_panel import ComponentsPanel
+from hullplanner_app.ui.widgets.interchange import InterchangeMixin
+from hullplanner_app.ui.panels.meshing_panel import MeshingPanel
+from hullplanner_app.ui.panels.planner_panel import PlannerPanel
+from hullplanner_app.ui.view.selection import BoxTool, LassoTool, points_in_lasso
+from hullplanner_app.ui.widgets.settings import app_settings, autosave_folder, setting
+from hullplanner_app.ui.panels.survey_panel import SurveyPanel
+from hullplanner_app.ui.panels.uncertainty_panel import UncertaintyPanel
+from hullplanner_app.ui.view.viewport import Viewport
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
                "*.e57 *.obj *.stl *.off);;Projects (*.hullproj);;Surveys (survey.json);;"
@@ -217,9 +217,9 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.open_path(path)
 
     def import_recording(self, recording: str | None = None):
-        """File > Import Recording…: the dialog (ui/import_dialog.py); the survey it
+        """File > Import Recording…: the dialog (ui/widgets/import_dialog.py); the survey it
         writes opens as any survey does. Returns the dialog (shown, not modal-blocking)."""
-        from hullplanner_app.ui.import_dialog import ImportDialog
+        from hullplanner_app.ui.widgets.import_dialog import ImportDialog
 
         dialog = ImportDialog(self, recording)
         dialog.imported.connect(lambda out, _figures: self.open_path(out))
@@ -277,7 +277,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self._accept_document(doc)
 
     def _accept_document(self, doc: Document) -> None:
-        doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file (ui/interchange.py)
+        doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file (ui/widgets/interchange.py)
         if doc is None:
             return
         if doc.kind == "mesh":  # the mesh becomes the model the Uncertainty and Planner steps use
@@ -298,7 +298,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
     def _accept_model(self, doc: Document) -> bool:
         """An opened or dropped mesh as the project's model (workflow.store_imported_model),
         after asking when it would replace a model the project has."""
-        from hullplanner_app.core.workflow import FINAL_MESH, model_sentence, store_imported_model
+        from hullplanner_app.core.document.workflow import FINAL_MESH, model_sentence, store_imported_model
 
         if self.project.cloud is None and not self.project.meshes:
             self.project = Project(doc.path.stem)

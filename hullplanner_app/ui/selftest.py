@@ -291,7 +291,7 @@ class _SelfTest:
     def auto_partition(self) -> str:
         import numpy as np
 
-        from hullplanner_app.core.project import UNASSIGNED
+        from hullplanner_app.core.document.project import UNASSIGNED
 
         project = self.window.project
         self._click("components", self.window.components_panel, "Auto partition")
@@ -303,7 +303,7 @@ class _SelfTest:
         return f"{len(used)} component(s)"
 
     def mesh(self) -> str:
-        from hullplanner_app.ui.meshing_panel import FINAL
+        from hullplanner_app.ui.panels.meshing_panel import FINAL
 
         panel = self.window.meshing_panel
         self._click("meshing", panel, "Mesh")

@@ -16,7 +16,7 @@ from typing import Callable
 
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.pipeline import run_in_child
+from hullplanner_app.core.meshing.pipeline import run_in_child
 
 
 class ProcessJob(QtCore.QObject):

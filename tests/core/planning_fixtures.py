@@ -7,7 +7,7 @@ import numpy as np
 import open3d as o3d
 from scipy.linalg import solve_triangular
 
-from hullplanner_app.core.geometry import TriangleMesh
+from hullplanner_app.core.base.geometry import TriangleMesh
 
 
 def plate(center, normal_axis: int = 1, half_m: float = 0.5, n: int = 4) -> TriangleMesh:
@@ -64,12 +64,12 @@ def exact_gp_variance(train_points, train_normals, query_points, query_normals,
 
 
 def open_stern(resolution: float = 0.35):
-    """(open, closed): the Nantucket preset stern (core/stern.py) at a coarse
+    """(open, closed): the Nantucket preset stern (core/survey/stern.py) at a coarse
     resolution, and the same with its deck (the hull faces in the waterline)
     and its forward cut (the hull faces at y = length) deleted, as a real
     model from CAD or MeshLab comes: open, the hull and its appendages in
     separate pieces."""
-    from hullplanner_app.core.stern import HULL, PRESETS, build_stern
+    from hullplanner_app.core.survey.stern import HULL, PRESETS, build_stern
 
     p = PRESETS["nantucket"].scaled(resolution=resolution)
     closed = build_stern(p)

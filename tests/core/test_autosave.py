@@ -9,10 +9,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from hullplanner_app.core import autosave
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud
-from hullplanner_app.core.project import Project
+from hullplanner_app.core.document import autosave
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.document.project import Project
 
 
 def _project(n=100):
@@ -48,9 +48,9 @@ def test_the_snapshot_is_the_project_as_it_was_when_taken(tmp_path):
 CHILD = textwrap.dedent("""
     import os, sys
     import numpy as np
-    from hullplanner_app.core import autosave
-    from hullplanner_app.core.geometry import PointCloud
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.document import autosave
+    from hullplanner_app.core.base.geometry import PointCloud
+    from hullplanner_app.core.document.project import Project
     project = Project("crashed job")
     project.path = None
     project.set_cloud(PointCloud(np.zeros((40, 3))))

@@ -12,7 +12,7 @@ import os
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
+from hullplanner_app.core.base.errors import InputError
 from tests import bad_inputs
 from tests.bad_inputs import CASES, Scratch, run_case
 
@@ -60,7 +60,7 @@ def test_json_output_carries_the_warnings(scratch, capsys, monkeypatch):
 
 
 def test_a_disk_that_fills_during_a_write_keeps_the_old_file(tmp_path, monkeypatch):
-    from hullplanner_app.core import atomic
+    from hullplanner_app.core.base import atomic
 
     target = tmp_path / "mission.json"
     target.write_text("the previous mission\n")
@@ -80,7 +80,7 @@ def test_a_disk_that_fills_during_a_write_keeps_the_old_file(tmp_path, monkeypat
 def test_poisson_on_coincident_points_is_refused_instead_of_crashing():
     """open3d's Poisson kills the process (SIGSEGV) on points that all coincide;
     if the guard went, this test would take the test run down with it."""
-    from hullplanner_app.core.meshing import poisson
+    from hullplanner_app.core.meshing.meshing import poisson
 
     points = np.repeat([[1.0, 2.0, -3.0]], 50, axis=0)
     normals = np.tile([0.0, 0.0, 1.0], (50, 1))
@@ -91,7 +91,7 @@ def test_poisson_on_coincident_points_is_refused_instead_of_crashing():
 def test_gp_with_fewer_points_than_k_is_the_exact_gp_with_a_warning():
     """Why k is clamped, not refused: with k at least the cloud's size every vertex
     conditions on all points, which is the exact GP, so the answer is the best one."""
-    from hullplanner_app.core.gpis import GPISettings, UncertaintyModel
+    from hullplanner_app.core.uncertainty.gpis import GPISettings, UncertaintyModel
 
     from tests.bad_inputs import _points, _sphere
 
@@ -106,8 +106,8 @@ def test_gp_with_fewer_points_than_k_is_the_exact_gp_with_a_warning():
 
 def test_survey_files_named_outside_the_folder_are_never_read(tmp_path, monkeypatch):
     """Path traversal: the refusal comes before any read of the named file."""
-    from hullplanner_app.core import fileio
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.io import fileio
+    from hullplanner_app.core.document.project import Project
 
     case = next(c for c in CASES if c.id == "survey-cloud-outside")
     scratch = Scratch(tmp_path)
@@ -121,7 +121,7 @@ def test_survey_files_named_outside_the_folder_are_never_read(tmp_path, monkeypa
 
 
 def test_unseeable_sentence_says_where():
-    from hullplanner_app.core.roadmap import unseeable_sentence
+    from hullplanner_app.core.planning.roadmap import unseeable_sentence
 
     assert unseeable_sentence({"faces": 0}) is None
     text = unseeable_sentence({"faces": 1, "area_m2": 0.25, "area_pct": 1.5, "bbox_min_m": [0, 1, -2],
@@ -133,8 +133,8 @@ def test_unseeable_sentence_says_where():
 def test_a_read_only_folder_is_named(tmp_path, monkeypatch):
     """The table's runs are as root, for whom every folder is writable: a read-only
     folder (a write-protected card, another user's folder) is checked through os.access."""
-    from hullplanner_app.core import atomic
-    from hullplanner_app.core.fileio import write_mesh
+    from hullplanner_app.core.base import atomic
+    from hullplanner_app.core.io.fileio import write_mesh
     from tests.bad_inputs import _sphere
 
     monkeypatch.setattr(atomic.os, "access", lambda path, mode: False)

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hullplanner_app.core import cleaning as C
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud
+from hullplanner_app.core.cleaning import cleaning as C
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud
 
 
 # -- hand-made sonar beams ---------------------------------------------------------

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.fileio import write_mesh
-from hullplanner_app.core.stern import build_stern
+from hullplanner_app.core.io.fileio import write_mesh
+from hullplanner_app.core.survey.stern import build_stern
 
 
 def _run(capsys, *argv):
@@ -106,7 +106,7 @@ def test_core_never_imports_qt():
 
 
 def test_clean_with_defaults_reports_noise_scores_and_keeps_attributes(capsys, small_survey_folder, tmp_path):
-    from hullplanner_app.core.fileio import read_cloud
+    from hullplanner_app.core.io.fileio import read_cloud
 
     out = tmp_path / "clean.ply"
     code, text, err = _run(capsys, "clean", str(small_survey_folder / "survey.json"), "-o", str(out), "--json")
@@ -120,7 +120,7 @@ def test_clean_with_defaults_reports_noise_scores_and_keeps_attributes(capsys, s
 
 
 def test_clean_into_a_project_keeps_each_step_as_an_edit(capsys, small_survey_folder, tmp_path):
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.document.project import Project
 
     out = tmp_path / "job.hullproj"
     code, text, err = _run(capsys, "clean", str(small_survey_folder), "-o", str(out),
@@ -140,7 +140,7 @@ def test_clean_bad_options_exit_2(capsys, small_survey_folder, tmp_path, option)
 
 
 def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder, tmp_path):
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.io.fileio import read_mesh
 
     cleaned = tmp_path / "clean.hullproj"
     assert _run(capsys, "clean", str(small_survey_folder), "-o", str(cleaned))[0] == 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.fileio import write_mesh
+from hullplanner_app.core.io.fileio import write_mesh
 from tests.core.planning_fixtures import open_stern, sphere
 
 
@@ -29,9 +29,9 @@ def open_model(tmp_path_factory):
 
 @pytest.mark.slow
 def test_plan_on_an_open_stern_keeps_the_site_and_export_reuses_it(capsys, tmp_path, open_model):
-    from hullplanner_app.core.mission import Mission
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.solids import Solids
+    from hullplanner_app.core.mission.mission import Mission
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.planning.solids import Solids
 
     path, closed = open_model
     code, out, err = _run(capsys, "plan", path, "--method", "coverage", "--views", "4", "--redundancy", "1",

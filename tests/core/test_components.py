@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hullplanner_app.core import components as P
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.project import DEFAULT_COMPONENTS
+from hullplanner_app.core.cleaning import components as P
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.document.project import DEFAULT_COMPONENTS
 
 
 def _sphere(radius: float, n: int, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -111,9 +111,9 @@ def test_partition_agreement_by_hand():
 
 
 def test_auto_partition_finds_rudder_and_propeller_on_a_simulated_stern():
-    from hullplanner_app.core.cleaning import auto_clean
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.cleaning.cleaning import auto_clean
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.survey.stern import build_stern
 
     pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.15)
     cloud = simulate(build_stern("nantucket"), pattern=pattern, seed=7).cloud

@@ -10,10 +10,10 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from hullplanner_app.core.evaluation import (EvaluationSettings, MeasurementPool, coverage_pct, evaluate,
+from hullplanner_app.core.planning.evaluation import (EvaluationSettings, MeasurementPool, coverage_pct, evaluate,
                                              reduction_pct, sighting_model, tsp_tour)
-from hullplanner_app.core.mesh_quality import distance_to, sample_surface
-from hullplanner_app.core.roadmap import RoadmapSettings
+from hullplanner_app.core.base.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.planning.roadmap import RoadmapSettings
 from tests.core.planning_fixtures import exact_gp_variance, sphere
 
 
@@ -108,7 +108,7 @@ def test_uncertainty_rule_reduces_more_than_coverage_after_full_coverage(ball):
 
 def test_evaluate_fits_alpha_and_runs_the_uncertainty_rule_with_it(ball):
     mesh, pts, nrm = ball
-    from hullplanner_app.core.planner import gpis_variance  # the app's GP: the fit needs ~70 predictions
+    from hullplanner_app.core.planning.planner import gpis_variance  # the app's GP: the fit needs ~70 predictions
 
     settings = _settings(rules=("coverage", "uncertainty"), seeds=(0,), checkpoints=2, max_mission_s=150.0,
                          fit_alpha=True, points_per_m2=5.0)
@@ -152,7 +152,7 @@ def test_runs_on_a_dask_cluster_through_the_scheduler_executor(ball):
     """evaluate's seeds x rules as tasks on a dask.distributed LocalCluster (what
     `evaluate --scheduler ADDRESS` does on a real one)."""
     distributed = pytest.importorskip("distributed")
-    from hullplanner_app.core.evaluation import scheduler_executor
+    from hullplanner_app.core.planning.evaluation import scheduler_executor
 
     mesh, pts, nrm = ball
     settings = _settings(rules=("coverage", "random"), seeds=(0, 1), checkpoints=2, max_mission_s=150.0)
@@ -174,8 +174,8 @@ def test_runs_on_a_dask_cluster_through_the_scheduler_executor(ball):
 
 def test_an_unreachable_scheduler_is_one_sentence_naming_it():
     pytest.importorskip("distributed")
-    from hullplanner_app.core.errors import InputError
-    from hullplanner_app.core.evaluation import scheduler_executor
+    from hullplanner_app.core.base.errors import InputError
+    from hullplanner_app.core.planning.evaluation import scheduler_executor
 
     with pytest.raises(InputError, match=r"(?i)cannot reach the dask scheduler at tcp://127\.0\.0\.1:9"):
         scheduler_executor("tcp://127.0.0.1:9", timeout_s=1.0)

@@ -9,13 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import mesh_quality, mesh_topology
-from hullplanner_app.core.mesh_quality import ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_NAMES, invented_area
-from hullplanner_app.core.meshing import (ComponentSettings, MeshSettings, face_origin, kdtree, reconstruct,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import mesh_quality, mesh_topology
+from hullplanner_app.core.base.mesh_quality import ORIGIN_CAP, ORIGIN_DATA, ORIGIN_GAP, ORIGIN_NAMES, invented_area
+from hullplanner_app.core.meshing.meshing import (ComponentSettings, MeshSettings, face_origin, kdtree, reconstruct,
                                           simplify_to_budget)
-from hullplanner_app.core.roadmap import RoadmapSettings, build_roadmap
+from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap
 from tests.core.planning_fixtures import sphere
 from tests.core.test_meshing import _ball_truth, _box_points
 
@@ -133,9 +133,9 @@ def test_box_closing_setting_round_trips_and_is_checked():
 
 
 def test_origins_are_saved_with_the_project_and_the_ply(open_box, tmp_path):
-    from hullplanner_app.core.fileio import read_mesh, write_mesh
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.workflow import FINAL_MESH
+    from hullplanner_app.core.io.fileio import read_mesh, write_mesh
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.document.workflow import FINAL_MESH
 
     _, final, _ = open_box
     project = Project()

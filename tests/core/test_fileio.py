@@ -14,10 +14,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.fileio import (extent_warning, read_any, read_cloud, read_mesh, write_cloud,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.io.fileio import (extent_warning, read_any, read_cloud, read_mesh, write_cloud,
                                          write_mesh)
-from hullplanner_app.core.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
 # ----------------------------------------------------------------------------- fixtures written by hand
 
@@ -325,7 +325,7 @@ def test_stl_merge_is_exact_even_when_the_vertex_hash_collides(put, monkeypatch)
     triangles[1:, 0] = triangles[0, 0]  # every triangle shares one corner
     path = put("part.stl", binary_stl(triangles))
     fast = read_mesh(path)
-    monkeypatch.setattr("hullplanner_app.core.fileio._HASH", (0, 0, 0))  # every corner collides
+    monkeypatch.setattr("hullplanner_app.core.io.fileio._HASH", (0, 0, 0))  # every corner collides
     slow = read_mesh(path)
     for mesh in (fast, slow):
         assert len(mesh.vertices) == 3 + 29 * 2
@@ -520,7 +520,7 @@ def test_writer_errors_are_input_errors(tmp_path):
 
 
 def test_module_never_imports_qt():
-    code = "import sys, hullplanner_app.core.fileio; print(any(m.startswith(('PySide', 'PyQt', 'pyvistaqt'))" \
+    code = "import sys, hullplanner_app.core.io.fileio; print(any(m.startswith(('PySide', 'PyQt', 'pyvistaqt'))" \
            " for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

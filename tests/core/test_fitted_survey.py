@@ -10,13 +10,13 @@ import open3d as o3d
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.model_sterns import MODELS
-from hullplanner_app.core.model_sterns import build_model as _build_model
-from hullplanner_app.core.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern, mesh_components,
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.survey.model_sterns import MODELS
+from hullplanner_app.core.survey.model_sterns import build_model as _build_model
+from hullplanner_app.core.survey.simulator import (PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern, mesh_components,
                                             simulate, survey_coverage, survey_frame, survey_track)
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.survey import SPECKLE
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.survey.survey import SPECKLE
 
 FAST = SurveyPattern(layout="fitted", frame_spacing_m=0.35)
 _BUILT: dict[tuple[str, str], TriangleMesh] = {}

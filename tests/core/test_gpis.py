@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.gpis import (GPISCancelled, GPISettings, UncertaintyModel, nearest_face_normals,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.uncertainty.gpis import (GPISCancelled, GPISettings, UncertaintyModel, nearest_face_normals,
                                        predict_points, vertex_areas, vertex_normals)
 
 TOL = 1e-9  # round-off allowance on variances of order 1e-3..1
@@ -116,7 +116,7 @@ def test_merged_observations_keep_the_measurements_and_sparse_points():
     plate never merge."""
     from scipy.spatial import cKDTree
 
-    from hullplanner_app.core.gpis import merge_observations
+    from hullplanner_app.core.uncertainty.gpis import merge_observations
 
     rng = np.random.default_rng(2)
     dense = np.column_stack([rng.random((20000, 2)) * [2.0, 2.0], np.zeros(20000)])
@@ -217,8 +217,8 @@ def test_sparser_regions_are_more_uncertain():
 @pytest.fixture(scope="module")
 def stern_sample():
     """Points on the Nantucket truth, and query vertices of every component."""
-    from hullplanner_app.core.mesh_quality import sample_surface
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.base.mesh_quality import sample_surface
+    from hullplanner_app.core.survey.stern import build_stern
 
     truth = build_stern("nantucket")
     pts, face = sample_surface(truth, 6000, seed=4)
@@ -253,7 +253,7 @@ def test_cancel_stops_between_chunks(sheet):
 def test_fast_path_in_blocks_is_the_same_and_cancels_between_them(sheet, monkeypatch):
     """Big meshes run in blocks of queries (bounded memory, a cancel check between
     neighbour searches): the same numbers as one block, progress in order."""
-    from hullplanner_app.core import gpis
+    from hullplanner_app.core.uncertainty import gpis
 
     train, tn, query, qn = sheet
     m_one, v_one = predict_points(train, tn, query, qn, GPISettings(), "fast")
@@ -308,7 +308,7 @@ def test_vertex_normals_are_area_weighted_and_unit():
 
 
 def test_coarse_preview_looks_like_the_full_result(stern_sample):
-    from hullplanner_app.core.mesh_quality import to_open3d
+    from hullplanner_app.core.base.mesh_quality import to_open3d
 
     truth, pts, normals, _, _ = stern_sample
     small = to_open3d(truth).simplify_quadric_decimation(6000)
@@ -325,8 +325,8 @@ def test_coarse_preview_looks_like_the_full_result(stern_sample):
 @pytest.fixture(scope="module")
 def cli_inputs(small_survey, tmp_path_factory):
     """A small decimated truth mesh and the surface points of a sparse simulated survey."""
-    from hullplanner_app.core.fileio import write_cloud, write_mesh
-    from hullplanner_app.core.mesh_quality import to_open3d
+    from hullplanner_app.core.io.fileio import write_cloud, write_mesh
+    from hullplanner_app.core.base.mesh_quality import to_open3d
 
     folder = tmp_path_factory.mktemp("gpis_cli")
     small = to_open3d(small_survey.ground_truth).simplify_quadric_decimation(5000)
@@ -343,7 +343,7 @@ def test_cli_uncertainty_json_and_mesh_with_variance(capsys, cli_inputs):
     import json
 
     from hullplanner_app.cli import main
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.io.fileio import read_mesh
 
     folder, mesh = cli_inputs
     out = folder / "variance.ply"
@@ -371,8 +371,8 @@ def test_cli_merges_a_dense_cloud_unless_told_not_to(capsys, tmp_path):
     import json
 
     from hullplanner_app.cli import main
-    from hullplanner_app.core.fileio import write_cloud, write_mesh
-    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.io.fileio import write_cloud, write_mesh
+    from hullplanner_app.core.base.geometry import PointCloud
 
     mesh = _wavy_mesh(21, 11)
     pts, _ = _wavy_sheet(2300, 12)
@@ -409,8 +409,8 @@ def test_cli_uncertainty_bad_settings_exit_2(capsys, cli_inputs, extra, fragment
 
 def test_cli_uncertainty_into_a_project_round_trips(capsys, cli_inputs):
     from hullplanner_app.cli import main
-    from hullplanner_app.core.gpis import load_result
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.uncertainty.gpis import load_result
+    from hullplanner_app.core.document.project import Project
 
     folder, mesh = cli_inputs
     code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o", str(folder / "p.hullproj"),
@@ -423,8 +423,8 @@ def test_cli_uncertainty_into_a_project_round_trips(capsys, cli_inputs):
 
 
 def test_project_save_load_keeps_variance_and_settings(tmp_path):
-    from hullplanner_app.core.gpis import load_result, store_result
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.uncertainty.gpis import load_result, store_result
+    from hullplanner_app.core.document.project import Project
 
     mesh = _grid_mesh(9, 7)
     pts = mesh.vertices[::2] + [0.0, 0.0, 0.02]

@@ -15,13 +15,13 @@ import open3d as o3d
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.documents import open_document
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.fileio import read_any, read_cloud, read_mesh, write_cloud, write_mesh
-from hullplanner_app.core.geometry import PointCloud, TriangleMesh
-from hullplanner_app.core.import_transform import ImportTransform, parse_axes, parse_matrix, suggest_units
-from hullplanner_app.core.project import Project
-from hullplanner_app.core.workflow import COMPONENT_PREFIX, FINAL_MESH
+from hullplanner_app.core.document.documents import open_document
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.io.fileio import read_any, read_cloud, read_mesh, write_cloud, write_mesh
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.io.import_transform import ImportTransform, parse_axes, parse_matrix, suggest_units
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.document.workflow import COMPONENT_PREFIX, FINAL_MESH
 
 
 def _run(capsys, *argv):

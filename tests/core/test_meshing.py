@@ -11,10 +11,10 @@ import open3d as o3d
 import pytest
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import distance_to, mesh_quality, mesh_topology, sample_surface
-from hullplanner_app.core.meshing import (Cancelled, ComponentSettings, MeshSettings, duplicate_far_side,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import distance_to, mesh_quality, mesh_topology, sample_surface
+from hullplanner_app.core.meshing.meshing import (Cancelled, ComponentSettings, MeshSettings, duplicate_far_side,
                                           estimate_normals, even_subsample, mesh_component, merge_and_close,
                                           poisson, reconstruct, signed_volume)
 
@@ -262,8 +262,8 @@ def test_quality_of_a_known_case():
 
 
 def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.survey.stern import build_stern
 
     # sparse frames, the sonar nodding as often per metre as in the preset
     pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.2, pitch_period_frames=13)
@@ -292,7 +292,7 @@ def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
 
 
 def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
-    from hullplanner_app.core.meshing import simplify_closed
+    from hullplanner_app.core.meshing.meshing import simplify_closed
 
     fine = _ball_truth()
     simple = simplify_closed(fine, 2000)

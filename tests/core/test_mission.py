@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.export import (CSV_COLUMNS, csv_text, export_mission, qgc_plan_document, qgc_wpl_text,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.mission.export import (CSV_COLUMNS, csv_text, export_mission, qgc_plan_document, qgc_wpl_text,
                                          read_csv, read_qgc_plan, read_qgc_wpl, route)
-from hullplanner_app.core.geodesy import (GeoOrigin, meridian_radius_m, parse_origin, prime_vertical_radius_m)
-from hullplanner_app.core.mission import Mission, Sonar, Vehicle, read_mission
-from hullplanner_app.core.paths import ClearanceChecker
-from hullplanner_app.core.project import Project
-from hullplanner_app.core.report import report_html, tour_png
-from hullplanner_app.core.tour import Tour, plan_tour
+from hullplanner_app.core.base.geodesy import (GeoOrigin, meridian_radius_m, parse_origin, prime_vertical_radius_m)
+from hullplanner_app.core.mission.mission import Mission, Sonar, Vehicle, read_mission
+from hullplanner_app.core.planning.paths import ClearanceChecker
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.mission.report import report_html, tour_png
+from hullplanner_app.core.planning.tour import Tour, plan_tour
 from tests.core.test_paths import BOX, box_mesh
-from hullplanner_app.core.tsp import solve_tsp
+from hullplanner_app.core.planning.tsp import solve_tsp
 
 ORIGIN = GeoOrigin(42.3601, -71.0589, 0.5, 37.0)  # a berth in Boston, hull's bow at 37 degrees true
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])

@@ -10,10 +10,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.fileio import read_any, read_mesh
-from hullplanner_app.core.model_sterns import (BLADE_BASE, MODELS, RUDDER_GAP_M, build_model, build_open_stern,
+from hullplanner_app.core.io.fileio import read_any, read_mesh
+from hullplanner_app.core.survey.model_sterns import (BLADE_BASE, MODELS, RUDDER_GAP_M, build_model, build_open_stern,
                                                write_models)
-from hullplanner_app.core.stern import HULL, RUDDER
+from hullplanner_app.core.survey.stern import HULL, RUDDER
 
 
 def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -5,18 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import Cancelled, InputError
-from hullplanner_app.core.geometry import PointCloud
-from hullplanner_app.core.mesh_quality import distance_to
-from hullplanner_app.core.navigation import ALIGN_LABEL, DriftSettings, correct_drift, drift_corrected_points
-from hullplanner_app.core.project import Project
+from hullplanner_app.core.base.errors import Cancelled, InputError
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.base.mesh_quality import distance_to
+from hullplanner_app.core.survey.navigation import ALIGN_LABEL, DriftSettings, correct_drift, drift_corrected_points
+from hullplanner_app.core.document.project import Project
 
 
 @pytest.fixture(scope="module")
 def drifting_survey():
     """The Nantucket preset survey (default drift), at its full frame density."""
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, simulate
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate
+    from hullplanner_app.core.survey.stern import build_stern
 
     return simulate(build_stern("nantucket"), pattern=PRESET_PATTERNS["nantucket"], seed=1)
 

@@ -13,16 +13,16 @@ import time
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import distance_to, sample_surface
-from hullplanner_app.core.paths import (ClearanceChecker, PlanningCancelled, PlanningError, plan_path,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import distance_to, sample_surface
+from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningCancelled, PlanningError, plan_path,
                                         polyline_length)
-from hullplanner_app.core.pipeline import run_in_child
-from hullplanner_app.core.project import Project
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.tour import Tour, plan_tour, plan_tour_job
-from hullplanner_app.core.tsp import solve_tsp, tour_length
+from hullplanner_app.core.meshing.pipeline import run_in_child
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.planning.tour import Tour, plan_tour, plan_tour_job
+from hullplanner_app.core.planning.tsp import solve_tsp, tour_length
 
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
 BOX = dict(workspace_low=[-3, -4, -4], workspace_high=[3, 4, 1])
@@ -255,7 +255,7 @@ def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):
     import json
 
     from hullplanner_app.cli import main
-    from hullplanner_app.core.fileio import write_mesh
+    from hullplanner_app.core.io.fileio import write_mesh
 
     mesh, checker, _ = nantucket
     write_mesh(tmp_path / "stern.ply", mesh)
@@ -311,7 +311,7 @@ def test_segment_halving_keeps_the_guarantee_near_a_curved_hull_and_settles_open
 
 
 def test_the_tour_loops_default_solver_repeats_and_warm_starts():
-    from hullplanner_app.core.tour import RepeatableSolver, tsp_kicks
+    from hullplanner_app.core.planning.tour import RepeatableSolver, tsp_kicks
 
     rng = np.random.default_rng(5)
     pts = rng.random((120, 3)) * [20.0, 8.0, 4.0]

@@ -8,12 +8,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud
-from hullplanner_app.core.mission import Mission, Vehicle
-from hullplanner_app.core.plan_edit import (add_station, coverage_pct, delete_station, resolve_job,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.mission.mission import Mission, Vehicle
+from hullplanner_app.core.planning.plan_edit import (add_station, coverage_pct, delete_station, resolve_job,
                                             station_from_pick)
-from hullplanner_app.core.project import Project
+from hullplanner_app.core.document.project import Project
 
 
 def _square_mission() -> Mission:

@@ -10,17 +10,17 @@ import open3d as o3d
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.fileio import write_mesh
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mission import Mission
-from hullplanner_app.core.planner import PlanSettings, plan_mission
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.io.fileio import write_mesh
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.mission.mission import Mission
+from hullplanner_app.core.planning.planner import PlanSettings, plan_mission
 
 
 @pytest.fixture(scope="module")
 def small_stern(tmp_path_factory):
     """The Nantucket stern's true surface, simplified to a few thousand triangles."""
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.stern import build_stern
 
     stern = build_stern("nantucket")
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
@@ -86,9 +86,9 @@ def test_a_plan_needs_a_stop():
 
 
 def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tmp_path, capsys):
-    from hullplanner_app.core.fileio import write_cloud
-    from hullplanner_app.core.geometry import PointCloud
-    from hullplanner_app.core.mesh_quality import sample_surface
+    from hullplanner_app.core.io.fileio import write_cloud
+    from hullplanner_app.core.base.geometry import PointCloud
+    from hullplanner_app.core.base.mesh_quality import sample_surface
 
     mesh, path = small_stern
     top = mesh.vertices[mesh.faces].mean(axis=1)[:, 0] < 0  # the survey saw the port side only
@@ -110,10 +110,10 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
 
 
 def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small_stern, tmp_path, capsys):
-    from hullplanner_app.core import workflow
-    from hullplanner_app.core.geometry import PointCloud
-    from hullplanner_app.core.mesh_quality import sample_surface
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.base.geometry import PointCloud
+    from hullplanner_app.core.base.mesh_quality import sample_surface
+    from hullplanner_app.core.document.project import Project
 
     mesh, _ = small_stern
     project = Project("job")
@@ -144,8 +144,8 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
 
 
 def test_plan_fits_alpha_against_the_gp_and_selects_with_it():
-    from hullplanner_app.core import gpis
-    from hullplanner_app.core.mesh_quality import sample_surface
+    from hullplanner_app.core.uncertainty import gpis
+    from hullplanner_app.core.base.mesh_quality import sample_surface
     from tests.core.planning_fixtures import sphere
 
     mesh = sphere(1.0, (0, 0, -5), 8)

@@ -8,9 +8,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud, TriangleMesh
-from hullplanner_app.core.project import MANIFEST, PROJECT_VERSION, Project
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.document.project import MANIFEST, PROJECT_VERSION, Project
 
 
 @pytest.fixture
@@ -175,8 +175,8 @@ def test_killing_the_writer_mid_save_leaves_the_previous_project(tmp_path):
     before = target.read_bytes()
     script = textwrap.dedent(f"""
         import numpy as np, sys
-        from hullplanner_app.core.geometry import PointCloud
-        from hullplanner_app.core.project import Project
+        from hullplanner_app.core.base.geometry import PointCloud
+        from hullplanner_app.core.document.project import Project
         p = Project("second")
         p.set_cloud(PointCloud(np.random.default_rng(0).normal(size=(3_000_000, 3))))
         print("saving", flush=True)

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.recording import ImportSettings, mount_from_state, to_intensity
-from hullplanner_app.core.recording_import import write_import
-from hullplanner_app.core.survey import Survey, compact_rotations
+from hullplanner_app.core.survey.bag_writer import BagLayout, write_survey_bag
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.survey.recording import ImportSettings, mount_from_state, to_intensity
+from hullplanner_app.core.document.recording_import import write_import
+from hullplanner_app.core.survey.survey import Survey, compact_rotations
 
 N = 60
 FRAMES = slice(0, N)  # of the small survey: each bag a few megabytes
@@ -112,8 +112,8 @@ def test_time_window_drops_and_counts_pings(small_survey, tmp_path, capsys):
 def test_imported_survey_cleans_and_plans_with_the_sonar_that_flew(small_survey, tmp_path, capsys):
     """clean runs on an imported survey (second-return filter on its frame/beam/sensor
     attributes), and a project of it gives the planner the sonar's range and fan."""
-    from hullplanner_app.core.planner import survey_sonar_defaults
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.planning.planner import survey_sonar_defaults
+    from hullplanner_app.core.document.project import Project
 
     bag = _bag(small_survey, tmp_path / "s.bag", BagLayout())
     assert _run(capsys, "import", bag, "-o", tmp_path / "imported")[0] == 0
@@ -177,7 +177,7 @@ def test_compact_and_full_form_extract_the_same_points(small_survey):
     assert len(a) > 1000
     np.testing.assert_allclose(a.points, b.points, atol=1e-9)
     # and the compact form still matches the simulator's beam geometry (beam_directions)
-    from hullplanner_app.core.survey import beam_directions
+    from hullplanner_app.core.survey.survey import beam_directions
 
     f, beam, k = a.attributes["frame"], a.attributes["beam"], a.attributes["bin"]
     dirs = beam_directions(s.nav_pose[f, 3], s.pitch_rad[f], s.sonar.beam_azimuths()[beam])

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.mesh_quality import distance_to, to_open3d
-from hullplanner_app.core.project import Project
-from hullplanner_app.core.roadmap import Roadmap, RoadmapSettings, build_roadmap
-from hullplanner_app.core.stern import build_stern
-from hullplanner_app.core.views import SonarViewModel, visibility_matrix
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import distance_to, to_open3d
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
+from hullplanner_app.core.survey.stern import build_stern
+from hullplanner_app.core.planning.views import SonarViewModel, visibility_matrix
 from tests.core.planning_fixtures import box, from_open3d, plate, sphere
 
 

@@ -9,10 +9,10 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, mesh_components, simulate
-from hullplanner_app.core.stern import COMPONENT_NAMES, PRESETS, build_stern
-from hullplanner_app.core.survey import NOISE_NAMES, SECOND_RETURN, SPECKLE, Survey
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, mesh_components, simulate
+from hullplanner_app.core.survey.stern import COMPONENT_NAMES, PRESETS, build_stern
+from hullplanner_app.core.survey.survey import NOISE_NAMES, SECOND_RETURN, SPECKLE, Survey
 
 
 def _distance_to(mesh: TriangleMesh, points: np.ndarray) -> np.ndarray:

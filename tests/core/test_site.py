@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from hullplanner_app.core import workflow
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import PointCloud
-from hullplanner_app.core.mission import Mission, read_mission
-from hullplanner_app.core.planner import PlanSettings
-from hullplanner_app.core.project import Project
-from hullplanner_app.core.site import Site, bow_heading_deg, site_of, store_site
+from hullplanner_app.core.document import workflow
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.mission.mission import Mission, read_mission
+from hullplanner_app.core.planning.planner import PlanSettings
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.survey.site import Site, bow_heading_deg, site_of, store_site
 from tests.core.planning_fixtures import sphere
 
 
@@ -45,8 +45,8 @@ def test_plan_settings_take_the_levels_and_read_the_old_name():
 
 
 def test_surface_and_seafloor_bound_the_views_and_the_free_space():
-    from hullplanner_app.core.paths import ClearanceChecker
-    from hullplanner_app.core.roadmap import build_roadmap
+    from hullplanner_app.core.planning.paths import ClearanceChecker
+    from hullplanner_app.core.planning.roadmap import build_roadmap
 
     mesh = sphere(1.0, (0.0, 0.0, -5.0), 8)
     settings = PlanSettings(rule="coverage", n_views=3, surface_z_m=-2.0, seafloor_z_m=-8.0, redundancy=2)
@@ -88,7 +88,7 @@ def test_an_imported_model_is_the_model_and_does_not_go_stale_on_a_crop():
 
 
 def _planned(tmp_path, **site) -> Project:
-    from hullplanner_app.core.tour import Tour
+    from hullplanner_app.core.planning.tour import Tour
 
     project = Project("job")
     workflow.store_imported_model(project, sphere(), "hull.stl")
@@ -136,8 +136,8 @@ def test_an_edited_unchecked_plan_is_not_exported(tmp_path):
 
 
 def test_csv_and_report_give_depth_from_the_surface_and_headings_from_the_bow(tmp_path):
-    from hullplanner_app.core.export import csv_text, read_csv, route
-    from hullplanner_app.core.report import report_html
+    from hullplanner_app.core.mission.export import csv_text, read_csv, route
+    from hullplanner_app.core.mission.report import report_html
 
     project = _planned(tmp_path, surface_z_m=2.0)
     mission = read_mission(project.save(tmp_path / "job.hullproj"))
@@ -151,7 +151,7 @@ def test_csv_and_report_give_depth_from_the_surface_and_headings_from_the_bow(tm
 
 
 def test_waypoint_edits_keep_the_water_levels():
-    from hullplanner_app.core.plan_edit import add_station, delete_station
+    from hullplanner_app.core.planning.plan_edit import add_station, delete_station
 
     mission = Mission.from_dict(_planned(None).results["plan"]["meta"]["mission"])
     mission = Mission.from_dict(dict(mission.to_dict(), hull_frame=dict(mission.to_dict()["hull_frame"],

@@ -1,13 +1,13 @@
 """Open models: the holes of a hull without a deck or with a forward cut are
-capped, so nothing inside it counts as free space (core/solids.py)."""
+capped, so nothing inside it counts as free space (core/planning/solids.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from hullplanner_app.core.paths import ClearanceChecker
-from hullplanner_app.core.solids import Solids, boundary_edges
+from hullplanner_app.core.planning.paths import ClearanceChecker
+from hullplanner_app.core.planning.solids import Solids, boundary_edges
 from tests.core.planning_fixtures import open_stern, plate
 
 
@@ -27,7 +27,7 @@ def test_inside_an_open_hull_is_inside(sterns, lift_m):
     """Random points in the stern's box: the open model's inside test agrees with
     the closed model's (every point inside the closed hull is inside the open one),
     wherever the model was cut."""
-    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.base.geometry import TriangleMesh
 
     opened, closed = sterns
     up = np.array([0.0, 0.0, lift_m])
@@ -64,8 +64,8 @@ def test_a_plate_stays_a_sheet():
 
 
 def test_a_forward_cut_alone_is_capped_in_its_plane(sterns):
-    from hullplanner_app.core.geometry import TriangleMesh
-    from hullplanner_app.core.stern import PRESETS
+    from hullplanner_app.core.base.geometry import TriangleMesh
+    from hullplanner_app.core.survey.stern import PRESETS
 
     _, closed = sterns
     tri = closed.vertices[closed.faces]
@@ -82,7 +82,7 @@ def test_a_forward_cut_alone_is_capped_in_its_plane(sterns):
 def test_a_model_in_many_pieces_some_open():
     """200 separate boxes (a model exported part by part), every fifth with a face
     missing: each is solid, and they share a handful of scenes, not 200."""
-    from hullplanner_app.core.geometry import TriangleMesh
+    from hullplanner_app.core.base.geometry import TriangleMesh
     from tests.core.planning_fixtures import box
 
     parts, centres = [], []

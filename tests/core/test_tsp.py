@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from hullplanner_app.cli import main
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.tsp import (christofides, minimum_weight_perfect_matching, solve_tsp, tour_length,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.planning.tsp import (christofides, minimum_weight_perfect_matching, solve_tsp, tour_length,
                                       two_opt_nearest_neighbour)
-from hullplanner_app.core.tsplib import read_tour, read_tsplib
+from hullplanner_app.core.planning.tsplib import read_tour, read_tsplib
 
 TSPLIB = Path(__file__).resolve().parents[2] / "benchmarks" / "tsplib"
 
@@ -260,8 +260,8 @@ def test_stall_limit_stops_early_and_initial_order_warm_starts():
 
 
 def test_tour_is_saved_in_and_read_back_from_a_project(tmp_path):
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.tsp import Tour
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.planning.tsp import Tour
 
     d = read_tsplib(TSPLIB / "ulysses22.tsp").distance_matrix()
     tour = solve_tsp(d, time_limit_s=30, max_iterations=200)
@@ -307,7 +307,7 @@ def test_fast_tsp_open_path_from_the_start():
 
 
 def test_integer_costs_keep_integers_and_scale_metres_within_half_a_unit():
-    from hullplanner_app.core.tsp import FAST_TSP_MAX_COST, integer_costs
+    from hullplanner_app.core.planning.tsp import FAST_TSP_MAX_COST, integer_costs
 
     ints = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
     costs, scale = integer_costs(ints)
@@ -344,7 +344,7 @@ def test_cli_tsp_own_search_and_a_fast_tsp_tour_in_a_project(capsys, tmp_path):
     assert code == 0, err
     fig = json.loads(out)
     assert fig["method"] == "ils" and 426 <= fig["length"] <= fig["christofides_length"] and fig["iterations"] > 0
-    from hullplanner_app.core.tsp import Tour
+    from hullplanner_app.core.planning.tsp import Tour
 
     d = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
     tour = solve_tsp(d, time_limit_s=0.05)

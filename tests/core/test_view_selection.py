@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy import sparse
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.roadmap import Roadmap, RoadmapSettings, build_roadmap
-from hullplanner_app.core.view_selection import (RULES, MissionCost, SightingModel, fit_alpha, select_views,
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
+from hullplanner_app.core.planning.view_selection import (RULES, MissionCost, SightingModel, fit_alpha, select_views,
                                                  sighting_variance)
-from hullplanner_app.core.views import SonarViewModel
+from hullplanner_app.core.planning.views import SonarViewModel
 from tests.core.planning_fixtures import exact_gp_variance, sphere
 
 
@@ -194,7 +194,7 @@ def test_bad_selection_input():
 
 
 def test_plan_views_takes_vertex_variance_and_a_budget():
-    from hullplanner_app.core.view_selection import plan_views
+    from hullplanner_app.core.planning.view_selection import plan_views
 
     mesh = sphere(1.0, (0, 0, -5), 6)
     vertex_variance = np.where(mesh.vertices[:, 0] > 0, 1.0, 0.1)  # the +x half is uncertain

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from hullplanner_app.core.errors import InputError
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.views import SonarViewModel, Viewpoint, visibility_matrix, visible_faces
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.planning.views import SonarViewModel, Viewpoint, visibility_matrix, visible_faces
 from tests.core.planning_fixtures import plate
 
 FORWARD = math.pi / 2  # heading along +y

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hullplanner_app.core import workflow
-from hullplanner_app.core.geometry import PointCloud, TriangleMesh
-from hullplanner_app.core.project import Project
+from hullplanner_app.core.document import workflow
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.document.project import Project
 
 
 def _states(project):

@@ -52,7 +52,7 @@ def import_dialog_takes_its_defaults(monkeypatch):
     dialog itself, it takes the defaults (what Enter does), so no modal dialog waits."""
     from PySide6 import QtWidgets
 
-    from hullplanner_app.ui.interchange import ImportDialog
+    from hullplanner_app.ui.widgets.interchange import ImportDialog
 
     def press_ok(self):
         self.accept()

@@ -89,7 +89,7 @@ def test_save_into_a_file_instead_of_a_folder_keeps_the_project_unsaved(qtbot, w
 
 
 def test_a_gp_with_fewer_points_than_k_shows_its_note(qtbot, window):
-    from hullplanner_app.core.geometry import PointCloud
+    from hullplanner_app.core.base.geometry import PointCloud
     from tests.bad_inputs import _points, _sphere
 
     project = window.project
@@ -106,7 +106,7 @@ def test_a_gp_with_fewer_points_than_k_shows_its_note(qtbot, window):
 
 
 def test_faces_no_view_can_see_are_named_in_the_plan_summary(qtbot, window, tmp_path):
-    from hullplanner_app.core.fileio import read_mesh
+    from hullplanner_app.core.io.fileio import read_mesh
     from tests.bad_inputs import _box_at_surface
 
     window.quiet = True
@@ -127,7 +127,7 @@ def test_faces_no_view_can_see_are_named_in_the_plan_summary(qtbot, window, tmp_
 
 
 def test_auto_clean_that_would_leave_no_point_records_nothing(qtbot, window, monkeypatch, shown):
-    from hullplanner_app.core.cleaning import CleanSettings
+    from hullplanner_app.core.cleaning.cleaning import CleanSettings
 
     open_and_wait(qtbot, window, SAMPLE)
     panel, project = window.cleaning_panel, window.project

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.cleaning import polygon_mask
-from hullplanner_app.core.survey import SPECKLE
-from hullplanner_app.ui.selection import view_projection
+from hullplanner_app.core.cleaning.cleaning import polygon_mask
+from hullplanner_app.core.survey.survey import SPECKLE
+from hullplanner_app.ui.view.selection import view_projection
 from tests.ui.conftest import SAMPLE, open_and_wait
 
 pytestmark = pytest.mark.gui
@@ -130,8 +130,8 @@ def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey
 def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
     from dataclasses import replace
 
-    from hullplanner_app.core.simulator import PRESET_PATTERNS, save_simulation, simulate
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, save_simulation, simulate
+    from hullplanner_app.core.survey.stern import build_stern
 
     # the bundled sample is too sparse to align: one clear sentence, nothing changes
     window.quiet = True
@@ -158,11 +158,11 @@ def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
 
 
 def test_invented_faces_are_drawn_apart_and_reported(qtbot, window, tmp_path):
-    from hullplanner_app.core.mesh_quality import mesh_quality
-    from hullplanner_app.core.mesh_quality import ORIGIN_CAP, ORIGIN_DATA
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.workflow import store_meshing
-    from hullplanner_app.ui.meshing_panel import FINAL, INVENTED
+    from hullplanner_app.core.base.mesh_quality import mesh_quality
+    from hullplanner_app.core.base.mesh_quality import ORIGIN_CAP, ORIGIN_DATA
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.document.workflow import store_meshing
+    from hullplanner_app.ui.panels.meshing_panel import FINAL, INVENTED
     from tests.core.planning_fixtures import sphere
 
     mesh = sphere(1.0, (0, 0, -3), 12)

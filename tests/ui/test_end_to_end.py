@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 from PySide6 import QtCore
 
-from hullplanner_app.core.cleaning import polygon_mask
-from hullplanner_app.core.mission import Mission
-from hullplanner_app.ui.selection import view_projection
+from hullplanner_app.core.cleaning.cleaning import polygon_mask
+from hullplanner_app.core.mission.mission import Mission
+from hullplanner_app.ui.view.selection import view_projection
 from tests.ui.conftest import SAMPLE, open_and_wait
 from tests.ui.test_cleaning_meshing import _draw_lasso
 
@@ -70,7 +70,7 @@ def _cli(*args) -> dict:
 
 
 def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, window, tmp_path, artefacts):
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.document.project import Project
     from hullplanner_app.ui.main_window import MainWindow
 
     window.quiet = True  # an error fails the test through last_error instead of a dialog nobody answers

@@ -7,7 +7,7 @@ import os
 import numpy as np
 from PySide6 import QtCore
 
-from hullplanner_app.core.bag_writer import BagLayout, write_survey_bag
+from hullplanner_app.core.survey.bag_writer import BagLayout, write_survey_bag
 
 
 def _bag(small_survey, path, frames=40, **layout):

@@ -10,9 +10,9 @@ import open3d as o3d
 import pytest
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.workflow import COMPONENT_PREFIX, FINAL_MESH
-from hullplanner_app.ui.interchange import ImportDialog
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.document.workflow import COMPONENT_PREFIX, FINAL_MESH
+from hullplanner_app.ui.widgets.interchange import ImportDialog
 from tests.ui.conftest import SAMPLE, open_and_wait
 
 pytestmark = pytest.mark.gui
@@ -140,7 +140,7 @@ def test_export_the_kept_cloud_as_laz_then_apply_and_undo_a_transformation(qtbot
         dialog.accept()
         return dialog.result()
 
-    monkeypatch.setattr("hullplanner_app.ui.interchange.TransformDialog.exec", answer)
+    monkeypatch.setattr("hullplanner_app.ui.widgets.interchange.TransformDialog.exec", answer)
     qtbot.keyClick(window, QtCore.Qt.Key_T, QtCore.Qt.ControlModifier)  # Edit > Apply Transformation
     assert len(project.history.edits) == edits + 1
     np.testing.assert_allclose(project.cloud.points, np.column_stack([1.0 - before[:, 1], before[:, 0], before[:, 2]]),

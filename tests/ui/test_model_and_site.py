@@ -20,7 +20,7 @@ pytestmark = pytest.mark.gui
 
 @pytest.fixture(scope="module")
 def sterns(tmp_path_factory):
-    from hullplanner_app.core.fileio import write_mesh
+    from hullplanner_app.core.io.fileio import write_mesh
     from tests.core.planning_fixtures import open_stern
 
     opened, closed = open_stern()
@@ -71,10 +71,10 @@ def test_an_opened_model_is_planned_on_without_meshing(qtbot, window, sterns, mo
 def test_plan_on_an_open_stern_with_levels_and_georeference_then_export_from_the_saved_project(
         qtbot, window, sterns, tmp_path):
     from hullplanner_app.cli import main
-    from hullplanner_app.core.export import read_qgc_wpl
-    from hullplanner_app.core.project import Project
-    from hullplanner_app.core.site import site_of
-    from hullplanner_app.core.solids import Solids
+    from hullplanner_app.core.mission.export import read_qgc_wpl
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.survey.site import site_of
+    from hullplanner_app.core.planning.solids import Solids
 
     path, opened, closed = sterns
     window.quiet = True

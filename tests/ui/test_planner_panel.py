@@ -11,9 +11,9 @@ import open3d as o3d
 import pytest
 from PySide6 import QtCore
 
-from hullplanner_app.core.cleaning import project_to_pixels
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.ui.selection import view_projection
+from hullplanner_app.core.cleaning.cleaning import project_to_pixels
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.ui.view.selection import view_projection
 
 pytestmark = pytest.mark.gui
 
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.gui
 @pytest.fixture(scope="module")
 def small_stern():
     """The Nantucket stern's true surface, simplified to about 3000 triangles."""
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.survey.stern import build_stern
 
     stern = build_stern("nantucket")
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
@@ -71,9 +71,9 @@ def _good_pick_pixel(window, mesh):
 
 
 def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path):
-    from hullplanner_app.core.export import read_qgc_plan
-    from hullplanner_app.core.mission import Mission
-    from hullplanner_app.core.project import Project
+    from hullplanner_app.core.mission.export import read_qgc_plan
+    from hullplanner_app.core.mission.mission import Mission
+    from hullplanner_app.core.document.project import Project
 
     window.quiet = True
     project = window.project

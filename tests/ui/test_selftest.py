@@ -70,7 +70,7 @@ def test_a_dialog_in_a_step_fails_the_test_with_its_text(qapp, monkeypatch):
     """A message box nobody can answer must not hang the self-test: it fails with the box's words."""
     from PySide6 import QtWidgets
 
-    from hullplanner_app.ui.cleaning_panel import CleaningPanel
+    from hullplanner_app.ui.panels.cleaning_panel import CleaningPanel
 
     def broken_auto_clean(panel):
         QtWidgets.QMessageBox(QtWidgets.QMessageBox.Critical, "HullPlanner", "The disk is full.",

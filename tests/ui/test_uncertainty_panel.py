@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from PySide6 import QtCore
 
-from hullplanner_app.core.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
 pytestmark = pytest.mark.gui
 
 
 @pytest.fixture(scope="module")
 def stern_inputs():
-    from hullplanner_app.core.mesh_quality import sample_surface, to_open3d
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.base.mesh_quality import sample_surface, to_open3d
+    from hullplanner_app.core.survey.stern import build_stern
 
     truth = build_stern("nantucket")
     small = to_open3d(truth).simplify_quadric_decimation(6000)
@@ -78,7 +78,7 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
 
 
 def test_newer_slider_value_cancels_the_older_job(qtbot, window, stern_inputs, monkeypatch):
-    from hullplanner_app.core import gpis
+    from hullplanner_app.core.uncertainty import gpis
 
     real = gpis._condition_rows
     slow_down = [True]
@@ -122,8 +122,8 @@ def test_compare_dialog_shows_with_and_without_normals(qtbot, window, stern_inpu
 def test_merge_checkbox_switches_between_merged_and_every_point(qtbot, window, stern_inputs):
     """A survey denser than the mesh: by default the status says how many observations
     the points were merged into; unticking the box recomputes on every point."""
-    from hullplanner_app.core.mesh_quality import sample_surface
-    from hullplanner_app.core.stern import build_stern
+    from hullplanner_app.core.base.mesh_quality import sample_surface
+    from hullplanner_app.core.survey.stern import build_stern
 
     mesh = stern_inputs[0]
     dense, _ = sample_surface(build_stern("nantucket"), 4 * len(mesh.vertices), seed=3)

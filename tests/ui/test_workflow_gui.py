@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from PySide6 import QtWidgets
 
-from hullplanner_app.core import workflow
-from hullplanner_app.core.geometry import TriangleMesh
-from hullplanner_app.core.survey import SPECKLE
+from hullplanner_app.core.document import workflow
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.survey.survey import SPECKLE
 from tests.ui.conftest import open_and_wait
 
 pytestmark = pytest.mark.gui

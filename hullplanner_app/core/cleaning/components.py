@@ -1,0 +1,466 @@
+"""Automatic first partition of a cleaned cloud into parts that mesh on their own.
+
+Poisson reconstruction of the whole stern at once loses the thin parts (rudder,
+propeller blades, shaft): their faces are closer than the octree cells, so they
+fuse or vanish (method.md, section 2). Connectivity alone cannot separate them
+either: the rudder hangs from the hull and the shaft leaves the skeg.
+
+What marks a thin part in a sonar survey is where the sonar looked from. The hull
+is seen from outside only and nothing behind its skin was ever looked through; a
+thin part is seen from both sides, or at least has water right behind it that
+the sonar looked through on its way to something else. So, with no assumption
+about the hull's shape or the axis directions:
+
+1. Voxels (a quarter of ``thin_m``) with normals by PCA over ``thin_m``; each
+   voxel splits into nodes by the side its points were seen from (``sensor``),
+   with normals oriented towards the sonar.
+2. A node is thin when, within ``thin_m`` and behind it, nodes face the other way
+   (the back face was seen), or when the voxels just behind it were crossed by
+   sonar rays (free water). Flags are smoothed by a vote of neighbours.
+3. The largest connected region of nodes that are not thin is the hull. What is
+   connected once the hull is taken away is a candidate part (a propeller hub,
+   not thin itself, joins its blades); candidates that are coplanar and close
+   are joined (the sonar sweeps a rudder in bands with gaps between them).
+4. Candidates big enough and mostly thin become parts, named by shape where the
+   shape says enough (``_shape_name``) and "part N" otherwise; fins along the
+   hull and small leftovers join the component of their nearest labelled node.
+
+Measured on simulated surveys (cleaned with ``cleaning.auto_clean``): hull,
+propeller and rudder each land >= 95 % in components dominated by them; the
+shaft's truth includes its boss, which meshes with the hull and is labelled
+hull. The operator corrects the result by hand; this is only a first guess.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hullplanner_app.core.cleaning.cleaning import voxel_clusters
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.document.project import DEFAULT_COMPONENTS, UNASSIGNED
+
+DEFAULT_NAMES = {i: name for i, (name, _) in enumerate(DEFAULT_COMPONENTS)}  # the project's default ids
+HULL, SHAFT, PROPELLER, RUDDER = (next(i for i, n in DEFAULT_NAMES.items() if n == name)
+                                  for name in ("hull", "shaft", "propeller", "rudder"))
+
+
+def _voxels(points: np.ndarray, voxel_m: float):
+    """Voxel index of every point, and voxel centroids and point counts."""
+    ijk = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    code = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    _, vox = np.unique(code, return_inverse=True)
+    vox = vox.ravel()
+    nv = int(vox.max()) + 1
+    count = np.bincount(vox, minlength=nv).astype(np.float64)
+    centre = np.stack([np.bincount(vox, points[:, a], nv) for a in range(3)], 1) / count[:, None]
+    return vox, centre, count
+
+
+def _local_shape(centre: np.ndarray, count: np.ndarray, radius_m: float, k: int):
+    """Per voxel, the count-weighted PCA of the voxels within ``radius_m``: eigenvalues
+    (ascending) and the unit normal (least-variance axis, sign arbitrary)."""
+    nv = len(centre)
+    k = int(min(k, nv))
+    dist, nb = cKDTree(centre).query(centre, k=k, distance_upper_bound=radius_m, workers=-1)
+    dist, nb = dist.reshape(nv, k), nb.reshape(nv, k)
+    ok = np.isfinite(dist)
+    nb = np.where(ok, nb, np.arange(nv)[:, None])
+    w = np.where(ok, count[nb], 0.0)
+    nbc = centre[nb]
+    mean = np.einsum("nk,nki->ni", w, nbc) / w.sum(1)[:, None]
+    q = nbc - mean[:, None, :]
+    cov = np.einsum("nk,nki,nkj->nij", w, q, q) / w.sum(1)[:, None, None]
+    vals, vecs = np.linalg.eigh(cov)
+    return np.maximum(vals, 0.0), vecs[:, :, 0]
+
+
+def _side_nodes(points: np.ndarray, sensor: np.ndarray, vox: np.ndarray, normal: np.ndarray, grazing_cos: float):
+    """Split each voxel by the side of its surface its points were seen from.
+
+    Returns the node of every point, and per node: voxel, oriented normal (towards
+    the sonar), centroid and point count. Points seen at grazing incidence
+    (``|cos| < grazing_cos``) cannot tell the side and join their voxel's majority.
+    """
+    look = sensor - points
+    look /= np.maximum(np.linalg.norm(look, axis=1), 1e-9)[:, None]
+    c = np.einsum("ij,ij->i", look, normal[vox])
+    nv = len(normal)
+    front = np.bincount(vox, weights=(c > grazing_cos).astype(float), minlength=nv)
+    back = np.bincount(vox, weights=(c < -grazing_cos).astype(float), minlength=nv)
+    majority_back = back > front
+    side = np.where(c > grazing_cos, 0, np.where(c < -grazing_cos, 1, majority_back[vox].astype(np.int64)))
+    keys, node = np.unique(vox * 2 + side, return_inverse=True)
+    node = node.ravel()
+    nn = len(keys)
+    ncount = np.bincount(node, minlength=nn).astype(np.float64)
+    ncentre = np.stack([np.bincount(node, points[:, a], nn) for a in range(3)], 1) / ncount[:, None]
+    nvox = keys // 2
+    nnormal = normal[nvox] * np.where(keys % 2 == 0, 1.0, -1.0)[:, None]
+    return node, nvox, nnormal, ncentre, ncount
+
+
+def _thin_nodes(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, thin_m: float, k: int,
+                opposite_cos: float, min_share: float, behind_tol_m: float) -> np.ndarray:
+    """Nodes with, within ``thin_m`` and not in front of them, enough points whose
+    surface faces the other way: a surface seen from both sides (a thin part)."""
+    nn = len(centre)
+    k = int(min(k, nn))
+    dist, nb = cKDTree(centre).query(centre, k=k, distance_upper_bound=thin_m, workers=-1)
+    dist, nb = dist.reshape(nn, k), nb.reshape(nn, k)
+    ok = np.isfinite(dist)
+    nb = np.where(ok, nb, np.arange(nn)[:, None])
+    facing = np.einsum("nkj,nj->nk", normal[nb], normal)
+    behind = np.einsum("nkj,nj->nk", centre[nb] - centre[:, None, :], normal)
+    w = np.where(ok, count[nb], 0.0)
+    opposite = (w * ((facing < -opposite_cos) & (behind < behind_tol_m))).sum(1)
+    same = (w * (facing > opposite_cos)).sum(1)
+    return opposite >= min_share * (opposite + same)
+
+
+def _free_space(points: np.ndarray, sensor: np.ndarray, cell_m: float, margin_m: float, reach_m: float,
+                max_rays: int, min_rays: int, seed: int = 0):
+    """Voxels the sonar looked through: the water.
+
+    Each ray from the sonar to a point crossed water up to just before the point
+    (``margin_m`` short of it, for range noise and navigation drift). Only the last
+    ``reach_m`` of each ray is marked: free space matters near surfaces. Returns a
+    function that tells, for query positions, whether they lie in marked water.
+    """
+    n = len(points)
+    rng = np.random.default_rng(seed)
+    sel = rng.choice(n, max_rays, replace=False) if n > max_rays else np.arange(n)
+    lo, hi = _robust_bounds(points)
+    lo, hi = lo - reach_m - cell_m, hi + cell_m
+    dims = np.ceil((hi - lo) / cell_m).astype(np.int64) + 1
+    while int(np.prod(dims)) > 40_000_000:  # a survey with far-flung points: coarser water grid
+        cell_m *= 1.5
+        dims = np.ceil((hi - lo) / cell_m).astype(np.int64) + 1
+    size = int(np.prod(dims))
+    end = ((points[sel] - lo) / cell_m).astype(np.float32)  # grid units
+    ray = end - ((sensor[sel] - lo) / cell_m).astype(np.float32)
+    length = np.linalg.norm(ray, axis=1)
+    unit = ray / np.maximum(length, 1e-6)[:, None]
+    codes = []
+    for back in np.arange(margin_m, reach_m, cell_m) / cell_m:  # one sample per cell along the ray
+        ok = np.flatnonzero(length > back)
+        ijk = np.floor(end[ok] - unit[ok] * np.float32(back)).astype(np.int64)
+        inside = np.all((ijk >= 0) & (ijk < dims), axis=1)
+        ijk = ijk[inside]
+        codes.append((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2])
+    hits = np.bincount(np.concatenate(codes) if codes else np.zeros(0, np.int64), minlength=size)
+    free = hits >= min_rays
+
+    def is_free(query: np.ndarray) -> np.ndarray:
+        ijk = np.floor((query - lo) / cell_m).astype(np.int64)
+        inside = np.all((ijk >= 0) & (ijk < dims), axis=1)
+        ijk = np.clip(ijk, 0, dims - 1)
+        return inside & free[(ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]]
+
+    return is_free
+
+
+def _smooth_flags(centre: np.ndarray, flag: np.ndarray, k: int) -> np.ndarray:
+    """Majority vote of each node's k nearest nodes (removes isolated flags)."""
+    k = int(min(k, len(centre)))
+    if k < 2:
+        return flag
+    _, nb = cKDTree(centre).query(centre, k=k, workers=-1)
+    return flag[nb.reshape(len(centre), k)].mean(axis=1) > 0.5
+
+
+def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) -> int | None:
+    """A default component id from a part's shape, or None when the shape says too little.
+
+    The part's extents along its principal axes (standard deviations s1 >= s2 >= s3)
+    and where it touches the hull decide, with no assumption about axis directions:
+    a propeller is a disc of blades (s2 close to s1) or a thick-set part held at
+    its middle (by the shaft, through the hub); a rudder is a plate (s3 much less
+    than s2, s2 not much less than s1) hanging from the hull by one end; a shaft a
+    rod (s2 and s3 much less than s1) held by one end. A thin part attached along
+    its length (a skeg, a keel bar) or a narrow strip gets no name.
+    """
+    if len(centre) < 10 or weight.sum() <= 0:
+        return None
+    w = weight / weight.sum()
+    mean = w @ centre
+    q = centre - mean
+    vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
+    s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
+    if s2 > 0.7 * s1:
+        return PROPELLER
+    if not touching.any():
+        return None
+    # where along its length the part touches the hull
+    along = q[touching] @ vecs[:, 2]
+    tw = w[touching] / w[touching].sum()
+    centre_along = float(tw @ along)
+    spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
+    if spread > 0.35 * s1:
+        return None  # attached along its length
+    if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
+        return PROPELLER
+    if abs(centre_along) > 0.8 * s1:
+        if s2 < 0.3 * s1 and s3 > 0.5 * s2:
+            return SHAFT
+        if s2 >= 0.3 * s1 and s3 < 0.5 * s2:
+            return RUDDER
+    return None
+
+
+def _robust_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The box holding the central 99 % of the points along each axis (stray points left out)."""
+    step = max(1, len(points) // 100_000)
+    lo, hi = np.percentile(points[::step], [0.5, 99.5], axis=0)
+    return lo, hi
+
+
+def robust_size(points: np.ndarray) -> float:
+    """Diagonal in metres of the box holding the central 99 % of the points along each axis."""
+    lo, hi = _robust_bounds(points)
+    return float(np.linalg.norm(hi - lo))
+
+
+def _working_voxels(points: np.ndarray, thin_m: float, min_points: float = 3.0):
+    """Voxels of a quarter of ``thin_m``, larger (up to half of it) on a sparse cloud
+    so that a typical voxel still holds a few points."""
+    voxel_m = thin_m / 4
+    voxels = _voxels(points, voxel_m)
+    typical = float(np.median(voxels[2]))
+    if typical < min_points:
+        voxel_m *= min(2.0, np.sqrt(min_points / typical))
+        voxels = _voxels(points, voxel_m)
+    return voxel_m, voxels
+
+
+def thin_flags(points: np.ndarray, sensor: np.ndarray, thin_m: float, voxel_m: float | None = None,
+               max_rays: int = 200_000, grazing_cos: float = 0.2, opposite_cos: float = 0.5, min_share: float = 0.15,
+               voxels=None):
+    """Which points belong to a thin part (seen from both sides, or with water right behind).
+
+    Returns the thin flag per point, and the nodes (point -> node index, node
+    centroids, oriented normals, point counts, thin flag per node).
+    """
+    if voxels is not None:
+        vox, centre, count = voxels
+    elif voxel_m is None:
+        voxel_m, (vox, centre, count) = _working_voxels(points, thin_m)
+    else:
+        vox, centre, count = _voxels(points, voxel_m)
+    _, normal = _local_shape(centre, count, thin_m, 48)
+    node, _, nnormal, ncentre, ncount = _side_nodes(points, sensor, vox, normal, grazing_cos)
+    # cue 1: the other face of the part was seen, close behind
+    thin = _thin_nodes(ncentre, nnormal, ncount, thin_m, 64, opposite_cos, min_share, 0.15 * thin_m)
+    # cue 2: the sonar looked through the water right behind the surface
+    is_free = _free_space(points, sensor, 0.3 * thin_m, 0.4 * thin_m, 6.0 * thin_m, max_rays, 2)
+    for depth in np.linspace(0.4, 1.0, 4) * thin_m:
+        todo = np.flatnonzero(~thin)
+        thin[todo] = is_free(ncentre[todo] - depth * nnormal[todo])
+    thin = _smooth_flags(ncentre, thin, 9)
+    return thin[node], (node, ncentre, nnormal, ncount, thin)
+
+
+def auto_partition(points: np.ndarray | PointCloud, sensor: np.ndarray | None = None, *, thin_m: float | None = None,
+                   voxel_m: float | None = None, link_m: float | None = None, min_part_points: int = 100,
+                   min_part_fraction: float = 0.002, max_rays: int = 200_000,
+                   name_parts: bool = True) -> tuple[np.ndarray, dict[int, str]]:
+    """Component id per point (int16, -1 unassigned) and the names of the ids used.
+
+    ``sensor`` (N, 3) is where the sonar was when each point was measured: it tells
+    the faces of a thin part apart and where the water was, and is required (a
+    ``PointCloud`` brings its own ``sensor`` attribute).
+    ``thin_m`` is the thickness below which a part counts as thin (default 3 % of
+    the cloud's size: 0.3 m on a Nantucket-size stern); ``voxel_m`` (default a
+    quarter of it) the working resolution; ``link_m`` (default twice the voxel) the
+    largest gap inside one component. Run it on a cleaned cloud: rays to ghosts
+    behind the hull would show water inside it. Ids follow the project's defaults
+    where the method can name a part (0 hull, 1 shaft, 2 propeller, 3 rudder);
+    other parts get ids from 4 up, largest first.
+    """
+    if isinstance(points, PointCloud):
+        sensor = points.attributes.get("sensor") if sensor is None else sensor
+        points = points.points
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(pts)
+    if sensor is None:
+        raise InputError("the cloud has no sonar positions (sensor attribute), so thin parts cannot be found "
+                         "automatically; label the components by hand")
+    sensor = np.asarray(sensor, dtype=np.float64).reshape(-1, 3)
+    if len(sensor) != n:
+        raise InputError(f"the sonar positions have {len(sensor)} rows but the cloud has {n} points")
+    labels = np.full(n, UNASSIGNED, np.int16)
+    if n == 0:
+        return labels, {}
+    if n < 50:
+        labels[:] = HULL
+        return labels, {HULL: DEFAULT_NAMES[HULL]}
+    thin_m = float(thin_m) if thin_m else max(0.03 * robust_size(pts), 1e-3)
+    if voxel_m:
+        voxel_m, voxels = float(voxel_m), _voxels(pts, float(voxel_m))
+    else:
+        voxel_m, voxels = _working_voxels(pts, thin_m)
+    link_m = float(link_m) if link_m else 2.0 * voxel_m
+    _, (node, centre, normal, count, thin) = thin_flags(pts, sensor, thin_m, voxel_m, max_rays, voxels=voxels)
+
+    node_label = _label_nodes(centre, normal, count, thin, thin_m, link_m,
+                              max(min_part_points, min_part_fraction * n), name_parts)
+    labels[:] = node_label[node].astype(np.int16)
+    names = _names_for(np.unique(labels))
+    return labels, names
+
+
+def _names_for(ids) -> dict[int, str]:
+    return {int(c): DEFAULT_NAMES.get(int(c), f"part {int(c) - 3}") for c in ids if c >= 0}
+
+
+def _plane(centre: np.ndarray, weight: np.ndarray):
+    """Weighted mean, unit normal (least-variance axis) and spread along it."""
+    w = weight / weight.sum()
+    mean = w @ centre
+    q = centre - mean
+    vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
+    return mean, vecs[:, 0], float(np.sqrt(max(vals[0], 0.0)))
+
+
+def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values)
+    cum = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cum, 0.5 * cum[-1])])
+
+
+def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, lab: np.ndarray,
+                    candidates: np.ndarray, bridge_m: float, min_alignment: float = 0.5) -> np.ndarray:
+    """Join clusters of thin nodes less than ``bridge_m`` apart that lie in one plane.
+
+    The sonar sweeps a plate such as a rudder in bands, with unsampled gaps between
+    them; the bands are one part when each lies in the plane of the other and its
+    surface normals mostly agree with that plane's (a propeller blade standing in
+    the rudder's plane faces another way). A cluster is tested against the plane
+    of the larger group it would join, so a propeller next to a rudder stays apart.
+    """
+    lab = lab.copy()
+    idx = np.flatnonzero(np.isin(lab, candidates))
+    if len(idx) < 2:
+        return lab
+    pairs = cKDTree(centre[idx]).query_pairs(bridge_m, output_type="ndarray")
+    la, lb = lab[idx[pairs[:, 0]]], lab[idx[pairs[:, 1]]]
+    cross = la != lb
+    links = np.unique(np.sort(np.column_stack([la[cross], lb[cross]]), axis=1), axis=0)
+    if len(links) == 0:
+        return lab
+    order = np.argsort(lab[idx], kind="stable")
+    sorted_lab = lab[idx][order]
+    bounds = np.searchsorted(sorted_lab, np.unique(links), side="left"), np.searchsorted(
+        sorted_lab, np.unique(links), side="right")
+    members = {int(c): idx[order[a:b]] for c, a, b in zip(np.unique(links), *bounds)}
+    weight = {c: float(count[m].sum()) for c, m in members.items()}
+    # the biggest clusters first: their planes are the best defined
+    links = links[np.argsort(-np.maximum([weight[int(a)] for a in links[:, 0]],
+                                         [weight[int(b)] for b in links[:, 1]]))]
+    group = {c: c for c in members}
+
+    def find(c: int) -> int:
+        while group[c] != c:
+            group[c] = group[group[c]]
+            c = group[c]
+        return c
+
+    changed = True
+    while changed:  # a group's plane gets better defined as bands join it: test again
+        changed = False
+        for a, b in links:
+            ga, gb = find(int(a)), find(int(b))
+            if ga == gb:
+                continue
+            big, small = (ga, gb) if weight[ga] >= weight[gb] else (gb, ga)
+            mb, ms = members[big], members[small]
+            mean, plane_normal, spread = _plane(centre[mb], count[mb])
+            off = (centre[ms] - mean) @ plane_normal
+            typical = _weighted_median(np.abs(off), count[ms])  # robust: a band may carry some hull
+            alignment = float(np.average(np.abs(normal[ms] @ plane_normal), weights=count[ms]))
+            if typical <= max(1.5 * spread, 0.15 * bridge_m) and alignment >= min_alignment:
+                members[big] = np.concatenate([mb, ms])
+                weight[big] += weight.pop(small)
+                del members[small]
+                group[small] = big
+                lab[ms] = big
+                changed = True
+    return lab
+
+
+def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts) -> np.ndarray:
+    m = len(centre)
+    node_label = np.full(m, UNASSIGNED, np.int64)
+    # the hull: the largest connected region of nodes that are not thin
+    thick = np.flatnonzero(~thin)
+    if len(thick):
+        lab, _ = voxel_clusters(centre[thick], link_m)
+        pts_per = np.bincount(lab, weights=count[thick])
+        node_label[thick[lab == int(np.argmax(pts_per))]] = HULL
+    hull = node_label == HULL
+    # parts: what is connected once the hull is taken away, thin or not (a hub joins its blades)
+    rest = np.flatnonzero(~hull)
+    parts: list[tuple[float, np.ndarray, np.ndarray]] = []
+    if len(rest):
+        lab, _ = voxel_clusters(centre[rest], link_m)
+        pts_per = np.bincount(lab, weights=count[rest])
+        thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
+        plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
+        lab = _merge_coplanar(centre[rest], normal[rest], count[rest], lab, plates, 1.5 * thin_m)
+        pts_per = np.bincount(lab, weights=count[rest])
+        thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
+        near_hull = np.zeros(len(rest), bool)
+        if hull.any():
+            d, _ = cKDTree(centre[hull]).query(centre[rest], k=1, distance_upper_bound=link_m, workers=-1)
+            near_hull = np.isfinite(d)
+        touch_per = np.bincount(lab, weights=count[rest] * near_hull)
+        for c in np.flatnonzero(pts_per >= min_points):
+            if thin_per[c] < 0.3 * pts_per[c]:
+                continue  # mostly not thin: a piece of hull cut off by a thin strip
+            if touch_per[c] > 0.5 * pts_per[c]:
+                continue  # a fin along the hull (a keel bar): meshes with the hull
+            parts.append((float(pts_per[c]), rest[lab == c], near_hull[lab == c]))
+    parts.sort(key=lambda item: -item[0])
+    next_id = 4
+    taken: set[int] = set()
+    for _, members, touching in parts:
+        cid = _shape_name(centre[members], count[members], touching) if name_parts else None
+        if cid is None or cid in taken:
+            cid = next_id
+            next_id += 1
+        taken.add(cid)
+        node_label[members] = cid
+    # leftovers join the component of their nearest labelled node
+    done = node_label >= 0
+    if done.any() and not done.all():
+        _, nearest = cKDTree(centre[done]).query(centre[~done], k=1, workers=-1)
+        node_label[~done] = node_label[done][nearest]
+    elif not done.any():
+        node_label[:] = HULL
+    return node_label
+
+
+def partition_agreement(truth: np.ndarray, labels: np.ndarray) -> dict:
+    """How well a partition matches the true parts (simulated clouds).
+
+    For each true part: the share of its points whose assigned component is
+    dominated by that true part (more of the component's points belong to it than
+    to any other). Returns {truth id: share} plus ``overall`` (share of all points
+    in components dominated by their own true part).
+    """
+    truth = np.asarray(truth).astype(np.int64)
+    labels = np.asarray(labels).astype(np.int64)
+    out: dict = {}
+    if len(truth) == 0:
+        return {"overall": None}
+    comps, comp_of = np.unique(labels, return_inverse=True)
+    ids, truth_of = np.unique(truth, return_inverse=True)
+    table = np.zeros((len(comps), len(ids)), np.int64)
+    np.add.at(table, (comp_of.ravel(), truth_of.ravel()), 1)
+    good = table.argmax(axis=1)[comp_of.ravel()] == truth_of.ravel()
+    for j, t in enumerate(ids):
+        out[int(t)] = float(good[truth_of.ravel() == j].mean())
+    out["overall"] = float(good.mean())
+    return out

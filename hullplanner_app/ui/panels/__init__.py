@@ -1,0 +1,1 @@
+"""One panel per workflow step, each on its job base (ui.jobs)."""

@@ -1,0 +1,370 @@
+"""The Cleaning panel: automatic filters and hand cropping; every operation is one undoable edit."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+from matplotlib.figure import Figure
+from PySide6 import QtCore, QtWidgets
+
+from hullplanner_app.core.cleaning import cleaning
+from hullplanner_app.core.base.errors import InputError
+
+
+def _spin(value, lo, hi, step=1.0, decimals=0, tip="", suffix=""):
+    box = QtWidgets.QDoubleSpinBox() if decimals else QtWidgets.QSpinBox()
+    if decimals:
+        box.setDecimals(decimals)
+    box.setRange(lo, hi)
+    box.setSingleStep(step)
+    box.setValue(value)
+    box.setToolTip(tip)
+    if suffix:
+        box.setSuffix(suffix)
+    return box
+
+
+class CleaningPanel(QtWidgets.QWidget):
+    """Filters change the project's keep layer through ``window.record``."""
+
+    def __init__(self, window):
+        super().__init__(window)
+        self.window = window
+        d = cleaning.CleanSettings()
+        layout = QtWidgets.QVBoxLayout(self)
+
+        # intensity threshold with the survey's histogram
+        group = QtWidgets.QGroupBox("Echo intensity")
+        g = QtWidgets.QVBoxLayout(group)
+        self.figure = Figure(figsize=(3, 1.4), dpi=90, tight_layout=True)
+        self.canvas = FigureCanvasQTAgg(self.figure)
+        self.canvas.setMinimumHeight(110)
+        self.axes = self.figure.add_subplot(111)
+        g.addWidget(self.canvas)
+        row = QtWidgets.QHBoxLayout()
+        self.threshold = _spin(d.min_intensity, 0, 255, tip="Points with a weaker echo than this are removed")
+        self.threshold.valueChanged.connect(self._draw_histogram)
+        apply_threshold = self.threshold_button = QtWidgets.QPushButton("Apply threshold")
+        apply_threshold.clicked.connect(self.apply_threshold)
+        row.addWidget(QtWidgets.QLabel("Minimum"))
+        row.addWidget(self.threshold)
+        row.addWidget(apply_threshold)
+        g.addLayout(row)
+        layout.addWidget(group)
+
+        # automatic filters
+        group = QtWidgets.QGroupBox("Filters")
+        form = QtWidgets.QGridLayout(group)
+        self.strong = _spin(d.strong_intensity, 1, 255, tip="An echo at least this strong counts as the first real return of a beam")
+        self.after = _spin(d.after_m, 0.01, 5.0, 0.05, 2, "Keep points up to this far beyond the first return", " m")
+        b = QtWidgets.QPushButton("Second returns")
+        b.setToolTip("Keep only the first strong return along each beam: removes multipath ghosts behind the hull")
+        b.clicked.connect(self.apply_second_return)
+        form.addWidget(QtWidgets.QLabel("Strong echo"), 0, 0)
+        form.addWidget(self.strong, 0, 1)
+        form.addWidget(self.after, 0, 2)
+        form.addWidget(b, 0, 3)
+        self.radius = _spin(d.radius_m, 0.01, 5.0, 0.01, 2, "Neighbourhood radius", " m")
+        self.neighbours = _spin(d.min_neighbours, 1, 200, tip="Points with fewer neighbours within the radius are removed")
+        b = QtWidgets.QPushButton("Isolated points")
+        b.setToolTip("Radius filter: removes speckle and stray returns that have few neighbours")
+        b.clicked.connect(self.apply_radius)
+        form.addWidget(QtWidgets.QLabel("Radius"), 1, 0)
+        form.addWidget(self.radius, 1, 1)
+        form.addWidget(self.neighbours, 1, 2)
+        form.addWidget(b, 1, 3)
+        self.k = _spin(d.statistical_k, 2, 200, tip="Neighbours compared")
+        self.std = _spin(d.std_ratio, 0.1, 10.0, 0.1, 1, "Points whose mean neighbour distance is this many standard deviations above average are removed")
+        b = QtWidgets.QPushButton("Outliers")
+        b.setToolTip("Statistical outlier filter")
+        b.clicked.connect(self.apply_statistical)
+        form.addWidget(QtWidgets.QLabel("Neighbours, σ"), 2, 0)
+        form.addWidget(self.k, 2, 1)
+        form.addWidget(self.std, 2, 2)
+        form.addWidget(b, 2, 3)
+        self.first_frame = _spin(0, 0, 10**7, tip="First survey frame to keep")
+        self.last_frame = _spin(0, 0, 10**7, tip="Last survey frame to keep")
+        b = QtWidgets.QPushButton("Keep frames")
+        b.setToolTip("Remove every point measured outside this frame range")
+        b.clicked.connect(self.apply_frames)
+        form.addWidget(QtWidgets.QLabel("Frames"), 3, 0)
+        form.addWidget(self.first_frame, 3, 1)
+        form.addWidget(self.last_frame, 3, 2)
+        form.addWidget(b, 3, 3)
+        self.auto_button = QtWidgets.QPushButton("Auto clean")
+        self.auto_button.setToolTip("Threshold, second returns, isolated points and outliers with the settings above, "
+                                    "one edit each")
+        self.auto_button.clicked.connect(self.apply_auto)
+        form.addWidget(self.auto_button, 4, 0, 1, 4)
+        layout.addWidget(group)
+
+        # hand cropping
+        group = QtWidgets.QGroupBox("Hand crop")
+        g = QtWidgets.QGridLayout(group)
+        self.lasso_button = QtWidgets.QPushButton("Lasso (L)")
+        self.lasso_button.setCheckable(True)
+        self.lasso_button.setToolTip("Draw round points on the screen with the left mouse button; Esc leaves the lasso")
+        self.box_button = QtWidgets.QPushButton("Box (B)")
+        self.box_button.setCheckable(True)
+        self.box_button.setToolTip("Show a box to drag round points; then Keep inside or Remove inside")
+        self.box_button.toggled.connect(self._toggle_box)
+        self.keep_inside = QtWidgets.QRadioButton("Keep inside")
+        self.remove_inside = QtWidgets.QRadioButton("Remove inside")
+        self.remove_inside.setChecked(True)
+        apply_box = QtWidgets.QPushButton("Apply box")
+        apply_box.clicked.connect(self.apply_box)
+        reset = QtWidgets.QPushButton("Reset (keep all)")
+        reset.setToolTip("Bring back every point (undoable)")
+        reset.clicked.connect(self.reset)
+        g.addWidget(self.lasso_button, 0, 0)
+        g.addWidget(self.box_button, 0, 1)
+        g.addWidget(apply_box, 0, 2)
+        g.addWidget(self.keep_inside, 1, 0)
+        g.addWidget(self.remove_inside, 1, 1)
+        g.addWidget(reset, 1, 2)
+        layout.addWidget(group)
+
+        # navigation drift
+        group = QtWidgets.QGroupBox("Navigation")
+        g = QtWidgets.QHBoxLayout(group)
+        self.align_button = QtWidgets.QPushButton("Align passes (Ctrl+Shift+A)")
+        self.align_button.setShortcut("Ctrl+Shift+A")
+        self.align_button.setToolTip("Correct navigation drift: move each stretch of the track so that the passes "
+                                     "that saw the same plating agree (uses the kept points; clean first)")
+        self.align_button.clicked.connect(self.align_passes)
+        g.addWidget(self.align_button)
+        layout.addWidget(group)
+        self._align_job = None
+
+        self.summary = QtWidgets.QLabel()
+        self.summary.setWordWrap(True)
+        layout.addWidget(self.summary)
+        layout.addStretch(1)
+
+        window.bind_lasso(self, self.lasso_button,
+                          lambda inside, polygon: self._crop(inside, "lasso", {"polygon_px": polygon.round(1).tolist()}))
+
+    # -- state ----------------------------------------------------------------
+    @property
+    def project(self):
+        return self.window.project
+
+    def refresh(self) -> None:
+        """Show the project's kept / removed counts and noise scores; redraw the histogram."""
+        cloud = self.project.cloud
+        if cloud is None:
+            self.summary.setText("No points loaded.")
+            self.axes.clear()
+            self.canvas.draw_idle()
+            return
+        keep = self.project.layers["keep"]
+        n, kept = len(cloud), int(keep.sum())
+        text = f"<b>{kept:,}</b> kept, <b>{n - kept:,}</b> removed of {n:,} points"
+        truth = cloud.attributes.get("truth")
+        if truth is not None:
+            s = cleaning.noise_scores(truth, keep)
+            pct = lambda v: "–" if v is None else f"{100 * v:.1f} %"  # noqa: E731
+            text += (f"<br>Noise removal (truth): precision {pct(s['noise_precision'])}, "
+                     f"recall {pct(s['noise_recall'])}; surface points lost {pct(s['surface_lost'])}")
+        self.summary.setText(text)
+        frames = cloud.attributes.get("frame")
+        if frames is not None and len(frames):
+            top = int(frames.max())
+            if self.last_frame.maximum() != top:
+                self.first_frame.setRange(0, top)
+                self.last_frame.setRange(0, top)
+                self.last_frame.setValue(top)
+        self._draw_histogram()
+
+    def _draw_histogram(self, *_):
+        cloud = self.project.cloud
+        self.axes.clear()
+        if cloud is not None and "intensity" in cloud.attributes:
+            counts, edges = cleaning.intensity_histogram(cloud.attributes["intensity"][self.project.layers["keep"]])
+            self.axes.bar(edges[:-1], counts, width=np.diff(edges), align="edge", color="#4a7ab0")
+            if np.any(counts > 0):  # a log axis needs something to show
+                self.axes.set_yscale("log")
+            self.axes.axvline(self.threshold.value(), color="#d04020")
+            self.axes.set_xlim(0, 255)
+            self.axes.tick_params(labelsize=7)
+        self.canvas.draw_idle()
+
+    def _need_cloud(self) -> bool:
+        if self.project.cloud is None:
+            self.window.show_error("Open a survey or a point cloud first.")
+            return False
+        return True
+
+    def _record(self, new_keep: np.ndarray, kind: str, label: str, params: dict) -> None:
+        try:  # an edit that would leave no point is a slip (a box beside the cloud): refuse it
+            cleaning.check_keeps_points(self.project.layers["keep"], new_keep, label.split(":")[0],
+                                        self.project.cloud.points)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        removed = int(self.project.layers["keep"].sum() - new_keep.sum())
+        self.window.record("keep", new_keep, kind, label.format(removed=f"{removed:,}"), params)
+
+    def _on_kept(self, mask_over_kept: np.ndarray) -> np.ndarray:
+        keep = self.project.layers["keep"].copy()
+        keep[np.flatnonzero(keep)[~mask_over_kept]] = False
+        return keep
+
+    # -- operations -----------------------------------------------------------
+    def apply_threshold(self) -> None:
+        if not self._need_cloud():
+            return
+        cloud = self.project.cloud
+        if "intensity" not in cloud.attributes:
+            self.window.show_error("This cloud has no echo intensities, so it cannot be thresholded.")
+            return
+        t = self.threshold.value()
+        new = self.project.layers["keep"] & cleaning.threshold_mask(cloud.attributes["intensity"], t)
+        self._record(new, "threshold", f"Threshold {t}: removed {{removed}} points", {"min_intensity": t})
+
+    def _guarded(self, compute, kind, label, params) -> None:
+        if not self._need_cloud():
+            return
+        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
+        try:
+            new = compute()
+        except InputError as exc:
+            QtWidgets.QApplication.restoreOverrideCursor()
+            self.window.show_error(str(exc))
+            return
+        QtWidgets.QApplication.restoreOverrideCursor()
+        self._record(new, kind, label, params)
+
+    def apply_second_return(self) -> None:
+        p = {"strong_intensity": self.strong.value(), "after_m": self.after.value()}
+        d = cleaning.CleanSettings()
+        self._guarded(lambda: self.project.layers["keep"] & cleaning.second_return_mask(
+            self.project.cloud, keep=self.project.layers["keep"], strong_intensity=p["strong_intensity"],
+            before_m=d.before_m, after_m=p["after_m"]), "second-return", "Second returns: removed {removed} points", p)
+
+    def apply_radius(self) -> None:
+        p = {"radius_m": self.radius.value(), "min_neighbours": self.neighbours.value()}
+        self._guarded(lambda: self._on_kept(cleaning.radius_outlier_mask(
+            self.project.cloud.points[self.project.layers["keep"]], p["radius_m"], p["min_neighbours"])),
+            "radius", "Isolated points: removed {removed} points", p)
+
+    def apply_statistical(self) -> None:
+        p = {"k": self.k.value(), "std_ratio": self.std.value()}
+        self._guarded(lambda: self._on_kept(cleaning.statistical_outlier_mask(
+            self.project.cloud.points[self.project.layers["keep"]], p["k"], p["std_ratio"])),
+            "statistical", "Outliers: removed {removed} points", p)
+
+    def apply_frames(self) -> None:
+        p = {"first": self.first_frame.value(), "last": self.last_frame.value()}
+        self._guarded(lambda: self.project.layers["keep"] & cleaning.frame_range_mask(
+            self.project.cloud, p["first"], p["last"]), "frames", "Frames {first}-{last}: removed {{removed}} points".format(**p), p)
+
+    def apply_auto(self) -> None:
+        if not self._need_cloud():
+            return
+        settings = self.settings()
+        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
+        try:
+            steps = cleaning.auto_clean(self.project.cloud, settings, keep=self.project.layers["keep"])
+            before = self.project.layers["keep"]
+            for step in steps:  # none is recorded when one of them would leave no point
+                cleaning.check_keeps_points(before, step.keep, step.label.split(":")[0])
+                before = step.keep
+        except InputError as exc:
+            QtWidgets.QApplication.restoreOverrideCursor()
+            self.window.show_error(str(exc))
+            return
+        QtWidgets.QApplication.restoreOverrideCursor()
+        for step in steps:
+            self.window.record("keep", step.keep, step.name, step.label, step.params)
+
+    def align_passes(self) -> None:
+        """Estimate the drift correction in a thread (scipy releases the GIL), with progress and Cancel."""
+        import concurrent.futures
+        import threading
+
+        from hullplanner_app.core.survey.navigation import drift_corrected_points
+
+        if not self._need_cloud() or self._align_job is not None:
+            return
+        cancel = threading.Event()
+        progress = QtWidgets.QProgressDialog("Aligning the survey's passes…", "Cancel", 0, 100, self.window)
+        progress.setWindowTitle("HullPlanner")
+        progress.setMinimumDuration(300)
+        progress.canceled.connect(cancel.set)
+        done = {"fraction": 0.0}
+        pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-align")
+        future = pool.submit(drift_corrected_points, self.project.cloud, self.project.layers["keep"].copy(),
+                             progress=lambda f: done.__setitem__("fraction", f), cancel=cancel.is_set)
+        pool.shutdown(wait=False)
+        project = self.project
+        self._align_job = future
+
+        def poll() -> None:
+            if not future.done():
+                progress.setValue(int(100 * done["fraction"]))
+                QtCore.QTimer.singleShot(50, poll)
+                return
+            self._align_job = None
+            progress.reset()
+            progress.deleteLater()
+            from hullplanner_app.core.base.errors import Cancelled
+            from hullplanner_app.core.survey.navigation import ALIGN_LABEL
+
+            try:
+                moved, figures = future.result()
+            except Cancelled:
+                self.window.statusBar().showMessage("Alignment cancelled; nothing changed.", 4000)
+                return
+            except InputError as exc:
+                self.window.show_error(str(exc))
+                return
+            if project is not self.project:  # another project was opened meanwhile
+                return
+            label = f"{ALIGN_LABEL}: moved points by up to {figures.get('max_shift_m', 0.0) * 100:.1f} cm"
+            if figures.get("pair_rms_before_m") is not None:
+                label += (f", pass mismatch {figures['pair_rms_before_m'] * 100:.1f} -> "
+                          f"{figures['pair_rms_after_m'] * 100:.1f} cm")
+            self.window.record("points", moved, "align", label, figures)
+
+        QtCore.QTimer.singleShot(50, poll)
+
+    def settings(self) -> cleaning.CleanSettings:
+        from dataclasses import replace
+
+        return replace(cleaning.CleanSettings(), min_intensity=self.threshold.value(),
+                       strong_intensity=self.strong.value(), after_m=self.after.value(), radius_m=self.radius.value(),
+                       min_neighbours=self.neighbours.value(), statistical_k=self.k.value(),
+                       std_ratio=self.std.value())
+
+    def reset(self) -> None:
+        if self._need_cloud():
+            n = len(self.project.cloud)
+            self.window.record("keep", np.ones(n, bool), "reset", "Reset: kept every point", {})
+
+    # -- hand tools -----------------------------------------------------------
+    def _crop(self, inside: np.ndarray, kind: str, params: dict) -> None:
+        keep = self.project.layers["keep"]
+        if self.keep_inside.isChecked():
+            new, verb = keep & inside, "kept inside"
+        else:
+            new, verb = keep & ~inside, "removed inside"
+        params = dict(params, mode="keep-inside" if self.keep_inside.isChecked() else "remove-inside")
+        self._record(new, kind, f"{kind.capitalize()} ({verb}): removed {{removed}} points", params)
+
+    def _toggle_box(self, on: bool) -> None:
+        box = self.window.box
+        if on and self.project.cloud is not None:
+            pts = self.project.cloud.points[self.project.layers["keep"]]
+            if len(pts):
+                lo, hi = np.percentile(pts, [5, 95], axis=0)
+                box.show(lo, hi)
+        else:
+            box.hide()
+
+    def apply_box(self) -> None:
+        box = self.window.box
+        if not box.active:
+            self.window.show_error("Show the box first (Box button), drag it round the points, then apply it.")
+            return
+        self._crop(box.inside(self.project.cloud.points), "box", {"lo": box.bounds[0].tolist(), "hi": box.bounds[1].tolist()})

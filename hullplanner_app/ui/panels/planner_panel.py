@@ -1,0 +1,1003 @@
+"""The Planner panel: plan the inspection on the final mesh, edit the waypoints, export the mission.
+
+Planning (roadmap, view selection, collision-free tour) runs core/planning/planner.py
+``plan_job`` in a worker process (OMPL and open3d hold the GIL), with progress
+and Cancel, as the Meshing panel does. The result is stored in
+``project.results["plan"]``: meta {"settings", "figures", "mission",
+"unchecked_legs"} and arrays {"candidate_views", "seen_indptr", "seen_indices",
+"inspectable"}; it is saved with the project. Waypoint edits (delete, add by
+picking on the mesh, re-solve the tour) replace the meta's mission as one
+undoable edit each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in
+the window's Edit menu undo and redo them. Until the tour is re-solved, an edit
+leaves straight legs nobody checked against the hull; the panel says so and
+will not export such a mission.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pyvista as pv
+from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+from matplotlib.figure import Figure
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.planning.plan_edit import RESULT_NAME, coverage_pct
+from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.document.workflow import PLAN, inputs_for, record_export, store_plan
+from hullplanner_app.ui.workers import job_controls
+
+# what the rules need and what a planner calls them
+RULE_LABELS = {
+    "uncertainty": "Uncertainty (most expected variance reduction)",
+    "cost-aware": "Cost-aware (reduction per second of mission)",
+    "coverage": "Coverage (most unseen area)",
+    "random": "Random (a baseline)",
+}
+NEEDS_VARIANCE = ("uncertainty", "cost-aware")
+STOPS = (("views", "Number of views"), ("budget", "Mission time budget"), ("gain", "Minimum gain"))
+EXPORT_FORMATS = (("hauv", "HAUV mission (.json)", ".json"), ("qgc-plan", "QGroundControl plan (.plan)", ".plan"),
+                  ("qgc-wpl", "QGC WPL 110 waypoints (.waypoints)", ".waypoints"), ("csv", "CSV table (.csv)", ".csv"),
+                  ("html", "Mission report (.html)", ".html"))
+LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: stations", "plan: sectors", "plan: labels",
+          "plan: faces seen")
+TABLE_COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Leg (m)", "Arrival (s)")
+HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
+NO_SEAFLOOR = -10000.0  # the seafloor box's "none"
+
+
+def _dspin(value, lo, hi, step, decimals, suffix, tip, special=None) -> QtWidgets.QDoubleSpinBox:
+    box = QtWidgets.QDoubleSpinBox()
+    box.setRange(lo, hi)
+    box.setDecimals(decimals)
+    box.setSingleStep(step)
+    box.setValue(value)
+    box.setSuffix(suffix)
+    box.setToolTip(tip)
+    if special:
+        box.setSpecialValueText(special)
+    return box
+
+
+def _ispin(value, lo, hi, tip, suffix="") -> QtWidgets.QSpinBox:
+    box = QtWidgets.QSpinBox()
+    box.setRange(lo, hi)
+    box.setValue(value)
+    box.setSuffix(suffix)
+    box.setToolTip(tip)
+    return box
+
+
+class PlannerPanel(QtWidgets.QWidget):
+    """Parameters, Plan / Cancel, the waypoint table with edits, the summary, the plots, Export."""
+
+    def __init__(self, window):
+        super().__init__(window)
+        from hullplanner_app.core.planning.planner import PlanSettings
+
+        self.window = window
+        self.job = None
+        self._job_kind = ""
+        self._picking = False
+        self._press_xy = None
+        d = PlanSettings(n_views=20)  # the published defaults (a stop must be given)
+        layout = QtWidgets.QVBoxLayout(self)
+
+        # -- parameters ---------------------------------------------------------
+        group = QtWidgets.QGroupBox("Plan")
+        outer = QtWidgets.QVBoxLayout(group)
+        form = QtWidgets.QFormLayout()
+        outer.addLayout(form)
+        self.rule = QtWidgets.QComboBox()
+        for key, label in RULE_LABELS.items():
+            self.rule.addItem(label, key)
+        self.rule.setToolTip("How the next view is chosen: the uncertainty rules go where the surface estimate is "
+                             "least certain (they need the Uncertainty step); coverage goes where nothing has been "
+                             "seen yet; random is the baseline to compare against")
+        form.addRow("Rule", self.rule)
+        self.alpha = _dspin(d.alpha, 0.01, 10.0, 0.05, 2, "", "Uncertainty rule: a face seen v times keeps "
+                            "exp(-v/alpha) of its value; small alpha: one look is enough, large: look again")
+        self.fit_alpha = QtWidgets.QCheckBox("Fit to the GP")
+        self.fit_alpha.setToolTip("Fit alpha against the GP's exact reductions on this mesh, as published "
+                                  "(slow: many GP runs; needs the kept survey points)")
+        self.fit_alpha.toggled.connect(lambda on: self.alpha.setEnabled(not on))
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.alpha)
+        row.addWidget(self.fit_alpha)
+        self.alpha_label = QtWidgets.QLabel("Alpha")
+        form.addRow(self.alpha_label, row)
+        self.rule.currentIndexChanged.connect(self._rule_changed)
+        self.variance_note = QtWidgets.QLabel("")
+        self.variance_note.setWordWrap(True)
+        self.variance_note.setStyleSheet("color: #b07000")
+        self.stop = QtWidgets.QComboBox()
+        for key, label in STOPS:
+            self.stop.addItem(label, key)
+        self.stop.setToolTip("When to stop adding views: after a number of them, before the mission would take "
+                             "longer than a budget, or when the next view would add less than a fraction of the "
+                             "first view's gain")
+        self.n_views = _ispin(20, 1, 5000, "Stations to visit")
+        self.budget = _dspin(600.0, 10.0, 100000.0, 30.0, 0, " s",
+                             "Longest mission: scan time at every station plus the transit at the set speed")
+        self.min_gain = _dspin(0.01, 0.0001, 1.0, 0.005, 4, "",
+                               "Stop when a view would add less than this fraction of what the first view added")
+        self.stop_value = QtWidgets.QStackedWidget()
+        for box in (self.n_views, self.budget, self.min_gain):
+            self.stop_value.addWidget(box)
+        self.stop.currentIndexChanged.connect(self.stop_value.setCurrentIndex)
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.stop)
+        row.addWidget(self.stop_value)
+        form.addRow("Stop", row)
+        self.redundancy = _ispin(d.redundancy, 1, 20, "Candidate views are sampled until every part of the hull is "
+                                 "seen by this many of them, so the rule has alternatives to choose from",
+                                 " views/face")
+        form.addRow("Redundancy", self.redundancy)
+        self.clearance = _dspin(d.clearance_m, 0.1, 10.0, 0.1, 2, " m",
+                                "Closest the vehicle may come to the hull, at stations and on every leg")
+        form.addRow("Clearance", self.clearance)
+        self.surface_z = _dspin(d.surface_z_m, -1000.0, 1000.0, 0.5, 2, " m",
+                                "Height of the water surface in the model's frame (z up): no station lies above it "
+                                "(less half a metre), depths are measured from it, and the hull frame's origin lies "
+                                "this far below it. Saved with the project.")
+        form.addRow("Water surface z", self.surface_z)
+        self.seafloor_z = _dspin(NO_SEAFLOOR, NO_SEAFLOOR, 1000.0, 0.5, 2, " m",
+                                 "Height of the seafloor in the model's frame, if the vehicle must keep above one "
+                                 "(plus half a metre); 'none' for open water below the hull. Saved with the project.",
+                                 special="none")
+        form.addRow("Seafloor z", self.seafloor_z)
+        for box in (self.surface_z, self.seafloor_z):
+            box.setKeyboardTracking(False)  # kept when typed in full (Enter, leaving the box) or stepped
+            box.valueChanged.connect(lambda *_: self._store_site())
+        self.min_range = _dspin(d.min_range_m, 0.0, 50.0, 0.25, 2, " m", "Nearest range at which the sonar images "
+                                "the hull well")
+        self.max_range = _dspin(d.max_range_m, 0.5, 100.0, 0.25, 2, " m", "Farthest range at which the sonar images "
+                                "the hull well")
+        row = QtWidgets.QHBoxLayout()
+        row.addWidget(self.min_range)
+        row.addWidget(QtWidgets.QLabel("to"))
+        row.addWidget(self.max_range)
+        form.addRow("Range window", row)
+        self.scan = _dspin(d.scan_s, 0.0, 600.0, 1.0, 1, " s", "Hover time at each station while the sonar sweeps "
+                           "its pitch range (no data are taken while moving)")
+        form.addRow("Scan time", self.scan)
+        self.speed = _dspin(d.speed_m_s, 0.01, 5.0, 0.05, 2, " m/s", "Transit speed between stations")
+        form.addRow("Speed", self.speed)
+        self.seed = _ispin(d.seed, 0, 2**31 - 1, "Seed of the random sampling: the same seed gives the same plan")
+        form.addRow("Seed", self.seed)
+        self._restore_vehicle()
+        outer.addWidget(self.variance_note)
+        layout.addWidget(group)
+
+        self.plan_button, self.cancel_button, self.progress, self.status = job_controls(
+            layout, "Plan (Ctrl+P)", "Sample candidate views, choose stations by the rule and plan a collision-free "
+            "tour over them (runs in the background)", self.run, self.cancel)
+        # a window-wide shortcut: it works whichever panel is in front (run() brings this one forward)
+        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+P"), window)
+        shortcut.activated.connect(self.run)
+
+        row = QtWidgets.QHBoxLayout()
+        self.show_candidates = QtWidgets.QCheckBox("Candidate views")
+        self.show_candidates.setChecked(True)
+        self.show_candidates.setToolTip("Every feasible view the rule could choose from, drawn faint")
+        self.show_seen = QtWidgets.QCheckBox("Faces seen")
+        self.show_seen.setToolTip("Colour the hull the chosen stations see (the selected rows only, when any)")
+        for box in (self.show_candidates, self.show_seen):
+            box.toggled.connect(lambda *_: self.draw())
+            row.addWidget(box)
+        layout.addLayout(row)
+
+        # -- waypoints ----------------------------------------------------------
+        group = QtWidgets.QGroupBox("Waypoints")
+        g = QtWidgets.QVBoxLayout(group)
+        self.table = QtWidgets.QTableWidget(0, len(TABLE_COLUMNS))
+        self.table.setHorizontalHeaderLabels(TABLE_COLUMNS)
+        self.table.verticalHeader().setVisible(False)
+        self.table.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
+        self.table.setSelectionBehavior(QtWidgets.QAbstractItemView.SelectRows)
+        self.table.setMinimumHeight(240)
+        self.table.setToolTip("Stations in visiting order: leg is the transit to the next station (around the hull "
+                              "where the straight line is blocked), arrival the time from the mission start")
+        self.table.itemSelectionChanged.connect(lambda: self.draw() if self.show_seen.isChecked() else None)
+        g.addWidget(self.table)
+        delete = QtGui.QShortcut(QtGui.QKeySequence(QtGui.QKeySequence.StandardKey.Delete), self.table)
+        delete.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
+        delete.activated.connect(self.delete_selected)
+        row = QtWidgets.QHBoxLayout()
+        self.delete_button = QtWidgets.QPushButton("Delete")
+        self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight until "
+                                      "you re-solve the tour")
+        self.delete_button.clicked.connect(self.delete_selected)
+        self.add_button = QtWidgets.QPushButton("Add by picking")
+        self.add_button.setCheckable(True)
+        self.add_button.setToolTip("Click the hull in the 3-D view: a station is placed the clearance plus 1 m out "
+                                   "along the surface normal, looking at the point (Esc to stop)")
+        self.add_button.toggled.connect(self.set_picking)
+        self.resolve_button = QtWidgets.QPushButton("Re-solve tour")
+        self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now")
+        self.resolve_button.clicked.connect(self.resolve)
+        for b in (self.delete_button, self.add_button, self.resolve_button):
+            row.addWidget(b)
+        g.addLayout(row)
+        layout.addWidget(group)
+
+        # -- summary and plots ---------------------------------------------------
+        self.summary = QtWidgets.QLabel("")
+        self.summary.setWordWrap(True)
+        self.summary.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        layout.addWidget(self.summary)
+        self.figure = Figure(figsize=(3.4, 3.2), dpi=90, tight_layout=True)
+        self.canvas = FigureCanvasQTAgg(self.figure)
+        self.canvas.setMinimumHeight(260)
+        self.canvas.setToolTip("Evaluation: expected reduction and coverage against mission time, every rule")
+        layout.addWidget(self.canvas)
+
+        # -- export ----------------------------------------------------------------
+        group = QtWidgets.QGroupBox("Export")
+        form = QtWidgets.QFormLayout(group)
+        self.export_format = QtWidgets.QComboBox()
+        for key, label, _ in EXPORT_FORMATS:
+            self.export_format.addItem(label, key)
+        self.export_format.setToolTip("HAUV: HullPlanner's mission file; QGroundControl plan / WPL for ArduSub "
+                                      "(need the origin); CSV for anything else; the report to hand on")
+        form.addRow("Format", self.export_format)
+        self.origin_lat = QtWidgets.QLineEdit()
+        self.origin_lat.setPlaceholderText("e.g. 42.3601 (not set)")
+        self.origin_lon = QtWidgets.QLineEdit()
+        self.origin_lon.setPlaceholderText("e.g. -71.0500 (not set)")
+        self.origin_depth = QtWidgets.QLineEdit()
+        self.origin_depth.setReadOnly(True)
+        self.ship_heading = QtWidgets.QLineEdit()
+        self.ship_heading.setPlaceholderText("true bearing of the bow, degrees")
+        for edit, label, tip in (
+                (self.origin_lat, "Origin latitude", "WGS84 latitude of the hull frame's origin, degrees; saved with "
+                                                     "the project and used by every export"),
+                (self.origin_lon, "Origin longitude", "WGS84 longitude of the hull frame's origin, degrees"),
+                (self.origin_depth, "Origin depth", "Depth of the hull frame's origin below the surface: the water "
+                                                    "surface level set above (one fact, so it cannot disagree)"),
+                (self.ship_heading, "Ship heading", "True bearing of the ship's bow (the hull's +y axis), degrees "
+                                                    "clockwise from north")):
+            edit.setToolTip(tip)
+            form.addRow(label, edit)
+        for edit in (self.origin_lat, self.origin_lon, self.ship_heading):
+            edit.editingFinished.connect(self._store_site)
+        self.site_label = QtWidgets.QLabel("")
+        self.site_label.setWordWrap(True)
+        self.site_label.setToolTip("Where the job is: kept with the project, so every export uses it")
+        form.addRow(self.site_label)
+        self._site_loaded = None  # (project, Site) last shown in or taken from the fields
+        self.export_button = QtWidgets.QPushButton("Export…")
+        self.export_button.setToolTip("Write the mission in the chosen format")
+        self.export_button.clicked.connect(self.export_dialog)
+        form.addRow(self.export_button)
+        layout.addWidget(group)
+        layout.addStretch(1)
+        for combo in self.findChildren(QtWidgets.QComboBox):  # long labels must not widen the dock
+            combo.setSizeAdjustPolicy(QtWidgets.QComboBox.AdjustToMinimumContentsLengthWithIcon)
+            combo.setMinimumContentsLength(12)
+        self._rule_changed()
+        self.refresh()
+
+    @property
+    def project(self):
+        return self.window.project
+
+    @property
+    def running(self) -> bool:
+        return self.job is not None and self.job.running
+
+    # -- inputs ------------------------------------------------------------------
+    def _mesh(self):
+        return self.project.meshes.get(FINAL)
+
+    def _variance(self):
+        """The Uncertainty step's variance per vertex of the final mesh, or None."""
+        mesh = self._mesh()
+        arrays = self.project.results.get("uncertainty", {}).get("arrays", {})
+        variance = arrays.get("variance")
+        if mesh is None or variance is None or len(variance) != len(mesh.vertices):
+            return None
+        return np.asarray(variance, np.float64)
+
+    # -- the site: water levels and georeference, kept with the project ------------------
+    def seafloor_value(self) -> float | None:
+        value = self.seafloor_z.value()
+        return None if value <= NO_SEAFLOOR else value
+
+    def site_from_fields(self):
+        """The Site (core/survey/site.py) the fields describe; InputError naming the bad field."""
+        from hullplanner_app.core.survey.site import Site
+
+        texts = [e.text().strip() for e in (self.origin_lat, self.origin_lon, self.ship_heading)]
+        values: list = []
+        for text, name in zip(texts, ("origin latitude", "origin longitude", "ship heading")):
+            try:
+                values.append(float(text) if text else None)
+            except ValueError:
+                raise InputError(f"the {name} must be a number, not {text!r}") from None
+        lat, lon, heading = values
+        if (lat is None) != (lon is None):
+            raise InputError("the origin latitude and longitude are both needed to place the mission on the Earth")
+        if lat is not None and heading is None:
+            raise InputError("the ship heading is needed to place the mission on the Earth")
+        return Site(self.surface_z.value(), self.seafloor_value(), lat, lon, (heading or 0.0) % 360.0)
+
+    def _store_site(self) -> bool:
+        """The fields into the project (core/site.store_site); False, with the reason
+        shown under the fields, when they do not describe a site."""
+        from hullplanner_app.core.survey.site import store_site
+
+        if getattr(self, "_loading_site", False):
+            return True
+        try:
+            site = self.site_from_fields()
+        except InputError as exc:
+            self.site_label.setText(f"<span style='color:#c04000'>{html.escape(str(exc))}</span>")
+            return False
+        self._site_loaded = (self.project, site)
+        self._show_site(site)
+        if store_site(self.project, site):
+            self.window.project_edited()
+        return True
+
+    def _show_site(self, site) -> None:
+        self.origin_depth.setText(f"{site.surface_z_m:g} m (the water surface level)")
+        self.site_label.setText(html.escape(site.describe()[:1].upper() + site.describe()[1:]) + ".")
+
+    def _load_site(self) -> None:
+        """Fill the fields from the project's site when it changed (another project, an undo, the CLI)."""
+        from hullplanner_app.core.survey.site import site_of
+
+        try:
+            site = site_of(self.project)
+        except InputError:
+            return
+        if self._site_loaded is not None and self._site_loaded[0] is self.project and self._site_loaded[1] == site:
+            return
+        self._loading_site = True
+        try:
+            self.surface_z.setValue(site.surface_z_m)
+            self.seafloor_z.setValue(NO_SEAFLOOR if site.seafloor_z_m is None else site.seafloor_z_m)
+            for edit, value in ((self.origin_lat, site.lat_deg), (self.origin_lon, site.lon_deg),
+                                (self.ship_heading, site.ship_heading_deg if site.georeferenced else None)):
+                edit.setText("" if value is None else f"{value:.8g}")
+        finally:
+            self._loading_site = False
+        self._site_loaded = (self.project, site)
+        self._show_site(site)
+
+    def settings_dict(self) -> dict:
+        """The PlanSettings the controls describe (as a dictionary)."""
+        from hullplanner_app.core.planning.planner import PlanSettings, noise_floor
+
+        stop = self.stop.currentData()
+        return PlanSettings(rule=self.rule.currentData(), surface_z_m=self.surface_z.value(),
+                            seafloor_z_m=self.seafloor_value(),
+                            n_views=self.n_views.value() if stop == "views" else None,
+                            budget_s=self.budget.value() if stop == "budget" else None,
+                            min_gain_fraction=self.min_gain.value() if stop == "gain" else None,
+                            redundancy=self.redundancy.value(), clearance_m=self.clearance.value(),
+                            min_range_m=self.min_range.value(), max_range_m=self.max_range.value(),
+                            heading_span_deg=self._heading_span_deg,
+                            scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value(),
+                            alpha=self.alpha.value(), variance_floor=noise_floor(self.project),
+                            fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
+
+    def _rule_changed(self, *_args) -> None:
+        """Alpha belongs to the uncertainty rule only."""
+        on = self.rule.currentData() == "uncertainty"
+        for widget in (self.alpha_label, self.alpha, self.fit_alpha):
+            widget.setVisible(on)
+
+    def _vehicle_fields(self) -> dict:
+        return {"redundancy": self.redundancy, "clearance_m": self.clearance, "min_range_m": self.min_range,
+                "max_range_m": self.max_range, "scan_s": self.scan, "speed_m_s": self.speed}
+
+    def _restore_vehicle(self) -> None:
+        """The vehicle and sonar values last planned with are the defaults of the next run."""
+        from hullplanner_app.ui.widgets.settings import setting
+
+        for key, widget in self._vehicle_fields().items():
+            widget.setValue(setting(f"planner/{key}", widget.value(), type(widget.value())))
+
+    def _remember_vehicle(self) -> None:
+        from hullplanner_app.ui.widgets.settings import app_settings
+
+        settings = app_settings()
+        for key, widget in self._vehicle_fields().items():
+            settings.setValue(f"planner/{key}", widget.value())
+
+    def set_rule(self, rule: str) -> None:
+        self.rule.setCurrentIndex(self.rule.findData(rule))
+
+    def set_stop(self, kind: str, value) -> None:
+        self.stop.setCurrentIndex([k for k, _ in STOPS].index(kind))
+        {"views": self.n_views, "budget": self.budget, "gain": self.min_gain}[kind].setValue(value)
+
+    def _update_rules(self) -> None:
+        from hullplanner_app.core.document.workflow import NO_SURVEY_SENTENCE
+
+        has_variance = self._variance() is not None
+        no_survey = self._mesh() is not None and self.project.cloud is None and not has_variance
+        why = NO_SURVEY_SENTENCE if no_survey else "Needs the Uncertainty step's variance on this mesh."
+        model = self.rule.model()
+        for i in range(self.rule.count()):
+            needs = self.rule.itemData(i) in NEEDS_VARIANCE
+            model.item(i).setEnabled(has_variance or not needs)
+            model.item(i).setToolTip(why if needs and not has_variance else "")
+        if not has_variance and self.rule.currentData() in NEEDS_VARIANCE:
+            self.set_rule("coverage")
+        if self._mesh() is None:
+            self.variance_note.setText("Mesh the survey, or open a hull model (File > Open or a drop): the plan is "
+                                       "made on the model.")
+        elif no_survey:
+            self.variance_note.setText(NO_SURVEY_SENTENCE)
+        elif not has_variance:
+            self.variance_note.setText("No uncertainty for this mesh yet, so only the coverage and random rules "
+                                       "are available; run the Uncertainty step for the others.")
+        else:
+            self.variance_note.setText("")
+        self.variance_note.setVisible(bool(self.variance_note.text()))
+
+    # -- planning -----------------------------------------------------------------
+    def _start(self, kind: str, func, *args, **kwargs) -> None:
+        from hullplanner_app.ui.workers import ProcessJob
+
+        self._job_kind = kind
+        self.job = ProcessJob(func, *args, parent=self, **kwargs)
+        self.job.progress.connect(self._on_progress)
+        self.job.finished.connect(self._on_finished)
+        self.job.failed.connect(self._on_failed)
+        self.job.cancelled.connect(self._on_cancelled)
+        for b in (self.plan_button, self.resolve_button, self.delete_button, self.add_button):
+            b.setEnabled(False)  # no edit while the worker plans on the stations as they were
+        self.set_picking(False)
+        self.cancel_button.setEnabled(True)
+        self.progress.setValue(0)
+        self.status.setText("Starting the planning worker…")
+        self.job.start()
+
+    def run(self) -> None:
+        """Plan on the final mesh with the settings shown (in a worker process)."""
+        from hullplanner_app.core.planning.planner import gp_inputs, plan_job
+
+        if self.running:
+            return
+        mesh = self._mesh()
+        if mesh is None:
+            self.window.show_error("Mesh the survey, or open a hull model: the plan is made on the model.")
+            return
+        if not self._store_site():
+            self.window.show_error(self.site_label.text().split(">", 1)[-1].rsplit("<", 1)[0])
+            return
+        try:
+            settings = self.settings_dict()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        variance = self._variance() if settings["rule"] in NEEDS_VARIANCE else None
+        self._remember_vehicle()
+        self._settings = settings
+        self._inputs = inputs_for(self.project, PLAN)  # what this plan is made from, for the stale check
+        dock = getattr(self.window, "docks", {}).get("planner")
+        if dock is not None:
+            dock.raise_()
+        cloud = self.project.kept_cloud()
+        gp_points = gp_inputs(mesh, cloud.points) if cloud is not None and len(cloud) else None
+        if settings["fit_alpha"] and gp_points is None:
+            self.window.show_error("Fitting alpha needs the survey's kept points; open the survey or clear Fit.")
+            return
+        # the GP's points as the CLI's plan on the project takes them: the cost-aware rule's sighting model
+        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points,
+                    origin=mesh.face_attributes.get("origin"))
+
+    def resolve(self) -> None:
+        """Solve the tour again over the stations as edited (in a worker process)."""
+        from hullplanner_app.core.planning.plan_edit import resolve_job, tour_arguments
+
+        if self.running:
+            return
+        meta, mesh = self._meta(), self._mesh()
+        if meta is None or mesh is None:
+            self.window.show_error("Plan a mission first.")
+            return
+        try:
+            kwargs = tour_arguments(mesh, meta["settings"])
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._start("resolve", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs)
+
+    def cancel(self) -> None:
+        if self.job is not None:
+            self.job.cancel()
+
+    def _done(self, message: str) -> None:
+        self.plan_button.setEnabled(True)
+        self.cancel_button.setEnabled(False)
+        self.refresh()  # the edit buttons follow the plan again
+        self.status.setText(message)
+
+    def _on_progress(self, fraction: float, message: str) -> None:
+        self.progress.setValue(int(100 * fraction))
+        self.status.setText(message)
+
+    def _on_finished(self, result) -> None:
+        self.progress.setValue(100)
+        if self._job_kind == "plan":
+            mission, figures, arrays = result
+            store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
+            self._done(f"Planned {figures['views']} stations by the {figures['rule']} rule: "
+                       f"{figures['path_length_m']:.1f} m, {figures['mission_time_s']:.0f} s.")
+            self.window.project_edited()
+            self.window.refresh_view()
+        else:
+            meta = dict(self._meta())
+            meta["mission"], meta["unchecked_legs"] = result, []
+            self._record(meta, "Re-solved the tour")
+            self._done("Tour re-solved: every leg is collision-free.")
+
+    def _on_failed(self, sentence: str) -> None:
+        self.progress.setValue(0)
+        what = "Planning" if self._job_kind == "plan" else "Re-solving the tour"
+        self._done(f"{what} failed; the plan is unchanged.")
+        self.window.show_error(sentence)
+
+    def _on_cancelled(self) -> None:
+        self.progress.setValue(0)
+        what = "Planning" if self._job_kind == "plan" else "Re-solving the tour"
+        self._done(f"{what} cancelled; the plan is unchanged.")
+
+    # -- the plan and its edits -------------------------------------------------------
+    def _meta(self) -> dict | None:
+        result = self.project.results.get(RESULT_NAME)
+        if not result or "mission" not in result.get("meta", {}):
+            return None
+        return result["meta"]
+
+    def mission(self):
+        """The plan's mission (core.mission.Mission), or None before a plan."""
+        from hullplanner_app.core.mission.mission import Mission
+
+        meta = self._meta()
+        return None if meta is None else Mission.from_dict(meta["mission"])
+
+    def _record(self, meta: dict, label: str) -> None:
+        edit = self.project.replace_result_meta(RESULT_NAME, meta, "plan", label)
+        if edit is None:
+            self.window.statusBar().showMessage(f"{label}: nothing changed.", 4000)
+            return
+        self.window.statusBar().showMessage(label, 5000)
+        self.window._after_edit()
+
+    def _edited(self, mission, pairs: set, label: str) -> None:
+        meta = dict(self._meta())
+        meta["mission"] = mission.to_dict()
+        meta["unchecked_legs"] = sorted([list(p) for p in pairs])
+        self._record(meta, label)
+
+    def _unchecked(self, mission, new_legs) -> set:
+        """Unchecked legs as (view, view) pairs, which stay true through later
+        edits: this edit's new straight legs, and the earlier ones still flown."""
+        views = [s.view for s in mission.stations]
+        n = len(views)
+        flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
+        old = {tuple(p) for p in (self._meta() or {}).get("unchecked_legs", [])}
+        return {(views[k], views[(k + 1) % n]) for k in new_legs} | (old & flown)
+
+    def delete_selected(self) -> None:
+        from hullplanner_app.core.planning.plan_edit import delete_station
+
+        if self.running:
+            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+            return
+        mission = self.mission()
+        rows = sorted({i.row() for i in self.table.selectedIndexes()}, reverse=True)
+        if mission is None or not rows:
+            self.window.statusBar().showMessage("Select the stations to delete in the table.", 4000)
+            return
+        pairs = {tuple(p) for p in self._meta().get("unchecked_legs", [])}
+        try:
+            for row in rows:  # from the last, so the earlier indices stay valid
+                mission, legs = delete_station(mission, row)
+                views = [s.view for s in mission.stations]
+                n = len(views)
+                flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
+                pairs = {(views[k], views[(k + 1) % n]) for k in legs} | (pairs & flown)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        names = ", ".join(str(r + 1) for r in sorted(rows))
+        self._edited(mission, pairs, f"Deleted station{'s' if len(rows) > 1 else ''} {names}")
+        self.table.clearSelection()
+
+    def add_station_at(self, point_m, normal) -> None:
+        """A new station looking at the hull point ``point_m`` whose face normal is ``normal``."""
+        from hullplanner_app.core.planning.plan_edit import add_station, station_from_pick
+
+        mission = self.mission()
+        if mission is None:
+            self.window.show_error("Plan a mission first.")
+            return
+        try:
+            position, heading = station_from_pick(point_m, normal, float(self._meta()["settings"]["clearance_m"]))
+            mission, index, unchecked = add_station(mission, position, heading)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._edited(mission, self._unchecked(mission, unchecked), f"Added station {index + 1}")
+        self.table.selectRow(index)
+
+    # -- picking ---------------------------------------------------------------------
+    def set_picking(self, on: bool) -> None:
+        widget = self.window.viewport.plotter
+        if on == self._picking:
+            return
+        if on and (self._meta() is None or not self.window.viewport.has_layer(FINAL)):
+            self.window.show_error("Plan a mission and show the final mesh to pick stations on it.")
+            self.add_button.setChecked(False)
+            return
+        self._picking = on
+        if on:
+            widget.installEventFilter(self)
+            widget.setCursor(QtCore.Qt.CrossCursor)
+            self.window.statusBar().showMessage("Click the hull where a new station should look; Esc to stop.", 6000)
+        else:
+            widget.removeEventFilter(self)
+            widget.unsetCursor()
+        self.add_button.blockSignals(True)
+        self.add_button.setChecked(on)
+        self.add_button.blockSignals(False)
+
+    def eventFilter(self, obj, event) -> bool:
+        t = event.type()
+        if t == QtCore.QEvent.MouseButtonPress and event.button() == QtCore.Qt.LeftButton:
+            self._press_xy = event.position()
+            return True
+        if t == QtCore.QEvent.MouseButtonRelease and event.button() == QtCore.Qt.LeftButton and self._press_xy:
+            start, self._press_xy = self._press_xy, None
+            p = event.position()
+            if abs(p.x() - start.x()) + abs(p.y() - start.y()) <= 4:  # a click, not a drag
+                self.pick(p.x(), p.y())
+            return True
+        if t == QtCore.QEvent.KeyPress and event.key() == QtCore.Qt.Key_Escape:
+            self.set_picking(False)
+            return True
+        return False
+
+    def pick(self, x_px: float, y_px: float) -> bool:
+        """Add a station looking at the final mesh under widget pixel (x, y), y down."""
+        import vtk
+
+        viewport = self.window.viewport
+        actor, mesh = viewport.actors.get(FINAL), self._mesh()
+        if actor is None or mesh is None:
+            return False
+        plotter = viewport.plotter
+        ratio = plotter.devicePixelRatioF()
+        picker = vtk.vtkCellPicker()
+        picker.SetTolerance(0.0005)
+        picker.PickFromListOn()
+        picker.AddPickList(actor)
+        if not picker.Pick(x_px * ratio, (plotter.height() - y_px) * ratio, 0, plotter.renderer):
+            self.window.statusBar().showMessage("No hull under the cursor; click on the mesh.", 4000)
+            return False
+        face = picker.GetCellId()
+        if not 0 <= face < mesh.n_triangles:
+            return False
+        point, normal = np.array(picker.GetPickPosition()), mesh.face_normals()[face]
+        if np.dot(normal, np.array(plotter.camera_position[0]) - point) < 0:
+            normal = -normal  # a face wound inward: the station goes on the side the operator looks at
+        self.add_station_at(point, normal)
+        return True
+
+    # -- display -----------------------------------------------------------------------
+    def _follow_sonar(self) -> None:
+        """A project whose survey was imported plans with the sonar that flew (its
+        range window and fan width) until the operator changes the range."""
+        from hullplanner_app.core.planning.planner import PlanSettings, survey_sonar_defaults
+
+        if getattr(self, "_sonar_of", None) is self.project:
+            return
+        self._sonar_of = self.project
+        sonar = survey_sonar_defaults(self.project)
+        self._heading_span_deg = sonar.get("heading_span_deg", PlanSettings.heading_span_deg)
+        if sonar:
+            self.max_range.setValue(sonar["max_range_m"])
+            self.min_range.setValue(sonar["min_range_m"])
+
+    def refresh(self) -> None:
+        """Follow the project: the sonar that flew, rules on offer, the site, the table, the summary, the plots."""
+        self._follow_sonar()
+        self._update_rules()
+        self._load_site()
+        meta = self._meta()
+        mission = None
+        if meta is not None:
+            try:
+                mission = self.mission()
+            except InputError as exc:
+                self.summary.setText(f"The stored plan cannot be read: {exc}")
+        self._fill_table(mission)
+        if mission is not None:
+            self.summary.setText(self._summary_html(meta, mission))
+        elif meta is None:
+            self.summary.setText("No plan yet.")
+        for b in (self.delete_button, self.add_button):
+            b.setEnabled(mission is not None and not self.running)
+        self.export_button.setEnabled(mission is not None)
+        self.resolve_button.setEnabled(mission is not None and not self.running)
+        self._draw_plots()
+
+    def _fill_table(self, mission) -> None:
+        """Stations with their depth below the water surface and their heading as an
+        operator reads it: compass (degrees true) when the project is georeferenced,
+        else clockwise from the bow; the column header says which."""
+        from hullplanner_app.core.survey.site import bow_heading_deg, site_of
+
+        stations = [] if mission is None else mission.stations
+        legs = {} if mission is None else {leg.from_station: leg for leg in mission.legs}
+        selected = {i.row() for i in self.table.selectedIndexes()}
+        try:
+            site = site_of(self.project)
+        except InputError:
+            from hullplanner_app.core.survey.site import Site
+
+            site = Site()
+        origin = site.origin()
+        self.table.horizontalHeaderItem(4).setText(TABLE_COLUMNS[4] if origin is not None else HEADING_FROM_BOW)
+        headings = np.array([s.heading_rad for s in stations])
+        shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
+        self.table.blockSignals(True)
+        self.table.setRowCount(len(stations))
+        for r, s in enumerate(stations):
+            leg = legs.get(s.index)
+            values = (f"{r + 1}", f"{s.position_m[0]:.2f}", f"{s.position_m[1]:.2f}",
+                      f"{site.depth_m(s.position_m[2]):.2f}", f"{shown[r] % 360:.1f}",
+                      "" if leg is None else f"{leg.length_m:.2f}", f"{s.arrival_s:.1f}")
+            for c, text in enumerate(values):
+                item = QtWidgets.QTableWidgetItem(text)
+                item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
+                self.table.setItem(r, c, item)
+        self.table.resizeColumnsToContents()
+        self.table.clearSelection()
+        for r in selected:
+            if r < len(stations):
+                self.table.selectRow(r)
+        self.table.blockSignals(False)
+
+    def figures(self) -> dict:
+        """Views, path length, mission time, coverage and expected reduction of the plan as it stands."""
+        meta, mission = self._meta(), self.mission()
+        if mission is None:
+            return {}
+        planned = meta.get("figures", {})
+        arrays = self.project.results[RESULT_NAME].get("arrays", {})
+        mesh = self._mesh()
+        coverage = planned.get("coverage_pct")
+        added = sum(1 for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1)
+        if "seen_indptr" in arrays and mesh is not None and len(arrays["inspectable"]) == mesh.n_triangles:
+            coverage = round(coverage_pct(arrays["seen_indptr"], arrays["seen_indices"], arrays["inspectable"],
+                                          mesh.face_areas(), [s.view for s in mission.stations]), 2)
+        return {"views": len(mission.stations), "path_length_m": round(mission.path_length_m, 2),
+                "mission_time_s": round(mission.mission_time_s, 1), "coverage_pct": coverage,
+                "expected_reduction_pct": planned.get("expected_reduction_pct"), "added_by_hand": added,
+                "edited": bool(mission.provenance.get("edited")), "unchecked": bool(meta.get("unchecked_legs")),
+                "rule": planned.get("rule", meta.get("settings", {}).get("rule"))}
+
+    def _summary_html(self, meta, mission) -> str:
+        f = self.figures()
+        lines = [f"<b>{f['views']}</b> stations ({f['rule']} rule), path <b>{f['path_length_m']:.1f} m</b>, "
+                 f"mission <b>{f['mission_time_s']:.0f} s</b> ({f['mission_time_s'] / 60:.1f} min)"]
+        if f["coverage_pct"] is not None:
+            extra = f" (not counting {f['added_by_hand']} added by hand)" if f["added_by_hand"] else ""
+            lines.append(f"Coverage of the inspectable hull: <b>{f['coverage_pct']:.1f} %</b>{extra}")
+        if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
+            note = " (as planned, before the edits)" if f["edited"] else ""
+            lines.append(f"Expected uncertainty reduction: <b>{f['expected_reduction_pct']:.1f} %</b>{note}")
+        fit = meta.get("figures", {}).get("alpha_fit")
+        if fit:
+            lines.append(f"Alpha fitted to the GP: <b>{fit['alpha']:.3g}</b> (r² {fit.get('r2', float('nan')):.2f}"
+                         f"{', at the bound of the search' if fit.get('at_bound') else ''})")
+        unseeable = meta.get("figures", {}).get("unseeable") or {}
+        if unseeable.get("faces"):
+            from hullplanner_app.core.planning.roadmap import unseeable_sentence
+
+            sentence = unseeable_sentence(unseeable)
+            lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span>")
+        if f["unchecked"]:
+            lines.append("<span style='color:#c04000'>Edited: some legs are straight lines nobody checked against "
+                         "the hull. Re-solve the tour before exporting.</span>")
+        return "<br>".join(lines)
+
+    def _evaluation_rows(self) -> list[dict]:
+        meta = self.project.results.get("evaluation", {}).get("meta", {})
+        rows = meta.get("rows") or []
+        return [r for r in rows if isinstance(r, dict) and "rule" in r and "mission_time_s" in r]
+
+    def _draw_plots(self) -> None:
+        """Reduction and coverage against mission time, mean over seeds, every rule
+        (core/planning/evaluation.py rows, stored in project.results["evaluation"]["meta"]["rows"])."""
+        rows = self._evaluation_rows()
+        self.canvas.setVisible(bool(rows))
+        self.figure.clear()
+        if not rows:
+            self.canvas.draw_idle()
+            return
+        axes = self.figure.subplots(2, 1, sharex=True)
+        grid = np.linspace(0.0, max(float(r["mission_time_s"]) for r in rows), 100)
+        for ax, key, label in ((axes[0], "reduction_pct", "reduction (%)"), (axes[1], "coverage_pct", "coverage (%)")):
+            for rule in dict.fromkeys(r["rule"] for r in rows):
+                curves = []
+                for seed in dict.fromkeys(r.get("seed", 0) for r in rows if r["rule"] == rule):
+                    mine = sorted((r for r in rows if r["rule"] == rule and r.get("seed", 0) == seed),
+                                  key=lambda r: float(r["mission_time_s"]))
+                    t = np.array([float(r["mission_time_s"]) for r in mine])
+                    v = np.array([float(r.get(key) or 0.0) for r in mine])
+                    curves.append(np.interp(grid, t, v))
+                ax.plot(grid, np.mean(curves, axis=0), label=rule)
+            ax.set_ylabel(label, fontsize=8)
+            ax.grid(True, alpha=0.3)
+            ax.tick_params(labelsize=7)
+        axes[1].set_xlabel("mission time (s)", fontsize=8)
+        axes[0].legend(fontsize=7, loc="lower right")
+        self.canvas.draw_idle()
+
+    def draw(self) -> None:
+        """Draw the plan in the 3-D view: candidates faint, stations as numbered
+        sonar sectors along their heading, the tour with its detours, faces seen."""
+        viewport = self.window.viewport
+        try:
+            mission = self.mission()
+        except InputError:
+            mission = None
+        had = any(viewport.has_layer(name) for name in LAYERS)
+        for name in LAYERS:
+            viewport.remove(name)
+        if mission is None:
+            if had:
+                viewport.plotter.render()
+            return
+        plotter = viewport.plotter
+        arrays = self.project.results[RESULT_NAME].get("arrays", {})
+        cand = arrays.get("candidate_views")
+        if self.show_candidates.isChecked() and cand is not None and len(cand):
+            viewport.add_actor("plan: candidates", plotter.add_mesh(
+                pv.PolyData(np.asarray(cand)[:, :3]), color="#a9bcd0", opacity=0.5, point_size=5,
+                render_points_as_spheres=True, reset_camera=False, pickable=False))
+        path = [np.asarray(leg.waypoints_m) for leg in mission.legs]
+        if path:
+            points = np.vstack(path)
+            cells, start = [], 0
+            for leg in path:
+                cells += [len(leg)] + list(range(start, start + len(leg)))
+                start += len(leg)
+            tour = pv.PolyData(points, lines=np.array(cells))
+            viewport.add_actor("plan: tour", plotter.add_mesh(tour, color="#ffd23f", line_width=3, reset_camera=False,
+                                                                 pickable=False))
+            inner = np.vstack([leg[1:-1] for leg in path if len(leg) > 2] or [np.zeros((0, 3))])
+            if len(inner):
+                viewport.add_actor("plan: detours", plotter.add_mesh(
+                    pv.PolyData(inner), color="#ff8c42", point_size=7, render_points_as_spheres=True,
+                    reset_camera=False, pickable=False))
+        xyz = np.array([s.position_m for s in mission.stations])
+        heading = np.array([s.heading_rad for s in mission.stations])
+        viewport.add_actor("plan: stations", plotter.add_mesh(
+            pv.PolyData(xyz), color="#ff5a5f", point_size=11, render_points_as_spheres=True, reset_camera=False,
+            pickable=False))
+        sonar = mission.vehicle.sonar
+        viewport.add_actor("plan: sectors", plotter.add_mesh(
+            sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
+            color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
+        viewport.add_actor("plan: labels", plotter.add_point_labels(
+            xyz, [str(i + 1) for i in range(len(xyz))], font_size=14, text_color="white", shape_color="#28323f",
+            shape_opacity=0.7, point_size=1, always_visible=True, reset_camera=False, pickable=False))
+        if self.show_seen.isChecked():
+            self._draw_seen(mission, arrays)
+        plotter.render()
+
+    def _draw_seen(self, mission, arrays) -> None:
+        from hullplanner_app.ui.view.viewport import mesh_to_polydata
+
+        mesh, indptr = self._mesh(), arrays.get("seen_indptr")
+        if mesh is None or indptr is None:
+            return
+        rows = {i.row() for i in self.table.selectedIndexes()}
+        views = [s.view for k, s in enumerate(mission.stations) if not rows or k in rows]
+        seen = np.zeros(mesh.n_triangles, bool)
+        for v in views:
+            if 0 <= v < len(indptr) - 1:
+                seen[np.asarray(arrays["seen_indices"])[indptr[v]:indptr[v + 1]]] = True
+        if not seen.any():
+            return
+        poly = mesh_to_polydata(mesh).extract_cells(np.flatnonzero(seen))
+        actor = self.window.viewport.plotter.add_mesh(poly, color="#7ddc1f", opacity=0.8, reset_camera=False,
+                                                      pickable=False)
+        actor.GetMapper().SetResolveCoincidentTopologyToPolygonOffset()
+        actor.GetMapper().SetRelativeCoincidentTopologyPolygonOffsetParameters(-2, -2)
+        self.window.viewport.add_actor("plan: faces seen", actor)
+
+    # -- export ---------------------------------------------------------------------------
+    def origin(self):
+        """The geodetic origin the fields describe (None when latitude and longitude are
+        empty); its depth is the water surface level."""
+        return self.site_from_fields().origin()
+
+    def export_dialog(self) -> None:
+        fmt = self.export_format.currentData()
+        suffix = next(s for k, _, s in EXPORT_FORMATS if k == fmt)
+        start = str(Path(self.project.path).parent if self.project.path else Path.home()) + \
+            f"/{self.project.name}-mission{suffix}"
+        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Export Mission", start,
+                                                        f"{self.export_format.currentText()};;All files (*)")
+        if path:
+            self.export_to(path, fmt)
+
+    def export_to(self, path, fmt: str) -> dict | None:
+        """Write the mission as ``fmt`` (core/mission/export.py FORMATS) to ``path``; one
+        sentence on failure, and the project is never touched."""
+        from hullplanner_app.core.mission.export import export_mission
+
+        meta = self._meta()
+        if meta is None:
+            self.window.show_error("Plan a mission first.")
+            return None
+        if meta.get("unchecked_legs"):
+            self.window.show_error("The edited tour has straight legs nobody checked against the hull: "
+                                   "re-solve the tour before exporting.")
+            return None
+        from dataclasses import replace
+
+        try:
+            mission = self.mission()
+            site = self.site_from_fields()
+            origin = site.origin()
+            mission = replace(mission, surface_z_m=site.surface_z_m, seafloor_z_m=site.seafloor_z_m)
+            if origin is None and fmt in ("qgc-plan", "qgc-wpl"):
+                raise InputError("QGroundControl files need the hull's place on the Earth: fill in the origin "
+                                 "latitude, longitude and the ship heading")
+            if origin is not None:
+                mission = mission.georeferenced(origin)
+            plots = []
+            with tempfile.TemporaryDirectory() as folder:
+                if fmt == "html" and self._evaluation_rows():
+                    plots.append(os.path.join(folder, "evaluation.png"))
+                    self.figure.savefig(plots[0], dpi=110)
+                figures = export_mission(mission, fmt, os.fspath(path), mesh=self._mesh(), plot_paths=plots)
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return None
+        except OSError as exc:
+            self.window.show_error(f"{path}: cannot be written ({exc.strerror or exc}).")
+            return None
+        self._store_site()  # the origin exported with is the project's from now on
+        record_export(self.project, path, fmt)
+        self.window.project_edited()
+        self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
+        return figures
+
+
+def sector_glyphs(xyz: np.ndarray, heading_rad: np.ndarray, span_rad: float, min_range_m: float,
+                  max_range_m: float, segments: int = 8) -> pv.PolyData:
+    """One flat fan per station in the horizontal plane: the sonar's heading
+    sector, from the station out to a third of the way into the range window
+    (the full 4 m fans would hide the hull), pointing along the heading."""
+    reach = min_range_m + (max_range_m - min_range_m) / 3.0
+    angles = np.linspace(-span_rad / 2, span_rad / 2, segments + 1)
+    points, faces = [], []
+    for p, h in zip(np.asarray(xyz, np.float64), np.asarray(heading_rad, np.float64)):
+        base = len(points)
+        points.append(p)
+        for a in angles:
+            points.append(p + reach * np.array([math.cos(h + a), math.sin(h + a), 0.0]))
+        for k in range(segments):
+            faces += [3, base, base + 1 + k, base + 2 + k]
+    if not points:
+        return pv.PolyData()
+    return pv.PolyData(np.array(points), faces=np.array(faces))

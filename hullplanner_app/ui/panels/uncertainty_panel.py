@@ -1,0 +1,580 @@
+"""The Uncertainty panel: GPIS variance on the final mesh, recoloured live by sliders.
+
+Moving a slider starts a job on a worker thread (numpy's linear algebra releases the
+GIL, so the window stays responsive): first the coarse preview, then the full
+result, which replaces it. A newer slider value cancels the older job, which stops
+at its next chunk. The full result is stored in the project (results "uncertainty").
+A side-by-side dialog shows the variance with and without augmented inputs (the
+published Fig. 4).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.document.workflow import UNCERTAINTY, inputs_for
+
+LAYER = "uncertainty"
+CMAP = "coolwarm"  # blue low, red high
+BAR_TITLE = "Norm. variance"  # on the colour scale chosen in the panel (log by default)
+
+
+class LogSlider(QtWidgets.QWidget):
+    """A horizontal slider over [lo, hi] on a log scale, with its value beside it."""
+
+    valueChanged = QtCore.Signal(float)
+
+    def __init__(self, lo: float, hi: float, value: float, steps: int = 80, fmt: str = "{:.3g}", parent=None):
+        super().__init__(parent)
+        self.lo, self.hi, self.steps, self.fmt = math.log10(lo), math.log10(hi), steps, fmt
+        layout = QtWidgets.QHBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.slider = QtWidgets.QSlider(QtCore.Qt.Horizontal)
+        self.slider.setRange(0, steps)
+        self.slider.setPageStep(max(1, steps // 10))
+        self.label = QtWidgets.QLabel()
+        self.label.setMinimumWidth(48)
+        layout.addWidget(self.slider, 1)
+        layout.addWidget(self.label)
+        self.slider.valueChanged.connect(self._moved)
+        self.setValue(value)
+
+    def value(self) -> float:
+        return float(10 ** (self.lo + (self.hi - self.lo) * self.slider.value() / self.steps))
+
+    def setValue(self, value: float) -> None:
+        t = (math.log10(max(value, 1e-12)) - self.lo) / (self.hi - self.lo)
+        self.slider.setValue(int(round(min(max(t, 0.0), 1.0) * self.steps)))
+        self.label.setText(self.fmt.format(self.value()))
+
+    def _moved(self, _position: int) -> None:
+        self.label.setText(self.fmt.format(self.value()))
+        self.valueChanged.emit(self.value())
+
+
+class _Signals(QtCore.QObject):
+    """Emitted from the worker thread; Qt queues them to the GUI thread."""
+
+    result = QtCore.Signal(int, object)  # job number, UncertaintyResult
+    progress = QtCore.Signal(int, float)
+    cancelled = QtCore.Signal(int)
+    failed = QtCore.Signal(int, str)
+
+
+class ColourBar(QtWidgets.QLabel):
+    """The colour map as a gradient strip, low (blue) to high (red)."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        import matplotlib
+
+        rgb = (matplotlib.colormaps[CMAP](np.linspace(0, 1, 256))[:, :3] * 255).astype(np.uint8)
+        strip = np.ascontiguousarray(np.repeat(rgb[None], 14, axis=0))
+        image = QtGui.QImage(strip.data, 256, 14, 3 * 256, QtGui.QImage.Format_RGB888).copy()
+        self.setPixmap(QtGui.QPixmap.fromImage(image))
+        self.setScaledContents(True)
+        self.setFixedHeight(14)
+        self.setToolTip("Normalized variance: blue = low (well measured), red = high (uncertain)")
+
+
+class UncertaintyPanel(QtWidgets.QWidget):
+    """GP settings as sliders, Compute, progress, figures and the Fig. 4 comparison."""
+
+    def __init__(self, window):
+        super().__init__(window)
+        from hullplanner_app.core.uncertainty.gpis import GPISettings, warm_up
+
+        warm_up()
+        self.window = window
+        self._signals = _Signals(self)
+        self._signals.result.connect(self._on_result)
+        self._signals.progress.connect(self._on_progress)
+        self._signals.cancelled.connect(self._on_cancelled)
+        self._signals.failed.connect(self._on_failed)
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-gp")
+        self._job = 0  # number of the newest job
+        self._cancel: threading.Event | None = None
+        self._model = None
+        self._model_key = None
+        self._poly = None
+        self.result = None  # the UncertaintyResult on screen
+        self.jobs_started = 0
+        self.jobs_cancelled = 0
+        self.compare_dialog = None
+        self._progress_shown = 0.0  # time.monotonic() of the last progress repaint
+        self._debounce = QtCore.QTimer(self)
+        self._debounce.setSingleShot(True)
+        self._debounce.setInterval(40)
+        self._debounce.timeout.connect(self.compute)
+
+        d = GPISettings()
+        layout = QtWidgets.QVBoxLayout(self)
+        intro = QtWidgets.QLabel("Where the mesh is poorly supported by the measurements. Spatial weight: how fast "
+                                 "evidence fades with distance (sparsity); normal weight: with a change of surface "
+                                 "orientation (variability).")
+        intro.setWordWrap(True)
+        layout.addWidget(intro)
+        form = QtWidgets.QFormLayout()
+        self.w_space = LogSlider(0.01, 100.0, d.w_space)
+        self.w_space.setToolTip("Kernel weight of x, y, z (1/m²): higher = evidence fades faster with distance")
+        form.addRow("Spatial weight", self.w_space)
+        self.w_normal = LogSlider(0.01, 100.0, d.w_normal)
+        self.w_normal.setToolTip("Kernel weight of the normal: higher = curved and complex parts more uncertain")
+        form.addRow("Normal weight", self.w_normal)
+        self.sf = LogSlider(0.1, 10.0, d.sf)
+        self.sf.setToolTip("Prior standard deviation of the implicit surface")
+        form.addRow("σf", self.sf)
+        self.sn = LogSlider(0.01, 1.0, d.sn)
+        self.sn.setToolTip("Measurement noise standard deviation")
+        form.addRow("σn", self.sn)
+        self.k = QtWidgets.QSlider(QtCore.Qt.Horizontal)
+        self.k.setRange(5, 200)
+        self.k.setValue(d.k)
+        self.k_label = QtWidgets.QLabel(str(d.k))
+        krow = QtWidgets.QHBoxLayout()
+        krow.addWidget(self.k, 1)
+        krow.addWidget(self.k_label)
+        self.k.setToolTip("Neighbours of the local GP per vertex (published: 100)")
+        form.addRow("Neighbours k", krow)
+        self.augmented = QtWidgets.QCheckBox("Augmented inputs (normals)")
+        self.augmented.setChecked(d.augmented)
+        self.augmented.setToolTip("Use the surface normal as extra GP inputs, so complex parts light up")
+        form.addRow(self.augmented)
+        self.subsample = QtWidgets.QCheckBox("Merge the points (about one observation per vertex)")
+        self.subsample.setChecked(d.points_per_vertex > 0)
+        self.subsample.setToolTip("Merge the kept points into about one observation per mesh vertex, each standing "
+                                  "for its points' measurements (the published data sets' density; several times "
+                                  "faster on a dense survey). Off: the GP conditions on every kept point")
+        form.addRow(self.subsample)
+        self.live = QtWidgets.QCheckBox("Recompute while the sliders move")
+        self.live.setChecked(True)
+        form.addRow(self.live)
+        layout.addLayout(form)
+        for slider in (self.w_space, self.w_normal, self.sf, self.sn):
+            slider.valueChanged.connect(self._changed)
+        self.k.valueChanged.connect(lambda v: (self.k_label.setText(str(v)), self._changed()))
+        self.augmented.toggled.connect(self._changed)
+        self.subsample.toggled.connect(self._changed)
+
+        row = QtWidgets.QHBoxLayout()
+        self.compute_button = QtWidgets.QPushButton("Compute")
+        self.compute_button.setToolTip("Compute the variance on the final mesh from the kept points")
+        self.compute_button.clicked.connect(self.compute)
+        self.cancel_button = QtWidgets.QPushButton("Cancel")
+        self.cancel_button.setEnabled(False)
+        self.cancel_button.clicked.connect(self.cancel)
+        self.compare_button = QtWidgets.QPushButton("Compare with / without normals…")
+        self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
+        self.compare_button.clicked.connect(self.compare)
+        row.addWidget(self.compute_button)
+        row.addWidget(self.cancel_button)
+        layout.addLayout(row)
+        layout.addWidget(self.compare_button)
+        self.progress = QtWidgets.QProgressBar()
+        self.progress.setRange(0, 100)
+        layout.addWidget(self.progress)
+        self.show_box = QtWidgets.QCheckBox("Show the variance on the mesh")
+        self.show_box.setChecked(True)
+        self.show_box.toggled.connect(lambda *_: self._draw())
+        self.scale = QtWidgets.QComboBox()
+        self.scale.addItem("log scale", "log")
+        self.scale.addItem("linear scale", "linear")
+        self.scale.setToolTip("Log: the variance spans decades, from densely measured plating to unsurveyed caps; "
+                              "linear: the published normalized variance")
+        self.scale.currentIndexChanged.connect(lambda *_: self._draw())
+        show_row = QtWidgets.QHBoxLayout()
+        show_row.addWidget(self.show_box, 1)
+        show_row.addWidget(self.scale)
+        layout.addLayout(show_row)
+        bar = QtWidgets.QHBoxLayout()
+        self.bar_low = QtWidgets.QLabel("low")
+        self.bar_high = QtWidgets.QLabel("high")
+        bar.addWidget(self.bar_low)
+        bar.addWidget(ColourBar(), 1)
+        bar.addWidget(self.bar_high)
+        layout.addLayout(bar)
+        self.status = QtWidgets.QLabel("")
+        self.status.setWordWrap(True)
+        self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        layout.addWidget(self.status)
+        layout.addStretch(1)
+        window.project_changed.connect(self.refresh)
+        app = QtWidgets.QApplication.instance()
+        if app is not None:
+            app.aboutToQuit.connect(self.shutdown)
+        self.destroyed.connect(lambda *_: self.shutdown())
+        self.refresh()
+
+    def shutdown(self) -> None:
+        """Stop the running job at its next chunk and drop queued ones (on quit; it
+        touches no widget, which may be gone by then)."""
+        if self._cancel is not None:
+            self._cancel.set()
+            self._cancel = None
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+    # -- state ----------------------------------------------------------------
+    @property
+    def project(self):
+        return self.window.project
+
+    def settings(self):
+        from hullplanner_app.core.uncertainty.gpis import GPISettings
+
+        return GPISettings(sf=self.sf.value(), sn=self.sn.value(), w_space=self.w_space.value(),
+                           w_normal=self.w_normal.value(), k=self.k.value(), augmented=self.augmented.isChecked(),
+                           points_per_vertex=1.0 if self.subsample.isChecked() else 0.0)
+
+    def set_settings(self, s) -> None:
+        for widget, value in ((self.w_space, s.w_space), (self.w_normal, s.w_normal), (self.sf, s.sf), (self.sn, s.sn)):
+            widget.blockSignals(True)
+            widget.setValue(value)
+            widget.blockSignals(False)
+        for widget, value, setter in ((self.k, s.k, "setValue"), (self.augmented, s.augmented, "setChecked"),
+                                      (self.subsample, s.points_per_vertex > 0, "setChecked")):
+            widget.blockSignals(True)
+            getattr(widget, setter)(value)
+            widget.blockSignals(False)
+        self.k_label.setText(str(self.k.value()))
+
+    def _mesh(self):
+        """The final mesh (or the one model mesh), or None."""
+        mesh = self.project.meshes.get(FINAL)
+        if mesh is None:
+            others = [m for n, m in self.project.meshes.items() if not n.startswith("component: ")]
+            mesh = others[-1] if len(others) == 1 else None
+        return mesh
+
+    def _inputs(self):
+        """The final mesh and the kept points, or an InputError saying what is missing."""
+        mesh = self._mesh()
+        if mesh is None:
+            raise InputError("there is no final mesh yet; make one in the Meshing panel")
+        cloud = self.project.kept_cloud()
+        if cloud is None:
+            from hullplanner_app.core.document.workflow import NO_SURVEY_SENTENCE
+
+            raise InputError(NO_SURVEY_SENTENCE[:1].lower() + NO_SURVEY_SENTENCE[1:].rstrip("."))
+        if len(cloud) == 0:
+            raise InputError("there are no kept points to measure the mesh's support with")
+        return mesh, cloud
+
+    def refresh(self) -> None:
+        """After a project change: show the stored result, or forget a stale one."""
+        from hullplanner_app.core.uncertainty.gpis import load_result
+
+        try:
+            mesh, cloud = self._inputs()
+        except InputError as exc:
+            self._model, self._model_key = None, None
+            if self.result is not None:
+                self.result = None
+                self._draw()
+            self.status.setText(str(exc)[:1].upper() + str(exc)[1:])
+            for button in (self.compute_button, self.compare_button):  # nothing to compute from: say why
+                button.setEnabled(False)
+                button.setToolTip(self.status.text())
+            return
+        self.compute_button.setEnabled(True)
+        self.compare_button.setEnabled(True)
+        self.compute_button.setToolTip("Compute the variance on the final mesh from the kept points")
+        self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
+        key = (id(mesh), len(mesh.vertices), id(self.project.cloud), int(self.project.layers["keep"].sum()))
+        if key == self._model_key:
+            return
+        self._model, self._model_key = None, key
+        self.result = None
+        try:
+            stored = load_result(self.project)
+        except InputError:
+            stored = None
+        if stored is not None and self.project.meshes.get(stored[1]) is mesh:
+            self.result = stored[0]
+            self.set_settings(stored[0].settings)
+            text = self._figures_text(stored[0], "Stored result")
+            if stored[0].points and stored[0].points != len(cloud):
+                text += (f" It was computed from {stored[0].points:,} points and {len(cloud):,} are kept now: "
+                         "press Compute to bring it up to date.")
+            self.status.setText(text)
+        else:
+            self.status.setText(f"Ready: {len(mesh.vertices):,} vertices, {len(cloud):,} kept points. "
+                                "Press Compute or move a slider.")
+        self._draw()
+
+    # -- jobs -----------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        return self._cancel is not None
+
+    def _changed(self, *_args) -> None:
+        if self.live.isChecked() and self._model_key is not None:
+            self._debounce.start()
+
+    def compute(self) -> None:
+        """Start a job with the current settings; an older job is cancelled."""
+        from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
+
+        self._debounce.stop()
+        try:
+            mesh, cloud = self._inputs()
+            settings = self.settings().validate()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self.cancel()
+        self._job += 1
+        job, cancel = self._job, threading.Event()
+        self._cancel = cancel
+        self._job_inputs = inputs_for(self.project, UNCERTAINTY)  # what this variance is made from
+        self.jobs_started += 1
+        model = self._model
+        signals = self._signals
+
+        def work() -> None:
+            from hullplanner_app.core.uncertainty.gpis import GPISCancelled
+
+            nonlocal model
+            try:
+                if model is None:
+                    model = UncertaintyModel(mesh, cloud.points)
+                    model.prepare_preview()
+                    signals.result.emit(job, model)  # cache it in the GUI thread
+                if cancel.is_set():
+                    raise GPISCancelled()
+                signals.result.emit(job, model.predict(settings, coarse=True, cancel=cancel.is_set))
+                signals.result.emit(job, model.predict(settings, cancel=cancel.is_set,
+                                                       progress=lambda f: signals.progress.emit(job, f)))
+            except GPISCancelled:
+                signals.cancelled.emit(job)
+            except InputError as exc:
+                signals.failed.emit(job, str(exc))
+            except Exception as exc:  # a bug: say so instead of a silent dead job
+                signals.failed.emit(job, f"The GP computation failed ({exc.__class__.__name__}: {exc}).")
+
+        self.cancel_button.setEnabled(True)
+        self._show_progress(0)
+        self.status.setText("Computing the preview…")
+        self._executor.submit(work)
+
+    def cancel(self) -> None:
+        if self._cancel is not None:
+            self._cancel.set()
+            self._cancel = None
+            self.cancel_button.setEnabled(False)
+
+    def _on_result(self, job: int, payload) -> None:
+        from hullplanner_app.core.uncertainty.gpis import UncertaintyModel, store_result
+
+        if isinstance(payload, UncertaintyModel):
+            self._model = payload
+            return
+        if job != self._job:
+            return  # an older job that finished before it saw its cancel flag
+        self.result = payload
+        self._draw()
+        if payload.coarse:
+            self.status.setText(f"Preview in {payload.seconds:.2f} s; computing the full result…")
+            return
+        self._cancel = None
+        self.cancel_button.setEnabled(False)
+        self._show_progress(100)
+        store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name(),
+                     inputs=self._job_inputs)
+        text = self._figures_text(payload, "Full result")
+        if payload.warning:  # k clamped to a small cloud: the result stands, with a note
+            text += " Note: " + payload.warning[:1].upper() + payload.warning[1:] + "."
+        self.status.setText(text)
+        self.window.project_edited()
+
+    def _mesh_name(self) -> str:
+        mesh = self._mesh()
+        return next(n for n, m in self.project.meshes.items() if m is mesh)
+
+    def _show_progress(self, value: int) -> None:
+        """Set the bar without QProgressBar's synchronous repaint: in a window with the
+        3-D view, a synchronous repaint re-renders the whole scene (0.5-0.9 s with
+        software OpenGL on a busy machine); update() joins the next frame instead."""
+        self.progress.setUpdatesEnabled(False)
+        self.progress.setValue(value)
+        self.progress.setUpdatesEnabled(True)
+        self.progress.update()
+
+    def _on_progress(self, job: int, fraction: float) -> None:
+        """At most ten repaints a second: each repaint of the bar can redraw the 3-D
+        view too (measured: 30 ms a chunk on a software-rendered view, more than the
+        chunk's own work)."""
+        value = int(100 * fraction)
+        now = time.monotonic()
+        if job == self._job and value != self.progress.value() and (now - self._progress_shown >= 0.1 or value >= 100):
+            self._progress_shown = now
+            self._show_progress(value)
+
+    def _on_cancelled(self, job: int) -> None:
+        self.jobs_cancelled += 1
+        if job == self._job:
+            self._show_progress(0)
+            self.status.setText("Cancelled.")
+
+    def _on_failed(self, job: int, sentence: str) -> None:
+        if job == self._job:
+            self._cancel = None
+            self.cancel_button.setEnabled(False)
+            self._show_progress(0)
+            self.status.setText("The computation failed.")
+            self.window.show_error(sentence)
+
+    @staticmethod
+    def _figures_text(r, what: str) -> str:
+        mode = "with normals" if r.settings.augmented else "spatial only"
+        used = "" if not r.points_used or r.points_used == r.points else \
+            f" from {r.points:,} points merged into {r.points_used:,} observations"
+        return (f"{what} ({r.method}, {mode}, k {r.settings.k}) on {len(r.variance):,} vertices{used} in "
+                f"{r.seconds:.2f} s: J_avg {r.j_avg:.4g} (mean variance {r.mean_variance:.3g}), "
+                f"J_max {r.j_max:.3g}.")
+
+    # -- view -----------------------------------------------------------------
+    def _draw(self) -> None:
+        """Colour the mesh by normalized variance (in place when the mesh is the same)."""
+        from hullplanner_app.ui.view.viewport import mesh_to_polydata
+
+        viewport = self.window.viewport
+        show = self.result is not None and self.show_box.isChecked()
+        if not show:
+            viewport.remove(LAYER)
+            self._poly = None
+            viewport.set_visible(FINAL, True)
+            return
+        from hullplanner_app.core.uncertainty.gpis import normalized
+
+        mesh = self._mesh()
+        if mesh is None:
+            return
+        values = normalized(self.result.variance, self.scale.currentData())
+        self.bar_low.setText(f"{self.result.variance.min():.2g}")
+        self.bar_high.setText(f"{self.result.variance.max():.2g}")
+        self.bar_low.setToolTip("Lowest variance on the mesh (blue)")
+        self.bar_high.setToolTip("Highest variance on the mesh (red)")
+        if len(values) != len(mesh.vertices):
+            return
+        final = viewport.actors.get(FINAL)
+        if final is not None and final.GetVisibility():
+            final.SetVisibility(False)  # no render of its own: one render per recolour
+        if self._poly is not None and LAYER in viewport.actors and self._poly.n_points == len(values):
+            # a recolour (every slider move): new scalars in place, and one frame at the
+            # next paint instead of a synchronous render and the paint's own render
+            self._poly.point_data[BAR_TITLE][:] = values
+            self._poly.Modified()
+            viewport.plotter.update()
+            return
+        viewport.remove(LAYER)
+        self._poly = mesh_to_polydata(mesh)
+        self._poly.point_data[BAR_TITLE] = values
+        # the colour bar is the panel's own (ColourBar): the view's single scalar bar
+        # belongs to the cloud colouring, which removes it without a title
+        viewport.actors[LAYER] = viewport.plotter.add_mesh(
+            self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
+            name=LAYER, show_scalar_bar=False)
+        viewport.plotter.render()
+
+    def mesh_colours(self) -> np.ndarray | None:
+        """The RGBA colours the 3-D view gives the mesh's vertices now (for checks)."""
+        actor = self.window.viewport.actors.get(LAYER)
+        if actor is None:
+            return None
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+
+        mapper = actor.GetMapper()
+        data = mapper.GetInput().GetPointData().GetArray(BAR_TITLE)
+        return vtk_to_numpy(mapper.GetLookupTable().MapScalars(data, 0, -1)).copy()
+
+    # -- Fig. 4 ---------------------------------------------------------------
+    def compare(self) -> None:
+        """Side by side, with and without augmented inputs (computed in the background)."""
+        try:
+            mesh, cloud = self._inputs()
+            settings = self.settings().validate()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        dialog = CompareDialog(self, mesh, self.scale.currentData())
+        self.compare_dialog = dialog
+        dialog.show()
+        signals = _Signals(dialog)
+        signals.result.connect(lambda side, r: dialog.set_result(side, r))
+        signals.failed.connect(lambda _side, sentence: self.window.show_error(sentence))
+        model = self._model
+
+        def work() -> None:
+            from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
+
+            try:
+                m = model if model is not None else UncertaintyModel(mesh, cloud.points)
+                for side, aug in ((0, True), (1, False)):
+                    signals.result.emit(side, m.predict(replace(settings, augmented=aug)))
+            except Exception as exc:
+                signals.failed.emit(-1, f"The comparison failed ({exc}).")
+
+        self._executor.submit(work)
+
+
+class CompareDialog(QtWidgets.QDialog):
+    """Two linked 3-D views of the mesh: with and without normals as GP inputs."""
+
+    def __init__(self, parent, mesh, scale: str = "log"):
+        super().__init__(parent)
+        self.scale = scale
+        from pyvistaqt import QtInteractor
+
+        from hullplanner_app.ui.view.viewport import mesh_to_polydata
+
+        self.setWindowTitle("Variance with and without augmented inputs")
+        self.resize(1100, 560)
+        layout = QtWidgets.QVBoxLayout(self)
+        self.plotter = QtInteractor(self, shape=(1, 2))
+        layout.addWidget(self.plotter)
+        self.results: dict[int, object] = {}
+        self.polys = []
+        for side, title in ((0, "With normals (augmented inputs)"), (1, "Spatial inputs only")):
+            self.plotter.subplot(0, side)
+            self.plotter.set_background("#1d2430", top="#3b4a5e")
+            poly = mesh_to_polydata(mesh)
+            poly.point_data[BAR_TITLE] = np.zeros(poly.n_points)
+            self.plotter.add_mesh(poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True,
+                                  show_scalar_bar=side == 1,
+                                  scalar_bar_args={"title": BAR_TITLE, "color": "white", "fmt": "%.1f"})
+            self.plotter.add_text(title + " (computing…)", font_size=10, name="title")
+            self.polys.append(poly)
+        self.plotter.link_views()
+        lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+        centre, size = (lo + hi) / 2, float(np.max(hi - lo))
+        self.plotter.camera_position = [tuple(centre + size * np.array([-1.0, -1.1, -0.6])), tuple(centre), (0, 0, 1)]
+        self.plotter.reset_camera()
+        self.label = QtWidgets.QLabel("Computing both…")
+        layout.addWidget(self.label)
+
+    def set_result(self, side: int, result) -> None:
+        from hullplanner_app.core.uncertainty.gpis import normalized
+
+        self.results[side] = result
+        self.polys[side].point_data[BAR_TITLE][:] = normalized(result.variance, self.scale)
+        self.polys[side].Modified()
+        self.plotter.subplot(0, side)
+        title = "With normals (augmented inputs)" if side == 0 else "Spatial inputs only"
+        self.plotter.add_text(f"{title}: J_avg {result.j_avg:.3g}", font_size=10, name="title")
+        self.plotter.render()
+        if len(self.results) == 2:
+            self.label.setText("Red = high variance, blue = low. With normals, complex parts (propeller, "
+                               "places where the mesh fused wrongly) stand out.")
+
+    def closeEvent(self, event) -> None:
+        self.plotter.close()
+        super().closeEvent(event)

@@ -1,0 +1,1 @@
+"""The 3-D viewport (pyvistaqt) and picking and selection in it."""

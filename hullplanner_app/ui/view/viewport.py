@@ -1,0 +1,130 @@
+"""The 3-D view: a pyvistaqt interactor that shows clouds and meshes by name."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from pyvistaqt import QtInteractor
+from PySide6 import QtWidgets
+
+from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+
+
+def mesh_to_polydata(mesh: TriangleMesh) -> pv.PolyData:
+    faces = np.hstack([np.full((len(mesh.faces), 1), 3, np.int64), mesh.faces]).ravel()
+    return pv.PolyData(mesh.vertices, faces)
+
+
+class Viewport(QtWidgets.QWidget):
+    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud."""
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        self.plotter = QtInteractor(self)
+        layout.addWidget(self.plotter)
+        self.plotter.set_background("#1d2430", top="#3b4a5e")
+        self.plotter.add_axes()
+        self.actors: dict[str, object] = {}
+        self._shown: dict[str, tuple] = {}
+        self.point_size = 2.0
+
+    def remove(self, name: str) -> None:
+        actor = self.actors.pop(name, None)
+        self._shown.pop(name, None)
+        if actor is not None:
+            self.plotter.remove_actor(actor, reset_camera=False, render=False)
+
+    def show_cloud(self, cloud: PointCloud, mask: np.ndarray | None, scalars: np.ndarray, title: str,
+                   cmap: str = "viridis", clim: tuple[float, float] | None = None, categories: bool = False) -> None:
+        """Draw the points (those in ``mask``) coloured by ``scalars`` with a colour bar."""
+        self.remove("cloud")
+        self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
+        points = cloud.points if mask is None else cloud.points[mask]
+        values = scalars if mask is None else scalars[mask]
+        if len(points) == 0:
+            self.plotter.render()
+            return
+        poly = pv.PolyData(points)
+        poly[title] = values
+        if values.ndim == 2:  # colours per point (components): no colour bar
+            self.actors["cloud"] = self.plotter.add_mesh(poly, scalars=title, rgb=True, point_size=self.point_size,
+                                                         render_points_as_spheres=False, reset_camera=False)
+            self.plotter.render()
+            return
+        self.actors["cloud"] = self.plotter.add_mesh(
+            poly, scalars=title, cmap=cmap, clim=clim, point_size=self.point_size, render_points_as_spheres=False,
+            show_scalar_bar=True, categories=categories, reset_camera=False,
+            scalar_bar_args={"title": title, "vertical": True, "position_x": 0.88, "position_y": 0.1,
+                             "height": 0.7, "width": 0.06, "fmt": "%.0f", "color": "white"})
+        self.plotter.render()
+
+    def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
+                  vertex_rgb: np.ndarray | None = None) -> None:
+        """Draw a mesh under ``name``; drawing the same mesh with the same style again is free."""
+        key = (id(mesh), color, opacity, None if vertex_rgb is None else vertex_rgb.tobytes().__hash__())
+        if self._shown.get(name) == key and name in self.actors:
+            return
+        self.remove(name)
+        poly = mesh_to_polydata(mesh)
+        if vertex_rgb is not None:
+            poly["rgb"] = vertex_rgb
+            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, opacity=opacity, smooth_shading=True,
+                                          reset_camera=False, name=name)
+        else:
+            actor = self.plotter.add_mesh(poly, color=color, opacity=opacity, smooth_shading=True,
+                                          reset_camera=False, name=name)
+        self.actors[name] = actor
+        self._shown[name] = key
+        self.plotter.render()
+
+    def add_actor(self, name: str, actor) -> None:
+        """Keep an actor made with ``self.plotter`` (the plan's glyphs, labels) as
+        layer ``name``, so ``remove`` and ``clear`` treat it like the others."""
+        self.remove(name)
+        self.actors[name] = actor
+
+    def mesh_layers(self) -> list[str]:
+        return [n for n in self.actors if n in self._shown]
+
+    def set_visible(self, name: str, visible: bool) -> None:
+        actor = self.actors.get(name)
+        if actor is not None:
+            actor.SetVisibility(visible)
+            self.plotter.render()
+
+    def has_layer(self, name: str) -> bool:
+        return name in self.actors
+
+    def clear(self) -> None:
+        for name in list(self.actors):
+            self.remove(name)
+        if self.plotter.scalar_bars:
+            self.plotter.remove_scalar_bar()
+        self.plotter.render()
+
+    def reset_camera(self, focus: np.ndarray | None = None) -> None:
+        """A view from aft, below and to port, framing ``focus`` points (N, 3): the
+        2nd to 98th percentile box, so far-off noise does not shrink the hull."""
+        if focus is not None and len(focus):
+            lo, hi = np.percentile(focus, [2, 98], axis=0)
+        else:
+            b = self.plotter.bounds
+            if b is None or not np.all(np.isfinite(b)):
+                return
+            lo, hi = np.array(b[::2]), np.array(b[1::2])
+        centre = (lo + hi) / 2
+        size = max(float(np.max(hi - lo)), 1e-3)
+        self.plotter.camera_position = [tuple(centre + size * np.array([-1.0, -1.1, -0.6])), tuple(centre), (0, 0, 1)]
+        self.plotter.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
+        self.plotter.reset_camera_clipping_range()
+        self.plotter.render()
+
+    def screenshot(self, path: str) -> None:
+        self.plotter.render()
+        self.plotter.screenshot(path)
+
+    def close(self) -> bool:
+        self.plotter.close()
+        return super().close()

@@ -1,0 +1,1 @@
+"""Dialogs and small widgets: the import dialog, file interchange, persistent settings."""
