@@ -161,6 +161,9 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--scheduler", metavar="ADDRESS",
                     help="run the seeds x rules on a dask.distributed cluster, e.g. tcp://host:8786 (instead of "
                          "local processes; the workers need HullPlanner installed)")
+    ev.add_argument("--project-out", type=Path, metavar="PROJECT",
+                    help="also keep the comparison in a project (.hullproj): CLOUD's project, or a new one "
+                         "around MESH and the points; the Planner draws its curves")
     ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     ev.add_argument("--json", action="store_true")
 
@@ -618,7 +621,7 @@ def cmd_clean(args) -> dict:
 def cmd_mesh(args) -> dict:
     import time
 
-    from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.document import results
     from hullplanner_app.core.io.fileio import write_mesh
     from hullplanner_app.core.meshing.pipeline import component_inputs, run_meshing, settings_from_options
     from hullplanner_app.core.document.project import PROJECT_SUFFIX
@@ -636,11 +639,11 @@ def cmd_mesh(args) -> dict:
     settings = settings_from_options(args.subsample, args.depth, args.final_depth,
                                      [n for n in args.two_sided.split(",") if n], args.subdivide,
                                      args.triangles_per_point)
-    inputs = workflow.inputs_for(project, workflow.MESHING)
+    inputs = results.inputs_for(project, results.MESHING)
     with _about(args.cloud):
         final, components, report = run_meshing(points, sensor, labels, names, settings.to_dict(), truth=truth)
     if args.out.suffix == PROJECT_SUFFIX:
-        workflow.store_meshing(project, final, components, settings.to_dict(), report, inputs)
+        results.store_meshing(project, final, components, settings.to_dict(), report, inputs)
         project.save(args.out)
     else:
         write_mesh(args.out, final)
@@ -752,8 +755,8 @@ def _default_site():
 
 def _mesh_or_project(path: Path, units: str):
     """(project, its final mesh) for a project file, else (None, the mesh read from ``path``)."""
-    from hullplanner_app.core.document.project import PROJECT_SUFFIX, Project
-    from hullplanner_app.core.document.workflow import FINAL_MESH
+    from hullplanner_app.core.document.project import PROJECT_SUFFIX
+    from hullplanner_app.core.document.results import FINAL_MESH
 
     if path.suffix != PROJECT_SUFFIX:
         return None, _read_mesh(path, units)
@@ -814,13 +817,13 @@ def _alpha(text: str) -> tuple[float, bool]:
 
 
 def cmd_plan(args) -> dict:
-    from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.document import results
     from hullplanner_app.core.planning.planner import PlanSettings, gp_inputs, noise_floor, plan_mission, survey_sonar_defaults
     from hullplanner_app.core.planning.roadmap import unseeable_sentence
 
     check_writable(args.out)
     from hullplanner_app.core.document.project import Project
-    from hullplanner_app.core.survey.site import site_of, store_site
+    from hullplanner_app.core.document.results import site_of, store_site
 
     project, mesh = _mesh_or_project(args.mesh, args.units)
     sonar = survey_sonar_defaults(project)  # the sonar that flew an imported survey
@@ -830,12 +833,12 @@ def cmd_plan(args) -> dict:
         check_writable(args.project_out)
         if project is None:  # a project around the model: the mesh is imported as the final mesh
             project = Project(args.mesh.stem)
-            workflow.store_imported_model(project, mesh, str(args.mesh), import_transform=args.units.record(args.mesh))
+            results.store_imported_model(project, mesh, str(args.mesh), import_transform=args.units.record(args.mesh))
             project.source = {"model": str(args.mesh)}
     site = _site_from_args(site_of(project) if project is not None else _default_site(), args)
     variance = _variance_for(mesh, args.variance)
     if project is not None and args.variance is None:
-        variance = project.results.get(workflow.UNCERTAINTY, {}).get("arrays", {}).get("variance")
+        variance = results.variance(project)
         if variance is not None and len(variance) != len(mesh.vertices):
             raise InputError("holds a variance made for another mesh; run `hullplanner uncertainty` on it again",
                              args.mesh)
@@ -862,7 +865,7 @@ def cmd_plan(args) -> dict:
     gp_points = None if cloud is None or not len(cloud) else gp_inputs(mesh, cloud.points)
     if project is not None:
         store_site(project, site)  # before the fingerprint: the water levels are an input of the plan
-    inputs = None if project is None else workflow.inputs_for(project, workflow.PLAN)
+    inputs = None if project is None else results.inputs_for(project, results.PLAN)
     with _about(args.mesh):
         plan = plan_mission(mesh, variance, settings, gp_points=gp_points)
     _warn(unseeable_sentence(plan.figures.get("unseeable")), args.mesh)
@@ -873,7 +876,7 @@ def cmd_plan(args) -> dict:
         chosen = plan.roadmap.seen[plan.selection.order]
         arrays = {"candidate_views": plan.roadmap.views, "seen_indptr": chosen.indptr.astype("int64"),
                   "seen_indices": chosen.indices.astype("int32"), "inspectable": plan.roadmap.counts > 0}
-        workflow.store_plan(project, mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
+        results.store_plan(project, mission.to_dict(), plan.figures, arrays, settings.to_dict(), inputs)
         figures["project_out"] = str(project.save(args.project_out))
     if not args.json:
         fitted = f" (alpha fitted: {figures['alpha']:.3g})" if "alpha_fit" in figures else ""
@@ -883,13 +886,17 @@ def cmd_plan(args) -> dict:
 
 
 def cmd_evaluate(args) -> dict:
+    from hullplanner_app.core.document import results
     from hullplanner_app.core.uncertainty import gpis
     from hullplanner_app.core.planning.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
     from hullplanner_app.core.planning.planner import gpis_variance
 
     make_folder(args.out)
+    if args.project_out:
+        check_writable(args.project_out)
     mesh = _read_mesh(args.mesh, args.units)
-    cloud = _project_with_cloud(args.cloud, args.units, "evaluate").kept_cloud()
+    project = _project_with_cloud(args.cloud, args.units, "evaluate")
+    cloud = project.kept_cloud()
     if len(cloud) == 0:
         raise InputError("keeps no points for the GP", args.cloud)
     rules = tuple(r.strip() for r in args.methods.split(",") if r.strip())
@@ -911,6 +918,14 @@ def cmd_evaluate(args) -> dict:
         executor.shutdown()
     figures = {"rules": result["rules"], "alpha": result["alpha"], "alpha_fit": result["alpha_fit"],
                "files": result["files"], "seconds": result["seconds"]}
+    if args.project_out:
+        if results.FINAL_MESH not in project.meshes:  # the curves belong to the mesh they were measured on
+            results.store_imported_model(project, mesh, str(args.mesh), import_transform=args.units.record(args.mesh))
+        rows = [row for run in result["runs"] for row in run["rows"]]
+        results.store_evaluation(project, rows, result["rules"],
+                                 {"rules": list(rules), "seeds": args.seeds, "budget_s": args.budget,
+                                  "alpha": result["alpha"], "mesh": str(args.mesh)})
+        figures["project_out"] = str(project.save(args.project_out))
     if not args.json:
         if result["alpha_fit"]:
             print(f"alpha fitted against the GP's exact reductions: {result['alpha']:.3g} "
@@ -1027,7 +1042,7 @@ def cmd_uncertainty(args) -> dict:
         if args.mesh.suffix.lower() == ".hullproj":
             project.meshes["final mesh"] = mesh
         else:  # a mesh file given with the cloud: the model, imported
-            from hullplanner_app.core.document.workflow import store_imported_model
+            from hullplanner_app.core.document.results import store_imported_model
 
             store_imported_model(project, mesh, str(args.mesh))
         gpis.store_result(project, result, "final mesh")

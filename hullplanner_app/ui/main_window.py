@@ -296,9 +296,9 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             QtWidgets.QMessageBox.warning(self, "HullPlanner", f"{doc.path}: {doc.warning}")
 
     def _accept_model(self, doc: Document) -> bool:
-        """An opened or dropped mesh as the project's model (workflow.store_imported_model),
+        """An opened or dropped mesh as the project's model (results.store_imported_model),
         after asking when it would replace a model the project has."""
-        from hullplanner_app.core.document.workflow import FINAL_MESH, model_sentence, store_imported_model
+        from hullplanner_app.core.document.results import FINAL_MESH, model_sentence, store_imported_model
 
         if self.project.cloud is None and not self.project.meshes:
             self.project = Project(doc.path.stem)

@@ -303,6 +303,7 @@ class _SelfTest:
         return f"{len(used)} component(s)"
 
     def mesh(self) -> str:
+        from hullplanner_app.core.document import results
         from hullplanner_app.ui.panels.meshing_panel import FINAL
 
         panel = self.window.meshing_panel
@@ -314,7 +315,7 @@ class _SelfTest:
         project = self.window.project
         if FINAL not in project.meshes:
             raise SelfTestFailed(f"mesh: no final mesh ({panel.status.text().rstrip('.')})")
-        final = project.results["meshing"]["meta"]["report"]["final"]
+        final = results.meshing_report(project)["final"]
         if final["pieces"] != 1 or not final["watertight"]:
             raise SelfTestFailed(f"mesh: the final mesh is {final['pieces']} piece(s) and "
                                  f"{'' if final['watertight'] else 'not '}watertight (expected one closed mesh)")

@@ -135,7 +135,7 @@ def test_box_closing_setting_round_trips_and_is_checked():
 def test_origins_are_saved_with_the_project_and_the_ply(open_box, tmp_path):
     from hullplanner_app.core.io.fileio import read_mesh, write_mesh
     from hullplanner_app.core.document.project import Project
-    from hullplanner_app.core.document.workflow import FINAL_MESH
+    from hullplanner_app.core.document.results import FINAL_MESH
 
     _, final, _ = open_box
     project = Project()

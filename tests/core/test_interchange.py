@@ -21,7 +21,7 @@ from hullplanner_app.core.io.fileio import read_any, read_cloud, read_mesh, writ
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 from hullplanner_app.core.io.import_transform import ImportTransform, parse_axes, parse_matrix, suggest_units
 from hullplanner_app.core.document.project import Project
-from hullplanner_app.core.document.workflow import COMPONENT_PREFIX, FINAL_MESH
+from hullplanner_app.core.document.results import COMPONENT_PREFIX, FINAL_MESH
 
 
 def _run(capsys, *argv):

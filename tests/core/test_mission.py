@@ -126,12 +126,8 @@ def test_mission_without_origin_round_trips_and_refuses_geodetic_exports(tmp_pat
     assert rows[0]["lat"] is None and rows[0]["depth"] == pytest.approx(1.0)  # depth below the waterline
 
 
-def test_mission_lives_in_the_project(mission, tmp_path):
-    project = Project("berth 4")
-    project.results["mission"] = mission.to_result()
-    path = project.save(tmp_path / "p.hullproj")
-    back = read_mission(path)
-    assert back.figures() == mission.figures()
+def test_a_project_without_a_plan_has_no_mission(tmp_path):
+    # a planned project's mission is exported in tests/core/test_planner.py (plan --project-out, then export)
     with pytest.raises(InputError, match="holds no mission yet"):
         read_mission(Project("empty").save(tmp_path / "e.hullproj"))
 

@@ -19,9 +19,8 @@ from hullplanner_app.core.base.mesh_quality import distance_to, sample_surface
 from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningCancelled, PlanningError, plan_path,
                                         polyline_length)
 from hullplanner_app.core.meshing.pipeline import run_in_child
-from hullplanner_app.core.document.project import Project
 from hullplanner_app.core.survey.stern import build_stern
-from hullplanner_app.core.planning.tour import Tour, plan_tour, plan_tour_job
+from hullplanner_app.core.planning.tour import plan_tour, plan_tour_job
 from hullplanner_app.core.planning.tsp import solve_tsp, tour_length
 
 WALL_LO, WALL_HI = np.array([-0.05, -2.0, -3.0]), np.array([0.05, 2.0, -0.5])
@@ -204,15 +203,6 @@ def test_station_inside_the_hull_is_named(nantucket):
     assert info.value.stations == [2]
 
 
-def test_tour_survives_the_project_file(nantucket, tmp_path):
-    _, checker, stations = nantucket
-    tour = plan_tour(stations[:6], checker, solve_tsp, tsp_time_limit_s=0.2)
-    project = Project("tour")
-    project.results["tour"] = tour.to_result()
-    back = Tour.from_result(Project.load(project.save(tmp_path / "t.hullproj")).results["tour"])
-    assert back.order.tolist() == tour.order.tolist() and back.length_m == pytest.approx(tour.length_m)
-    assert all(np.allclose(x, y) for x, y in zip(back.legs, tour.legs))
-    assert back.mission_time_s() == pytest.approx(tour.mission_time_s())
 
 
 def test_worker_process_plans_and_can_be_cancelled():

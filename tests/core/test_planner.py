@@ -13,6 +13,7 @@ from hullplanner_app.cli import main
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.io.fileio import write_mesh
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.mission.export import read_csv
 from hullplanner_app.core.mission.mission import Mission
 from hullplanner_app.core.planning.planner import PlanSettings, plan_mission
 
@@ -98,7 +99,7 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
     out = tmp_path / "evaluation"
     assert main(["evaluate", str(path), str(cloud_path), "--methods", "coverage,random", "--seeds", "1",
                  "--budget", "300", "--checkpoints", "3", "--workers", "1", "--alpha", "fit", "--out", str(out),
-                 "--json"]) == 0
+                 "--project-out", str(tmp_path / "compared.hullproj"), "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(figures["rules"]) == {"coverage", "random"}
     assert figures["alpha_fit"] is None and figures["alpha"] == 1.0  # alpha defines neither rule: nothing fitted
@@ -107,10 +108,20 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
         assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance
     for name in ("curves.csv", "reduction.png", "coverage.png", "summary.json"):
         assert (out / name).stat().st_size > 0
+    # the project keeps the comparison, each curve's rows as curves.csv has them, around the mesh it was made on
+    from hullplanner_app.core.document import results
+    from hullplanner_app.core.document.project import Project
+
+    project = Project.load(figures["project_out"])
+    rows = results.evaluation_rows(project)
+    assert {r["rule"] for r in rows} == {"coverage", "random"}
+    assert len(rows) == len((out / "curves.csv").read_text().splitlines()) - 1
+    assert results.model_origin(project)["origin"] == "imported" and project.cloud is not None
 
 
 def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small_stern, tmp_path, capsys):
     from hullplanner_app.core.document import workflow
+    from hullplanner_app.core.document import results
     from hullplanner_app.core.base.geometry import PointCloud
     from hullplanner_app.core.base.mesh_quality import sample_surface
     from hullplanner_app.core.document.project import Project
@@ -122,7 +133,7 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
     project.save(tmp_path / "bare.hullproj")
     assert main(["plan", str(tmp_path / "bare.hullproj"), "--views", "3", "-o", str(tmp_path / "m.json")]) == 2
     assert "has no final mesh yet" in capsys.readouterr().err
-    workflow.store_meshing(project, mesh, {}, {}, {}, workflow.inputs_for(project, workflow.MESHING))
+    results.store_meshing(project, mesh, {}, {}, {}, results.inputs_for(project, results.MESHING))
     project.save(tmp_path / "meshed.hullproj")
 
     assert main(["uncertainty", str(tmp_path / "meshed.hullproj"), "-o", str(tmp_path / "unc.hullproj"),
@@ -139,6 +150,12 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
     assert planned.results["plan"]["meta"]["mission"]["totals"]["stations"] == 4
     assert [s.status for s in workflow.step_states(planned)][3:6] == ["done", "done", "done"]
     assert Mission.read(tmp_path / "m.json").to_dict()["items"] == planned.results["plan"]["meta"]["mission"]["items"]
+    # the planned project exports as it is: the mission the plan stored (QGC needs a georeference: not here)
+    for fmt in ("csv", "hauv"):
+        out = tmp_path / f"from_project.{fmt}"
+        assert main(["export", str(tmp_path / "planned.hullproj"), "--format", fmt, "-o", str(out)]) == 0
+    assert Mission.read(tmp_path / "from_project.hauv").to_dict()["items"] == Mission.read(tmp_path / "m.json").to_dict()["items"]
+    assert sum(r["kind"] == "station" for r in read_csv(tmp_path / "from_project.csv")) == 4
     assert main(["plan", str(tmp_path / "m.json"), "--views", "3", "-o", str(tmp_path / "x.json"),
                  "--project-out", str(tmp_path / "y.hullproj")]) == 2
 

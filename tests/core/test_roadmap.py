@@ -8,10 +8,9 @@ import pytest
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.base.mesh_quality import distance_to, to_open3d
-from hullplanner_app.core.document.project import Project
 from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
 from hullplanner_app.core.survey.stern import build_stern
-from hullplanner_app.core.planning.views import SonarViewModel, visibility_matrix
+from hullplanner_app.core.planning.views import visibility_matrix
 from tests.core.planning_fixtures import box, from_open3d, plate, sphere
 
 
@@ -106,16 +105,6 @@ def test_millimetre_mesh_scaled_to_metres():
     assert roadmap.counts.min() >= 3
 
 
-def test_roadmap_round_trips_through_a_project(tmp_path):
-    mesh = sphere(1.0, (0, 0, -5), 8)
-    roadmap = build_roadmap(mesh, SonarViewModel(max_range_m=3.5), RoadmapSettings(seed=9))
-    project = Project()
-    project.results["roadmap"] = roadmap.to_result()
-    path = project.save(tmp_path / "p.hullproj")
-    back = Roadmap.from_result(Project.load(path).results["roadmap"], mesh)
-    np.testing.assert_array_equal(back.views, roadmap.views)
-    np.testing.assert_array_equal(back.counts, roadmap.counts)
-    assert back.model.max_range_m == 3.5 and back.settings.seed == 9
 
 
 def test_bad_settings_are_input_errors():

@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.document import workflow
+from hullplanner_app.core.document import results
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud
 from hullplanner_app.core.mission.mission import Mission, read_mission
 from hullplanner_app.core.planning.planner import PlanSettings
 from hullplanner_app.core.document.project import Project
-from hullplanner_app.core.survey.site import Site, bow_heading_deg, site_of, store_site
+from hullplanner_app.core.survey.site import Site, bow_heading_deg
+from hullplanner_app.core.document.results import site_of, store_site
 from tests.core.planning_fixtures import sphere
 
 
@@ -70,19 +72,19 @@ def _cloud_project() -> Project:
 
 def test_an_imported_model_is_the_model_and_does_not_go_stale_on_a_crop():
     project = _cloud_project()
-    workflow.store_imported_model(project, sphere(), "/data/hull.stl")
+    results.store_imported_model(project, sphere(), "/data/hull.stl")
     states = {s.step: s for s in workflow.step_states(project)}
     assert states["mesh"].status == "done" and states["mesh"].detail == "Model imported from hull.stl."
     assert states["uncertainty"].status == "ready"  # with a cloud as well, the GP runs on it
     project.set_layer("keep", np.arange(50), False, "crop")
     assert {s.step: s for s in workflow.step_states(project)}["mesh"].status == "done"
     # meshing the survey later replaces it and says so
-    workflow.store_meshing(project, sphere(2.0), {}, {}, {"final": {}}, workflow.inputs_for(project, workflow.MESHING))
-    assert workflow.model_origin(project)["origin"] == "meshed"
+    results.store_meshing(project, sphere(2.0), {}, {}, {"final": {}}, results.inputs_for(project, results.MESHING))
+    assert results.model_origin(project)["origin"] == "meshed"
     assert "Meshed from 150 kept points" in {s.step: s for s in workflow.step_states(project)}["mesh"].detail
     # a model without a survey: the uncertainty waits, and says why in one sentence
     alone = Project("model")
-    workflow.store_imported_model(alone, sphere(), "hull.obj")
+    results.store_imported_model(alone, sphere(), "hull.obj")
     states = {s.step: s for s in workflow.step_states(alone)}
     assert states["uncertainty"].detail == workflow.NO_SURVEY_SENTENCE and states["plan"].status == "ready"
 
@@ -91,14 +93,14 @@ def _planned(tmp_path, **site) -> Project:
     from hullplanner_app.core.planning.tour import Tour
 
     project = Project("job")
-    workflow.store_imported_model(project, sphere(), "hull.stl")
+    results.store_imported_model(project, sphere(), "hull.stl")
     stations = np.array([[3.0, 0.0, -4.0], [0.0, 3.0, -4.5], [-3.0, 0.0, -4.0]])
     legs = [np.stack([stations[i], stations[(i + 1) % 3]]) for i in range(3)]
     tour = Tour(stations, np.arange(3), legs, np.array([np.linalg.norm(l[1] - l[0]) for l in legs]), [], [], 1, True, {})
     mission = Mission.from_tour(tour, [math.pi, -math.pi / 2, 0.0])
     if site:
         store_site(project, Site(**site))
-    workflow.store_plan(project, mission.to_dict(), {}, {}, {}, workflow.inputs_for(project, workflow.PLAN))
+    results.store_plan(project, mission.to_dict(), {}, {}, {}, results.inputs_for(project, results.PLAN))
     return project
 
 
@@ -112,7 +114,7 @@ def test_a_project_exports_with_its_stored_origin(tmp_path):
     doc = mission.to_dict()
     assert doc["items"][0]["depth_m"] == pytest.approx(5.0) and doc["items"][0]["bow_heading_deg"] == 270.0
     # a new georeference makes the exported files out of date
-    workflow.record_export(project, tmp_path / "m.csv", "csv")
+    results.record_export(project, tmp_path / "m.csv", "csv")
     assert {s.step: s for s in workflow.step_states(project)}["export"].status == "done"
     store_site(project, Site(surface_z_m=1.0, lat_deg=10.5, lon_deg=20.0, ship_heading_deg=90.0))
     assert {s.step: s for s in workflow.step_states(project)}["export"].status == "stale"

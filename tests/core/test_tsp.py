@@ -259,18 +259,6 @@ def test_stall_limit_stops_early_and_initial_order_warm_starts():
         solve_tsp(d, initial_order=np.zeros(51, dtype=int))
 
 
-def test_tour_is_saved_in_and_read_back_from_a_project(tmp_path):
-    from hullplanner_app.core.document.project import Project
-    from hullplanner_app.core.planning.tsp import Tour
-
-    d = read_tsplib(TSPLIB / "ulysses22.tsp").distance_matrix()
-    tour = solve_tsp(d, time_limit_s=30, max_iterations=200)
-    project = Project()
-    project.results["tour"] = tour.to_result()
-    path = project.save(tmp_path / "p.hullproj")
-    back = Tour.from_result(Project.load(path).results["tour"])
-    np.testing.assert_array_equal(back.order, tour.order)
-    assert back.length == tour.length and back.christofides_length == tour.christofides_length
 
 
 # ------------------------------------------------------------------ fast-tsp (the default with a time limit)
@@ -338,16 +326,9 @@ def test_fast_tsp_takes_no_kick_count():
         solve_tsp(d, method="lkh")
 
 
-def test_cli_tsp_own_search_and_a_fast_tsp_tour_in_a_project(capsys, tmp_path):
+def test_cli_tsp_own_search(capsys):
     code = main(["tsp", str(TSPLIB / "eil51.tsp"), "--method", "ils", "--time-limit", "0.1", "--seed", "4", "--json"])
     out, err = capsys.readouterr()
     assert code == 0, err
     fig = json.loads(out)
     assert fig["method"] == "ils" and 426 <= fig["length"] <= fig["christofides_length"] and fig["iterations"] > 0
-    from hullplanner_app.core.planning.tsp import Tour
-
-    d = read_tsplib(TSPLIB / "eil51.tsp").distance_matrix()
-    tour = solve_tsp(d, time_limit_s=0.05)
-    stored = json.loads(json.dumps(tour.to_result()["meta"], allow_nan=False))  # strict JSON: no NaN
-    back = Tour.from_result({"meta": stored, "arrays": tour.to_result()["arrays"]})
-    assert math.isnan(back.christofides_length) and back.length == tour.length

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.document import workflow
+from hullplanner_app.core.document import results
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 from hullplanner_app.core.document.project import Project
 
@@ -46,13 +47,13 @@ def test_a_loaded_survey_is_ready_for_cleaning_and_meshing_waits_for_labels():
 def test_cropping_after_meshing_makes_the_mesh_and_everything_after_it_stale(labelled):
     project = labelled
     assert _states(project)["mesh"] == "ready"
-    workflow.store_meshing(project, _tetra(), {"hull": _tetra()}, {}, {"final": {}},
-                           workflow.inputs_for(project, workflow.MESHING))
-    project.results[workflow.UNCERTAINTY] = {
-        "meta": {"inputs": workflow.inputs_for(project, workflow.UNCERTAINTY)},
+    results.store_meshing(project, _tetra(), {"hull": _tetra()}, {}, {"final": {}},
+                           results.inputs_for(project, results.MESHING))
+    project.results[results.UNCERTAINTY] = {
+        "meta": {"inputs": results.inputs_for(project, results.UNCERTAINTY)},
         "arrays": {"variance": np.ones(4)}}
-    workflow.store_plan(project, {"stations": [1]}, {}, {}, {}, workflow.inputs_for(project, workflow.PLAN))
-    workflow.record_export(project, "/tmp/m.json", "hauv")
+    results.store_plan(project, {"stations": [1]}, {}, {}, {}, results.inputs_for(project, results.PLAN))
+    results.record_export(project, "/tmp/m.json", "hauv")
     assert [s.status for s in workflow.step_states(project)] == ["done"] * 7
 
     project.set_layer("keep", np.arange(10, 20), False, "crop", "Crop 10 more")
@@ -68,23 +69,23 @@ def test_cropping_after_meshing_makes_the_mesh_and_everything_after_it_stale(lab
 
 def test_a_new_variance_makes_the_plan_stale_and_an_edited_plan_needs_a_new_export(labelled):
     project = labelled
-    workflow.store_meshing(project, _tetra(), {}, {}, {}, workflow.inputs_for(project, workflow.MESHING))
-    workflow.store_plan(project, {"stations": [1]}, {}, {}, {}, workflow.inputs_for(project, workflow.PLAN))
-    workflow.record_export(project, "/tmp/m.json", "hauv")
+    results.store_meshing(project, _tetra(), {}, {}, {}, results.inputs_for(project, results.MESHING))
+    results.store_plan(project, {"stations": [1]}, {}, {}, {}, results.inputs_for(project, results.PLAN))
+    results.record_export(project, "/tmp/m.json", "hauv")
     assert _states(project)["export"] == "done"
-    project.replace_result_meta(workflow.PLAN, dict(project.results["plan"]["meta"], mission={"stations": [1, 2]}),
+    project.replace_result_meta(results.PLAN, dict(project.results["plan"]["meta"], mission={"stations": [1, 2]}),
                                 "plan", "Added a station")
     states = _states(project)
     assert states["plan"] == "done" and states["export"] == "stale"
-    project.results[workflow.UNCERTAINTY] = {"meta": {}, "arrays": {"variance": np.ones(4)}}
+    project.results[results.UNCERTAINTY] = {"meta": {}, "arrays": {"variance": np.ones(4)}}
     assert _states(project)["plan"] == "stale"
 
 
 def test_a_new_mesh_replaces_the_component_meshes_and_states_survive_save_and_load(labelled, tmp_path):
     project = labelled
     project.meshes["component: rudder"] = _tetra()
-    workflow.store_meshing(project, _tetra(2.0), {"hull": _tetra()}, {"depth": 8}, {},
-                           workflow.inputs_for(project, workflow.MESHING))
+    results.store_meshing(project, _tetra(2.0), {"hull": _tetra()}, {"depth": 8}, {},
+                           results.inputs_for(project, results.MESHING))
     assert sorted(project.meshes) == ["component: hull", "final mesh"]
     project.save(tmp_path / "job.hullproj")
     again = Project.load(tmp_path / "job.hullproj")
@@ -95,8 +96,8 @@ def test_a_new_mesh_replaces_the_component_meshes_and_states_survive_save_and_lo
 
 def test_fingerprints_follow_values_not_objects():
     a = np.arange(12.0).reshape(4, 3)
-    assert workflow.fingerprint(a) == workflow.fingerprint(a.copy())
+    assert results.fingerprint(a) == results.fingerprint(a.copy())
     b = a.copy()
     b[0, 0] = 0.5
-    assert workflow.fingerprint(a) != workflow.fingerprint(b)
-    assert workflow.fingerprint(a.astype(np.float32)) != workflow.fingerprint(a)
+    assert results.fingerprint(a) != results.fingerprint(b)
+    assert results.fingerprint(a.astype(np.float32)) != results.fingerprint(a)

@@ -161,7 +161,7 @@ def test_invented_faces_are_drawn_apart_and_reported(qtbot, window, tmp_path):
     from hullplanner_app.core.base.mesh_quality import mesh_quality
     from hullplanner_app.core.base.mesh_quality import ORIGIN_CAP, ORIGIN_DATA
     from hullplanner_app.core.document.project import Project
-    from hullplanner_app.core.document.workflow import store_meshing
+    from hullplanner_app.core.document.results import store_meshing
     from hullplanner_app.ui.panels.meshing_panel import FINAL, INVENTED
     from tests.core.planning_fixtures import sphere
 

@@ -11,7 +11,7 @@ import pytest
 from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import TriangleMesh
-from hullplanner_app.core.document.workflow import COMPONENT_PREFIX, FINAL_MESH
+from hullplanner_app.core.document.results import COMPONENT_PREFIX, FINAL_MESH
 from hullplanner_app.ui.widgets.interchange import ImportDialog
 from tests.ui.conftest import SAMPLE, open_and_wait
 

@@ -73,7 +73,7 @@ def test_plan_on_an_open_stern_with_levels_and_georeference_then_export_from_the
     from hullplanner_app.cli import main
     from hullplanner_app.core.mission.export import read_qgc_wpl
     from hullplanner_app.core.document.project import Project
-    from hullplanner_app.core.survey.site import site_of
+    from hullplanner_app.core.document.results import site_of
     from hullplanner_app.core.planning.solids import Solids
 
     path, opened, closed = sterns

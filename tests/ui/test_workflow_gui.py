@@ -13,6 +13,7 @@ import pytest
 from PySide6 import QtWidgets
 
 from hullplanner_app.core.document import workflow
+from hullplanner_app.core.document import results
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.survey.survey import SPECKLE
 from tests.ui.conftest import open_and_wait
@@ -30,7 +31,7 @@ def test_the_step_bar_follows_the_job_and_marks_a_mesh_stale_after_a_crop(qtbot,
     project = window.project
     window.record("component", np.zeros(len(project.cloud), np.int16), "label", "All hull", {})
     tetra = TriangleMesh(np.eye(4, 3), np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
-    workflow.store_meshing(project, tetra, {}, {}, {}, workflow.inputs_for(project, workflow.MESHING))
+    results.store_meshing(project, tetra, {}, {}, {}, results.inputs_for(project, results.MESHING))
     window.project_edited()
     labels = _labels(window)
     assert labels["survey"] == "✓ Survey" and labels["components"] == "✓ Components"

@@ -119,8 +119,8 @@ def describe(path: str | os.PathLike, units="m") -> dict:
         out["meshes"] = sorted(project.meshes)
         if project.ground_truth is not None:
             out["ground_truth_triangles"] = project.ground_truth.n_triangles
-        from hullplanner_app.core.survey.site import has_site, site_of
-        from hullplanner_app.core.document.workflow import model_sentence
+        from hullplanner_app.core.document.results import has_site, site_of
+        from hullplanner_app.core.document.results import model_sentence
 
         if model_sentence(project):
             out["model"] = model_sentence(project)

@@ -16,7 +16,7 @@ from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.io.fileio import CLOUD_WRITE_EXTENSIONS, MESH_WRITE_EXTENSIONS, write_cloud, write_mesh
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.document.project import Project
-from hullplanner_app.core.document.workflow import COMPONENT_PREFIX, FINAL_MESH
+from hullplanner_app.core.document.results import COMPONENT_PREFIX, FINAL_MESH
 
 
 def _target(path, extensions, what: str) -> tuple[Path, str]:

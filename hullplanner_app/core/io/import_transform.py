@@ -15,7 +15,7 @@ Positions (points, mesh vertices, the ``sensor`` attribute) get the whole affine
 map, normals its linear part (inverse transpose, renormalised), and a mirroring
 matrix reverses the triangles' winding so that normals still point outwards.
 The choice is recorded in the project (``project.source["import_transform"]``
-for the cloud, the model's meshing result for a mesh, see workflow.store_imported_model), so it is
+for the cloud, the model's meshing result for a mesh, see results.store_imported_model), so it is
 saved, shown and repeatable.
 """
 

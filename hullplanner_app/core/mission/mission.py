@@ -29,11 +29,13 @@ from hullplanner_app import __version__
 from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geodesy import GeoOrigin
-from hullplanner_app.core.survey.site import bow_heading_deg, has_site, site_of
+from hullplanner_app.core.survey.site import bow_heading_deg
+from hullplanner_app.core.document import results
+from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.document.results import has_site, site_of
 
 FORMAT = "hullplanner-mission"
 VERSION = 2  # 2: the water surface may lie elsewhere than z = 0 (hull_frame.waterline_z_m), seafloor_z_m
-RESULT_NAME = "mission"  # the Project.results entry
 # A leg's ends must coincide with its stations, and its stated length with its
 # polyline's, to this tolerance (the file rounds coordinates to 0.1 mm).
 TOLERANCE_M = 1e-3
@@ -258,38 +260,24 @@ class Mission:
             raise InputError(f"cannot be read ({exc.strerror or exc})", path) from None
         return cls.from_dict(doc, path)
 
-    # -- project --------------------------------------------------------------------
-    def to_result(self) -> dict:
-        """As a Project.results entry (the document in "meta", no arrays)."""
-        return {"meta": self.to_dict(), "arrays": {}}
-
-    @classmethod
-    def from_result(cls, result: dict, path=None) -> "Mission":
-        return cls.from_dict(result.get("meta"), path)
 
 
 def read_mission(path) -> Mission:
     """A mission from a mission file (.json) or from a project (.hullproj)
-    that holds one: its plan's mission (results["plan"], as the Planner and
-    ``plan --project-out`` store it; an older results["mission"] too), placed
-    at the project's georeference (core/survey/site.py) when it has one."""
+    that holds one: its plan's mission (as the Planner and ``plan --project-out``
+    store it, core/document/results.py), placed at the project's georeference (core/survey/site.py) when it has one."""
     path = os.fspath(path)
     if path.lower().endswith(".hullproj"):
-        from hullplanner_app.core.document.project import Project
-
         if not os.path.exists(path):
             raise InputError("does not exist", path)
         project = Project.load(path)
-        plan = project.results.get("plan", {}).get("meta", {})
-        if "mission" in plan:
-            if plan.get("unchecked_legs"):
-                raise InputError("holds an edited tour whose straight legs nobody checked against the hull; "
-                                 "re-solve the tour in the Planner before exporting", path)
-            mission = Mission.from_dict(plan["mission"], path)
-        elif RESULT_NAME in project.results:
-            mission = Mission.from_result(project.results[RESULT_NAME], path)
-        else:
+        if results.plan(project).get("unchecked_legs"):
+            raise InputError("holds an edited tour whose straight legs nobody checked against the hull; "
+                             "re-solve the tour in the Planner before exporting", path)
+        document = results.mission_document(project)
+        if document is None:
             raise InputError("holds no mission yet (plan one first)", path)
+        mission = Mission.from_dict(document, path)
         if has_site(project):
             site = site_of(project)
             mission = replace(mission, origin=site.origin() or mission.origin, surface_z_m=site.surface_z_m,

@@ -9,7 +9,7 @@ runs core/planning/tour.py over the edited stations (in a worker process:
 ``resolve_job``) and rebuilds the mission with every station's heading, hover
 time and view index kept.
 
-The plan result (Project.results["plan"]) holds, besides the mission, which
+The plan result (core/document/results.py, ``results.plan``) holds, besides the mission, which
 faces each planned view sees (CSR arrays) and which faces any feasible view can
 see, so the coverage after an edit is recomputed rather than guessed.
 """
@@ -26,7 +26,6 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.mission.mission import Mission
 
-RESULT_NAME = "plan"  # the Project.results entry
 PICK_STANDOFF_M = 1.0  # a picked station sits this far beyond the clearance, out along the face normal
 
 

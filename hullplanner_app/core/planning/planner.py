@@ -18,6 +18,7 @@ import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.document import results
 
 
 def _no_emit(*_args) -> None:
@@ -219,7 +220,7 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
 def noise_floor(project) -> float:
     """The uncertainty rule's variance floor for a project: the noise variance sn^2 of the
     GP settings its variance was computed with (PlanSettings' default when it has none)."""
-    sn = project.results.get("uncertainty", {}).get("meta", {}).get("settings", {}).get("sn")
+    sn = results.uncertainty_settings(project).get("sn")
     try:
         return float(sn) ** 2 if sn is not None and float(sn) > 0 else PlanSettings.variance_floor
     except (TypeError, ValueError):

@@ -147,25 +147,6 @@ class Roadmap:
                 "invented_faces_left_out": int((~targets).sum()),
                 "unseeable": self.unseeable_report(), **self.info}
 
-    def to_result(self) -> dict:
-        """As a Project.results entry: {"meta": ..., "arrays": ...}."""
-        return {"meta": {"model": self.model.to_dict(), "settings": self.settings.to_dict(), **self.summary()},
-                "arrays": {"views": self.views, "seen_indptr": self.seen.indptr.astype(np.int64),
-                           "seen_indices": self.seen.indices.astype(np.int32)}}
-
-    @classmethod
-    def from_result(cls, result: dict, mesh: TriangleMesh) -> "Roadmap":
-        meta, arrays = result["meta"], result["arrays"]
-        views = np.asarray(arrays["views"], np.float64).reshape(-1, 4)
-        indices = np.asarray(arrays["seen_indices"], np.int32)
-        seen = sparse.csr_matrix((np.ones(len(indices), bool), indices, np.asarray(arrays["seen_indptr"])),
-                                 shape=(len(views), mesh.n_triangles))
-        settings = RoadmapSettings(**meta["settings"])
-        from hullplanner_app.core.planning.views import inspection_targets
-
-        return cls(views, seen, np.asarray(seen.sum(axis=0)).ravel().astype(np.int64), settings.redundancy,
-                   SonarViewModel(**meta["model"]), settings, mesh.face_areas(), mesh.vertices[mesh.faces].mean(axis=1),
-                   int(meta.get("samples", 0)), float(meta.get("seconds", 0.0)), targets=inspection_targets(mesh))
 
 
 # 6 axis and 8 diagonal directions for the enclosure test

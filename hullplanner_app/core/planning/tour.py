@@ -81,25 +81,6 @@ class Tour:
                 "rounds": self.rounds, "converged": self.converged,
                 **{k: round(v, 3) for k, v in self.seconds.items()}}
 
-    def to_result(self) -> dict:
-        """As a Project.results entry ({"meta", "arrays"})."""
-        sizes = np.array([len(leg) for leg in self.legs], np.int64)
-        points = np.concatenate(self.legs) if self.legs else np.zeros((0, 3))
-        return {"meta": {"rounds": self.rounds, "converged": self.converged, "seconds": dict(self.seconds),
-                         "blocked_edges": [list(e) for e in self.blocked_edges],
-                         "unconnected_edges": [list(e) for e in self.unconnected_edges]},
-                "arrays": {"stations": np.asarray(self.stations, np.float64), "order": np.asarray(self.order, np.int64),
-                           "leg_sizes": sizes, "leg_points": np.asarray(points, np.float64),
-                           "leg_lengths_m": np.asarray(self.leg_lengths_m, np.float64)}}
-
-    @classmethod
-    def from_result(cls, result: dict) -> "Tour":
-        meta, arrays = result["meta"], result["arrays"]
-        cuts = np.cumsum(arrays["leg_sizes"])[:-1]
-        legs = np.split(arrays["leg_points"], cuts) if len(arrays["leg_sizes"]) else []
-        return cls(arrays["stations"], arrays["order"], list(legs), arrays["leg_lengths_m"],
-                   [tuple(e) for e in meta["blocked_edges"]], [tuple(e) for e in meta["unconnected_edges"]],
-                   int(meta["rounds"]), bool(meta["converged"]), dict(meta["seconds"]))
 
 
 def tsp_kicks(n: int) -> int:

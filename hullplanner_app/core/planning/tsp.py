@@ -68,27 +68,6 @@ class Tour:
     open_path: bool = False
 
 
-    def to_result(self) -> dict:
-        """This tour as a Project.results entry ({"meta": ..., "arrays": {"order": ...}})."""
-        return {"meta": {"kind": "tour", "length": float(self.length), "seconds": float(self.seconds),
-                         "iterations": int(self.iterations),
-                         "christofides_length": (None if np.isnan(self.christofides_length)
-                                                 else float(self.christofides_length)),
-                         "open_path": bool(self.open_path)},
-                "arrays": {"order": np.asarray(self.order, dtype=np.int64)}}
-
-    @classmethod
-    def from_result(cls, result: dict) -> "Tour":
-        """The tour stored by to_result (e.g. read back from a .hullproj)."""
-        meta, arrays = result.get("meta") or {}, result.get("arrays") or {}
-        if meta.get("kind") != "tour" or "order" not in arrays:
-            raise InputError("the project result is not a tour")
-        return cls(order=np.asarray(arrays["order"], dtype=np.int64), length=float(meta["length"]),
-                   seconds=float(meta.get("seconds", 0.0)), iterations=int(meta.get("iterations", 0)),
-                   christofides_length=float(np.nan if meta.get("christofides_length") is None
-                                                             else meta["christofides_length"]),
-                   open_path=bool(meta.get("open_path", False)))
-
 
 def tour_length(dist: np.ndarray, order: np.ndarray, closed: bool = True) -> float:
     """Length of ``order`` under ``dist``, with the closing edge when ``closed``."""

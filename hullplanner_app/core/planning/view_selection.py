@@ -129,11 +129,6 @@ class Selection:
                 "expected_reduction_pct": round(float(self.expected_reduction_pct[-1]), 3) if len(self.order) else 0.0,
                 "seconds": round(self.seconds, 3), "cost": asdict(self.cost), **self.info}
 
-    def to_result(self) -> dict:
-        """As a Project.results entry."""
-        return {"meta": self.summary(),
-                "arrays": {"order": self.order, "gains": self.gains, "expected_reduction_pct": self.expected_reduction_pct,
-                           "mission_time_s": self.mission_time_s, "tour": self.tour}}
 
 
 def face_values(mesh: TriangleMesh, values: np.ndarray | None) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Where the job is: the water surface, the seafloor and the georeference, kept with the project.
 
-One record per project (``Project.results["site"]["meta"]``), set in the
+One record per project (core/document/results.py: ``site_of``, ``store_site``), set in the
 Planner panel or by ``hullplanner plan --surface-z --seafloor-z --origin
 --ship-heading``, saved with the project, and read by every plan and export,
 so nobody types the origin twice.
@@ -18,9 +18,6 @@ from dataclasses import asdict, dataclass, fields, replace
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geodesy import GeoOrigin
-
-RESULT_NAME = "site"
-
 
 @dataclass(frozen=True)
 class Site:
@@ -98,24 +95,6 @@ class Site:
             return f"{water}, {floor}; not georeferenced (headings from the bow)"
         return (f"{water}, {floor}; origin {self.lat_deg:.7f}, {self.lon_deg:.7f} at depth {self.surface_z_m:g} m, "
                 f"ship heading {self.ship_heading_deg % 360:g}° true")
-
-
-def site_of(project) -> Site:
-    """The project's site (the defaults when none was set)."""
-    return Site.from_dict(project.results.get(RESULT_NAME, {}).get("meta"))
-
-
-def has_site(project) -> bool:
-    return RESULT_NAME in project.results
-
-
-def store_site(project, site: Site) -> bool:
-    """Keep ``site`` with the project; True when it changed anything."""
-    if has_site(project) and site_of(project) == site:
-        return False
-    project.results[RESULT_NAME] = {"meta": site.to_dict(), "arrays": {}}
-    project.dirty = True
-    return True
 
 
 def bow_heading_deg(hull_heading_rad):

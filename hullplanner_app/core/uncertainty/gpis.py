@@ -87,6 +87,7 @@ from scipy.spatial import cKDTree
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.document import results
 
 METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
@@ -888,39 +889,31 @@ def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray
 
 
 # -- the project document ---------------------------------------------------------
-RESULT_KEY = "uncertainty"
-
-
 def store_result(project, result: UncertaintyResult, mesh_name: str = "final mesh", inputs: str | None = None) -> None:
-    """Save the variance and its settings in ``project.results["uncertainty"]``.
+    """Save the variance and its settings as the project's uncertainty (core/document/results.py).
 
-    ``meta`` holds the settings, the figures, which mesh the values belong to
-    (one value per vertex of ``project.meshes[mesh_name]``) and the fingerprint
-    of the inputs (core/document/workflow.py; taken now when ``inputs`` is None, pass the
-    one taken when the computation started otherwise); ``arrays`` the variance,
+    ``meta`` holds the settings, the figures and which mesh the values belong to
+    (one value per vertex of ``project.meshes[mesh_name]``), stamped with the
+    fingerprint of the inputs (taken now when ``inputs`` is None, pass the one
+    taken when the computation started otherwise); ``arrays`` the variance,
     its normalized form and the posterior mean."""
-    from hullplanner_app.core.document.workflow import UNCERTAINTY, inputs_for
-
     figures = result.figures()
     figures.pop("settings")
-    project.results[RESULT_KEY] = {
-        "meta": {"settings": result.settings.to_dict(), "figures": figures, "mesh": mesh_name,
-                 "inputs": inputs_for(project, UNCERTAINTY) if inputs is None else inputs},
-        "arrays": {"variance": np.asarray(result.variance, np.float64),
-                   "variance_normalized": np.asarray(result.variance_normalized, np.float64),
-                   "mean": np.asarray(result.mean, np.float64)},
-    }
-    project.dirty = True
+    results.store_uncertainty(
+        project, {"settings": result.settings.to_dict(), "figures": figures, "mesh": mesh_name},
+        {"variance": np.asarray(result.variance, np.float64),
+         "variance_normalized": np.asarray(result.variance_normalized, np.float64),
+         "mean": np.asarray(result.mean, np.float64)}, inputs)
 
 
 def load_result(project) -> tuple[UncertaintyResult, str] | None:
     """The stored uncertainty and the name of its mesh, or None if there is none.
 
     Raises InputError when the stored values do not fit the mesh they name."""
-    entry = project.results.get(RESULT_KEY)
-    if not entry:
+    entry = results.uncertainty(project)
+    if entry is None:
         return None
-    meta, arrays = entry.get("meta") or {}, entry.get("arrays") or {}
+    meta, arrays = entry
     try:
         settings = GPISettings.from_dict(meta["settings"])
         fig = meta["figures"]

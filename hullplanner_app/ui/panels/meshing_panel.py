@@ -8,12 +8,13 @@ import numpy as np
 from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.document import results
 from hullplanner_app.core.document.project import UNASSIGNED
-from hullplanner_app.core.document.workflow import COMPONENT_PREFIX as PREFIX
-from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
+from hullplanner_app.core.document.results import COMPONENT_PREFIX as PREFIX
+from hullplanner_app.core.document.results import FINAL_MESH as FINAL
 
 INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
-from hullplanner_app.core.document.workflow import MESHING, inputs_for, store_meshing
+from hullplanner_app.core.document.results import MESHING, inputs_for, store_meshing
 from hullplanner_app.ui.workers import job_controls
 
 
@@ -135,7 +136,7 @@ class MeshingPanel(QtWidgets.QWidget):
             self.table.setCellWidget(r, 3, depth)
             self.table.setCellWidget(r, 4, two)
         self.table.resizeColumnsToContents()
-        meta = self.project.results.get("meshing", {}).get("meta", {})
+        meta = results.meta(self.project, MESHING)
         if not self.running:
             self.report.setText(_report_html(meta.get("report")) if meta.get("report") else "")
 
@@ -213,7 +214,7 @@ class MeshingPanel(QtWidgets.QWidget):
 
     def _may_replace_model(self) -> bool:
         """Meshing the survey replaces an imported model: ask first."""
-        from hullplanner_app.core.document.workflow import model_origin, model_sentence
+        from hullplanner_app.core.document.results import model_origin, model_sentence
 
         origin = model_origin(self.project)
         if origin is None or origin["origin"] != "imported":

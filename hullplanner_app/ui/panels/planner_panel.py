@@ -2,8 +2,8 @@
 
 Planning (roadmap, view selection, collision-free tour) runs core/planning/planner.py
 ``plan_job`` in a worker process (OMPL and open3d hold the GIL), with progress
-and Cancel, as the Meshing panel does. The result is stored in
-``project.results["plan"]``: meta {"settings", "figures", "mission",
+and Cancel, as the Meshing panel does. The result is stored as
+the project's plan (core/document/results.py): meta {"settings", "figures", "mission",
 "unchecked_legs"} and arrays {"candidate_views", "seen_indptr", "seen_indices",
 "inspectable"}; it is saved with the project. Waypoint edits (delete, add by
 picking on the mesh, re-solve the tour) replace the meta's mission as one
@@ -28,9 +28,10 @@ from matplotlib.figure import Figure
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.planning.plan_edit import RESULT_NAME, coverage_pct
-from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
-from hullplanner_app.core.document.workflow import PLAN, inputs_for, record_export, store_plan
+from hullplanner_app.core.document import results
+from hullplanner_app.core.document.results import FINAL_MESH as FINAL
+from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, store_plan
+from hullplanner_app.core.planning.plan_edit import coverage_pct
 from hullplanner_app.ui.workers import job_controls
 
 # what the rules need and what a planner calls them
@@ -299,8 +300,7 @@ class PlannerPanel(QtWidgets.QWidget):
     def _variance(self):
         """The Uncertainty step's variance per vertex of the final mesh, or None."""
         mesh = self._mesh()
-        arrays = self.project.results.get("uncertainty", {}).get("arrays", {})
-        variance = arrays.get("variance")
+        variance = results.variance(self.project)
         if mesh is None or variance is None or len(variance) != len(mesh.vertices):
             return None
         return np.asarray(variance, np.float64)
@@ -331,7 +331,7 @@ class PlannerPanel(QtWidgets.QWidget):
     def _store_site(self) -> bool:
         """The fields into the project (core/site.store_site); False, with the reason
         shown under the fields, when they do not describe a site."""
-        from hullplanner_app.core.survey.site import store_site
+        from hullplanner_app.core.document.results import store_site
 
         if getattr(self, "_loading_site", False):
             return True
@@ -352,7 +352,7 @@ class PlannerPanel(QtWidgets.QWidget):
 
     def _load_site(self) -> None:
         """Fill the fields from the project's site when it changed (another project, an undo, the CLI)."""
-        from hullplanner_app.core.survey.site import site_of
+        from hullplanner_app.core.document.results import site_of
 
         try:
             site = site_of(self.project)
@@ -556,10 +556,7 @@ class PlannerPanel(QtWidgets.QWidget):
 
     # -- the plan and its edits -------------------------------------------------------
     def _meta(self) -> dict | None:
-        result = self.project.results.get(RESULT_NAME)
-        if not result or "mission" not in result.get("meta", {}):
-            return None
-        return result["meta"]
+        return results.plan(self.project) if results.has_plan(self.project) else None
 
     def mission(self):
         """The plan's mission (core.mission.Mission), or None before a plan."""
@@ -569,7 +566,7 @@ class PlannerPanel(QtWidgets.QWidget):
         return None if meta is None else Mission.from_dict(meta["mission"])
 
     def _record(self, meta: dict, label: str) -> None:
-        edit = self.project.replace_result_meta(RESULT_NAME, meta, "plan", label)
+        edit = results.replace_plan(self.project, meta, label)
         if edit is None:
             self.window.statusBar().showMessage(f"{label}: nothing changed.", 4000)
             return
@@ -739,7 +736,8 @@ class PlannerPanel(QtWidgets.QWidget):
         """Stations with their depth below the water surface and their heading as an
         operator reads it: compass (degrees true) when the project is georeferenced,
         else clockwise from the bow; the column header says which."""
-        from hullplanner_app.core.survey.site import bow_heading_deg, site_of
+        from hullplanner_app.core.survey.site import bow_heading_deg
+        from hullplanner_app.core.document.results import site_of
 
         stations = [] if mission is None else mission.stations
         legs = {} if mission is None else {leg.from_station: leg for leg in mission.legs}
@@ -778,7 +776,7 @@ class PlannerPanel(QtWidgets.QWidget):
         if mission is None:
             return {}
         planned = meta.get("figures", {})
-        arrays = self.project.results[RESULT_NAME].get("arrays", {})
+        arrays = results.plan_arrays(self.project)
         mesh = self._mesh()
         coverage = planned.get("coverage_pct")
         added = sum(1 for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1)
@@ -816,15 +814,10 @@ class PlannerPanel(QtWidgets.QWidget):
                          "the hull. Re-solve the tour before exporting.</span>")
         return "<br>".join(lines)
 
-    def _evaluation_rows(self) -> list[dict]:
-        meta = self.project.results.get("evaluation", {}).get("meta", {})
-        rows = meta.get("rows") or []
-        return [r for r in rows if isinstance(r, dict) and "rule" in r and "mission_time_s" in r]
-
     def _draw_plots(self) -> None:
         """Reduction and coverage against mission time, mean over seeds, every rule
-        (core/planning/evaluation.py rows, stored in project.results["evaluation"]["meta"]["rows"])."""
-        rows = self._evaluation_rows()
+        (core/planning/evaluation.py rows, stored by results.store_evaluation)."""
+        rows = results.evaluation_rows(self.project)
         self.canvas.setVisible(bool(rows))
         self.figure.clear()
         if not rows:
@@ -865,7 +858,7 @@ class PlannerPanel(QtWidgets.QWidget):
                 viewport.plotter.render()
             return
         plotter = viewport.plotter
-        arrays = self.project.results[RESULT_NAME].get("arrays", {})
+        arrays = results.plan_arrays(self.project)
         cand = arrays.get("candidate_views")
         if self.show_candidates.isChecked() and cand is not None and len(cand):
             viewport.add_actor("plan: candidates", plotter.add_mesh(
@@ -966,7 +959,7 @@ class PlannerPanel(QtWidgets.QWidget):
                 mission = mission.georeferenced(origin)
             plots = []
             with tempfile.TemporaryDirectory() as folder:
-                if fmt == "html" and self._evaluation_rows():
+                if fmt == "html" and results.evaluation_rows(self.project):
                     plots.append(os.path.join(folder, "evaluation.png"))
                     self.figure.savefig(plots[0], dpi=110)
                 figures = export_mission(mission, fmt, os.fspath(path), mesh=self._mesh(), plot_paths=plots)

@@ -20,8 +20,8 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
-from hullplanner_app.core.document.workflow import UNCERTAINTY, inputs_for
+from hullplanner_app.core.document.results import FINAL_MESH as FINAL
+from hullplanner_app.core.document.results import UNCERTAINTY, inputs_for
 
 LAYER = "uncertainty"
 CMAP = "coolwarm"  # blue low, red high
