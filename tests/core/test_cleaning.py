@@ -167,7 +167,10 @@ def test_polygon_mask_uses_the_even_odd_rule_for_concave_polygons():
     # a U shape: the notch in the middle is outside
     u_shape = np.array([[10, 10], [90, 10], [90, 90], [60, 90], [60, 30], [40, 30], [40, 90], [10, 90]])
     # pixels (25, 50) left arm, (50, 60) notch, (75, 50) right arm; pixel -> world at z = 0: x = (px/50 - 1) * 5
-    world = lambda px, py: [(px / 50 - 1) * 5, (1 - py / 50) * 5, 0.0]
+
+    def world(px, py):
+        return [(px / 50 - 1) * 5, (1 - py / 50) * 5, 0.0]
+
     pts = np.array([world(25, 50), world(50, 60), world(75, 50)])
     assert C.polygon_mask(pts, m, w, h, u_shape).tolist() == [True, False, True]
 

@@ -96,7 +96,7 @@ def _planned(tmp_path, **site) -> Project:
     results.store_imported_model(project, sphere(), "hull.stl")
     stations = np.array([[3.0, 0.0, -4.0], [0.0, 3.0, -4.5], [-3.0, 0.0, -4.0]])
     legs = [np.stack([stations[i], stations[(i + 1) % 3]]) for i in range(3)]
-    tour = Tour(stations, np.arange(3), legs, np.array([np.linalg.norm(l[1] - l[0]) for l in legs]), [], [], 1, True, {})
+    tour = Tour(stations, np.arange(3), legs, np.array([np.linalg.norm(leg[1] - leg[0]) for leg in legs]), [], [], 1, True, {})
     mission = Mission.from_tour(tour, [math.pi, -math.pi / 2, 0.0])
     if site:
         store_site(project, Site(**site))

@@ -50,7 +50,6 @@ def open_and_wait(qtbot, window, path):
 def import_dialog_takes_its_defaults(monkeypatch):
     """Opening a cloud or mesh file asks its units and axes; unless a test answers the
     dialog itself, it takes the defaults (what Enter does), so no modal dialog waits."""
-    from PySide6 import QtWidgets
 
     from hullplanner_app.ui.widgets.interchange import ImportDialog
 

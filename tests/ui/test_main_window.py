@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from hullplanner_app.core.document.project import Project
 from tests.ui.conftest import SAMPLE, open_and_wait
 
 pytestmark = pytest.mark.gui

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from PySide6 import QtWidgets
 
-from hullplanner_app.core.document import workflow
 from hullplanner_app.core.document import results
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.survey.survey import SPECKLE

@@ -38,6 +38,26 @@ _LAS_SKIP = {"X", "Y", "Z", "intensity", "return_number", "number_of_returns", "
              "wavepacket_offset", "wavepacket_size", "return_point_wave_location", "x_t", "y_t", "z_t"}
 
 
+def attributes_from_columns(columns: dict) -> dict:
+    """Per-point arrays by name; name_x, name_y, name_z (and nx, ny, nz) join into one (N, 3) array."""
+    triples = {"normal": ("nx", "ny", "nz")} if {"nx", "ny", "nz"} <= columns.keys() else {}
+    for name in columns:
+        prefix = name[:-2]
+        keys = (name, prefix + "_y", prefix + "_z")
+        if name.endswith("_x") and prefix and prefix not in columns and prefix not in triples \
+                and all(k in columns and columns[k].ndim == 1 for k in keys):
+            triples[prefix] = keys
+    member = {key: prefix for prefix, keys in triples.items() for key in keys}
+    out = {}
+    for name, column in columns.items():
+        prefix = member.get(name)
+        if prefix is None:
+            out[name] = column
+        elif prefix not in out:
+            out[prefix] = np.column_stack([columns[k] for k in triples[prefix]])
+    return out
+
+
 def intensity_to_255(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """Values between ``lo`` and ``hi`` mapped linearly onto 0-255 (uint8, clipped)."""
     values = np.asarray(values, dtype=np.float64)
@@ -97,9 +117,8 @@ def read_las(data: bytes, path) -> tuple[np.ndarray, dict]:
         key = re.sub(r"\W+", "_", name).strip("_") or "extra"  # CloudCompare: "Original cloud index"
         if column.dtype.kind in "biuf" and column.ndim in (1, 2) and key not in extra:
             extra[key] = column.copy()
-    from hullplanner_app.core.io.fileio import _attributes  # name_x/_y/_z join into one (N, 3) array
 
-    attributes.update(_attributes(extra))
+    attributes.update(attributes_from_columns(extra))
     sensor = attributes.get("sensor")
     if sensor is not None and (sensor.ndim != 2 or sensor.shape[1] != 3):
         attributes.pop("sensor")

@@ -34,9 +34,9 @@ import numpy as np
 from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.io.cloud_formats import attributes_from_columns, read_e57, read_las, write_las
+from hullplanner_app.core.io.import_transform import UNIT_WORDS, UNITS, ImportTransform, apply_affine, transform_normals
 
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
-UNIT_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches", "ft": "feet"}
 MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off")
 CLOUD_EXTENSIONS = (".ply", ".pcd", ".xyz", ".txt", ".csv", ".npy", ".npz", ".las", ".laz", ".e57")
 CLOUD_WRITE_EXTENSIONS = (".ply", ".las", ".laz")
@@ -109,7 +109,6 @@ def write_cloud(path, cloud: PointCloud) -> None:
     path = Path(path)
     ext = path.suffix.lower()
     if ext in (".las", ".laz"):
-        from hullplanner_app.core.io.cloud_formats import write_las
 
         with _writing(path), atomic_write(path) as handle:
             write_las(handle, cloud.points, cloud.attributes, compress=ext == ".laz")
@@ -185,7 +184,6 @@ def _reading(path):
 
 def _read(path, units, extensions: tuple, what: str) -> _Data:
     """``units`` is a unit name or an ImportTransform (units, then axes, then a 4x4 matrix)."""
-    from hullplanner_app.core.io.import_transform import ImportTransform, apply_affine, transform_normals
 
     if isinstance(units, str) and units not in UNITS:
         raise InputError(f"unknown units {units!r} (use one of {', '.join(UNITS)})")
@@ -323,26 +321,6 @@ def _fan(flat, counts) -> tuple[np.ndarray, np.ndarray]:
     step = np.arange(len(polygon)) - np.repeat(np.cumsum(tris) - tris, tris)
     start = (np.cumsum(counts) - counts)[polygon]
     return np.stack([flat[start], flat[start + 1 + step], flat[start + 2 + step]], axis=1), polygon
-
-
-def _attributes(columns: dict) -> dict:
-    """Per-point arrays by name; name_x, name_y, name_z (and nx, ny, nz) join into one (N, 3) array."""
-    triples = {"normal": ("nx", "ny", "nz")} if {"nx", "ny", "nz"} <= columns.keys() else {}
-    for name in columns:
-        prefix = name[:-2]
-        keys = (name, prefix + "_y", prefix + "_z")
-        if name.endswith("_x") and prefix and prefix not in columns and prefix not in triples \
-                and all(k in columns and columns[k].ndim == 1 for k in keys):
-            triples[prefix] = keys
-    member = {key: prefix for prefix, keys in triples.items() for key in keys}
-    out = {}
-    for name, column in columns.items():
-        prefix = member.get(name)
-        if prefix is None:
-            out[name] = column
-        elif prefix not in out:
-            out[prefix] = np.column_stack([columns[k] for k in triples[prefix]])
-    return out
 
 
 def _xyz(columns: dict, path, what: str) -> np.ndarray:
@@ -583,7 +561,7 @@ def _parse_ply(data: bytes, path) -> _Data:
             values[el.name], pos = _ply_binary(body, pos, el, order, path)
     vertex = {k: v for k, v in values.get("vertex", {}).items() if not isinstance(v, tuple)}
     points = _xyz(vertex, path, "vertex properties")
-    result = _Data(points, _attributes(vertex), truth_names=meta["truth_names"],
+    result = _Data(points, attributes_from_columns(vertex), truth_names=meta["truth_names"],
                    component_names=meta["component_names"])
     if "face" in values:
         face = values["face"]
@@ -591,7 +569,7 @@ def _parse_ply(data: bytes, path) -> _Data:
         if not isinstance(polygons, tuple):
             raise InputError("has a face element without a vertex_indices list", path)
         result.faces, polygon = _fan(*polygons)
-        result.face_attributes = _attributes({k: v[polygon] for k, v in face.items() if not isinstance(v, tuple)})
+        result.face_attributes = attributes_from_columns({k: v[polygon] for k, v in face.items() if not isinstance(v, tuple)})
     for element, attrs in (("vertex", result.attributes), ("face", result.face_attributes)):
         for name, dtype in meta["dtypes"].get(element, {}).items():
             if name in attrs:
@@ -888,7 +866,7 @@ def _parse_pcd(data: bytes, path) -> _Data:
     fields = {name: _native(col[:, 0] if col.shape[1] == 1 else col)
               for name, col in zip(names, columns) if name != "_"}  # '_' is PCL's padding
     points = _xyz(fields, path, "fields")
-    return _Data(points, _attributes(fields))
+    return _Data(points, attributes_from_columns(fields))
 
 
 def _pcd_decompress(body: bytes, expected: int, path) -> bytes:
@@ -995,7 +973,7 @@ def _array_data(array: np.ndarray, path, what: str) -> _Data:
     if array.dtype.names:
         fields = {name: _native(array[name]) for name in array.dtype.names}
         points = _xyz(fields, path, "fields")
-        return _Data(points, _attributes(fields))
+        return _Data(points, attributes_from_columns(fields))
     if array.ndim != 2 or array.shape[1] < 3 or array.dtype.kind not in "biuf":
         raise InputError(f"holds {what} of shape {array.shape} and dtype {array.dtype}, "
                          "not (N, 3) or more columns of numbers", path)
@@ -1028,13 +1006,11 @@ def _parse_npz(data: bytes, path) -> _Data:
 
 
 def _parse_las(data: bytes, path) -> _Data:
-    from hullplanner_app.core.io.cloud_formats import read_las
 
     return _Data(*read_las(data, path))
 
 
 def _parse_e57(path) -> _Data:
-    from hullplanner_app.core.io.cloud_formats import read_e57
 
     return _Data(*read_e57(path))
 

@@ -31,6 +31,9 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
+UNIT_WORDS = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches", "ft": "feet"}
+
 AXIS_NAMES = ("x", "y", "z", "-x", "-y", "-z")
 AXES_HELP = "two different axes among x, y, z, each with an optional sign (e.g. x,z or -y,z)"
 
@@ -127,7 +130,6 @@ class ImportTransform:
     matrix: tuple | None = None  # 16 floats by rows, or None for the identity
 
     def __post_init__(self):
-        from hullplanner_app.core.io.fileio import UNITS
 
         if self.units not in UNITS:
             raise InputError(f"unknown units {self.units!r} (use one of {', '.join(UNITS)})")
@@ -163,7 +165,6 @@ class ImportTransform:
 
     def affine(self) -> np.ndarray:
         """The whole map, file coordinates to hull-frame metres: matrix @ axes @ units."""
-        from hullplanner_app.core.io.fileio import UNITS
 
         first = np.eye(4)
         first[:3, :3] = axes_rotation(self.forward, self.up) * UNITS[self.units]
@@ -235,7 +236,6 @@ def suggest_units(points, preferred: str | None = None) -> str:
     """The unit that brings the file's extent into the range of ship hulls (1 m to 400 m), 'm' when
     metres already fit: the default of the import dialog (a model 12,000 units long is in mm).
     ``preferred`` (the last choice) wins whenever it fits too: 5,000 units may be cm or mm."""
-    from hullplanner_app.core.io.fileio import UNITS
 
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.isfinite(pts).all(axis=1)]

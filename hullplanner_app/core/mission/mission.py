@@ -165,7 +165,7 @@ class Mission:
         return float(sum(s.dwell_s for s in self.stations) + sum(leg.duration_s for leg in self.legs))
 
     def figures(self) -> dict:
-        return {"stations": len(self.stations), "leg_waypoints": int(sum(len(l.waypoints_m) - 2 for l in self.legs)),
+        return {"stations": len(self.stations), "leg_waypoints": int(sum(len(leg.waypoints_m) - 2 for leg in self.legs)),
                 "path_length_m": round(self.path_length_m, 3), "mission_time_s": round(self.mission_time_s, 2),
                 "georeferenced": self.origin is not None}
 

@@ -446,7 +446,6 @@ def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None
         var_cur = np.asarray(variance_fn(counts, None), np.float64)
         j_exact0 = float((areas * var_cur).sum())
         hood = None if influence_radius_m is None else _FaceNeighbourhood(roadmap.face_centroids, influence_radius_m)
-        bound = np.full(m, np.inf)
         stamp = np.full(m, -1)
         heap = [(-np.inf, v) for v in np.flatnonzero(available)]
         heapq.heapify(heap)

@@ -230,7 +230,8 @@ def build_model(name: str, frame: str = "model") -> TriangleMesh:
 
 def write_models(out: str | Path, names: list[str] | None = None) -> dict[str, dict]:
     """Write the models as files (each in its spec's unit and format); figures per file."""
-    from hullplanner_app.core.io.fileio import UNITS, write_mesh
+    from hullplanner_app.core.io.fileio import write_mesh
+    from hullplanner_app.core.io.import_transform import UNITS
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -230,7 +230,6 @@ def simulate(mesh: TriangleMesh, sonar: SonarConfig = SonarConfig(), noise: Nois
     lo, _ = mesh.bounds()
     floor_z = None if noise.seafloor_below_keel_m is None else lo[2] - noise.seafloor_below_keel_m
     azim = sonar.beam_azimuths()
-    n_sub = 3
     elev = np.radians(sonar.vertical_beam_deg) * np.array([-0.4, 0.0, 0.4])
     sub_w = np.array([0.3, 0.4, 0.3])
     nb, nk = sonar.n_beams, sonar.n_bins

@@ -12,10 +12,10 @@ from hullplanner_app.core.document import results
 from hullplanner_app.core.document.project import UNASSIGNED
 from hullplanner_app.core.document.results import COMPONENT_PREFIX as PREFIX
 from hullplanner_app.core.document.results import FINAL_MESH as FINAL
-
-INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
 from hullplanner_app.core.document.results import MESHING, inputs_for, store_meshing
 from hullplanner_app.ui.workers import job_controls
+
+INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
 
 
 class MeshingPanel(QtWidgets.QWidget):

@@ -20,7 +20,7 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.io.fileio import UNIT_WORDS, UNITS
+from hullplanner_app.core.io.import_transform import UNIT_WORDS, UNITS
 from hullplanner_app.core.io.import_transform import (AXIS_NAMES, ImportTransform, apply_affine, parse_axes,
                                                    parse_matrix, suggest_units)
 from hullplanner_app.ui.widgets.settings import app_settings
