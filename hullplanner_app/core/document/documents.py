@@ -11,6 +11,9 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 from hullplanner_app.core.document.project import PROJECT_SUFFIX, Project
+from hullplanner_app.core.document.results import has_site, model_sentence, site_of
+from hullplanner_app.core.io.fileio import extent_warning, read_any
+from hullplanner_app.core.io.import_transform import ImportTransform, transform_cloud, transform_mesh
 from hullplanner_app.core.survey.survey import MANIFEST_FILE, SPECKLE
 
 
@@ -37,9 +40,6 @@ def open_document(path: str | os.PathLike, units="m") -> Document:
     ``units`` is a unit name or an ImportTransform (units, axes, 4x4 matrix) for a
     cloud or mesh file; it is recorded in the project (``source["import_transform"]``).
     A project or survey is already in metres in the hull frame: it takes none."""
-    from hullplanner_app.core.io.fileio import extent_warning, read_any
-    from hullplanner_app.core.io.import_transform import ImportTransform
-
     path = Path(path)
     transform = ImportTransform.coerce(units)
     if not path.exists():
@@ -74,9 +74,6 @@ def reimport(doc: Document, transform) -> Document:
     """``doc`` (a cloud or mesh read in metres in the hull frame) as if it had been read with
     ``transform``: the GUI reads the file once, asks the import options with the extent in
     hand, then applies them here."""
-    from hullplanner_app.core.io.fileio import extent_warning
-    from hullplanner_app.core.io.import_transform import ImportTransform, transform_cloud, transform_mesh
-
     transform = ImportTransform.coerce(transform)
     if doc.kind not in ("cloud", "mesh"):
         return doc
@@ -119,9 +116,6 @@ def describe(path: str | os.PathLike, units="m") -> dict:
         out["meshes"] = sorted(project.meshes)
         if project.ground_truth is not None:
             out["ground_truth_triangles"] = project.ground_truth.n_triangles
-        from hullplanner_app.core.document.results import has_site, site_of
-        from hullplanner_app.core.document.results import model_sentence
-
         if model_sentence(project):
             out["model"] = model_sentence(project)
         if has_site(project):

@@ -31,7 +31,10 @@ from hullplanner_app import __version__
 from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
-from hullplanner_app.core.survey.survey import SonarConfig, Survey, check_arrays, json_default
+from hullplanner_app.core.io.fileio import read_cloud, read_mesh
+from hullplanner_app.core.io.import_transform import transform_cloud, transform_mesh
+from hullplanner_app.core.survey.survey import (CLOUD_FILE, GROUND_TRUTH_FILE, MANIFEST_FILE, SonarConfig, Survey,
+                                                check_arrays, json_default, safe_name)
 
 PROJECT_FORMAT = "hullplanner-project"
 PROJECT_VERSION = 1
@@ -127,9 +130,6 @@ class Project:
     @classmethod
     def from_survey_folder(cls, path: str | os.PathLike) -> "Project":
         """A new project from a survey folder (``survey.json``, frames, cloud, truth)."""
-        from hullplanner_app.core.io.fileio import read_cloud, read_mesh
-        from hullplanner_app.core.survey.survey import CLOUD_FILE, GROUND_TRUTH_FILE, MANIFEST_FILE, safe_name
-
         survey = Survey.load(path)
         folder = Path(survey.meta["folder"])
         project = cls(folder.name)
@@ -238,8 +238,6 @@ class Project:
         return edit
 
     def _move(self, matrix: np.ndarray) -> None:
-        from hullplanner_app.core.io.import_transform import transform_cloud, transform_mesh
-
         if self.cloud is not None:
             moved = transform_cloud(self.cloud, matrix)
             self.cloud.points[...] = moved.points  # in place: layers["points"] is the same array

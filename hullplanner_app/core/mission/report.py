@@ -21,6 +21,8 @@ import numpy as np
 
 from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import sample_surface
 from hullplanner_app.core.mission.mission import Mission, route
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -87,9 +89,6 @@ def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
 def _surface_points(mesh) -> np.ndarray:
     """The mesh's vertices and points spread over its faces, dense enough that
     every pixel of the silhouette under the surface gets a few."""
-    from hullplanner_app.core.base.geometry import TriangleMesh
-    from hullplanner_app.core.base.mesh_quality import sample_surface
-
     vertices, faces = (mesh.vertices, mesh.faces) if hasattr(mesh, "vertices") else mesh
     tm = TriangleMesh(np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
     if not len(tm.faces):

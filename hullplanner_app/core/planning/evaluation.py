@@ -48,8 +48,9 @@ from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.base.mesh_quality import sample_surface
 from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
+from hullplanner_app.core.planning.tsp import solve_tsp
 from hullplanner_app.core.planning.view_selection import (RULES, MissionCost, SightingModel, face_values, fit_alpha,
-                                                 select_views)
+                                                          select_views)
 from hullplanner_app.core.planning.views import SonarViewModel
 
 Predict = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -222,8 +223,6 @@ def tsp_tour(points: np.ndarray, time_limit_s: float = 0.2) -> tuple[np.ndarray,
     """A closed tour through the points by the app's TSP solver (core/planning/tsp.py: fast-tsp
     for ``time_limit_s``; like any time-limited search, not bit-for-bit repeatable).
     Returns (order, length in the points' units)."""
-    from hullplanner_app.core.planning.tsp import solve_tsp
-
     p = np.asarray(points, np.float64)
     if len(p) <= 1:
         return np.arange(len(p)), 0.0

@@ -41,6 +41,7 @@ import open3d as o3d
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh, describe_point
+from hullplanner_app.core.planning.solids import Solids
 
 #: defaults: half a metre of clearance; the box reaches one sonar range (4 m) past the mesh
 DEFAULT_CLEARANCE_M = 0.5
@@ -126,8 +127,6 @@ class ClearanceChecker:
         self.low, self.high = low, high
         self.surface_z_m = float(surface_z_m)
         self.seafloor_z_m = None if seafloor_z_m is None else float(seafloor_z_m)
-        from hullplanner_app.core.planning.solids import Solids
-
         # an open model (no deck, a forward cut) is capped, so nobody slips in through its holes
         self.solids = Solids(vertices, faces)
         self._scene = self.solids.obstacle

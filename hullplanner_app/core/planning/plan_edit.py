@@ -25,6 +25,9 @@ import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.mission.mission import Mission
+from hullplanner_app.core.planning.planner import PlanSettings
+from hullplanner_app.core.planning.roadmap import workspace_box
+from hullplanner_app.core.planning.tour import plan_tour_job
 
 PICK_STANDOFF_M = 1.0  # a picked station sits this far beyond the clearance, out along the face normal
 
@@ -135,9 +138,6 @@ def station_from_pick(point_m, normal, clearance_m: float, standoff_m: float = P
 def tour_arguments(mesh, settings: dict) -> dict:
     """The keyword arguments of core/planning/tour.py plan_tour_job that plan the legs as
     the plan did (clearance, workspace box, water surface, time limits, seed)."""
-    from hullplanner_app.core.planning.planner import PlanSettings
-    from hullplanner_app.core.planning.roadmap import workspace_box
-
     s = PlanSettings.from_dict(settings)
     lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
     return {"clearance_m": s.clearance_m, "workspace_low": lo, "workspace_high": hi,
@@ -150,8 +150,6 @@ def resolve_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Cal
     """Worker-process entry: solve the tour over the stations of ``mission_doc``
     again (collision-free legs, RRT detours) and return the new mission's
     dictionary; headings, hover times and view indices stay with their stations."""
-    from hullplanner_app.core.planning.tour import plan_tour_job
-
     mission = Mission.from_dict(mission_doc)
     tour = plan_tour_job(vertices, faces, np.array([s.position_m for s in mission.stations]),
                          cancel_event=cancel_event, emit=emit, **tour_kwargs)

@@ -19,6 +19,14 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.document import results
+from hullplanner_app.core.mission.mission import Mission, Sonar, Vehicle
+from hullplanner_app.core.planning.evaluation import fit_alpha_measured, sighting_model
+from hullplanner_app.core.planning.paths import ClearanceChecker
+from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap, workspace_box
+from hullplanner_app.core.planning.tour import plan_tour
+from hullplanner_app.core.planning.view_selection import RULES, MissionCost, face_values, select_views
+from hullplanner_app.core.planning.views import SonarViewModel
+from hullplanner_app.core.uncertainty.gpis import GPISettings, nearest_face_normals, predict_points
 
 
 def _no_emit(*_args) -> None:
@@ -67,8 +75,6 @@ class PlanSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from hullplanner_app.core.planning.view_selection import RULES
-
         if self.rule not in RULES:
             raise InputError(f"the selection rule must be one of {', '.join(RULES)}, not {self.rule!r}")
         if self.n_views is None and self.budget_s is None and self.min_gain_fraction is None:
@@ -100,16 +106,12 @@ class PlanSettings:
     def view_model(self):
         import math
 
-        from hullplanner_app.core.planning.views import SonarViewModel
-
         return SonarViewModel(heading_span_rad=math.radians(self.heading_span_deg), min_range_m=self.min_range_m,
                               max_range_m=self.max_range_m,
                               max_incidence_rad=None if self.max_incidence_deg is None
                               else math.radians(self.max_incidence_deg))
 
     def roadmap_settings(self):
-        from hullplanner_app.core.planning.roadmap import RoadmapSettings
-
         return RoadmapSettings(redundancy=self.redundancy, clearance_m=self.clearance_m,
                                water_surface_z_m=self.surface_z_m, seafloor_z_m=self.seafloor_z_m, seed=self.seed)
 
@@ -135,12 +137,6 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     view_selection.SightingModel.from_variance. ``emit("progress", fraction,
     message)`` reports; ``cancel`` (callable or Event) stops the tour search.
     """
-    from hullplanner_app.core.mission.mission import Mission, Sonar, Vehicle
-    from hullplanner_app.core.planning.paths import ClearanceChecker
-    from hullplanner_app.core.planning.roadmap import build_roadmap, workspace_box
-    from hullplanner_app.core.planning.tour import plan_tour
-    from hullplanner_app.core.planning.view_selection import MissionCost, face_values, select_views
-
     if mesh.n_triangles == 0:
         raise InputError("the mesh has no faces, so there is nothing to inspect")
     if settings.rule in ("uncertainty", "cost-aware", "exact-gain") and variance is None:
@@ -162,8 +158,6 @@ def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: Plan
     values = face_values(mesh, variance) if variance is not None else None
     alpha, sighting = settings.alpha, None
     if gp_points is not None and settings.rule in ("uncertainty", "cost-aware"):
-        from hullplanner_app.core.planning.evaluation import fit_alpha_measured, sighting_model
-
         points, normals = (np.asarray(a, np.float64).reshape(-1, 3) for a in gp_points)
         if settings.rule == "uncertainty" and settings.fit_alpha:
             emit("progress", 0.3, "Fitting alpha against the GP's exact reductions")
@@ -229,8 +223,6 @@ def noise_floor(project) -> float:
 
 def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The GP's measured points and their normals (the nearest face's) for ``plan_mission(gp_points=...)``."""
-    from hullplanner_app.core.uncertainty.gpis import nearest_face_normals
-
     points = np.asarray(points, np.float64)
     return points, nearest_face_normals(mesh, points)
 
@@ -264,8 +256,6 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emi
 def gpis_variance(train_points, train_normals, query_points, query_normals, settings=None) -> np.ndarray:
     """GPIS posterior variance at the query points (core/uncertainty/gpis.py, fast path): the
     predictor of the evaluation. Module-level, so a process pool can run it."""
-    from hullplanner_app.core.uncertainty.gpis import GPISettings, predict_points
-
     _, variance = predict_points(np.asarray(train_points), np.asarray(train_normals), np.asarray(query_points),
                                  np.asarray(query_normals), settings or GPISettings())
     return variance

@@ -33,7 +33,8 @@ import open3d as o3d
 from scipy import sparse
 
 from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.geometry import TriangleMesh, describe_point
+from hullplanner_app.core.planning.solids import Solids
 from hullplanner_app.core.planning.views import SonarViewModel, VisibilityEngine, seen_lists_to_matrix
 
 
@@ -204,8 +205,6 @@ def build_roadmap(mesh: TriangleMesh, model: SonarViewModel = SonarViewModel(),
     or the budgets run out. ``progress(fraction_redundant)`` is called after each
     batch and may return True to stop early (a cancel). Same settings, same roadmap."""
     started = time.perf_counter()
-    from hullplanner_app.core.planning.solids import Solids
-
     engine = VisibilityEngine(mesh, model) if engine is None else engine
     scene = engine.scene
     solids = Solids(mesh.vertices, mesh.faces)
@@ -292,8 +291,6 @@ def unseeable_sentence(report: dict | None, max_places: int = 3) -> str | None:
     whether to inspect them another way (a diver, a closer vehicle)."""
     if not report or not report.get("faces"):
         return None
-    from hullplanner_app.core.base.geometry import describe_point
-
     n = int(report["faces"])
     places = ", ".join(describe_point(p) for p in report.get("places_m", [])[:max_places])
     return (f"{n:,} face{'s' if n != 1 else ''} ({report['area_m2']:.2f} m², {report['area_pct']:.1f} % of the "

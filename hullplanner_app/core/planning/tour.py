@@ -23,9 +23,11 @@ from typing import Callable
 
 import numpy as np
 
+from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningCancelled, PlanningError, _cancel_test,
-                                        describe_point, plan_path, polyline_length)
+                                                 describe_point, plan_path, polyline_length)
+from hullplanner_app.core.planning.tsp import ensure_compiled, solve_tsp
 
 SCAN_S = 5.0
 SPEED_M_S = 0.25
@@ -101,8 +103,6 @@ class RepeatableSolver:
         self.last = None
 
     def __call__(self, dist, time_limit_s, seed):
-        from hullplanner_app.core.planning.tsp import solve_tsp
-
         n = len(dist)
         warm = self.last is not None and len(self.last) == n
         tour = solve_tsp(dist, time_limit_s, seed, max_iterations=tsp_kicks(n) // (4 if warm else 1),
@@ -185,8 +185,6 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
         # the own search's one-off load in this process (numba and its kernels, PyMatching),
         # apart from the solves
         t0 = time.perf_counter()
-        from hullplanner_app.core.planning.tsp import ensure_compiled
-
         ensure_compiled()
         seconds["tsp_load_s"] = time.perf_counter() - t0
     converged, rounds, order = False, 0, np.arange(n)
@@ -305,8 +303,6 @@ def write_tour(path, tour: Tour, scan_s: float = SCAN_S, speed_m_s: float = SPEE
     """The tour as JSON (stations in visiting order, each leg's waypoints, lengths,
     times), written atomically; returns the figures."""
     import json
-
-    from hullplanner_app.core.base.atomic import atomic_write
 
     figures = tour.figures(scan_s, speed_m_s)
     doc = {"format": "hullplanner-tour", "version": 1, "scan_s": scan_s, "speed_m_s": speed_m_s, **figures,

@@ -45,7 +45,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hullplanner_app.core.base.atomic import atomic_write
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.planning.tsplib import read_tsplib
 
 #: Neighbour-list length for the local search: the nearest cities tried for each move.
 NEIGHBOURS = 10
@@ -878,9 +880,6 @@ def solve_tsplib_file(path, time_limit_s: float = 2.0, seed: int = 0, tour_out=N
     gap_pct and christofides_gap_pct (or None), order (1-based, as TSPLIB). ``method``:
     fast-tsp (the whole time limit spent, no seed) or ils (the own search, seeded).
     """
-    from hullplanner_app.core.base.atomic import atomic_write
-    from hullplanner_app.core.planning.tsplib import read_tsplib
-
     if not np.isfinite(time_limit_s) or time_limit_s < 0:
         raise InputError("--time-limit must be a non-negative number of seconds")
     inst = read_tsplib(path)

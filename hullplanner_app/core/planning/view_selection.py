@@ -68,7 +68,8 @@ from scipy.optimize import minimize_scalar
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
-from hullplanner_app.core.planning.roadmap import Roadmap
+from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
+from hullplanner_app.core.planning.views import SonarViewModel
 
 RULES = ("coverage", "uncertainty", "random", "cost-aware", "exact-gain")
 
@@ -662,9 +663,6 @@ def plan_views(mesh: TriangleMesh, rule: str, variance: np.ndarray | None = None
     plan`` needs before the tour. ``variance`` per face or per vertex;
     ``select_kwargs`` go to select_views (n_views, budget_s, min_gain_fraction,
     alpha, cost, start_xyz, chosen, exclude, seed, variance_fn, influence_radius_m)."""
-    from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap
-    from hullplanner_app.core.planning.views import SonarViewModel
-
     if roadmap is None:
         roadmap = build_roadmap(mesh, model or SonarViewModel(), roadmap_settings or RoadmapSettings())
     elif roadmap.seen.shape[1] != mesh.n_triangles:

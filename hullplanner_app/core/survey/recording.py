@@ -43,8 +43,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from hullplanner_app.core.base.errors import Cancelled, InputError
-from hullplanner_app.core.survey.survey import (INTENSITY_FILE, SonarConfig, Survey,
-                                         beam_azimuths_of, FLU_FROM_SONAR)
+from hullplanner_app.core.base.mesh_quality import raycasting_scene
+from hullplanner_app.core.io.fileio import read_mesh
+from hullplanner_app.core.survey.survey import FLU_FROM_SONAR, INTENSITY_FILE, SonarConfig, Survey, beam_azimuths_of
 
 # marine_acoustic_msgs 2.0.2 (github.com/apl-ocean-engineering/marine_msgs), comments shortened
 PING_INFO_MSG = """\
@@ -678,9 +679,6 @@ def _check_hull(hull: str | None, sonar_xyz: np.ndarray, path) -> None:
     if not hull:
         return
     import open3d as o3d
-
-    from hullplanner_app.core.io.fileio import read_mesh
-    from hullplanner_app.core.base.mesh_quality import raycasting_scene
 
     scene = raycasting_scene(read_mesh(hull))
     inside = scene.compute_occupancy(o3d.core.Tensor(sonar_xyz.astype(np.float32))).numpy() > 0

@@ -31,9 +31,11 @@ from scipy.sparse.csgraph import connected_components
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.core.io.fileio import write_cloud, write_mesh
+from hullplanner_app.core.survey.stern import build_stern
 from hullplanner_app.core.survey.survey import (CLOUD_FILE, GROUND_TRUTH_FILE, MAX_COMPONENTS, NOISE_NAMES, SEAFLOOR,
-                                         SECOND_RETURN, SPECKLE, WATER_COLUMN, SonarConfig, Survey,
-                                         beam_directions)
+                                                SECOND_RETURN, SPECKLE, WATER_COLUMN, SonarConfig, Survey,
+                                                beam_directions)
 
 
 @dataclass(frozen=True)
@@ -367,8 +369,6 @@ def survey_figures(result: SimulatedSurvey) -> dict:
 
 def save_simulation(result: SimulatedSurvey, out: str | Path, compress: bool = False) -> Path:
     """Write the survey folder: survey.json, frames.npz, cloud.ply, ground_truth.ply."""
-    from hullplanner_app.core.io.fileio import write_cloud, write_mesh
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_cloud(out / CLOUD_FILE, result.cloud)
@@ -672,8 +672,6 @@ def reference_density(preset: str = "nantucket", sonar: SonarConfig = SonarConfi
     pilot survey, once per process and settings)."""
     key = (preset, sonar, noise, min_intensity)
     if key not in _REFERENCE_DENSITY:
-        from hullplanner_app.core.survey.stern import build_stern
-
         _REFERENCE_DENSITY[key] = _pilot_density(build_stern(preset), PRESET_PATTERNS[preset], sonar, noise,
                                                  min_intensity)
     return _REFERENCE_DENSITY[key]

@@ -87,7 +87,9 @@ from scipy.spatial import cKDTree
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.mesh_quality import raycasting_scene
 from hullplanner_app.core.document import results
+from hullplanner_app.core.survey.survey import MAX_COMPONENTS
 
 METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
@@ -209,8 +211,6 @@ def vertex_areas(mesh: TriangleMesh) -> np.ndarray:
 def nearest_face_normals(mesh: TriangleMesh, points: np.ndarray) -> np.ndarray:
     """The unit normal of the mesh face nearest to each point (training normals)."""
     import open3d as o3d
-
-    from hullplanner_app.core.base.mesh_quality import raycasting_scene
 
     if len(points) == 0:
         return np.zeros((0, 3))
@@ -874,8 +874,6 @@ def per_component_variance(vertices: np.ndarray, variance_normalized: np.ndarray
     0..199 are component ids; noise kinds, >= 200, are ignored) when that point is
     within ``near_m`` metres; vertices farther from every labelled point (caps over
     unsurveyed openings) count for none. Components without vertices are left out."""
-    from hullplanner_app.core.survey.survey import MAX_COMPONENTS
-
     labels = np.asarray(labels).astype(np.int64)
     surface = (labels >= 0) & (labels < MAX_COMPONENTS)
     if not surface.any() or len(vertices) == 0:
