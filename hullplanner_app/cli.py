@@ -22,6 +22,39 @@ COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluat
             "export-cloud", "export-mesh", "models", "import")
 
 
+
+class Default:
+    """An option's default where the setting lives: a core dataclass's field or a core
+    function's parameter (``"module:Class.field"``), never a second copy here. It is
+    read, importing that module, only when a command runs or its --help is shown, so
+    building the parser stays light (open3d alone takes seconds to import)."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def value(self):
+        import dataclasses
+        import importlib
+        import inspect
+
+        module, _, name = self.where.partition(":")
+        owner, _, attr = name.rpartition(".")
+        obj = getattr(importlib.import_module(module), owner)
+        if dataclasses.is_dataclass(obj):
+            field = {f.name: f for f in dataclasses.fields(obj)}[attr]
+            return field.default if field.default is not dataclasses.MISSING else field.default_factory()
+        return inspect.signature(obj).parameters[attr].default
+
+    def __str__(self) -> str:
+        return f"{self.value():g}" if isinstance(self.value(), float) else str(self.value())
+
+
+def _resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    for name, value in vars(args).items():
+        if isinstance(value, Default):
+            setattr(args, name, value.value())
+    return args
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hullplanner", description=(
         "Plan sonar inspections of ship hulls. With no command, opens the GUI "
@@ -42,7 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, required=True, help="folder to write the survey into")
     sim.add_argument("--density", type=float, default=1.0, help="frames per metre relative to the preset (default 1)")
     sim.add_argument("--blades", type=int, help="propeller blades of the preset")
-    sim.add_argument("--min-intensity", type=int, default=35, help="threshold that makes points of echoes (0-255)")
+    sim.add_argument("--min-intensity", type=int, default=Default("hullplanner_app.core.survey.simulator:simulate.min_intensity"),
+                     help="threshold that makes points of echoes (0-255; default %(default)s)")
     sim.add_argument("--standoff", type=float, help="horizontal stand-off from the hull in metres")
     sim.add_argument("--closed-loop", action="store_true", help="fly full circuits (for a free-standing object)")
     sim.add_argument("--layout", choices=["fitted", "box"], default="fitted",
@@ -125,21 +159,25 @@ def _parser() -> argparse.ArgumentParser:
     plan.add_argument("-o", "--out", type=Path, required=True, help="the mission file (hullplanner-mission JSON)")
     plan.add_argument("--project-out", type=Path, metavar="HULLPROJ",
                       help="with a project as input: also save the project with the plan in it to this file")
-    plan.add_argument("--redundancy", type=int, default=3, help="roadmap: views that must see each face")
-    plan.add_argument("--clearance", type=float, default=1.0, metavar="M", help="distance kept from the hull")
+    plan.add_argument("--redundancy", type=int, default=Default("hullplanner_app.core.planning.planner:PlanSettings.redundancy"),
+                      help="roadmap: views that must see each face (default %(default)s)")
+    plan.add_argument("--clearance", type=float, default=Default("hullplanner_app.core.planning.planner:PlanSettings.clearance_m"),
+                      metavar="M", help="distance kept from the hull (default %(default)s)")
     plan.add_argument("--range", metavar="MIN,MAX", default=None,
                       help="sonar range window, metres (default 1,4, or an imported survey's sonar in a project)")
-    plan.add_argument("--scan-s", type=float, default=5.0, help="hover and sweep time per view")
-    plan.add_argument("--speed", type=float, default=0.25, metavar="M_S", help="transit speed")
-    plan.add_argument("--alpha", default="1",
-                      help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of its value; 'fit' fits it "
-                           "against the GP's exact reductions (needs --cloud)")
+    plan.add_argument("--scan-s", type=float, default=Default("hullplanner_app.core.planning.planner:PlanSettings.scan_s"),
+                      help="hover and sweep time per view (default %(default)s)")
+    plan.add_argument("--speed", type=float, default=Default("hullplanner_app.core.planning.planner:PlanSettings.speed_m_s"),
+                      metavar="M_S", help="transit speed (default %(default)s)")
+    plan.add_argument("--alpha", default=Default("hullplanner_app.core.planning.planner:PlanSettings.alpha"),
+                      help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of its value (default "
+                           "%(default)s); 'fit' fits it against the GP's exact reductions (needs --cloud)")
     plan.add_argument("--cloud", type=Path, help="the GP's measured points (cloud, survey or project): for --alpha "
                                                  "fit, and the cost-aware rule's GP sighting model")
     plan.add_argument("--variance-floor", type=float, metavar="V",
                       help="uncertainty rule: variances below V count as V (default the GP's noise variance "
                            "sigma_n^2: the project's, else 0.01; 0 turns it off)")
-    plan.add_argument("--seed", type=int, default=0)
+    plan.add_argument("--seed", type=int, default=Default("hullplanner_app.core.planning.planner:PlanSettings.seed"))
     _site_options(plan)
     plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     plan.add_argument("--json", action="store_true")
@@ -153,10 +191,13 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, required=True, help="folder for curves.csv, reduction.png, coverage.png, "
                                                             "summary.json")
     ev.add_argument("--seeds", type=int, default=3, help="independent runs per rule (roadmap and random picks)")
-    ev.add_argument("--budget", type=float, default=1800.0, metavar="SECONDS", help="mission time each rule may use")
-    ev.add_argument("--checkpoints", type=int, default=12, help="points per curve where the GP is re-run")
-    ev.add_argument("--alpha", default="1", help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of "
-                                                 "its value; 'fit' fits it against the GP's exact reductions")
+    ev.add_argument("--budget", type=float, default=Default("hullplanner_app.core.planning.evaluation:EvaluationSettings.max_mission_s"),
+                    metavar="SECONDS", help="mission time each rule may use (default %(default)s)")
+    ev.add_argument("--checkpoints", type=int, default=Default("hullplanner_app.core.planning.evaluation:EvaluationSettings.checkpoints"),
+                    help="points per curve where the GP is re-run (default %(default)s)")
+    ev.add_argument("--alpha", default=Default("hullplanner_app.core.planning.evaluation:EvaluationSettings.alpha"),
+                    help="uncertainty rule: a face seen v times keeps exp(-v/alpha) of its value (default "
+                         "%(default)s); 'fit' fits it against the GP's exact reductions")
     ev.add_argument("--workers", type=int, help="processes (default: one per core)")
     ev.add_argument("--scheduler", metavar="ADDRESS",
                     help="run the seeds x rules on a dask.distributed cluster, e.g. tcp://host:8786 (instead of "
@@ -171,7 +212,8 @@ def _parser() -> argparse.ArgumentParser:
     tour.add_argument("mesh", type=Path, help="the hull mesh to keep clear of")
     tour.add_argument("stations", type=Path, help=".npy or .csv of station rows x, y, z[, heading] (m)")
     tour.add_argument("-o", "--out", type=Path, help="write the tour (.json: order, legs with waypoints, times)")
-    tour.add_argument("--clearance", type=float, default=0.5, help="least distance to the mesh (m, default 0.5)")
+    tour.add_argument("--clearance", type=float, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.clearance_m"),
+                      help="least distance to the mesh (m, default %(default)s)")
     tour.add_argument("--step", type=float, help="collision-check step (m, at most half the clearance)")
     tour.add_argument("--box", metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", help="workspace box (m; default mesh + 4 m)")
     tour.add_argument("--surface-z", type=float, default=0.0, metavar="Z",
@@ -179,12 +221,17 @@ def _parser() -> argparse.ArgumentParser:
                            "station or leg above it")
     tour.add_argument("--seafloor-z", type=float, metavar="Z",
                       help="the seafloor's height (m, default none), as for plan; no station or leg below it")
-    tour.add_argument("--scan-s", type=float, default=5.0, help="scan time per station (s)")
-    tour.add_argument("--speed", type=float, default=0.25, help="travel speed (m/s)")
-    tour.add_argument("--tsp-time-limit", type=float, default=1.0, help="seconds per TSP solve")
-    tour.add_argument("--rrt-time-limit", type=float, default=1.0, help="seconds of RRT search per blocked edge")
-    tour.add_argument("--max-rounds", type=int, default=25, help="most TSP solves in the repair loop")
-    tour.add_argument("--seed", type=int, default=0)
+    tour.add_argument("--scan-s", type=float, default=Default("hullplanner_app.core.mission.mission:Vehicle.scan_s"),
+                      help="scan time per station (s, default %(default)s)")
+    tour.add_argument("--speed", type=float, default=Default("hullplanner_app.core.mission.mission:Vehicle.speed_m_s"),
+                      help="travel speed (m/s, default %(default)s)")
+    tour.add_argument("--tsp-time-limit", type=float, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.tsp_time_limit_s"),
+                      help="seconds per TSP solve (default %(default)s)")
+    tour.add_argument("--rrt-time-limit", type=float, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.rrt_time_limit_s"),
+                      help="seconds of RRT search per blocked edge (default %(default)s)")
+    tour.add_argument("--max-rounds", type=int, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.max_rounds"),
+                      help="most TSP solves in the repair loop (default %(default)s)")
+    tour.add_argument("--seed", type=int, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.seed"))
     tour.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of the mesh file")
     tour.add_argument("--json", action="store_true")
 
@@ -214,14 +261,19 @@ def _parser() -> argparse.ArgumentParser:
     unc.add_argument("-o", "--out", type=Path, required=True,
                      help="the mesh with vertex attributes variance and variance_normalized (.ply), or a "
                           "project (.hullproj) that stores the mesh and the variance")
-    unc.add_argument("--w-space", type=float, default=1.0, help="kernel weight of x, y, z (1/m^2)")
-    unc.add_argument("--w-normal", type=float, default=1.0, help="kernel weight of the normal's components")
-    unc.add_argument("--sigma-f", type=float, default=1.0, help="prior standard deviation of the implicit surface")
-    unc.add_argument("--sigma-n", type=float, default=0.1, help="measurement noise standard deviation")
-    unc.add_argument("--k", type=int, default=100, help="neighbours of the local GP per vertex")
+    unc.add_argument("--w-space", type=float, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.w_space"),
+                     help="kernel weight of x, y, z (1/m^2, default %(default)s)")
+    unc.add_argument("--w-normal", type=float, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.w_normal"),
+                     help="kernel weight of the normal's components (default %(default)s)")
+    unc.add_argument("--sigma-f", type=float, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.sf"),
+                     help="prior standard deviation of the implicit surface (default %(default)s)")
+    unc.add_argument("--sigma-n", type=float, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.sn"),
+                     help="measurement noise standard deviation (default %(default)s)")
+    unc.add_argument("--k", type=int, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.k"),
+                     help="neighbours of the local GP per vertex (default %(default)s)")
     unc.add_argument("--no-augment", action="store_true", help="spatial inputs only (no normals)")
-    unc.add_argument("--points-per-vertex", type=float, default=1.0,
-                     help="merge the kept points into about this many observations per mesh vertex (default 1, "
+    unc.add_argument("--points-per-vertex", type=float, default=Default("hullplanner_app.core.uncertainty.gpis:GPISettings.points_per_vertex"),
+                     help="merge the kept points into about this many observations per mesh vertex (default %(default)s, "
                           "the published data sets' density; each stands for its points' measurements); 0 "
                           "conditions on every kept point")
     unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
@@ -236,8 +288,10 @@ def _parser() -> argparse.ArgumentParser:
 
     tsp = sub.add_parser("tsp", help="solve a TSPLIB instance with the tour solver (to check it against published optima)")
     tsp.add_argument("file", type=Path, help="a symmetric TSPLIB .tsp file")
-    tsp.add_argument("--time-limit", type=float, default=2.0, metavar="S", help="seconds for the search (default 2)")
-    tsp.add_argument("--seed", type=int, default=0, help="random seed of the own search's kicks (fast-tsp has none)")
+    tsp.add_argument("--time-limit", type=float, default=Default("hullplanner_app.core.planning.tsp:solve_tsplib_file.time_limit_s"),
+                     metavar="S", help="seconds for the search (default %(default)s)")
+    tsp.add_argument("--seed", type=int, default=Default("hullplanner_app.core.planning.tsp:solve_tsplib_file.seed"),
+                     help="random seed of the own search's kicks (fast-tsp has none)")
     tsp.add_argument("--method", choices=("fast-tsp", "ils"), default="fast-tsp",
                      help="fast-tsp (default; spends the whole time limit, may differ run to run) or ils (the own "
                           "iterated local search, seeded)")
@@ -317,7 +371,8 @@ def _import_parser(sub) -> None:
                           "y left, z up) and degrees (all zero: looking ahead, fan horizontal; + pitch looks down)")
     imp.add_argument("--start", type=float, metavar="S", help="first ping, seconds from the recording's start")
     imp.add_argument("--end", type=float, metavar="S", help="last ping, seconds from the recording's start")
-    imp.add_argument("--min-intensity", type=int, default=35, help="threshold that makes points of echoes (0-255)")
+    imp.add_argument("--min-intensity", type=int, default=Default("hullplanner_app.core.survey.recording:ImportSettings.min_intensity"),
+                     help="threshold that makes points of echoes (0-255; default %(default)s)")
     imp.add_argument("--full-scale", type=float, metavar="V",
                      help="the image value shown as 255 (default: the data type's largest value; 1.0 for floats)")
     imp.add_argument("--hull", type=Path, metavar="MESH",
@@ -803,8 +858,9 @@ def _variance_for(mesh, path: Path | None):
     return values
 
 
-def _alpha(text: str) -> tuple[float, bool]:
+def _alpha(text) -> tuple[float, bool]:
     """--alpha: a positive number, or 'fit' (then 1 until fitted)."""
+    text = str(text)
     if text.strip().lower() == "fit":
         return 1.0, True
     try:
@@ -1065,7 +1121,7 @@ def main(argv: list[str] | None = None) -> int:
         from hullplanner_app.ui.app import run_gui
 
         return run_gui(argv)
-    args = _parser().parse_args(argv)
+    args = _resolve_defaults(_parser().parse_args(argv))
     _WARNINGS.clear()
     try:
         if hasattr(args, "units"):
