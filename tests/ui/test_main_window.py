@@ -28,6 +28,10 @@ def test_window_opens_on_the_sample_survey(qtbot, window, tmp_path):
     # the picture is not blank: the cloud shows up as many distinct colours
     colours = {image.pixel(x, y) for x in range(0, image.width(), 7) for y in range(0, image.height(), 7)}
     assert len(colours) > 50
+    # Xvfb renders with Mesa's llvmpipe: no multisampling or FXAA there, each would multiply a frame's cost
+    assert "llvmpipe" in window.viewport.renderer_name
+    assert window.viewport.plotter.ren_win.GetMultiSamples() == 0
+    assert not window.viewport.plotter.renderer.GetUseFXAA()
 
 
 def test_open_through_the_file_menu_shows_the_file(qtbot, window, monkeypatch, small_survey_folder):

@@ -22,13 +22,32 @@ class Viewport(QtWidgets.QWidget):
         super().__init__(parent)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        self.plotter = QtInteractor(self)
+        # no multisampling: with a software OpenGL (Mesa's llvmpipe: Xvfb, remote desktops, VMs)
+        # 4x MSAA made every frame 3-4x slower (a 43k-triangle recolour 0.37 s against 0.10 s);
+        # a GPU gets FXAA instead once the window shows which renderer it has (_choose_smoothing)
+        self.plotter = QtInteractor(self, multi_samples=0)
+        self.renderer_name = ""
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
         self.plotter.add_axes()
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
         self.point_size = 2.0
+
+    SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
+
+    def showEvent(self, event) -> None:  # noqa: N802 (Qt's name)
+        super().showEvent(event)
+        if not self.renderer_name:
+            self._choose_smoothing()
+
+    def _choose_smoothing(self) -> None:
+        """FXAA on a GPU; nothing on a software renderer, where every frame's cost is the CPU's."""
+        lines = self.plotter.ren_win.ReportCapabilities().splitlines()
+        name = next((line.split(":", 1)[1].strip() for line in lines if "renderer string" in line), "unknown")
+        self.renderer_name = name
+        if not any(word in name.lower() for word in self.SOFTWARE_RENDERERS):
+            self.plotter.enable_anti_aliasing("fxaa")
 
     def remove(self, name: str) -> None:
         actor = self.actors.pop(name, None)
