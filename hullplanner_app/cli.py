@@ -859,10 +859,12 @@ def _variance_for(mesh, path: Path | None):
 
 
 def _alpha(text) -> tuple[float, bool]:
-    """--alpha: a positive number, or 'fit' (then 1 until fitted)."""
+    """--alpha: a positive number, or 'fit' (then the default until fitted)."""
+    from hullplanner_app.core.planning.view_selection import DEFAULT_ALPHA
+
     text = str(text)
     if text.strip().lower() == "fit":
-        return 1.0, True
+        return DEFAULT_ALPHA, True
     try:
         value = float(text)
     except ValueError:

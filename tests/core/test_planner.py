@@ -16,6 +16,7 @@ from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.mission.export import read_csv
 from hullplanner_app.core.mission.mission import Mission
 from hullplanner_app.core.planning.planner import PlanSettings, plan_mission
+from hullplanner_app.core.planning.view_selection import DEFAULT_ALPHA
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +103,7 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
                  "--project-out", str(tmp_path / "compared.hullproj"), "--json"]) == 0
     figures = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(figures["rules"]) == {"coverage", "random"}
-    assert figures["alpha_fit"] is None and figures["alpha"] == 1.0  # alpha defines neither rule: nothing fitted
+    assert figures["alpha_fit"] is None and figures["alpha"] == DEFAULT_ALPHA  # alpha defines neither rule: nothing fitted
     for rule in figures["rules"].values():
         assert "t99_coverage_s" in rule and rule["reduction_pct_at"]
         assert max(rule["reduction_pct_at"].values()) > 0  # new views of the unseen side reduce the variance

@@ -182,7 +182,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     # the plan and its edits are saved with the project
     project.save(tmp_path / "p.hullproj")
     loaded = Project.load(tmp_path / "p.hullproj")
-    assert len(Mission.from_result({"meta": loaded.results["plan"]["meta"]["mission"]}).stations) == 8
+    assert len(Mission.from_dict(loaded.results["plan"]["meta"]["mission"]).stations) == 8
     assert [e.kind for e in loaded.history.edits] == ["plan", "plan", "plan"]
 
 

@@ -49,8 +49,8 @@ from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.base.mesh_quality import sample_surface
 from hullplanner_app.core.planning.roadmap import Roadmap, RoadmapSettings, build_roadmap
 from hullplanner_app.core.planning.tsp import solve_tsp
-from hullplanner_app.core.planning.view_selection import (RULES, MissionCost, SightingModel, face_values, fit_alpha,
-                                                          select_views)
+from hullplanner_app.core.planning.view_selection import (DEFAULT_ALPHA, RULES, MissionCost, SightingModel,
+                                                          face_values, fit_alpha, select_views)
 from hullplanner_app.core.planning.views import SonarViewModel
 
 Predict = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
@@ -245,7 +245,7 @@ class EvaluationSettings:
     max_mission_s: float = 1800.0
     checkpoints: int = 12
     points_per_m2: float = 150.0
-    alpha: float = 1.0
+    alpha: float = DEFAULT_ALPHA
     fit_alpha: bool = False
     coverage_weight: float = 0.25
     variance_floor: float = 0.01

@@ -24,7 +24,7 @@ from hullplanner_app.core.planning.evaluation import fit_alpha_measured, sightin
 from hullplanner_app.core.planning.paths import ClearanceChecker
 from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap, workspace_box
 from hullplanner_app.core.planning.tour import plan_tour
-from hullplanner_app.core.planning.view_selection import RULES, MissionCost, face_values, select_views
+from hullplanner_app.core.planning.view_selection import DEFAULT_ALPHA, RULES, MissionCost, face_values, select_views
 from hullplanner_app.core.planning.views import SonarViewModel
 from hullplanner_app.core.uncertainty.gpis import GPISettings, nearest_face_normals, predict_points
 
@@ -66,7 +66,7 @@ class PlanSettings:
     seafloor_z_m: float | None = None  # the seafloor, if the vehicle must keep above one
     scan_s: float = 5.0
     speed_m_s: float = 0.25
-    alpha: float = 1.0
+    alpha: float = DEFAULT_ALPHA  # see view_selection.DEFAULT_ALPHA: measured, not the published 1
     fit_alpha: bool = False  # uncertainty rule: fit alpha against the GP's exact reductions (needs the points)
     sighting_points_per_m2: float = 150.0  # measurement density of a sighting (alpha fit, cost-aware model)
     variance_floor: float = 0.01  # uncertainty rule: the GP's noise variance sn^2 (noise_floor); 0 turns it off

@@ -73,6 +73,16 @@ from hullplanner_app.core.planning.views import SonarViewModel
 
 RULES = ("coverage", "uncertainty", "random", "cost-aware", "exact-gain")
 
+# The uncertainty rule's alpha when none is given or fitted: a face seen v times keeps
+# exp(-v/alpha) of its value. 0.05 is what the published fit against the GP's exact
+# reductions (`--alpha fit`, fit_alpha_measured) gives on both presets with the merged
+# observations (bench_planning: at the search's lower bound, r2 0.82 Nantucket, 0.81
+# Curtiss): at survey density one sighting removes nearly all of a face's variance. With
+# the published alpha 1 the rule left faces it had seen once to the very end and reached
+# 99 % coverage 242 s after the coverage rule on Nantucket and not within 1,500 s on
+# Curtiss; with 0.05, 9 and 18 s before it (bench_planning, same run).
+DEFAULT_ALPHA = 0.05
+
 VarianceFn = Callable[[np.ndarray, "np.ndarray | None"], np.ndarray]
 
 
@@ -347,7 +357,7 @@ def _check_stops(n_views, budget_s, min_gain_fraction, n_candidates):
 
 def select_views(roadmap: Roadmap, rule: str, variance: np.ndarray | None = None, *,
                  n_views: int | None = None, budget_s: float | None = None,
-                 min_gain_fraction: float | None = None, alpha: float = 1.0,
+                 min_gain_fraction: float | None = None, alpha: float = DEFAULT_ALPHA,
                  cost: MissionCost = MissionCost(), start_xyz=None, chosen=(), exclude=(),
                  seed: int = 0, variance_fn: VarianceFn | None = None,
                  influence_radius_m: float | None = None, lazy: bool = True,
