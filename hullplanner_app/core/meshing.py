@@ -729,16 +729,26 @@ def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
 def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400,
                     self_intersection: bool = True) -> TriangleMesh:
     """Make a closed mesh edge- and vertex-manifold (and free of self-intersections)
+    with local surgery (see ``_repair``)."""
+    return _repair(mesh, rounds, max_hole_edges, self_intersection)[0]
+
+
+def _repair(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400,
+            self_intersection: bool = True) -> tuple[TriangleMesh, dict | None]:
+    """Make a closed mesh edge- and vertex-manifold (and free of self-intersections)
     with local surgery: drop the triangles around every non-manifold edge or vertex
     and every crossing (a wider ring each round), keep the largest piece, and close
     each small hole left with a fan about its centroid (wound to match its
     neighbours). The result's ``face_attributes['filled']`` marks the fan faces
-    (invented surface: see ORIGIN_HOLE)."""
+    (invented surface: see ORIGIN_HOLE). Also the topology of the result when a round
+    found it clean (one piece, closed, manifold and, when checked, free of crossings:
+    the caller need not check it again), else None."""
     from hullplanner_app.core.mesh_quality import face_pieces, mesh_topology, self_intersections
 
     vertices, faces = mesh.vertices, mesh.faces
     filled = np.asarray(mesh.face_attributes.get("filled", np.zeros(len(faces), bool)), bool)
-    for k in range(rounds):
+    verified = None
+    for k in range(rounds + 1):  # the last round only checks the last repair
         topo = mesh_topology(vertices, faces, self_intersection=False, details=True)
         bad = topo["bad_vertices"]
         if topo["boundary_edges"]:
@@ -747,10 +757,16 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
         if clean and self_intersection:
             # Poisson folds a little where flat caps meet coarser octree cells
             count, tris, edges = self_intersections(vertices, faces, return_where=True)
+            topo["self_intersections"] = count
             if count:
                 bad = np.unique(np.concatenate([faces[tris].ravel(), edges.ravel()]))
                 clean = False
         if clean:
+            topo.pop("bad_vertices")
+            topo["watertight"] = topo["watertight"] and topo.get("self_intersections", 0) == 0
+            verified = topo
+            break
+        if k == rounds:
             break
         if len(bad):
             ring = np.zeros(len(vertices), bool)
@@ -779,7 +795,7 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
         added = sum(len(f) for f in new_f[1:])
         vertices, faces = np.vstack(new_v), np.vstack(new_f)
         filled = np.concatenate([filled, np.ones(added, bool)])
-    return TriangleMesh(vertices, faces, face_attributes={"filled": filled})
+    return TriangleMesh(vertices, faces, face_attributes={"filled": filled}), verified
 
 
 def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np.ndarray]:
@@ -881,11 +897,12 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
 
 
 def _decimate_closed(mesh: TriangleMesh, target_triangles: int) -> tuple[TriangleMesh, dict]:
-    """One quadric decimation and repair; the result and its topology."""
+    """One quadric decimation and repair; the result and its topology (the repair's
+    own check when it found the result clean, so it is not checked twice)."""
     from hullplanner_app.core.mesh_quality import mesh_topology
 
-    simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
-    return simple, mesh_topology(simple.vertices, simple.faces)
+    simple, topo = _repair(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
+    return simple, topo if topo is not None else mesh_topology(simple.vertices, simple.faces)
 
 
 def _why_not_closed(topo: dict) -> str:
@@ -898,35 +915,54 @@ def _why_not_closed(topo: dict) -> str:
     return ", ".join(p for p in problems if p) or "not watertight"
 
 
+# One decimation reduces a mesh at most this many times when the budget is approached in steps: a
+# single step from the final Poisson's ~2 triangles per point to the budget (10 times fewer) leaves
+# crossings between the two sides of thin blades that the repair cannot mend. Measured on the Curtiss
+# preset with automatic components (1.90 M triangles, budget 212,530, busy machine): one step 35 s and
+# 9 crossings left after the repair, then halving retries from the full mesh (5 attempts) 140 s; steps of
+# at most 4 then the rest (1.90 M -> 475k -> 212k) pass the checks first time: the first, costly
+# decimation is made once, the later ones are of a mesh a few times the budget.
+STEP_RATIO = 4.0
+
+
 def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = True) -> tuple[TriangleMesh, dict]:
     """Quadric decimation to about ``target_triangles``, kept closed, and what happened.
 
     Each attempt decimates, then repairs as the final mesh is repaired (decimation
     leaves a few crossing triangles where thin parts meet) and is kept only if the
-    result is one watertight, manifold piece. When one step to the budget fails and
-    ``retry`` is set, the budget is approached in halving steps, each repaired and
-    checked, keeping the last closed mesh. The dict holds ``target_triangles``,
-    ``triangles``, ``reached`` (within 10 % of the budget), ``attempts`` and, when
-    not reached, ``reason``: the sentence the report shows."""
+    result is one watertight, manifold piece that lost no part. With ``retry`` the
+    budget is approached in steps of at most STEP_RATIO, each from the last closed
+    mesh; a step that fails is retried as two (half the ratio, in logarithm) from
+    the last closed mesh, until the budget is reached, a step of less than 1.2 fails
+    or 8 attempts are made. Without ``retry`` one attempt goes straight to the
+    budget. The dict holds ``target_triangles``, ``triangles``, ``reached`` (within
+    10 % of the budget), ``attempts``, ``steps`` (the triangle counts tried, and
+    whether each was kept) and, when not reached, ``reason``: the sentence the
+    report shows."""
     target = int(target_triangles)
-    info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0}
-    best, why, halve = mesh, None, False
+    info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0,
+            "steps": []}
+    best, why = mesh, None
+    ratio = STEP_RATIO if retry else math.inf
     while best.n_triangles > 1.1 * target and info["attempts"] < (8 if retry else 1):
-        goal = max(target, best.n_triangles // 2) if halve else target
+        goal = max(target, int(best.n_triangles / ratio))
         simple, topo = _decimate_closed(best, goal)
         info["attempts"] += 1
         closed = topo["watertight"] and topo["pieces"] == 1
         # the repair keeps the largest piece: a part that came off (a thin blade) must not vanish
         lost = float(best.face_areas().sum() - simple.face_areas().sum())
         whole = lost <= 0.02 * float(best.face_areas().sum())
-        if closed and whole and simple.n_triangles < best.n_triangles:
+        ok = closed and whole and simple.n_triangles < best.n_triangles
+        info["steps"].append([int(goal), int(simple.n_triangles), bool(ok)])
+        if ok:
             best = simple  # closer: go on from here (decimation may stop short of its goal)
             continue
         why = (f"{_why_not_closed(topo)} that the repair could not mend" if not closed else
                f"pieces of {lost:.2f} m² split off" if not whole else f"no fewer triangles ({simple.n_triangles:,})")
-        if halve:
+        step = best.n_triangles / max(goal, 1)
+        if simple.n_triangles >= best.n_triangles or step < 1.2:
             break
-        halve = True  # one step too far: approach the budget in halving steps
+        ratio = math.sqrt(step)  # a smaller step from the last closed mesh
     if best is not mesh and signed_volume(best) < 0:
         best.faces = best.faces[:, ::-1].copy()
     info["triangles"] = int(best.n_triangles)

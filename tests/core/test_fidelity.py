@@ -125,6 +125,36 @@ def test_simplification_reaches_its_budget_or_says_why():
     assert f"{apart.n_triangles:,}" in info["reason"] and "1,000" in info["reason"] and "split off" in info["reason"]
 
 
+def test_a_big_reduction_is_made_in_checked_steps():
+    from hullplanner_app.core.meshing import STEP_RATIO
+
+    fine = _ball_truth()
+    target = fine.n_triangles // 12
+    simple, info = simplify_to_budget(fine, target)
+    assert info["reached"] and len(info["steps"]) >= 2 and info["attempts"] == len(info["steps"])
+    start = fine.n_triangles
+    for goal, got, kept in info["steps"]:  # no step reduces more than STEP_RATIO times
+        assert kept and goal >= start / STEP_RATIO - 1 and got <= start
+        start = got
+    assert info["triangles"] == simple.n_triangles <= 1.1 * target
+    topo = mesh_topology(simple.vertices, simple.faces)
+    assert topo["watertight"] and topo["pieces"] == 1
+    # without retries: one step straight to the budget
+    _, once = simplify_to_budget(fine, target, retry=False)
+    assert once["attempts"] == 1 and once["steps"][0][0] == target
+
+
+def test_the_repair_reports_the_topology_it_checked():
+    from hullplanner_app.core.meshing import _repair
+
+    fine = _ball_truth()
+    holed = TriangleMesh(fine.vertices, fine.faces[5:])  # five faces missing: a hole
+    fixed, topo = _repair(holed)
+    again = mesh_topology(fixed.vertices, fixed.faces)
+    assert topo is not None and topo["watertight"] and again["watertight"]
+    assert {k: topo[k] for k in again} == again and fixed.face_attributes["filled"].sum() >= 1
+
+
 def test_box_closing_setting_round_trips_and_is_checked():
     settings = replace(MeshSettings(), closing="box")
     assert MeshSettings.from_dict(settings.to_dict()).closing == "box"
