@@ -837,6 +837,11 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
             if np.isfinite(d).any():
                 k = int(np.argmin(d))
                 pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
+    return _spanning_welds(real, pairs)
+
+
+def _spanning_welds(real: list, pairs: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Kruskal: the shortest (distance, a, b, point on a, point on b) pairs that join the pieces."""
     parent = {c: c for c in real}
 
     def root(c):
@@ -854,11 +859,71 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
     return welds
 
 
-def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
+def _sample_pieces(pts: np.ndarray, spacing: np.ndarray, link: float, k: int = 12) -> np.ndarray:
+    """The piece of each sample: a sample is joined to those of its ``k`` nearest
+    within ``link`` times its own spacing (``spacing``: the component's or the
+    cap's), so gaps wider than that part pieces."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tree = kdtree(pts)
+    k = min(k, len(pts))
+    rows, cols = [], []
+    for g in np.unique(spacing):
+        idx = np.flatnonzero(spacing == g)
+        d, j = tree.query(pts[idx], k=k, distance_upper_bound=link * float(g), workers=-1)
+        ok = np.isfinite(d)
+        rows.append(np.repeat(idx, k)[ok.ravel()])
+        cols.append(j[ok])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    n = len(pts)
+    return connected_components(coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n)),
+                                directed=False)[1]
+
+
+# Samples farther apart than this many sample spacings lie on separate pieces of the final Poisson
+# surface. Measured on the bundled sample (automatic components): at 2.5 the samples show the three
+# detached parts the Poisson left (1.1, 1.1 and 0.9 m^2) and one more of 2.5 m^2 that Poisson joined
+# (welded needlessly: a short capsule); at 1.5 many more pieces, at 3 the same as at 2.5.
+LINK_SPACINGS = 2.5
+
+
+def _sample_welds(pts: np.ndarray, area_m2: np.ndarray, join_m: float, min_area_m2: float
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The welds the final Poisson will need, found before it runs: the samples fall
+    into pieces (gaps wider than LINK_SPACINGS of their spacing part them, as they
+    part the Poisson surface), and pieces of at least ``min_area_m2`` (``area_m2``:
+    the area each sample stands for) are joined as ``_welds`` joins the Poisson's."""
+    if len(pts) < 2:
+        return []
+    lab = _sample_pieces(pts, np.sqrt(area_m2), LINK_SPACINGS)
+    areas = np.bincount(lab, weights=area_m2)
+    real = [int(c) for c in np.flatnonzero(areas >= min_area_m2)]
+    if len(real) < 2:
+        return []
+    verts = {}
+    for c in real:
+        v = pts[lab == c]
+        verts[c] = v[:: max(1, len(v) // 20000)]
+    trees = {c: kdtree(v) for c, v in verts.items()}
+    pairs = []
+    for i, a in enumerate(real):
+        for b in real[i + 1:]:
+            small, big = (a, b) if len(verts[a]) < len(verts[b]) else (b, a)
+            d, j = trees[big].query(verts[small], distance_upper_bound=join_m)
+            if np.isfinite(d).any():
+                k = int(np.argmin(d))
+                pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
+    return _spanning_welds(real, pairs)
+
+
+def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
                kinds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The samples with a capsule over each weld: samples inside a capsule are
-    removed, capsule samples inside the (closed) mesh are not added. Also the kind
-    (ORIGIN_*) of each sample: ``kinds`` of the kept ones, ORIGIN_WELD for the new."""
+    removed, capsule samples inside the (closed) mesh are not added; without a
+    mesh (welds found before the final Poisson), those behind the nearest oriented
+    sample are not. Also the kind (ORIGIN_*) of each sample: ``kinds`` of the kept
+    ones, ORIGIN_WELD for the new."""
     kinds = np.zeros(len(pts), np.int8) if kinds is None else np.asarray(kinds, np.int8)
     rng = np.random.default_rng(seed + 7)
     add_p, add_n = [], []
@@ -889,9 +954,14 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
         add_p.append(p)
         add_n.append(d)
     add_p, add_n = np.vstack(add_p), np.vstack(add_n)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
+    if mesh is not None:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                            o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+        outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
+    else:
+        _, j = kdtree(pts[keep]).query(add_p, workers=-1)
+        outside = np.einsum("ij,ij->i", add_p - pts[keep][j], nrm[keep][j]) > 0
     return (np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]]),
             np.concatenate([kinds[keep], np.full(int(outside.sum()), ORIGIN_WELD, np.int8)]))
 
@@ -1061,14 +1131,15 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
                    else all_v)
     depth = final_depth_for(np.vstack(box), settings)
     cell = poisson_cell(np.vstack(box), depth)
-    pts, nrm = [], []
+    pts, nrm, weight = [], [], []
     for i, m in enumerate(meshes.values()):
         v = m.vertices[m.faces]
         edge = float(np.median(np.linalg.norm(v[:, [1, 2, 0]] - v, axis=2)))
         p, n = sample_oriented(m, max(cell, sample_edges * edge), seed=seed + i)
         pts.append(p)
         nrm.append(n)
-    pts, nrm = np.vstack(pts), np.vstack(nrm)
+        weight.append(np.full(len(p), float(m.face_areas().sum()) / max(len(p), 1)))
+    pts, nrm, weight = np.vstack(pts), np.vstack(nrm), np.concatenate(weight)
     step(0.05, "closing the survey's openings")
     behind = settings.cap_behind_m if settings.closing == "data" else 0.0
     cap_cell = max(2 * cell, min(CAP_CELLS * cell, 0.01 * float(np.max(box[1] - box[0]))))
@@ -1077,14 +1148,23 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
     kinds = np.r_[np.full(n_data, ORIGIN_DATA, np.int8), np.full(len(cap_p), ORIGIN_CAP, np.int8)]
     timings["close_openings_s"] = time.perf_counter() - clock
-    step(0.25, f"final Poisson reconstruction (depth {depth})")
-    clock = time.perf_counter()
-    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
     # Parts whose junction with the rest was not seen (a rudder under the counter, a
     # hub on its shaft, bands of a part between survey passes) come out as separate
     # pieces and would be lost. Weld each to its nearest piece with a short capsule
-    # (a spanning tree over the pieces, gaps up to join_m) and run again.
-    timings["welds"] = 0
+    # (a spanning tree over the pieces, gaps up to join_m): found first from the
+    # samples, so that the usual case runs the final Poisson once, then from the
+    # Poisson's own pieces (and run again) for any the samples did not show.
+    clock = time.perf_counter()
+    weight = np.r_[weight[inside], np.full(len(cap_p), cap_cell ** 2)]
+    welds = _sample_welds(pts, weight, join_m, join_min_area_m2)
+    timings["welds"] = len(welds)
+    if welds:
+        pts, nrm, kinds = _add_welds(None, pts, nrm, welds, cell, seed, kinds)
+    timings["welds_from_samples_s"] = time.perf_counter() - clock
+    step(0.25, f"final Poisson reconstruction (depth {depth})")
+    clock = time.perf_counter()
+    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+    timings["final_poisson_runs"] = 1
     for _ in range(2):
         welds = _welds(mesh, join_m, join_min_area_m2, cell)
         if not welds:
@@ -1093,6 +1173,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
         timings["welds"] += len(welds)
         pts, nrm, kinds = _add_welds(mesh, pts, nrm, welds, cell, seed, kinds)
         mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+        timings["final_poisson_runs"] += 1
     timings["final_poisson_s"] = time.perf_counter() - clock
     step(0.8, "keeping one closed manifold piece")
     clock = time.perf_counter()

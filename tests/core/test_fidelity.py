@@ -176,3 +176,20 @@ def test_origins_are_saved_with_the_project_and_the_ply(open_box, tmp_path):
     write_mesh(tmp_path / "final.ply", final)
     np.testing.assert_array_equal(read_mesh(tmp_path / "final.ply").face_attributes["origin"],
                                   final.face_attributes["origin"])
+
+
+def test_a_detached_part_is_welded_before_the_final_poisson():
+    """A part 12 cm from the hull (its junction unseen) is joined to it from the
+    samples, so the final Poisson runs once and gives one piece with a weld."""
+    from hullplanner_app.core.meshing import ORIGIN_WELD, merge_and_close
+
+    hull = sphere(0.5, (0.0, 0.0, -2.0), 30)
+    part = sphere(0.15, (0.77, 0.0, -2.0), 20)
+    settings = replace(FAST, final_depth=8)
+    timings: dict = {}
+    final = merge_and_close({"hull": hull, "part": part}, settings, timings=timings)
+    topo = mesh_topology(final.vertices, final.faces)
+    assert topo["watertight"] and topo["pieces"] == 1
+    assert timings["welds"] == 1 and timings["final_poisson_runs"] == 1
+    assert (final.face_attributes["origin"] == ORIGIN_WELD).any()
+    assert final.vertices[:, 0].max() > 0.85  # the part is kept, not dropped as a second piece
