@@ -13,8 +13,9 @@ forward cut) it does not close but balloons out to its domain's walls: the
 openings are capped on the data's bounding box first (``box_caps``). And parts
 whose junction was not seen (rudder under the counter, hub on its shaft) come out
 as separate pieces that "keep the largest piece" would drop: they are welded to
-their nearest piece with a short capsule (gap up to 0.3 m) before a second final
-Poisson.
+their nearest piece with a short capsule (gap up to 0.3 m): found from the samples
+before the final Poisson, so that it usually runs once, and from its pieces before a
+second run for any the samples did not show.
 
 What is not from the points is said (issue 14): every face of the final mesh gets
 ``face_attributes['origin']`` (ORIGIN_*: data, cap, weld, filled hole) from the kind
@@ -23,7 +24,7 @@ leaves the invented faces out and the quality report scores only the others. A
 box cap with surveyed surface just behind it (the bounding box of a real open hull
 runs beside its flat bottom and its widest side) is left out, so the closing
 surface covers the openings only. The simplification reaches its triangle budget
-or says why (``simplify_to_budget``).
+in checked steps or says why (``simplify_to_budget``).
 
 Every function is top level and takes plain arrays and dataclasses, so the GUI can
 run ``reconstruct`` in a spawned worker process.
@@ -1124,10 +1125,12 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     of the survey (deck, forward cut) are capped by ``box_caps`` on the data's
     bounding box (``labelled_points``, or the meshes' vertices); the final Poisson
     then runs untrimmed at a depth whose cells are at most ``final_cell_m``; parts
-    left detached are welded to their nearest piece (``join_m``) and the Poisson
-    re-run; the largest piece is kept and repaired if needed (``repair_manifold``).
-    ``timings`` gets seconds per stage, the welds made and the area of outward
-    pieces still dropped. With ``labelled_points`` and ``labels`` the vertices get
+    apart in the samples are welded to their nearest piece first (``join_m``), any
+    the Poisson still leaves detached are welded and the Poisson re-run; the largest
+    piece is kept, simplified to its budget in checked steps (``simplify_to_budget``)
+    or repaired if needed (``repair_manifold``).
+    ``timings`` gets seconds per stage, the welds made, the final Poisson's runs and
+    the area of outward pieces still dropped. With ``labelled_points`` and ``labels`` the vertices get
     ``vertex_attributes['component']`` from the nearest labelled point and
     ``component_names`` = ``names``.
     """
