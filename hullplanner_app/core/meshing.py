@@ -565,22 +565,6 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
-def _one_per_voxel(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """Indices (sorted) of the first point in each occupied voxel."""
-    ijk = np.floor((points - points.min(axis=0)) / voxel_m).astype(np.int64)
-    dims = ijk.max(axis=0) + 1
-    return np.sort(np.unique((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2], return_index=True)[1])
-
-
-# The coarse Poisson that finds the openings gets one sample per voxel of PROBE_VOXELS caps' cells h,
-# and runs PROBE_COARSER depth below the one whose cells are <= h (cells of h to 2 h: it only has to
-# bridge the openings, the caps are sampled on the h grid). Measured on the bundled sample (automatic
-# components, same run, busy machine): probe 34k samples at depth 8, 7.9 s -> 27.7k at depth 7, 3.5 s;
-# truth->mesh 4.10/8.89 -> 4.10/8.93 cm, mesh->truth 4.04/8.93 -> 4.02/8.89 cm, caps 81.8 -> 81.2 m².
-PROBE_VOXELS = 0.5
-PROBE_COARSER = 1
-
-
 def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None,
              cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0,
              behind_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -614,9 +598,8 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     extent = hi - lo
     inside_b = np.all((points >= lo) & (points <= hi), axis=1)
     points, normals = points[inside_b], normals[inside_b]
-    depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)) - PROBE_COARSER, 6, 10))
-    probe = _one_per_voxel(points, PROBE_VOXELS * h)
-    coarse = poisson(points[probe], normals[probe], depth, 0.0, "the openings")
+    depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
+    coarse = poisson(points, normals, depth, 0.0, "the openings")
     dims = np.maximum(np.ceil(extent / h).astype(int), 3)
     h_axis = extent / dims
     cp, cn = sample_oriented(coarse, h / 3, seed=seed, max_points=4_000_000)
