@@ -14,7 +14,9 @@ First row, the user's path: the README's own commands on the bundled sample surv
 one Poisson over all the cleaned points in the same run as the baseline. For the
 presets, ``end_to_end_s`` of the automatic row is align + partition + mesh.
 
-    .venv/bin/python benchmarks/bench_meshing.py [--quick] [--only sample|nantucket|curtiss]
+    .venv/bin/python benchmarks/bench_meshing.py [--quick] [--only sample|nantucket|curtiss|curtiss-auto]
+
+(``curtiss-auto``: the Curtiss automatic-components row alone, the end to end path of issue 15.)
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ def _score(mesh, truth, points) -> dict:
 
 
 def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = NoiseModel(),
-               label: str | None = None, baseline: bool = True, auto: bool = True, unaligned: bool = True) -> list[dict]:
+               label: str | None = None, baseline: bool = True, auto: bool = True, unaligned: bool = True,
+               truth: bool = True) -> list[dict]:
     pattern = PRESET_PATTERNS[preset]
     if quick:
         pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m * 3)
@@ -86,8 +89,9 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
             **extra, **_score(final, truth, pts),
         })
 
-    hullplanner(points, labels, names, "aligned, truth components (HullPlanner)",
-                {"align_s": round(align_s, 2), "drift_correction": drift})
+    if truth:
+        hullplanner(points, labels, names, "aligned, truth components (HullPlanner)",
+                    {"align_s": round(align_s, 2), "drift_correction": drift})
     if unaligned:
         hullplanner(raw_points, labels, names, "not aligned, truth components", {})
     if auto:
@@ -154,6 +158,8 @@ def run(quick: bool = False, only: list[str] | None = None) -> list[dict]:
         rows += run_preset("nantucket", 21, quick)
     if not only or "curtiss" in only:
         rows += run_preset("curtiss", 22, quick)
+    elif "curtiss-auto" in only:  # the default path alone: align + partition + mesh, automatic components
+        rows += run_preset("curtiss", 22, quick, baseline=False, unaligned=False, truth=False)
     for r in rows:
         rec = r.get("recovered_fraction", {})
         r["targets_met"] = {
@@ -169,7 +175,7 @@ def run(quick: bool = False, only: list[str] | None = None) -> list[dict]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="a third of the frames (a smoke run)")
-    parser.add_argument("--only", choices=["sample", "nantucket", "curtiss"], action="append",
+    parser.add_argument("--only", choices=["sample", "nantucket", "curtiss", "curtiss-auto"], action="append",
                         help="these row groups only (repeat the option for several)")
     args = parser.parse_args()
     rows = run(args.quick, args.only)
