@@ -125,6 +125,36 @@ def test_simplification_reaches_its_budget_or_says_why():
     assert f"{apart.n_triangles:,}" in info["reason"] and "1,000" in info["reason"] and "split off" in info["reason"]
 
 
+def test_a_big_reduction_is_made_in_checked_steps():
+    from hullplanner_app.core.meshing.meshing import STEP_RATIO
+
+    fine = _ball_truth()
+    target = fine.n_triangles // 12
+    simple, info = simplify_to_budget(fine, target)
+    assert info["reached"] and len(info["steps"]) >= 2 and info["attempts"] == len(info["steps"])
+    start = fine.n_triangles
+    for goal, got, kept in info["steps"]:  # no step reduces more than STEP_RATIO times
+        assert kept and goal >= start / STEP_RATIO - 1 and got <= start
+        start = got
+    assert info["triangles"] == simple.n_triangles <= 1.1 * target
+    topo = mesh_topology(simple.vertices, simple.faces)
+    assert topo["watertight"] and topo["pieces"] == 1
+    # without retries: one step straight to the budget
+    _, once = simplify_to_budget(fine, target, retry=False)
+    assert once["attempts"] == 1 and once["steps"][0][0] == target
+
+
+def test_the_repair_reports_the_topology_it_checked():
+    from hullplanner_app.core.meshing.meshing import _repair
+
+    fine = _ball_truth()
+    holed = TriangleMesh(fine.vertices, fine.faces[5:])  # five faces missing: a hole
+    fixed, topo = _repair(holed)
+    again = mesh_topology(fixed.vertices, fixed.faces)
+    assert topo is not None and topo["watertight"] and again["watertight"]
+    assert {k: topo[k] for k in again} == again and fixed.face_attributes["filled"].sum() >= 1
+
+
 def test_box_closing_setting_round_trips_and_is_checked():
     settings = replace(MeshSettings(), closing="box")
     assert MeshSettings.from_dict(settings.to_dict()).closing == "box"
@@ -146,3 +176,21 @@ def test_origins_are_saved_with_the_project_and_the_ply(open_box, tmp_path):
     write_mesh(tmp_path / "final.ply", final)
     np.testing.assert_array_equal(read_mesh(tmp_path / "final.ply").face_attributes["origin"],
                                   final.face_attributes["origin"])
+
+
+def test_a_detached_part_is_welded_before_the_final_poisson():
+    """A part 12 cm from the hull (its junction unseen) is joined to it from the
+    samples, so the final Poisson runs once and gives one piece with a weld."""
+    from hullplanner_app.core.base.mesh_quality import ORIGIN_WELD
+    from hullplanner_app.core.meshing.meshing import merge_and_close
+
+    hull = sphere(0.5, (0.0, 0.0, -2.0), 30)
+    part = sphere(0.15, (0.77, 0.0, -2.0), 20)
+    settings = replace(FAST, final_depth=8)
+    timings: dict = {}
+    final = merge_and_close({"hull": hull, "part": part}, settings, timings=timings)
+    topo = mesh_topology(final.vertices, final.faces)
+    assert topo["watertight"] and topo["pieces"] == 1
+    assert timings["welds"] == 1 and timings["final_poisson_runs"] == 1
+    assert (final.face_attributes["origin"] == ORIGIN_WELD).any()
+    assert final.vertices[:, 0].max() > 0.85  # the part is kept, not dropped as a second piece

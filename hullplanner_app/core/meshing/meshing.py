@@ -13,8 +13,9 @@ forward cut) it does not close but balloons out to its domain's walls: the
 openings are capped on the data's bounding box first (``box_caps``). And parts
 whose junction was not seen (rudder under the counter, hub on its shaft) come out
 as separate pieces that "keep the largest piece" would drop: they are welded to
-their nearest piece with a short capsule (gap up to 0.3 m) before a second final
-Poisson.
+their nearest piece with a short capsule (gap up to 0.3 m): found from the samples
+before the final Poisson, so that it usually runs once, and from its pieces before a
+second run for any the samples did not show.
 
 What is not from the points is said (issue 14): every face of the final mesh gets
 ``face_attributes['origin']`` (ORIGIN_*: data, cap, weld, filled hole) from the kind
@@ -23,7 +24,7 @@ leaves the invented faces out and the quality report scores only the others. A
 box cap with surveyed surface just behind it (the bounding box of a real open hull
 runs beside its flat bottom and its widest side) is left out, so the closing
 surface covers the openings only. The simplification reaches its triangle budget
-or says why (``simplify_to_budget``).
+in checked steps or says why (``simplify_to_budget``).
 
 Every function is top level and takes plain arrays and dataclasses, so the GUI can
 run ``reconstruct`` in a spawned worker process.
@@ -701,15 +702,25 @@ def _boundary_loops(faces: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
 def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400,
                     self_intersection: bool = True) -> TriangleMesh:
     """Make a closed mesh edge- and vertex-manifold (and free of self-intersections)
+    with local surgery (see ``_repair``)."""
+    return _repair(mesh, rounds, max_hole_edges, self_intersection)[0]
+
+
+def _repair(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 400,
+            self_intersection: bool = True) -> tuple[TriangleMesh, dict | None]:
+    """Make a closed mesh edge- and vertex-manifold (and free of self-intersections)
     with local surgery: drop the triangles around every non-manifold edge or vertex
     and every crossing (a wider ring each round), keep the largest piece, and close
     each small hole left with a fan about its centroid (wound to match its
     neighbours). The result's ``face_attributes['filled']`` marks the fan faces
-    (invented surface: see ORIGIN_HOLE)."""
+    (invented surface: see ORIGIN_HOLE). Also the topology of the result when a round
+    found it clean (one piece, closed, manifold and, when checked, free of crossings:
+    the caller need not check it again), else None."""
 
     vertices, faces = mesh.vertices, mesh.faces
     filled = np.asarray(mesh.face_attributes.get("filled", np.zeros(len(faces), bool)), bool)
-    for k in range(rounds):
+    verified = None
+    for k in range(rounds + 1):  # the last round only checks the last repair
         topo = mesh_topology(vertices, faces, self_intersection=False, details=True)
         bad = topo["bad_vertices"]
         if topo["boundary_edges"]:
@@ -718,10 +729,16 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
         if clean and self_intersection:
             # Poisson folds a little where flat caps meet coarser octree cells
             count, tris, edges = self_intersections(vertices, faces, return_where=True)
+            topo["self_intersections"] = count
             if count:
                 bad = np.unique(np.concatenate([faces[tris].ravel(), edges.ravel()]))
                 clean = False
         if clean:
+            topo.pop("bad_vertices")
+            topo["watertight"] = topo["watertight"] and topo.get("self_intersections", 0) == 0
+            verified = topo
+            break
+        if k == rounds:
             break
         if len(bad):
             ring = np.zeros(len(vertices), bool)
@@ -750,7 +767,7 @@ def repair_manifold(mesh: TriangleMesh, rounds: int = 6, max_hole_edges: int = 4
         added = sum(len(f) for f in new_f[1:])
         vertices, faces = np.vstack(new_v), np.vstack(new_f)
         filled = np.concatenate([filled, np.ones(added, bool)])
-    return TriangleMesh(vertices, faces, face_attributes={"filled": filled})
+    return TriangleMesh(vertices, faces, face_attributes={"filled": filled}), verified
 
 
 def data_box(points: np.ndarray, quantile: float = 5e-4) -> tuple[np.ndarray, np.ndarray]:
@@ -791,6 +808,11 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
             if np.isfinite(d).any():
                 k = int(np.argmin(d))
                 pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
+    return _spanning_welds(real, pairs)
+
+
+def _spanning_welds(real: list, pairs: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Kruskal: the shortest (distance, a, b, point on a, point on b) pairs that join the pieces."""
     parent = {c: c for c in real}
 
     def root(c):
@@ -808,11 +830,71 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
     return welds
 
 
-def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
+def _sample_pieces(pts: np.ndarray, spacing: np.ndarray, link: float, k: int = 12) -> np.ndarray:
+    """The piece of each sample: a sample is joined to those of its ``k`` nearest
+    within ``link`` times its own spacing (``spacing``: the component's or the
+    cap's), so gaps wider than that part pieces."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tree = kdtree(pts)
+    k = min(k, len(pts))
+    rows, cols = [], []
+    for g in np.unique(spacing):
+        idx = np.flatnonzero(spacing == g)
+        d, j = tree.query(pts[idx], k=k, distance_upper_bound=link * float(g), workers=-1)
+        ok = np.isfinite(d)
+        rows.append(np.repeat(idx, k)[ok.ravel()])
+        cols.append(j[ok])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    n = len(pts)
+    return connected_components(coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n)),
+                                directed=False)[1]
+
+
+# Samples farther apart than this many sample spacings lie on separate pieces of the final Poisson
+# surface. Measured on the bundled sample (automatic components): at 2.5 the samples show the three
+# detached parts the Poisson left (1.1, 1.1 and 0.9 m^2) and one more of 2.5 m^2 that Poisson joined
+# (welded needlessly: a short capsule); at 1.5 many more pieces, at 3 the same as at 2.5.
+LINK_SPACINGS = 2.5
+
+
+def _sample_welds(pts: np.ndarray, area_m2: np.ndarray, join_m: float, min_area_m2: float
+                  ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The welds the final Poisson will need, found before it runs: the samples fall
+    into pieces (gaps wider than LINK_SPACINGS of their spacing part them, as they
+    part the Poisson surface), and pieces of at least ``min_area_m2`` (``area_m2``:
+    the area each sample stands for) are joined as ``_welds`` joins the Poisson's."""
+    if len(pts) < 2:
+        return []
+    lab = _sample_pieces(pts, np.sqrt(area_m2), LINK_SPACINGS)
+    areas = np.bincount(lab, weights=area_m2)
+    real = [int(c) for c in np.flatnonzero(areas >= min_area_m2)]
+    if len(real) < 2:
+        return []
+    verts = {}
+    for c in real:
+        v = pts[lab == c]
+        verts[c] = v[:: max(1, len(v) // 20000)]
+    trees = {c: kdtree(v) for c, v in verts.items()}
+    pairs = []
+    for i, a in enumerate(real):
+        for b in real[i + 1:]:
+            small, big = (a, b) if len(verts[a]) < len(verts[b]) else (b, a)
+            d, j = trees[big].query(verts[small], distance_upper_bound=join_m)
+            if np.isfinite(d).any():
+                k = int(np.argmin(d))
+                pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
+    return _spanning_welds(real, pairs)
+
+
+def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
                kinds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The samples with a capsule over each weld: samples inside a capsule are
-    removed, capsule samples inside the (closed) mesh are not added. Also the kind
-    (ORIGIN_*) of each sample: ``kinds`` of the kept ones, ORIGIN_WELD for the new."""
+    removed, capsule samples inside the (closed) mesh are not added; without a
+    mesh (welds found before the final Poisson), those behind the nearest oriented
+    sample are not. Also the kind (ORIGIN_*) of each sample: ``kinds`` of the kept
+    ones, ORIGIN_WELD for the new."""
     kinds = np.zeros(len(pts), np.int8) if kinds is None else np.asarray(kinds, np.int8)
     rng = np.random.default_rng(seed + 7)
     add_p, add_n = [], []
@@ -843,18 +925,24 @@ def _add_welds(mesh: TriangleMesh, pts: np.ndarray, nrm: np.ndarray, welds, cell
         add_p.append(p)
         add_n.append(d)
     add_p, add_n = np.vstack(add_p), np.vstack(add_n)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
+    if mesh is not None:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                            o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+        outside = scene.compute_signed_distance(o3d.core.Tensor(add_p.astype(np.float32))).numpy() > 0
+    else:
+        _, j = kdtree(pts[keep]).query(add_p, workers=-1)
+        outside = np.einsum("ij,ij->i", add_p - pts[keep][j], nrm[keep][j]) > 0
     return (np.vstack([pts[keep], add_p[outside]]), np.vstack([nrm[keep], add_n[outside]]),
             np.concatenate([kinds[keep], np.full(int(outside.sum()), ORIGIN_WELD, np.int8)]))
 
 
 def _decimate_closed(mesh: TriangleMesh, target_triangles: int) -> tuple[TriangleMesh, dict]:
-    """One quadric decimation and repair; the result and its topology."""
+    """One quadric decimation and repair; the result and its topology (the repair's
+    own check when it found the result clean, so it is not checked twice)."""
 
-    simple = repair_manifold(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
-    return simple, mesh_topology(simple.vertices, simple.faces)
+    simple, topo = _repair(_from_o3d(_clean(_to_o3d(mesh).simplify_quadric_decimation(int(target_triangles)))))
+    return simple, topo if topo is not None else mesh_topology(simple.vertices, simple.faces)
 
 
 def _why_not_closed(topo: dict) -> str:
@@ -867,35 +955,54 @@ def _why_not_closed(topo: dict) -> str:
     return ", ".join(p for p in problems if p) or "not watertight"
 
 
+# One decimation reduces a mesh at most this many times when the budget is approached in steps: a
+# single step from the final Poisson's ~2 triangles per point to the budget (10 times fewer) leaves
+# crossings between the two sides of thin blades that the repair cannot mend. Measured on the Curtiss
+# preset with automatic components (1.90 M triangles, budget 212,530, busy machine): one step 35 s and
+# 9 crossings left after the repair, then halving retries from the full mesh (5 attempts) 140 s; steps of
+# at most 4 then the rest (1.90 M -> 475k -> 212k) pass the checks first time: the first, costly
+# decimation is made once, the later ones are of a mesh a few times the budget.
+STEP_RATIO = 4.0
+
+
 def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = True) -> tuple[TriangleMesh, dict]:
     """Quadric decimation to about ``target_triangles``, kept closed, and what happened.
 
     Each attempt decimates, then repairs as the final mesh is repaired (decimation
     leaves a few crossing triangles where thin parts meet) and is kept only if the
-    result is one watertight, manifold piece. When one step to the budget fails and
-    ``retry`` is set, the budget is approached in halving steps, each repaired and
-    checked, keeping the last closed mesh. The dict holds ``target_triangles``,
-    ``triangles``, ``reached`` (within 10 % of the budget), ``attempts`` and, when
-    not reached, ``reason``: the sentence the report shows."""
+    result is one watertight, manifold piece that lost no part. With ``retry`` the
+    budget is approached in steps of at most STEP_RATIO, each from the last closed
+    mesh; a step that fails is retried as two (half the ratio, in logarithm) from
+    the last closed mesh, until the budget is reached, a step of less than 1.2 fails
+    or 8 attempts are made. Without ``retry`` one attempt goes straight to the
+    budget. The dict holds ``target_triangles``, ``triangles``, ``reached`` (within
+    10 % of the budget), ``attempts``, ``steps`` (the triangle counts tried, and
+    whether each was kept) and, when not reached, ``reason``: the sentence the
+    report shows."""
     target = int(target_triangles)
-    info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0}
-    best, why, halve = mesh, None, False
+    info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0,
+            "steps": []}
+    best, why = mesh, None
+    ratio = STEP_RATIO if retry else math.inf
     while best.n_triangles > 1.1 * target and info["attempts"] < (8 if retry else 1):
-        goal = max(target, best.n_triangles // 2) if halve else target
+        goal = max(target, int(best.n_triangles / ratio))
         simple, topo = _decimate_closed(best, goal)
         info["attempts"] += 1
         closed = topo["watertight"] and topo["pieces"] == 1
         # the repair keeps the largest piece: a part that came off (a thin blade) must not vanish
         lost = float(best.face_areas().sum() - simple.face_areas().sum())
         whole = lost <= 0.02 * float(best.face_areas().sum())
-        if closed and whole and simple.n_triangles < best.n_triangles:
+        ok = closed and whole and simple.n_triangles < best.n_triangles
+        info["steps"].append([int(goal), int(simple.n_triangles), bool(ok)])
+        if ok:
             best = simple  # closer: go on from here (decimation may stop short of its goal)
             continue
         why = (f"{_why_not_closed(topo)} that the repair could not mend" if not closed else
                f"pieces of {lost:.2f} m² split off" if not whole else f"no fewer triangles ({simple.n_triangles:,})")
-        if halve:
+        step = best.n_triangles / max(goal, 1)
+        if simple.n_triangles >= best.n_triangles or step < 1.2:
             break
-        halve = True  # one step too far: approach the budget in halving steps
+        ratio = math.sqrt(step)  # a smaller step from the last closed mesh
     if best is not mesh and signed_volume(best) < 0:
         best.faces = best.faces[:, ::-1].copy()
     info["triangles"] = int(best.n_triangles)
@@ -970,10 +1077,12 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     of the survey (deck, forward cut) are capped by ``box_caps`` on the data's
     bounding box (``labelled_points``, or the meshes' vertices); the final Poisson
     then runs untrimmed at a depth whose cells are at most ``final_cell_m``; parts
-    left detached are welded to their nearest piece (``join_m``) and the Poisson
-    re-run; the largest piece is kept and repaired if needed (``repair_manifold``).
-    ``timings`` gets seconds per stage, the welds made and the area of outward
-    pieces still dropped. With ``labelled_points`` and ``labels`` the vertices get
+    apart in the samples are welded to their nearest piece first (``join_m``), any
+    the Poisson still leaves detached are welded and the Poisson re-run; the largest
+    piece is kept, simplified to its budget in checked steps (``simplify_to_budget``)
+    or repaired if needed (``repair_manifold``).
+    ``timings`` gets seconds per stage, the welds made, the final Poisson's runs and
+    the area of outward pieces still dropped. With ``labelled_points`` and ``labels`` the vertices get
     ``vertex_attributes['component']`` from the nearest labelled point and
     ``component_names`` = ``names``.
     """
@@ -994,14 +1103,15 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
                    else all_v)
     depth = final_depth_for(np.vstack(box), settings)
     cell = poisson_cell(np.vstack(box), depth)
-    pts, nrm = [], []
+    pts, nrm, weight = [], [], []
     for i, m in enumerate(meshes.values()):
         v = m.vertices[m.faces]
         edge = float(np.median(np.linalg.norm(v[:, [1, 2, 0]] - v, axis=2)))
         p, n = sample_oriented(m, max(cell, sample_edges * edge), seed=seed + i)
         pts.append(p)
         nrm.append(n)
-    pts, nrm = np.vstack(pts), np.vstack(nrm)
+        weight.append(np.full(len(p), float(m.face_areas().sum()) / max(len(p), 1)))
+    pts, nrm, weight = np.vstack(pts), np.vstack(nrm), np.concatenate(weight)
     step(0.05, "closing the survey's openings")
     behind = settings.cap_behind_m if settings.closing == "data" else 0.0
     cap_cell = max(2 * cell, min(CAP_CELLS * cell, 0.01 * float(np.max(box[1] - box[0]))))
@@ -1010,14 +1120,23 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     pts, nrm = np.vstack([pts[inside], cap_p]), np.vstack([nrm[inside], cap_n])
     kinds = np.r_[np.full(n_data, ORIGIN_DATA, np.int8), np.full(len(cap_p), ORIGIN_CAP, np.int8)]
     timings["close_openings_s"] = time.perf_counter() - clock
-    step(0.25, f"final Poisson reconstruction (depth {depth})")
-    clock = time.perf_counter()
-    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
     # Parts whose junction with the rest was not seen (a rudder under the counter, a
     # hub on its shaft, bands of a part between survey passes) come out as separate
     # pieces and would be lost. Weld each to its nearest piece with a short capsule
-    # (a spanning tree over the pieces, gaps up to join_m) and run again.
-    timings["welds"] = 0
+    # (a spanning tree over the pieces, gaps up to join_m): found first from the
+    # samples, so that the usual case runs the final Poisson once, then from the
+    # Poisson's own pieces (and run again) for any the samples did not show.
+    clock = time.perf_counter()
+    weight = np.r_[weight[inside], np.full(len(cap_p), cap_cell ** 2)]
+    welds = _sample_welds(pts, weight, join_m, join_min_area_m2)
+    timings["welds"] = len(welds)
+    if welds:
+        pts, nrm, kinds = _add_welds(None, pts, nrm, welds, cell, seed, kinds)
+    timings["welds_from_samples_s"] = time.perf_counter() - clock
+    step(0.25, f"final Poisson reconstruction (depth {depth})")
+    clock = time.perf_counter()
+    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+    timings["final_poisson_runs"] = 1
     for _ in range(2):
         welds = _welds(mesh, join_m, join_min_area_m2, cell)
         if not welds:
@@ -1026,6 +1145,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
         timings["welds"] += len(welds)
         pts, nrm, kinds = _add_welds(mesh, pts, nrm, welds, cell, seed, kinds)
         mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+        timings["final_poisson_runs"] += 1
     timings["final_poisson_s"] = time.perf_counter() - clock
     step(0.8, "keeping one closed manifold piece")
     clock = time.perf_counter()
