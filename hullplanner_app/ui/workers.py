@@ -16,7 +16,7 @@ from typing import Callable
 
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.meshing.pipeline import run_in_child
+from hullplanner_app.core.base.jobs import run_in_process
 
 
 class ProcessJob(QtCore.QObject):
@@ -33,7 +33,9 @@ class ProcessJob(QtCore.QObject):
         super().__init__(parent)
         ctx = multiprocessing.get_context("spawn")
         self._queue = ctx.Queue()
-        self._process = ctx.Process(target=run_in_child, args=(self._queue, func, args, kwargs), daemon=True)
+        self._cancel_event = ctx.Event()  # kept referenced: the child opens it after start
+        self._process = ctx.Process(target=run_in_process, args=(self._queue, self._cancel_event, func, args, kwargs),
+                                    daemon=True)
         self._timer = QtCore.QTimer(self)
         self._timer.setInterval(50)
         self._timer.timeout.connect(self._poll)
@@ -83,6 +85,9 @@ class ProcessJob(QtCore.QObject):
         elif kind == "error":
             self._stop()
             self.failed.emit(message[1])
+        elif kind == "cancelled":
+            self._stop()
+            self.cancelled.emit()
         else:
             self.partial.emit(kind, message[1:])
 

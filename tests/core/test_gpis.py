@@ -7,7 +7,8 @@ import pytest
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
-from hullplanner_app.core.uncertainty.gpis import (GPISCancelled, GPISettings, UncertaintyModel, nearest_face_normals,
+from hullplanner_app.core.base.errors import Cancelled
+from hullplanner_app.core.uncertainty.gpis import (GPISettings, UncertaintyModel, nearest_face_normals,
                                        predict_points, vertex_areas, vertex_normals)
 
 TOL = 1e-9  # round-off allowance on variances of order 1e-3..1
@@ -244,7 +245,7 @@ def test_cancel_stops_between_chunks(sheet):
     train, tn, query, qn = sheet
     seen = []
     calls = iter(range(1000))
-    with pytest.raises(GPISCancelled):
+    with pytest.raises(Cancelled):
         predict_points(train, tn, np.tile(query, (20, 1)), np.tile(qn, (20, 1)), GPISettings(group_size=1),
                        "local", cancel=lambda: next(calls) >= 2, progress=seen.append, workers=1)
     assert seen and max(seen) < 0.5
@@ -264,7 +265,7 @@ def test_fast_path_in_blocks_is_the_same_and_cancels_between_them(sheet, monkeyp
     np.testing.assert_allclose(m_blocks, m_one, rtol=1e-9, atol=1e-12)
     assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and len(seen) > 5
     calls = iter(range(1000))
-    with pytest.raises(GPISCancelled):
+    with pytest.raises(Cancelled):
         predict_points(train, tn, query, qn, GPISettings(), "fast", cancel=lambda: next(calls) >= 1, workers=1)
 
 

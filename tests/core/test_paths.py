@@ -16,9 +16,10 @@ import pytest
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.base.mesh_quality import distance_to, sample_surface
-from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningCancelled, PlanningError, plan_path,
+from hullplanner_app.core.base.errors import Cancelled
+from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningError, plan_path,
                                         polyline_length)
-from hullplanner_app.core.meshing.pipeline import run_in_child
+from hullplanner_app.core.base.jobs import run_in_process
 from hullplanner_app.core.document.project import Project
 from hullplanner_app.core.survey.stern import build_stern
 from hullplanner_app.core.planning.tour import Tour, plan_tour, plan_tour_job
@@ -145,7 +146,7 @@ def test_cancel_stops_the_search(wall_checker):
         calls.append(1)
         return len(calls) > 3
 
-    with pytest.raises(PlanningCancelled):
+    with pytest.raises(Cancelled):
         plan_path([-1.5, 0, -1.5], [1.5, 0, -1.5], c, time_limit_s=600.0, cancel=cancel)
 
 
@@ -218,13 +219,13 @@ def test_tour_survives_the_project_file(nantucket, tmp_path):
 def test_worker_process_plans_and_can_be_cancelled():
     ctx = multiprocessing.get_context("spawn")
     wall = box_mesh(WALL_LO, WALL_HI)
-    queue = ctx.Queue()
-    job = ctx.Process(target=run_in_child, args=(queue, plan_tour_job, (wall.vertices, wall.faces,
+    queue, unused = ctx.Queue(), ctx.Event()  # (kept referenced: the child opens it after start)
+    job = ctx.Process(target=run_in_process, args=(queue, unused, plan_tour_job, (wall.vertices, wall.faces,
                                                                          [[-1.5, 0, -1.5], [1.5, 0, -1.5]]),
                                                  dict(BOX, clearance_m=0.5)))
     job.start()
     messages = [queue.get(timeout=120)]
-    while messages[-1][0] not in ("done", "error"):
+    while messages[-1][0] not in ("done", "error", "cancelled"):
         messages.append(queue.get(timeout=120))
     job.join(30)
     assert messages[-1][0] == "done", messages[-1]
@@ -235,7 +236,7 @@ def test_worker_process_plans_and_can_be_cancelled():
     # no way round a full wall: the search would run for ten minutes unless the event stops it
     full = box_mesh([-0.05, -10, -10], [0.05, 10, 0.5])
     cancel = ctx.Event()
-    job = ctx.Process(target=run_in_child, args=(queue, plan_tour_job, (full.vertices, full.faces,
+    job = ctx.Process(target=run_in_process, args=(queue, cancel, plan_tour_job, (full.vertices, full.faces,
                                                                          [[-1.5, 0, -1.5], [1.5, 0, -1.5]]),
                                                  dict(BOX, clearance_m=0.5, rrt_time_limit_s=600.0,
                                                       cancel_event=cancel)))
@@ -245,10 +246,10 @@ def test_worker_process_plans_and_can_be_cancelled():
         message = queue.get(timeout=120)
     time.sleep(0.5)
     cancel.set()
-    while message[0] not in ("done", "error"):
+    while message[0] not in ("done", "error", "cancelled"):
         message = queue.get(timeout=60)
     job.join(30)
-    assert message == ("error", "The path planning was cancelled.")
+    assert message == ("cancelled",)
 
 
 def test_cli_tour_writes_collision_free_legs(capsys, tmp_path, nantucket):

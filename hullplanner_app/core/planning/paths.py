@@ -39,7 +39,8 @@ from typing import Callable
 import numpy as np
 import open3d as o3d
 
-from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.errors import Cancelled, InputError
+from hullplanner_app.core.base.jobs import cancel_test
 from hullplanner_app.core.base.geometry import TriangleMesh, describe_point
 
 #: defaults: half a metre of clearance; the box reaches one sonar range (4 m) past the mesh
@@ -60,24 +61,6 @@ class PlanningError(InputError):
         super().__init__(problem)
         self.edges = [tuple(int(k) for k in e) for e in edges]
         self.stations = [int(k) for k in stations]
-
-
-class PlanningCancelled(InputError):
-    """The operator cancelled the planning (the cancel event was set)."""
-
-    def __init__(self):
-        super().__init__("the path planning was cancelled")
-
-
-def _cancel_test(cancel) -> Callable[[], bool]:
-    """A no-argument test from None, a callable or anything with ``is_set`` (an Event)."""
-    if cancel is None:
-        return lambda: False
-    if hasattr(cancel, "is_set"):
-        return cancel.is_set
-    if callable(cancel):
-        return lambda: bool(cancel())
-    raise TypeError("cancel must be None, a callable or an Event")
 
 
 class ClearanceChecker:
@@ -283,7 +266,7 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
 
     ``names`` name the two ends in messages (e.g. "station 3"). Raises
     PlanningError, naming both ends, when an end is not free or no path is
-    found within ``time_limit_s``; PlanningCancelled when ``cancel`` (an Event
+    found within ``time_limit_s``; Cancelled when ``cancel`` (an Event
     or a callable) is set while searching. ``seed`` seeds OMPL's generator on
     the first search of the process (OMPL allows it only once); later searches
     continue that stream, so a whole run in a fresh process (a worker, the CLI)
@@ -299,7 +282,7 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
             raise PlanningError(f"{label} {why}, so no path can start or end there", stations=[idx])
     if checker.segment_free(a, b):
         return np.stack([a, b])
-    stop = _cancel_test(cancel)
+    stop = cancel_test(cancel)
     path = _rrt(a, b, checker, time_limit_s, seed, stop, simplify_time_s)
     for _ in range(max(0, int(attempts) - 1)):
         if path is None or stop():
@@ -309,7 +292,7 @@ def plan_path(a, b, checker: ClearanceChecker, time_limit_s: float = 1.0, seed: 
             path = other
     if path is None:
         if stop():
-            raise PlanningCancelled()
+            raise Cancelled()
         raise PlanningError(f"no collision-free path joins {label_a} and {label_b} within {time_limit_s:g} s "
                             f"of RRT search (clearance {checker.clearance_m:g} m)", edges=[(0, 1)])
     return path

@@ -24,14 +24,11 @@ from typing import Callable
 import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.jobs import no_emit
 from hullplanner_app.core.mission.mission import Mission
 
 RESULT_NAME = "plan"  # the Project.results entry
 PICK_STANDOFF_M = 1.0  # a picked station sits this far beyond the clearance, out along the face normal
-
-
-def _no_emit(*_args) -> None:
-    pass
 
 
 @dataclass
@@ -146,7 +143,7 @@ def tour_arguments(mesh, settings: dict) -> dict:
             "tsp_time_limit_s": s.tsp_time_limit_s, "rrt_time_limit_s": s.rrt_time_limit_s, "seed": s.seed}
 
 
-def resolve_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Callable = _no_emit,
+def resolve_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Callable = no_emit,
                 cancel_event=None) -> dict:
     """Worker-process entry: solve the tour over the stations of ``mission_doc``
     again (collision-free legs, RRT detours) and return the new mission's

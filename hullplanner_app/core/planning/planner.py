@@ -18,10 +18,7 @@ import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
-
-
-def _no_emit(*_args) -> None:
-    pass
+from hullplanner_app.core.base.jobs import no_emit
 
 
 def survey_sonar_defaults(project) -> dict:
@@ -123,7 +120,7 @@ class Plan:
 
 
 def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: PlanSettings,
-                 emit: Callable = _no_emit, cancel=None, gp_points=None) -> Plan:
+                 emit: Callable = no_emit, cancel=None, gp_points=None) -> Plan:
     """Roadmap, selection by ``settings.rule``, tour and mission over ``mesh``.
 
     ``variance`` per vertex or per face (the GP's, core/uncertainty/gpis.py) drives the
@@ -234,9 +231,9 @@ def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.nd
     return points, nearest_face_normals(mesh, points)
 
 
-def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None,
+def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit, cancel_event=None,
              details: bool = False, gp_points=None, origin=None):
-    """``plan_mission`` for a worker process (pipeline.run_in_child): arrays in,
+    """``plan_mission`` for a worker process (core.base.jobs.run_in_process): arrays in,
     the mission's dictionary and the figures out (everything pickles).
 
     ``gp_points``: (points, normals) of the GP (``gp_inputs``), for the alpha fit and

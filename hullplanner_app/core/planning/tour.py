@@ -23,16 +23,13 @@ from typing import Callable
 
 import numpy as np
 
-from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningCancelled, PlanningError, _cancel_test,
+from hullplanner_app.core.base.errors import Cancelled, InputError
+from hullplanner_app.core.base.jobs import cancel_test, no_emit
+from hullplanner_app.core.planning.paths import (ClearanceChecker, PlanningError,
                                         describe_point, plan_path, polyline_length)
 
 SCAN_S = 5.0
 SPEED_M_S = 0.25
-
-
-def _no_emit(*_args) -> None:
-    pass
 
 
 @dataclass
@@ -163,7 +160,7 @@ def _station_sentence(stations: np.ndarray, bad: list[tuple[int, str]]) -> str:
 
 def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None = None, tsp_time_limit_s: float = 1.0,
               rrt_time_limit_s: float = 1.0, max_rounds: int = 25, seed: int = 0, cancel=None,
-              emit: Callable = _no_emit, rrt_attempts: int = 4) -> Tour:
+              emit: Callable = no_emit, rrt_attempts: int = 4) -> Tour:
     """The shortest collision-free closed tour over ``stations`` (n, 3) that the
     TSP-and-repair loop finds (see the module docstring).
 
@@ -172,7 +169,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     warm-started after the first round; ``tsp_time_limit_s`` then being a ceiling). ``rrt_attempts``: RRT runs per blocked edge
     within ``rrt_time_limit_s``, the shortest kept. Raises PlanningError naming the stations
     that are not free, or the station pairs of the final tour that RRT could
-    not join; PlanningCancelled when ``cancel`` (an Event or a callable) is set.
+    not join; Cancelled when ``cancel`` (an Event or a callable) is set.
     """
     t_start = time.perf_counter()
     stations = np.asarray(stations, np.float64)
@@ -186,7 +183,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
     if not (rrt_time_limit_s > 0 and tsp_time_limit_s >= 0):
         raise InputError("the RRT time limit must be a positive and the TSP time limit a non-negative "
                          "number of seconds")
-    stop = _cancel_test(cancel)
+    stop = cancel_test(cancel)
     tsp_solver = _default_solver() if tsp_solver is None and len(stations) > 3 else tsp_solver
     n = len(stations)
     free = checker.points_free(stations)
@@ -221,7 +218,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
 
     for rounds in range(1, max_rounds + 1):
         if stop():
-            raise PlanningCancelled()
+            raise Cancelled()
         emit("progress", (rounds - 1) / max_rounds, f"Solving the tour (round {rounds})")
         t0 = time.perf_counter()
         order = _solve(tsp_solver, dist, tsp_time_limit_s, seed)
@@ -246,7 +243,7 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
             try:
                 path = plan_path(stations[i], stations[j], checker, rrt_time_limit_s, seed, cancel,
                                  names=(f"station {i}", f"station {j}"), attempts=rrt_attempts)
-            except PlanningCancelled:
+            except Cancelled:
                 raise
             except PlanningError:
                 failed.append((i, j))
@@ -281,9 +278,9 @@ def plan_tour(stations, checker: ClearanceChecker, tsp_solver: Callable | None =
 def plan_tour_job(vertices, faces, stations, clearance_m: float = 0.5, workspace_low=None, workspace_high=None,
                   surface_z_m: float = 0.0, step_m: float | None = None, tsp_solver: Callable | None = None,
                   tsp_time_limit_s: float = 1.0, rrt_time_limit_s: float = 1.0, max_rounds: int = 25,
-                  seed: int = 0, rrt_attempts: int = 4, cancel_event=None, emit: Callable = _no_emit,
+                  seed: int = 0, rrt_attempts: int = 4, cancel_event=None, emit: Callable = no_emit,
                   seafloor_z_m: float | None = None) -> Tour:
-    """``plan_tour`` for a worker process (pipeline.run_in_child, ui ProcessJob):
+    """``plan_tour`` for a worker process (core.base.jobs.run_in_process, ui/jobs.py):
     every argument pickles (mesh arrays, not open3d objects; ``tsp_solver`` a
     module-level function); ``cancel_event`` a multiprocessing Event that OMPL's
     termination condition polls, so cancelling stops a running RRT search."""

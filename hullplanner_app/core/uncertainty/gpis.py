@@ -69,7 +69,7 @@ GP over the observations used (tests check it with and without merging);
 ``points_per_vertex=0`` conditions on every point.
 
 Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
-``GPISCancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
+``Cancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
 ufuncs release the GIL, so the GUI runs this in a thread, and chunks run on up to
 ``workers`` threads.
 """
@@ -85,7 +85,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.base.errors import Cancelled, InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
 
 METHODS = ("fast", "local", "exact")
@@ -97,10 +97,6 @@ _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk
 
 Cancel = Callable[[], bool]
 Progress = Callable[[float], None]
-
-
-class GPISCancelled(Exception):
-    """The caller asked to stop (a newer slider value arrived)."""
 
 
 @dataclass(frozen=True)
@@ -491,7 +487,7 @@ def _check(cancel: Cancel | None) -> None:
     """Between chunks: stop if asked, and hand the GIL over (a GUI thread waiting for
     it gets it now rather than at the next switch interval)."""
     if cancel is not None and cancel():
-        raise GPISCancelled()
+        raise Cancelled()
     time.sleep(0)
 
 

@@ -340,7 +340,7 @@ class UncertaintyPanel(QtWidgets.QWidget):
         signals = self._signals
 
         def work() -> None:
-            from hullplanner_app.core.uncertainty.gpis import GPISCancelled
+            from hullplanner_app.core.base.errors import Cancelled
 
             nonlocal model
             try:
@@ -349,11 +349,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
                     model.prepare_preview()
                     signals.result.emit(job, model)  # cache it in the GUI thread
                 if cancel.is_set():
-                    raise GPISCancelled()
+                    raise Cancelled()
                 signals.result.emit(job, model.predict(settings, coarse=True, cancel=cancel.is_set))
                 signals.result.emit(job, model.predict(settings, cancel=cancel.is_set,
                                                        progress=lambda f: signals.progress.emit(job, f)))
-            except GPISCancelled:
+            except Cancelled:
                 signals.cancelled.emit(job)
             except InputError as exc:
                 signals.failed.emit(job, str(exc))
