@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import concurrent.futures
 import os
 import sys
 from pathlib import Path
@@ -20,6 +19,7 @@ from hullplanner_app.core.survey.survey import SPECKLE
 from hullplanner_app.core.document.workflow import STEPS, step_states
 from hullplanner_app.ui.panels.cleaning_panel import CleaningPanel
 from hullplanner_app.ui.panels.components_panel import ComponentsPanel
+from hullplanner_app.ui.jobs import JobControls, JobRunner, project_stamp
 from hullplanner_app.ui.widgets.interchange import InterchangeMixin
 from hullplanner_app.ui.panels.meshing_panel import MeshingPanel
 from hullplanner_app.ui.panels.planner_panel import PlannerPanel
@@ -55,9 +55,12 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.setWindowTitle("HullPlanner")
         self.resize(1400, 900)
         self.project = Project()
-        self._executor = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-load")
-        self._pending: concurrent.futures.Future | None = None
-        self._progress: QtWidgets.QProgressDialog | None = None
+        # the window's long jobs, each on a worker thread, shown in the status bar with Cancel
+        self.open_jobs = JobRunner(self, "open")  # reading a file, applying an import transform
+        self.save_jobs = JobRunner(self, "save")
+        self.export_jobs = JobRunner(self, "export")  # File > Export
+        self.autosave_jobs = JobRunner(self, "autosave")  # silent: its failures go to the status bar
+        self._changes = 0  # project_edited() calls, so a save knows whether the project changed meanwhile
         self.quiet = False  # True: errors are printed, not shown in message boxes
         self.last_error: str | None = None
 
@@ -94,6 +97,11 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.survey_dock = self.docks["survey"]
 
         self.points_label = QtWidgets.QLabel("No survey loaded")
+        self.job_blocks = {}
+        for key, runner in (("open", self.open_jobs), ("save", self.save_jobs), ("export", self.export_jobs)):
+            runner.failed.connect(self.show_error)
+            self.job_blocks[key] = JobControls(runner, None, compact=True, parent=self)
+            self.statusBar().addPermanentWidget(self.job_blocks[key])
         self.statusBar().addPermanentWidget(self.points_label)
         self._build_actions()
         self._restore_layout()
@@ -230,51 +238,29 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
     @property
     def busy(self) -> bool:
-        return self._pending is not None
+        return self.open_jobs.running
 
     def open_path(self, path: str | os.PathLike) -> None:
-        """Read ``path`` in the background; the current project stays until it succeeds."""
+        """Read ``path`` on a worker thread; the current project stays until it succeeds.
+        Cancel drops the result (a read cannot be stopped half-way)."""
         if self.busy:
             self.statusBar().showMessage("Still opening the previous file…", 3000)
             return
-        path = Path(path)
-        self._pending = self._executor.submit(open_document, path)
-        self._pending.path = path  # type: ignore[attr-defined]
-        self._progress = QtWidgets.QProgressDialog(f"Opening {path.name}…", "Cancel", 0, 0, self)
-        self._progress.setWindowTitle("HullPlanner")
-        self._progress.setMinimumDuration(400)
-        self._progress.canceled.connect(self._cancel_open)
-        QtCore.QTimer.singleShot(20, self._poll_open)
+        self.run_open_job(Path(path), f"Opening {Path(path).name}", lambda: open_document(Path(path)))
 
-    def _cancel_open(self) -> None:
-        # a read cannot be stopped half-way; its result is dropped when it arrives
-        if self._pending is not None:
-            self._pending.cancelled_by_user = True  # type: ignore[attr-defined]
+    def run_open_job(self, path: Path, what: str, read) -> None:
+        """``read()`` (a Document) on the open runner; the document is accepted on the GUI thread."""
+        def work(emit):
+            emit("progress", 0.0, f"{what}…")
+            try:
+                return read()
+            except InputError:
+                raise
+            except Exception as exc:  # a bug: keep the project and say what happened
+                raise InputError(f"could not be opened because of an internal error ({exc})", path) from exc
 
-    def _poll_open(self) -> None:
-        future = self._pending
-        if future is None:
-            return
-        if not future.done():
-            QtCore.QTimer.singleShot(30, self._poll_open)
-            return
-        self._pending = None
-        if self._progress is not None:
-            self._progress.reset()
-            self._progress.deleteLater()
-            self._progress = None
-        if getattr(future, "cancelled_by_user", False):
-            self.statusBar().showMessage("Opening cancelled.", 4000)
-            return
-        try:
-            doc = future.result()
-        except InputError as exc:
-            self.show_error(str(exc))
-            return
-        except Exception as exc:  # a bug: keep the project and say what happened
-            self.show_error(f"{future.path}: could not be opened because of an internal error ({exc}).")
-            return
-        self._accept_document(doc)
+        self.open_jobs.start(work, what=what, on_finished=self._accept_document,
+                             on_cancelled=lambda: self.statusBar().showMessage("Opening cancelled.", 4000))
 
     def _accept_document(self, doc: Document) -> None:
         doc = self.ask_import(doc)  # units, axes and transform of a cloud or mesh file (ui/widgets/interchange.py)
@@ -333,9 +319,6 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
     # -- autosave and recovery -----------------------------------------------
     def _start_autosave(self) -> None:
-        self._autosave_executor = concurrent.futures.ThreadPoolExecutor(max_workers=1,
-                                                                        thread_name_prefix="hullplanner-autosave")
-        self._autosave_future: concurrent.futures.Future | None = None
         self._autosave_wanted = False
         self.autosave = None
         try:
@@ -343,6 +326,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         except (OSError, InputError) as exc:
             self.statusBar().showMessage(f"Autosave is off: {autosave_folder()} cannot be written ({exc}).", 10000)
         self.autosave_failed.connect(lambda text: self.statusBar().showMessage(text, 10000))
+        self.autosave_jobs.failed.connect(self._autosave_error)
         self.autosave_timer = QtCore.QTimer(self)
         self.autosave_timer.timeout.connect(self._autosave_tick)
         self.apply_autosave_settings()
@@ -360,27 +344,25 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         if self._autosave_wanted and self.project.dirty:
             self.autosave_now()
 
-    def autosave_now(self, wait: bool = False) -> concurrent.futures.Future | None:
-        """Write a version of the project beside the others (on a thread; ``wait`` for it).
+    def autosave_now(self, wait: bool = False) -> JobRunner | None:
+        """Write a version of the project beside the others (on a worker thread; ``wait`` for it).
         The snapshot is taken here, so edits made while it is written are in the next one."""
         if self.autosave is None:
             return None
-        if self._autosave_future is not None and not self._autosave_future.done():
-            return self._autosave_future  # the previous one is still being written; the next tick follows up
+        if self.autosave_jobs.running:
+            return self.autosave_jobs  # the previous one is still being written; the next tick follows up
         snapshot, info = self.autosave.snapshot(self.project)
         self._autosave_wanted = False
-        future = self._autosave_executor.submit(self.autosave.write, snapshot, info)
-        future.add_done_callback(self._autosaved)
-        self._autosave_future = future
+        session = self.autosave
+        self.autosave_jobs.start(lambda emit: session.write(snapshot, info), what="Autosave")
         if wait:
-            concurrent.futures.wait([future])
-        return future
+            self.autosave_jobs.wait(600)
+        return self.autosave_jobs
 
-    def _autosaved(self, future: concurrent.futures.Future) -> None:
-        exc = future.exception()
-        if exc is not None:  # said in the status bar: an autosave failure must not interrupt the work
-            self._autosave_wanted = True
-            self.autosave_failed.emit(f"Autosave failed: {exc}")  # a queued signal: this runs on the writer thread
+    def _autosave_error(self, sentence: str) -> None:
+        # said in the status bar: an autosave failure must not interrupt the work
+        self._autosave_wanted = True
+        self.autosave_failed.emit(f"Autosave failed: {sentence}")
 
     def offer_recovery(self) -> bool:
         """After a crash: offer the newest autosaved project. True when one was recovered."""
@@ -426,34 +408,61 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             QtWidgets.QMessageBox.critical(self, "HullPlanner", sentence)
 
     # -- saving -------------------------------------------------------------
-    def save(self) -> bool:
+    def save(self, wait: bool = False) -> bool:
         if self.project.path is None:
-            return self.save_as()
-        return self._save_to(self.project.path)
+            return self.save_as(wait)
+        return self._save_to(self.project.path, wait)
 
-    def save_as(self) -> bool:
+    def save_as(self, wait: bool = False) -> bool:
         settings = app_settings()
         start = str(Path(str(settings.value("last_folder", str(Path.home())))) / f"{self.project.name}{PROJECT_SUFFIX}")
         path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Save Project", start, f"Projects (*{PROJECT_SUFFIX})")
-        return bool(path) and self._save_to(Path(path))
+        return bool(path) and self._save_to(Path(path), wait)
 
-    def _save_to(self, path: Path) -> bool:
-        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
+    def _save_to(self, path: Path, wait: bool = False) -> bool:
+        """Save on a worker thread: the snapshot is taken here (edits made while it is
+        written stay unsaved), the file is written beside and renamed into place, so a
+        failed save never touches the old file. True when started (``wait``: when saved)."""
+        target = Path(path)
+        if target.suffix != PROJECT_SUFFIX:
+            target = target.with_name(target.name + PROJECT_SUFFIX)
+        if self.save_jobs.running:
+            self.statusBar().showMessage("Still saving…", 3000)
+            return False
+        from hullplanner_app.core.base.atomic import check_writable
+
         try:
-            saved = self.project.save(path)
+            check_writable(target)  # a wrong folder is said at once
         except InputError as exc:
             self.show_error(str(exc))
             return False
-        except OSError as exc:
-            self.show_error(f"{path}: cannot be written ({exc.strerror or exc}).")
-            return False
-        finally:
-            QtWidgets.QApplication.restoreOverrideCursor()
-        self.project.name = saved.stem
-        self._remember(saved)
-        self._update_title()
-        self.statusBar().showMessage(f"Saved {saved}", 5000)
-        return True
+        project, snapshot = self.project, self.project.snapshot(copy_arrays=True)
+        unchanged = (project_stamp(project), self._changes)
+
+        def work(emit):
+            emit("progress", 0.0, f"Saving {target.name}…")
+            try:
+                return snapshot.write(target)
+            except OSError as exc:
+                raise InputError(f"cannot be written ({exc.strerror or exc})", target) from None
+
+        self._saved = None
+
+        def saved(written: Path) -> None:
+            self._saved = written
+            project.path = written
+            project.name = written.stem
+            if (project_stamp(project), self._changes) == unchanged:
+                project.dirty = False
+            self._remember(written)
+            self._update_title()
+            self.statusBar().showMessage(f"Saved {written}", 5000)
+
+        self.save_jobs.start(work, what=f"Saving {target.name}", on_finished=saved)
+        if not wait:
+            return True
+        self.save_jobs.wait(600)
+        return self._saved == target
 
     def save_screenshot(self) -> None:
         path, _ = QtWidgets.QFileDialog.getSaveFileName(self, "Save Screenshot", f"{self.project.name}.png",
@@ -477,7 +486,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             QtWidgets.QMessageBox.Save | QtWidgets.QMessageBox.Discard | QtWidgets.QMessageBox.Cancel,
             QtWidgets.QMessageBox.Save)
         if answer == QtWidgets.QMessageBox.Save:
-            return self.save()
+            return self.save(wait=True)
         return answer == QtWidgets.QMessageBox.Discard
 
     # -- edits --------------------------------------------------------------
@@ -508,6 +517,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
     def project_edited(self) -> None:
         """Panels and title follow the project after any change."""
+        self._changes += 1
         self.survey_panel.update_figures()
         self.cleaning_panel.refresh()
         self.components_panel.refresh()
@@ -671,9 +681,11 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         settings = app_settings()
         settings.setValue("window/geometry", self.saveGeometry())
         settings.setValue("window/state", self.saveState())
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        self.open_jobs.cancel()
         self.autosave_timer.stop()
-        self._autosave_executor.shutdown(wait=True)
+        if self.autosave_jobs.running:  # the version being written is finished before the session closes
+            self.autosave_jobs.thread.join()
+            self.autosave_jobs.cancel()
         if self.autosave is not None:
             self.autosave.close()  # a clean exit: nothing to recover
         self.viewport.close()

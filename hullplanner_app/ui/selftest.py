@@ -43,7 +43,7 @@ from typing import Callable
 PLAN_VIEWS = 6
 SAMPLE = Path("resources") / "sample_survey" / "survey.json"
 CHILD_ENV = "HULLPLANNER_SELFTEST_UNDER_XVFB"  # set in the copy started under xvfb-run, so it never loops
-STEP_TIMEOUT_S = {"open": 120.0, "mesh": 900.0, "plan": 900.0}
+STEP_TIMEOUT_S = {"open": 120.0, "clean": 300.0, "mesh": 900.0, "plan": 900.0}
 
 
 class SelfTestFailed(Exception):
@@ -255,7 +255,8 @@ class _SelfTest:
         self.app.processEvents()
 
     def _cancel_jobs(self) -> None:
-        for panel in (self.window.meshing_panel, self.window.planner_panel):
+        for panel in (self.window.cleaning_panel, self.window.components_panel, self.window.meshing_panel,
+                      self.window.planner_panel, self.window.uncertainty_panel):
             if getattr(panel, "running", False):
                 panel.cancel()
 
@@ -281,7 +282,7 @@ class _SelfTest:
     def auto_clean(self) -> str:
         project = self.window.project
         self._click("cleaning", self.window.cleaning_panel, "Auto clean")
-        self._check("auto clean")
+        self._wait("auto clean", lambda: not self.window.cleaning_panel.running, STEP_TIMEOUT_S["clean"])
         kept = int(project.layers["keep"].sum())
         if not 0 < kept < len(project.cloud):
             raise SelfTestFailed(f"auto clean kept {kept:,} of {len(project.cloud):,} points (expected some noise "
@@ -295,7 +296,7 @@ class _SelfTest:
 
         project = self.window.project
         self._click("components", self.window.components_panel, "Auto partition")
-        self._check("auto partition")
+        self._wait("auto partition", lambda: not self.window.components_panel.running, STEP_TIMEOUT_S["clean"])
         labels = project.layers["component"][project.layers["keep"]]
         used = np.unique(labels[labels != UNASSIGNED])
         if len(used) == 0:
@@ -372,7 +373,7 @@ class _SelfTest:
 
     def export(self) -> str:
         path = self.folder / "mission.json"
-        figures = self.window.planner_panel.export_to(path, "hauv")
+        figures = self.window.planner_panel.export_to(path, "hauv", wait=True)
         self._check("export the HAUV mission")
         if figures is None or not path.is_file():
             raise SelfTestFailed("export the HAUV mission: no file was written")

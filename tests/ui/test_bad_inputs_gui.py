@@ -135,5 +135,6 @@ def test_auto_clean_that_would_leave_no_point_records_nothing(qtbot, window, mon
     # an isolated-point filter no point can pass (more neighbours than the survey has points)
     monkeypatch.setattr(panel, "settings", lambda: CleanSettings(min_neighbours=len(project.cloud) + 1))
     panel.apply_auto()
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)  # on a worker thread
     assert len(shown) == 1 and "would remove every one of the" in shown[0], shown
     assert len(project.history.edits) == edits and project.layers["keep"].all()

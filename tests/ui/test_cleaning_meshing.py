@@ -78,6 +78,7 @@ def test_auto_clean_improves_noise_scores(qtbot, window):
     open_and_wait(qtbot, window, SAMPLE)
     window.docks["cleaning"].raise_()
     window.cleaning_panel.apply_auto()
+    qtbot.waitUntil(lambda: not window.cleaning_panel.running, timeout=60000)  # on a worker thread
     project = window.project
     truth = project.cloud.attributes["truth"]
     keep = project.layers["keep"]
@@ -138,7 +139,7 @@ def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
     open_and_wait(qtbot, window, SAMPLE)
     before = window.project.cloud.points.copy()
     qtbot.mouseClick(window.cleaning_panel.align_button, QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: window.cleaning_panel._align_job is None, timeout=60000)
+    qtbot.waitUntil(lambda: not window.cleaning_panel.running, timeout=60000)
     assert "m apart along the track" in (window.last_error or "")
     assert np.array_equal(window.project.cloud.points, before)
 
@@ -149,7 +150,7 @@ def test_align_passes_moves_points_and_undoes(qtbot, window, tmp_path):
     project.replace_layer("keep", project.cloud.attributes["truth"] < SPECKLE, "truth", "surface only")
     before = project.cloud.points.copy()
     qtbot.mouseClick(window.cleaning_panel.align_button, QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: window.cleaning_panel._align_job is None, timeout=120000)
+    qtbot.waitUntil(lambda: not window.cleaning_panel.running, timeout=120000)
     assert project.history.edits[-1].kind == "align"
     shift = np.linalg.norm(project.cloud.points - before, axis=1)
     assert shift.max() > 0.005

@@ -174,7 +174,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     assert planner.table.rowCount() == 10
     plan_settings = dict(project.results["plan"]["meta"]["settings"])
     planned = artefacts / "gui-planned.json"  # kept with the screenshots, beside the CLI's
-    assert planner.export_to(planned, "hauv") is not None
+    assert planner.export_to(planned, "hauv", wait=True) is not None
     _shot(qtbot, window, artefacts, "06-plan")
 
     # -- edit a waypoint, re-solve, export the HAUV mission and the .plan ------------------------------------
@@ -187,13 +187,13 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     qtbot.waitUntil(lambda: not planner.running, timeout=300000)
     assert project.results["plan"]["meta"]["unchecked_legs"] == []
     hauv = tmp_path / "mission.json"
-    assert planner.export_to(hauv, "hauv") is not None
+    assert planner.export_to(hauv, "hauv", wait=True) is not None
     planner.origin_lat.setText("42.3601")
     planner.origin_lon.setText("-71.05")
     planner.ship_heading.setText("90")
-    assert planner.export_to(tmp_path / "mission.plan", "qgc-plan") is not None
+    assert planner.export_to(tmp_path / "mission.plan", "qgc-plan", wait=True) is not None
     geo = tmp_path / "mission-geo.json"  # the origin typed for the .plan is the project's from now on
-    assert planner.export_to(geo, "hauv") is not None and Mission.read(geo).origin.lat_deg == 42.3601
+    assert planner.export_to(geo, "hauv", wait=True) is not None and Mission.read(geo).origin.lat_deg == 42.3601
     assert len(Mission.read(hauv).stations) == 9
     assert json.loads((tmp_path / "mission.plan").read_text())["fileType"] == "Plan"
     assert [s.status for s in window.step_states.values()] == ["done"] * 7
@@ -201,7 +201,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
 
     # -- save, close, reopen: everything as it was ---------------------------------------------------------
     saved = tmp_path / "job.hullproj"
-    assert window._save_to(saved)
+    assert window._save_to(saved, wait=True)
     before = {"keep": project.layers["keep"].copy(), "component": project.layers["component"].copy(),
               "edits": [(e.kind, e.label) for e in project.history.edits], "mission": hauv.read_text(),
               "states": {k: v.status for k, v in window.step_states.items()}}
@@ -221,7 +221,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
         assert {k: v.status for k, v in again.step_states.items()} == before["states"]
         assert again.planner_panel.table.rowCount() == 9
         assert again.planner_panel.origin_lat.text() == "42.3601"  # the georeference came back with the job
-        assert again.planner_panel.export_to(tmp_path / "again.json", "hauv") is not None
+        assert again.planner_panel.export_to(tmp_path / "again.json", "hauv", wait=True) is not None
         assert _mission_doc(tmp_path / "again.json") == _mission_doc(geo)
         _shot(qtbot, again, artefacts, "08-reopened")
     finally:

@@ -103,7 +103,7 @@ def test_export_the_final_and_component_meshes_through_file_export(qtbot, window
     target = tmp_path / "final.stl"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), "STL (*.stl)"))
     window.export_mesh_action.trigger()
-    qtbot.waitUntil(lambda: target.exists() and not window.export_job.running, timeout=30000)
+    qtbot.waitUntil(lambda: target.exists() and not window.export_jobs.running, timeout=30000)
     back = o3d.io.read_triangle_mesh(str(target))
     assert len(back.triangles) == 24
     assert "Wrote final.stl" in window.statusBar().currentMessage()
@@ -113,7 +113,7 @@ def test_export_the_final_and_component_meshes_through_file_export(qtbot, window
     monkeypatch.setattr(QtWidgets.QFileDialog, "getExistingDirectory", lambda *a, **k: str(parts))
     monkeypatch.setattr(QtWidgets.QInputDialog, "getItem", lambda *a, **k: ("OBJ", True))
     window.export_components_action.trigger()
-    qtbot.waitUntil(lambda: not window.export_job.running and len(list(parts.glob("*.obj"))) == 2, timeout=30000)
+    qtbot.waitUntil(lambda: not window.export_jobs.running and len(list(parts.glob("*.obj"))) == 2, timeout=30000)
     assert sorted(p.name for p in parts.iterdir()) == ["hull.obj", "rudder.obj"]  # no scratch folder left
 
 
@@ -127,7 +127,7 @@ def test_export_the_kept_cloud_as_laz_then_apply_and_undo_a_transformation(qtbot
     target = tmp_path / "kept.laz"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
     window.export_cloud_action.trigger()
-    qtbot.waitUntil(lambda: target.exists() and not window.export_job.running, timeout=30000)
+    qtbot.waitUntil(lambda: target.exists() and not window.export_jobs.running, timeout=30000)
     assert laspy.read(target).header.point_count == int(keep.sum())
 
     before = project.cloud.points.copy()

@@ -68,6 +68,7 @@ def test_save_reopen_and_undo_with_the_keyboard(qtbot, window, monkeypatch, tmp_
     target = tmp_path / "job.hullproj"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
     window.save_action.trigger()
+    qtbot.waitUntil(lambda: not window.save_jobs.running, timeout=60000)  # written on a worker thread
     assert target.exists() and not window.isWindowModified()
     assert "job" in window.windowTitle()
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)

@@ -132,7 +132,7 @@ def test_plan_on_an_open_stern_with_levels_and_georeference_then_export_from_the
                                             abs=1e-4)
     assert -first.params[6] == pytest.approx(0.3 - mission.stations[0].position_m[2], abs=1e-4)  # altitude = -depth
     # the GUI's export uses the stored origin too, and the HAUV file carries it with the levels
-    figures = panel.export_to(tmp_path / "m.json", "hauv")
+    figures = panel.export_to(tmp_path / "m.json", "hauv", wait=True)
     assert figures is not None and figures["georeferenced"]
     doc = json.loads((tmp_path / "m.json").read_text())
     frame = doc["hull_frame"]

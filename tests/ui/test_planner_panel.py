@@ -118,7 +118,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert panel.table.rowCount() == 7
     assert [panel.table.item(2, c).text() for c in (1, 2, 3)] != third
     assert "Re-solve the tour" in panel.summary.text()
-    assert panel.export_to(tmp_path / "refused.json", "hauv") is None
+    assert panel.export_to(tmp_path / "refused.json", "hauv", wait=True) is None
     assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.json").exists()
     # undo and redo from the keyboard, through the window's Edit menu
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
@@ -160,7 +160,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     panel.origin_lat.setText("42.36")
     panel.origin_lon.setText("-71.05")
     panel.ship_heading.setText("90")
-    figures = panel.export_to(tmp_path / "mission.plan", "qgc-plan")
+    figures = panel.export_to(tmp_path / "mission.plan", "qgc-plan", wait=True)
     assert figures is not None and figures["stations"] == 8
     _, items = read_qgc_plan(tmp_path / "mission.plan")
     assert len(items) == figures["waypoints"] and all(abs(i.params[4] - 42.36) < 0.01 for i in items)
@@ -168,15 +168,15 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert doc["fileType"] == "Plan"
     panel.origin_lat.setText("")
     panel.origin_lon.setText("")
-    assert panel.export_to(tmp_path / "mission.json", "hauv") is not None
+    assert panel.export_to(tmp_path / "mission.json", "hauv", wait=True) is not None
     back = Mission.read(tmp_path / "mission.json")
     assert len(back.stations) == 8 and back.path_length_m == pytest.approx(resolved.path_length_m, abs=0.01)
-    figures = panel.export_to(tmp_path / "report.html", "html")
+    figures = panel.export_to(tmp_path / "report.html", "html", wait=True)
     html = (tmp_path / "report.html").read_text()
     assert figures["format"] == "html" and "<table" in html and "data:image/png;base64" in html
     panel.origin_lat.setText("not a number")
     panel.origin_lon.setText("1")
-    assert panel.export_to(tmp_path / "bad.plan", "qgc-plan") is None
+    assert panel.export_to(tmp_path / "bad.plan", "qgc-plan", wait=True) is None
     assert "must be a number" in window.last_error
 
     # the plan and its edits are saved with the project

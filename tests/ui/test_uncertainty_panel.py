@@ -57,7 +57,7 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
     slider = panel.w_space.slider
     slider.setFocus()
     seen_preview = []
-    panel._signals.result.connect(lambda job, r: seen_preview.append(getattr(r, "coarse", False)))
+    panel.jobs.partial.connect(lambda kind, payload: seen_preview.append(getattr(payload[0], "coarse", False)))
     qtbot.keyClick(slider, QtCore.Qt.Key_PageUp)
     qtbot.keyClick(slider, QtCore.Qt.Key_PageUp)
     target = panel.w_space.value()
@@ -92,7 +92,7 @@ def test_newer_slider_value_cancels_the_older_job(qtbot, window, stern_inputs, m
     monkeypatch.setattr(gpis, "_CHUNK_DOUBLES", 60_000)
     panel = _load(window, stern_inputs)
     progress = []
-    panel._signals.progress.connect(lambda job, f: progress.append(job))
+    panel.jobs.progress.connect(lambda f, message: progress.append(f))
     panel.w_normal.setValue(3.0)
     qtbot.waitUntil(lambda: panel.jobs_started == 1 and bool(progress), timeout=60000)
     first_job = panel._job

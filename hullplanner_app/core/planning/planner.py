@@ -232,7 +232,7 @@ def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit, cancel_event=None,
-             details: bool = False, gp_points=None, origin=None):
+             details: bool = False, gp_points=None, origin=None, gp_cloud=None):
     """``plan_mission`` for a worker process (core.base.jobs.run_in_process): arrays in,
     the mission's dictionary and the figures out (everything pickles).
 
@@ -243,9 +243,14 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit
     ``seen_indices`` (CSR: the faces each chosen view sees, in selection order,
     which is the missions' ``view`` index) and ``inspectable`` (faces some
     feasible view sees). ``origin``: the faces' meshing origin (invented faces are
-    not inspected, see views.inspection_targets)."""
+    not inspected, see views.inspection_targets). ``gp_cloud``: the measured points
+    alone, in place of ``gp_points``; their normals (a nearest-face search over every
+    point, seconds on a full survey) are then found here, in the worker."""
     mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces),
                         face_attributes={} if origin is None else {"origin": np.asarray(origin)})
+    if gp_points is None and gp_cloud is not None:
+        emit("progress", 0.0, "Finding the measured points' normals")
+        gp_points = gp_inputs(mesh, gp_cloud)
     plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
                         emit, cancel_event, gp_points=gp_points)
     if not details:

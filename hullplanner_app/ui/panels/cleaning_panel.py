@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtWidgets
 
-from hullplanner_app.core.cleaning import cleaning
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.cleaning import cleaning
+from hullplanner_app.ui.jobs import JobPanel
 
 
 def _spin(value, lo, hi, step=1.0, decimals=0, tip="", suffix=""):
@@ -24,12 +25,14 @@ def _spin(value, lo, hi, step=1.0, decimals=0, tip="", suffix=""):
     return box
 
 
-class CleaningPanel(QtWidgets.QWidget):
-    """Filters change the project's keep layer through ``window.record``."""
+class CleaningPanel(JobPanel):
+    """Filters change the project's keep layer through ``window.record``. The filters,
+    Auto clean and the pass alignment run on a worker thread (scipy's neighbour searches
+    and numpy release the GIL), with progress and Cancel in the panel; the result is
+    recorded as an edit when it arrives, unless the project changed meanwhile."""
 
     def __init__(self, window):
-        super().__init__(window)
-        self.window = window
+        super().__init__(window, "cleaning")
         d = cleaning.CleanSettings()
         layout = QtWidgets.QVBoxLayout(self)
 
@@ -134,7 +137,7 @@ class CleaningPanel(QtWidgets.QWidget):
         self.align_button.clicked.connect(self.align_passes)
         g.addWidget(self.align_button)
         layout.addWidget(group)
-        self._align_job = None
+        self.add_job_controls(layout, None)  # Cancel, progress and status of the filters, Auto clean, alignment
 
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
@@ -205,11 +208,6 @@ class CleaningPanel(QtWidgets.QWidget):
         removed = int(self.project.layers["keep"].sum() - new_keep.sum())
         self.window.record("keep", new_keep, kind, label.format(removed=f"{removed:,}"), params)
 
-    def _on_kept(self, mask_over_kept: np.ndarray) -> np.ndarray:
-        keep = self.project.layers["keep"].copy()
-        keep[np.flatnonzero(keep)[~mask_over_kept]] = False
-        return keep
-
     # -- operations -----------------------------------------------------------
     def apply_threshold(self) -> None:
         if not self._need_cloud():
@@ -223,111 +221,88 @@ class CleaningPanel(QtWidgets.QWidget):
         self._record(new, "threshold", f"Threshold {t}: removed {{removed}} points", {"min_intensity": t})
 
     def _guarded(self, compute, kind, label, params) -> None:
+        """Run ``compute(cloud, keep)`` (the new keep layer) on a worker thread; record it
+        as one edit when it arrives."""
         if not self._need_cloud():
             return
-        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
-        try:
-            new = compute()
-        except InputError as exc:
-            QtWidgets.QApplication.restoreOverrideCursor()
-            self.window.show_error(str(exc))
-            return
-        QtWidgets.QApplication.restoreOverrideCursor()
-        self._record(new, kind, label, params)
+        cloud, keep = self.project.cloud, self.project.layers["keep"].copy()
+        what = label.split(":")[0]
+
+        def work(emit):
+            emit("progress", 0.0, f"{what}…")
+            return compute(cloud, keep)
+
+        self.start_edit_job(work, what=what, apply=lambda new: self._record(new, kind, label, params))
 
     def apply_second_return(self) -> None:
         p = {"strong_intensity": self.strong.value(), "after_m": self.after.value()}
         d = cleaning.CleanSettings()
-        self._guarded(lambda: self.project.layers["keep"] & cleaning.second_return_mask(
-            self.project.cloud, keep=self.project.layers["keep"], strong_intensity=p["strong_intensity"],
-            before_m=d.before_m, after_m=p["after_m"]), "second-return", "Second returns: removed {removed} points", p)
+        self._guarded(lambda cloud, keep: keep & cleaning.second_return_mask(
+            cloud, keep=keep, strong_intensity=p["strong_intensity"], before_m=d.before_m, after_m=p["after_m"]),
+            "second-return", "Second returns: removed {removed} points", p)
 
     def apply_radius(self) -> None:
         p = {"radius_m": self.radius.value(), "min_neighbours": self.neighbours.value()}
-        self._guarded(lambda: self._on_kept(cleaning.radius_outlier_mask(
-            self.project.cloud.points[self.project.layers["keep"]], p["radius_m"], p["min_neighbours"])),
+        self._guarded(lambda cloud, keep: _on_kept(keep, cleaning.radius_outlier_mask(
+            cloud.points[keep], p["radius_m"], p["min_neighbours"])),
             "radius", "Isolated points: removed {removed} points", p)
 
     def apply_statistical(self) -> None:
         p = {"k": self.k.value(), "std_ratio": self.std.value()}
-        self._guarded(lambda: self._on_kept(cleaning.statistical_outlier_mask(
-            self.project.cloud.points[self.project.layers["keep"]], p["k"], p["std_ratio"])),
+        self._guarded(lambda cloud, keep: _on_kept(keep, cleaning.statistical_outlier_mask(
+            cloud.points[keep], p["k"], p["std_ratio"])),
             "statistical", "Outliers: removed {removed} points", p)
 
     def apply_frames(self) -> None:
         p = {"first": self.first_frame.value(), "last": self.last_frame.value()}
-        self._guarded(lambda: self.project.layers["keep"] & cleaning.frame_range_mask(
-            self.project.cloud, p["first"], p["last"]), "frames", "Frames {first}-{last}: removed {{removed}} points".format(**p), p)
+        self._guarded(lambda cloud, keep: keep & cleaning.frame_range_mask(cloud, p["first"], p["last"]), "frames",
+                      "Frames {first}-{last}: removed {{removed}} points".format(**p), p)
 
     def apply_auto(self) -> None:
+        """Threshold, second returns, isolated points and outliers on a worker thread; one edit each."""
         if not self._need_cloud():
             return
-        settings = self.settings()
-        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
-        try:
-            steps = cleaning.auto_clean(self.project.cloud, settings, keep=self.project.layers["keep"])
-            before = self.project.layers["keep"]
+        settings, cloud, keep = self.settings(), self.project.cloud, self.project.layers["keep"].copy()
+
+        def work(emit):
+            emit("progress", 0.0, "Auto clean…")
+            steps = cleaning.auto_clean(cloud, settings, keep=keep)
+            before = keep
             for step in steps:  # none is recorded when one of them would leave no point
                 cleaning.check_keeps_points(before, step.keep, step.label.split(":")[0])
                 before = step.keep
-        except InputError as exc:
-            QtWidgets.QApplication.restoreOverrideCursor()
-            self.window.show_error(str(exc))
-            return
-        QtWidgets.QApplication.restoreOverrideCursor()
-        for step in steps:
-            self.window.record("keep", step.keep, step.name, step.label, step.params)
+            return steps
+
+        def apply(steps) -> None:
+            for step in steps:
+                self.window.record("keep", step.keep, step.name, step.label, step.params)
+            self.status.setText(f"Auto clean: {len(steps)} steps, {int(self.project.layers['keep'].sum()):,} points "
+                                "kept.")
+
+        self.start_edit_job(work, what="Auto clean", apply=apply)
 
     def align_passes(self) -> None:
-        """Estimate the drift correction in a thread (scipy releases the GIL), with progress and Cancel."""
-        import concurrent.futures
-        import threading
+        """Estimate the drift correction on a worker thread (scipy releases the GIL), with progress and Cancel."""
+        from hullplanner_app.core.survey.navigation import ALIGN_LABEL, drift_corrected_points
 
-        from hullplanner_app.core.survey.navigation import drift_corrected_points
-
-        if not self._need_cloud() or self._align_job is not None:
+        if not self._need_cloud() or self.running:
             return
-        cancel = threading.Event()
-        progress = QtWidgets.QProgressDialog("Aligning the survey's passes…", "Cancel", 0, 100, self.window)
-        progress.setWindowTitle("HullPlanner")
-        progress.setMinimumDuration(300)
-        progress.canceled.connect(cancel.set)
-        done = {"fraction": 0.0}
-        pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-align")
-        future = pool.submit(drift_corrected_points, self.project.cloud, self.project.layers["keep"].copy(),
-                             progress=lambda f: done.__setitem__("fraction", f), cancel=cancel.is_set)
-        pool.shutdown(wait=False)
-        project = self.project
-        self._align_job = future
+        cloud, keep = self.project.cloud, self.project.layers["keep"].copy()
 
-        def poll() -> None:
-            if not future.done():
-                progress.setValue(int(100 * done["fraction"]))
-                QtCore.QTimer.singleShot(50, poll)
-                return
-            self._align_job = None
-            progress.reset()
-            progress.deleteLater()
-            from hullplanner_app.core.base.errors import Cancelled
-            from hullplanner_app.core.survey.navigation import ALIGN_LABEL
+        def work(emit):
+            return drift_corrected_points(cloud, keep, progress=emit.progress_callback("Aligning the survey's passes…"),
+                                          cancel=emit.is_set)
 
-            try:
-                moved, figures = future.result()
-            except Cancelled:
-                self.window.statusBar().showMessage("Alignment cancelled; nothing changed.", 4000)
-                return
-            except InputError as exc:
-                self.window.show_error(str(exc))
-                return
-            if project is not self.project:  # another project was opened meanwhile
-                return
+        def apply(result) -> None:
+            moved, figures = result
             label = f"{ALIGN_LABEL}: moved points by up to {figures.get('max_shift_m', 0.0) * 100:.1f} cm"
             if figures.get("pair_rms_before_m") is not None:
                 label += (f", pass mismatch {figures['pair_rms_before_m'] * 100:.1f} -> "
                           f"{figures['pair_rms_after_m'] * 100:.1f} cm")
             self.window.record("points", moved, "align", label, figures)
+            self.status.setText(label + ".")
 
-        QtCore.QTimer.singleShot(50, poll)
+        self.start_edit_job(work, what="Alignment", apply=apply)
 
     def settings(self) -> cleaning.CleanSettings:
         from dataclasses import replace
@@ -368,3 +343,10 @@ class CleaningPanel(QtWidgets.QWidget):
             self.window.show_error("Show the box first (Box button), drag it round the points, then apply it.")
             return
         self._crop(box.inside(self.project.cloud.points), "box", {"lo": box.bounds[0].tolist(), "hi": box.bounds[1].tolist()})
+
+
+def _on_kept(keep: np.ndarray, mask_over_kept: np.ndarray) -> np.ndarray:
+    """The keep layer with the kept points that ``mask_over_kept`` drops removed."""
+    keep = keep.copy()
+    keep[np.flatnonzero(keep)[~mask_over_kept]] = False
+    return keep

@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document.project import UNASSIGNED, Component
+from hullplanner_app.ui.jobs import JobPanel
 
 PALETTE = [(0.35, 0.55, 0.85), (0.85, 0.35, 0.3), (0.95, 0.7, 0.2), (0.3, 0.75, 0.45), (0.65, 0.45, 0.8),
            (0.2, 0.75, 0.8), (0.85, 0.5, 0.7), (0.6, 0.6, 0.3), (0.9, 0.55, 0.35), (0.5, 0.8, 0.9)]
 
 
-class ComponentsPanel(QtWidgets.QWidget):
-    """The selected component receives the points of the next lasso or box."""
+class ComponentsPanel(JobPanel):
+    """The selected component receives the points of the next lasso or box; Auto
+    partition runs on a worker thread (scipy's neighbour searches release the GIL)."""
 
     def __init__(self, window):
-        super().__init__(window)
-        self.window = window
+        super().__init__(window, "partition")
         layout = QtWidgets.QVBoxLayout(self)
         self.list = QtWidgets.QListWidget()
         self.list.setToolTip("Components; the selected one receives the points you lasso or box")
@@ -28,7 +28,7 @@ class ComponentsPanel(QtWidgets.QWidget):
         add.clicked.connect(self.add_component)
         rename = QtWidgets.QPushButton("Rename…")
         rename.clicked.connect(self.rename_component)
-        auto = QtWidgets.QPushButton("Auto partition")
+        auto = self.auto_button = QtWidgets.QPushButton("Auto partition")
         auto.setToolTip("A first split of the kept points into hull and thin parts, to correct by hand")
         auto.clicked.connect(self.auto_partition)
         for b in (add, rename, auto):
@@ -47,6 +47,7 @@ class ComponentsPanel(QtWidgets.QWidget):
         row.addWidget(box)
         row.addWidget(self.unassign)
         layout.addLayout(row)
+        self.add_job_controls(layout, None)  # Cancel, progress and status of Auto partition
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
         layout.addWidget(self.summary)
@@ -133,22 +134,26 @@ class ComponentsPanel(QtWidgets.QWidget):
         if not keep.any():
             self.window.show_error("No points are kept, so there is nothing to partition.")
             return
-        QtWidgets.QApplication.setOverrideCursor(QtCore.Qt.WaitCursor)
-        try:
-            sensor = cloud.attributes.get("sensor")
-            labels, names = auto_partition(cloud.points[keep], None if sensor is None else sensor[keep])
-        except InputError as exc:
-            QtWidgets.QApplication.restoreOverrideCursor()
-            self.window.show_error(str(exc))
-            return
-        QtWidgets.QApplication.restoreOverrideCursor()
-        known = {c.id: c for c in self.project.components}
-        for cid, name in sorted(names.items()):
-            if cid not in known:
-                self.project.components.append(Component(int(cid), name, PALETTE[int(cid) % len(PALETTE)]))
-        layer = self.project.layers["component"].copy()
-        layer[keep] = labels
-        self.window.record("component", layer, "auto-partition", "Auto partition into components", {})
+        keep = keep.copy()
+        points, sensor = cloud.points[keep], cloud.attributes.get("sensor")
+        sensor = None if sensor is None else sensor[keep]
+
+        def work(emit):
+            emit("progress", 0.0, "Auto partition: finding the hull and the thin parts…")
+            return auto_partition(points, sensor)
+
+        def apply(result) -> None:
+            labels, names = result
+            known = {c.id: c for c in self.project.components}
+            for cid, name in sorted(names.items()):
+                if cid not in known:
+                    self.project.components.append(Component(int(cid), name, PALETTE[int(cid) % len(PALETTE)]))
+            layer = self.project.layers["component"].copy()
+            layer[keep] = labels
+            self.window.record("component", layer, "auto-partition", "Auto partition into components", {})
+            self.status.setText(f"Auto partition: {len(names)} components.")
+
+        self.start_edit_job(work, what="Auto partition", apply=apply)
 
     def _assign(self, inside: np.ndarray, kind: str, params: dict) -> None:
         cid = UNASSIGNED if self.unassign.isChecked() else self.selected_id()

@@ -14,18 +14,16 @@ from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
 
 INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
 from hullplanner_app.core.document.workflow import MESHING, inputs_for, store_meshing
-from hullplanner_app.ui.workers import job_controls
+from hullplanner_app.ui.jobs import JobPanel
 
 
-class MeshingPanel(QtWidgets.QWidget):
+class MeshingPanel(JobPanel):
     """Settings per component, Run / Cancel with progress, and the quality report."""
 
     def __init__(self, window):
-        super().__init__(window)
+        super().__init__(window, "meshing")
         from hullplanner_app.core.meshing.meshing import MeshSettings
 
-        self.window = window
-        self.job = None
         self._partial: dict[str, object] = {}
         self._per: dict[str, object] = {}  # ComponentSettings by component name
         defaults = MeshSettings()
@@ -63,9 +61,9 @@ class MeshingPanel(QtWidgets.QWidget):
                                  "planning faster")
         form.addRow("Triangles per point", self.simplify)
         layout.addLayout(form)
-        self.run_button, self.cancel_button, self.progress, self.status = job_controls(
-            layout, "Mesh (Ctrl+M)", "Mesh every component, then close one watertight mesh over all of them",
-            self.run, self.cancel)
+        self.add_job_controls(layout, "Mesh (Ctrl+M)",
+                              "Mesh every component, then close one watertight mesh over all of them", self.run)
+        self.jobs.ended.connect(self._ended)
         self.run_button.setShortcut("Ctrl+M")
         row = QtWidgets.QHBoxLayout()
         self.show_components = QtWidgets.QCheckBox("Show component meshes")
@@ -148,14 +146,9 @@ class MeshingPanel(QtWidgets.QWidget):
                             subdivide_edge_m=sub if sub > 0 else None, triangles_per_point=simple if simple > 0 else None)
 
     # -- running --------------------------------------------------------------
-    @property
-    def running(self) -> bool:
-        return self.job is not None and self.job.running
-
     def run(self) -> None:
         from hullplanner_app.core.meshing.meshing import check_component_sizes
         from hullplanner_app.core.meshing.pipeline import component_inputs, run_meshing
-        from hullplanner_app.ui.workers import ProcessJob
 
         if self.running:
             return
@@ -177,33 +170,13 @@ class MeshingPanel(QtWidgets.QWidget):
         self._partial = {}
         self._settings = settings
         self._inputs = inputs_for(self.project, MESHING)  # what this mesh is made from, for the stale check
-        self.job = ProcessJob(run_meshing, points, sensor, labels, names, settings.to_dict(),
-                              truth=self.project.ground_truth, parent=self)
-        self.job.progress.connect(self._on_progress)
-        self.job.partial.connect(self._on_partial)
-        self.job.finished.connect(self._on_finished)
-        self.job.failed.connect(self._on_failed)
-        self.job.cancelled.connect(self._on_cancelled)
-        self.run_button.setEnabled(False)
-        self.cancel_button.setEnabled(True)
-        self.progress.setValue(0)
-        self.status.setText("Starting the meshing worker…")
-        self.job.start()
+        # Poisson holds the GIL: a worker process
+        self.jobs.start(run_meshing, points, sensor, labels, names, settings.to_dict(), truth=self.project.ground_truth,
+                        mode="process", what="Meshing", on_finished=self._on_finished, on_partial=self._on_partial)
 
-    def cancel(self) -> None:
-        if self.job is not None:
-            self.job.cancel()
-
-    def _done(self, message: str) -> None:
-        self.run_button.setEnabled(True)
-        self.cancel_button.setEnabled(False)
-        self.status.setText(message)
+    def _ended(self) -> None:
         self._partial = {}
         self.window.refresh_view()
-
-    def _on_progress(self, fraction: float, message: str) -> None:
-        self.progress.setValue(int(100 * fraction))
-        self.status.setText(message)
 
     def _on_partial(self, kind: str, payload) -> None:
         if kind == "component":
@@ -227,21 +200,11 @@ class MeshingPanel(QtWidgets.QWidget):
     def _on_finished(self, result) -> None:
         final, meshes, report = result
         store_meshing(self.project, final, meshes, self._settings.to_dict(), report, self._inputs)
-        self.progress.setValue(100)
         q = report["final"]
-        self._done(f"Final mesh: {q['triangles']:,} triangles, "
+        self.status.setText(f"Final mesh: {q['triangles']:,} triangles, "
                    f"{'watertight' if q['watertight'] else 'NOT watertight'}, {q['pieces']} piece(s).")
         self.report.setText(_report_html(report))
         self.window.project_edited()
-
-    def _on_failed(self, sentence: str) -> None:
-        self.progress.setValue(0)
-        self._done("Meshing failed; the project is unchanged.")
-        self.window.show_error(sentence)
-
-    def _on_cancelled(self) -> None:
-        self.progress.setValue(0)
-        self._done("Meshing cancelled; the project is unchanged.")
 
     # -- view -----------------------------------------------------------------
     def visible_meshes(self) -> dict:

@@ -31,7 +31,7 @@ from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.planning.plan_edit import RESULT_NAME, coverage_pct
 from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
 from hullplanner_app.core.document.workflow import PLAN, inputs_for, record_export, store_plan
-from hullplanner_app.ui.workers import job_controls
+from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
 
 # what the rules need and what a planner calls them
 RULE_LABELS = {
@@ -74,16 +74,13 @@ def _ispin(value, lo, hi, tip, suffix="") -> QtWidgets.QSpinBox:
     return box
 
 
-class PlannerPanel(QtWidgets.QWidget):
+class PlannerPanel(JobPanel):
     """Parameters, Plan / Cancel, the waypoint table with edits, the summary, the plots, Export."""
 
     def __init__(self, window):
-        super().__init__(window)
+        super().__init__(window, "planning")
         from hullplanner_app.core.planning.planner import PlanSettings
 
-        self.window = window
-        self.job = None
-        self._job_kind = ""
         self._picking = False
         self._press_xy = None
         d = PlanSettings(n_views=20)  # the published defaults (a stop must be given)
@@ -175,9 +172,10 @@ class PlannerPanel(QtWidgets.QWidget):
         outer.addWidget(self.variance_note)
         layout.addWidget(group)
 
-        self.plan_button, self.cancel_button, self.progress, self.status = job_controls(
-            layout, "Plan (Ctrl+P)", "Sample candidate views, choose stations by the rule and plan a collision-free "
-            "tour over them (runs in the background)", self.run, self.cancel)
+        self.add_job_controls(layout, "Plan (Ctrl+P)", "Sample candidate views, choose stations by the rule and plan "
+                              "a collision-free tour over them (runs in the background)", self.run)
+        self.plan_button = self.run_button
+        self.jobs.ended.connect(self.refresh)  # the edit buttons follow the plan again
         # a window-wide shortcut: it works whichever panel is in front (run() brings this one forward)
         shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+P"), window)
         shortcut.activated.connect(self.run)
@@ -276,6 +274,10 @@ class PlannerPanel(QtWidgets.QWidget):
         self.export_button.setToolTip("Write the mission in the chosen format")
         self.export_button.clicked.connect(self.export_dialog)
         form.addRow(self.export_button)
+        self.export_jobs = JobRunner(self, "export")  # beside planning: an export may run while a plan does
+        self.export_jobs.failed.connect(self.window.show_error)
+        self.export_controls = JobControls(self.export_jobs, None, parent=self)
+        form.addRow(self.export_controls)
         layout.addWidget(group)
         layout.addStretch(1)
         for combo in self.findChildren(QtWidgets.QComboBox):  # long labels must not widen the dock
@@ -287,10 +289,6 @@ class PlannerPanel(QtWidgets.QWidget):
     @property
     def project(self):
         return self.window.project
-
-    @property
-    def running(self) -> bool:
-        return self.job is not None and self.job.running
 
     # -- inputs ------------------------------------------------------------------
     def _mesh(self):
@@ -446,26 +444,16 @@ class PlannerPanel(QtWidgets.QWidget):
         self.variance_note.setVisible(bool(self.variance_note.text()))
 
     # -- planning -----------------------------------------------------------------
-    def _start(self, kind: str, func, *args, **kwargs) -> None:
-        from hullplanner_app.ui.workers import ProcessJob
-
-        self._job_kind = kind
-        self.job = ProcessJob(func, *args, parent=self, **kwargs)
-        self.job.progress.connect(self._on_progress)
-        self.job.finished.connect(self._on_finished)
-        self.job.failed.connect(self._on_failed)
-        self.job.cancelled.connect(self._on_cancelled)
-        for b in (self.plan_button, self.resolve_button, self.delete_button, self.add_button):
+    def _start(self, what: str, func, *args, on_finished, **kwargs) -> None:
+        # OMPL's solve and open3d hold the GIL: a worker process
+        self.jobs.start(func, *args, mode="process", what=what, on_finished=on_finished, **kwargs)
+        for b in (self.resolve_button, self.delete_button, self.add_button):
             b.setEnabled(False)  # no edit while the worker plans on the stations as they were
         self.set_picking(False)
-        self.cancel_button.setEnabled(True)
-        self.progress.setValue(0)
-        self.status.setText("Starting the planning worker…")
-        self.job.start()
 
     def run(self) -> None:
         """Plan on the final mesh with the settings shown (in a worker process)."""
-        from hullplanner_app.core.planning.planner import gp_inputs, plan_job
+        from hullplanner_app.core.planning.planner import plan_job
 
         if self.running:
             return
@@ -489,13 +477,14 @@ class PlannerPanel(QtWidgets.QWidget):
         if dock is not None:
             dock.raise_()
         cloud = self.project.kept_cloud()
-        gp_points = gp_inputs(mesh, cloud.points) if cloud is not None and len(cloud) else None
-        if settings["fit_alpha"] and gp_points is None:
+        gp_cloud = cloud.points if cloud is not None and len(cloud) else None
+        if settings["fit_alpha"] and gp_cloud is None:
             self.window.show_error("Fitting alpha needs the survey's kept points; open the survey or clear Fit.")
             return
         # the GP's points as the CLI's plan on the project takes them: the cost-aware rule's sighting model
-        self._start("plan", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True, gp_points=gp_points,
-                    origin=mesh.face_attributes.get("origin"))
+        # (their normals, a nearest-face search over every kept point, are found in the worker)
+        self._start("Planning", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True,
+                    gp_cloud=gp_cloud, origin=mesh.face_attributes.get("origin"), on_finished=self._planned)
 
     def resolve(self) -> None:
         """Solve the tour again over the stations as edited (in a worker process)."""
@@ -512,47 +501,22 @@ class PlannerPanel(QtWidgets.QWidget):
         except InputError as exc:
             self.window.show_error(str(exc))
             return
-        self._start("resolve", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs)
+        self._start("Re-solving the tour", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
+                    on_finished=self._resolved)
 
-    def cancel(self) -> None:
-        if self.job is not None:
-            self.job.cancel()
+    def _planned(self, result) -> None:
+        mission, figures, arrays = result
+        store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
+        self.window.project_edited()
+        self.window.refresh_view()
+        self.status.setText(f"Planned {figures['views']} stations by the {figures['rule']} rule: "
+                            f"{figures['path_length_m']:.1f} m, {figures['mission_time_s']:.0f} s.")
 
-    def _done(self, message: str) -> None:
-        self.plan_button.setEnabled(True)
-        self.cancel_button.setEnabled(False)
-        self.refresh()  # the edit buttons follow the plan again
-        self.status.setText(message)
-
-    def _on_progress(self, fraction: float, message: str) -> None:
-        self.progress.setValue(int(100 * fraction))
-        self.status.setText(message)
-
-    def _on_finished(self, result) -> None:
-        self.progress.setValue(100)
-        if self._job_kind == "plan":
-            mission, figures, arrays = result
-            store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
-            self._done(f"Planned {figures['views']} stations by the {figures['rule']} rule: "
-                       f"{figures['path_length_m']:.1f} m, {figures['mission_time_s']:.0f} s.")
-            self.window.project_edited()
-            self.window.refresh_view()
-        else:
-            meta = dict(self._meta())
-            meta["mission"], meta["unchecked_legs"] = result, []
-            self._record(meta, "Re-solved the tour")
-            self._done("Tour re-solved: every leg is collision-free.")
-
-    def _on_failed(self, sentence: str) -> None:
-        self.progress.setValue(0)
-        what = "Planning" if self._job_kind == "plan" else "Re-solving the tour"
-        self._done(f"{what} failed; the plan is unchanged.")
-        self.window.show_error(sentence)
-
-    def _on_cancelled(self) -> None:
-        self.progress.setValue(0)
-        what = "Planning" if self._job_kind == "plan" else "Re-solving the tour"
-        self._done(f"{what} cancelled; the plan is unchanged.")
+    def _resolved(self, result) -> None:
+        meta = dict(self._meta())
+        meta["mission"], meta["unchecked_legs"] = result, []
+        self._record(meta, "Re-solved the tour")
+        self.status.setText("Tour re-solved: every leg is collision-free.")
 
     # -- the plan and its edits -------------------------------------------------------
     def _meta(self) -> dict | None:
@@ -826,27 +790,7 @@ class PlannerPanel(QtWidgets.QWidget):
         (core/planning/evaluation.py rows, stored in project.results["evaluation"]["meta"]["rows"])."""
         rows = self._evaluation_rows()
         self.canvas.setVisible(bool(rows))
-        self.figure.clear()
-        if not rows:
-            self.canvas.draw_idle()
-            return
-        axes = self.figure.subplots(2, 1, sharex=True)
-        grid = np.linspace(0.0, max(float(r["mission_time_s"]) for r in rows), 100)
-        for ax, key, label in ((axes[0], "reduction_pct", "reduction (%)"), (axes[1], "coverage_pct", "coverage (%)")):
-            for rule in dict.fromkeys(r["rule"] for r in rows):
-                curves = []
-                for seed in dict.fromkeys(r.get("seed", 0) for r in rows if r["rule"] == rule):
-                    mine = sorted((r for r in rows if r["rule"] == rule and r.get("seed", 0) == seed),
-                                  key=lambda r: float(r["mission_time_s"]))
-                    t = np.array([float(r["mission_time_s"]) for r in mine])
-                    v = np.array([float(r.get(key) or 0.0) for r in mine])
-                    curves.append(np.interp(grid, t, v))
-                ax.plot(grid, np.mean(curves, axis=0), label=rule)
-            ax.set_ylabel(label, fontsize=8)
-            ax.grid(True, alpha=0.3)
-            ax.tick_params(labelsize=7)
-        axes[1].set_xlabel("mission time (s)", fontsize=8)
-        axes[0].legend(fontsize=7, loc="lower right")
+        plot_evaluation(self.figure, rows)
         self.canvas.draw_idle()
 
     def draw(self) -> None:
@@ -939,9 +883,11 @@ class PlannerPanel(QtWidgets.QWidget):
         if path:
             self.export_to(path, fmt)
 
-    def export_to(self, path, fmt: str) -> dict | None:
-        """Write the mission as ``fmt`` (core/mission/export.py FORMATS) to ``path``; one
-        sentence on failure, and the project is never touched."""
+    def export_to(self, path, fmt: str, wait: bool = False) -> dict | bool | None:
+        """Write the mission as ``fmt`` (core/mission/export.py FORMATS) to ``path`` on a
+        worker thread (the report's plots are drawn there too); one sentence on failure,
+        and the project is never touched. None when refused at once; else True, or with
+        ``wait`` (scripts, the self-test) the figures once written (None if it failed)."""
         from hullplanner_app.core.mission.export import export_mission
 
         meta = self._meta()
@@ -964,23 +910,42 @@ class PlannerPanel(QtWidgets.QWidget):
                                  "latitude, longitude and the ship heading")
             if origin is not None:
                 mission = mission.georeferenced(origin)
-            plots = []
-            with tempfile.TemporaryDirectory() as folder:
-                if fmt == "html" and self._evaluation_rows():
-                    plots.append(os.path.join(folder, "evaluation.png"))
-                    self.figure.savefig(plots[0], dpi=110)
-                figures = export_mission(mission, fmt, os.fspath(path), mesh=self._mesh(), plot_paths=plots)
         except InputError as exc:
             self.window.show_error(str(exc))
             return None
-        except OSError as exc:
-            self.window.show_error(f"{path}: cannot be written ({exc.strerror or exc}).")
-            return None
-        self._store_site()  # the origin exported with is the project's from now on
-        record_export(self.project, path, fmt)
-        self.window.project_edited()
-        self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
-        return figures
+        rows, mesh = (self._evaluation_rows() if fmt == "html" else []), self._mesh()
+
+        def work(emit):
+            emit("progress", 0.0, f"Writing {Path(path).name}…")
+            plots = []
+            try:
+                with tempfile.TemporaryDirectory() as folder:
+                    if rows:  # a figure of its own, drawn off the GUI thread (Agg, no canvas)
+                        plots.append(os.path.join(folder, "evaluation.png"))
+                        figure = Figure(figsize=(3.4, 3.2), dpi=90, tight_layout=True)
+                        plot_evaluation(figure, rows)
+                        figure.savefig(plots[0], dpi=110)
+                    return export_mission(mission, fmt, os.fspath(path), mesh=mesh, plot_paths=plots)
+            except OSError as exc:
+                raise InputError(f"cannot be written ({exc.strerror or exc})", path) from None
+
+        self.last_export = None
+        project = self.project
+
+        def written(figures) -> None:
+            self.last_export = figures
+            if project is self.project:
+                self._store_site()  # the origin exported with is the project's from now on
+                record_export(self.project, path, fmt)
+                self.window.project_edited()
+            self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
+            self.export_controls.status.setText(f"Exported {figures['waypoints']} waypoints to {path}.")
+
+        self.export_jobs.start(work, what="The export", on_finished=written)
+        if not wait:
+            return True
+        self.export_jobs.wait(600)
+        return self.last_export
 
 
 def sector_glyphs(xyz: np.ndarray, heading_rad: np.ndarray, span_rad: float, min_range_m: float,
@@ -1001,3 +966,28 @@ def sector_glyphs(xyz: np.ndarray, heading_rad: np.ndarray, span_rad: float, min
     if not points:
         return pv.PolyData()
     return pv.PolyData(np.array(points), faces=np.array(faces))
+
+
+def plot_evaluation(figure: Figure, rows: list[dict]) -> None:
+    """Reduction and coverage against mission time, mean over seeds, every rule, drawn
+    into ``figure`` (the panel's, or a fresh one for the report on a worker thread)."""
+    figure.clear()
+    if not rows:
+        return
+    axes = figure.subplots(2, 1, sharex=True)
+    grid = np.linspace(0.0, max(float(r["mission_time_s"]) for r in rows), 100)
+    for ax, key, label in ((axes[0], "reduction_pct", "reduction (%)"), (axes[1], "coverage_pct", "coverage (%)")):
+        for rule in dict.fromkeys(r["rule"] for r in rows):
+            curves = []
+            for seed in dict.fromkeys(r.get("seed", 0) for r in rows if r["rule"] == rule):
+                mine = sorted((r for r in rows if r["rule"] == rule and r.get("seed", 0) == seed),
+                              key=lambda r: float(r["mission_time_s"]))
+                t = np.array([float(r["mission_time_s"]) for r in mine])
+                v = np.array([float(r.get(key) or 0.0) for r in mine])
+                curves.append(np.interp(grid, t, v))
+            ax.plot(grid, np.mean(curves, axis=0), label=rule)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=7)
+    axes[1].set_xlabel("mission time (s)", fontsize=8)
+    axes[0].legend(fontsize=7, loc="lower right")

@@ -11,9 +11,6 @@ published Fig. 4).
 from __future__ import annotations
 
 import math
-import threading
-import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -22,6 +19,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document.workflow import FINAL_MESH as FINAL
 from hullplanner_app.core.document.workflow import UNCERTAINTY, inputs_for
+from hullplanner_app.ui.jobs import JobPanel, JobRunner
 
 LAYER = "uncertainty"
 CMAP = "coolwarm"  # blue low, red high
@@ -61,15 +59,6 @@ class LogSlider(QtWidgets.QWidget):
         self.valueChanged.emit(self.value())
 
 
-class _Signals(QtCore.QObject):
-    """Emitted from the worker thread; Qt queues them to the GUI thread."""
-
-    result = QtCore.Signal(int, object)  # job number, UncertaintyResult
-    progress = QtCore.Signal(int, float)
-    cancelled = QtCore.Signal(int)
-    failed = QtCore.Signal(int, str)
-
-
 class ColourBar(QtWidgets.QLabel):
     """The colour map as a gradient strip, low (blue) to high (red)."""
 
@@ -86,31 +75,19 @@ class ColourBar(QtWidgets.QLabel):
         self.setToolTip("Normalized variance: blue = low (well measured), red = high (uncertain)")
 
 
-class UncertaintyPanel(QtWidgets.QWidget):
+class UncertaintyPanel(JobPanel):
     """GP settings as sliders, Compute, progress, figures and the Fig. 4 comparison."""
 
     def __init__(self, window):
-        super().__init__(window)
+        super().__init__(window, "gp")
         from hullplanner_app.core.uncertainty.gpis import GPISettings, warm_up
 
         warm_up()
-        self.window = window
-        self._signals = _Signals(self)
-        self._signals.result.connect(self._on_result)
-        self._signals.progress.connect(self._on_progress)
-        self._signals.cancelled.connect(self._on_cancelled)
-        self._signals.failed.connect(self._on_failed)
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-gp")
-        self._job = 0  # number of the newest job
-        self._cancel: threading.Event | None = None
         self._model = None
         self._model_key = None
         self._poly = None
         self.result = None  # the UncertaintyResult on screen
-        self.jobs_started = 0
-        self.jobs_cancelled = 0
         self.compare_dialog = None
-        self._progress_shown = 0.0  # time.monotonic() of the last progress repaint
         self._debounce = QtCore.QTimer(self)
         self._debounce.setSingleShot(True)
         self._debounce.setInterval(40)
@@ -165,23 +142,14 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.augmented.toggled.connect(self._changed)
         self.subsample.toggled.connect(self._changed)
 
-        row = QtWidgets.QHBoxLayout()
-        self.compute_button = QtWidgets.QPushButton("Compute")
-        self.compute_button.setToolTip("Compute the variance on the final mesh from the kept points")
-        self.compute_button.clicked.connect(self.compute)
-        self.cancel_button = QtWidgets.QPushButton("Cancel")
-        self.cancel_button.setEnabled(False)
-        self.cancel_button.clicked.connect(self.cancel)
+        self.add_job_controls(layout, "Compute", "Compute the variance on the final mesh from the kept points",
+                              self.compute)
+        self.compute_button = self.run_button
+        self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
         self.compare_button = QtWidgets.QPushButton("Compare with / without normals…")
         self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
         self.compare_button.clicked.connect(self.compare)
-        row.addWidget(self.compute_button)
-        row.addWidget(self.cancel_button)
-        layout.addLayout(row)
         layout.addWidget(self.compare_button)
-        self.progress = QtWidgets.QProgressBar()
-        self.progress.setRange(0, 100)
-        layout.addWidget(self.progress)
         self.show_box = QtWidgets.QCheckBox("Show the variance on the mesh")
         self.show_box.setChecked(True)
         self.show_box.toggled.connect(lambda *_: self._draw())
@@ -202,10 +170,6 @@ class UncertaintyPanel(QtWidgets.QWidget):
         bar.addWidget(ColourBar(), 1)
         bar.addWidget(self.bar_high)
         layout.addLayout(bar)
-        self.status = QtWidgets.QLabel("")
-        self.status.setWordWrap(True)
-        self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
-        layout.addWidget(self.status)
         layout.addStretch(1)
         window.project_changed.connect(self.refresh)
         app = QtWidgets.QApplication.instance()
@@ -215,12 +179,11 @@ class UncertaintyPanel(QtWidgets.QWidget):
         self.refresh()
 
     def shutdown(self) -> None:
-        """Stop the running job at its next chunk and drop queued ones (on quit; it
-        touches no widget, which may be gone by then)."""
-        if self._cancel is not None:
-            self._cancel.set()
-            self._cancel = None
-        self._executor.shutdown(wait=False, cancel_futures=True)
+        """Stop the running job at its next chunk (on quit; it touches no widget, which
+        may be gone by then)."""
+        state = self.jobs.state
+        if state is not None:
+            state.cancel()
 
     # -- state ----------------------------------------------------------------
     @property
@@ -312,15 +275,25 @@ class UncertaintyPanel(QtWidgets.QWidget):
 
     # -- jobs -----------------------------------------------------------------
     @property
-    def running(self) -> bool:
-        return self._cancel is not None
+    def jobs_started(self) -> int:
+        return self.jobs.started_count
+
+    @property
+    def jobs_cancelled(self) -> int:
+        return self.jobs.cancelled_count
+
+    @property
+    def _job(self) -> int:
+        """Number of the newest job."""
+        return self.jobs.started_count
 
     def _changed(self, *_args) -> None:
         if self.live.isChecked() and self._model_key is not None:
             self._debounce.start()
 
     def compute(self) -> None:
-        """Start a job with the current settings; an older job is cancelled."""
+        """Start a job with the current settings (on a worker thread: numpy's linear algebra
+        releases the GIL); the older job is cancelled and stops at its next chunk."""
         from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
 
         self._debounce.stop()
@@ -330,107 +303,47 @@ class UncertaintyPanel(QtWidgets.QWidget):
         except InputError as exc:
             self.window.show_error(str(exc))
             return
-        self.cancel()
-        self._job += 1
-        job, cancel = self._job, threading.Event()
-        self._cancel = cancel
         self._job_inputs = inputs_for(self.project, UNCERTAINTY)  # what this variance is made from
-        self.jobs_started += 1
         model = self._model
-        signals = self._signals
 
-        def work() -> None:
-            from hullplanner_app.core.base.errors import Cancelled
-
+        def work(emit):
             nonlocal model
-            try:
-                if model is None:
-                    model = UncertaintyModel(mesh, cloud.points)
-                    model.prepare_preview()
-                    signals.result.emit(job, model)  # cache it in the GUI thread
-                if cancel.is_set():
-                    raise Cancelled()
-                signals.result.emit(job, model.predict(settings, coarse=True, cancel=cancel.is_set))
-                signals.result.emit(job, model.predict(settings, cancel=cancel.is_set,
-                                                       progress=lambda f: signals.progress.emit(job, f)))
-            except Cancelled:
-                signals.cancelled.emit(job)
-            except InputError as exc:
-                signals.failed.emit(job, str(exc))
-            except Exception as exc:  # a bug: say so instead of a silent dead job
-                signals.failed.emit(job, f"The GP computation failed ({exc.__class__.__name__}: {exc}).")
+            if model is None:
+                model = UncertaintyModel(mesh, cloud.points)
+                model.prepare_preview()
+                emit("model", model)  # cached on the GUI thread
+            emit.check()
+            emit("preview", model.predict(settings, coarse=True, cancel=emit.is_set))
+            emit("progress", 0.0, "Preview shown; computing the full result…")
+            return model.predict(settings, cancel=emit.is_set, progress=emit.progress_callback())
 
-        self.cancel_button.setEnabled(True)
-        self._show_progress(0)
+        self.jobs.start(work, what="The GP computation", on_partial=self._on_partial, on_finished=self._on_result)
         self.status.setText("Computing the preview…")
-        self._executor.submit(work)
 
-    def cancel(self) -> None:
-        if self._cancel is not None:
-            self._cancel.set()
-            self._cancel = None
-            self.cancel_button.setEnabled(False)
+    def _on_partial(self, kind: str, payload) -> None:
+        if kind == "model":
+            self._model = payload[0]
+        elif kind == "preview":
+            self.result = payload[0]
+            self._draw()
+            self.status.setText(f"Preview in {self.result.seconds:.2f} s; computing the full result…")
 
-    def _on_result(self, job: int, payload) -> None:
-        from hullplanner_app.core.uncertainty.gpis import UncertaintyModel, store_result
+    def _on_result(self, result) -> None:
+        from hullplanner_app.core.uncertainty.gpis import store_result
 
-        if isinstance(payload, UncertaintyModel):
-            self._model = payload
-            return
-        if job != self._job:
-            return  # an older job that finished before it saw its cancel flag
-        self.result = payload
+        self.result = result
         self._draw()
-        if payload.coarse:
-            self.status.setText(f"Preview in {payload.seconds:.2f} s; computing the full result…")
-            return
-        self._cancel = None
-        self.cancel_button.setEnabled(False)
-        self._show_progress(100)
-        store_result(self.project, payload, FINAL if FINAL in self.project.meshes else self._mesh_name(),
+        store_result(self.project, result, FINAL if FINAL in self.project.meshes else self._mesh_name(),
                      inputs=self._job_inputs)
-        text = self._figures_text(payload, "Full result")
-        if payload.warning:  # k clamped to a small cloud: the result stands, with a note
-            text += " Note: " + payload.warning[:1].upper() + payload.warning[1:] + "."
+        text = self._figures_text(result, "Full result")
+        if result.warning:  # k clamped to a small cloud: the result stands, with a note
+            text += " Note: " + result.warning[:1].upper() + result.warning[1:] + "."
         self.status.setText(text)
         self.window.project_edited()
 
     def _mesh_name(self) -> str:
         mesh = self._mesh()
         return next(n for n, m in self.project.meshes.items() if m is mesh)
-
-    def _show_progress(self, value: int) -> None:
-        """Set the bar without QProgressBar's synchronous repaint: in a window with the
-        3-D view, a synchronous repaint re-renders the whole scene (0.5-0.9 s with
-        software OpenGL on a busy machine); update() joins the next frame instead."""
-        self.progress.setUpdatesEnabled(False)
-        self.progress.setValue(value)
-        self.progress.setUpdatesEnabled(True)
-        self.progress.update()
-
-    def _on_progress(self, job: int, fraction: float) -> None:
-        """At most ten repaints a second: each repaint of the bar can redraw the 3-D
-        view too (measured: 30 ms a chunk on a software-rendered view, more than the
-        chunk's own work)."""
-        value = int(100 * fraction)
-        now = time.monotonic()
-        if job == self._job and value != self.progress.value() and (now - self._progress_shown >= 0.1 or value >= 100):
-            self._progress_shown = now
-            self._show_progress(value)
-
-    def _on_cancelled(self, job: int) -> None:
-        self.jobs_cancelled += 1
-        if job == self._job:
-            self._show_progress(0)
-            self.status.setText("Cancelled.")
-
-    def _on_failed(self, job: int, sentence: str) -> None:
-        if job == self._job:
-            self._cancel = None
-            self.cancel_button.setEnabled(False)
-            self._show_progress(0)
-            self.status.setText("The computation failed.")
-            self.window.show_error(sentence)
 
     @staticmethod
     def _figures_text(r, what: str) -> str:
@@ -508,22 +421,21 @@ class UncertaintyPanel(QtWidgets.QWidget):
         dialog = CompareDialog(self, mesh, self.scale.currentData())
         self.compare_dialog = dialog
         dialog.show()
-        signals = _Signals(dialog)
-        signals.result.connect(lambda side, r: dialog.set_result(side, r))
-        signals.failed.connect(lambda _side, sentence: self.window.show_error(sentence))
         model = self._model
 
-        def work() -> None:
+        def work(emit):
             from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
 
-            try:
-                m = model if model is not None else UncertaintyModel(mesh, cloud.points)
-                for side, aug in ((0, True), (1, False)):
-                    signals.result.emit(side, m.predict(replace(settings, augmented=aug)))
-            except Exception as exc:
-                signals.failed.emit(-1, f"The comparison failed ({exc}).")
+            m = model if model is not None else UncertaintyModel(mesh, cloud.points)
+            for side, aug in ((0, True), (1, False)):
+                emit("side", side, m.predict(replace(settings, augmented=aug), cancel=emit.is_set))
 
-        self._executor.submit(work)
+        # its own runner (a second comparison replaces the first); failures reach the operator
+        runner = getattr(self, "_compare_jobs", None)
+        if runner is None:
+            runner = self._compare_jobs = JobRunner(self, "gp-compare")
+            runner.failed.connect(self.window.show_error)
+        runner.start(work, what="The comparison", on_partial=lambda _kind, p: dialog.set_result(*p))
 
 
 class CompareDialog(QtWidgets.QDialog):

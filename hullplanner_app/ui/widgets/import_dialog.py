@@ -3,7 +3,7 @@
 The dialog lists the recording's topics with their types, counts and time
 spans, pre-selects the sonar and navigation topics by type, and takes the
 mount (from /tf_static, or typed in), the time window and the threshold. The
-import runs in a worker process (ui/workers.ProcessJob) with progress and
+import runs in a worker process (ui/jobs.JobRunner) with progress and
 Cancel; the survey it writes then opens as any survey does.
 """
 
@@ -15,7 +15,7 @@ from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.survey.recording import NAV_TYPES, SONAR_TYPES
 from hullplanner_app.core.document.recording_import import import_job, list_job, remove_leftovers
-from hullplanner_app.ui.workers import ProcessJob
+from hullplanner_app.ui.jobs import JobRunner, set_progress_value
 
 MOUNT_FIELDS = (("X", " m"), ("Y", " m"), ("Z", " m"), ("Roll", "°"), ("Pitch", "°"), ("Yaw", "°"))
 
@@ -36,7 +36,11 @@ class ImportDialog(QtWidgets.QDialog):
         super().__init__(parent)
         self.setWindowTitle("Import Recording")
         self.resize(760, 620)
-        self.job: ProcessJob | None = None
+        self.jobs = JobRunner(self, "import")
+        self.jobs.progress.connect(lambda f, text: (set_progress_value(self.progress, int(100 * f)),
+                                                    self.status.setText(text)))
+        self.jobs.failed.connect(self._failed)
+        self.jobs.cancelled.connect(self._cancelled)
         self.topics: list[dict] = []
         self.duration_s = 0.0
         self.last_error = ""
@@ -172,7 +176,7 @@ class ImportDialog(QtWidgets.QDialog):
             self._auto_out = str(bag.with_name(f"{bag.stem if bag.is_file() else bag.name}-survey"))
             self.out.setText(self._auto_out)
         self.import_button.setEnabled(False)
-        self._run(ProcessJob(list_job, path, parent=self), self._listed)
+        self._run(list_job, (path,), self._listed)
 
     def _listed(self, figures: dict) -> None:
         self.topics = figures["topics"]
@@ -201,7 +205,7 @@ class ImportDialog(QtWidgets.QDialog):
     # -- importing -----------------------------------------------------------
     @property
     def running(self) -> bool:
-        return self.job is not None and self.job.running
+        return self.jobs.running
 
     def settings(self) -> dict:
         start, end = self.start.value(), self.end.value()
@@ -215,8 +219,7 @@ class ImportDialog(QtWidgets.QDialog):
         if self.running or not self.out.text().strip():
             return
         self._out = self.out.text().strip()
-        job = ProcessJob(import_job, self.recording.text().strip(), self._out, self.settings(), parent=self)
-        self._run(job, self._imported)
+        self._run(import_job, (self.recording.text().strip(), self._out, self.settings()), self._imported)
 
     def _imported(self, figures: dict) -> None:
         self.status.setText(f"Imported {figures['frames']:,} pings, {figures['points']:,} points"
@@ -226,19 +229,15 @@ class ImportDialog(QtWidgets.QDialog):
         self.accept()
 
     def cancel(self) -> None:
-        if self.running:
-            self.job.cancel()
+        self.jobs.cancel()
 
-    def _run(self, job: ProcessJob, done) -> None:
-        self.job = job
-        job.progress.connect(lambda f, text: (self.progress.setValue(int(100 * f)), self.status.setText(text)))
-        job.finished.connect(lambda result: (self._idle(), done(result)))
-        job.failed.connect(self._failed)
-        job.cancelled.connect(self._cancelled)
+    def _run(self, func, args: tuple, done) -> None:
+        """rosbags reading is pure Python (it would hold the GIL in a thread): a worker process."""
         self.progress.setValue(0)
         self.cancel_button.setEnabled(True)
         self.import_button.setEnabled(False)
-        job.start()
+        self.jobs.start(func, *args, mode="process", what="The import",
+                        on_finished=lambda result: (self._idle(), done(result)))
 
     def _idle(self) -> None:
         self.cancel_button.setEnabled(False)

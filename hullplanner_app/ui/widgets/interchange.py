@@ -9,7 +9,6 @@ moved into place when they finish, so Cancel leaves nothing behind.
 
 from __future__ import annotations
 
-import concurrent.futures
 import os
 import shutil
 import tempfile
@@ -217,66 +216,29 @@ class TransformDialog(QtWidgets.QDialog):
         super().accept()
 
 
-class ExportJob(QtCore.QObject):
-    """One export on a thread: ``write(folder)`` writes into a scratch folder beside the
-    target and returns {scratch file: final path}; on success the files are moved into
-    place, on Cancel the scratch folder goes and nothing is written."""
-
-    finished = QtCore.Signal(list)
-    failed = QtCore.Signal(str)
-
-    def __init__(self, parent, title: str, target_folder: Path, write: Callable[[Path], dict]):
-        super().__init__(parent)
-        self._executor = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="hullplanner-export")
-        self._scratch = Path(tempfile.mkdtemp(prefix=".hullplanner-export-", dir=target_folder))
-        self._future = self._executor.submit(write, self._scratch)
-        self.cancelled = False
-        self.progress = QtWidgets.QProgressDialog(title, "Cancel", 0, 0, parent)
-        self.progress.setWindowTitle("HullPlanner")
-        self.progress.setMinimumDuration(500)
-        self.progress.canceled.connect(self.cancel)
-        QtCore.QTimer.singleShot(20, self._poll)
-
-    @property
-    def running(self) -> bool:
-        return not self._future.done()
-
-    def cancel(self) -> None:
-        self.cancelled = True
-
-    def _poll(self) -> None:
-        if not self._future.done():
-            QtCore.QTimer.singleShot(30, self._poll)
-            return
-        self.progress.reset()
-        self._executor.shutdown(wait=False)
+def write_export(target_folder: Path, write: Callable[[Path], dict], emit) -> list[str]:
+    """One export, on a worker thread: ``write(folder)`` writes into a scratch folder beside
+    the target and returns {scratch file: final path}; then the files are moved into place.
+    Cancelled, the scratch folder goes and nothing is written."""
+    scratch = Path(tempfile.mkdtemp(prefix=".hullplanner-export-", dir=target_folder))
+    try:
         try:
-            written = self._future.result()
-            if self.cancelled:
-                return
-            moved = []
-            for scratch, final in written.items():
-                os.replace(scratch, final)
-                moved.append(str(final))
-            self.finished.emit(moved)
-        except InputError as exc:
-            if not self.cancelled:
-                self.failed.emit(str(exc))
+            written = write(scratch)
         except OSError as exc:
-            if not self.cancelled:
-                self.failed.emit(f"{exc.filename or 'the export'}: cannot be written ({exc.strerror or exc}).")
-        except Exception as exc:  # a bug: say so instead of failing silently on the thread
-            if not self.cancelled:
-                self.failed.emit(f"The export failed because of an internal error ({type(exc).__name__}: {exc}).")
-        finally:
-            shutil.rmtree(self._scratch, ignore_errors=True)
+            raise InputError(f"cannot be written ({exc.strerror or exc})", exc.filename or target_folder) from None
+        emit.check()
+        moved = []
+        for part, final in written.items():
+            os.replace(part, final)
+            moved.append(str(final))
+        return moved
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 class InterchangeMixin:
     """MainWindow's File > Export submenu, Edit > Apply Transformation… and the import
     options asked when a cloud or mesh file is opened or dropped."""
-
-    export_job: ExportJob | None = None
 
     def _build_interchange_menus(self, file_menu: QtWidgets.QMenu, edit_menu: QtWidgets.QMenu,
                                  before: QtGui.QAction, edit_before: QtGui.QAction) -> None:
@@ -309,7 +271,7 @@ class InterchangeMixin:
     def ask_import(self, doc):
         """The document to accept now, or None: the operator cancelled the import dialog, or the
         chosen transform is being applied on the loading thread (the document comes back through
-        _poll_open when it is done). Surveys and projects are already in the hull frame and pass
+        the open job when it is done). Surveys and projects are already in the hull frame and pass
         unchanged; so does everything when nobody is there to answer (quiet: --screenshot)."""
         from hullplanner_app.core.document.documents import reimport
 
@@ -324,14 +286,8 @@ class InterchangeMixin:
         transform = dialog.transform()
         if transform.is_identity or len(points) < 200_000:  # a fraction of a second: no progress needed
             return _asked(reimport(doc, transform))
-        self._pending = self._executor.submit(lambda: _asked(reimport(doc, transform)))
-        self._pending.path = doc.path  # type: ignore[attr-defined]
-        self._progress = QtWidgets.QProgressDialog(f"Importing {doc.path.name} ({transform.describe()})…",
-                                                   "Cancel", 0, 0, self)
-        self._progress.setWindowTitle("HullPlanner")
-        self._progress.setMinimumDuration(400)
-        self._progress.canceled.connect(self._cancel_open)
-        QtCore.QTimer.singleShot(20, self._poll_open)
+        self.run_open_job(doc.path, f"Importing {doc.path.name} ({transform.describe()})",
+                          lambda: _asked(reimport(doc, transform)))
         return None
 
     # -- Apply Transformation ---------------------------------------------------
@@ -426,7 +382,7 @@ class InterchangeMixin:
     def _start_export(self, title: str, folder: Path, write: Callable[[Path], dict]) -> None:
         from hullplanner_app.core.base.atomic import check_writable
 
-        if self.export_job is not None and self.export_job.running:
+        if self.export_jobs.running:
             self.statusBar().showMessage("Still writing the previous export…", 3000)
             return
         try:
@@ -434,9 +390,7 @@ class InterchangeMixin:
         except InputError as exc:
             self.show_error(str(exc).replace(str(folder / "export"), str(folder)))
             return
-        self.export_job = ExportJob(self, title, folder, write)
-        self.export_job.finished.connect(self._export_done)
-        self.export_job.failed.connect(self.show_error)
+        self.export_jobs.start(write_export, folder, write, what=title.rstrip("…"), on_finished=self._export_done)
 
     def _export_done(self, paths: list) -> None:
         self.statusBar().showMessage("Wrote " + ", ".join(Path(p).name for p in paths), 6000)
