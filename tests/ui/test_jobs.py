@@ -1,0 +1,241 @@
+"""One job mechanism, and nothing long on the GUI thread.
+
+The runner's contract (progress, partial results, a failure as one sentence, a new job
+cancelling the running one), then each step the operator starts by a button, with the
+event loop watched (ui/watchdog.StallWatch): the step's work function is held until the
+GUI's 10 ms timer has ticked three more times. On the GUI thread it could never see a
+tick (the loop is blocked while it waits), so "saw the ticks, on another thread" is
+the proof that the window stayed responsive while the work ran. No timing thresholds:
+the stalls themselves are measured in benchmarks/bench_gui.py.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtWidgets
+
+from hullplanner_app.core.base.errors import Cancelled, InputError
+from hullplanner_app.core.survey.survey import SPECKLE
+from hullplanner_app.ui.jobs import JobRunner
+from hullplanner_app.ui.watchdog import StallWatch
+from tests.ui.conftest import SAMPLE, open_and_wait
+
+pytestmark = pytest.mark.gui
+GUI_THREAD = threading.get_ident()
+
+
+def held_until_ticks(real, watch: StallWatch, seen: list, ticks: int = 3, timeout_s: float = 10.0):
+    """``real`` that first waits until the GUI loop has ticked ``ticks`` more times (or the
+    timeout); records (thread id, ticks seen) in ``seen``."""
+    def wrapper(*args, **kwargs):
+        start, deadline = watch.ticks, time.monotonic() + timeout_s
+        while watch.ticks < start + ticks and time.monotonic() < deadline:
+            time.sleep(0.005)
+        seen.append((threading.get_ident(), watch.ticks - start))
+        return real(*args, **kwargs)
+    return wrapper
+
+
+def assert_ran_off_the_gui_thread(seen: list) -> None:
+    assert seen, "the work function was never called"
+    for thread, ticks in seen:
+        assert thread != GUI_THREAD
+        assert ticks >= 3  # the event loop kept running while the work did
+
+
+# -- the runner ---------------------------------------------------------------------------
+def test_a_thread_job_reports_progress_partials_and_its_result(qtbot):
+    runner = JobRunner(name="test")
+    got = {"progress": [], "partial": [], "finished": []}
+    runner.progress.connect(lambda f, m: got["progress"].append((f, m)))
+    runner.partial.connect(lambda kind, payload: got["partial"].append((kind, payload)))
+
+    def work(n, emit):
+        for k in range(n):
+            emit("progress", (k + 1) / n, f"step {k + 1}")
+            emit("piece", k, threading.get_ident())
+        return n * 10
+
+    with qtbot.waitSignal(runner.ended, timeout=10000):
+        runner.start(work, 3, what="Counting", on_finished=got["finished"].append)
+    assert got["finished"] == [30] and not runner.running
+    assert [p[1][0] for p in got["partial"]] == [0, 1, 2]
+    assert all(p[1][1] != GUI_THREAD for p in got["partial"])  # it ran on the worker thread
+    assert got["progress"][-1] == (1.0, "step 3")
+
+
+def test_a_new_job_cancels_the_running_one_and_only_the_newest_result_counts(qtbot):
+    runner = JobRunner(name="test")
+    results, stopped = [], threading.Event()
+
+    def endless(emit):
+        while True:
+            emit.check()  # raises Cancelled once cancelled
+            time.sleep(0.01)
+
+    def guarded(emit):
+        try:
+            endless(emit)
+        except Cancelled:
+            stopped.set()
+            raise
+
+    runner.start(guarded, on_finished=results.append)
+    old_state = runner.state
+    with qtbot.waitSignal(runner.finished, timeout=10000):
+        runner.start(lambda emit: "second", on_finished=results.append)
+    assert old_state.is_set() and runner.cancelled_count == 1 and runner.started_count == 2
+    assert stopped.wait(5)  # the old thread saw its flag and stopped
+    assert results == ["second"]
+
+
+def test_a_failure_is_one_sentence_and_a_cancelled_job_says_so(qtbot):
+    runner = JobRunner(name="test")
+    failed, cancelled = [], []
+    runner.failed.connect(failed.append)
+    runner.cancelled.connect(lambda: cancelled.append(True))
+
+    def bad(emit):
+        raise InputError("the cloud has no sensor positions", "survey.ply")
+
+    with qtbot.waitSignal(runner.ended, timeout=10000):
+        runner.start(bad)
+    assert failed == ["survey.ply: the cloud has no sensor positions."]
+    runner.start(lambda emit: time.sleep(5))
+    runner.cancel()
+    assert cancelled == [True] and not runner.running
+
+
+# -- the steps, as the operator starts them ---------------------------------------------------
+@pytest.fixture
+def watch(qtbot):
+    w = StallWatch(10)
+    w.start()
+    yield w
+    w.stop()
+
+
+def _button(panel, text: str) -> QtWidgets.QPushButton:
+    return next(b for b in panel.findChildren(QtWidgets.QPushButton) if b.text().startswith(text))
+
+
+@pytest.mark.slow
+def test_opening_auto_clean_and_a_filter_run_off_the_gui_thread(qtbot, window, watch, monkeypatch):
+    from hullplanner_app.core.cleaning import cleaning
+    from hullplanner_app.ui import main_window
+
+    seen = []
+    monkeypatch.setattr(main_window, "open_document", held_until_ticks(main_window.open_document, watch, seen))
+    open_and_wait(qtbot, window, SAMPLE)
+    assert window.project.cloud is not None
+    assert_ran_off_the_gui_thread(seen)
+
+    panel, project = window.cleaning_panel, window.project
+    window.docks["cleaning"].raise_()
+    seen.clear()
+    monkeypatch.setattr(cleaning, "auto_clean", held_until_ticks(cleaning.auto_clean, watch, seen))
+    edits = len(project.history.edits)
+    qtbot.mouseClick(panel.auto_button, QtCore.Qt.LeftButton)
+    assert panel.running and panel.cancel_button.isEnabled()
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
+    assert_ran_off_the_gui_thread(seen)
+    assert len(project.history.edits) >= edits + 3  # one undoable edit per step, applied at the end
+
+    seen.clear()
+    monkeypatch.setattr(cleaning, "radius_outlier_mask", held_until_ticks(cleaning.radius_outlier_mask, watch, seen))
+    panel.neighbours.setValue(40)
+    kept = int(project.layers["keep"].sum())
+    qtbot.mouseClick(_button(panel, "Isolated points"), QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
+    assert_ran_off_the_gui_thread(seen)
+    assert project.history.edits[-1].kind == "radius" and int(project.layers["keep"].sum()) < kept
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)  # one Ctrl+Z undoes the whole filter
+    assert int(project.layers["keep"].sum()) == kept
+
+
+def test_a_filter_result_is_dropped_when_the_project_changed_meanwhile(qtbot, window, watch, monkeypatch):
+    from hullplanner_app.core.cleaning import cleaning
+
+    open_and_wait(qtbot, window, SAMPLE)
+    panel, project = window.cleaning_panel, window.project
+    gate = threading.Event()
+    real = cleaning.statistical_outlier_mask
+    monkeypatch.setattr(cleaning, "statistical_outlier_mask", lambda *a, **k: (gate.wait(10), real(*a, **k))[1])
+    qtbot.mouseClick(_button(panel, "Outliers"), QtCore.Qt.LeftButton)
+    assert panel.running
+    keep = project.layers["keep"].copy()
+    keep[:5] = False
+    window.record("keep", keep, "box", "Remove 5 points", {})  # the operator edits while it runs
+    gate.set()
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
+    assert project.history.edits[-1].kind == "box"  # the stale result was not applied over the edit
+    assert "nothing was applied" in panel.status.text()
+
+
+@pytest.mark.slow
+def test_auto_partition_save_and_export_run_off_the_gui_thread(qtbot, window, watch, monkeypatch, tmp_path):
+    from hullplanner_app.core.cleaning import components
+    from hullplanner_app.core.document import interchange, project as project_module
+
+    open_and_wait(qtbot, window, SAMPLE)
+    project = window.project
+    truth = project.cloud.attributes["truth"]
+    window.record("keep", truth < SPECKLE, "truth", "surface points only", {})
+
+    seen = []
+    monkeypatch.setattr(components, "auto_partition", held_until_ticks(components.auto_partition, watch, seen))
+    window.docks["components"].raise_()
+    comps = window.components_panel
+    qtbot.mouseClick(comps.auto_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: not comps.running, timeout=60000)
+    assert_ran_off_the_gui_thread(seen)
+    assert project.history.edits[-1].kind == "auto-partition"
+    assert np.any(project.layers["component"][project.layers["keep"]] >= 0)
+
+    seen.clear()
+    snapshot_write = project_module.ProjectSnapshot.write
+    monkeypatch.setattr(project_module.ProjectSnapshot, "write", held_until_ticks(snapshot_write, watch, seen))
+    target = tmp_path / "job.hullproj"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
+    window.save_action.trigger()
+    assert window.save_jobs.running and window.isWindowModified()
+    qtbot.waitUntil(lambda: not window.save_jobs.running, timeout=60000)
+    assert_ran_off_the_gui_thread(seen)
+    assert target.exists() and not window.isWindowModified() and project.path == target
+
+    seen.clear()
+    monkeypatch.setattr(interchange, "export_cloud", held_until_ticks(interchange.export_cloud, watch, seen))
+    out = tmp_path / "kept.ply"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(out), "PLY (*.ply)"))
+    window.export_cloud_action.trigger()
+    qtbot.waitUntil(lambda: not window.export_jobs.running, timeout=60000)
+    assert_ran_off_the_gui_thread(seen)
+    assert out.exists()
+
+
+def test_the_nearest_face_search_before_plan_is_not_on_the_gui_thread(qtbot, window, monkeypatch,
+                                                                       small_survey_folder):
+    from hullplanner_app.core.base.geometry import TriangleMesh
+    from hullplanner_app.core.uncertainty import gpis
+
+    calls = []
+    monkeypatch.setattr(gpis, "nearest_face_normals", lambda *a, **k: calls.append(threading.get_ident()))
+    open_and_wait(qtbot, window, small_survey_folder / "survey.json")
+    lo, hi = window.project.cloud.points.min(0), window.project.cloud.points.max(0)
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6],
+                      [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    window.project.meshes["final mesh"] = TriangleMesh(corners, faces)
+    window.project_edited()
+    panel = window.planner_panel
+    panel.set_rule("coverage")
+    panel.set_stop("views", 3)
+    panel.run()
+    assert panel.running and panel.jobs.process is not None  # planning runs in a worker process
+    panel.cancel()
+    assert not panel.running and "cancelled" in panel.status.text()
+    assert calls == []  # the kept points' normals are searched in the worker, never here
