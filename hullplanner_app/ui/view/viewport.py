@@ -22,7 +22,10 @@ class Viewport(QtWidgets.QWidget):
         super().__init__(parent)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        self.plotter = QtInteractor(self)
+        # no auto_update timer (pyvistaqt's default re-renders the whole scene five times a second
+        # even when nothing changed: with software OpenGL that kept the GUI thread busy most of
+        # the time, benchmarks/bench_gui.py); every change here and in the panels renders itself
+        self.plotter = QtInteractor(self, auto_update=False)
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
         self.plotter.add_axes()

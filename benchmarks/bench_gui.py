@@ -1,0 +1,234 @@
+"""GUI responsiveness: the longest event-loop stall while each job runs, through the window's own buttons.
+
+The window is driven as the operator drives it (under Xvfb when there is no display):
+open the survey, Auto clean, the isolated-point and outlier filters, Auto partition,
+Mesh, Compute (the GP), Plan, Save, File > Export > Kept Cloud and the Planner's HTML
+report, on the sample survey (--quick) or on the simulated preset surveys. While each
+job runs, ui/watchdog.StallWatch ticks a 10 ms timer on the GUI thread and records the
+gaps between ticks: a gap beyond 10 ms is a stall (no repaint, no click taken). Per job
+the table gives the job's wall time, the longest stall, the stalls over 100 ms and the
+ticks seen.
+
+Baseline in the same run: each thread job's work function called on the GUI thread
+(what the code did before the job runner: the stall is the whole job), on the same
+inputs. Process jobs (Mesh, Plan) have no baseline: on the GUI thread they froze the
+window for their whole run, which is their wall time.
+
+    .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+SAMPLE = ROOT / "resources" / "sample_survey" / "survey.json"
+SEEDS = {"nantucket": 1, "curtiss": 2}
+LIMIT_MS = 100.0  # the issue's bound on a stall
+
+
+def _under_xvfb(argv: list[str]) -> None:
+    """Re-run under xvfb-run when there is no display (the 3-D view needs an X server)."""
+    if os.environ.get("DISPLAY") or os.environ.get("HULLPLANNER_BENCH_XVFB"):
+        return
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        raise SystemExit("bench_gui.py: no display and no xvfb-run; run it under an X server")
+    env = dict(os.environ, HULLPLANNER_BENCH_XVFB="1")
+    raise SystemExit(subprocess.call([xvfb, "-a", "-s", "-screen 0 1600x1000x24", sys.executable, __file__, *argv],
+                                     env=env))
+
+
+def simulated(preset: str, cache: Path) -> Path:
+    survey = cache / preset / "survey.json"
+    if not survey.exists():
+        env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
+        subprocess.run([sys.executable, "-m", "hullplanner_app", "simulate", "--preset", preset, "--seed",
+                        str(SEEDS[preset]), "--out", str(cache / preset), "--json"], cwd=ROOT, env=env, check=True,
+                       capture_output=True)
+    return survey
+
+
+class Driver:
+    """The window, the watch, and a wait that keeps the event loop running (no processEvents spin)."""
+
+    def __init__(self, folder: Path):
+        from PySide6 import QtWidgets
+
+        from hullplanner_app.ui.main_window import MainWindow
+        from hullplanner_app.ui.watchdog import StallWatch
+
+        os.environ["HULLPLANNER_SETTINGS_DIR"] = str(folder / "settings")
+        self.app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(["bench_gui"])
+        self.window = MainWindow()
+        self.window.quiet = True  # errors are printed, not shown in boxes nobody answers
+        self.window.show()
+        self.watch = StallWatch(10)
+        self.folder = folder
+        self.wait_until(self.window.isVisible, 30)
+
+    def wait_until(self, done, timeout_s: float) -> None:
+        from PySide6 import QtCore
+
+        loop, deadline = QtCore.QEventLoop(), time.monotonic() + timeout_s
+        timer = QtCore.QTimer()
+        timer.setInterval(20)
+        timer.timeout.connect(lambda: loop.quit() if done() or time.monotonic() > deadline else None)
+        timer.start()
+        loop.exec()
+        timer.stop()
+        if not done():
+            raise SystemExit(f"bench_gui.py: a job did not finish within {timeout_s:.0f} s")
+
+    def measure(self, job: str, mode: str, start, done, timeout_s: float = 1800.0) -> dict:
+        """Start a job, wait until ``done()``, with the watch running; one table row."""
+        self.window.last_error = None
+        self.watch.start()
+        t0 = time.perf_counter()
+        start()
+        self.wait_until(done, timeout_s)
+        wall = time.perf_counter() - t0
+        self.watch.stop()
+        if self.window.last_error:
+            raise SystemExit(f"bench_gui.py: {job}: {self.window.last_error}")
+        return {"job": job, "mode": mode, "wall_s": round(wall, 2), "longest_stall_ms": round(self.watch.longest_ms, 1),
+                "stalls_over_100ms": self.watch.stalls_over(LIMIT_MS), "ticks": self.watch.ticks}
+
+    def blocking(self, func) -> float:
+        """The stall when ``func`` runs on the GUI thread, as it did before (the baseline)."""
+        from PySide6 import QtCore
+
+        self.watch.start()
+        QtCore.QTimer.singleShot(0, func)
+        end = time.monotonic() + 0.05
+        self.wait_until(lambda: time.monotonic() > end, 3600)
+        self.watch.stop()
+        return round(self.watch.longest_ms, 1)
+
+
+def _click(panel, text: str):
+    from PySide6 import QtWidgets
+
+    return next(b for b in panel.findChildren(QtWidgets.QPushButton) if b.text().startswith(text)).click
+
+
+def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
+    import numpy as np
+    from PySide6 import QtWidgets
+
+    from hullplanner_app.core.cleaning import cleaning
+    from hullplanner_app.core.cleaning.components import auto_partition
+    from hullplanner_app.core.document.documents import open_document
+    from hullplanner_app.core.document.interchange import export_cloud
+
+    d = Driver(folder)
+    w = d.window
+    rows = []
+
+    def row(job, mode, start, done, baseline=None):
+        r = d.measure(job, mode, start, done)
+        r["survey"] = name
+        r["baseline_stall_ms"] = baseline() if baseline is not None else None
+        rows.append(r)
+        print(f"  {name:<10} {job:<22} {r['wall_s']:8.2f} s  stall {r['longest_stall_ms']:7.1f} ms", file=sys.stderr,
+              flush=True)
+
+    row("open", "thread", lambda: w.open_path(survey), lambda: not w.busy, lambda: d.blocking(lambda: open_document(survey)))
+    cloud = w.project.cloud
+    points = int(len(cloud))
+    clean, parts = w.cleaning_panel, w.components_panel
+    keep0 = w.project.layers["keep"].copy()
+    row("auto clean", "thread", _click(clean, "Auto clean"), lambda: not clean.running,
+        lambda: d.blocking(lambda: cleaning.auto_clean(cloud, clean.settings(), keep=keep0)))
+    keep = w.project.layers["keep"].copy()
+    row("isolated points filter", "thread", _click(clean, "Isolated points"), lambda: not clean.running,
+        lambda: d.blocking(lambda: cleaning.radius_outlier_mask(cloud.points[keep], clean.radius.value(),
+                                                                 clean.neighbours.value())))
+    row("outlier filter", "thread", _click(clean, "Outliers"), lambda: not clean.running,
+        lambda: d.blocking(lambda: cleaning.statistical_outlier_mask(cloud.points[keep], clean.k.value(),
+                                                                      clean.std.value())))
+    keep = w.project.layers["keep"].copy()
+    sensor = cloud.attributes.get("sensor")
+    w.docks["components"].raise_()
+    row("auto partition", "thread", parts.auto_button.click, lambda: not parts.running,
+        lambda: d.blocking(lambda: auto_partition(cloud.points[keep], None if sensor is None else sensor[keep])))
+    mesh_panel = w.meshing_panel
+    w.docks["meshing"].raise_()
+    row("mesh", "process", mesh_panel.run, lambda: not mesh_panel.running)
+    unc = w.uncertainty_panel
+    w.docks["uncertainty"].raise_()
+    unc.live.setChecked(False)
+    row("uncertainty (GP)", "thread", unc.compute, lambda: not unc.running)
+    planner = w.planner_panel
+    w.docks["planner"].raise_()
+    planner.set_rule("uncertainty")
+    planner.set_stop("views", 10)
+    row("plan (10 views)", "process", planner.run, lambda: not planner.running)
+    target = folder / f"{name}.hullproj"
+    QtWidgets.QFileDialog.getSaveFileName = staticmethod(lambda *a, **k: (str(target), ""))
+    snapshot = w.project.snapshot(copy_arrays=True)
+    row("save", "thread", lambda: w._save_to(target), lambda: not w.save_jobs.running,
+        lambda: d.blocking(lambda: w.project.snapshot(copy_arrays=False).write(folder / "baseline.hullproj")))
+    del snapshot
+    las = folder / f"{name}-kept.las"
+    QtWidgets.QFileDialog.getSaveFileName = staticmethod(lambda *a, **k: (str(las), "LAS (*.las)"))
+    row("export kept cloud", "thread", w.export_cloud_action.trigger, lambda: not w.export_jobs.running,
+        lambda: d.blocking(lambda: export_cloud(w.project, folder / "baseline.las")))
+    report = folder / f"{name}-report.html"
+    row("export HTML report", "thread", lambda: planner.export_to(report, "html"),
+        lambda: not planner.export_jobs.running)
+    for r in rows:
+        r["points"] = points
+    assert np.any(w.project.layers["keep"])
+    w.project.dirty = False
+    w.close()
+    return rows
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="the bundled sample survey only")
+    parser.add_argument("--preset", choices=sorted(SEEDS), action="append", help="only these presets")
+    parser.add_argument("--cache", type=Path, help="keep the simulated surveys here between runs")
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/gui.json"))
+    args = parser.parse_args(argv)
+    _under_xvfb(argv)
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    surveys = [("sample", SAMPLE)]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = args.cache or Path(tmp) / "surveys"
+        if not args.quick:
+            surveys += [(p, simulated(p, cache)) for p in (args.preset or ["nantucket", "curtiss"])]
+        for name, survey in surveys:
+            folder = Path(tmp) / name
+            folder.mkdir(parents=True)
+            rows += run_preset(name, survey, folder)
+    print(f"{'survey':<10} {'points':>10}  {'job':<22} {'mode':<8} {'wall s':>8} {'longest stall ms':>17} "
+          f"{'stalls >100 ms':>15} {'ticks':>7} {'on the GUI thread ms':>21}")
+    for r in rows:
+        base = "—" if r["baseline_stall_ms"] is None else f"{r['baseline_stall_ms']:.0f}"
+        print(f"{r['survey']:<10} {r['points']:>10,}  {r['job']:<22} {r['mode']:<8} {r['wall_s']:>8.2f} "
+              f"{r['longest_stall_ms']:>17.1f} {r['stalls_over_100ms']:>15} {r['ticks']:>7} {base:>21}")
+    worst = max(rows, key=lambda r: r["longest_stall_ms"])
+    print(f"Longest stall: {worst['longest_stall_ms']:.0f} ms ({worst['job']}, {worst['survey']}); "
+          f"{sum(r['longest_stall_ms'] > LIMIT_MS for r in rows)} of {len(rows)} jobs stalled the GUI over "
+          f"{LIMIT_MS:.0f} ms at least once.")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"rows": rows, "limit_ms": LIMIT_MS}, indent=1), encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
