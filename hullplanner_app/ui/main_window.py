@@ -511,6 +511,16 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.statusBar().showMessage(label, 5000)
         self._after_edit()
 
+    def record_edits(self, edits: list[tuple]) -> None:
+        """Several whole layers, (layer, values, kind, label, params) each, as one undoable edit
+        each, with the panels and the view refreshed once (Auto clean's steps)."""
+        done = [e for e in edits if self.project.replace_layer(*e) is not None]
+        if not done:
+            self.statusBar().showMessage(f"{edits[0][3].split(':')[0] if edits else 'Edit'}: nothing changed.", 4000)
+            return
+        self.statusBar().showMessage(done[-1][3], 5000)
+        self._after_edit()
+
     def _after_edit(self) -> None:
         self.refresh_view()
         self.project_edited()

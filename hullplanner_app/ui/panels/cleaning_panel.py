@@ -39,7 +39,9 @@ class CleaningPanel(JobPanel):
         # intensity threshold with the survey's histogram
         group = QtWidgets.QGroupBox("Echo intensity")
         g = QtWidgets.QVBoxLayout(group)
-        self.figure = Figure(figsize=(3, 1.4), dpi=90, tight_layout=True)
+        # fixed margins, not tight_layout: its search for them took 0.3 s of every redraw (after each edit)
+        self.figure = Figure(figsize=(3, 1.4), dpi=90)
+        self.figure.subplots_adjust(left=0.13, right=0.98, bottom=0.17, top=0.96)
         self.canvas = FigureCanvasQTAgg(self.figure)
         self.canvas.setMinimumHeight(110)
         self.axes = self.figure.add_subplot(111)
@@ -273,9 +275,8 @@ class CleaningPanel(JobPanel):
                 before = step.keep
             return steps
 
-        def apply(steps) -> None:
-            for step in steps:
-                self.window.record("keep", step.keep, step.name, step.label, step.params)
+        def apply(steps) -> None:  # one undoable edit per step, the view refreshed once
+            self.window.record_edits([("keep", step.keep, step.name, step.label, step.params) for step in steps])
             self.status.setText(f"Auto clean: {len(steps)} steps, {int(self.project.layers['keep'].sum()):,} points "
                                 "kept.")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
@@ -15,6 +15,32 @@ def mesh_to_polydata(mesh: TriangleMesh) -> pv.PolyData:
     return pv.PolyData(mesh.vertices, faces)
 
 
+class Interactor(QtInteractor):
+    """A QtInteractor whose ``render()`` is coalesced: every call in one turn of the event
+    loop (pyvista's add_mesh renders, each panel's draw renders, the window renders) makes
+    one render on the next turn. With software OpenGL a render of the scene takes 0.1-0.3 s;
+    one edit used to render it five to seven times. No auto_update timer either: pyvistaqt's
+    default re-renders the scene five times a second even when nothing changed, which kept
+    the GUI thread busy most of the time (benchmarks/bench_gui.py)."""
+
+    def __init__(self, parent=None):
+        self._render_pending = False
+        super().__init__(parent, auto_update=False)
+
+    def render(self) -> None:
+        if getattr(self, "_closed", False):
+            return None
+        if not getattr(self, "_render_pending", False):
+            self._render_pending = True
+            QtCore.QTimer.singleShot(0, self.render_now)
+        return None
+
+    def render_now(self) -> None:
+        """Render at once (before a screenshot)."""
+        self._render_pending = False
+        return QtInteractor.render(self)
+
+
 class Viewport(QtWidgets.QWidget):
     """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud."""
 
@@ -22,10 +48,7 @@ class Viewport(QtWidgets.QWidget):
         super().__init__(parent)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        # no auto_update timer (pyvistaqt's default re-renders the whole scene five times a second
-        # even when nothing changed: with software OpenGL that kept the GUI thread busy most of
-        # the time, benchmarks/bench_gui.py); every change here and in the panels renders itself
-        self.plotter = QtInteractor(self, auto_update=False)
+        self.plotter = Interactor(self)
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
         self.plotter.add_axes()
@@ -125,7 +148,7 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.render()
 
     def screenshot(self, path: str) -> None:
-        self.plotter.render()
+        self.plotter.render_now()
         self.plotter.screenshot(path)
 
     def close(self) -> bool:
