@@ -88,6 +88,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     qtbot.mouseClick(cleaning.threshold_button, QtCore.Qt.LeftButton)
     assert project.history.edits[-1].kind == "threshold" and int(project.layers["keep"].sum()) < n
     qtbot.mouseClick(cleaning.auto_button, QtCore.Qt.LeftButton)  # second returns, isolated points, outliers
+    qtbot.waitUntil(lambda: not cleaning.running, timeout=120000)  # on a worker thread
     assert len(project.history.edits) >= 3
     after_threshold = int(project.layers["keep"].sum())
     plotter = window.viewport.plotter

@@ -405,6 +405,7 @@ class UncertaintyPanel(JobPanel):
             return None
         from vtkmodules.util.numpy_support import vtk_to_numpy
 
+        self.window.viewport.plotter.render_now()  # the view's pipeline is brought up to date by a render
         mapper = actor.GetMapper()
         data = mapper.GetInput().GetPointData().GetArray(BAR_TITLE)
         return vtk_to_numpy(mapper.GetLookupTable().MapScalars(data, 0, -1)).copy()
