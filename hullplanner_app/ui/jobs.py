@@ -249,6 +249,7 @@ class JobControls(QtWidgets.QWidget):
         self.status = QtWidgets.QLabel("")
         if compact:
             self.progress.setMaximumWidth(160)
+            self.cancel_button.setMaximumWidth(90)
             layout.addWidget(self.status)
             layout.addWidget(self.progress)
             layout.addWidget(self.cancel_button)

@@ -102,6 +102,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             runner.failed.connect(self.show_error)
             self.job_blocks[key] = JobControls(runner, None, compact=True, parent=self)
             self.statusBar().addPermanentWidget(self.job_blocks[key])
+        self.job_blocks["save"].cancel_button.hide()  # a save is not cancelled half-way: the write finishes
         self.statusBar().addPermanentWidget(self.points_label)
         self._build_actions()
         self._restore_layout()
