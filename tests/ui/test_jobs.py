@@ -179,7 +179,8 @@ def test_a_filter_result_is_dropped_when_the_project_changed_meanwhile(qtbot, wi
 @pytest.mark.slow
 def test_auto_partition_save_and_export_run_off_the_gui_thread(qtbot, window, watch, monkeypatch, tmp_path):
     from hullplanner_app.core.cleaning import components
-    from hullplanner_app.core.document import interchange, project as project_module
+    from hullplanner_app.core.document import interchange
+    from hullplanner_app.core.document import project as project_module
 
     open_and_wait(qtbot, window, SAMPLE)
     project = window.project
