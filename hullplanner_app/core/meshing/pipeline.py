@@ -13,30 +13,9 @@ import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.jobs import no_emit
 from hullplanner_app.core.document.project import UNASSIGNED, Project
 from hullplanner_app.core.survey.survey import SPECKLE
-
-
-def _no_emit(*_args) -> None:
-    pass
-
-
-def run_in_child(queue, func, args, kwargs) -> None:
-    """Entry of a worker process: run ``func`` and put its messages on ``queue``:
-    what it emits, then ("done", result) or ("error", one sentence)."""
-    import traceback
-
-    def emit(kind, *payload):
-        queue.put((kind, *payload))
-
-    try:
-        result = func(*args, emit=emit, **kwargs)
-    except InputError as exc:
-        queue.put(("error", str(exc)))
-    except Exception as exc:  # a bug: say what it was, with the details for a report
-        queue.put(("error", f"The worker failed: {exc.__class__.__name__}: {exc}", traceback.format_exc()))
-    else:
-        queue.put(("done", result))
 
 
 def component_inputs(project: Project, mode=None):
@@ -115,7 +94,7 @@ def settings_from_options(subsample=None, depth=None, final_depth=None, two_side
 
 
 def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarray, names: dict[int, str],
-                settings: dict, truth: TriangleMesh | None = None, emit: Callable = _no_emit):
+                settings: dict, truth: TriangleMesh | None = None, emit: Callable = no_emit):
     """Mesh every labelled component, then close one mesh over all; with a report.
 
     Returns (final mesh, {component name: mesh}, report) where the report holds

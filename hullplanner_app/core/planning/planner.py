@@ -18,6 +18,7 @@ import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
+from hullplanner_app.core.base.jobs import no_emit
 from hullplanner_app.core.document import results
 from hullplanner_app.core.mission.mission import Mission, Sonar, Vehicle
 from hullplanner_app.core.planning.evaluation import fit_alpha_measured, sighting_model
@@ -27,10 +28,6 @@ from hullplanner_app.core.planning.tour import plan_tour
 from hullplanner_app.core.planning.view_selection import DEFAULT_ALPHA, RULES, MissionCost, face_values, select_views
 from hullplanner_app.core.planning.views import SonarViewModel
 from hullplanner_app.core.uncertainty.gpis import GPISettings, nearest_face_normals, predict_points
-
-
-def _no_emit(*_args) -> None:
-    pass
 
 
 def survey_sonar_defaults(project) -> dict:
@@ -126,7 +123,7 @@ class Plan:
 
 
 def plan_mission(mesh: TriangleMesh, variance: np.ndarray | None, settings: PlanSettings,
-                 emit: Callable = _no_emit, cancel=None, gp_points=None) -> Plan:
+                 emit: Callable = no_emit, cancel=None, gp_points=None) -> Plan:
     """Roadmap, selection by ``settings.rule``, tour and mission over ``mesh``.
 
     ``variance`` per vertex or per face (the GP's, core/uncertainty/gpis.py) drives the
@@ -227,9 +224,9 @@ def gp_inputs(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, np.nd
     return points, nearest_face_normals(mesh, points)
 
 
-def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emit, cancel_event=None,
-             details: bool = False, gp_points=None, origin=None):
-    """``plan_mission`` for a worker process (pipeline.run_in_child): arrays in,
+def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit, cancel_event=None,
+             details: bool = False, gp_points=None, origin=None, gp_cloud=None):
+    """``plan_mission`` for a worker process (core.base.jobs.run_in_process): arrays in,
     the mission's dictionary and the figures out (everything pickles).
 
     ``gp_points``: (points, normals) of the GP (``gp_inputs``), for the alpha fit and
@@ -239,9 +236,14 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = _no_emi
     ``seen_indices`` (CSR: the faces each chosen view sees, in selection order,
     which is the missions' ``view`` index) and ``inspectable`` (faces some
     feasible view sees). ``origin``: the faces' meshing origin (invented faces are
-    not inspected, see views.inspection_targets)."""
+    not inspected, see views.inspection_targets). ``gp_cloud``: the measured points
+    alone, in place of ``gp_points``; their normals (a nearest-face search over every
+    point, seconds on a full survey) are then found here, in the worker."""
     mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces),
                         face_attributes={} if origin is None else {"origin": np.asarray(origin)})
+    if gp_points is None and gp_cloud is not None:
+        emit("progress", 0.0, "Finding the measured points' normals")
+        gp_points = gp_inputs(mesh, gp_cloud)
     plan = plan_mission(mesh, None if variance is None else np.asarray(variance), PlanSettings.from_dict(settings),
                         emit, cancel_event, gp_points=gp_points)
     if not details:

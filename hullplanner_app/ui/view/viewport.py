@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
@@ -13,6 +13,32 @@ from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 def mesh_to_polydata(mesh: TriangleMesh) -> pv.PolyData:
     faces = np.hstack([np.full((len(mesh.faces), 1), 3, np.int64), mesh.faces]).ravel()
     return pv.PolyData(mesh.vertices, faces)
+
+
+class Interactor(QtInteractor):
+    """A QtInteractor whose ``render()`` is coalesced: every call in one turn of the event
+    loop (pyvista's add_mesh renders, each panel's draw renders, the window renders) makes
+    one render on the next turn. With software OpenGL a render of the scene takes 0.1-0.3 s;
+    one edit used to render it five to seven times. No auto_update timer either: pyvistaqt's
+    default re-renders the scene five times a second even when nothing changed, which kept
+    the GUI thread busy most of the time (benchmarks/bench_gui.py)."""
+
+    def __init__(self, parent=None, **kwargs):
+        self._render_pending = False
+        super().__init__(parent, auto_update=False, **kwargs)
+
+    def render(self) -> None:
+        if getattr(self, "_closed", False):
+            return None
+        if not getattr(self, "_render_pending", False):
+            self._render_pending = True
+            QtCore.QTimer.singleShot(0, self.render_now)
+        return None
+
+    def render_now(self) -> None:
+        """Render at once (before a screenshot)."""
+        self._render_pending = False
+        return QtInteractor.render(self)
 
 
 class Viewport(QtWidgets.QWidget):
@@ -25,7 +51,7 @@ class Viewport(QtWidgets.QWidget):
         # no multisampling: with a software OpenGL (Mesa's llvmpipe: Xvfb, remote desktops, VMs)
         # 4x MSAA made every frame 3-4x slower (a 43k-triangle recolour 0.37 s against 0.10 s);
         # a GPU gets FXAA instead once the window shows which renderer it has (_choose_smoothing)
-        self.plotter = QtInteractor(self, multi_samples=0)
+        self.plotter = Interactor(self, multi_samples=0)
         self.renderer_name = ""
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
@@ -141,7 +167,7 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.render()
 
     def screenshot(self, path: str) -> None:
-        self.plotter.render()
+        self.plotter.render_now()
         self.plotter.screenshot(path)
 
     def close(self) -> bool:
