@@ -223,3 +223,36 @@ def test_alpha_belongs_to_the_uncertainty_rule_and_a_fit_needs_the_survey(qtbot,
     panel.set_stop("views", 3)
     panel.run()  # no survey points in this project: the fit cannot run
     assert not panel.running and "Fitting alpha needs the survey's kept points" in window.last_error
+
+
+def test_compare_the_rules_draws_the_curves_and_keeps_them_with_the_project(qtbot, window, small_stern, tmp_path):
+    from hullplanner_app.core.base.geometry import PointCloud
+    from hullplanner_app.core.base.mesh_quality import sample_surface
+    from hullplanner_app.core.document.project import Project
+
+    window.quiet = True
+    project = window.project
+    points, _ = sample_surface(small_stern, 1500, seed=4)
+    project.set_cloud(PointCloud(points))
+    project.meshes["final mesh"] = small_stern
+    window.project_edited()
+    window.docks["planner"].raise_()
+    panel = window.planner_panel
+    assert not panel.canvas.isVisible()  # nothing compared yet: no curves
+    panel.set_stop("budget", 120)
+    qtbot.mouseClick(panel.compare_button, QtCore.Qt.LeftButton)
+    assert panel.running
+    qtbot.waitUntil(lambda: not panel.running, timeout=300000)
+    assert window.last_error is None, window.last_error
+    axes = panel.figure.axes
+    assert len(axes) == 2 and {line.get_label() for line in axes[0].get_lines()} == {
+        "coverage", "uncertainty", "random", "cost-aware"}
+    assert panel.canvas.isVisible() and "99 % coverage" in panel.status.text()
+    # saved with the project: reopened, the Planner draws the same curves without comparing again
+    path = project.save(tmp_path / "compared.hullproj")
+    project.dirty = False  # saved: reopening asks nothing
+    window.open_path(path)
+    qtbot.waitUntil(lambda: window.project is not project and bool(window.project.meshes), timeout=60000)
+    qtbot.waitUntil(lambda: len(panel.figure.axes) == 2, timeout=10000)
+    assert len(panel.figure.axes[0].get_lines()) == 4
+    assert Project.load(path).results["evaluation"]["meta"]["settings"]["budget_s"] == 120

@@ -255,6 +255,45 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit
     return plan.mission.to_dict(), plan.figures, arrays
 
 
+COMPARED_RULES = ("coverage", "uncertainty", "random", "cost-aware")
+
+
+def compare_job(vertices, faces, gp_cloud, variance, settings: dict, seeds: int = 1, checkpoints: int = 8,
+                emit: Callable = no_emit, cancel_event=None) -> dict:
+    """The rule comparison of ``hullplanner evaluate`` for the Planner panel, in its worker
+    process: the published rules on this mesh with the GP on the kept points
+    (``gp_cloud``), each selecting up to the plan's mission-time budget (``settings``:
+    PlanSettings' dictionary; 900 s without a budget). ``variance``: the project's
+    variance per vertex, else predicted here. The tasks run one after the other in this
+    process (a worker process may not start a pool of its own). Returns the rows, the
+    summary by rule and the settings, as results.store_evaluation keeps them."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from hullplanner_app.core.planning.evaluation import EvaluationSettings, evaluate
+    from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
+
+    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
+    plan = PlanSettings.from_dict(settings)
+    points = np.asarray(gp_cloud, np.float64)
+    emit("progress", 0.0, "Finding the measured points' normals")
+    normals = nearest_face_normals(mesh, points)
+    if variance is None:
+        emit("progress", 0.05, "Computing the variance")
+        variance = UncertaintyModel(mesh, points).predict().variance
+    budget = plan.budget_s or 900.0
+    evaluation = EvaluationSettings(rules=COMPARED_RULES, seeds=tuple(range(int(seeds))), max_mission_s=budget,
+                                    checkpoints=int(checkpoints), alpha=plan.alpha, fit_alpha=plan.fit_alpha,
+                                    variance_floor=plan.variance_floor, influence_radius_m=2.0)
+    emit("progress", 0.1, f"Comparing {len(COMPARED_RULES)} rules over {budget:.0f} s of mission")
+    with ThreadPoolExecutor(max_workers=1) as executor:
+        result = evaluate(mesh, gpis_variance, points, normals, np.asarray(variance, np.float64), evaluation,
+                          executor=executor)
+    rows = [row for run in result["runs"] for row in run["rows"]]
+    return {"rows": rows, "rules": result["rules"],
+            "settings": {"rules": list(COMPARED_RULES), "seeds": int(seeds), "budget_s": budget,
+                         "alpha": result["alpha"], "checkpoints": int(checkpoints)}}
+
+
 def gpis_variance(train_points, train_normals, query_points, query_normals, settings=None) -> np.ndarray:
     """GPIS posterior variance at the query points (core/uncertainty/gpis.py, fast path): the
     predictor of the evaluation. Module-level, so a process pool can run it."""

@@ -236,6 +236,13 @@ class PlannerPanel(JobPanel):
         self.canvas.setMinimumHeight(260)
         self.canvas.setToolTip("Evaluation: expected reduction and coverage against mission time, every rule")
         layout.addWidget(self.canvas)
+        self.compare_button = QtWidgets.QPushButton("Compare the rules")
+        self.compare_button.setToolTip("Plan by every rule (coverage, uncertainty, random, cost-aware) up to the "
+                                       "mission-time budget and draw how fast each reduces the uncertainty and "
+                                       "covers the hull, as `hullplanner evaluate` does; kept with the project. "
+                                       "Takes minutes on a full survey")
+        self.compare_button.clicked.connect(self.compare)
+        layout.addWidget(self.compare_button)
 
         # -- export ----------------------------------------------------------------
         group = QtWidgets.QGroupBox("Export")
@@ -486,6 +493,42 @@ class PlannerPanel(JobPanel):
         self._start("Planning", plan_job, mesh.vertices, mesh.faces, variance, settings, details=True,
                     gp_cloud=gp_cloud, origin=mesh.face_attributes.get("origin"), on_finished=self._planned)
 
+    def compare(self) -> None:
+        """Compare the rules on the final mesh with the GP on the kept points (in a worker
+        process); the curves are kept with the project and drawn below the summary."""
+        from hullplanner_app.core.planning.planner import compare_job
+
+        if self.running:
+            return
+        mesh, cloud = self._mesh(), self.project.kept_cloud()
+        if mesh is None:
+            self.window.show_error("Mesh the survey, or open a hull model: the rules are compared on the model.")
+            return
+        if cloud is None or not len(cloud):
+            self.window.show_error("Comparing the rules needs the survey's kept points: the GP measures each "
+                                   "rule's reduction from them.")
+            return
+        try:
+            settings = self.settings_dict()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._inputs = inputs_for(self.project, PLAN)
+        project = self.project
+
+        def compared(result) -> None:
+            if project is not self.project:
+                return
+            results.store_evaluation(self.project, result["rows"], result["rules"], result["settings"])
+            self.window.project_edited()
+            self._draw_plots()
+            t99 = {rule: r.get("t99_coverage_s") for rule, r in result["rules"].items()}
+            self.status.setText("Compared the rules: 99 % coverage at " + ", ".join(
+                f"{rule} {'never' if t is None else f'{t:.0f} s'}" for rule, t in t99.items()) + ".")
+
+        self._start("Comparing the rules", compare_job, mesh.vertices, mesh.faces, cloud.points, self._variance(),
+                    settings, on_finished=compared)
+
     def resolve(self) -> None:
         """Solve the tour again over the stations as edited (in a worker process)."""
         from hullplanner_app.core.planning.plan_edit import resolve_job, tour_arguments
@@ -694,6 +737,7 @@ class PlannerPanel(JobPanel):
             b.setEnabled(mission is not None and not self.running)
         self.export_button.setEnabled(mission is not None)
         self.resolve_button.setEnabled(mission is not None and not self.running)
+        self.compare_button.setEnabled(self._mesh() is not None and not self.running)
         self._draw_plots()
 
     def _fill_table(self, mission) -> None:
