@@ -33,6 +33,7 @@ run ``reconstruct`` in a spawned worker process.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import asdict, dataclass, field, fields
 from typing import Callable
@@ -103,6 +104,9 @@ def default_per_component() -> dict[str, ComponentSettings]:
         "shaft": ComponentSettings(subsample=1.0, depth=8, samples_per_node=3.0),
         "rudder": ComponentSettings(subsample=0.5, depth=9, samples_per_node=3.0),
     }
+
+
+AUTO_PART = re.compile(r"part \d+")  # the names auto_partition gives the parts it cannot name
 
 
 CLOSINGS = ("data", "box")
@@ -218,7 +222,19 @@ class MeshSettings:
         self.min_points = int(self.min_points)
 
     def settings_for(self, name: str) -> ComponentSettings:
-        return self.per_component.get(name, self.default)
+        """The settings of component ``name``: its own, else (for "part N", a part the
+        automatic partition could not name) those of "part" when given, else the default.
+
+        No "part" entry by default: measured on the CAD-like open stern (automatic
+        components, same machine), "part N" kept whole like the propeller raised the
+        propeller's recovery 87.1 -> 92.2 % and the rudder's 93.3 -> 97.0 %, but
+        mesh -> truth went 3.1/10.4 -> 3.4/11.2 cm and meshing 38 -> 142 s: the
+        partition also calls hull patches "part N" there."""
+        if name in self.per_component:
+            return self.per_component[name]
+        if AUTO_PART.fullmatch(name) and "part" in self.per_component:
+            return self.per_component["part"]
+        return self.default
 
     def points_needed(self, name: str) -> int:
         """The fewest points component ``name`` can be meshed from: enough that its
