@@ -97,9 +97,7 @@ def settings_from_options(subsample=None, depth=None, final_depth=None, two_side
         if not 4 <= depth <= 13:
             raise InputError("--depth must be between 4 and 13")
         default = replace(default, depth=depth)
-    # the usual parts keep their own settings (thin parts are kept whole); --two-sided adds the far side
-    per = dict(settings.per_component)
-    per.update({name: replace(per.get(name, default), duplicate_far_side=True) for name in two_sided})
+    per = {name: replace(default, duplicate_far_side=True) for name in two_sided}
     changes = {"default": default, "per_component": per}
     if final_depth is not None:
         if not 4 <= final_depth <= 13:

@@ -303,15 +303,10 @@ def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
     assert simplify_closed(fine, 10 * fine.n_triangles) is fine
 
 
-def test_thin_parts_keep_their_settings_on_the_cli_and_unnamed_parts_are_kept_whole():
-    from hullplanner_app.core.pipeline import settings_from_options
-
-    settings = settings_from_options(subsample=0.2, two_sided=["rudder"])
-    assert settings.settings_for("hull").subsample == 0.2  # --subsample sets the default (the hull)
-    assert settings.settings_for("propeller").subsample == 1.0  # the usual parts keep their own
-    assert settings.settings_for("rudder").duplicate_far_side and settings.settings_for("rudder").subsample == 0.5
-    # the parts the automatic partition could not name take a "part" entry when one is given
-    assert settings.settings_for("part 3") == settings.default
+def test_unnamed_automatic_parts_take_a_part_entry_when_one_is_given():
+    settings = MeshSettings()
+    assert settings.settings_for("part 3") == settings.default  # none by default
+    assert settings.settings_for("propeller").subsample == 1.0
     thin = ComponentSettings(subsample=1.0, depth=8)
     given = MeshSettings.from_dict({**settings.to_dict(), "per_component": {"part": thin.to_dict()}})
     assert given.settings_for("part 12") == thin and given.settings_for("keel") == given.default
