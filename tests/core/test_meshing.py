@@ -301,3 +301,13 @@ def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():
     assert topo["watertight"] and topo["pieces"] == 1 and signed_volume(simple) > 0
     assert np.abs(np.linalg.norm(simple.vertices, axis=1) - 1.0).max() < 0.02
     assert simplify_closed(fine, 10 * fine.n_triangles) is fine
+
+
+def test_unnamed_automatic_parts_take_a_part_entry_when_one_is_given():
+    settings = MeshSettings()
+    assert settings.settings_for("part 3") == settings.default  # none by default
+    assert settings.settings_for("propeller").subsample == 1.0
+    thin = ComponentSettings(subsample=1.0, depth=8)
+    given = MeshSettings.from_dict({**settings.to_dict(), "per_component": {"part": thin.to_dict()}})
+    assert given.settings_for("part 12") == thin and given.settings_for("keel") == given.default
+    assert given.settings_for("part") == thin and given.settings_for("parts 3") == given.default
