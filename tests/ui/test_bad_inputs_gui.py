@@ -66,12 +66,12 @@ def test_a_component_with_too_few_points_is_refused_before_meshing(qtbot, window
     open_and_wait(qtbot, window, SAMPLE)
     project = window.project
     labels = np.zeros(len(project.cloud), np.int16)
-    labels[:12] = 1  # twelve points of shaft
+    labels[:6] = 1  # six points of shaft: the shaft keeps every point, and normals need ten
     project.replace_layer("component", labels, "label", "hull and a few shaft points")
     window._after_edit()
     window.meshing_panel.run()
     assert not window.meshing_panel.running  # no worker was started
-    assert len(shown) == 1 and shown[0].startswith("Component 'shaft' has only 12 points; at least 100")
+    assert len(shown) == 1 and shown[0].startswith("Component 'shaft' has only 6 points; at least 10 ")
     assert not project.meshes
 
 

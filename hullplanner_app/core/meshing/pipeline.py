@@ -61,7 +61,10 @@ def component_inputs(project: Project, mode=None):
 
 def settings_from_options(subsample=None, depth=None, final_depth=None, two_sided=(), subdivide=None,
                           triangles_per_point=None):
-    """MeshSettings from the CLI's options (None keeps a default)."""
+    """MeshSettings from the CLI's options (None keeps a default). Without --subsample
+    and --depth the usual parts keep MeshSettings' own settings (propeller, shaft and
+    rudder: every point, their depths), as the Meshing panel starts from them; with
+    either, every component takes the one setting given."""
     from dataclasses import replace
 
     from hullplanner_app.core.meshing.meshing import MeshSettings
@@ -76,7 +79,8 @@ def settings_from_options(subsample=None, depth=None, final_depth=None, two_side
         if not 4 <= depth <= 13:
             raise InputError("--depth must be between 4 and 13")
         default = replace(default, depth=depth)
-    per = {name: replace(default, duplicate_far_side=True) for name in two_sided}
+    per = dict(settings.per_component) if subsample is None and depth is None else {}
+    per.update({name: replace(per.get(name, default), duplicate_far_side=True) for name in two_sided})
     changes = {"default": default, "per_component": per}
     if final_depth is not None:
         if not 4 <= final_depth <= 13:

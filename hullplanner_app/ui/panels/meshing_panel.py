@@ -26,8 +26,9 @@ class MeshingPanel(JobPanel):
         from hullplanner_app.core.meshing.meshing import MeshSettings
 
         self._partial: dict[str, object] = {}
-        self._per: dict[str, object] = {}  # ComponentSettings by component name
         defaults = MeshSettings()
+        # ComponentSettings by component name, from MeshSettings' own (thin parts keep all their points)
+        self._per: dict[str, object] = dict(defaults.per_component)
         self._default = defaults.default
         layout = QtWidgets.QVBoxLayout(self)
         self.table = QtWidgets.QTableWidget(0, 5)
