@@ -145,7 +145,7 @@ def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder,
     cleaned = tmp_path / "clean.hullproj"
     assert _run(capsys, "clean", str(small_survey_folder), "-o", str(cleaned))[0] == 0
     out = tmp_path / "final.ply"
-    code, text, err = _run(capsys, "mesh", str(cleaned), "-o", str(out), "--components", "truth", "--subsample", "1",
+    code, text, err = _run(capsys, "mesh", str(cleaned), "-o", str(out), "--components", "truth",
                            "--ground-truth", str(small_survey_folder / "ground_truth.ply"),
                            "--components-out", str(tmp_path / "parts"), "--json")
     assert code == 0, err
