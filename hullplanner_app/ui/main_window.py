@@ -495,13 +495,13 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         edit = self.project.undo()
         if edit is not None:
             self.statusBar().showMessage(f"Undid: {edit.label or edit.kind}", 4000)
-            self._after_edit()
+            self.after_edit()
 
     def redo(self) -> None:
         edit = self.project.redo()
         if edit is not None:
             self.statusBar().showMessage(f"Redid: {edit.label or edit.kind}", 4000)
-            self._after_edit()
+            self.after_edit()
 
     def record(self, layer: str, values: np.ndarray, kind: str, label: str, params: dict) -> None:
         """Apply a whole new layer as one undoable edit (or say that nothing changed)."""
@@ -510,7 +510,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.statusBar().showMessage(f"{label.split(':')[0]}: nothing changed.", 4000)
             return
         self.statusBar().showMessage(label, 5000)
-        self._after_edit()
+        self.after_edit()
 
     def record_edits(self, edits: list[tuple]) -> None:
         """Several whole layers, (layer, values, kind, label, params) each, as one undoable edit
@@ -520,9 +520,10 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.statusBar().showMessage(f"{edits[0][3].split(':')[0] if edits else 'Edit'}: nothing changed.", 4000)
             return
         self.statusBar().showMessage(done[-1][3], 5000)
-        self._after_edit()
+        self.after_edit()
 
-    def _after_edit(self) -> None:
+    def after_edit(self) -> None:
+        """After an edit of the project: the view and every panel follow it (the panels' way to say so)."""
         self.refresh_view()
         self.project_edited()
 

@@ -68,7 +68,7 @@ def test_a_component_with_too_few_points_is_refused_before_meshing(qtbot, window
     labels = np.zeros(len(project.cloud), np.int16)
     labels[:6] = 1  # six points of shaft: the shaft keeps every point, and normals need ten
     project.replace_layer("component", labels, "label", "hull and a few shaft points")
-    window._after_edit()
+    window.after_edit()
     window.meshing_panel.run()
     assert not window.meshing_panel.running  # no worker was started
     assert len(shown) == 1 and shown[0].startswith("Component 'shaft' has only 6 points; at least 10 ")
@@ -78,7 +78,7 @@ def test_a_component_with_too_few_points_is_refused_before_meshing(qtbot, window
 def test_save_into_a_file_instead_of_a_folder_keeps_the_project_unsaved(qtbot, window, tmp_path, monkeypatch, shown):
     open_and_wait(qtbot, window, SAMPLE)
     window.project.set_layer("keep", np.arange(10), False, "crop", "removed 10 points")
-    window._after_edit()
+    window.after_edit()
     blocker = tmp_path / "notes.txt"
     blocker.write_text("a file")
     target = blocker / "job.hullproj"

@@ -64,7 +64,7 @@ def test_save_reopen_and_undo_with_the_keyboard(qtbot, window, monkeypatch, tmp_
     open_and_wait(qtbot, window, SAMPLE)
     project = window.project
     project.set_layer("keep", np.arange(1000), False, "crop", "removed 1000 points")
-    window._after_edit()
+    window.after_edit()
     assert window.isWindowModified()
     n = len(project.cloud)
     assert f"{n - 1000:,} kept" in window.points_label.text()
@@ -88,7 +88,7 @@ def test_save_reopen_and_undo_with_the_keyboard(qtbot, window, monkeypatch, tmp_
 def test_unsaved_work_asks_before_it_is_replaced(qtbot, window, monkeypatch, small_survey_folder):
     open_and_wait(qtbot, window, SAMPLE)
     window.project.set_layer("keep", np.arange(10), False, "crop")
-    window._after_edit()
+    window.after_edit()
     asked = []
 
     def cancel(*args, **kwargs):

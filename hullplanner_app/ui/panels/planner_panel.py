@@ -16,13 +16,11 @@ will not export such a mission.
 from __future__ import annotations
 
 import html
-import math
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
-import pyvista as pv
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
 from PySide6 import QtCore, QtGui, QtWidgets
@@ -33,6 +31,8 @@ from hullplanner_app.core.document.results import FINAL_MESH as FINAL
 from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, store_plan
 from hullplanner_app.core.planning.plan_edit import coverage_pct
 from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
+from hullplanner_app.ui.view.plan_layers import draw_plan
+from hullplanner_app.ui.widgets.evaluation_plot import plot_evaluation
 
 # what the rules need and what a planner calls them
 RULE_LABELS = {
@@ -46,8 +46,6 @@ STOPS = (("views", "Number of views"), ("budget", "Mission time budget"), ("gain
 EXPORT_FORMATS = (("hauv", "HAUV mission (.json)", ".json"), ("qgc-plan", "QGroundControl plan (.plan)", ".plan"),
                   ("qgc-wpl", "QGC WPL 110 waypoints (.waypoints)", ".waypoints"), ("csv", "CSV table (.csv)", ".csv"),
                   ("html", "Mission report (.html)", ".html"))
-LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: stations", "plan: sectors", "plan: labels",
-          "plan: faces seen")
 TABLE_COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Leg (m)", "Arrival (s)")
 HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
 NO_SEAFLOOR = -10000.0  # the seafloor box's "none"
@@ -578,7 +576,7 @@ class PlannerPanel(JobPanel):
             self.window.statusBar().showMessage(f"{label}: nothing changed.", 4000)
             return
         self.window.statusBar().showMessage(label, 5000)
-        self.window._after_edit()
+        self.window.after_edit()
 
     def _edited(self, mission, pairs: set, label: str) -> None:
         meta = dict(self._meta())
@@ -831,78 +829,16 @@ class PlannerPanel(JobPanel):
         self.canvas.draw_idle()
 
     def draw(self) -> None:
-        """Draw the plan in the 3-D view: candidates faint, stations as numbered
-        sonar sectors along their heading, the tour with its detours, faces seen."""
-        viewport = self.window.viewport
+        """Draw the plan in the 3-D view (ui/view/plan_layers.py): candidates faint,
+        stations as numbered sonar sectors along their heading, the tour with its
+        detours, and the faces the selected stations (all when none) see."""
         try:
             mission = self.mission()
         except InputError:
             mission = None
-        had = any(viewport.has_layer(name) for name in LAYERS)
-        for name in LAYERS:
-            viewport.remove(name)
-        if mission is None:
-            if had:
-                viewport.plotter.render()
-            return
-        plotter = viewport.plotter
-        arrays = results.plan_arrays(self.project)
-        cand = arrays.get("candidate_views")
-        if self.show_candidates.isChecked() and cand is not None and len(cand):
-            viewport.add_actor("plan: candidates", plotter.add_mesh(
-                pv.PolyData(np.asarray(cand)[:, :3]), color="#a9bcd0", opacity=0.5, point_size=5,
-                render_points_as_spheres=True, reset_camera=False, pickable=False))
-        path = [np.asarray(leg.waypoints_m) for leg in mission.legs]
-        if path:
-            points = np.vstack(path)
-            cells, start = [], 0
-            for leg in path:
-                cells += [len(leg)] + list(range(start, start + len(leg)))
-                start += len(leg)
-            tour = pv.PolyData(points, lines=np.array(cells))
-            viewport.add_actor("plan: tour", plotter.add_mesh(tour, color="#ffd23f", line_width=3, reset_camera=False,
-                                                                 pickable=False))
-            inner = np.vstack([leg[1:-1] for leg in path if len(leg) > 2] or [np.zeros((0, 3))])
-            if len(inner):
-                viewport.add_actor("plan: detours", plotter.add_mesh(
-                    pv.PolyData(inner), color="#ff8c42", point_size=7, render_points_as_spheres=True,
-                    reset_camera=False, pickable=False))
-        xyz = np.array([s.position_m for s in mission.stations])
-        heading = np.array([s.heading_rad for s in mission.stations])
-        viewport.add_actor("plan: stations", plotter.add_mesh(
-            pv.PolyData(xyz), color="#ff5a5f", point_size=11, render_points_as_spheres=True, reset_camera=False,
-            pickable=False))
-        sonar = mission.vehicle.sonar
-        viewport.add_actor("plan: sectors", plotter.add_mesh(
-            sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
-            color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
-        viewport.add_actor("plan: labels", plotter.add_point_labels(
-            xyz, [str(i + 1) for i in range(len(xyz))], font_size=14, text_color="white", shape_color="#28323f",
-            shape_opacity=0.7, point_size=1, always_visible=True, reset_camera=False, pickable=False))
-        if self.show_seen.isChecked():
-            self._draw_seen(mission, arrays)
-        plotter.render()
-
-    def _draw_seen(self, mission, arrays) -> None:
-        from hullplanner_app.ui.view.viewport import mesh_to_polydata
-
-        mesh, indptr = self._mesh(), arrays.get("seen_indptr")
-        if mesh is None or indptr is None:
-            return
         rows = {i.row() for i in self.table.selectedIndexes()}
-        views = [s.view for k, s in enumerate(mission.stations) if not rows or k in rows]
-        seen = np.zeros(mesh.n_triangles, bool)
-        for v in views:
-            if 0 <= v < len(indptr) - 1:
-                seen[np.asarray(arrays["seen_indices"])[indptr[v]:indptr[v + 1]]] = True
-        if not seen.any():
-            return
-        poly = mesh_to_polydata(mesh).extract_cells(np.flatnonzero(seen))
-        actor = self.window.viewport.plotter.add_mesh(poly, color="#7ddc1f", opacity=0.8, reset_camera=False,
-                                                      pickable=False)
-        actor.GetMapper().SetResolveCoincidentTopologyToPolygonOffset()
-        actor.GetMapper().SetRelativeCoincidentTopologyPolygonOffsetParameters(-2, -2)
-        self.window.viewport.add_actor("plan: faces seen", actor)
+        draw_plan(self.window.viewport, mission, results.plan_arrays(self.project), self._mesh(),
+                  candidates=self.show_candidates.isChecked(), seen=self.show_seen.isChecked(), rows=rows)
 
     # -- export ---------------------------------------------------------------------------
     def origin(self):
@@ -983,48 +919,3 @@ class PlannerPanel(JobPanel):
             return True
         self.export_jobs.wait(600)
         return self.last_export
-
-
-def sector_glyphs(xyz: np.ndarray, heading_rad: np.ndarray, span_rad: float, min_range_m: float,
-                  max_range_m: float, segments: int = 8) -> pv.PolyData:
-    """One flat fan per station in the horizontal plane: the sonar's heading
-    sector, from the station out to a third of the way into the range window
-    (the full 4 m fans would hide the hull), pointing along the heading."""
-    reach = min_range_m + (max_range_m - min_range_m) / 3.0
-    angles = np.linspace(-span_rad / 2, span_rad / 2, segments + 1)
-    points, faces = [], []
-    for p, h in zip(np.asarray(xyz, np.float64), np.asarray(heading_rad, np.float64)):
-        base = len(points)
-        points.append(p)
-        for a in angles:
-            points.append(p + reach * np.array([math.cos(h + a), math.sin(h + a), 0.0]))
-        for k in range(segments):
-            faces += [3, base, base + 1 + k, base + 2 + k]
-    if not points:
-        return pv.PolyData()
-    return pv.PolyData(np.array(points), faces=np.array(faces))
-
-
-def plot_evaluation(figure: Figure, rows: list[dict]) -> None:
-    """Reduction and coverage against mission time, mean over seeds, every rule, drawn
-    into ``figure`` (the panel's, or a fresh one for the report on a worker thread)."""
-    figure.clear()
-    if not rows:
-        return
-    axes = figure.subplots(2, 1, sharex=True)
-    grid = np.linspace(0.0, max(float(r["mission_time_s"]) for r in rows), 100)
-    for ax, key, label in ((axes[0], "reduction_pct", "reduction (%)"), (axes[1], "coverage_pct", "coverage (%)")):
-        for rule in dict.fromkeys(r["rule"] for r in rows):
-            curves = []
-            for seed in dict.fromkeys(r.get("seed", 0) for r in rows if r["rule"] == rule):
-                mine = sorted((r for r in rows if r["rule"] == rule and r.get("seed", 0) == seed),
-                              key=lambda r: float(r["mission_time_s"]))
-                t = np.array([float(r["mission_time_s"]) for r in mine])
-                v = np.array([float(r.get(key) or 0.0) for r in mine])
-                curves.append(np.interp(grid, t, v))
-            ax.plot(grid, np.mean(curves, axis=0), label=rule)
-        ax.set_ylabel(label, fontsize=8)
-        ax.grid(True, alpha=0.3)
-        ax.tick_params(labelsize=7)
-    axes[1].set_xlabel("mission time (s)", fontsize=8)
-    axes[0].legend(fontsize=7, loc="lower right")

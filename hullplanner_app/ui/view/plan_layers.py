@@ -1,0 +1,103 @@
+"""The plan's layers in the 3-D view: candidate views, the tour with its RRT detours,
+the stations as numbered sonar sectors along their heading, and the faces chosen
+stations see. Drawn by the Planner panel from the stored plan (core/document/results.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyvista as pv
+
+from hullplanner_app.ui.view.viewport import mesh_to_polydata
+
+LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: stations", "plan: sectors", "plan: labels",
+          "plan: faces seen")
+
+
+def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, seen: bool = False,
+              rows: set | None = None) -> None:
+    """Replace the plan's layers in ``viewport`` by ``mission``'s (none when it is None).
+    ``arrays``: the plan's (candidate_views, seen_indptr, seen_indices); ``rows``: the
+    waypoint-table rows whose seen faces to show (all stations when empty)."""
+    had = any(viewport.has_layer(name) for name in LAYERS)
+    for name in LAYERS:
+        viewport.remove(name)
+    if mission is None:
+        if had:
+            viewport.plotter.render()
+        return
+    plotter = viewport.plotter
+    cand = arrays.get("candidate_views")
+    if candidates and cand is not None and len(cand):
+        viewport.add_actor("plan: candidates", plotter.add_mesh(
+            pv.PolyData(np.asarray(cand)[:, :3]), color="#a9bcd0", opacity=0.5, point_size=5,
+            render_points_as_spheres=True, reset_camera=False, pickable=False))
+    path = [np.asarray(leg.waypoints_m) for leg in mission.legs]
+    if path:
+        points = np.vstack(path)
+        cells, start = [], 0
+        for leg in path:
+            cells += [len(leg)] + list(range(start, start + len(leg)))
+            start += len(leg)
+        tour = pv.PolyData(points, lines=np.array(cells))
+        viewport.add_actor("plan: tour", plotter.add_mesh(tour, color="#ffd23f", line_width=3, reset_camera=False,
+                                                             pickable=False))
+        inner = np.vstack([leg[1:-1] for leg in path if len(leg) > 2] or [np.zeros((0, 3))])
+        if len(inner):
+            viewport.add_actor("plan: detours", plotter.add_mesh(
+                pv.PolyData(inner), color="#ff8c42", point_size=7, render_points_as_spheres=True,
+                reset_camera=False, pickable=False))
+    xyz = np.array([s.position_m for s in mission.stations])
+    heading = np.array([s.heading_rad for s in mission.stations])
+    viewport.add_actor("plan: stations", plotter.add_mesh(
+        pv.PolyData(xyz), color="#ff5a5f", point_size=11, render_points_as_spheres=True, reset_camera=False,
+        pickable=False))
+    sonar = mission.vehicle.sonar
+    viewport.add_actor("plan: sectors", plotter.add_mesh(
+        sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
+        color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
+    viewport.add_actor("plan: labels", plotter.add_point_labels(
+        xyz, [str(i + 1) for i in range(len(xyz))], font_size=14, text_color="white", shape_color="#28323f",
+        shape_opacity=0.7, point_size=1, always_visible=True, reset_camera=False, pickable=False))
+    if seen:
+        _draw_seen(viewport, mission, arrays, mesh, rows or set())
+    plotter.render()
+
+
+def _draw_seen(viewport, mission, arrays: dict, mesh, rows: set) -> None:
+    indptr = arrays.get("seen_indptr")
+    if mesh is None or indptr is None:
+        return
+    views = [s.view for k, s in enumerate(mission.stations) if not rows or k in rows]
+    seen = np.zeros(mesh.n_triangles, bool)
+    for v in views:
+        if 0 <= v < len(indptr) - 1:
+            seen[np.asarray(arrays["seen_indices"])[indptr[v]:indptr[v + 1]]] = True
+    if not seen.any():
+        return
+    poly = mesh_to_polydata(mesh).extract_cells(np.flatnonzero(seen))
+    actor = viewport.plotter.add_mesh(poly, color="#7ddc1f", opacity=0.8, reset_camera=False, pickable=False)
+    actor.GetMapper().SetResolveCoincidentTopologyToPolygonOffset()
+    actor.GetMapper().SetRelativeCoincidentTopologyPolygonOffsetParameters(-2, -2)
+    viewport.add_actor("plan: faces seen", actor)
+
+
+def sector_glyphs(xyz: np.ndarray, heading_rad: np.ndarray, span_rad: float, min_range_m: float,
+                  max_range_m: float, segments: int = 8) -> pv.PolyData:
+    """One flat fan per station in the horizontal plane: the sonar's heading
+    sector, from the station out to a third of the way into the range window
+    (the full 4 m fans would hide the hull), pointing along the heading."""
+    reach = min_range_m + (max_range_m - min_range_m) / 3.0
+    angles = np.linspace(-span_rad / 2, span_rad / 2, segments + 1)
+    points, faces = [], []
+    for p, h in zip(np.asarray(xyz, np.float64), np.asarray(heading_rad, np.float64)):
+        base = len(points)
+        points.append(p)
+        for a in angles:
+            points.append(p + reach * np.array([math.cos(h + a), math.sin(h + a), 0.0]))
+        for k in range(segments):
+            faces += [3, base, base + 1 + k, base + 2 + k]
+    if not points:
+        return pv.PolyData()
+    return pv.PolyData(np.array(points), faces=np.array(faces))
