@@ -93,7 +93,7 @@ def test_label_with_lasso_and_undo(qtbot, window, small_survey_folder):
     truth = project.cloud.attributes["truth"]
     # clean by the truth (as a careful operator would), then lasso-label the middle as the rudder
     project.replace_layer("keep", truth < SPECKLE, "truth-crop", "kept surface points")
-    window._after_edit()
+    window.after_edit()
     window.docks["components"].raise_()
     qtbot.waitUntil(lambda: window.survey_panel.colour_by.currentData() == "component", timeout=5000)
     panel = window.components_panel
@@ -117,7 +117,7 @@ def test_cancel_meshing_leaves_the_project_unchanged(qtbot, window, small_survey
     project = window.project
     truth = project.cloud.attributes["truth"]
     project.replace_layer("component", np.where(truth < SPECKLE, truth, -1), "truth-label", "labelled by truth")
-    window._after_edit()
+    window.after_edit()
     mp = window.meshing_panel
     for row in range(mp.table.rowCount()):  # a sparse test survey: too few points at the default 10 %
         mp.table.cellWidget(row, 2).setValue(100.0)

@@ -123,7 +123,7 @@ def test_export_the_kept_cloud_as_laz_then_apply_and_undo_a_transformation(qtbot
     keep = project.layers["keep"].copy()
     keep[::2] = False
     project.replace_layer("keep", keep, "crop", "every other point")
-    window._after_edit()
+    window.after_edit()
     target = tmp_path / "kept.laz"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(target), ""))
     window.export_cloud_action.trigger()
