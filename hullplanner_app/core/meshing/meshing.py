@@ -815,6 +815,12 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
     for c in real:
         v = mesh.vertices[np.unique(mesh.faces[clusters == c])]
         verts[c] = v[:: max(1, len(v) // 20000)]
+    return _nearest_pair_welds(real, verts, join_m)
+
+
+def _nearest_pair_welds(real: list, verts: dict, join_m: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The nearest points of every two pieces (``verts``: a sample of each piece's
+    points) closer than ``join_m``, joined along a spanning tree (_spanning_welds)."""
     trees = {c: kdtree(v) for c, v in verts.items()}
     pairs = []
     for i, a in enumerate(real):
@@ -892,16 +898,7 @@ def _sample_welds(pts: np.ndarray, area_m2: np.ndarray, join_m: float, min_area_
     for c in real:
         v = pts[lab == c]
         verts[c] = v[:: max(1, len(v) // 20000)]
-    trees = {c: kdtree(v) for c, v in verts.items()}
-    pairs = []
-    for i, a in enumerate(real):
-        for b in real[i + 1:]:
-            small, big = (a, b) if len(verts[a]) < len(verts[b]) else (b, a)
-            d, j = trees[big].query(verts[small], distance_upper_bound=join_m)
-            if np.isfinite(d).any():
-                k = int(np.argmin(d))
-                pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
-    return _spanning_welds(real, pairs)
+    return _nearest_pair_welds(real, verts, join_m)
 
 
 def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
