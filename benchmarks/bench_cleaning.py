@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -27,15 +25,7 @@ from hullplanner_app.core.cleaning.cleaning import CleanSettings, auto_clean, no
 from hullplanner_app.core.io.fileio import read_cloud
 from hullplanner_app.core.survey.stern import COMPONENT_NAMES
 from hullplanner_app.core.survey.survey import CLOUD_FILE, SPECKLE
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _cli(*args) -> tuple[dict, float]:
-    started = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "hullplanner_app", *map(str, args), "--json"], cwd=ROOT,
-                          capture_output=True, text=True, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1]), time.perf_counter() - started
+from timing import cli_json
 
 
 def _parts_lost(truth: np.ndarray, keep: np.ndarray) -> dict:
@@ -60,9 +50,9 @@ def run(quick: bool, seed: int) -> list[dict]:
         for preset in ("nantucket",) if quick else ("nantucket", "curtiss"):
             folder = Path(tmp) / preset
             extra = ["--density", "0.3"] if quick else []
-            _cli("simulate", "--preset", preset, "--seed", seed, "--out", folder, *extra)
+            cli_json("simulate", "--preset", preset, "--seed", seed, "--out", folder, *extra)
             cloud_path = folder / CLOUD_FILE
-            figures, seconds = _cli("clean", cloud_path, "-o", Path(tmp) / f"{preset}_clean.ply")
+            figures, seconds = cli_json("clean", cloud_path, "-o", Path(tmp) / f"{preset}_clean.ply")
             cloud = read_cloud(cloud_path)
             truth = np.asarray(cloud.attributes["truth"])
             keep = auto_clean(cloud, CleanSettings())[-1].keep  # the CLI's defaults, for the per-part figures

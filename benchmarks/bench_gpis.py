@@ -47,6 +47,7 @@ from hullplanner_app.core.io.fileio import read_cloud, write_mesh  # noqa: E402
 from hullplanner_app.core.base.geometry import TriangleMesh  # noqa: E402
 from hullplanner_app.core.base.mesh_quality import to_open3d  # noqa: E402
 from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
+from timing import cli_json  # noqa: E402
 
 BASELINE = "de876e1"  # gpis.py before the merged observations (the fast path on every point)
 SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "published_triangles": 42_088,
@@ -74,18 +75,6 @@ def baseline_module(folder: Path):
     return module
 
 
-def cli(*args: str) -> tuple[dict, float]:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
-               OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
-    started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "hullplanner_app", *args, "--json"], cwd=ROOT, env=env,
-                          capture_output=True, text=True)
-    seconds = time.perf_counter() - started
-    if proc.returncode:
-        raise SystemExit(f"hullplanner {args[0]} failed: {proc.stderr.strip()[-400:]}")
-    return json.loads(proc.stdout), seconds
-
-
 def decimated(mesh: TriangleMesh, triangles: int) -> TriangleMesh:
     o3 = to_open3d(mesh)
     if len(mesh.faces) < triangles:
@@ -101,8 +90,8 @@ def inputs(preset: str, cache: Path, quick: bool) -> dict:
     size = SIZES[preset]
     if not cleaned.exists():
         options = ["--density", "0.3"] if quick else []
-        cli("simulate", "--preset", preset, "--seed", str(size["seed"]), *options, "--out", str(folder / "survey"))
-        cli("clean", str(folder / "survey" / "survey.json"), "-o", str(cleaned))
+        cli_json("simulate", "--preset", preset, "--seed", str(size["seed"]), *options, "--out", str(folder / "survey"))
+        cli_json("clean", str(folder / "survey" / "survey.json"), "-o", str(cleaned))
     if not mesh_path.exists():
         write_mesh(mesh_path, decimated(build_stern(preset), size["triangles"] // (4 if quick else 1)))
     from hullplanner_app.core.io.fileio import read_mesh
@@ -149,7 +138,7 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     size = SIZES[preset]
     row = {"preset": preset, "setting": "user path (full kept cloud)", "vertices": int(len(mesh.vertices)),
            "points": int(len(cloud)), "target_s": size["target_s"]}
-    fig, wall = cli("uncertainty", str(data["mesh_path"]), str(data["cleaned"]), "-o",
+    fig, wall = cli_json("uncertainty", str(data["mesh_path"]), str(data["cleaned"]), "-o",
                     str(data["cleaned"].with_name("variance.ply")), "--k", "100")
     row.update(cli_wall_s=round(wall, 2), cli_reported_s=fig["seconds"], observations=fig["points_used"])
     model = gpis.UncertaintyModel(mesh, cloud.points)

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -39,6 +37,7 @@ from hullplanner_app.core.meshing.meshing import ComponentSettings, MeshSettings
 from hullplanner_app.core.survey.navigation import drift_corrected_points
 from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, simulate
 from hullplanner_app.core.survey.stern import build_stern
+from timing import cli_json
 
 TARGETS = {"mean_error_m": 0.03, "p95_error_m": 0.10, "recovered_thin": 0.90}
 
@@ -117,21 +116,14 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
 SAMPLE = Path(__file__).resolve().parent.parent / "resources" / "sample_survey"
 
 
-def _cli(*args: str) -> tuple[dict, float]:
-    started = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "hullplanner_app", *args, "--json"], capture_output=True, text=True,
-                          check=True)
-    return json.loads(done.stdout), time.perf_counter() - started
-
-
 def run_sample() -> list[dict]:
     """The bundled sample as a user meshes it: `clean`, then `mesh` (defaults)."""
     from hullplanner_app.core.io.fileio import read_cloud, read_mesh
 
     with tempfile.TemporaryDirectory() as tmp:
         cleaned = Path(tmp) / "clean.ply"
-        clean, clean_s = _cli("clean", str(SAMPLE), "-o", str(cleaned))
-        mesh, mesh_s = _cli("mesh", str(cleaned), "-o", str(Path(tmp) / "mesh.ply"), "--ground-truth",
+        clean, clean_s = cli_json("clean", str(SAMPLE), "-o", str(cleaned))
+        mesh, mesh_s = cli_json("mesh", str(cleaned), "-o", str(Path(tmp) / "mesh.ply"), "--ground-truth",
                             str(SAMPLE / "ground_truth.ply"))
         cloud = read_cloud(cleaned)
     truth = read_mesh(SAMPLE / "ground_truth.ply")

@@ -1,9 +1,17 @@
-"""What the benchmarks share: the best wall time of repeated runs."""
+"""What the benchmarks share: the best wall time of repeated runs, and a CLI command
+run as the user runs it (its own process), timed."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def best_of(fn, repeats: int) -> float:
@@ -14,3 +22,19 @@ def best_of(fn, repeats: int) -> float:
         fn()
         best = min(best, time.perf_counter() - t0)
     return best
+
+
+def cli_json(*args) -> tuple[dict, float]:
+    """``hullplanner ARGS --json`` in a process of its own (process start and imports
+    included, as a user pays them): its JSON figures and its wall seconds. A failed
+    command stops the benchmark with the command's own sentence."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               OMP_WAIT_POLICY=os.environ.get("OMP_WAIT_POLICY", "PASSIVE"))
+    args = [str(a) for a in args]
+    started = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "hullplanner_app", *args, "--json"], cwd=ROOT, env=env,
+                          capture_output=True, text=True)
+    seconds = time.perf_counter() - started
+    if proc.returncode:
+        raise SystemExit(f"hullplanner {args[0]} failed: {proc.stderr.strip()[-400:]}")
+    return json.loads(proc.stdout), seconds
