@@ -945,9 +945,8 @@ def cmd_plan(args) -> dict:
 
 def cmd_evaluate(args) -> dict:
     from hullplanner_app.core.document import results
-    from hullplanner_app.core.uncertainty import gpis
-    from hullplanner_app.core.planning.evaluation import EvaluationSettings, default_executor, evaluate, scheduler_executor
-    from hullplanner_app.core.planning.planner import gpis_variance
+    from hullplanner_app.core.planning.evaluation import EvaluationSettings, default_executor, scheduler_executor
+    from hullplanner_app.core.planning.planner import compare_rules
 
     make_folder(args.out)
     if args.project_out:
@@ -964,14 +963,10 @@ def cmd_evaluate(args) -> dict:
     alpha, fit = _alpha(args.alpha)
     settings = EvaluationSettings(rules=rules, seeds=tuple(range(args.seeds)), max_mission_s=args.budget,
                                   checkpoints=args.checkpoints, alpha=alpha, fit_alpha=fit, influence_radius_m=2.0)
-    normals = gpis.nearest_face_normals(mesh, cloud.points)
-    prior = gpis.UncertaintyModel(mesh, cloud.points).predict()
-    _warn(prior.warning, args.cloud)
-    variance = prior.variance
     executor = scheduler_executor(args.scheduler) if args.scheduler else default_executor(args.workers)
     try:
-        result = evaluate(mesh, gpis_variance, cloud.points, normals, variance, settings, executor=executor,
-                          out_dir=args.out)
+        result = compare_rules(mesh, cloud.points, settings, executor=executor, out_dir=args.out,
+                               emit=lambda kind, *said: _warn(said[0], args.cloud) if kind == "warning" else None)
     finally:
         executor.shutdown()
     figures = {"rules": result["rules"], "alpha": result["alpha"], "alpha_fit": result["alpha_fit"],
@@ -979,8 +974,7 @@ def cmd_evaluate(args) -> dict:
     if args.project_out:
         if results.FINAL_MESH not in project.meshes:  # the curves belong to the mesh they were measured on
             results.store_imported_model(project, mesh, str(args.mesh), import_transform=args.units.record(args.mesh))
-        rows = [row for run in result["runs"] for row in run["rows"]]
-        results.store_evaluation(project, rows, result["rules"],
+        results.store_evaluation(project, result["rows"], result["rules"],
                                  {"rules": list(rules), "seeds": args.seeds, "budget_s": args.budget,
                                   "alpha": result["alpha"], "mesh": str(args.mesh)})
         figures["project_out"] = str(project.save(args.project_out))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, fields
+from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
 import numpy as np
@@ -21,13 +22,13 @@ from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.base.jobs import no_emit
 from hullplanner_app.core.document import results
 from hullplanner_app.core.mission.mission import Mission, Sonar, Vehicle
-from hullplanner_app.core.planning.evaluation import fit_alpha_measured, sighting_model
+from hullplanner_app.core.planning.evaluation import EvaluationSettings, evaluate, fit_alpha_measured, sighting_model
 from hullplanner_app.core.planning.paths import ClearanceChecker
 from hullplanner_app.core.planning.roadmap import RoadmapSettings, build_roadmap, workspace_box
 from hullplanner_app.core.planning.tour import plan_tour
 from hullplanner_app.core.planning.view_selection import DEFAULT_ALPHA, RULES, MissionCost, face_values, select_views
 from hullplanner_app.core.planning.views import SonarViewModel
-from hullplanner_app.core.uncertainty.gpis import GPISettings, nearest_face_normals, predict_points
+from hullplanner_app.core.uncertainty.gpis import GPISettings, UncertaintyModel, nearest_face_normals, predict_points
 
 
 def survey_sonar_defaults(project) -> dict:
@@ -258,38 +259,49 @@ def plan_job(vertices, faces, variance, settings: dict, emit: Callable = no_emit
 COMPARED_RULES = ("coverage", "uncertainty", "random", "cost-aware")
 
 
-def compare_job(vertices, faces, gp_cloud, variance, settings: dict, seeds: int = 1, checkpoints: int = 8,
-                emit: Callable = no_emit, cancel_event=None) -> dict:
-    """The rule comparison of ``hullplanner evaluate`` for the Planner panel, in its worker
-    process: the published rules on this mesh with the GP on the kept points
-    (``gp_cloud``), each selecting up to the plan's mission-time budget (``settings``:
-    PlanSettings' dictionary; 900 s without a budget). ``variance``: the project's
-    variance per vertex, else predicted here. The tasks run one after the other in this
-    process (a worker process may not start a pool of its own). Returns the rows, the
-    summary by rule and the settings, as results.store_evaluation keeps them."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from hullplanner_app.core.planning.evaluation import EvaluationSettings, evaluate
-    from hullplanner_app.core.uncertainty.gpis import UncertaintyModel
-
-    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
-    plan = PlanSettings.from_dict(settings)
-    points = np.asarray(gp_cloud, np.float64)
+def compare_rules(mesh: TriangleMesh, points: np.ndarray, settings: EvaluationSettings,
+                  variance: np.ndarray | None = None, executor=None, out_dir=None,
+                  emit: Callable = no_emit) -> dict:
+    """The rule comparison ``hullplanner evaluate`` and the Planner panel run: the GP on
+    the measured ``points`` (their normals the nearest face's), ``variance`` per vertex
+    for the shortcut rules (predicted from the points when None), then
+    evaluation.evaluate. The prior GP's warning, if any, is emitted as ("warning",
+    sentence) before the comparison runs. Returns evaluate's dict with ``rows`` (every
+    run's rows, as results.store_evaluation keeps them)."""
+    points = np.asarray(points, np.float64)
     emit("progress", 0.0, "Finding the measured points' normals")
     normals = nearest_face_normals(mesh, points)
     if variance is None:
         emit("progress", 0.05, "Computing the variance")
-        variance = UncertaintyModel(mesh, points).predict().variance
+        prior = UncertaintyModel(mesh, points).predict()
+        variance = prior.variance
+        if prior.warning:
+            emit("warning", prior.warning)
+    emit("progress", 0.1, f"Comparing {len(settings.rules)} rules over {settings.max_mission_s:.0f} s of mission")
+    result = evaluate(mesh, gpis_variance, points, normals, variance, settings, executor=executor, out_dir=out_dir)
+    result["rows"] = [row for run in result["runs"] for row in run["rows"]]
+    return result
+
+
+def compare_job(vertices, faces, gp_cloud, variance, settings: dict, seeds: int = 1, checkpoints: int = 8,
+                emit: Callable = no_emit, cancel_event=None) -> dict:
+    """``compare_rules`` for the Planner panel's worker process: the published rules on
+    this mesh with the GP on the kept points (``gp_cloud``), each selecting up to the
+    plan's mission-time budget (``settings``: PlanSettings' dictionary; 900 s without a
+    budget). ``variance``: the project's variance per vertex, else predicted here. The
+    tasks run one after the other in this process (a worker process may not start a
+    pool of its own). Returns the rows, the summary by rule and the settings, as
+    results.store_evaluation keeps them."""
+    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces))
+    plan = PlanSettings.from_dict(settings)
     budget = plan.budget_s or 900.0
     evaluation = EvaluationSettings(rules=COMPARED_RULES, seeds=tuple(range(int(seeds))), max_mission_s=budget,
                                     checkpoints=int(checkpoints), alpha=plan.alpha, fit_alpha=plan.fit_alpha,
                                     variance_floor=plan.variance_floor, influence_radius_m=2.0)
-    emit("progress", 0.1, f"Comparing {len(COMPARED_RULES)} rules over {budget:.0f} s of mission")
     with ThreadPoolExecutor(max_workers=1) as executor:
-        result = evaluate(mesh, gpis_variance, points, normals, np.asarray(variance, np.float64), evaluation,
-                          executor=executor)
-    rows = [row for run in result["runs"] for row in run["rows"]]
-    return {"rows": rows, "rules": result["rules"],
+        result = compare_rules(mesh, gp_cloud, evaluation, None if variance is None else np.asarray(variance),
+                               executor=executor, emit=emit)
+    return {"rows": result["rows"], "rules": result["rules"],
             "settings": {"rules": list(COMPARED_RULES), "seeds": int(seeds), "budget_s": budget,
                          "alpha": result["alpha"], "checkpoints": int(checkpoints)}}
 
