@@ -46,7 +46,8 @@ class Default:
         return inspect.signature(obj).parameters[attr].default
 
     def __str__(self) -> str:
-        return f"{self.value():g}" if isinstance(self.value(), float) else str(self.value())
+        value = self.value()
+        return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
