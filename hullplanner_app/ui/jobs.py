@@ -62,6 +62,7 @@ class JobRunner(QtCore.QObject):
         self.state: TaskState | None = None
         self.thread: threading.Thread | None = None
         self.process = None  # multiprocessing.Process of a process job
+        self.launcher: threading.Thread | None = None  # the thread that starts it
         self.started_count = 0
         self.cancelled_count = 0
         self._queue = None
@@ -99,12 +100,17 @@ class JobRunner(QtCore.QObject):
             self.thread = None
             self.process = ctx.Process(target=run_in_process,
                                        args=(self._queue, self._cancel_event, func, args, kwargs), daemon=True)
-            self.process.start()
+            # start() writes the pickled arguments into a pipe the child reads only after its
+            # interpreter started and imported ``func``'s module: 0.3-2 s on the GUI thread
+            # before (bench_gui); a launcher thread waits instead
+            self.launcher = threading.Thread(target=self._launch, args=(self.process, self._queue),
+                                             name=f"hullplanner-{self.name}-launch", daemon=True)
+            self.launcher.start()
         else:
             mailbox: queue.Queue = queue.Queue()
             self._queue = mailbox
             state = self.state = TaskState(mailbox.put)
-            self.process = None
+            self.process = self.launcher = None
             self.thread = threading.Thread(target=lambda: mailbox.put(run_task(func, args, kwargs, state)),
                                            name=f"hullplanner-{self.name}", daemon=True)
             self.thread.start()
@@ -130,24 +136,37 @@ class JobRunner(QtCore.QObject):
         return not self.running
 
     # -- internals -----------------------------------------------------------------
+    @staticmethod
+    def _launch(process, mailbox) -> None:
+        """Start ``process`` (on the launcher thread); a start that fails is the job's error."""
+        try:
+            process.start()
+        except Exception as exc:  # e.g. an argument that does not pickle: a bug, said in one sentence
+            mailbox.put(("error", f"The worker process could not start: {exc.__class__.__name__}: {exc}"))
+
     def _stop(self) -> None:
         if self.state is not None:
             self.state.cancel()
         if self.process is not None:
             self._cancel_event.set()
-            if self.process.is_alive():
-                self.process.terminate()
-                self._dying.append((self.process, time.monotonic()))
+            self._dying.append((self.process, self.launcher, None))
+            self._reap()
         self._queue = None  # what the old job still sends is dropped with its queue
 
     def _reap(self) -> None:
+        """Terminate stopped processes once started, kill them 2 s later, join the dead."""
         still = []
-        for process, since in self._dying:
-            if process.is_alive():
-                if time.monotonic() - since > 2.0:
+        for process, launcher, since in self._dying:
+            if launcher is not None and launcher.is_alive():
+                still.append((process, launcher, since))  # still starting: terminated once it runs
+            elif process.is_alive():
+                if since is None:
+                    process.terminate()
+                    since = time.monotonic()
+                elif time.monotonic() - since > 2.0:
                     process.kill()
-                still.append((process, since))
-            else:
+                still.append((process, launcher, since))
+            elif process.exitcode is not None:
                 process.join(0)
         self._dying = still
 
@@ -190,7 +209,7 @@ class JobRunner(QtCore.QObject):
 
     def _alive(self) -> bool:
         if self.process is not None:
-            return self.process.is_alive()
+            return (self.launcher is not None and self.launcher.is_alive()) or self.process.is_alive()
         return self.thread is not None and self.thread.is_alive()
 
     def _end(self, how: str, payload=None) -> None:

@@ -89,6 +89,17 @@ class TriangleMesh:
         length = np.linalg.norm(n, axis=1, keepdims=True)
         return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
+    def vertex_normals(self) -> np.ndarray:
+        """Unit normals at the vertices: the area-weighted mean of the faces round each
+        (zero where no face is), as a renderer's smooth shading wants them."""
+        v = self.vertices[self.faces]
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])  # length is twice the area
+        index = self.faces.ravel()
+        total = np.stack([np.bincount(index, np.repeat(n[:, k], 3), minlength=len(self.vertices))
+                          for k in range(3)], axis=1)
+        length = np.linalg.norm(total, axis=1, keepdims=True)
+        return np.divide(total, length, out=np.zeros_like(total), where=length > 0)
+
     def face_areas(self) -> np.ndarray:
         v = self.vertices[self.faces]
         return 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)

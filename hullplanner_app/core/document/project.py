@@ -293,7 +293,10 @@ class Project:
         """Everything a save writes, taken now; with ``copy_arrays`` the arrays that
         edits change in place (the layers, the point positions) are copied, so the
         snapshot can be written on another thread while the operator keeps editing
-        (autosave). The project's path and unsaved mark are not touched."""
+        (autosave, Save). Everything else (the survey, the cloud's attributes, meshes,
+        the history's arrays, results) is only ever replaced whole, so it is shared, not
+        copied: the copy of a survey's sonar images held the GUI thread for 0.1-0.7 s
+        (benchmarks/bench_gui.py). The project's path and unsaved mark are not touched."""
         writer = _ArchiveWriter(copy_arrays)
         manifest = {
             "format": PROJECT_FORMAT,
@@ -304,7 +307,8 @@ class Project:
             "source": self.source,
             "components": [{"id": c.id, "name": c.name, "color": list(c.color)} for c in self.components],
             "cloud": None if self.cloud is None else _cloud_entry(writer, "cloud", self.cloud),
-            "layers": {k: writer.add(f"layers/{k}", v) for k, v in self.layers.items() if k != "points"},
+            "layers": {k: writer.add(f"layers/{k}", v, in_place=True) for k, v in self.layers.items()
+                       if k != "points"},
             "history": {
                 "position": self.history.position,
                 "edits": [{"kind": e.kind, "layer": e.layer, "label": e.label, "params": e.params,
@@ -401,9 +405,12 @@ class _ArchiveWriter:
         self.arrays: dict[str, np.ndarray] = {}
         self.copy_arrays = copy_arrays
 
-    def add(self, name: str, array: np.ndarray) -> str:
+    def add(self, name: str, array: np.ndarray, in_place: bool = False) -> str:
+        """Keep ``array`` for writing as ``name``; a copy (with ``copy_arrays``) when edits
+        change it ``in_place``."""
         entry = f"{name}.npy"
-        self.arrays[entry] = np.array(array, order="C") if self.copy_arrays else np.ascontiguousarray(array)
+        copy = self.copy_arrays and in_place
+        self.arrays[entry] = np.array(array, order="C") if copy else np.ascontiguousarray(array)
         return entry
 
     def write(self, handle, manifest_text: str) -> None:
@@ -483,7 +490,7 @@ def _holds_objects(npy: bytes) -> bool:
 
 
 def _cloud_entry(writer: _ArchiveWriter, prefix: str, cloud: PointCloud) -> dict:
-    return {"points": writer.add(f"{prefix}/points", cloud.points),
+    return {"points": writer.add(f"{prefix}/points", cloud.points, in_place=True),  # moved by position edits
             "attributes": {k: writer.add(f"{prefix}/attr_{k}", v) for k, v in cloud.attributes.items()},
             "truth_names": {str(k): v for k, v in cloud.truth_names.items()}}
 

@@ -45,6 +45,7 @@ class CleaningPanel(JobPanel):
         self.canvas = FigureCanvasQTAgg(self.figure)
         self.canvas.setMinimumHeight(110)
         self.axes = self.figure.add_subplot(111)
+        self._histogram_key = None  # what the histogram shows (_draw_histogram)
         g.addWidget(self.canvas)
         row = QtWidgets.QHBoxLayout()
         self.threshold = _spin(d.min_intensity, 0, 255, tip="Points with a weaker echo than this are removed")
@@ -182,11 +183,19 @@ class CleaningPanel(JobPanel):
         self._draw_histogram()
 
     def _draw_histogram(self, *_):
+        """The kept points' intensities with the threshold; drawn again only when either
+        changed (every edit refreshes the panel; a redraw is 30-50 ms of the GUI thread)."""
         cloud = self.project.cloud
-        self.axes.clear()
+        counts = edges = None
         if cloud is not None and "intensity" in cloud.attributes:
             counts, edges = cleaning.intensity_histogram(cloud.attributes["intensity"][self.project.layers["keep"]])
-            self.axes.bar(edges[:-1], counts, width=np.diff(edges), align="edge", color="#4a7ab0")
+        key = None if counts is None else (counts.tobytes(), edges.tobytes(), self.threshold.value())
+        if key == self._histogram_key and key is not None:
+            return
+        self._histogram_key = key
+        self.axes.clear()
+        if counts is not None:
+            self.axes.stairs(counts, edges, fill=True, color="#4a7ab0")  # one artist, not a bar per bin
             if np.any(counts > 0):  # a log axis needs something to show
                 self.axes.set_yscale("log")
             self.axes.axvline(self.threshold.value(), color="#d04020")

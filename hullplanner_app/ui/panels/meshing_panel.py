@@ -32,6 +32,7 @@ class MeshingPanel(JobPanel):
         self._default = defaults.default
         layout = QtWidgets.QVBoxLayout(self)
         self.table = QtWidgets.QTableWidget(0, 5)
+        self._rows_shown: list | None = None  # the (component, points) rows the table shows
         self.table.setHorizontalHeaderLabels(["Component", "Points", "Sub-sample %", "Depth", "Two-sided"])
         self.table.horizontalHeader().setStretchLastSection(True)
         self.table.verticalHeader().setVisible(False)
@@ -91,9 +92,12 @@ class MeshingPanel(JobPanel):
         layer, keep = self.project.layers.get("component"), self.project.layers.get("keep")
         if layer is None:
             return []
+        labels = layer[keep]
+        labels = labels[labels >= 0]
+        counts = np.bincount(labels) if len(labels) else np.zeros(0, np.int64)
         out = []
         for comp in self.project.components:
-            n = int(np.sum((layer == comp.id) & keep))
+            n = int(counts[comp.id]) if 0 <= comp.id < len(counts) else 0
             if n:
                 out.append((comp.name, n))
         return out
@@ -108,9 +112,17 @@ class MeshingPanel(JobPanel):
                                       duplicate_far_side=two)
 
     def refresh(self) -> None:
+        rows = self._component_counts()
+        if rows != self._rows_shown:  # the table is built again only when the components changed
+            self._fill_table(rows)
+        meta = results.meta(self.project, MESHING)
+        if not self.running:
+            self.report.setText(_report_html(meta.get("report")) if meta.get("report") else "")
+
+    def _fill_table(self, rows: list[tuple[str, int]]) -> None:
+        """One row per component with points: its count and its Poisson settings."""
         if self.table.rowCount():
             self._read_table()
-        rows = self._component_counts()
         self.table.setRowCount(len(rows))
         for r, (name, n) in enumerate(rows):
             s = self._per.get(name, self._default)
@@ -135,9 +147,7 @@ class MeshingPanel(JobPanel):
             self.table.setCellWidget(r, 3, depth)
             self.table.setCellWidget(r, 4, two)
         self.table.resizeColumnsToContents()
-        meta = results.meta(self.project, MESHING)
-        if not self.running:
-            self.report.setText(_report_html(meta.get("report")) if meta.get("report") else "")
+        self._rows_shown = rows
 
     def settings(self):
         from hullplanner_app.core.meshing.meshing import MeshSettings

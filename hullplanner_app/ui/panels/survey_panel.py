@@ -39,6 +39,8 @@ class SurveyPanel(QtWidgets.QWidget):
     def __init__(self, parent=None):
         super().__init__(parent)
         self.project: Project | None = None
+        self._figures_of: PointCloud | None = None  # the cloud _figures describe
+        self._figures: dict = {}
         form = QtWidgets.QFormLayout(self)
         self.labels: dict[str, QtWidgets.QLabel] = {}
         for key, text in (("source", "Source"), ("frames", "Frames"), ("duration", "Survey time"),
@@ -86,6 +88,18 @@ class SurveyPanel(QtWidgets.QWidget):
             self.truth_box.setChecked(False)
         self.update_figures()
 
+    def _cloud_figures(self, cloud: PointCloud) -> dict:
+        """The size and noise share of a cloud, computed once per cloud (its points never
+        change; every edit of the project shows the figures again)."""
+        if self._figures_of is not cloud:
+            lo, hi = cloud.bounds()
+            figures = {"bbox": " × ".join(f"{v:.1f}" for v in hi - lo) + " m"}
+            truth = cloud.attributes.get("truth")
+            if truth is not None:
+                figures["noise"] = f"{100 * np.mean(truth >= SPECKLE):.1f} % of points"
+            self._figures_of, self._figures = cloud, figures
+        return self._figures
+
     def update_figures(self) -> None:
         p = self.project
         values = dict.fromkeys(self.labels, "–")
@@ -100,11 +114,7 @@ class SurveyPanel(QtWidgets.QWidget):
                 kept = int(p.layers["keep"].sum())
                 values["points"] = f"{n:,}"
                 values["kept"] = f"{kept:,} ({100 * kept / max(n, 1):.1f} %)"
-                lo, hi = p.cloud.bounds()
-                values["bbox"] = " × ".join(f"{v:.1f}" for v in hi - lo) + " m"
-                truth = p.cloud.attributes.get("truth")
-                if truth is not None:
-                    values["noise"] = f"{100 * np.mean(truth >= SPECKLE):.1f} % of points"
+                values.update(self._cloud_figures(p.cloud))
             values["imported"] = _imported(p)
         for key, text in values.items():
             self.labels[key].setText(str(text))

@@ -217,26 +217,32 @@ class UncertaintyPanel(JobPanel):
             mesh = others[-1] if len(others) == 1 else None
         return mesh
 
-    def _inputs(self):
-        """The final mesh and the kept points, or an InputError saying what is missing."""
+    def _kept_count(self) -> int:
+        """How many kept points the GP would use; InputError saying what is missing (no
+        copy of the cloud: every edit of the project asks)."""
         mesh = self._mesh()
         if mesh is None:
             raise InputError("there is no final mesh yet; make one in the Meshing panel")
-        cloud = self.project.kept_cloud()
-        if cloud is None:
+        if self.project.cloud is None:
             from hullplanner_app.core.document.workflow import NO_SURVEY_SENTENCE
 
             raise InputError(NO_SURVEY_SENTENCE[:1].lower() + NO_SURVEY_SENTENCE[1:].rstrip("."))
-        if len(cloud) == 0:
+        kept = int(np.count_nonzero(self.project.layers["keep"]))
+        if kept == 0:
             raise InputError("there are no kept points to measure the mesh's support with")
-        return mesh, cloud
+        return kept
+
+    def _inputs(self):
+        """The final mesh and the kept points, or an InputError saying what is missing."""
+        self._kept_count()
+        return self._mesh(), self.project.kept_cloud()
 
     def refresh(self) -> None:
         """After a project change: show the stored result, or forget a stale one."""
         from hullplanner_app.core.uncertainty.gpis import load_result
 
         try:
-            mesh, cloud = self._inputs()
+            kept = self._kept_count()
         except InputError as exc:
             self._model, self._model_key = None, None
             if self.result is not None:
@@ -251,7 +257,8 @@ class UncertaintyPanel(JobPanel):
         self.compare_button.setEnabled(True)
         self.compute_button.setToolTip("Compute the variance on the final mesh from the kept points")
         self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
-        key = (id(mesh), len(mesh.vertices), id(self.project.cloud), int(self.project.layers["keep"].sum()))
+        mesh = self._mesh()
+        key = (id(mesh), len(mesh.vertices), id(self.project.cloud), kept)
         if key == self._model_key:
             return
         self._model, self._model_key = None, key
@@ -264,12 +271,12 @@ class UncertaintyPanel(JobPanel):
             self.result = stored[0]
             self.set_settings(stored[0].settings)
             text = self._figures_text(stored[0], "Stored result")
-            if stored[0].points and stored[0].points != len(cloud):
-                text += (f" It was computed from {stored[0].points:,} points and {len(cloud):,} are kept now: "
+            if stored[0].points and stored[0].points != kept:
+                text += (f" It was computed from {stored[0].points:,} points and {kept:,} are kept now: "
                          "press Compute to bring it up to date.")
             self.status.setText(text)
         else:
-            self.status.setText(f"Ready: {len(mesh.vertices):,} vertices, {len(cloud):,} kept points. "
+            self.status.setText(f"Ready: {len(mesh.vertices):,} vertices, {kept:,} kept points. "
                                 "Press Compute or move a slider.")
         self._draw()
 
@@ -357,7 +364,7 @@ class UncertaintyPanel(JobPanel):
     # -- view -----------------------------------------------------------------
     def _draw(self) -> None:
         """Colour the mesh by normalized variance (in place when the mesh is the same)."""
-        from hullplanner_app.ui.view.viewport import mesh_to_polydata
+        from hullplanner_app.ui.view.viewport import SMOOTH, mesh_to_polydata
 
         viewport = self.window.viewport
         show = self.result is not None and self.show_box.isChecked()
@@ -394,7 +401,7 @@ class UncertaintyPanel(JobPanel):
         # the colour bar is the panel's own (ColourBar): the view's single scalar bar
         # belongs to the cloud colouring, which removes it without a title
         viewport.actors[LAYER] = viewport.plotter.add_mesh(
-            self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True, reset_camera=False,
+            self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), reset_camera=False, **SMOOTH,
             name=LAYER, show_scalar_bar=False)
         viewport.plotter.render()
 
@@ -447,7 +454,7 @@ class CompareDialog(QtWidgets.QDialog):
         self.scale = scale
         from pyvistaqt import QtInteractor
 
-        from hullplanner_app.ui.view.viewport import mesh_to_polydata
+        from hullplanner_app.ui.view.viewport import SMOOTH, mesh_to_polydata
 
         self.setWindowTitle("Variance with and without augmented inputs")
         self.resize(1100, 560)
@@ -461,7 +468,7 @@ class CompareDialog(QtWidgets.QDialog):
             self.plotter.set_background("#1d2430", top="#3b4a5e")
             poly = mesh_to_polydata(mesh)
             poly.point_data[BAR_TITLE] = np.zeros(poly.n_points)
-            self.plotter.add_mesh(poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), smooth_shading=True,
+            self.plotter.add_mesh(poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), **SMOOTH,
                                   show_scalar_bar=side == 1,
                                   scalar_bar_args={"title": BAR_TITLE, "color": "white", "fmt": "%.1f"})
             self.plotter.add_text(title + " (computing…)", font_size=10, name="title")

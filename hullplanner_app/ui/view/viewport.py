@@ -5,39 +5,60 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 
 
-def mesh_to_polydata(mesh: TriangleMesh) -> pv.PolyData:
+# add_mesh's shading for a mesh_to_polydata mesh: smooth by the normals it carries
+SMOOTH = {"smooth_shading": False, "interpolation": "phong"}
+
+
+def mesh_to_polydata(mesh: TriangleMesh, normals: bool = True) -> pv.PolyData:
+    """The mesh as VTK data, with its vertex normals as the active normals: drawn with
+    ``SMOOTH`` it is smooth-shaded without pyvista's normals filter, which ran on the GUI
+    thread at every upload and again at every render after a recolour."""
     faces = np.hstack([np.full((len(mesh.faces), 1), 3, np.int64), mesh.faces]).ravel()
-    return pv.PolyData(mesh.vertices, faces)
+    poly = pv.PolyData(mesh.vertices, faces)
+    if normals and len(mesh.faces):
+        poly.point_data["Normals"] = mesh.vertex_normals()
+        poly.point_data.active_normals_name = "Normals"
+    return poly
+
+
+def _same(a, b) -> bool:
+    """Equal inputs of a layer: the same object, or arrays equal by value (a kept mask
+    edited in place is compared with the copy shown)."""
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape \
+            and a.dtype == b.dtype and np.array_equal(a, b)
+    return a == b
 
 
 class Interactor(QtInteractor):
-    """A QtInteractor whose ``render()`` is coalesced: every call in one turn of the event
-    loop (pyvista's add_mesh renders, each panel's draw renders, the window renders) makes
-    one render on the next turn. With software OpenGL a render of the scene takes 0.1-0.3 s;
-    one edit used to render it five to seven times. No auto_update timer either: pyvistaqt's
-    default re-renders the scene five times a second even when nothing changed, which kept
-    the GUI thread busy most of the time (benchmarks/bench_gui.py)."""
+    """A QtInteractor whose ``render()`` asks for one paint: every call in one turn of the
+    event loop (pyvista's add_mesh renders, each panel's draw renders, the window renders)
+    makes one frame, rendered by the widget's paintGL. pyvistaqt's own ``render()``
+    rendered the scene and then its paintGL rendered it again (two frames for one, each
+    0.05-0.3 s with software OpenGL). No auto_update timer either: pyvistaqt's default
+    re-renders the scene five times a second even when nothing changed, which kept the GUI
+    thread busy most of the time (benchmarks/bench_gui.py)."""
 
     def __init__(self, parent=None, **kwargs):
-        self._render_pending = False
         super().__init__(parent, auto_update=False, **kwargs)
 
     def render(self) -> None:
-        if getattr(self, "_closed", False):
+        if getattr(self, "_closed", False) or not hasattr(self, "renderers"):
             return None
-        if not getattr(self, "_render_pending", False):
-            self._render_pending = True
-            QtCore.QTimer.singleShot(0, self.render_now)
+        self.renderers.on_plotter_render()  # what BasePlotter.render does before its frame
+        self._rendered = True
+        self.update()  # Qt joins every update of this turn into one paintGL, which renders
         return None
 
     def render_now(self) -> None:
-        """Render at once (before a screenshot)."""
-        self._render_pending = False
+        """Render at once (before a screenshot or a read of the rendered scene)."""
         return QtInteractor.render(self)
 
 
@@ -58,6 +79,7 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.add_axes()
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
+        self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
         self.point_size = 2.0
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
@@ -78,13 +100,23 @@ class Viewport(QtWidgets.QWidget):
     def remove(self, name: str) -> None:
         actor = self.actors.pop(name, None)
         self._shown.pop(name, None)
+        if name == "cloud":
+            self._shown_cloud = None
         if actor is not None:
             self.plotter.remove_actor(actor, reset_camera=False, render=False)
 
     def show_cloud(self, cloud: PointCloud, mask: np.ndarray | None, scalars: np.ndarray, title: str,
                    cmap: str = "viridis", clim: tuple[float, float] | None = None, categories: bool = False) -> None:
-        """Draw the points (those in ``mask``) coloured by ``scalars`` with a colour bar."""
+        """Draw the points (those in ``mask``) coloured by ``scalars`` with a colour bar.
+        The same points and colours again are free: nothing is uploaded or rendered (a
+        panel's refresh after a mesh or a plan leaves the cloud as it was)."""
+        inputs = (cloud.points, None if mask is None else mask.copy(), scalars, title, cmap, clim,
+                  categories, self.point_size)
+        shown = self._shown_cloud
+        if shown is not None and "cloud" in self.actors and all(_same(a, b) for a, b in zip(inputs, shown)):
+            return
         self.remove("cloud")
+        self._shown_cloud = inputs
         self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
         points = cloud.points if mask is None else cloud.points[mask]
         values = scalars if mask is None else scalars[mask]
@@ -115,11 +147,10 @@ class Viewport(QtWidgets.QWidget):
         poly = mesh_to_polydata(mesh)
         if vertex_rgb is not None:
             poly["rgb"] = vertex_rgb
-            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, opacity=opacity, smooth_shading=True,
-                                          reset_camera=False, name=name)
+            actor = self.plotter.add_mesh(poly, scalars="rgb", rgb=True, opacity=opacity, reset_camera=False,
+                                          name=name, **SMOOTH)
         else:
-            actor = self.plotter.add_mesh(poly, color=color, opacity=opacity, smooth_shading=True,
-                                          reset_camera=False, name=name)
+            actor = self.plotter.add_mesh(poly, color=color, opacity=opacity, reset_camera=False, name=name, **SMOOTH)
         self.actors[name] = actor
         self._shown[name] = key
         self.plotter.render()
