@@ -159,6 +159,12 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
                                                "How often HullPlanner autosaves and how many versions it keeps")
         view = self.menuBar().addMenu("&View")
         view.addAction(self.reset_view_action)
+        self.all_points_action = self._action(
+            "Draw &Every Point", self.draw_every_point, "Ctrl+Shift+A",
+            f"Draw every kept point. Off, a software-rendered view (no GPU) draws an even "
+            f"{Viewport.SOFTWARE_POINT_BUDGET:,} of them, so the window stays responsive")
+        self.all_points_action.setCheckable(True)
+        view.addAction(self.all_points_action)
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
         self.lasso_action = self._action("&Lasso", self.toggle_lasso, "L",
@@ -629,14 +635,25 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
     def reset_view(self) -> None:
         self.refresh_view(reset_camera=True)
 
+    def draw_every_point(self, on: bool | None = None) -> None:
+        """Every kept point drawn (on), or the view's point budget (off; a software renderer)."""
+        on = self.all_points_action.isChecked() if on is None else on
+        self.all_points_action.setChecked(on)
+        viewport = self.viewport
+        viewport.point_budget_default = False
+        viewport.point_budget = None if on or not viewport.software else viewport.SOFTWARE_POINT_BUDGET
+        self.refresh_view()
+
     def _update_status(self) -> None:
         cloud = self.project.cloud
         if cloud is None:
             meshes = len(self.project.meshes)
             self.points_label.setText(f"{meshes} mesh{'es' if meshes != 1 else ''}" if meshes else "No survey loaded")
         else:
-            kept = int(self.project.layers["keep"].sum())
-            self.points_label.setText(f"{len(cloud):,} points, {kept:,} kept")
+            kept = int(np.count_nonzero(self.project.layers["keep"]))
+            drawn = self.viewport.drawn_points
+            thinned = f", {drawn:,} drawn (View > Draw Every Point)" if 0 < drawn < kept else ""
+            self.points_label.setText(f"{len(cloud):,} points, {kept:,} kept{thinned}")
         self.undo_action.setEnabled(self.project.history.can_undo)
         self.redo_action.setEnabled(self.project.history.can_redo)
 

@@ -34,6 +34,26 @@ def test_window_opens_on_the_sample_survey(qtbot, window, tmp_path):
     assert not window.viewport.plotter.renderer.GetUseFXAA()
 
 
+def test_a_software_view_draws_an_even_share_of_a_large_cloud_until_asked_for_all(qtbot, window):
+    # under Xvfb the view is software-rendered: past its point budget it draws a fixed
+    # share of the kept points (a small budget here, so the sample exceeds it)
+    assert window.viewport.software and window.viewport.point_budget == window.viewport.SOFTWARE_POINT_BUDGET
+    window.viewport.point_budget = 5000
+    open_and_wait(qtbot, window, SAMPLE)
+    kept = int(window.project.layers["keep"].sum())
+    drawn = window.viewport.actors["cloud"].GetMapper().GetInput().GetNumberOfPoints()
+    assert kept > 10000 and abs(drawn - 5000) < 500 and drawn == window.viewport.drawn_points
+    assert f"{drawn:,} drawn" in window.points_label.text()
+    # the drawn points are kept ones, the same ones after an edit that keeps them all
+    first = window.viewport.drawn_mask(window.project.cloud, window.project.layers["keep"])
+    assert not np.any(first & ~window.project.layers["keep"])
+    window.all_points_action.trigger()  # View > Draw Every Point
+    qtbot.waitUntil(lambda: window.viewport.actors["cloud"].GetMapper().GetInput().GetNumberOfPoints() == kept)
+    assert "drawn" not in window.points_label.text()
+    window.all_points_action.trigger()  # off again: the software budget
+    assert window.viewport.point_budget == window.viewport.SOFTWARE_POINT_BUDGET
+
+
 def test_open_through_the_file_menu_shows_the_file(qtbot, window, monkeypatch, small_survey_folder):
     target = small_survey_folder / "ground_truth.ply"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(target), ""))

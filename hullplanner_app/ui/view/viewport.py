@@ -71,7 +71,7 @@ class Viewport(QtWidgets.QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         # no multisampling: with a software OpenGL (Mesa's llvmpipe: Xvfb, remote desktops, VMs)
         # 4x MSAA made every frame 3-4x slower (a 43k-triangle recolour 0.37 s against 0.10 s);
-        # a GPU gets FXAA instead once the window shows which renderer it has (_choose_smoothing)
+        # a GPU gets FXAA instead once the window shows which renderer it has (_choose_for_renderer)
         self.plotter = Interactor(self, multi_samples=0)
         self.renderer_name = ""
         layout.addWidget(self.plotter)
@@ -80,28 +80,63 @@ class Viewport(QtWidgets.QWidget):
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
+        self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
+        self.point_budget_default = True  # False once the operator chose (View > Draw Every Point)
+        self.drawn_points = 0  # points the cloud layer draws now
+        self._rank: np.ndarray | None = None
+        self._rank_of: np.ndarray | None = None
         self.point_size = 2.0
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
+    # Points drawn at most with a software renderer: a frame of 278k points took 0.14 s and
+    # of 1.3 M points 0.69 s with llvmpipe on 2 busy cores, 40k points 0.05 s; every
+    # frame holds the GUI thread. Past the budget an even, fixed share of the shown points
+    # is drawn (the same points after every edit); a GPU draws them all.
+    SOFTWARE_POINT_BUDGET = 100_000
 
     def showEvent(self, event) -> None:  # noqa: N802 (Qt's name)
         super().showEvent(event)
         if not self.renderer_name:
-            self._choose_smoothing()
+            self._choose_for_renderer()
 
-    def _choose_smoothing(self) -> None:
-        """FXAA on a GPU; nothing on a software renderer, where every frame's cost is the CPU's."""
+    @property
+    def software(self) -> bool:
+        return any(word in self.renderer_name.lower() for word in self.SOFTWARE_RENDERERS)
+
+    def _choose_for_renderer(self) -> None:
+        """FXAA and every point on a GPU; on a software renderer, where every frame's cost is
+        the CPU's, no smoothing and at most SOFTWARE_POINT_BUDGET points."""
         lines = self.plotter.ren_win.ReportCapabilities().splitlines()
         name = next((line.split(":", 1)[1].strip() for line in lines if "renderer string" in line), "unknown")
         self.renderer_name = name
-        if not any(word in name.lower() for word in self.SOFTWARE_RENDERERS):
+        if self.software:
+            if self.point_budget_default:
+                self.point_budget = self.SOFTWARE_POINT_BUDGET
+        else:
             self.plotter.enable_anti_aliasing("fxaa")
+
+    def drawn_mask(self, cloud: PointCloud, mask: np.ndarray | None) -> np.ndarray | None:
+        """The points to draw of those in ``mask``: all of them within the point budget,
+        else an even share of them by a fixed random rank per point (so an edit shows
+        the same points again, less the removed ones)."""
+        if self.point_budget is None:
+            return mask
+        n = len(cloud.points)
+        shown = n if mask is None else int(np.count_nonzero(mask))
+        if shown <= self.point_budget:
+            return mask
+        if self._rank_of is not cloud.points:
+            self._rank = np.random.default_rng(0).permutation(n).astype(np.uint32)
+            self._rank_of = cloud.points
+        below = self._rank < self.point_budget * n / shown
+        return below if mask is None else below & mask
 
     def remove(self, name: str) -> None:
         actor = self.actors.pop(name, None)
         self._shown.pop(name, None)
         if name == "cloud":
             self._shown_cloud = None
+            self.drawn_points = 0
         if actor is not None:
             self.plotter.remove_actor(actor, reset_camera=False, render=False)
 
@@ -111,15 +146,17 @@ class Viewport(QtWidgets.QWidget):
         The same points and colours again are free: nothing is uploaded or rendered (a
         panel's refresh after a mesh or a plan leaves the cloud as it was)."""
         inputs = (cloud.points, None if mask is None else mask.copy(), scalars, title, cmap, clim,
-                  categories, self.point_size)
+                  categories, self.point_size, self.point_budget)
         shown = self._shown_cloud
         if shown is not None and "cloud" in self.actors and all(_same(a, b) for a, b in zip(inputs, shown)):
             return
         self.remove("cloud")
         self._shown_cloud = inputs
         self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
+        mask = self.drawn_mask(cloud, mask)
         points = cloud.points if mask is None else cloud.points[mask]
         values = scalars if mask is None else scalars[mask]
+        self.drawn_points = len(points)
         if len(points) == 0:
             self.plotter.render()
             return
