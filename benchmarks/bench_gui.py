@@ -6,8 +6,10 @@ Mesh, Compute (the GP), Plan, Save, File > Export > Kept Cloud and the Planner's
 report, on the sample survey (--quick) or on the simulated preset surveys. While each
 job runs, ui/watchdog.StallWatch ticks a 10 ms timer on the GUI thread and records the
 gaps between ticks: a gap beyond 10 ms is a stall (no repaint, no click taken). Per job
-the table gives the job's wall time, the longest stall, the stalls over 100 ms and the
-ticks seen.
+the table gives the job's wall time, the longest stall, the stalls over 100 ms, the
+ticks seen, and what one frame of the scene costs once the job is done (the quicker of
+two renders): with a software renderer (Xvfb: Mesa's llvmpipe) every frame holds the
+GUI thread, so a stall of about one frame is the drawing of the result, not the job.
 
 Baseline in the same run: each thread job's work function called on the GUI thread
 (what the code did before the job runner: the stall is the whole job), on the same
@@ -102,7 +104,17 @@ class Driver:
         if self.window.last_error:
             raise SystemExit(f"bench_gui.py: {job}: {self.window.last_error}")
         return {"job": job, "mode": mode, "wall_s": round(wall, 2), "longest_stall_ms": round(self.watch.longest_ms, 1),
-                "stalls_over_100ms": self.watch.stalls_over(LIMIT_MS), "ticks": self.watch.ticks}
+                "stalls_over_100ms": self.watch.stalls_over(LIMIT_MS), "ticks": self.watch.ticks,
+                "frame_ms": round(self.frame_ms(), 1)}
+
+    def frame_ms(self) -> float:
+        """One frame of the scene as it stands: the quicker of two renders."""
+        times = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            self.window.viewport.plotter.render_now()
+            times.append(1000.0 * (time.perf_counter() - t0))
+        return min(times)
 
     def blocking(self, func) -> float:
         """The stall when ``func`` runs on the GUI thread, as it did before (the baseline)."""
@@ -114,6 +126,9 @@ class Driver:
         self.wait_until(lambda: time.monotonic() > end, 3600)
         self.watch.stop()
         return round(self.watch.longest_ms, 1)
+
+
+renderer, budget = ["unknown"], ["every"]  # what the runs drew with (for the summary)
 
 
 def _click(panel, text: str):
@@ -134,6 +149,8 @@ def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
     d = Driver(folder)
     w = d.window
     rows = []
+    renderer[0] = w.viewport.renderer_name
+    budget[0] = "every" if w.viewport.point_budget is None else f"{w.viewport.point_budget:,}"
 
     def row(job, mode, start, done, baseline=None):
         r = d.measure(job, mode, start, done)
@@ -216,15 +233,18 @@ def main(argv=None) -> int:
             folder.mkdir(parents=True)
             rows += run_preset(name, survey, folder)
     print(f"{'survey':<10} {'points':>10}  {'job':<22} {'mode':<8} {'wall s':>8} {'longest stall ms':>17} "
-          f"{'stalls >100 ms':>15} {'ticks':>7} {'on the GUI thread ms':>21}")
+          f"{'stalls >100 ms':>15} {'ticks':>7} {'one frame ms':>13} {'on the GUI thread ms':>21}")
     for r in rows:
         base = "—" if r["baseline_stall_ms"] is None else f"{r['baseline_stall_ms']:.0f}"
         print(f"{r['survey']:<10} {r['points']:>10,}  {r['job']:<22} {r['mode']:<8} {r['wall_s']:>8.2f} "
-              f"{r['longest_stall_ms']:>17.1f} {r['stalls_over_100ms']:>15} {r['ticks']:>7} {base:>21}")
+              f"{r['longest_stall_ms']:>17.1f} {r['stalls_over_100ms']:>15} {r['ticks']:>7} {r['frame_ms']:>13.0f} "
+              f"{base:>21}")
     worst = max(rows, key=lambda r: r["longest_stall_ms"])
+    within = sum(LIMIT_MS < r["longest_stall_ms"] <= 1.5 * r["frame_ms"] for r in rows)
     print(f"Longest stall: {worst['longest_stall_ms']:.0f} ms ({worst['job']}, {worst['survey']}); "
           f"{sum(r['longest_stall_ms'] > LIMIT_MS for r in rows)} of {len(rows)} jobs stalled the GUI over "
-          f"{LIMIT_MS:.0f} ms at least once.")
+          f"{LIMIT_MS:.0f} ms at least once, {within} of them by no more than one and a half frames of the scene. "
+          f"Renderer: {renderer[0]}; the view draws {budget[0]} points at most.")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"rows": rows, "limit_ms": LIMIT_MS}, indent=1), encoding="utf-8")
     return 0

@@ -61,7 +61,8 @@ def run_gui(argv: list[str]) -> int:
                 QtCore.QTimer.singleShot(100, shoot)
                 return
             app.processEvents()
-            window.viewport.plotter.render()
+            window.flush_view()
+            window.viewport.plotter.render_now()
             if window.last_error or not window.grab().save(args.screenshot):
                 result["code"] = 2
                 if not window.last_error:

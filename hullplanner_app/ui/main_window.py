@@ -65,6 +65,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.last_error: str | None = None
 
         self.viewport = Viewport(self)
+        self._view_pending = self._view_reset_camera = False  # a view refresh asked for this turn (refresh_view)
         self.setCentralWidget(self.viewport)
         self.lasso = LassoTool(self.viewport)
         self.box = BoxTool(self.viewport)
@@ -246,6 +247,11 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
     @property
     def busy(self) -> bool:
         return self.open_jobs.running
+
+    @property
+    def settled(self) -> bool:
+        """Nothing is being opened and the view shows the project (no refresh pending)."""
+        return not self.open_jobs.running and not self._view_pending
 
     def open_path(self, path: str | os.PathLike) -> None:
         """Read ``path`` on a worker thread; the current project stays until it succeeds.
@@ -478,6 +484,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             if not path.lower().endswith(".png"):
                 path += ".png"
             try:
+                self.flush_view()
                 self.viewport.screenshot(path)
             except (OSError, RuntimeError, ValueError) as exc:
                 self.show_error(f"{path}: cannot be written ({exc}).")
@@ -596,6 +603,22 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
     # -- view ---------------------------------------------------------------
     def refresh_view(self, reset_camera: bool = False) -> None:
+        """Bring the 3-D view up to the project on the next turn of the event loop: every
+        call in one turn (an edit, the panel that made it, a job's result) makes one
+        refresh, and the panels' own refreshes of this turn and the view's upload do not
+        add up to one long stall of the GUI thread."""
+        self._view_reset_camera = self._view_reset_camera or reset_camera
+        if not self._view_pending:
+            self._view_pending = True
+            QtCore.QTimer.singleShot(0, self.flush_view)
+
+    def flush_view(self) -> None:
+        """Refresh the view now if a refresh is pending (before a screenshot or a check)."""
+        if self._view_pending:
+            reset, self._view_pending, self._view_reset_camera = self._view_reset_camera, False, False
+            self._refresh_view_now(reset)
+
+    def _refresh_view_now(self, reset_camera: bool) -> None:
         project, panel = self.project, self.survey_panel
         cloud = project.cloud
         if cloud is None:

@@ -43,7 +43,7 @@ def window(qtbot):
 
 def open_and_wait(qtbot, window, path):
     window.open_path(path)
-    qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+    qtbot.waitUntil(lambda: window.settled, timeout=60000)
 
 
 @pytest.fixture(autouse=True)

@@ -40,7 +40,7 @@ def test_bad_files_opened_or_dropped_keep_the_project(qtbot, window, tmp_path, s
         path = scratch.path(case.argv(scratch)[1])
         if k % 2:
             _drop(window, path)
-            qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+            qtbot.waitUntil(lambda: window.settled, timeout=60000)
         else:
             open_and_wait(qtbot, window, path)
         assert len(shown) == k + 1, case.id

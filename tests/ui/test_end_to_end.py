@@ -132,7 +132,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     window.show_step("mesh")
     meshing = window.meshing_panel
     qtbot.mouseClick(meshing.run_button, QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: not meshing.running, timeout=900000)
+    qtbot.waitUntil(lambda: not meshing.running and window.settled, timeout=900000)
     assert window.last_error is None, window.last_error
     final = project.meshes["final mesh"]
     assert project.results["meshing"]["meta"]["report"]["final"]["pieces"] == 1
@@ -189,9 +189,9 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     assert project.results["plan"]["meta"]["unchecked_legs"] == []
     hauv = tmp_path / "mission.json"
     assert planner.export_to(hauv, "hauv", wait=True) is not None
-    planner.origin_lat.setText("42.3601")
-    planner.origin_lon.setText("-71.05")
-    planner.ship_heading.setText("90")
+    planner.site.origin_lat.setText("42.3601")
+    planner.site.origin_lon.setText("-71.05")
+    planner.site.ship_heading.setText("90")
     assert planner.export_to(tmp_path / "mission.plan", "qgc-plan", wait=True) is not None
     geo = tmp_path / "mission-geo.json"  # the origin typed for the .plan is the project's from now on
     assert planner.export_to(geo, "hauv", wait=True) is not None and Mission.read(geo).origin.lat_deg == 42.3601
@@ -221,7 +221,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
         assert np.array_equal(p.results["uncertainty"]["arrays"]["variance"], variance)
         assert {k: v.status for k, v in again.step_states.items()} == before["states"]
         assert again.planner_panel.table.rowCount() == 9
-        assert again.planner_panel.origin_lat.text() == "42.3601"  # the georeference came back with the job
+        assert again.planner_panel.site.origin_lat.text() == "42.3601"  # the georeference came back with the job
         assert again.planner_panel.export_to(tmp_path / "again.json", "hauv", wait=True) is not None
         assert _mission_doc(tmp_path / "again.json") == _mission_doc(geo)
         _shot(qtbot, again, artefacts, "08-reopened")

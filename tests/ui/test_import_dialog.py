@@ -34,7 +34,7 @@ def test_import_a_bag_through_the_dialog(qtbot, window, small_survey, tmp_path):
     if os.environ.get("HULLPLANNER_SHOTS"):
         dialog.grab().save(os.path.join(os.environ["HULLPLANNER_SHOTS"], "import-dialog.png"))
     qtbot.mouseClick(dialog.import_button, QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: window.project.survey is not None and not window.busy, timeout=120000)
+    qtbot.waitUntil(lambda: window.project.survey is not None and window.settled, timeout=120000)
     survey = window.project.survey
     assert survey.full_form and survey.n_frames == 40
     expected = small_survey.cloud.attributes["frame"] < 40

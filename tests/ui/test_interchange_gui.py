@@ -55,7 +55,7 @@ def test_open_a_millimetre_x_forward_las_through_the_import_dialog(qtbot, window
     monkeypatch.setattr(ImportDialog, "exec", answer)
     monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(tmp_path / "scan.las"), ""))
     window.open_action.trigger()
-    qtbot.waitUntil(lambda: not window.busy and window.project.cloud is not None, timeout=60000)
+    qtbot.waitUntil(lambda: window.settled and window.project.cloud is not None, timeout=60000)
 
     assert seen["suggested"] == "mm"
     assert "30 m long (y, forward)" in seen["preview"]

@@ -58,7 +58,7 @@ def test_open_through_the_file_menu_shows_the_file(qtbot, window, monkeypatch, s
     target = small_survey_folder / "ground_truth.ply"
     monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", lambda *a, **k: (str(target), ""))
     window.open_action.trigger()
-    qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+    qtbot.waitUntil(lambda: window.settled, timeout=60000)
     name = "final mesh"  # an opened mesh is the model the Uncertainty and Planner steps use
     assert name in window.project.meshes
     assert window.viewport.has_layer(name)

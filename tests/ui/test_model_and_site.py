@@ -83,14 +83,14 @@ def test_plan_on_an_open_stern_with_levels_and_georeference_then_export_from_the
     panel = window.planner_panel
     # before any georeference the heading column is from the bow
     assert panel.table.horizontalHeaderItem(4).text() == "Heading (° from bow, clockwise)"
-    _spin(qtbot, panel.surface_z, "0.3")  # a surface above the deck's cut: no station in the top 0.8 m
-    _spin(qtbot, panel.seafloor_z, "-6")
-    _type(qtbot, panel.origin_lat, "42.3601")
-    _type(qtbot, panel.origin_lon, "-71.05")
-    _type(qtbot, panel.ship_heading, "30")
+    _spin(qtbot, panel.site.surface_z, "0.3")  # a surface above the deck's cut: no station in the top 0.8 m
+    _spin(qtbot, panel.site.seafloor_z, "-6")
+    _type(qtbot, panel.site.origin_lat, "42.3601")
+    _type(qtbot, panel.site.origin_lon, "-71.05")
+    _type(qtbot, panel.site.ship_heading, "30")
     site = site_of(window.project)
     assert (site.surface_z_m, site.seafloor_z_m, site.lat_deg, site.ship_heading_deg) == (0.3, -6.0, 42.3601, 30.0)
-    assert panel.origin_depth.text().startswith("0.3 m") and "42.36" in panel.site_label.text()
+    assert panel.site.origin_depth.text().startswith("0.3 m") and "42.36" in panel.site.label.text()
     panel.set_rule("coverage")
     panel.set_stop("views", 5)
     panel.redundancy.setValue(1)
@@ -119,10 +119,10 @@ def test_plan_on_an_open_stern_with_levels_and_georeference_then_export_from_the
     # saved, reopened: the fields fill from the project; the CLI exports it without --origin
     saved = window.project.save(tmp_path / "job.hullproj")
     window.new_project()
-    assert panel.origin_lat.text() == "" and panel.surface_z.value() == 0.0
+    assert panel.site.origin_lat.text() == "" and panel.site.surface_z.value() == 0.0
     open_and_wait(qtbot, window, saved)
-    assert panel.origin_lat.text() == "42.3601" and panel.ship_heading.text() == "30"
-    assert panel.surface_z.value() == pytest.approx(0.3) and panel.seafloor_z.value() == pytest.approx(-6.0)
+    assert panel.site.origin_lat.text() == "42.3601" and panel.site.ship_heading.text() == "30"
+    assert panel.site.surface_z.value() == pytest.approx(0.3) and panel.site.seafloor_z.value() == pytest.approx(-6.0)
     assert window.step_states["plan"].status == "done"
     assert main(["export", str(saved), "--format", "qgc-wpl", "-o", str(tmp_path / "m.waypoints")]) == 0
     home, items = read_qgc_wpl(tmp_path / "m.waypoints")

@@ -95,7 +95,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     qtbot.keyClick(window, QtCore.Qt.Key_P, QtCore.Qt.ControlModifier)  # works from any panel
     assert panel.running and not panel.plan_button.isEnabled()
     assert not window.docks["planner"].visibleRegion().isEmpty()
-    qtbot.waitUntil(lambda: not panel.running, timeout=180000)
+    qtbot.waitUntil(lambda: not panel.running and window.settled, timeout=180000)  # the view follows next turn
     assert window.last_error is None, window.last_error
     result = project.results["plan"]
     assert result["arrays"]["candidate_views"].shape[1] == 4 and len(result["arrays"]["candidate_views"]) > 8
@@ -157,25 +157,25 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
         assert _distance(small_stern, (a + t * (b - a)).reshape(-1, 3)).min() > 1.0 - 0.125 - 1e-3
 
     # export for QGroundControl (placed on the Earth) and the HAUV mission file, and read them back
-    panel.origin_lat.setText("42.36")
-    panel.origin_lon.setText("-71.05")
-    panel.ship_heading.setText("90")
+    panel.site.origin_lat.setText("42.36")
+    panel.site.origin_lon.setText("-71.05")
+    panel.site.ship_heading.setText("90")
     figures = panel.export_to(tmp_path / "mission.plan", "qgc-plan", wait=True)
     assert figures is not None and figures["stations"] == 8
     _, items = read_qgc_plan(tmp_path / "mission.plan")
     assert len(items) == figures["waypoints"] and all(abs(i.params[4] - 42.36) < 0.01 for i in items)
     doc = json.loads((tmp_path / "mission.plan").read_text())
     assert doc["fileType"] == "Plan"
-    panel.origin_lat.setText("")
-    panel.origin_lon.setText("")
+    panel.site.origin_lat.setText("")
+    panel.site.origin_lon.setText("")
     assert panel.export_to(tmp_path / "mission.json", "hauv", wait=True) is not None
     back = Mission.read(tmp_path / "mission.json")
     assert len(back.stations) == 8 and back.path_length_m == pytest.approx(resolved.path_length_m, abs=0.01)
     figures = panel.export_to(tmp_path / "report.html", "html", wait=True)
     html = (tmp_path / "report.html").read_text()
     assert figures["format"] == "html" and "<table" in html and "data:image/png;base64" in html
-    panel.origin_lat.setText("not a number")
-    panel.origin_lon.setText("1")
+    panel.site.origin_lat.setText("not a number")
+    panel.site.origin_lon.setText("1")
     assert panel.export_to(tmp_path / "bad.plan", "qgc-plan", wait=True) is None
     assert "must be a number" in window.last_error
 

@@ -57,7 +57,8 @@ def test_new_project_asks_about_unsaved_work_then_starts_empty(qtbot, window, mo
     assert len(asked) == 1 and window.project.cloud is not None  # Cancel keeps the work
     monkeypatch.setattr(QtWidgets.QMessageBox, "question", lambda *a, **k: QtWidgets.QMessageBox.Discard)
     window.new_action.trigger()
-    assert window.project.cloud is None and not window.viewport.has_layer("cloud")
+    assert window.project.cloud is None
+    qtbot.waitUntil(lambda: not window.viewport.has_layer("cloud"))  # the view follows on the next turn
     assert window.windowTitle().startswith("Untitled")
 
 
@@ -102,7 +103,7 @@ def test_a_killed_hullplanner_offers_its_autosave_and_the_work_comes_back(qtbot,
     project = window.project
     assert int((~project.layers["keep"]).sum()) == 25 and project.history.edits[-1].label == "Crop 25 points"
     assert project.dirty and window.isWindowModified()
-    assert window.viewport.has_layer("cloud")
+    qtbot.waitUntil(lambda: window.viewport.has_layer("cloud"))  # the view follows on the next turn
     assert window.offer_recovery() is False  # offered once: the versions are gone once recovered
 
 
@@ -130,7 +131,7 @@ def test_a_dropped_survey_opens_and_about_names_the_library_versions(qtbot, wind
     event = QtGui.QDropEvent(QtCore.QPointF(200, 200), QtCore.Qt.CopyAction, mime, QtCore.Qt.LeftButton,
                              QtCore.Qt.NoModifier)
     window.dropEvent(event)
-    qtbot.waitUntil(lambda: not window.busy, timeout=60000)
+    qtbot.waitUntil(lambda: window.settled, timeout=60000)
     assert window.project.cloud is not None and window.step_states["survey"].status == "done"
     shown = []
     monkeypatch.setattr(QtWidgets.QMessageBox, "about", lambda parent, title, text: shown.append(text))

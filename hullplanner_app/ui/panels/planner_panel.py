@@ -28,11 +28,16 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document import results
 from hullplanner_app.core.document.results import FINAL_MESH as FINAL
-from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, store_plan
+from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, site_of, store_plan
 from hullplanner_app.core.planning.plan_edit import coverage_pct
+from hullplanner_app.core.survey.site import Site
 from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
 from hullplanner_app.ui.view.plan_layers import draw_plan
+from hullplanner_app.ui.view.surface_pick import SurfacePicker
 from hullplanner_app.ui.widgets.evaluation_plot import plot_evaluation
+from hullplanner_app.ui.widgets.site_fields import SiteFields
+from hullplanner_app.ui.widgets.spin import dspin, ispin
+from hullplanner_app.ui.widgets.waypoint_table import WaypointTable
 
 # what the rules need and what a planner calls them
 RULE_LABELS = {
@@ -46,31 +51,6 @@ STOPS = (("views", "Number of views"), ("budget", "Mission time budget"), ("gain
 EXPORT_FORMATS = (("hauv", "HAUV mission (.json)", ".json"), ("qgc-plan", "QGroundControl plan (.plan)", ".plan"),
                   ("qgc-wpl", "QGC WPL 110 waypoints (.waypoints)", ".waypoints"), ("csv", "CSV table (.csv)", ".csv"),
                   ("html", "Mission report (.html)", ".html"))
-TABLE_COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Leg (m)", "Arrival (s)")
-HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
-NO_SEAFLOOR = -10000.0  # the seafloor box's "none"
-
-
-def _dspin(value, lo, hi, step, decimals, suffix, tip, special=None) -> QtWidgets.QDoubleSpinBox:
-    box = QtWidgets.QDoubleSpinBox()
-    box.setRange(lo, hi)
-    box.setDecimals(decimals)
-    box.setSingleStep(step)
-    box.setValue(value)
-    box.setSuffix(suffix)
-    box.setToolTip(tip)
-    if special:
-        box.setSpecialValueText(special)
-    return box
-
-
-def _ispin(value, lo, hi, tip, suffix="") -> QtWidgets.QSpinBox:
-    box = QtWidgets.QSpinBox()
-    box.setRange(lo, hi)
-    box.setValue(value)
-    box.setSuffix(suffix)
-    box.setToolTip(tip)
-    return box
 
 
 class PlannerPanel(JobPanel):
@@ -80,8 +60,9 @@ class PlannerPanel(JobPanel):
         super().__init__(window, "planning")
         from hullplanner_app.core.planning.planner import PlanSettings
 
-        self._picking = False
-        self._press_xy = None
+        self.picker = SurfacePicker(window.viewport, FINAL, self._mesh, self.add_station_at,
+                                    lambda sentence: window.statusBar().showMessage(sentence, 4000), self)
+        self.picker.active_changed.connect(lambda on: None if on else self.set_picking(False))
         d = PlanSettings(n_views=20)  # the published defaults (a stop must be given)
         layout = QtWidgets.QVBoxLayout(self)
 
@@ -97,7 +78,7 @@ class PlannerPanel(JobPanel):
                              "least certain (they need the Uncertainty step); coverage goes where nothing has been "
                              "seen yet; random is the baseline to compare against")
         form.addRow("Rule", self.rule)
-        self.alpha = _dspin(d.alpha, 0.01, 10.0, 0.05, 2, "", "Uncertainty rule: a face seen v times keeps "
+        self.alpha = dspin(d.alpha, 0.01, 10.0, 0.05, 2, "", "Uncertainty rule: a face seen v times keeps "
                             "exp(-v/alpha) of its value; small alpha: one look is enough, large: look again")
         self.fit_alpha = QtWidgets.QCheckBox("Fit to the GP")
         self.fit_alpha.setToolTip("Fit alpha against the GP's exact reductions on this mesh, as published "
@@ -118,10 +99,10 @@ class PlannerPanel(JobPanel):
         self.stop.setToolTip("When to stop adding views: after a number of them, before the mission would take "
                              "longer than a budget, or when the next view would add less than a fraction of the "
                              "first view's gain")
-        self.n_views = _ispin(20, 1, 5000, "Stations to visit")
-        self.budget = _dspin(600.0, 10.0, 100000.0, 30.0, 0, " s",
+        self.n_views = ispin(20, 1, 5000, "Stations to visit")
+        self.budget = dspin(600.0, 10.0, 100000.0, 30.0, 0, " s",
                              "Longest mission: scan time at every station plus the transit at the set speed")
-        self.min_gain = _dspin(0.01, 0.0001, 1.0, 0.005, 4, "",
+        self.min_gain = dspin(0.01, 0.0001, 1.0, 0.005, 4, "",
                                "Stop when a view would add less than this fraction of what the first view added")
         self.stop_value = QtWidgets.QStackedWidget()
         for box in (self.n_views, self.budget, self.min_gain):
@@ -131,41 +112,32 @@ class PlannerPanel(JobPanel):
         row.addWidget(self.stop)
         row.addWidget(self.stop_value)
         form.addRow("Stop", row)
-        self.redundancy = _ispin(d.redundancy, 1, 20, "Candidate views are sampled until every part of the hull is "
+        self.redundancy = ispin(d.redundancy, 1, 20, "Candidate views are sampled until every part of the hull is "
                                  "seen by this many of them, so the rule has alternatives to choose from",
                                  " views/face")
         form.addRow("Redundancy", self.redundancy)
-        self.clearance = _dspin(d.clearance_m, 0.1, 10.0, 0.1, 2, " m",
+        self.clearance = dspin(d.clearance_m, 0.1, 10.0, 0.1, 2, " m",
                                 "Closest the vehicle may come to the hull, at stations and on every leg")
         form.addRow("Clearance", self.clearance)
-        self.surface_z = _dspin(d.surface_z_m, -1000.0, 1000.0, 0.5, 2, " m",
-                                "Height of the water surface in the model's frame (z up): no station lies above it "
-                                "(less half a metre), depths are measured from it, and the hull frame's origin lies "
-                                "this far below it. Saved with the project.")
-        form.addRow("Water surface z", self.surface_z)
-        self.seafloor_z = _dspin(NO_SEAFLOOR, NO_SEAFLOOR, 1000.0, 0.5, 2, " m",
-                                 "Height of the seafloor in the model's frame, if the vehicle must keep above one "
-                                 "(plus half a metre); 'none' for open water below the hull. Saved with the project.",
-                                 special="none")
-        form.addRow("Seafloor z", self.seafloor_z)
-        for box in (self.surface_z, self.seafloor_z):
-            box.setKeyboardTracking(False)  # kept when typed in full (Enter, leaving the box) or stepped
-            box.valueChanged.connect(lambda *_: self._store_site())
-        self.min_range = _dspin(d.min_range_m, 0.0, 50.0, 0.25, 2, " m", "Nearest range at which the sonar images "
+        self.site = SiteFields(lambda: self.project, d.surface_z_m, self)
+        self.site.stored.connect(self.window.project_edited)
+        form.addRow("Water surface z", self.site.surface_z)
+        form.addRow("Seafloor z", self.site.seafloor_z)
+        self.min_range = dspin(d.min_range_m, 0.0, 50.0, 0.25, 2, " m", "Nearest range at which the sonar images "
                                 "the hull well")
-        self.max_range = _dspin(d.max_range_m, 0.5, 100.0, 0.25, 2, " m", "Farthest range at which the sonar images "
+        self.max_range = dspin(d.max_range_m, 0.5, 100.0, 0.25, 2, " m", "Farthest range at which the sonar images "
                                 "the hull well")
         row = QtWidgets.QHBoxLayout()
         row.addWidget(self.min_range)
         row.addWidget(QtWidgets.QLabel("to"))
         row.addWidget(self.max_range)
         form.addRow("Range window", row)
-        self.scan = _dspin(d.scan_s, 0.0, 600.0, 1.0, 1, " s", "Hover time at each station while the sonar sweeps "
+        self.scan = dspin(d.scan_s, 0.0, 600.0, 1.0, 1, " s", "Hover time at each station while the sonar sweeps "
                            "its pitch range (no data are taken while moving)")
         form.addRow("Scan time", self.scan)
-        self.speed = _dspin(d.speed_m_s, 0.01, 5.0, 0.05, 2, " m/s", "Transit speed between stations")
+        self.speed = dspin(d.speed_m_s, 0.01, 5.0, 0.05, 2, " m/s", "Transit speed between stations")
         form.addRow("Speed", self.speed)
-        self.seed = _ispin(d.seed, 0, 2**31 - 1, "Seed of the random sampling: the same seed gives the same plan")
+        self.seed = ispin(d.seed, 0, 2**31 - 1, "Seed of the random sampling: the same seed gives the same plan")
         form.addRow("Seed", self.seed)
         self._restore_vehicle()
         outer.addWidget(self.variance_note)
@@ -193,14 +165,7 @@ class PlannerPanel(JobPanel):
         # -- waypoints ----------------------------------------------------------
         group = QtWidgets.QGroupBox("Waypoints")
         g = QtWidgets.QVBoxLayout(group)
-        self.table = QtWidgets.QTableWidget(0, len(TABLE_COLUMNS))
-        self.table.setHorizontalHeaderLabels(TABLE_COLUMNS)
-        self.table.verticalHeader().setVisible(False)
-        self.table.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
-        self.table.setSelectionBehavior(QtWidgets.QAbstractItemView.SelectRows)
-        self.table.setMinimumHeight(240)
-        self.table.setToolTip("Stations in visiting order: leg is the transit to the next station (around the hull "
-                              "where the straight line is blocked), arrival the time from the mission start")
+        self.table = WaypointTable()
         self.table.itemSelectionChanged.connect(lambda: self.draw() if self.show_seen.isChecked() else None)
         g.addWidget(self.table)
         delete = QtGui.QShortcut(QtGui.QKeySequence(QtGui.QKeySequence.StandardKey.Delete), self.table)
@@ -251,31 +216,9 @@ class PlannerPanel(JobPanel):
         self.export_format.setToolTip("HAUV: HullPlanner's mission file; QGroundControl plan / WPL for ArduSub "
                                       "(need the origin); CSV for anything else; the report to hand on")
         form.addRow("Format", self.export_format)
-        self.origin_lat = QtWidgets.QLineEdit()
-        self.origin_lat.setPlaceholderText("e.g. 42.3601 (not set)")
-        self.origin_lon = QtWidgets.QLineEdit()
-        self.origin_lon.setPlaceholderText("e.g. -71.0500 (not set)")
-        self.origin_depth = QtWidgets.QLineEdit()
-        self.origin_depth.setReadOnly(True)
-        self.ship_heading = QtWidgets.QLineEdit()
-        self.ship_heading.setPlaceholderText("true bearing of the bow, degrees")
-        for edit, label, tip in (
-                (self.origin_lat, "Origin latitude", "WGS84 latitude of the hull frame's origin, degrees; saved with "
-                                                     "the project and used by every export"),
-                (self.origin_lon, "Origin longitude", "WGS84 longitude of the hull frame's origin, degrees"),
-                (self.origin_depth, "Origin depth", "Depth of the hull frame's origin below the surface: the water "
-                                                    "surface level set above (one fact, so it cannot disagree)"),
-                (self.ship_heading, "Ship heading", "True bearing of the ship's bow (the hull's +y axis), degrees "
-                                                    "clockwise from north")):
-            edit.setToolTip(tip)
+        for edit, label, _tip in self.site.georeference_rows:
             form.addRow(label, edit)
-        for edit in (self.origin_lat, self.origin_lon, self.ship_heading):
-            edit.editingFinished.connect(self._store_site)
-        self.site_label = QtWidgets.QLabel("")
-        self.site_label.setWordWrap(True)
-        self.site_label.setToolTip("Where the job is: kept with the project, so every export uses it")
-        form.addRow(self.site_label)
-        self._site_loaded = None  # (project, Site) last shown in or taken from the fields
+        form.addRow(self.site.label)
         self.export_button = QtWidgets.QPushButton("Export…")
         self.export_button.setToolTip("Write the mission in the chosen format")
         self.export_button.clicked.connect(self.export_dialog)
@@ -308,80 +251,13 @@ class PlannerPanel(JobPanel):
             return None
         return np.asarray(variance, np.float64)
 
-    # -- the site: water levels and georeference, kept with the project ------------------
-    def seafloor_value(self) -> float | None:
-        value = self.seafloor_z.value()
-        return None if value <= NO_SEAFLOOR else value
-
-    def site_from_fields(self):
-        """The Site (core/survey/site.py) the fields describe; InputError naming the bad field."""
-        from hullplanner_app.core.survey.site import Site
-
-        texts = [e.text().strip() for e in (self.origin_lat, self.origin_lon, self.ship_heading)]
-        values: list = []
-        for text, name in zip(texts, ("origin latitude", "origin longitude", "ship heading")):
-            try:
-                values.append(float(text) if text else None)
-            except ValueError:
-                raise InputError(f"the {name} must be a number, not {text!r}") from None
-        lat, lon, heading = values
-        if (lat is None) != (lon is None):
-            raise InputError("the origin latitude and longitude are both needed to place the mission on the Earth")
-        if lat is not None and heading is None:
-            raise InputError("the ship heading is needed to place the mission on the Earth")
-        return Site(self.surface_z.value(), self.seafloor_value(), lat, lon, (heading or 0.0) % 360.0)
-
-    def _store_site(self) -> bool:
-        """The fields into the project (core/site.store_site); False, with the reason
-        shown under the fields, when they do not describe a site."""
-        from hullplanner_app.core.document.results import store_site
-
-        if getattr(self, "_loading_site", False):
-            return True
-        try:
-            site = self.site_from_fields()
-        except InputError as exc:
-            self.site_label.setText(f"<span style='color:#c04000'>{html.escape(str(exc))}</span>")
-            return False
-        self._site_loaded = (self.project, site)
-        self._show_site(site)
-        if store_site(self.project, site):
-            self.window.project_edited()
-        return True
-
-    def _show_site(self, site) -> None:
-        self.origin_depth.setText(f"{site.surface_z_m:g} m (the water surface level)")
-        self.site_label.setText(html.escape(site.describe()[:1].upper() + site.describe()[1:]) + ".")
-
-    def _load_site(self) -> None:
-        """Fill the fields from the project's site when it changed (another project, an undo, the CLI)."""
-        from hullplanner_app.core.document.results import site_of
-
-        try:
-            site = site_of(self.project)
-        except InputError:
-            return
-        if self._site_loaded is not None and self._site_loaded[0] is self.project and self._site_loaded[1] == site:
-            return
-        self._loading_site = True
-        try:
-            self.surface_z.setValue(site.surface_z_m)
-            self.seafloor_z.setValue(NO_SEAFLOOR if site.seafloor_z_m is None else site.seafloor_z_m)
-            for edit, value in ((self.origin_lat, site.lat_deg), (self.origin_lon, site.lon_deg),
-                                (self.ship_heading, site.ship_heading_deg if site.georeferenced else None)):
-                edit.setText("" if value is None else f"{value:.8g}")
-        finally:
-            self._loading_site = False
-        self._site_loaded = (self.project, site)
-        self._show_site(site)
-
     def settings_dict(self) -> dict:
         """The PlanSettings the controls describe (as a dictionary)."""
         from hullplanner_app.core.planning.planner import PlanSettings, noise_floor
 
         stop = self.stop.currentData()
-        return PlanSettings(rule=self.rule.currentData(), surface_z_m=self.surface_z.value(),
-                            seafloor_z_m=self.seafloor_value(),
+        return PlanSettings(rule=self.rule.currentData(), surface_z_m=self.site.surface_z.value(),
+                            seafloor_z_m=self.site.seafloor_value(),
                             n_views=self.n_views.value() if stop == "views" else None,
                             budget_s=self.budget.value() if stop == "budget" else None,
                             min_gain_fraction=self.min_gain.value() if stop == "gain" else None,
@@ -466,8 +342,8 @@ class PlannerPanel(JobPanel):
         if mesh is None:
             self.window.show_error("Mesh the survey, or open a hull model: the plan is made on the model.")
             return
-        if not self._store_site():
-            self.window.show_error(self.site_label.text().split(">", 1)[-1].rsplit("<", 1)[0])
+        if not self.site.store():
+            self.window.show_error(self.site.problem)
             return
         try:
             settings = self.settings_dict()
@@ -600,7 +476,7 @@ class PlannerPanel(JobPanel):
             self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
             return
         mission = self.mission()
-        rows = sorted({i.row() for i in self.table.selectedIndexes()}, reverse=True)
+        rows = sorted(self.table.selected_rows(), reverse=True)
         if mission is None or not rows:
             self.window.statusBar().showMessage("Select the stations to delete in the table.", 4000)
             return
@@ -638,66 +514,16 @@ class PlannerPanel(JobPanel):
 
     # -- picking ---------------------------------------------------------------------
     def set_picking(self, on: bool) -> None:
-        widget = self.window.viewport.plotter
-        if on == self._picking:
-            return
-        if on and (self._meta() is None or not self.window.viewport.has_layer(FINAL)):
+        """Add by picking on or off: the final mesh's picker (ui/view/surface_pick.py)."""
+        if on and not self.picker.active and (self._meta() is None or not self.window.viewport.has_layer(FINAL)):
             self.window.show_error("Plan a mission and show the final mesh to pick stations on it.")
-            self.add_button.setChecked(False)
-            return
-        self._picking = on
+            on = False
+        self.picker.set_active(on)
         if on:
-            widget.installEventFilter(self)
-            widget.setCursor(QtCore.Qt.CrossCursor)
             self.window.statusBar().showMessage("Click the hull where a new station should look; Esc to stop.", 6000)
-        else:
-            widget.removeEventFilter(self)
-            widget.unsetCursor()
         self.add_button.blockSignals(True)
-        self.add_button.setChecked(on)
+        self.add_button.setChecked(self.picker.active)
         self.add_button.blockSignals(False)
-
-    def eventFilter(self, obj, event) -> bool:
-        t = event.type()
-        if t == QtCore.QEvent.MouseButtonPress and event.button() == QtCore.Qt.LeftButton:
-            self._press_xy = event.position()
-            return True
-        if t == QtCore.QEvent.MouseButtonRelease and event.button() == QtCore.Qt.LeftButton and self._press_xy:
-            start, self._press_xy = self._press_xy, None
-            p = event.position()
-            if abs(p.x() - start.x()) + abs(p.y() - start.y()) <= 4:  # a click, not a drag
-                self.pick(p.x(), p.y())
-            return True
-        if t == QtCore.QEvent.KeyPress and event.key() == QtCore.Qt.Key_Escape:
-            self.set_picking(False)
-            return True
-        return False
-
-    def pick(self, x_px: float, y_px: float) -> bool:
-        """Add a station looking at the final mesh under widget pixel (x, y), y down."""
-        import vtk
-
-        viewport = self.window.viewport
-        actor, mesh = viewport.actors.get(FINAL), self._mesh()
-        if actor is None or mesh is None:
-            return False
-        plotter = viewport.plotter
-        ratio = plotter.devicePixelRatioF()
-        picker = vtk.vtkCellPicker()
-        picker.SetTolerance(0.0005)
-        picker.PickFromListOn()
-        picker.AddPickList(actor)
-        if not picker.Pick(x_px * ratio, (plotter.height() - y_px) * ratio, 0, plotter.renderer):
-            self.window.statusBar().showMessage("No hull under the cursor; click on the mesh.", 4000)
-            return False
-        face = picker.GetCellId()
-        if not 0 <= face < mesh.n_triangles:
-            return False
-        point, normal = np.array(picker.GetPickPosition()), mesh.face_normals()[face]
-        if np.dot(normal, np.array(plotter.camera_position[0]) - point) < 0:
-            normal = -normal  # a face wound inward: the station goes on the side the operator looks at
-        self.add_station_at(point, normal)
-        return True
 
     # -- display -----------------------------------------------------------------------
     def _follow_sonar(self) -> None:
@@ -718,7 +544,7 @@ class PlannerPanel(JobPanel):
         """Follow the project: the sonar that flew, rules on offer, the site, the table, the summary, the plots."""
         self._follow_sonar()
         self._update_rules()
-        self._load_site()
+        self.site.load()
         meta = self._meta()
         mission = None
         if meta is not None:
@@ -739,42 +565,11 @@ class PlannerPanel(JobPanel):
         self._draw_plots()
 
     def _fill_table(self, mission) -> None:
-        """Stations with their depth below the water surface and their heading as an
-        operator reads it: compass (degrees true) when the project is georeferenced,
-        else clockwise from the bow; the column header says which."""
-        from hullplanner_app.core.survey.site import bow_heading_deg
-        from hullplanner_app.core.document.results import site_of
-
-        stations = [] if mission is None else mission.stations
-        legs = {} if mission is None else {leg.from_station: leg for leg in mission.legs}
-        selected = {i.row() for i in self.table.selectedIndexes()}
         try:
             site = site_of(self.project)
         except InputError:
-            from hullplanner_app.core.survey.site import Site
-
             site = Site()
-        origin = site.origin()
-        self.table.horizontalHeaderItem(4).setText(TABLE_COLUMNS[4] if origin is not None else HEADING_FROM_BOW)
-        headings = np.array([s.heading_rad for s in stations])
-        shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
-        self.table.blockSignals(True)
-        self.table.setRowCount(len(stations))
-        for r, s in enumerate(stations):
-            leg = legs.get(s.index)
-            values = (f"{r + 1}", f"{s.position_m[0]:.2f}", f"{s.position_m[1]:.2f}",
-                      f"{site.depth_m(s.position_m[2]):.2f}", f"{shown[r] % 360:.1f}",
-                      "" if leg is None else f"{leg.length_m:.2f}", f"{s.arrival_s:.1f}")
-            for c, text in enumerate(values):
-                item = QtWidgets.QTableWidgetItem(text)
-                item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
-                self.table.setItem(r, c, item)
-        self.table.resizeColumnsToContents()
-        self.table.clearSelection()
-        for r in selected:
-            if r < len(stations):
-                self.table.selectRow(r)
-        self.table.blockSignals(False)
+        self.table.show_mission(mission, site)
 
     def figures(self) -> dict:
         """Views, path length, mission time, coverage and expected reduction of the plan as it stands."""
@@ -836,16 +631,11 @@ class PlannerPanel(JobPanel):
             mission = self.mission()
         except InputError:
             mission = None
-        rows = {i.row() for i in self.table.selectedIndexes()}
+        rows = self.table.selected_rows()
         draw_plan(self.window.viewport, mission, results.plan_arrays(self.project), self._mesh(),
                   candidates=self.show_candidates.isChecked(), seen=self.show_seen.isChecked(), rows=rows)
 
     # -- export ---------------------------------------------------------------------------
-    def origin(self):
-        """The geodetic origin the fields describe (None when latitude and longitude are
-        empty); its depth is the water surface level."""
-        return self.site_from_fields().origin()
-
     def export_dialog(self) -> None:
         fmt = self.export_format.currentData()
         suffix = next(s for k, _, s in EXPORT_FORMATS if k == fmt)
@@ -875,7 +665,7 @@ class PlannerPanel(JobPanel):
 
         try:
             mission = self.mission()
-            site = self.site_from_fields()
+            site = self.site.site()
             origin = site.origin()
             mission = replace(mission, surface_z_m=site.surface_z_m, seafloor_z_m=site.seafloor_z_m)
             if origin is None and fmt in ("qgc-plan", "qgc-wpl"):
@@ -908,7 +698,7 @@ class PlannerPanel(JobPanel):
         def written(figures) -> None:
             self.last_export = figures
             if project is self.project:
-                self._store_site()  # the origin exported with is the project's from now on
+                self.site.store()  # the origin exported with is the project's from now on
                 record_export(self.project, path, fmt)
                 self.window.project_edited()
             self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
