@@ -161,7 +161,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         view = self.menuBar().addMenu("&View")
         view.addAction(self.reset_view_action)
         self.all_points_action = self._action(
-            "Draw &Every Point", self.draw_every_point, "Ctrl+Shift+A",
+            "Draw &Every Point", self.draw_every_point, "Ctrl+Shift+D",
             f"Draw every kept point. Off, a software-rendered view (no GPU) draws an even "
             f"{Viewport.SOFTWARE_POINT_BUDGET:,} of them, so the window stays responsive")
         self.all_points_action.setCheckable(True)
