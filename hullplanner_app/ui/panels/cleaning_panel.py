@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from matplotlib import ticker
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
 from PySide6 import QtWidgets
@@ -198,6 +199,9 @@ class CleaningPanel(JobPanel):
             self.axes.stairs(counts, edges, fill=True, color="#4a7ab0")  # one artist, not a bar per bin
             if np.any(counts > 0):  # a log axis needs something to show
                 self.axes.set_yscale("log")
+                # plain labels (1000, not 10³): mathtext labels cost 10-20 ms at every draw
+                self.axes.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _pos: f"{v:g}"))
+                self.axes.yaxis.set_minor_formatter(ticker.NullFormatter())
             self.axes.axvline(self.threshold.value(), color="#d04020")
             self.axes.set_xlim(0, 255)
             self.axes.tick_params(labelsize=7)
