@@ -95,7 +95,8 @@ METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
 _EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
-_BLOCK_QUERIES = 16_384  # queries per neighbour search of the fast path
+_BLOCK_QUERIES = 4_096  # queries per block of the fast path (one block per worker thread at a time)
+_CANDIDATE_FACTOR = 3.0  # candidates per group, in units of k (one search per group)
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -339,27 +340,79 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
             progress: Progress | None = None, workers: int | None = None,
             tree: cKDTree | None = None, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Grouped local GP: one factorisation per group of nearby queries, over the union
-    of their k-neighbourhoods (see the module docstring for its bound)."""
+    of their k-neighbourhoods (see the module docstring for its bound).
+
+    The queries run in blocks of spatially compact groups (bounded memory, a cancel
+    check between blocks), one block per worker thread at a time: the neighbour
+    search, the grouping and the factorisations of a block all release the GIL for
+    most of their time. A block's neighbourhoods come from one search per group
+    (``_group_neighbours``)."""
     k = min(int(settings.k), len(train))
     tree = cKDTree(train) if tree is None else tree
     all_groups = query_groups(query, int(settings.group_size))
     mean = np.full(len(query), np.nan)
     var = np.full(len(query), np.nan)
-    total, done = float(max(1, len(query))), 0
-    # blocks of spatially compact groups: bounded memory (a 1 M-vertex mesh needs 0.8 GB
-    # of neighbour lists at once) and a cancel check between neighbour searches
-    step = max(1, _BLOCK_QUERIES // all_groups.shape[1]) if len(all_groups) else 1
-    for start in range(0, len(all_groups), step):
-        _check(cancel)
-        block = all_groups[start:start + step]
+    if not len(all_groups):
+        return mean, var
+    step = max(1, _BLOCK_QUERIES // all_groups.shape[1])
+    blocks = [all_groups[start:start + step] for start in range(0, len(all_groups), step)]
+    total = float(len(query))
+
+    def run(block: np.ndarray) -> int:
         members = block[block >= 0]
-        groups = np.full(block.shape, -1, np.int64)  # the block's queries, numbered 0..len(members)-1
-        groups[block >= 0] = np.arange(len(members))
-        _, nbr = _knn(tree, query[members], k, workers)
-        parts = []
+        parts = _block_parts(tree, train, query, block, k, 1)
+        mean[members], var[members] = _condition(train, query[members], parts, settings, cancel, None, 1, counts)
+        return len(members)
+
+    nworkers = min(_workers(workers), len(blocks))
+    done = 0
+    if nworkers == 1:
+        for block in blocks:
+            _check(cancel)
+            done += run(block)
+            if progress is not None:
+                progress(done / total)
+        return mean, var
+    with ThreadPoolExecutor(max_workers=nworkers) as pool:
+        pending: set = set()
+        try:
+            for block in blocks:
+                _check(cancel)
+                pending.add(pool.submit(run, block))
+                if len(pending) >= nworkers:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    done += sum(f.result() for f in finished)
+                    if progress is not None:
+                        progress(done / total)
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                done += sum(f.result() for f in finished)
+                if progress is not None:
+                    progress(done / total)
+        finally:
+            for f in pending:
+                f.cancel()
+    return mean, var
+
+
+def _block_parts(tree: cKDTree, train: np.ndarray, query: np.ndarray, block: np.ndarray, k: int,
+                 workers: int | None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (sets, groups) to condition on for one block of groups (query indices
+    renumbered 0..members-1 in block order): each group over the union of its members'
+    k-neighbourhoods, halved while that costs more than its members' own GPs."""
+    members = block[block >= 0]
+    local = np.full(block.shape, -1, np.int64)
+    local[block >= 0] = np.arange(len(members))
+    parts = []
+    for rows, cand, near in _group_neighbours(tree, train, query, block, k, workers):
+        groups = local[rows]
+        pos = np.full(len(members), -1, np.int64)  # member -> its row of near
+        pos[groups[groups >= 0]] = np.arange(len(near))
+        owner = np.repeat(np.arange(len(rows)), (groups >= 0).sum(1))  # near row -> row of cand
         while len(groups):
-            union = _unions(np.where(groups[:, :, None] >= 0, nbr[np.maximum(groups, 0)], -1)
-                            .reshape(len(groups), -1))
+            at = pos[np.maximum(groups, 0)]
+            hit = (near[at] & (groups >= 0)[:, :, None]).any(1)  # (groups, candidates)
+            union = _packed(cand[owner[at[:, 0]]], hit)
             count = (groups >= 0).sum(1)
             width = (union >= 0).sum(1) + groups.shape[1] + 1
             # a group pays off while its factorisation and kernel cost no more than its members' own
@@ -375,12 +428,105 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
             second[:, :bad.shape[1] - half] = bad[:, half:]
             groups = np.vstack([bad[:, :half], second])
             groups = groups[(groups >= 0).any(1)]
-        offset = done
-        sub = None if progress is None else (lambda f, o=offset, n=len(members): progress((o + f * n) / total))
-        mean[members], var[members] = _condition(train, query[members], parts, settings, cancel, sub, workers,
-                                                 counts)
-        done += len(members)
-    return mean, var
+    return parts
+
+
+def _group_neighbours(tree: cKDTree, train: np.ndarray, query: np.ndarray, block: np.ndarray, k: int,
+                      workers: int | None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Every member's k nearest training points, mostly from one search per group.
+
+    For each group (a row of ``block``, -1 pad) the ``kc`` training points nearest to
+    its centre c are found (all points closer to c than R, the kc-th distance, are
+    among them); for a member q, if r (its k-th nearest distance among the candidates)
+    plus |q - c| is below R, no point outside can be nearer than r, so the candidates
+    hold q's true k nearest. Groups with a member that fails the check search again
+    with twice the candidates; those that fail again (members far apart, e.g. on the
+    two faces of a thin part) search per member. Returns a list of (rows of ``block``,
+    cand: (rows, width) training indices, -1 pad, near: (their members, width), True
+    at the member's neighbours); the candidate check keeps every candidate within r
+    of the member, with a relative 1e-9 allowance, so a tie at the k-th place is in."""
+    valid = block >= 0
+    sizes = valid.sum(1)
+    owner = np.repeat(np.arange(len(block)), sizes)
+    centre = np.zeros((len(block), query.shape[1]))
+    np.add.at(centre, owner, query[block[valid]])
+    centre /= sizes[:, None]
+    n = len(train)
+    kc = min(n, int(np.ceil(_CANDIDATE_FACTOR * k)) + block.shape[1])
+    todo = np.arange(len(block))
+    out = []
+    for _ in range(2):
+        sub = block[todo]
+        sub_valid = sub >= 0
+        sub_owner = np.repeat(np.arange(len(sub)), sub_valid.sum(1))
+        c = centre[todo]
+        dc, cand = _knn(tree, c, kc, workers)
+        reach = dc[:, -1] if kc < n else np.full(len(sub), np.inf)
+        # member-to-candidate squared distances, centred on the group (no cancellation)
+        z = train[cand] - c[:, None, :]  # (groups, kc, d)
+        y = np.zeros(sub.shape + (query.shape[1],))
+        y[sub_valid] = query[sub[sub_valid]] - c[sub_owner]
+        d2 = np.einsum("gcd,gcd->gc", z, z)[:, None, :] + np.einsum("gmd,gmd->gm", y, y)[:, :, None]
+        d2 -= 2.0 * np.matmul(y, z.transpose(0, 2, 1))
+        d2 = np.maximum(d2[sub_valid], 0.0)  # (members, kc)
+        kth = np.partition(d2, k - 1, axis=1)[:, k - 1]
+        off = np.linalg.norm(y[sub_valid], axis=1)
+        fail = np.zeros(len(sub), bool)
+        fail[sub_owner[(np.sqrt(kth) + off) * (1.0 + 1e-9) + 1e-12 >= reach[sub_owner]]] = True
+        ok_m = ~fail[sub_owner]
+        if (~fail).any():
+            out.append((todo[~fail], cand[~fail], d2[ok_m] <= kth[ok_m, None] * (1.0 + 1e-9) + 1e-15))
+        todo = todo[fail]
+        if not len(todo):
+            return out
+        kc = min(n, 2 * kc)
+    # the rest: each member's own search; a row's candidates are its members' lists
+    sub = block[todo]
+    sub_valid = sub >= 0
+    _, own = _knn(tree, query[sub[sub_valid]], k, workers)
+    lists = np.full(sub.shape + (k,), -1, np.int64)
+    lists[sub_valid] = own
+    cand = _unions(lists.reshape(len(sub), -1))
+    rows_of = np.repeat(np.arange(len(sub)), sub_valid.sum(1))
+    mine = cand[rows_of]  # (members, width): is each candidate in the member's own list?
+    out.append((todo, cand, _in_rows(mine, own)))
+    return out
+
+
+def _in_rows(values: np.ndarray, lists: np.ndarray) -> np.ndarray:
+    """values[i, j] in lists[i] (non-negative values; -1 is never in)."""
+    srt = np.sort(lists, axis=1)
+    span = int(max(srt.max(initial=0), values.max(initial=0))) + 2
+    offset = (np.arange(len(lists), dtype=np.int64) * span)[:, None]
+    flat = (srt + offset).ravel()
+    at = np.searchsorted(flat, (values + offset).ravel()).reshape(values.shape)
+    found = flat[np.minimum(at, len(flat) - 1)].reshape(values.shape) == values + offset
+    return found & (values >= 0)
+
+
+def _packed(cand: np.ndarray, hit: np.ndarray) -> np.ndarray:
+    """Per row, the candidates where ``hit`` (in candidate order), then -1."""
+    width = int(hit.sum(1).max()) if len(hit) else 0
+    order = np.argsort(~hit, axis=1, kind="stable")[:, :width]
+    out = np.take_along_axis(cand, order, 1)
+    out[~np.take_along_axis(hit, order, 1)] = -1
+    return out
+
+
+def _unions(nbr: np.ndarray) -> np.ndarray:
+    """Per row, the distinct non-negative indices first (sorted), then -1."""
+    if nbr.shape[1] == 0:
+        return nbr
+    s = np.sort(nbr, axis=1)
+    dup = np.zeros_like(s, dtype=bool)
+    dup[:, 1:] = s[:, 1:] == s[:, :-1]
+    dup |= s < 0
+    big = np.iinfo(np.int64).max
+    s = np.sort(np.where(dup, big, s), axis=1)
+    width = int((s != big).sum(axis=1).max())
+    s = s[:, :width]
+    s[s == big] = -1
+    return s
 
 
 def query_groups(query: np.ndarray, size: int) -> np.ndarray:
@@ -429,22 +575,6 @@ def _knn(tree: cKDTree, query: np.ndarray, k: int, workers: int | None) -> tuple
     if k == 1:
         d, i = d[:, None], i[:, None]
     return d, i.astype(np.int64)
-
-
-def _unions(nbr: np.ndarray) -> np.ndarray:
-    """Per row, the distinct non-negative indices first (sorted), then -1."""
-    if nbr.shape[1] == 0:
-        return nbr
-    s = np.sort(nbr, axis=1)
-    dup = np.zeros_like(s, dtype=bool)
-    dup[:, 1:] = s[:, 1:] == s[:, :-1]
-    dup |= s < 0
-    big = np.iinfo(np.int64).max
-    s = np.sort(np.where(dup, big, s), axis=1)
-    width = int((s != big).sum(axis=1).max())
-    s = s[:, :width]
-    s[s == big] = -1
-    return s
 
 
 def _kernel(a: np.ndarray, b: np.ndarray, sf2: float) -> np.ndarray:
@@ -616,10 +746,18 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     A[:, np.arange(last), np.arange(last)] = diag
     # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
     A[:, last, last] = 1e6 * (M * most / sn2 + g * 4.0 / eps) + 1.0
-    L = np.linalg.cholesky(A)
-    L22 = L[:, M:last, M:last]
+    # LAPACK's potrf on each matrix in place (its Fortran upper is our C lower): no
+    # copies, unlike np.linalg.cholesky (measured 28 % faster at n = 192); the upper
+    # triangle keeps the exponents, so the query block is masked to its lower part
+    from scipy.linalg.lapack import dpotrf
+
+    for i in range(G):
+        _, info = dpotrf(A[i].T, lower=0, overwrite_a=1, clean=0)
+        if info:
+            raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
+    L22 = A[:, M:last, M:last] * np.tri(g, dtype=bool)
     var = np.einsum("gij,gij->gi", L22, L22) - eps
-    s = -np.einsum("gij,gj->gi", L22, L[:, last, M:last])
+    s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last])
     mean = m0 * (1.0 - s)
     return mean, np.maximum(var, 0.0)
 
