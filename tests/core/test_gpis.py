@@ -159,6 +159,69 @@ def test_merged_cloud_variance_stays_near_the_full_clouds(surveyed_plate):
     assert contrast[0] > 1.1 and contrast[1] > 1.1
 
 
+@pytest.mark.parametrize("group_size", [4, 16, 64])
+def test_one_search_per_group_finds_every_members_k_nearest(sheet, group_size):
+    """The fast path searches once per group (candidates around the group's centre)
+    and keeps a member's neighbours only where no nearer point can lie outside the
+    candidates; groups that fail search again with twice the candidates, then per
+    member. Every member ends with exactly the KD-tree's own k nearest, on all three
+    paths (300 scattered queries: groups are wide against the neighbourhoods)."""
+    from scipy.spatial import cKDTree
+
+    from hullplanner_app.core.uncertainty import gpis
+
+    train, tn, query, qn = sheet
+    s = GPISettings(group_size=group_size)
+    x, q = gpis.weighted_inputs(train, tn, s), gpis.weighted_inputs(query, qn, s)
+    tree = cKDTree(x)
+    block = gpis.query_groups(q, group_size)
+    found = gpis._group_neighbours(tree, x, q, block, s.k, 1)
+    seen = []
+    for rows, cand, near in found:
+        members = block[rows][block[rows] >= 0]
+        owner = np.repeat(np.arange(len(rows)), (block[rows] >= 0).sum(1))
+        _, truth = tree.query(q[members], k=s.k)
+        for i in range(len(members)):
+            assert set(cand[owner[i]][near[i]]) == set(truth[i])
+        seen.extend(members)
+    assert sorted(seen) == sorted(block[block >= 0])
+    if group_size == 4:
+        assert len(found) == 3  # the first search, the second with twice the candidates, per member
+
+
+def test_fast_path_bound_holds_with_ties_on_a_grid():
+    """Points on a regular grid put many neighbours at exactly the same distance: the
+    group search keeps every point tied at the k-th place, so the union still holds
+    each member's own k nearest and exact <= fast <= local holds."""
+    xs, ys = np.meshgrid(np.arange(40) * 0.05, np.arange(30) * 0.05, indexing="ij")
+    train = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], 1)
+    normals = np.tile([0.0, 0.0, 1.0], (len(train), 1))
+    query = np.vstack([train[::7], train[::11] + [0.025, 0.025, 0.0]])
+    qn = np.tile([0.0, 0.0, 1.0], (len(query), 1))
+    for group_size in (4, 16):
+        s = GPISettings(group_size=group_size, w_space=4.0)
+        _, v_exact = predict_points(train, normals, query, qn, s, "exact")
+        _, v_fast = predict_points(train, normals, query, qn, s, "fast")
+        _, v_local = predict_points(train, normals, query, qn, s, "local")
+        assert np.all(v_exact <= v_fast + TOL)
+        assert np.all(v_fast <= v_local + TOL)
+        assert np.mean(v_fast < v_local - 1e-9) > 0.2  # and the groups share: tighter than local
+
+
+def test_bounded_nearest_search_is_the_plain_nearest_search():
+    """nearest_indices bounds its first search to 2 x the given scale; points beyond
+    it search again: the answer is the plain nearest target everywhere."""
+    from scipy.spatial import cKDTree
+
+    from hullplanner_app.core.uncertainty.gpis import nearest_indices
+
+    rng = np.random.default_rng(5)
+    targets = rng.random((500, 3))
+    points = np.vstack([rng.random((2000, 3)), rng.random((50, 3)) * 10 + 5])  # some far from every target
+    got = nearest_indices(targets, points, 0.01)
+    np.testing.assert_array_equal(got, cKDTree(targets).query(points)[1])
+
+
 def test_group_of_one_is_the_per_point_local_gp(sheet):
     train, tn, query, qn = sheet
     m_local, v_local = predict_points(train, tn, query, qn, GPISettings(), "local")
