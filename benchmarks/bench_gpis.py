@@ -54,6 +54,8 @@ SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "publish
                        "target_s": 0.7, "seed": 1},
          "curtiss": {"triangles": 216_000, "published_points": 107_712, "published_triangles": 214_419,
                      "target_s": 3.0, "seed": 2}}
+LAYOUT_MOVES = {"errors": "base.errors", "geometry": "base.geometry", "mesh_quality": "base.mesh_quality",
+                "survey": "survey.survey", "workflow": "document.workflow"}
 MILLION_TARGET_S = 20.0
 PREVIEW_TARGET_S = 0.1
 SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
@@ -66,6 +68,9 @@ def baseline_module(folder: Path):
                              capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
+    # the package's layout moved after BASELINE (core/ became stage packages): its imports, renamed
+    for before, after in LAYOUT_MOVES.items():
+        src = src.replace(f"hullplanner_app.core.{before} import", f"hullplanner_app.core.{after} import")
     path = folder / "gpis_baseline.py"
     path.write_text(src, encoding="utf-8")
     spec = importlib.util.spec_from_file_location("gpis_baseline", path)
@@ -164,6 +169,43 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     return row
 
 
+def breakdown(data: dict) -> dict:
+    """Where the CLI's seconds go, step by step as cmd_uncertainty runs them (CPU
+    seconds in brackets): Python start and the imports (a process of its own), reading
+    the inputs, the training set (the sides of the points, merging, training normals),
+    the GP (neighbour searches and factorisations), the per-component figures (the
+    survey has truth labels), writing the mesh."""
+    code = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
+            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
+    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2)}
+    from hullplanner_app.core.document.documents import open_document
+    from hullplanner_app.core.io.fileio import read_mesh
+
+    def read():
+        return read_mesh(data["mesh_path"]), open_document(data["cleaned"]).project.kept_cloud()
+
+    (mesh, cloud), wall, cpu = timed(read)
+    out["read_s"] = [round(wall, 2), round(cpu, 2)]
+    settings = gpis.GPISettings(k=100)
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    _, wall, cpu = timed(lambda: model.training(settings.points_per_vertex))
+    out["training_set_s"] = [round(wall, 2), round(cpu, 2)]
+    result, wall, cpu = timed(lambda: model.predict(settings))
+    out["gp_s"] = [round(wall, 2), round(cpu, 2)]
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        _, wall, cpu = timed(lambda: gpis.per_component_variance(mesh.vertices, result.variance_normalized,
+                                                                 cloud.points, truth, cloud.truth_names))
+        out["per_component_s"] = [round(wall, 2), round(cpu, 2)]
+    mesh.vertex_attributes.update(variance=result.variance, variance_normalized=result.variance_normalized)
+    _, wall, cpu = timed(lambda: write_mesh(data["cleaned"].with_name("variance_breakdown.ply"), mesh))
+    out["write_s"] = [round(wall, 2), round(cpu, 2)]
+    return out
+
+
 def published_setting(preset: str, data: dict, old, quick: bool) -> dict:
     """The reduced setting: published counts of surface points and triangles."""
     size = SIZES[preset]
@@ -250,6 +292,8 @@ def main() -> None:
         old = baseline_module(Path(tmp))
         data = {p: inputs(p, cache, args.quick) for p in presets}
         rows = [user_path(p, data[p], old, args.quick) for p in presets]
+        for r in rows:
+            r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
         bound = bound_patch(data[presets[0]])
         big = million(data["curtiss"]) if "curtiss" in data and not args.quick else None
@@ -274,6 +318,11 @@ def main() -> None:
     print("slider preview (coarse GP + colours, median of 5 values; target 0.1 s): "
           + ", ".join(f"{r['preset']} {r['preview_s']:.3f} s (baseline {r.get('preview_baseline_s', float('nan')):.3f})"
                       for r in rows) + (f", 1 M vertices {big['preview_s']:.3f} s" if big else ""))
+    for r in rows:
+        b = r["cli_breakdown"]
+        print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
+              f"{b['start_and_imports_s']:.2f}, " + ", ".join(
+                  f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list)))
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
