@@ -28,7 +28,10 @@ latent f (without the noise) at query points:
   each group conditions on the *union* U of its members' k-neighbourhoods, with one
   Cholesky factorisation of U and all of the group's queries in it at once. A group
   whose union would cost more than its members' own GPs is halved, down to single
-  queries, which are then exactly the per-point local GP.
+  queries, which are then exactly the per-point local GP. The members' k nearest come
+  from one KD-tree search per group: the points nearest to the group's centre, kept
+  for a member only where no nearer point can lie outside them (else a wider search,
+  then the member's own), so the neighbourhoods are exactly the per-point ones.
 
 Bound of the fast path. Conditioning a Gaussian on more observations never increases
 its variance. U contains every member's own k-neighbourhood N(q) and is contained in
@@ -70,8 +73,14 @@ GP over the observations used (tests check it with and without merging);
 
 Work runs in chunks; between chunks a ``cancel()`` callback is polled (True raises
 ``Cancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
-ufuncs release the GIL, so the GUI runs this in a thread, and chunks run on up to
-``workers`` threads.
+ufuncs release the GIL, so the GUI runs this in a thread, and chunks (on the fast
+path, blocks of 4,096 queries: their searches and factorisations) run on up to
+``workers`` threads. Where the time goes on the presets (bench_gpis.py prints it):
+per query of the fast path about 25 us of CPU, half the exp of the kernel's lower
+triangle (about 6 ns per entry in double precision on this AVX2 machine) and half
+LAPACK's potrf (n of about 190 per group of 16); float32 would halve both but its
+round-off (1e-7 of sf^2 per kernel entry, amplified by the ill-conditioned K) is
+larger than the smallest variances (1e-4) and breaks the bound, so it is not used.
 """
 
 from __future__ import annotations
