@@ -35,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -151,6 +152,11 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     every, row["every_point_s"], row["every_point_cpu_s"] = timed(
         lambda: model.predict(gpis.GPISettings(k=100, points_per_vertex=0)))
     row["target_met"] = bool(row["new_s"] <= size["target_s"])
+    single, row["single_s"], row["single_cpu_s"] = timed(
+        lambda: model.predict(gpis.GPISettings(k=100, precision="single")))
+    rel = np.abs(single.variance - new.variance) / new.variance
+    row["single_vs_double_rel"] = {"median": float(np.median(rel)), "p99": float(np.percentile(rel, 99)),
+                                   "max": float(rel.max())}
     row["j_avg"] = {"merged": round(new.j_avg, 3), "every_point": round(every.j_avg, 3)}
     if old is not None:
         base, row["baseline_s"], row["baseline_cpu_s"] = timed(
@@ -163,7 +169,8 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     row["preview_s"] = round(preview_seconds(model, gpis), 3)
     if old is not None:
         row["preview_baseline_s"] = round(preview_seconds(old.UncertaintyModel(mesh, cloud.points), old), 3)
-    for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s"):
+    for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s",
+                "single_s", "single_cpu_s"):
         if key in row:
             row[key] = round(row[key], 2)
     return row
@@ -247,9 +254,15 @@ def bound_patch(data: dict) -> dict:
     model = gpis.UncertaintyModel(patch, points)
     out = {"vertices": int(len(patch.vertices)), "points": int(len(points)), "radius_m": round(radius, 2)}
     reference = None
-    for label, ppv in (("every point", 0.0), ("merged", 1.0)):
-        s = gpis.GPISettings(k=100, points_per_vertex=ppv)
+    for label, ppv, precision in (("every point", 0.0, "double"), ("merged", 1.0, "double"),
+                                  ("merged, fast and local in single precision", 1.0, "single")):
+        s = gpis.GPISettings(k=100, points_per_vertex=ppv, precision=precision)
         ex, fa, lo = (model.predict(s, method=m).variance for m in ("exact", "fast", "local"))
+        if precision == "single":  # against the double-precision exact and local GPs, beyond 1e-9 and 2 %
+            ex = model.predict(replace(s, precision="double"), method="exact").variance
+            lo = model.predict(replace(s, precision="double"), method="local").variance
+            out[label + ": beyond 2 %"] = {"exact_above_fast": int(np.sum(ex > fa * 1.02)),
+                                           "fast_above_local": int(np.sum(fa > lo * 1.02))}
         if reference is None:
             reference = ex  # the exact GP over every point: what the approximations stand for
         # how far the fast (default) result is from the exact GP over every point
@@ -311,6 +324,11 @@ def main() -> None:
     for r in reduced:
         print(f"{r['preset']:10} {r['setting']:36} {r['vertices']:8d} {r['points']:9d} {r['observations']:8d} "
               f"{r['new_s']:6.2f}        {'':13} {r['baseline_s']:6.2f}        {r.get('speedup_vs_baseline', 0):5.1f}")
+    for r in rows:
+        e = r["single_vs_double_rel"]
+        print(f"{r['preset']:10} {'user path, precision single (float32)':36} {r['vertices']:8d} {r['points']:9d} "
+              f"{r['observations']:8d} {r['single_s']:6.2f} ({r['single_cpu_s']:4.1f})   variance vs double: median "
+              f"{e['median']:.1e}, 99 % {e['p99']:.1e}, max {e['max']:.1e}")
     if big:
         print(f"{'curtiss':10} {'1 M vertices (subdivided truth)':36} {big['vertices']:8d} {big['points']:9d} "
               f"{big['observations']:8d} {big['new_s']:6.2f} ({big['new_cpu_s']:4.1f}) {'':13} {'':13} {'':5} "
@@ -334,7 +352,9 @@ def main() -> None:
           + "; ".join(f"{k}: {v['observations']} observations, exact > fast at {v['exact_above_fast']}, "
                       f"fast > local at {v['fast_above_local']} vertices, median local - exact "
                       f"{v['median_local_minus_exact']:.3g}, local - fast {v['median_local_minus_fast']:.3g}"
-                      for k, v in bound.items() if isinstance(v, dict))
+                      for k, v in bound.items() if isinstance(v, dict) and "observations" in v)
+          + "; " + "; ".join(f"{k}: exact > fast at {v['exact_above_fast']}, fast > local at {v['fast_above_local']}"
+                             for k, v in bound.items() if isinstance(v, dict) and "observations" not in v)
           + "; fast / exact-over-every-point median: "
           + ", ".join(f"{k.split(':')[0]} {v}" for k, v in bound.items() if k.endswith("median")))
     out = Path(__file__).parent / "results"

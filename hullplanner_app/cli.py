@@ -279,6 +279,9 @@ def _parser() -> argparse.ArgumentParser:
                           "conditions on every kept point")
     unc.add_argument("--method", default="fast", choices=["fast", "local", "exact"],
                      help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
+    unc.add_argument("--precision", default="double", choices=["double", "single"],
+                     help="arithmetic of the fast and local GPs: double (default) or single (float32, about a "
+                          "quarter faster, variances within about 2 %% of double)")
     unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     unc.add_argument("--json", action="store_true")
 
@@ -1082,7 +1085,8 @@ def cmd_uncertainty(args) -> dict:
     if cloud is None or len(cloud) == 0:
         raise InputError("holds no measured points for the GP", args.cloud or args.mesh)
     settings = gpis.GPISettings(sf=args.sigma_f, sn=args.sigma_n, w_space=args.w_space, w_normal=args.w_normal,
-                                k=args.k, augmented=not args.no_augment, points_per_vertex=args.points_per_vertex)
+                                k=args.k, augmented=not args.no_augment, points_per_vertex=args.points_per_vertex,
+                                precision=args.precision)
     result = gpis.UncertaintyModel(mesh, cloud.points).predict(settings, method=args.method)
     _warn(result.warning, args.cloud or args.mesh)
     figures = result.figures()

@@ -111,6 +111,25 @@ def test_bound_holds_both_ways_on_a_surveyed_mesh(surveyed_plate, points_per_ver
         assert fast.points_used < 0.3 * len(pts)
 
 
+def test_single_precision_is_near_double_and_keeps_the_bound_to_its_round_off(surveyed_plate):
+    """precision="single" runs the factorisations in float32: the variances stay within
+    2 % of double precision and the bound exact <= fast <= local holds to that."""
+    mesh, pts = surveyed_plate
+    model = UncertaintyModel(mesh, pts)
+    double = model.predict(GPISettings())
+    single = model.predict(GPISettings(precision="single"))
+    exact = model.predict(GPISettings(), method="exact")
+    local = model.predict(GPISettings(), method="local")
+    rel = np.abs(single.variance - double.variance) / double.variance
+    assert 0 < rel.max() < 2e-2  # it did run in float32, and near double
+    assert np.all(exact.variance <= single.variance * (1 + 2e-2) + TOL)
+    assert np.all(single.variance <= local.variance * (1 + 2e-2) + TOL)
+    np.testing.assert_allclose(single.mean, double.mean, atol=1e-3)
+    assert single.settings.to_dict()["precision"] == "single"
+    with pytest.raises(InputError, match="precision"):
+        model.predict(GPISettings(precision="half"))
+
+
 def test_merged_observations_keep_the_measurements_and_sparse_points():
     """Dense parts become one observation per bin standing for its points (counts add
     up to the cloud), a sparse part keeps its points, and the two faces of a thin
@@ -427,6 +446,12 @@ def test_cli_uncertainty_json_and_mesh_with_variance(capsys, cli_inputs):
                  "--no-augment", "--k", "50"])
     fig2 = json.loads(capsys.readouterr()[0])
     assert code == 0 and fig2["settings"]["augmented"] is False and fig2["j_avg"] != fig["j_avg"]
+    # single precision: the same figures to its round-off
+    code = main(["uncertainty", str(folder / "mesh.ply"), str(folder / "cloud.ply"), "-o", str(out), "--json",
+                 "--precision", "single"])
+    fig3 = json.loads(capsys.readouterr()[0])
+    assert code == 0 and fig3["settings"]["precision"] == "single"
+    assert fig3["j_avg"] == pytest.approx(fig["j_avg"], rel=1e-2)
 
 
 def test_cli_merges_a_dense_cloud_unless_told_not_to(capsys, tmp_path):

@@ -103,6 +103,7 @@ from hullplanner_app.core.survey.survey import MAX_COMPONENTS
 METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
+_JITTER_SINGLE = 1e-5  # the same in single precision (its round-off on the query block is about 1e-6)
 _EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
 _BLOCK_QUERIES = 4_096  # queries per block of the fast path (one block per worker thread at a time)
 _CANDIDATE_FACTOR = 3.0  # candidates per group, in units of k (one search per group)
@@ -125,7 +126,11 @@ class GPISettings:
     inputs; ``prior_mean``: m0 (None: ``sf``); ``group_size``: queries per
     factorisation of the fast path; ``points_per_vertex``: on a mesh, the points are
     merged into about this many observations per mesh vertex (the published data
-    sets had about one; see ``merge_observations``), 0 conditions on every point.
+    sets had about one; see ``merge_observations``), 0 conditions on every point;
+    ``precision``: the arithmetic of the fast and local paths' factorisations,
+    ``double`` or ``single`` (float32: the factorisations about twice as fast, the
+    whole a quarter; variances within about 2 % of double precision, so the bound
+    holds only to that; bench_gpis.py measures both).
     """
 
     sf: float = 1.0
@@ -138,6 +143,7 @@ class GPISettings:
     prior_mean: float | None = None
     group_size: int = 16
     points_per_vertex: float = 1.0
+    precision: str = "double"
 
     def __post_init__(self) -> None:
         if self.weights is not None:
@@ -164,6 +170,8 @@ class GPISettings:
         if not np.isfinite(self.points_per_vertex) or self.points_per_vertex < 0:
             raise InputError("the GP setting points_per_vertex must be zero (every point) or a positive number, "
                              f"not {self.points_per_vertex}")
+        if self.precision not in ("double", "single"):
+            raise InputError(f"the GP setting precision must be double or single, not {self.precision!r}")
         if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
             raise InputError("the prior mean must be positive (outside the surface)")
         return self
@@ -735,7 +743,9 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     The kernel comes from one batched matmul of inputs extended by two columns
     (see below) and one exp: two passes over memory instead of a distance matrix."""
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
-    eps = _JITTER * sf2
+    single = settings.precision == "single"
+    dt = np.float32 if single else np.float64
+    eps = (_JITTER_SINGLE if single else _JITTER) * sf2
     G, M = sets.shape
     g = groups.shape[1]
     n = M + g + 1
@@ -744,13 +754,15 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     d = train.shape[1]
     # a' = (2a, -|a|^2, ln sf^2, 1) and b' = (b, 1, 1, -|b|^2): a'.b' = ln sf^2 - |a - b|^2,
     # so one batched matmul and one exp give the kernel; padding rows get -1e4 (exp: 0)
-    left = np.zeros((G, n, d + 3))
-    right = np.zeros((G, n, d + 3))
-    z = right[:, :, :d]
+    left = np.zeros((G, n, d + 3), dt)
+    right = np.zeros((G, n, d + 3), dt)
+    z = np.zeros((G, n, d))  # centred in double precision whatever the arithmetic after
     z[:, :M] = train[np.where(valid_u, sets, 0)]
     z[:, M:M + g] = query[np.where(valid_q, groups, 0)]
     z -= z[:, M:M + 1].copy()  # centre on the first query of each group (distances do not change)
     z[~valid] = 0.0
+    right[:, :, :d] = z
+    z = right[:, :, :d]
     sq = np.einsum("gid,gid->gi", z, z)
     left[:, :, :d] = 2.0 * z
     left[:, :, d] = np.where(valid, -sq, -1e4)
@@ -785,15 +797,18 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     # LAPACK's potrf on each matrix in place (its Fortran upper is our C lower): no
     # copies, unlike np.linalg.cholesky (measured 28 % faster at n = 192); the upper
     # triangle keeps the exponents, so the query block is masked to its lower part
-    from scipy.linalg.lapack import dpotrf
+    from scipy.linalg.lapack import dpotrf, spotrf
 
+    potrf = spotrf if single else dpotrf
     for i in range(G):
-        _, info = dpotrf(A[i].T, lower=0, overwrite_a=1, clean=0)
+        _, info = potrf(A[i].T, lower=0, overwrite_a=1, clean=0)
         if info:
+            if single:  # round-off made it indefinite: this chunk again in double precision
+                return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
             raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
-    L22 = A[:, M:last, M:last] * np.tri(g, dtype=bool)
+    L22 = (A[:, M:last, M:last] * np.tri(g, dtype=bool)).astype(np.float64)
     var = np.einsum("gij,gij->gi", L22, L22) - eps
-    s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last])
+    s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
     mean = m0 * (1.0 - s)
     return mean, np.maximum(var, 0.0)
 
