@@ -281,7 +281,7 @@ def _parser() -> argparse.ArgumentParser:
                      help="fast (grouped local GP, default), local (per-vertex, as published) or exact (small inputs)")
     unc.add_argument("--precision", default="double", choices=["double", "single"],
                      help="arithmetic of the fast and local GPs: double (default) or single (float32, about a "
-                          "quarter faster, variances within about 2 %% of double)")
+                          "quarter faster, variances within a few %% of double)")
     unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
     unc.add_argument("--json", action="store_true")
 

@@ -129,8 +129,9 @@ class GPISettings:
     sets had about one; see ``merge_observations``), 0 conditions on every point;
     ``precision``: the arithmetic of the fast and local paths' factorisations,
     ``double`` or ``single`` (float32: the factorisations about twice as fast, the
-    whole a quarter; variances within about 2 % of double precision, so the bound
-    holds only to that; bench_gpis.py measures both).
+    whole GP 25-40 %; variances within a few per cent of double precision, median
+    3e-4 to 6e-4 and at most 1.6 % and 3.1 % on the Nantucket and Curtiss presets, so
+    the bound holds only to that; bench_gpis.py measures both).
     """
 
     sf: float = 1.0
