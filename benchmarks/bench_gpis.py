@@ -35,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +55,8 @@ SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "publish
                        "target_s": 0.7, "seed": 1},
          "curtiss": {"triangles": 216_000, "published_points": 107_712, "published_triangles": 214_419,
                      "target_s": 3.0, "seed": 2}}
+LAYOUT_MOVES = {"errors": "base.errors", "geometry": "base.geometry", "mesh_quality": "base.mesh_quality",
+                "survey": "survey.survey", "workflow": "document.workflow"}
 MILLION_TARGET_S = 20.0
 PREVIEW_TARGET_S = 0.1
 SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
@@ -66,6 +69,9 @@ def baseline_module(folder: Path):
                              capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
+    # the package's layout moved after BASELINE (core/ became stage packages): its imports, renamed
+    for before, after in LAYOUT_MOVES.items():
+        src = src.replace(f"hullplanner_app.core.{before} import", f"hullplanner_app.core.{after} import")
     path = folder / "gpis_baseline.py"
     path.write_text(src, encoding="utf-8")
     spec = importlib.util.spec_from_file_location("gpis_baseline", path)
@@ -146,6 +152,11 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     every, row["every_point_s"], row["every_point_cpu_s"] = timed(
         lambda: model.predict(gpis.GPISettings(k=100, points_per_vertex=0)))
     row["target_met"] = bool(row["new_s"] <= size["target_s"])
+    single, row["single_s"], row["single_cpu_s"] = timed(
+        lambda: model.predict(gpis.GPISettings(k=100, precision="single")))
+    rel = np.abs(single.variance - new.variance) / new.variance
+    row["single_vs_double_rel"] = {"median": float(np.median(rel)), "p99": float(np.percentile(rel, 99)),
+                                   "max": float(rel.max())}
     row["j_avg"] = {"merged": round(new.j_avg, 3), "every_point": round(every.j_avg, 3)}
     if old is not None:
         base, row["baseline_s"], row["baseline_cpu_s"] = timed(
@@ -158,10 +169,48 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     row["preview_s"] = round(preview_seconds(model, gpis), 3)
     if old is not None:
         row["preview_baseline_s"] = round(preview_seconds(old.UncertaintyModel(mesh, cloud.points), old), 3)
-    for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s"):
+    for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s",
+                "single_s", "single_cpu_s"):
         if key in row:
             row[key] = round(row[key], 2)
     return row
+
+
+def breakdown(data: dict) -> dict:
+    """Where the CLI's seconds go, step by step as cmd_uncertainty runs them (CPU
+    seconds in brackets): Python start and the imports (a process of its own), reading
+    the inputs, the training set (the sides of the points, merging, training normals),
+    the GP (neighbour searches and factorisations), the per-component figures (the
+    survey has truth labels), writing the mesh."""
+    code = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
+            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
+    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2)}
+    from hullplanner_app.core.document.documents import open_document
+    from hullplanner_app.core.io.fileio import read_mesh
+
+    def read():
+        return read_mesh(data["mesh_path"]), open_document(data["cleaned"]).project.kept_cloud()
+
+    (mesh, cloud), wall, cpu = timed(read)
+    out["read_s"] = [round(wall, 2), round(cpu, 2)]
+    settings = gpis.GPISettings(k=100)
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    _, wall, cpu = timed(lambda: model.training(settings.points_per_vertex))
+    out["training_set_s"] = [round(wall, 2), round(cpu, 2)]
+    result, wall, cpu = timed(lambda: model.predict(settings))
+    out["gp_s"] = [round(wall, 2), round(cpu, 2)]
+    truth = cloud.attributes.get("truth")
+    if truth is not None:
+        _, wall, cpu = timed(lambda: gpis.per_component_variance(mesh.vertices, result.variance_normalized,
+                                                                 cloud.points, truth, cloud.truth_names))
+        out["per_component_s"] = [round(wall, 2), round(cpu, 2)]
+    mesh.vertex_attributes.update(variance=result.variance, variance_normalized=result.variance_normalized)
+    _, wall, cpu = timed(lambda: write_mesh(data["cleaned"].with_name("variance_breakdown.ply"), mesh))
+    out["write_s"] = [round(wall, 2), round(cpu, 2)]
+    return out
 
 
 def published_setting(preset: str, data: dict, old, quick: bool) -> dict:
@@ -205,9 +254,15 @@ def bound_patch(data: dict) -> dict:
     model = gpis.UncertaintyModel(patch, points)
     out = {"vertices": int(len(patch.vertices)), "points": int(len(points)), "radius_m": round(radius, 2)}
     reference = None
-    for label, ppv in (("every point", 0.0), ("merged", 1.0)):
-        s = gpis.GPISettings(k=100, points_per_vertex=ppv)
+    for label, ppv, precision in (("every point", 0.0, "double"), ("merged", 1.0, "double"),
+                                  ("merged, fast and local in single precision", 1.0, "single")):
+        s = gpis.GPISettings(k=100, points_per_vertex=ppv, precision=precision)
         ex, fa, lo = (model.predict(s, method=m).variance for m in ("exact", "fast", "local"))
+        if precision == "single":  # against the double-precision exact and local GPs, beyond 1e-9 and 2 %
+            ex = model.predict(replace(s, precision="double"), method="exact").variance
+            lo = model.predict(replace(s, precision="double"), method="local").variance
+            out[label + ": beyond 2 %"] = {"exact_above_fast": int(np.sum(ex > fa * 1.02)),
+                                           "fast_above_local": int(np.sum(fa > lo * 1.02))}
         if reference is None:
             reference = ex  # the exact GP over every point: what the approximations stand for
         # how far the fast (default) result is from the exact GP over every point
@@ -250,6 +305,8 @@ def main() -> None:
         old = baseline_module(Path(tmp))
         data = {p: inputs(p, cache, args.quick) for p in presets}
         rows = [user_path(p, data[p], old, args.quick) for p in presets]
+        for r in rows:
+            r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
         bound = bound_patch(data[presets[0]])
         big = million(data["curtiss"]) if "curtiss" in data and not args.quick else None
@@ -267,6 +324,11 @@ def main() -> None:
     for r in reduced:
         print(f"{r['preset']:10} {r['setting']:36} {r['vertices']:8d} {r['points']:9d} {r['observations']:8d} "
               f"{r['new_s']:6.2f}        {'':13} {r['baseline_s']:6.2f}        {r.get('speedup_vs_baseline', 0):5.1f}")
+    for r in rows:
+        e = r["single_vs_double_rel"]
+        print(f"{r['preset']:10} {'user path, precision single (float32)':36} {r['vertices']:8d} {r['points']:9d} "
+              f"{r['observations']:8d} {r['single_s']:6.2f} ({r['single_cpu_s']:4.1f})   variance vs double: median "
+              f"{e['median']:.1e}, 99 % {e['p99']:.1e}, max {e['max']:.1e}")
     if big:
         print(f"{'curtiss':10} {'1 M vertices (subdivided truth)':36} {big['vertices']:8d} {big['points']:9d} "
               f"{big['observations']:8d} {big['new_s']:6.2f} ({big['new_cpu_s']:4.1f}) {'':13} {'':13} {'':5} "
@@ -274,6 +336,11 @@ def main() -> None:
     print("slider preview (coarse GP + colours, median of 5 values; target 0.1 s): "
           + ", ".join(f"{r['preset']} {r['preview_s']:.3f} s (baseline {r.get('preview_baseline_s', float('nan')):.3f})"
                       for r in rows) + (f", 1 M vertices {big['preview_s']:.3f} s" if big else ""))
+    for r in rows:
+        b = r["cli_breakdown"]
+        print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
+              f"{b['start_and_imports_s']:.2f}, " + ", ".join(
+                  f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list)))
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
@@ -285,7 +352,9 @@ def main() -> None:
           + "; ".join(f"{k}: {v['observations']} observations, exact > fast at {v['exact_above_fast']}, "
                       f"fast > local at {v['fast_above_local']} vertices, median local - exact "
                       f"{v['median_local_minus_exact']:.3g}, local - fast {v['median_local_minus_fast']:.3g}"
-                      for k, v in bound.items() if isinstance(v, dict))
+                      for k, v in bound.items() if isinstance(v, dict) and "observations" in v)
+          + "; " + "; ".join(f"{k}: exact > fast at {v['exact_above_fast']}, fast > local at {v['fast_above_local']}"
+                             for k, v in bound.items() if isinstance(v, dict) and "observations" not in v)
           + "; fast / exact-over-every-point median: "
           + ", ".join(f"{k.split(':')[0]} {v}" for k, v in bound.items() if k.endswith("median")))
     out = Path(__file__).parent / "results"
