@@ -9,11 +9,12 @@ import json
 import numpy as np
 import open3d as o3d
 import pytest
-from PySide6 import QtCore
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.ui.view.selection import view_projection
+from tests.ui.conftest import open_and_wait
 
 pytestmark = pytest.mark.gui
 
@@ -256,3 +257,33 @@ def test_compare_the_rules_draws_the_curves_and_keeps_them_with_the_project(qtbo
     qtbot.waitUntil(lambda: len(panel.figure.axes) == 2, timeout=10000)
     assert len(panel.figure.axes[0].get_lines()) == 4
     assert Project.load(path).results["evaluation"]["meta"]["settings"]["budget_s"] == 120
+
+
+def test_a_reopened_project_shows_the_settings_of_its_plan(qtbot, window, small_stern, tmp_path, monkeypatch):
+    """Plan with settings of one's own, save, change the form, reopen: the form is the
+    plan's again, so Plan repeats the mission instead of planning with the defaults."""
+    window.quiet = True
+    window.project.meshes["final mesh"] = small_stern
+    window.project_edited()
+    panel = window.planner_panel
+    panel.set_rule("coverage")
+    panel.set_stop("budget", 900.0)
+    panel.seed.setValue(5)
+    panel.clearance.setValue(1.2)
+    panel.scan.setValue(7.0)
+    panel.run()
+    qtbot.waitUntil(lambda: not panel.running, timeout=180000)
+    assert window.last_error is None, window.last_error
+    path = tmp_path / "planned.hullproj"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getSaveFileName", lambda *a, **k: (str(path), ""))
+    assert window.save_as(wait=True)
+    panel.seed.setValue(0)
+    panel.clearance.setValue(1.0)
+    panel.scan.setValue(5.0)
+    panel.set_stop("views", 20)
+    open_and_wait(qtbot, window, path)
+    assert panel.seed.value() == 5 and panel.clearance.value() == 1.2 and panel.scan.value() == 7.0
+    assert panel.stop.currentData() == "budget" and panel.budget.value() == 900.0
+    assert panel.rule.currentData() == "coverage"
+    assert panel.settings_dict() == {**window.project.results["plan"]["meta"]["settings"],
+                                     "variance_floor": panel.settings_dict()["variance_floor"]}

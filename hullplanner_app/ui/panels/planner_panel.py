@@ -60,6 +60,7 @@ class PlannerPanel(JobPanel):
         super().__init__(window, "planning")
         from hullplanner_app.core.planning.planner import PlanSettings
 
+        self._settings_shown = None  # (project, settings) of the plan whose settings the form took
         self.picker = SurfacePicker(window.viewport, FINAL, self._mesh, self.add_station_at,
                                     lambda sentence: window.statusBar().showMessage(sentence, 4000), self)
         self.picker.active_changed.connect(lambda on: None if on else self.set_picking(False))
@@ -267,6 +268,38 @@ class PlannerPanel(JobPanel):
                             scan_s=self.scan.value(), speed_m_s=self.speed.value(), seed=self.seed.value(),
                             alpha=self.alpha.value(), variance_floor=noise_floor(self.project),
                             fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
+
+    def show_settings(self, settings: dict) -> None:
+        """Set the form to a plan's settings (PlanSettings.to_dict), so that Plan repeats it;
+        the water levels are the site's (SiteFields). A rule whose inputs are gone (the
+        variance) stays as the panel chose."""
+        rule = settings.get("rule")
+        index = self.rule.findData(rule)
+        if index >= 0 and self.rule.model().item(index).isEnabled():
+            self.rule.setCurrentIndex(index)
+        for kind, key in (("views", "n_views"), ("budget", "budget_s"), ("gain", "min_gain_fraction")):
+            if settings.get(key) is not None:
+                self.set_stop(kind, settings[key])
+                break
+        for key, box in (("alpha", self.alpha), ("redundancy", self.redundancy), ("clearance_m", self.clearance),
+                         ("min_range_m", self.min_range), ("max_range_m", self.max_range), ("scan_s", self.scan),
+                         ("speed_m_s", self.speed), ("seed", self.seed)):
+            if settings.get(key) is not None:
+                box.setValue(type(box.value())(settings[key]))
+        if settings.get("heading_span_deg") is not None:
+            self._heading_span_deg = float(settings["heading_span_deg"])
+        if rule == "uncertainty":
+            self.fit_alpha.setChecked(bool(settings.get("fit_alpha")))
+
+    def _show_stored_settings(self, meta: dict | None) -> None:
+        """Once per plan shown: the form takes the stored plan's settings (a reopened
+        project plans the same mission again instead of the panel's defaults)."""
+        key = None if meta is None else (id(self.project), id(meta.get("settings")))
+        if meta is None or key == self._settings_shown:
+            return
+        self._settings_shown = key
+        if meta.get("settings"):
+            self.show_settings(meta["settings"])
 
     def _rule_changed(self, *_args) -> None:
         """Alpha belongs to the uncertainty rule only."""
@@ -546,6 +579,7 @@ class PlannerPanel(JobPanel):
         self._update_rules()
         self.site.load()
         meta = self._meta()
+        self._show_stored_settings(meta)
         mission = None
         if meta is not None:
             try:
