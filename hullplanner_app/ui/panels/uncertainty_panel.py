@@ -358,8 +358,10 @@ class UncertaintyPanel(JobPanel):
         used = "" if not r.points_used or r.points_used == r.points else \
             f" from {r.points:,} points merged into {r.points_used:,} observations"
         return (f"{what} ({r.method}, {mode}, k {r.settings.k}) on {len(r.variance):,} vertices{used} in "
-                f"{r.seconds:.2f} s: J_avg {r.j_avg:.4g} (mean variance {r.mean_variance:.3g}), "
-                f"J_max {r.j_max:.3g}.")
+                f"{r.seconds:.2f} s. Uncertainty over the hull (J_avg, variance × area): {r.j_avg:.4g} m², "
+                f"a mean variance of {r.mean_variance:.3g} over {r.area_m2:.1f} m²; the most uncertain "
+                f"vertex (J_max): {r.j_max:.3g}. A variance runs from 0 (certain) to the prior's σ_f² = "
+                f"{r.settings.sf ** 2:.3g} (nothing known).")
 
     # -- view -----------------------------------------------------------------
     def _draw(self) -> None:
