@@ -175,6 +175,9 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     figures = panel.export_to(tmp_path / "report.html", "html", wait=True)
     html = (tmp_path / "report.html").read_text()
     assert figures["format"] == "html" and "<table" in html and "data:image/png;base64" in html
+    status = panel.export_controls.status  # a link opens the report in the browser
+    assert "Open the report" in status.text() and (tmp_path / "report.html").as_uri() in status.text()
+    assert status.openExternalLinks()
     panel.site.origin_lat.setText("not a number")
     panel.site.origin_lon.setText("1")
     assert panel.export_to(tmp_path / "bad.plan", "qgc-plan", wait=True) is None

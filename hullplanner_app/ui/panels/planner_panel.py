@@ -227,6 +227,7 @@ class PlannerPanel(JobPanel):
         self.export_jobs = JobRunner(self, "export")  # beside planning: an export may run while a plan does
         self.export_jobs.failed.connect(self.window.show_error)
         self.export_controls = JobControls(self.export_jobs, None, parent=self)
+        self.export_controls.status.setOpenExternalLinks(True)  # "Open the report" after an HTML export
         form.addRow(self.export_controls)
         layout.addWidget(group)
         layout.addStretch(1)
@@ -736,7 +737,10 @@ class PlannerPanel(JobPanel):
                 record_export(self.project, path, fmt)
                 self.window.project_edited()
             self.window.statusBar().showMessage(f"Exported {figures['waypoints']} waypoints to {path}", 6000)
-            self.export_controls.status.setText(f"Exported {figures['waypoints']} waypoints to {path}.")
+            written_to = html.escape(os.fspath(path))
+            link = QtCore.QUrl.fromLocalFile(os.path.abspath(path)).toString()
+            opener = f" <a href='{html.escape(link)}'>Open the report</a>" if fmt == "html" else ""
+            self.export_controls.status.setText(f"Exported {figures['waypoints']} waypoints to {written_to}.{opener}")
 
         self.export_jobs.start(work, what="The export", on_finished=written)
         if not wait:
