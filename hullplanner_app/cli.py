@@ -996,10 +996,10 @@ def cmd_evaluate(args) -> dict:
 def cmd_export(args) -> dict:
     from hullplanner_app.core.mission.export import export_mission
     from hullplanner_app.core.base.geodesy import parse_origin
-    from hullplanner_app.core.mission.mission import read_mission
+    from hullplanner_app.core.mission.mission import read_mission_and_evaluation
 
     check_writable(args.out)
-    mission = read_mission(args.mission)
+    mission, compared = read_mission_and_evaluation(args.mission)  # a project's rule comparison goes in the report
     if args.origin:
         heading = args.ship_heading if args.ship_heading is not None else (
             mission.origin.ship_heading_deg if mission.origin else None)
@@ -1016,7 +1016,7 @@ def cmd_export(args) -> dict:
                                                      f"{mission.origin.depth_m}", args.ship_heading))
     mesh = _read_mesh(args.mesh, args.units) if args.mesh else None
     figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot,
-                             yaw_commands=args.yaw_commands)
+                             yaw_commands=args.yaw_commands, evaluation_rows=compared)
     figures["out"] = str(args.out)
     if not args.json:
         print(f"Wrote {args.out} ({args.format}): {figures['waypoints']} waypoints over {figures['stations']} "

@@ -118,6 +118,16 @@ def test_evaluate_command_prints_each_rule_and_writes_the_curves(small_stern, tm
     assert {r["rule"] for r in rows} == {"coverage", "random"}
     assert len(rows) == len((out / "curves.csv").read_text().splitlines()) - 1
     assert results.model_origin(project)["origin"] == "imported" and project.cloud is not None
+    # a mission planned into that project carries the comparison into its HTML report, as the Planner's export does
+    planned = tmp_path / "planned.hullproj"
+    assert main(["plan", figures["project_out"], "--method", "coverage", "--views", "3", "-o", str(tmp_path / "m.json"),
+                 "--project-out", str(planned), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(planned), "--format", "html", "-o", str(tmp_path / "report.html"), "--json"]) == 0
+    report = (tmp_path / "report.html").read_text()
+    assert "<h2>Evaluation</h2>" in report and "the rules compared" in report
+    assert main(["export", str(tmp_path / "m.json"), "--format", "html", "-o", str(tmp_path / "plain.html")]) == 0
+    assert "<h2>Evaluation</h2>" not in (tmp_path / "plain.html").read_text()  # a mission file has no comparison
 
 
 def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small_stern, tmp_path, capsys):

@@ -266,24 +266,35 @@ def read_mission(path) -> Mission:
     """A mission from a mission file (.json) or from a project (.hullproj)
     that holds one: its plan's mission (as the Planner and ``plan --project-out``
     store it, core/document/results.py), placed at the project's georeference (core/survey/site.py) when it has one."""
+    return read_mission_and_evaluation(path)[0]
+
+
+def read_mission_and_evaluation(path) -> tuple[Mission, list[dict]]:
+    """:func:`read_mission`, with the project's rule comparison (the rows of ``evaluate
+    --project-out`` or the Planner's Compare; empty for a mission file) for the report."""
     path = os.fspath(path)
-    if path.lower().endswith(".hullproj"):
-        if not os.path.exists(path):
-            raise InputError("does not exist", path)
-        project = Project.load(path)
-        if results.plan(project).get("unchecked_legs"):
-            raise InputError("holds an edited tour whose straight legs nobody checked against the hull; "
-                             "re-solve the tour in the Planner before exporting", path)
-        document = results.mission_document(project)
-        if document is None:
-            raise InputError("holds no mission yet (plan one first)", path)
-        mission = Mission.from_dict(document, path)
-        if has_site(project):
-            site = site_of(project)
-            mission = replace(mission, origin=site.origin() or mission.origin, surface_z_m=site.surface_z_m,
-                              seafloor_z_m=site.seafloor_z_m)
-        return mission
-    return Mission.read(path)
+    if not path.lower().endswith(".hullproj"):
+        return Mission.read(path), []
+    if not os.path.exists(path):
+        raise InputError("does not exist", path)
+    project = Project.load(path)
+    return _project_mission(project, path), results.evaluation_rows(project)
+
+
+def _project_mission(project, path) -> Mission:
+    """The plan's mission of ``project`` (read from ``path``), at its site."""
+    if results.plan(project).get("unchecked_legs"):
+        raise InputError("holds an edited tour whose straight legs nobody checked against the hull; "
+                         "re-solve the tour in the Planner before exporting", path)
+    document = results.mission_document(project)
+    if document is None:
+        raise InputError("holds no mission yet (plan one first)", path)
+    mission = Mission.from_dict(document, path)
+    if has_site(project):
+        site = site_of(project)
+        mission = replace(mission, origin=site.origin() or mission.origin, surface_z_m=site.surface_z_m,
+                          seafloor_z_m=site.seafloor_z_m)
+    return mission
 
 
 # -- helpers ---------------------------------------------------------------------------

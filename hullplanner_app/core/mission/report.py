@@ -30,6 +30,45 @@ OUTLINE_PIXELS = 400  # resolution of the hull's silhouette along its longer sid
 MAX_LABELS = 60  # station numbers drawn per view; beyond that they overlap (the table lists every station)
 
 
+def plot_evaluation(figure, rows: list[dict]) -> None:
+    """Reduction and coverage against mission time, mean over seeds, every rule
+    (core/planning/evaluation.py rows, as results.evaluation_rows gives them), drawn into
+    a matplotlib ``figure``: the Planner's canvas, or the report's own (evaluation_png)."""
+    figure.clear()
+    if not rows:
+        return
+    axes = figure.subplots(2, 1, sharex=True)
+    grid = np.linspace(0.0, max(float(r["mission_time_s"]) for r in rows), 100)
+    for ax, key, label in ((axes[0], "reduction_pct", "reduction (%)"), (axes[1], "coverage_pct", "coverage (%)")):
+        for rule in dict.fromkeys(r["rule"] for r in rows):
+            curves = []
+            for seed in dict.fromkeys(r.get("seed", 0) for r in rows if r["rule"] == rule):
+                mine = sorted((r for r in rows if r["rule"] == rule and r.get("seed", 0) == seed),
+                              key=lambda r: float(r["mission_time_s"]))
+                t = np.array([float(r["mission_time_s"]) for r in mine])
+                v = np.array([float(r.get(key) or 0.0) for r in mine])
+                curves.append(np.interp(grid, t, v))
+            ax.plot(grid, np.mean(curves, axis=0), label=rule)
+        ax.set_ylabel(label, fontsize=8)
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=7)
+    axes[1].set_xlabel("mission time (s)", fontsize=8)
+    axes[0].legend(fontsize=7, loc="lower right")
+
+
+def evaluation_png(rows: list[dict], dpi: int = 110) -> bytes:
+    """The evaluation curves (plot_evaluation) as PNG bytes, on an Agg figure of their own."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(5.6, 4.6), dpi=dpi, tight_layout=True)
+    FigureCanvasAgg(figure)
+    plot_evaluation(figure, rows)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
+
+
 def tour_png(mission: Mission, mesh=None, dpi: int = 110) -> bytes:
     """Top (x-y) and side (y-z) views of the tour as PNG bytes. ``mesh``: an
     optional (vertices (n, 3), faces (m, 3)) pair or an object with
@@ -132,8 +171,14 @@ def _img(data: bytes, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(data).decode("ascii")}">'
 
 
-def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission") -> str:
+def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission",
+                evaluation_rows=()) -> str:
+    """The report as HTML text; ``plot_paths``: PNG files to add, ``evaluation_rows``: the
+    project's rule comparison (results.evaluation_rows), drawn as its curves."""
     plots = [(os.fspath(p), _png_data(p)) for p in plot_paths]  # check every plot before drawing anything
+    if evaluation_rows:
+        plots.insert(0, ("the rules compared: reduction and coverage against mission time",
+                         evaluation_png(list(evaluation_rows))))
     points = route(mission)
     f = mission.figures()
     prov = mission.provenance
@@ -192,8 +237,9 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
     return "\n".join(parts) + "\n"
 
 
-def write_report(mission: Mission, path, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission") -> None:
+def write_report(mission: Mission, path, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission",
+                 evaluation_rows=()) -> None:
     """Write the HTML report atomically."""
-    text = report_html(mission, mesh, plot_paths, title)
+    text = report_html(mission, mesh, plot_paths, title, evaluation_rows)
     with atomic_write(path, "w") as handle:
         handle.write(text)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import html
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -29,12 +28,12 @@ from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document import results
 from hullplanner_app.core.document.results import FINAL_MESH as FINAL
 from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, site_of, store_plan
+from hullplanner_app.core.mission.report import plot_evaluation
 from hullplanner_app.core.planning.plan_edit import coverage_pct
 from hullplanner_app.core.survey.site import Site
 from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
 from hullplanner_app.ui.view.plan_layers import draw_plan
 from hullplanner_app.ui.view.surface_pick import SurfacePicker
-from hullplanner_app.ui.widgets.evaluation_plot import plot_evaluation
 from hullplanner_app.ui.widgets.site_fields import SiteFields
 from hullplanner_app.ui.widgets.spin import dspin, ispin
 from hullplanner_app.ui.widgets.waypoint_table import WaypointTable
@@ -715,15 +714,8 @@ class PlannerPanel(JobPanel):
 
         def work(emit):
             emit("progress", 0.0, f"Writing {Path(path).name}…")
-            plots = []
-            try:
-                with tempfile.TemporaryDirectory() as folder:
-                    if rows:  # a figure of its own, drawn off the GUI thread (Agg, no canvas)
-                        plots.append(os.path.join(folder, "evaluation.png"))
-                        figure = Figure(figsize=(3.4, 3.2), dpi=90, tight_layout=True)
-                        plot_evaluation(figure, rows)
-                        figure.savefig(plots[0], dpi=110)
-                    return export_mission(mission, fmt, os.fspath(path), mesh=mesh, plot_paths=plots)
+            try:  # the report's plots are drawn here, off the GUI thread, on Agg figures of their own
+                return export_mission(mission, fmt, os.fspath(path), mesh=mesh, evaluation_rows=rows)
             except OSError as exc:
                 raise InputError(f"cannot be written ({exc.strerror or exc})", path) from None
 
