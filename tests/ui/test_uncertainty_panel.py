@@ -69,6 +69,15 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
     assert changed.mean() > 0.2
     assert window.project.results["uncertainty"]["meta"]["settings"]["w_space"] == pytest.approx(target)
     assert window.isWindowModified()
+    # or type an exact value beside the slider: it is kept as typed (2.5, not the nearest slider step, 2.51)
+    box = panel.w_space.box
+    box.setFocus()
+    box.lineEdit().selectAll()
+    qtbot.keyClicks(box.lineEdit(), "2.5")
+    qtbot.keyClick(box.lineEdit(), QtCore.Qt.Key_Return)
+    assert panel.w_space.value() == 2.5
+    qtbot.waitUntil(lambda: _full_result(panel, w_space=2.5), timeout=60000)
+    assert window.project.results["uncertainty"]["meta"]["settings"]["w_space"] == 2.5
     # cleaning away points afterwards: the stored result is shown, flagged as out of date
     keep = window.project.layers["keep"].copy()
     keep[:200] = False

@@ -27,36 +27,63 @@ BAR_TITLE = "Norm. variance"  # on the colour scale chosen in the panel (log by 
 
 
 class LogSlider(QtWidgets.QWidget):
-    """A horizontal slider over [lo, hi] on a log scale, with its value beside it."""
+    """A horizontal slider over [lo, hi] on a log scale, paired with a spin box: drag for
+    a quick look, type for an exact value (kept as typed, not rounded to a slider step)."""
 
     valueChanged = QtCore.Signal(float)
 
-    def __init__(self, lo: float, hi: float, value: float, steps: int = 80, fmt: str = "{:.3g}", parent=None):
+    def __init__(self, lo: float, hi: float, value: float, steps: int = 80, parent=None):
         super().__init__(parent)
-        self.lo, self.hi, self.steps, self.fmt = math.log10(lo), math.log10(hi), steps, fmt
+        self.lo, self.hi, self.steps = math.log10(lo), math.log10(hi), steps
         layout = QtWidgets.QHBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         self.slider = QtWidgets.QSlider(QtCore.Qt.Horizontal)
         self.slider.setRange(0, steps)
         self.slider.setPageStep(max(1, steps // 10))
-        self.label = QtWidgets.QLabel()
-        self.label.setMinimumWidth(48)
+        self.box = QtWidgets.QDoubleSpinBox()
+        self.box.setRange(lo, hi)
+        self.box.setDecimals(max(2, 2 - math.floor(self.lo)))  # 0.01 shows as 0.01, not 0.0
+        self.box.setStepType(QtWidgets.QAbstractSpinBox.AdaptiveDecimalStepType)
+        self.box.setKeyboardTracking(False)  # a typed value counts once it is complete (Enter, leaving the box)
         layout.addWidget(self.slider, 1)
-        layout.addWidget(self.label)
+        layout.addWidget(self.box)
+        self._value = float(value)
         self.slider.valueChanged.connect(self._moved)
-        self.setValue(value)
+        self.box.valueChanged.connect(self._typed)
+        self._show()
 
     def value(self) -> float:
-        return float(10 ** (self.lo + (self.hi - self.lo) * self.slider.value() / self.steps))
+        return self._value
 
-    def setValue(self, value: float) -> None:
-        t = (math.log10(max(value, 1e-12)) - self.lo) / (self.hi - self.lo)
-        self.slider.setValue(int(round(min(max(t, 0.0), 1.0) * self.steps)))
-        self.label.setText(self.fmt.format(self.value()))
+    def setValue(self, value: float) -> None:  # noqa: N802 (Qt's name)
+        """Show ``value`` (clamped to the range); valueChanged when it changed, as Qt's own widgets do."""
+        old, self._value = self._value, float(min(max(value, 10 ** self.lo), 10 ** self.hi))
+        self._show()
+        if self._value != old:
+            self.valueChanged.emit(self._value)
 
-    def _moved(self, _position: int) -> None:
-        self.label.setText(self.fmt.format(self.value()))
-        self.valueChanged.emit(self.value())
+    def setToolTip(self, tip: str) -> None:  # noqa: N802 (Qt's name)
+        super().setToolTip(tip)
+        self.slider.setToolTip(tip)
+        self.box.setToolTip(tip)
+
+    def _show(self) -> None:
+        t = (math.log10(max(self._value, 1e-12)) - self.lo) / (self.hi - self.lo)
+        for widget, value in ((self.slider, int(round(min(max(t, 0.0), 1.0) * self.steps))), (self.box, self._value)):
+            widget.blockSignals(True)
+            widget.setValue(value)
+            widget.blockSignals(False)
+
+    def _moved(self, position: int) -> None:
+        value = 10 ** (self.lo + (self.hi - self.lo) * position / self.steps)
+        self._value = float(f"{value:.3g}")  # a dragged value reads as one: 2.51, not 2.5118864
+        self._show()
+        self.valueChanged.emit(self._value)
+
+    def _typed(self, value: float) -> None:
+        self._value = float(value)
+        self._show()
+        self.valueChanged.emit(self._value)
 
 
 class ColourBar(QtWidgets.QLabel):
@@ -116,11 +143,18 @@ class UncertaintyPanel(JobPanel):
         self.k = QtWidgets.QSlider(QtCore.Qt.Horizontal)
         self.k.setRange(5, 200)
         self.k.setValue(d.k)
-        self.k_label = QtWidgets.QLabel(str(d.k))
+        self.k_box = QtWidgets.QSpinBox()  # the slider's value, typed exactly
+        self.k_box.setRange(5, 200)
+        self.k_box.setValue(d.k)
+        self.k_box.setKeyboardTracking(False)
+        self.k_box.valueChanged.connect(self.k.setValue)
+        self.k.valueChanged.connect(lambda v: (self.k_box.blockSignals(True), self.k_box.setValue(v),
+                                               self.k_box.blockSignals(False)))
         krow = QtWidgets.QHBoxLayout()
         krow.addWidget(self.k, 1)
-        krow.addWidget(self.k_label)
-        self.k.setToolTip("Neighbours of the local GP per vertex (published: 100)")
+        krow.addWidget(self.k_box)
+        for widget in (self.k, self.k_box):
+            widget.setToolTip("Neighbours of the local GP per vertex (published: 100)")
         form.addRow("Neighbours k", krow)
         self.augmented = QtWidgets.QCheckBox("Augmented inputs (normals)")
         self.augmented.setChecked(d.augmented)
@@ -138,7 +172,7 @@ class UncertaintyPanel(JobPanel):
         layout.addLayout(form)
         for slider in (self.w_space, self.w_normal, self.sf, self.sn):
             slider.valueChanged.connect(self._changed)
-        self.k.valueChanged.connect(lambda v: (self.k_label.setText(str(v)), self._changed()))
+        self.k.valueChanged.connect(lambda v: self._changed())
         self.augmented.toggled.connect(self._changed)
         self.subsample.toggled.connect(self._changed)
 
@@ -207,7 +241,9 @@ class UncertaintyPanel(JobPanel):
             widget.blockSignals(True)
             getattr(widget, setter)(value)
             widget.blockSignals(False)
-        self.k_label.setText(str(self.k.value()))
+        self.k_box.blockSignals(True)
+        self.k_box.setValue(self.k.value())
+        self.k_box.blockSignals(False)
 
     def _mesh(self):
         """The final mesh (or the one model mesh), or None."""
