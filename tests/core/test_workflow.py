@@ -34,6 +34,9 @@ def test_an_empty_project_waits_for_a_survey():
     states = _states(Project())
     assert states["survey"] == "ready"
     assert all(states[s] == "waiting" for s in ("clean", "components", "mesh", "uncertainty", "plan", "export"))
+    # the marks the step bar and the tabs show: one per state, none that reads as a name cut off ("Mesh …")
+    marks = {s.status: s.symbol for s in workflow.step_states(Project())}
+    assert marks == {"ready": "•", "waiting": "○"}
 
 
 def test_a_loaded_survey_is_ready_for_cleaning_and_meshing_waits_for_labels():

@@ -41,7 +41,9 @@ class StepState:
 
     @property
     def symbol(self) -> str:
-        return {DONE: "✓", STALE: "⚠", READY: "•", WAITING: "…"}[self.status]
+        """The step's mark in the step bar and the panel tabs: done ✓, stale ⚠, ready •,
+        waiting ○ (an open circle: "…" read as a name cut off)."""
+        return {DONE: "✓", STALE: "⚠", READY: "•", WAITING: "○"}[self.status]
 
 
 # -- the states --------------------------------------------------------------------------
