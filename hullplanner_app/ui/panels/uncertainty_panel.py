@@ -42,7 +42,7 @@ class LogSlider(QtWidgets.QWidget):
         self.slider.setPageStep(max(1, steps // 10))
         self.box = QtWidgets.QDoubleSpinBox()
         self.box.setRange(lo, hi)
-        self.box.setDecimals(max(2, 2 - math.floor(self.lo)))  # 0.01 shows as 0.01, not 0.0
+        self.box.setDecimals(max(3, 1 - math.floor(self.lo)))  # 0.01 shows as 0.010, 0.001 as 0.0010
         self.box.setStepType(QtWidgets.QAbstractSpinBox.AdaptiveDecimalStepType)
         self.box.setKeyboardTracking(False)  # a typed value counts once it is complete (Enter, leaving the box)
         layout.addWidget(self.slider, 1)
