@@ -25,7 +25,7 @@ def _labels(window):
 
 
 def test_the_step_bar_follows_the_job_and_marks_a_mesh_stale_after_a_crop(qtbot, window, small_survey_folder):
-    assert _labels(window)["survey"] == "• Survey" and _labels(window)["mesh"] == "… Mesh"
+    assert _labels(window)["survey"] == "• Survey" and _labels(window)["mesh"] == "○ Mesh"
     open_and_wait(qtbot, window, small_survey_folder)
     project = window.project
     window.record("component", np.zeros(len(project.cloud), np.int16), "label", "All hull", {})
@@ -34,7 +34,7 @@ def test_the_step_bar_follows_the_job_and_marks_a_mesh_stale_after_a_crop(qtbot,
     window.project_edited()
     labels = _labels(window)
     assert labels["survey"] == "✓ Survey" and labels["components"] == "✓ Components"
-    assert labels["mesh"] == "✓ Mesh" and labels["uncertainty"] == "• Uncertainty" and labels["export"] == "… Export"
+    assert labels["mesh"] == "✓ Mesh" and labels["uncertainty"] == "• Uncertainty" and labels["export"] == "○ Export"
     keep = project.layers["keep"].copy()
     keep[:20] = False
     window.record("keep", keep, "crop", "Crop 20 points", {})

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from matplotlib import ticker
-from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
-from matplotlib.figure import Figure
 from PySide6 import QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.cleaning import cleaning
 from hullplanner_app.ui.jobs import JobPanel
+from hullplanner_app.ui.widgets.histogram import Histogram
 
 
 def _spin(value, lo, hi, step=1.0, decimals=0, tip="", suffix=""):
@@ -40,14 +38,10 @@ class CleaningPanel(JobPanel):
         # intensity threshold with the survey's histogram
         group = QtWidgets.QGroupBox("Echo intensity")
         g = QtWidgets.QVBoxLayout(group)
-        # fixed margins, not tight_layout: its search for them took 0.3 s of every redraw (after each edit)
-        self.figure = Figure(figsize=(3, 1.4), dpi=90)
-        self.figure.subplots_adjust(left=0.13, right=0.98, bottom=0.17, top=0.96)
-        self.canvas = FigureCanvasQTAgg(self.figure)
-        self.canvas.setMinimumHeight(110)
-        self.axes = self.figure.add_subplot(111)
-        self._histogram_key = None  # what the histogram shows (_draw_histogram)
-        g.addWidget(self.canvas)
+        self.histogram = Histogram()
+        self.histogram.setToolTip("Echo intensities of the kept points (counts on a log scale); the red line is "
+                                  "the minimum below which Apply threshold removes points")
+        g.addWidget(self.histogram)
         row = QtWidgets.QHBoxLayout()
         self.threshold = _spin(d.min_intensity, 0, 255, tip="Points with a weaker echo than this are removed")
         self.threshold.valueChanged.connect(self._draw_histogram)
@@ -161,8 +155,7 @@ class CleaningPanel(JobPanel):
         cloud = self.project.cloud
         if cloud is None:
             self.summary.setText("No points loaded.")
-            self.axes.clear()
-            self.canvas.draw_idle()
+            self.histogram.set_data(None, None)
             return
         keep = self.project.layers["keep"]
         n, kept = len(cloud), int(keep.sum())
@@ -184,28 +177,14 @@ class CleaningPanel(JobPanel):
         self._draw_histogram()
 
     def _draw_histogram(self, *_):
-        """The kept points' intensities with the threshold; drawn again only when either
-        changed (every edit refreshes the panel; a redraw is 30-50 ms of the GUI thread)."""
+        """The kept points' intensities with the threshold."""
         cloud = self.project.cloud
-        counts = edges = None
         if cloud is not None and "intensity" in cloud.attributes:
-            counts, edges = cleaning.intensity_histogram(cloud.attributes["intensity"][self.project.layers["keep"]])
-        key = None if counts is None else (counts.tobytes(), edges.tobytes(), self.threshold.value())
-        if key == self._histogram_key and key is not None:
-            return
-        self._histogram_key = key
-        self.axes.clear()
-        if counts is not None:
-            self.axes.stairs(counts, edges, fill=True, color="#4a7ab0")  # one artist, not a bar per bin
-            if np.any(counts > 0):  # a log axis needs something to show
-                self.axes.set_yscale("log")
-                # plain labels (1000, not 10³): mathtext labels cost 10-20 ms at every draw
-                self.axes.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _pos: f"{v:g}"))
-                self.axes.yaxis.set_minor_formatter(ticker.NullFormatter())
-            self.axes.axvline(self.threshold.value(), color="#d04020")
-            self.axes.set_xlim(0, 255)
-            self.axes.tick_params(labelsize=7)
-        self.canvas.draw_idle()
+            self.histogram.set_data(*cleaning.intensity_histogram(
+                cloud.attributes["intensity"][self.project.layers["keep"]]))
+        else:
+            self.histogram.set_data(None, None)
+        self.histogram.set_marker(self.threshold.value())
 
     def _need_cloud(self) -> bool:
         if self.project.cloud is None:
