@@ -9,19 +9,7 @@ from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.cleaning import cleaning
 from hullplanner_app.ui.jobs import JobPanel
 from hullplanner_app.ui.widgets.histogram import Histogram
-
-
-def _spin(value, lo, hi, step=1.0, decimals=0, tip="", suffix=""):
-    box = QtWidgets.QDoubleSpinBox() if decimals else QtWidgets.QSpinBox()
-    if decimals:
-        box.setDecimals(decimals)
-    box.setRange(lo, hi)
-    box.setSingleStep(step)
-    box.setValue(value)
-    box.setToolTip(tip)
-    if suffix:
-        box.setSuffix(suffix)
-    return box
+from hullplanner_app.ui.widgets.spin import dspin, ispin
 
 
 class CleaningPanel(JobPanel):
@@ -43,7 +31,7 @@ class CleaningPanel(JobPanel):
                                   "the minimum below which Apply threshold removes points")
         g.addWidget(self.histogram)
         row = QtWidgets.QHBoxLayout()
-        self.threshold = _spin(d.min_intensity, 0, 255, tip="Points with a weaker echo than this are removed")
+        self.threshold = ispin(d.min_intensity, 0, 255, "Points with a weaker echo than this are removed")
         self.threshold.valueChanged.connect(self._draw_histogram)
         apply_threshold = self.threshold_button = QtWidgets.QPushButton("Apply threshold")
         apply_threshold.clicked.connect(self.apply_threshold)
@@ -56,8 +44,8 @@ class CleaningPanel(JobPanel):
         # automatic filters
         group = QtWidgets.QGroupBox("Filters")
         form = QtWidgets.QGridLayout(group)
-        self.strong = _spin(d.strong_intensity, 1, 255, tip="An echo at least this strong counts as the first real return of a beam")
-        self.after = _spin(d.after_m, 0.01, 5.0, 0.05, 2, "Keep points up to this far beyond the first return", " m")
+        self.strong = ispin(d.strong_intensity, 1, 255, "An echo at least this strong counts as the first real return of a beam")
+        self.after = dspin(d.after_m, 0.01, 5.0, 0.05, 2, " m", "Keep points up to this far beyond the first return")
         b = QtWidgets.QPushButton("Second returns")
         b.setToolTip("Keep only the first strong return along each beam: removes multipath ghosts behind the hull")
         b.clicked.connect(self.apply_second_return)
@@ -65,8 +53,8 @@ class CleaningPanel(JobPanel):
         form.addWidget(self.strong, 0, 1)
         form.addWidget(self.after, 0, 2)
         form.addWidget(b, 0, 3)
-        self.radius = _spin(d.radius_m, 0.01, 5.0, 0.01, 2, "Neighbourhood radius", " m")
-        self.neighbours = _spin(d.min_neighbours, 1, 200, tip="Points with fewer neighbours within the radius are removed")
+        self.radius = dspin(d.radius_m, 0.01, 5.0, 0.01, 2, " m", "Neighbourhood radius")
+        self.neighbours = ispin(d.min_neighbours, 1, 200, "Points with fewer neighbours within the radius are removed")
         b = QtWidgets.QPushButton("Isolated points")
         b.setToolTip("Radius filter: removes speckle and stray returns that have few neighbours")
         b.clicked.connect(self.apply_radius)
@@ -74,8 +62,8 @@ class CleaningPanel(JobPanel):
         form.addWidget(self.radius, 1, 1)
         form.addWidget(self.neighbours, 1, 2)
         form.addWidget(b, 1, 3)
-        self.k = _spin(d.statistical_k, 2, 200, tip="Neighbours compared")
-        self.std = _spin(d.std_ratio, 0.1, 10.0, 0.1, 1, "Points whose mean neighbour distance is this many standard deviations above average are removed")
+        self.k = ispin(d.statistical_k, 2, 200, "Neighbours compared")
+        self.std = dspin(d.std_ratio, 0.1, 10.0, 0.1, 1, "", "Points whose mean neighbour distance is this many standard deviations above average are removed")
         b = QtWidgets.QPushButton("Outliers")
         b.setToolTip("Statistical outlier filter")
         b.clicked.connect(self.apply_statistical)
@@ -83,8 +71,8 @@ class CleaningPanel(JobPanel):
         form.addWidget(self.k, 2, 1)
         form.addWidget(self.std, 2, 2)
         form.addWidget(b, 2, 3)
-        self.first_frame = _spin(0, 0, 10**7, tip="First survey frame to keep")
-        self.last_frame = _spin(0, 0, 10**7, tip="Last survey frame to keep")
+        self.first_frame = ispin(0, 0, 10**7, "First survey frame to keep")
+        self.last_frame = ispin(0, 0, 10**7, "Last survey frame to keep")
         b = QtWidgets.QPushButton("Keep frames")
         b.setToolTip("Remove every point measured outside this frame range")
         b.clicked.connect(self.apply_frames)
