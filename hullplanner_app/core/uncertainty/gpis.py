@@ -382,35 +382,43 @@ def fast_gp(train: np.ndarray, query: np.ndarray, settings: GPISettings, cancel:
         mean[members], var[members] = _condition(train, query[members], parts, settings, cancel, None, 1, counts)
         return len(members)
 
-    nworkers = min(_workers(workers), len(blocks))
+    _run_pieces(blocks, run, min(_workers(workers), len(blocks)), cancel, progress, total)
+    return mean, var
+
+
+def _run_pieces(pieces: list, run: Callable, nworkers: int, cancel: Cancel | None, progress: Progress | None,
+                total: float) -> None:
+    """``run(piece)`` (it returns the queries it did) for every piece, on up to
+    ``nworkers`` threads with at most that many pieces in flight (bounded memory), a
+    cancel check before each piece and ``progress(done / total)`` after each."""
     done = 0
-    if nworkers == 1:
-        for block in blocks:
+
+    def report(count: int) -> None:
+        nonlocal done
+        done += count
+        if progress is not None:
+            progress(done / total)
+
+    if nworkers <= 1 or len(pieces) <= 1:
+        for piece in pieces:
             _check(cancel)
-            done += run(block)
-            if progress is not None:
-                progress(done / total)
-        return mean, var
+            report(run(piece))
+        return
     with ThreadPoolExecutor(max_workers=nworkers) as pool:
         pending: set = set()
         try:
-            for block in blocks:
+            for piece in pieces:
                 _check(cancel)
-                pending.add(pool.submit(run, block))
+                pending.add(pool.submit(run, piece))
                 if len(pending) >= nworkers:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    done += sum(f.result() for f in finished)
-                    if progress is not None:
-                        progress(done / total)
+                    report(sum(f.result() for f in finished))
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                done += sum(f.result() for f in finished)
-                if progress is not None:
-                    progress(done / total)
+                report(sum(f.result() for f in finished))
         finally:
             for f in pending:
                 f.cancel()
-    return mean, var
 
 
 def _block_parts(tree: cKDTree, train: np.ndarray, query: np.ndarray, block: np.ndarray, k: int,
@@ -706,34 +714,7 @@ def _condition(train: np.ndarray, query: np.ndarray, parts: list[tuple[np.ndarra
         var[q[ok]] = v[ok]
         return int(ok.sum())
 
-    total = float(max(1, len(query)))
-    done = 0
-    nworkers = _workers(workers)
-    if nworkers == 1 or len(chunks) <= 1:
-        for chunk in chunks:
-            _check(cancel)
-            done += run(chunk)
-            if progress is not None:
-                progress(done / total)
-        return mean, var
-    with ThreadPoolExecutor(max_workers=nworkers) as pool:
-        pending: set = set()
-        try:
-            for chunk in chunks:
-                _check(cancel)
-                pending.add(pool.submit(run, chunk))
-                if len(pending) >= nworkers:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    done += sum(f.result() for f in finished)
-                    if progress is not None:
-                        progress(done / total)
-            done += sum(f.result() for f in pending)
-            pending = set()
-        finally:
-            for f in pending:
-                f.cancel()
-    if progress is not None:
-        progress(done / total)
+    _run_pieces(chunks, run, _workers(workers), cancel, progress, float(max(1, len(query))))
     return mean, var
 
 
