@@ -27,6 +27,7 @@ from hullplanner_app.ui.view.selection import BoxTool, LassoTool, points_in_lass
 from hullplanner_app.ui.widgets.settings import app_settings, autosave_folder, setting
 from hullplanner_app.ui.panels.survey_panel import SurveyPanel
 from hullplanner_app.ui.panels.uncertainty_panel import UncertaintyPanel
+from hullplanner_app.ui.view.camera import ORTHO_KEY, VIEWS
 from hullplanner_app.ui.view.viewport import Viewport
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
@@ -137,7 +138,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.undo_action = self._action("&Undo", self.undo, K.Undo, "Undo the last edit")
         self.redo_action = self._action("&Redo", self.redo, "Ctrl+Shift+Z", "Redo the edit you undid")
         self.reset_view_action = self._action("&Reset View", self.reset_view, "Ctrl+R",
-                                              "Frame the survey from aft, below and to port")
+                                              "Frame everything shown, from aft, below and to port")
         self.about_action = self._action("&About HullPlanner", self.about, None, "Versions of HullPlanner and its libraries")
         self.import_action = self._action("&Import Recording…", self.import_recording, "Ctrl+I",
                                           "Read a sonar recording (ROS 1 bag, ROS 2 bag folder) into a survey")
@@ -166,6 +167,20 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             f"{Viewport.SOFTWARE_POINT_BUDGET:,} of them, so the window stays responsive")
         self.all_points_action.setCheckable(True)
         view.addAction(self.all_points_action)
+        view.addSeparator()  # the standard views and the projection (ui/view/camera.py)
+        self.view_actions = {name: self._action(text, lambda _=False, n=name: self.standard_view(n), key,
+                                                f"Look {tip}, framing everything shown ({key})")
+                             for name, (text, key, _d, _up, tip) in VIEWS.items()}
+        self.ortho_action = self._action("&Orthographic", self.set_orthographic, ORTHO_KEY,
+                                         f"Orthographic projection (no perspective: sizes compare across the view), "
+                                         f"or perspective ({ORTHO_KEY})")
+        self.ortho_action.setCheckable(True)
+        views_bar = QtWidgets.QToolBar("Views", self)
+        views_bar.setObjectName("toolbar-views")
+        for action in (*self.view_actions.values(), self.ortho_action):
+            view.addAction(action)
+            views_bar.addAction(action)
+        view.addSeparator()
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
         self.lasso_action = self._action("&Lasso", self.toggle_lasso, "L",
@@ -185,6 +200,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         for action in (self.new_action, self.open_action, self.save_action, self.undo_action, self.redo_action,
                        self.reset_view_action, self.lasso_action, self.box_action):
             toolbar.addAction(action)
+        self.addToolBar(views_bar)
         self._build_workflow_bar()
         self._update_recent_menu()
 
@@ -635,16 +651,27 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.planner_panel.draw()
         self._update_status()
         if reset_camera:
-            focus = None
-            if cloud is not None and len(cloud):
-                focus = cloud.points
-                truth = cloud.attributes.get("truth")
-                if truth is not None and np.any(truth < SPECKLE):
-                    focus = cloud.points[truth < SPECKLE]
-            elif project.meshes:
-                focus = np.vstack([m.vertices for m in project.meshes.values()])
-            self.viewport.reset_camera(focus)
+            self.viewport.reset_camera(self._view_focus())
         self.viewport.plotter.render()
+
+    def _view_focus(self) -> np.ndarray | None:
+        """The points a camera frames for the cloud: the surface's when the truth says which."""
+        cloud = self.project.cloud
+        if cloud is None or not len(cloud):
+            return None
+        truth = cloud.attributes.get("truth")
+        return cloud.points[truth < SPECKLE] if truth is not None and np.any(truth < SPECKLE) else cloud.points
+
+    def standard_view(self, name: str) -> None:
+        """Look from a standard side (ui/view/camera.py VIEWS), framing everything shown."""
+        self.flush_view()
+        self.viewport.reset_camera(self._view_focus(), view=name)
+        self.statusBar().showMessage(f"View: {VIEWS[name][4]}", 3000)
+
+    def set_orthographic(self, on: bool | None = None) -> None:
+        on = self.ortho_action.isChecked() if on is None else on
+        self.ortho_action.setChecked(on)
+        self.viewport.set_orthographic(on)
 
     def _sync_meshes(self) -> None:
         """Meshes in the view follow the project; the Meshing panel says which to show."""

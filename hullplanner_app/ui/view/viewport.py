@@ -8,6 +8,7 @@ from pyvistaqt import QtInteractor
 from PySide6 import QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, framing_box, place_camera, robust_box
 
 
 # add_mesh's shading for a mesh_to_polydata mesh: smooth by the normals it carries
@@ -76,7 +77,7 @@ class Viewport(QtWidgets.QWidget):
         self.renderer_name = ""
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
-        self.plotter.add_axes()
+        self.plotter.add_axes(xlabel=AXIS_LABELS[0], ylabel=AXIS_LABELS[1], zlabel=AXIS_LABELS[2])
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
@@ -86,6 +87,8 @@ class Viewport(QtWidgets.QWidget):
         self._rank: np.ndarray | None = None
         self._rank_of: np.ndarray | None = None
         self.point_size = 2.0
+        self.view_name = "reset"  # the camera's last standard view (reset_camera)
+        self._focus_box: tuple | None = None  # (key of the focus points, their robust box)
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
     # Points drawn at most with a software renderer: a frame of 278k points took 0.14 s and
@@ -217,21 +220,41 @@ class Viewport(QtWidgets.QWidget):
             self.plotter.remove_scalar_bar()
         self.plotter.render()
 
-    def reset_camera(self, focus: np.ndarray | None = None) -> None:
-        """A view from aft, below and to port, framing ``focus`` points (N, 3): the
-        2nd to 98th percentile box, so far-off noise does not shrink the hull."""
+    def reset_camera(self, focus: np.ndarray | None = None, view: str | None = None) -> None:
+        """Frame everything shown (the cloud by its ``focus`` points (N, 3), their 2nd to
+        98th percentile box, so far-off noise does not shrink the hull; every other visible
+        layer whole: meshes, the plan's stations and sectors), looking from aft, below and
+        to port, or from the standard ``view`` (camera.VIEWS)."""
+        box = self.framing_box(focus)
+        if box is None:
+            return
+        direction, viewup = (RESET_DIRECTION, (0.0, 0.0, 1.0)) if view is None else VIEWS[view][2:4]
+        place_camera(self.plotter, box, direction, viewup)
+        self.view_name = view or "reset"
+        self.plotter.render()
+
+    def framing_box(self, focus: np.ndarray | None = None):
+        """(lo, hi) around what the view shows, or None when it shows nothing."""
+        focus_box = None
         if focus is not None and len(focus):
-            lo, hi = np.percentile(focus, [2, 98], axis=0)
+            key = (focus.shape, focus[:: max(len(focus) // 64, 1)].tobytes())
+            if self._focus_box is None or self._focus_box[0] != key:
+                self._focus_box = (key, robust_box(focus))
+            focus_box = self._focus_box[1]
+        return framing_box(self.actors, {"cloud"} if focus_box is not None else set(), focus_box)
+
+    @property
+    def orthographic(self) -> bool:
+        return bool(self.plotter.camera.GetParallelProjection())
+
+    def set_orthographic(self, on: bool) -> None:
+        """Orthographic (parallel) projection, or perspective; the same part of the scene stays framed."""
+        if on == self.orthographic:
+            return
+        if on:
+            self.plotter.enable_parallel_projection()  # sets the parallel scale from the view angle and distance
         else:
-            b = self.plotter.bounds
-            if b is None or not np.all(np.isfinite(b)):
-                return
-            lo, hi = np.array(b[::2]), np.array(b[1::2])
-        centre = (lo + hi) / 2
-        size = max(float(np.max(hi - lo)), 1e-3)
-        self.plotter.camera_position = [tuple(centre + size * np.array([-1.0, -1.1, -0.6])), tuple(centre), (0, 0, 1)]
-        self.plotter.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
-        self.plotter.reset_camera_clipping_range()
+            self.plotter.disable_parallel_projection()
         self.plotter.render()
 
     def screenshot(self, path: str) -> None:
