@@ -1,4 +1,4 @@
-"""The Survey panel: what was loaded, and how the points are coloured."""
+"""The Survey panel: what was loaded, and how the points are coloured (over which range)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,19 @@ import numpy as np
 from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document.project import Project
+from hullplanner_app.core.document.results import site_of
+from hullplanner_app.core.survey.site import Site
 from hullplanner_app.core.survey.survey import SPECKLE
+
+# colourings by a number with a display range (the others are categories)
+RANGED = {"intensity": "", "height": " m", "frame": ""}
+ROBUST = (2.0, 98.0)  # the percentiles of the kept points an automatic depth range spans
 
 COLOURINGS = {
     "intensity": "Echo intensity",
-    "height": "Depth (z)",
+    "height": "Depth below the surface",
     "frame": "Survey frame (time)",
     "truth": "Truth label (simulated)",
     "component": "Component",
@@ -55,6 +62,27 @@ class SurveyPanel(QtWidgets.QWidget):
         self.colour_by.setToolTip("What the colours of the points show")
         self.colour_by.currentIndexChanged.connect(lambda *_: self.display_changed.emit())
         form.addRow("Colour by", self.colour_by)
+        self._ranges: dict[str, tuple[float, float]] = {}  # colouring: the operator's range (absent: automatic)
+        self._auto: tuple | None = None  # (key of the inputs, the automatic ranges)
+        self._surface_shown: float | None = None  # the water surface the depth colours were made for
+        range_row = QtWidgets.QHBoxLayout()
+        self.range_low, self.range_high = QtWidgets.QDoubleSpinBox(), QtWidgets.QDoubleSpinBox()
+        for box, end in ((self.range_low, "lowest"), (self.range_high, "highest")):
+            box.setRange(-1e6, 1e6)
+            box.setDecimals(2)
+            box.setKeyboardTracking(False)  # a typed number applies on Enter, not at every digit
+            box.setToolTip(f"The value the {end} colour of the scale stands for; points beyond it take that colour")
+            box.valueChanged.connect(self._range_edited)
+            range_row.addWidget(box, 1)
+        self.range_auto = QtWidgets.QPushButton("Auto")
+        self.range_auto.setCheckable(True)
+        self.range_auto.setChecked(True)
+        self.range_auto.setToolTip("The range from the data: depth over the 2nd to 98th percentile of the kept "
+                                   "points, intensity 0-255, frames first to last")
+        self.range_auto.clicked.connect(self._range_auto_clicked)
+        range_row.addWidget(self.range_auto)
+        form.addRow("Colour range", range_row)
+        self.colour_by.currentIndexChanged.connect(lambda *_: self._show_range())
         self.size = QtWidgets.QDoubleSpinBox()
         self.size.setRange(1.0, 10.0)
         self.size.setSingleStep(0.5)
@@ -69,6 +97,8 @@ class SurveyPanel(QtWidgets.QWidget):
         self.set_project(None)
 
     def set_project(self, project: Project | None) -> None:
+        if project is not self.project:
+            self._ranges.clear()  # another survey: its own ranges
         self.project = project
         cloud = None if project is None else project.cloud
         current = self.colour_by.currentData()
@@ -82,6 +112,7 @@ class SurveyPanel(QtWidgets.QWidget):
             index = self.colour_by.findData(current)
             self.colour_by.setCurrentIndex(max(index, 0))
         self.colour_by.blockSignals(False)
+        self._show_range()
         has_truth = project is not None and project.ground_truth is not None
         self.truth_box.setEnabled(has_truth)
         if not has_truth:
@@ -118,6 +149,93 @@ class SurveyPanel(QtWidgets.QWidget):
             values["imported"] = _imported(p)
         for key, text in values.items():
             self.labels[key].setText(str(text))
+        key = self.colour_by.currentData()
+        moved = key == "height" and self._surface_shown is not None and self._site().surface_z_m != self._surface_shown
+        if key in RANGED and key not in self._ranges or moved:
+            self._show_range()  # the automatic range of the points kept now
+        if moved:
+            self.display_changed.emit()  # the water surface moved (Planner panel): new depths
+
+    # -- the colour range ---------------------------------------------------
+    def _site(self) -> Site:
+        try:
+            return Site() if self.project is None else site_of(self.project)
+        except InputError:
+            return Site()  # a damaged stored site: the Planner panel says so; depth from z = 0 meanwhile
+
+    def auto_range(self, key: str) -> tuple[float, float] | None:
+        """The range a colouring takes from the data: depth below the surface over the
+        kept points' 2nd to 98th percentile (the noise's far points would make the hull
+        one colour), intensity 0-255, frames first to last. Computed once per cloud,
+        kept points and water surface."""
+        p = self.project
+        if p is None or p.cloud is None or key not in RANGED:
+            return None
+        if key == "intensity":
+            return 0.0, 255.0
+        keep = p.layers["keep"]
+        inputs = (id(p.cloud.points), hash(keep.tobytes()), self._site().surface_z_m)
+        if self._auto is None or self._auto[0] != inputs:
+            self._auto = (inputs, {})
+        ranges = self._auto[1]
+        if key not in ranges:
+            if key == "height":
+                z = p.cloud.points[keep, 2] if keep.any() else p.cloud.points[:, 2]
+                lo, hi = (np.percentile(self._site().depth_m(z), ROBUST) if len(z) else (0.0, 1.0))
+            else:
+                frames = p.cloud.attributes[key][keep] if keep.any() else p.cloud.attributes[key]
+                lo, hi = (float(frames.min()), float(frames.max())) if len(frames) else (0.0, 1.0)
+            ranges[key] = (float(lo), float(hi) if hi > lo else float(lo) + 1.0)
+        return ranges[key]
+
+    def colour_range(self, key: str | None = None) -> tuple[float, float] | None:
+        """The range colouring ``key`` (the current one by default) shows: the operator's, or the automatic one."""
+        key = key or self.colour_by.currentData() or "height"
+        return self._ranges.get(key) or self.auto_range(key)
+
+    def set_colour_range(self, low: float | None, high: float | None = None) -> None:
+        """The current colouring's range (``low`` None: automatic again), shown at once."""
+        key = self.colour_by.currentData()
+        if key not in RANGED:
+            return
+        if low is None:
+            self._ranges.pop(key, None)
+        else:
+            self._ranges[key] = (float(low), float(high))
+        self._show_range()
+        self.display_changed.emit()
+
+    def _show_range(self) -> None:
+        """The range fields follow the current colouring (off for categories)."""
+        key = self.colour_by.currentData()
+        ranged = key in RANGED and self.project is not None and self.project.cloud is not None
+        for widget in (self.range_low, self.range_high, self.range_auto):
+            widget.setEnabled(ranged)
+        if key == "height":
+            self._surface_shown = self._site().surface_z_m
+        if not ranged:
+            return
+        low, high = self.colour_range(key)
+        for box, value in ((self.range_low, low), (self.range_high, high)):
+            box.blockSignals(True)
+            box.setSuffix(RANGED[key])
+            box.setSingleStep(0.1 if key == "height" else 1.0)
+            box.setValue(value)
+            box.blockSignals(False)
+        self.range_auto.setChecked(key not in self._ranges)
+
+    def _range_edited(self, *_) -> None:
+        low, high = self.range_low.value(), self.range_high.value()
+        if high <= low:  # the other end moves along: a scale always runs low to high
+            step = self.range_low.singleStep()
+            low, high = (low, low + step) if self.sender() is self.range_low else (high - step, high)
+        self.set_colour_range(low, high)
+
+    def _range_auto_clicked(self, checked: bool) -> None:
+        if checked:
+            self.set_colour_range(None)
+        else:  # the automatic range, kept from now on as the operator's
+            self.set_colour_range(*self.colour_range())
 
     def show_colouring(self, key: str) -> None:
         index = self.colour_by.findData(key)
@@ -133,10 +251,11 @@ class SurveyPanel(QtWidgets.QWidget):
     def colouring(self, cloud: PointCloud):
         """(scalars, title, colour map, limits, categorical) for the chosen colouring."""
         key = self.colour_by.currentData() or "height"
+        clim = self.colour_range(key) if key in RANGED else None
         if key == "intensity":
-            return cloud.attributes["intensity"].astype(np.float32), "Intensity", "viridis", (0, 255), False
+            return cloud.attributes["intensity"].astype(np.float32), "Intensity", "viridis", clim, False
         if key == "frame":
-            return cloud.attributes["frame"].astype(np.float32), "Frame", "turbo", None, False
+            return cloud.attributes["frame"].astype(np.float32), "Frame", "turbo", clim, False
         if key == "component" and self.project is not None:
             colours = {c.id: c.color for c in self.project.components}
             layer = self.project.layers["component"]
@@ -149,4 +268,5 @@ class SurveyPanel(QtWidgets.QWidget):
             # components 0..n, noise kinds shown after them
             codes = np.where(truth >= SPECKLE, truth - SPECKLE + 10, truth).astype(np.float32)
             return codes, "Truth", "tab20", (0, 19), False
-        return cloud.points[:, 2].astype(np.float32), "Depth (m)", "cividis", None, False
+        depth = self._site().depth_m(cloud.points[:, 2]).astype(np.float32)
+        return depth, "Depth (m)", "YlGnBu", clim, False  # shallow pale yellow, deep dark blue

@@ -170,11 +170,13 @@ class Viewport(QtWidgets.QWidget):
                                                          render_points_as_spheres=False, reset_camera=False)
             self.plotter.render()
             return
+        span = (clim[1] - clim[0]) if clim is not None else float(np.ptp(values))
+        fmt = "%.0f" if span >= 20 else "%.1f" if span >= 2 else "%.2f"  # a depth range of metres shows tenths
         self.actors["cloud"] = self.plotter.add_mesh(
             poly, scalars=title, cmap=cmap, clim=clim, point_size=self.point_size, render_points_as_spheres=False,
             show_scalar_bar=True, categories=categories, reset_camera=False,
             scalar_bar_args={"title": title, "vertical": True, "position_x": 0.88, "position_y": 0.1,
-                             "height": 0.7, "width": 0.06, "fmt": "%.0f", "color": "white"})
+                             "height": 0.7, "width": 0.06, "fmt": fmt, "color": "white"})
         self.plotter.render()
 
     def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
