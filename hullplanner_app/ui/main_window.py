@@ -28,6 +28,7 @@ from hullplanner_app.ui.widgets.settings import app_settings, autosave_folder, s
 from hullplanner_app.ui.panels.survey_panel import SurveyPanel
 from hullplanner_app.ui.panels.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.view.camera import ORTHO_KEY, VIEWS
+from hullplanner_app.ui.view.layer_list import LayerList
 from hullplanner_app.ui.view.viewport import Viewport
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
@@ -97,6 +98,13 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.docks["survey"].raise_()
         self.docks["components"].visibilityChanged.connect(self._components_shown)
         self.survey_dock = self.docks["survey"]
+        self.layer_list = LayerList(self)  # the view's layers, shown / opacity (ui/view/layer_list.py)
+        self.layers_dock = QtWidgets.QDockWidget("Layers", self)
+        self.layers_dock.setObjectName("dock-layers")
+        self.layers_dock.setWidget(self.layer_list)
+        self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, self.layers_dock)
+        self.tabifyDockWidget(self.docks["planner"], self.layers_dock)
+        self.docks["survey"].raise_()
 
         self.points_label = QtWidgets.QLabel("No survey loaded")
         self.job_blocks = {}
@@ -181,6 +189,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             view.addAction(action)
             views_bar.addAction(action)
         view.addSeparator()
+        view.addAction(self.layers_dock.toggleViewAction())
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
         self.lasso_action = self._action("&Lasso", self.toggle_lasso, "L",
@@ -343,6 +352,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.lasso.set_active(False)
         self.box.hide()
         self.survey_panel.set_project(self.project)
+        self.layer_list.set_project(self.project)
         self.refresh_view(reset_camera=True)
         self.project_edited()
 

@@ -326,3 +326,30 @@ def evaluation_rows(project: Project) -> list[dict]:
     """The stored comparison's rows that can be drawn (empty when there is none)."""
     rows = meta(project, EVALUATION).get("rows") or []
     return [r for r in rows if isinstance(r, dict) and "rule" in r and "mission_time_s" in r]
+
+
+# -- the 3-D view's layers (the GUI's layer list) ----------------------------------
+VIEW_LAYERS = "view_layers"
+
+
+def view_layers(project: Project) -> dict[str, dict]:
+    """Each layer's stored look, ``{name: {"visible": bool, "opacity": 0..1}}`` (layers
+    not listed are shown as drawn); damaged entries are left out."""
+    styles = {}
+    for name, style in dict(meta(project, VIEW_LAYERS).get("layers") or {}).items():
+        try:
+            styles[str(name)] = {"visible": bool(style.get("visible", True)),
+                                 "opacity": min(max(float(style.get("opacity", 1.0)), 0.0), 1.0)}
+        except (AttributeError, TypeError, ValueError):
+            continue
+    return styles
+
+
+def store_view_layers(project: Project, styles: dict[str, dict]) -> bool:
+    """Keep the layers' look with the project; True when it changed anything."""
+    layers = {str(k): {"visible": bool(v.get("visible", True)), "opacity": float(v.get("opacity", 1.0))}
+              for k, v in styles.items()}
+    if view_layers(project) == layers:
+        return False
+    _put(project, VIEW_LAYERS, {"layers": layers})
+    return True

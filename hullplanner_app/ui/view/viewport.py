@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
 from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, framing_box, place_camera, robust_box
@@ -54,6 +54,9 @@ class Interactor(QtInteractor):
         if getattr(self, "_closed", False) or not hasattr(self, "renderers"):
             return None
         self.renderers.on_plotter_render()  # what BasePlotter.render does before its frame
+        hook = getattr(self, "before_render", None)
+        if hook is not None:
+            hook()
         self._rendered = True
         self.update()  # Qt joins every update of this turn into one paintGL, which renders
         return None
@@ -64,7 +67,11 @@ class Interactor(QtInteractor):
 
 
 class Viewport(QtWidgets.QWidget):
-    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud."""
+    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud.
+    ``styles`` (the layer list's, name: {"visible", "opacity"}) apply to every layer of that
+    name before each frame, whoever drew it, and outlive its redraws."""
+
+    layers_changed = QtCore.Signal()  # the layer names changed (seen before a frame)
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -88,6 +95,10 @@ class Viewport(QtWidgets.QWidget):
         self._rank_of: np.ndarray | None = None
         self.point_size = 2.0
         self.view_name = "reset"  # the camera's last standard view (reset_camera)
+        self.styles: dict[str, dict] = {}
+        self._styled: dict[str, tuple] = {}  # name: (actor, its own opacity, hidden by its style)
+        self._layer_names: tuple = ()
+        self.plotter.before_render = self.apply_styles
         self._focus_box: tuple | None = None  # (key of the focus points, their robust box)
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
@@ -211,6 +222,44 @@ class Viewport(QtWidgets.QWidget):
         if actor is not None:
             actor.SetVisibility(visible)
             self.plotter.render()
+
+    def set_style(self, name: str, visible: bool | None = None, opacity: float | None = None) -> None:
+        """Show or hide layer ``name`` and scale its own opacity (0..1), now and after every redraw."""
+        style = dict(self.styles.get(name) or {"visible": True, "opacity": 1.0})
+        if visible is not None:
+            style["visible"] = bool(visible)
+        if opacity is not None:
+            style["opacity"] = min(max(float(opacity), 0.0), 1.0)
+        self.styles[name] = style
+        self.plotter.render()
+
+    def apply_styles(self) -> None:
+        """The styles onto the layers drawn now (cheap: only what differs is set)."""
+        for name, actor in self.actors.items():
+            known = self._styled.get(name)
+            if known is None or known[0] is not actor:
+                prop = actor.GetProperty() if hasattr(actor, "GetProperty") else None
+                known = (actor, 1.0 if prop is None else prop.GetOpacity(), False)
+            actor_, base, hidden = known
+            style = self.styles.get(name) or {}
+            if not style.get("visible", True):
+                if actor.GetVisibility():
+                    actor.SetVisibility(False)
+                hidden = True
+            elif hidden:
+                actor.SetVisibility(True)
+                hidden = False
+            if hasattr(actor, "GetProperty"):
+                opacity = base * style.get("opacity", 1.0)
+                if abs(actor.GetProperty().GetOpacity() - opacity) > 1e-6:
+                    actor.GetProperty().SetOpacity(opacity)
+            self._styled[name] = (actor, base, hidden)
+        for name in set(self._styled) - set(self.actors):
+            del self._styled[name]
+        names = tuple(self.actors)
+        if names != self._layer_names:
+            self._layer_names = names
+            self.layers_changed.emit()
 
     def has_layer(self, name: str) -> bool:
         return name in self.actors

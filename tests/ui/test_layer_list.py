@@ -1,0 +1,65 @@
+"""The Layers dock as an operator uses it: hide a layer, fade another, and find both so
+after saving and reopening the project."""
+
+from __future__ import annotations
+
+import pytest
+from PySide6 import QtCore
+
+from tests.ui.conftest import SAMPLE, open_and_wait
+
+pytestmark = pytest.mark.gui
+
+
+def _row(layers, title):
+    return next(r for r in range(layers.table.rowCount()) if layers.table.item(r, 0).text() == title)
+
+
+def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
+    open_and_wait(qtbot, window, SAMPLE)
+    window.survey_panel.truth_box.setChecked(True)
+    qtbot.waitUntil(lambda: window.settled, timeout=5000)
+    window.layers_dock.raise_()
+    layers = window.layer_list
+    qtbot.waitUntil(lambda: layers.table.rowCount() == 2, timeout=5000)
+    assert {layers.table.item(r, 0).text() for r in range(2)} == {"Points (kept)", "Ground truth (simulated)"}
+    viewport = window.viewport
+
+    # untick the points: hidden, and still hidden after the cloud is drawn again in other colours
+    item = layers.table.item(_row(layers, "Points (kept)"), 0)
+    rect = layers.table.visualItemRect(item)
+    qtbot.mouseClick(layers.table.viewport(), QtCore.Qt.LeftButton, pos=QtCore.QPoint(rect.left() + 10, rect.center().y()))
+    assert item.checkState() == QtCore.Qt.Unchecked
+    viewport.plotter.render_now()
+    assert not viewport.actors["cloud"].GetVisibility()
+    window.survey_panel.show_colouring("height")
+    window.flush_view()
+    viewport.plotter.render_now()
+    assert not viewport.actors["cloud"].GetVisibility()
+    # the ground truth at half its own opacity (0.35)
+    box = layers.table.cellWidget(_row(layers, "Ground truth (simulated)"), 1)
+    box.setFocus()
+    box.lineEdit().selectAll()
+    qtbot.keyClicks(box.lineEdit(), "50")
+    qtbot.keyClick(box, QtCore.Qt.Key_Return)
+    viewport.plotter.render_now()
+    assert viewport.actors["ground truth"].GetProperty().GetOpacity() == pytest.approx(0.175)
+    assert window.project.dirty
+
+    # saved with the project, and back on reopening it
+    target = tmp_path / "looks.hullproj"
+    assert window._save_to(target, wait=True)
+    window.new_project()
+    qtbot.waitUntil(lambda: window.settled and layers.table.rowCount() == 0, timeout=5000)
+    open_and_wait(qtbot, window, target)
+    window.survey_panel.truth_box.setChecked(True)
+    qtbot.waitUntil(lambda: window.settled and layers.table.rowCount() == 2, timeout=5000)
+    viewport.plotter.render_now()
+    assert not viewport.actors["cloud"].GetVisibility()
+    assert viewport.actors["ground truth"].GetProperty().GetOpacity() == pytest.approx(0.175)
+    assert layers.table.item(_row(layers, "Points (kept)"), 0).checkState() == QtCore.Qt.Unchecked
+    assert layers.table.cellWidget(_row(layers, "Ground truth (simulated)"), 1).value() == 50
+    # ticked again: shown again
+    layers.set_visible("cloud", True)
+    viewport.plotter.render_now()
+    assert viewport.actors["cloud"].GetVisibility()
