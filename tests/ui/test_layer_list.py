@@ -32,6 +32,7 @@ def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
     assert item.checkState() == QtCore.Qt.Unchecked
     viewport.plotter.render_now()
     assert not viewport.actors["cloud"].GetVisibility()
+    assert not viewport.plotter.scalar_bars["Intensity"].GetVisibility()  # the cloud's colour bar goes with it
     window.survey_panel.show_colouring("height")
     window.flush_view()
     viewport.plotter.render_now()
@@ -45,6 +46,7 @@ def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
     viewport.plotter.render_now()
     assert viewport.actors["ground truth"].GetProperty().GetOpacity() == pytest.approx(0.175)
     assert window.project.dirty
+    window.grab().save(str(tmp_path / "layers.png"))
 
     # saved with the project, and back on reopening it
     target = tmp_path / "looks.hullproj"
@@ -63,3 +65,4 @@ def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
     layers.set_visible("cloud", True)
     viewport.plotter.render_now()
     assert viewport.actors["cloud"].GetVisibility()
+    assert all(bar.GetVisibility() for bar in viewport.plotter.scalar_bars.values())

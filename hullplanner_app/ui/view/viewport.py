@@ -254,6 +254,10 @@ class Viewport(QtWidgets.QWidget):
                 if abs(actor.GetProperty().GetOpacity() - opacity) > 1e-6:
                     actor.GetProperty().SetOpacity(opacity)
             self._styled[name] = (actor, base, hidden)
+        cloud_shown = (self.styles.get("cloud") or {}).get("visible", True)
+        for bar in self.plotter.scalar_bars.values():  # the colour bar is the cloud's
+            if bar.GetVisibility() != cloud_shown:
+                bar.SetVisibility(cloud_shown)
         for name in set(self._styled) - set(self.actors):
             del self._styled[name]
         names = tuple(self.actors)
@@ -287,6 +291,9 @@ class Viewport(QtWidgets.QWidget):
     def framing_box(self, focus: np.ndarray | None = None):
         """(lo, hi) around what the view shows, or None when it shows nothing."""
         focus_box = None
+        cloud = self.actors.get("cloud")
+        if cloud is not None and not cloud.GetVisibility():
+            focus = None  # a hidden cloud is not framed (the layer list hid it)
         if focus is not None and len(focus):
             key = (focus.shape, focus[:: max(len(focus) // 64, 1)].tobytes())
             if self._focus_box is None or self._focus_box[0] != key:
