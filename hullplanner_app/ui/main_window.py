@@ -102,9 +102,9 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.layers_dock = QtWidgets.QDockWidget("Layers", self)
         self.layers_dock.setObjectName("dock-layers")
         self.layers_dock.setWidget(self.layer_list)
-        self.addDockWidget(QtCore.Qt.LeftDockWidgetArea, self.layers_dock)
-        self.tabifyDockWidget(self.docks["planner"], self.layers_dock)
-        self.docks["survey"].raise_()
+        self.layers_dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea)
+        self.addDockWidget(QtCore.Qt.RightDockWidgetArea, self.layers_dock)
+        self.layers_dock.hide()  # View > Layers (Ctrl+L); the panel tabs keep their width
 
         self.points_label = QtWidgets.QLabel("No survey loaded")
         self.job_blocks = {}
@@ -189,7 +189,12 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             view.addAction(action)
             views_bar.addAction(action)
         view.addSeparator()
-        view.addAction(self.layers_dock.toggleViewAction())
+        layers_action = self.layers_dock.toggleViewAction()
+        layers_action.setShortcut(QtGui.QKeySequence("Ctrl+L"))
+        layers_action.setToolTip("Show or hide the Layers list: each layer of the view shown or not, "
+                                 "and its opacity (Ctrl+L)")
+        view.addAction(layers_action)
+        views_bar.addAction(layers_action)
         for dock in self.docks.values():
             view.addAction(dock.toggleViewAction())
         self.lasso_action = self._action("&Lasso", self.toggle_lasso, "L",

@@ -19,7 +19,9 @@ def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
     open_and_wait(qtbot, window, SAMPLE)
     window.survey_panel.truth_box.setChecked(True)
     qtbot.waitUntil(lambda: window.settled, timeout=5000)
-    window.layers_dock.raise_()
+    assert window.layers_dock.isHidden()  # until asked for: the panel tabs keep their width
+    qtbot.keyClick(window, QtCore.Qt.Key_L, QtCore.Qt.ControlModifier)
+    assert window.layers_dock.isVisible()
     layers = window.layer_list
     qtbot.waitUntil(lambda: layers.table.rowCount() == 2, timeout=5000)
     assert {layers.table.item(r, 0).text() for r in range(2)} == {"Points (kept)", "Ground truth (simulated)"}

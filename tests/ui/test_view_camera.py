@@ -69,7 +69,7 @@ def test_view_menu_toolbar_axes_and_orthographic(qtbot, window, tmp_path):
         assert text in texts
     bar = window.findChild(QtWidgets.QToolBar, "toolbar-views")
     assert [a.text().replace("&", "") for a in bar.actions()] == ["Top", "Bottom", "Port", "Starboard", "Bow",
-                                                                   "Stern", "Orthographic"]
+                                                                   "Stern", "Orthographic", "Layers"]
     # every shortcut of the window is used once
     keys = [s.toString() for a in window.findChildren(QtGui.QAction) for s in a.shortcuts()]
     assert len(keys) == len(set(keys)), sorted(k for k in keys if keys.count(k) > 1)
