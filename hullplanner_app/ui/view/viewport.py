@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 from pyvistaqt import QtInteractor
-from PySide6 import QtWidgets
+from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, framing_box, place_camera, robust_box
 
 
 # add_mesh's shading for a mesh_to_polydata mesh: smooth by the normals it carries
@@ -53,6 +54,9 @@ class Interactor(QtInteractor):
         if getattr(self, "_closed", False) or not hasattr(self, "renderers"):
             return None
         self.renderers.on_plotter_render()  # what BasePlotter.render does before its frame
+        hook = getattr(self, "before_render", None)
+        if hook is not None:
+            hook()
         self._rendered = True
         self.update()  # Qt joins every update of this turn into one paintGL, which renders
         return None
@@ -63,7 +67,11 @@ class Interactor(QtInteractor):
 
 
 class Viewport(QtWidgets.QWidget):
-    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud."""
+    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud.
+    ``styles`` (the layer list's, name: {"visible", "opacity"}) apply to every layer of that
+    name before each frame, whoever drew it, and outlive its redraws."""
+
+    layers_changed = QtCore.Signal()  # the layer names changed (seen before a frame)
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -76,7 +84,7 @@ class Viewport(QtWidgets.QWidget):
         self.renderer_name = ""
         layout.addWidget(self.plotter)
         self.plotter.set_background("#1d2430", top="#3b4a5e")
-        self.plotter.add_axes()
+        self.plotter.add_axes(xlabel=AXIS_LABELS[0], ylabel=AXIS_LABELS[1], zlabel=AXIS_LABELS[2])
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
@@ -86,6 +94,12 @@ class Viewport(QtWidgets.QWidget):
         self._rank: np.ndarray | None = None
         self._rank_of: np.ndarray | None = None
         self.point_size = 2.0
+        self.view_name = "reset"  # the camera's last standard view (reset_camera)
+        self.styles: dict[str, dict] = {}
+        self._styled: dict[str, tuple] = {}  # name: (actor, its own opacity, hidden by its style)
+        self._layer_names: tuple = ()
+        self.plotter.before_render = self.apply_styles
+        self._focus_box: tuple | None = None  # (key of the focus points, their robust box)
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
     # Points drawn at most with a software renderer: a frame of 278k points took 0.14 s and
@@ -167,11 +181,13 @@ class Viewport(QtWidgets.QWidget):
                                                          render_points_as_spheres=False, reset_camera=False)
             self.plotter.render()
             return
+        span = (clim[1] - clim[0]) if clim is not None else float(np.ptp(values))
+        fmt = "%.0f" if span >= 20 else "%.1f" if span >= 2 else "%.2f"  # a depth range of metres shows tenths
         self.actors["cloud"] = self.plotter.add_mesh(
             poly, scalars=title, cmap=cmap, clim=clim, point_size=self.point_size, render_points_as_spheres=False,
             show_scalar_bar=True, categories=categories, reset_camera=False,
             scalar_bar_args={"title": title, "vertical": True, "position_x": 0.88, "position_y": 0.1,
-                             "height": 0.7, "width": 0.06, "fmt": "%.0f", "color": "white"})
+                             "height": 0.7, "width": 0.06, "fmt": fmt, "color": "white"})
         self.plotter.render()
 
     def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
@@ -207,6 +223,48 @@ class Viewport(QtWidgets.QWidget):
             actor.SetVisibility(visible)
             self.plotter.render()
 
+    def set_style(self, name: str, visible: bool | None = None, opacity: float | None = None) -> None:
+        """Show or hide layer ``name`` and scale its own opacity (0..1), now and after every redraw."""
+        style = dict(self.styles.get(name) or {"visible": True, "opacity": 1.0})
+        if visible is not None:
+            style["visible"] = bool(visible)
+        if opacity is not None:
+            style["opacity"] = min(max(float(opacity), 0.0), 1.0)
+        self.styles[name] = style
+        self.plotter.render()
+
+    def apply_styles(self) -> None:
+        """The styles onto the layers drawn now (cheap: only what differs is set)."""
+        for name, actor in self.actors.items():
+            known = self._styled.get(name)
+            if known is None or known[0] is not actor:
+                prop = actor.GetProperty() if hasattr(actor, "GetProperty") else None
+                known = (actor, 1.0 if prop is None else prop.GetOpacity(), False)
+            actor_, base, hidden = known
+            style = self.styles.get(name) or {}
+            if not style.get("visible", True):
+                if actor.GetVisibility():
+                    actor.SetVisibility(False)
+                hidden = True
+            elif hidden:
+                actor.SetVisibility(True)
+                hidden = False
+            if hasattr(actor, "GetProperty"):
+                opacity = base * style.get("opacity", 1.0)
+                if abs(actor.GetProperty().GetOpacity() - opacity) > 1e-6:
+                    actor.GetProperty().SetOpacity(opacity)
+            self._styled[name] = (actor, base, hidden)
+        cloud_shown = (self.styles.get("cloud") or {}).get("visible", True)
+        for bar in self.plotter.scalar_bars.values():  # the colour bar is the cloud's
+            if bar.GetVisibility() != cloud_shown:
+                bar.SetVisibility(cloud_shown)
+        for name in set(self._styled) - set(self.actors):
+            del self._styled[name]
+        names = tuple(self.actors)
+        if names != self._layer_names:
+            self._layer_names = names
+            self.layers_changed.emit()
+
     def has_layer(self, name: str) -> bool:
         return name in self.actors
 
@@ -217,21 +275,44 @@ class Viewport(QtWidgets.QWidget):
             self.plotter.remove_scalar_bar()
         self.plotter.render()
 
-    def reset_camera(self, focus: np.ndarray | None = None) -> None:
-        """A view from aft, below and to port, framing ``focus`` points (N, 3): the
-        2nd to 98th percentile box, so far-off noise does not shrink the hull."""
+    def reset_camera(self, focus: np.ndarray | None = None, view: str | None = None) -> None:
+        """Frame everything shown (the cloud by its ``focus`` points (N, 3), their 2nd to
+        98th percentile box, so far-off noise does not shrink the hull; every other visible
+        layer whole: meshes, the plan's stations and sectors), looking from aft, below and
+        to port, or from the standard ``view`` (camera.VIEWS)."""
+        box = self.framing_box(focus)
+        if box is None:
+            return
+        direction, viewup = (RESET_DIRECTION, (0.0, 0.0, 1.0)) if view is None else VIEWS[view][2:4]
+        place_camera(self.plotter, box, direction, viewup)
+        self.view_name = view or "reset"
+        self.plotter.render()
+
+    def framing_box(self, focus: np.ndarray | None = None):
+        """(lo, hi) around what the view shows, or None when it shows nothing."""
+        focus_box = None
+        cloud = self.actors.get("cloud")
+        if cloud is not None and not cloud.GetVisibility():
+            focus = None  # a hidden cloud is not framed (the layer list hid it)
         if focus is not None and len(focus):
-            lo, hi = np.percentile(focus, [2, 98], axis=0)
+            key = (focus.shape, focus[:: max(len(focus) // 64, 1)].tobytes())
+            if self._focus_box is None or self._focus_box[0] != key:
+                self._focus_box = (key, robust_box(focus))
+            focus_box = self._focus_box[1]
+        return framing_box(self.actors, {"cloud"} if focus_box is not None else set(), focus_box)
+
+    @property
+    def orthographic(self) -> bool:
+        return bool(self.plotter.camera.GetParallelProjection())
+
+    def set_orthographic(self, on: bool) -> None:
+        """Orthographic (parallel) projection, or perspective; the same part of the scene stays framed."""
+        if on == self.orthographic:
+            return
+        if on:
+            self.plotter.enable_parallel_projection()  # sets the parallel scale from the view angle and distance
         else:
-            b = self.plotter.bounds
-            if b is None or not np.all(np.isfinite(b)):
-                return
-            lo, hi = np.array(b[::2]), np.array(b[1::2])
-        centre = (lo + hi) / 2
-        size = max(float(np.max(hi - lo)), 1e-3)
-        self.plotter.camera_position = [tuple(centre + size * np.array([-1.0, -1.1, -0.6])), tuple(centre), (0, 0, 1)]
-        self.plotter.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
-        self.plotter.reset_camera_clipping_range()
+            self.plotter.disable_parallel_projection()
         self.plotter.render()
 
     def screenshot(self, path: str) -> None:
