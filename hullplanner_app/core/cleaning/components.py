@@ -189,8 +189,8 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     q = centre - mean
     vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
     s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
-    if s2 > 0.7 * s1:
-        return PROPELLER
+    if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
+        return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
     if not touching.any():
         return None
     # where along its length the part touches the hull
@@ -199,7 +199,8 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     centre_along = float(tw @ along)
     spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
     if spread > 0.35 * s1:
-        return None  # attached along its length
+        # attached along its length: a fin (a skeg, a keel bar; a plate or a bar) meshes with the hull
+        return HULL if s3 < 0.6 * s2 else None
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
         return PROPELLER
     if abs(centre_along) > 0.8 * s1:
@@ -249,7 +250,9 @@ def thin_flags(points: np.ndarray, sensor: np.ndarray, thin_m: float, voxel_m: f
         voxel_m, (vox, centre, count) = _working_voxels(points, thin_m)
     else:
         vox, centre, count = _voxels(points, voxel_m)
-    _, normal = _local_shape(centre, count, thin_m, 48)
+    # normals over twice thin_m: a sparse survey samples a surface in sweeps up to about thin_m apart,
+    # and a neighbourhood holding one sweep only has no defined normal (the sweep's line)
+    _, normal = _local_shape(centre, count, 2.0 * thin_m, 128)
     node, _, nnormal, ncentre, ncount = _side_nodes(points, sensor, vox, normal, grazing_cos)
     # cue 1: the other face of the part was seen, close behind
     thin = _thin_nodes(ncentre, nnormal, ncount, thin_m, 64, opposite_cos, min_share, 0.15 * thin_m)
@@ -390,6 +393,63 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     return lab
 
 
+def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, hull: np.ndarray,
+                 reach_m: float) -> np.ndarray:
+    """Which clusters are pieces of the hull: mostly not thin, and within ``reach_m`` of
+    the hull or of another such piece (the gap between two sweeps of the sonar). A
+    propeller's hub, not thin either, sits out on its shaft, away from the hull.
+
+    ``lab`` is the cluster of each node, ``mostly_thick`` a flag per cluster; returns
+    a flag per cluster."""
+    piece = np.zeros(len(mostly_thick), bool)
+    if not len(hull) or not mostly_thick.any():
+        return piece
+    todo = np.flatnonzero(mostly_thick[lab])
+    grown = hull
+    while len(todo):
+        d, _ = cKDTree(grown).query(centre[todo], k=1, distance_upper_bound=reach_m, workers=-1)
+        new = np.unique(lab[todo[np.isfinite(d)]])
+        if not len(new):
+            break
+        piece[new] = True
+        joined = np.isin(lab[todo], new)
+        grown = centre[todo[joined]]
+        todo = todo[~joined]
+    return piece
+
+
+def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: float, name_parts: bool) -> list:
+    """Join the pieces of one part that the survey's gaps cut apart: a propeller's
+    blades, swept in separate bands, come out as separate clusters.
+
+    Two parts less than ``bridge_m`` apart are one when neither is a rudder or a fin
+    by its shape (a rudder hangs just behind the propeller and stays apart) and,
+    without names, always. Each part is (points, node indices, touching flags)."""
+    if len(parts) < 2:
+        return parts
+    kind = [_shape_name(centre[m], count[m], t) if name_parts else None for _, m, t in parts]
+    trees = [cKDTree(centre[m]) for _, m, _ in parts]
+    group = list(range(len(parts)))
+
+    def find(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+
+    for i in range(len(parts)):
+        for j in range(i + 1, len(parts)):
+            if RUDDER in (kind[i], kind[j]) or HULL in (kind[i], kind[j]):
+                continue
+            if trees[i].sparse_distance_matrix(trees[j], bridge_m).nnz:
+                group[find(j)] = find(i)
+    out: dict[int, list] = {}
+    for i, item in enumerate(parts):
+        out.setdefault(find(i), []).append(item)
+    return [(sum(p[0] for p in items), np.concatenate([p[1] for p in items]), np.concatenate([p[2] for p in items]))
+            for items in out.values()]
+
+
 def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts) -> np.ndarray:
     m = len(centre)
     node_label = np.full(m, UNASSIGNED, np.int64)
@@ -411,35 +471,58 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         lab = _merge_coplanar(centre[rest], normal[rest], count[rest], lab, plates, 1.5 * thin_m)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
+        # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
+        # sweeps (a sparse survey samples the hull in lines farther apart than link_m)
+        thick_cluster = thin_per < 0.3 * pts_per
+        cut_off = _hull_pieces(centre[rest], lab, thick_cluster, centre[hull], thin_m)
+        node_label[rest[cut_off[lab]]] = HULL
+        hull = node_label == HULL
         near_hull = np.zeros(len(rest), bool)
         if hull.any():
             d, _ = cKDTree(centre[hull]).query(centre[rest], k=1, distance_upper_bound=link_m, workers=-1)
-            near_hull = np.isfinite(d)
+            near_hull = np.isfinite(d) & ~cut_off[lab]
         touch_per = np.bincount(lab, weights=count[rest] * near_hull)
         for c in np.flatnonzero(pts_per >= min_points):
-            if thin_per[c] < 0.3 * pts_per[c]:
-                continue  # mostly not thin: a piece of hull cut off by a thin strip
+            if thick_cluster[c]:
+                continue  # a piece of hull (or a hub far from its blades: it joins its nearest part below)
             if touch_per[c] > 0.5 * pts_per[c]:
                 continue  # a fin along the hull (a keel bar): meshes with the hull
             parts.append((float(pts_per[c]), rest[lab == c], near_hull[lab == c]))
+    parts = _group_pieces(centre, count, parts, 1.5 * thin_m, name_parts)
     parts.sort(key=lambda item: -item[0])
-    next_id = 4
-    taken: set[int] = set()
-    for _, members, touching in parts:
-        cid = _shape_name(centre[members], count[members], touching) if name_parts else None
-        if cid is None or cid in taken:
-            cid = next_id
-            next_id += 1
-        taken.add(cid)
-        node_label[members] = cid
-    # leftovers join the component of their nearest labelled node
+    part_ids = []
+    for k, (_, members, touching) in enumerate(parts):
+        if name_parts and _shape_name(centre[members], count[members], touching) == HULL:
+            node_label[members] = HULL  # a fin along the hull
+        else:
+            node_label[members] = 1000 + k  # provisional, named below
+            part_ids.append(1000 + k)
+    # leftovers join the component of their nearest labelled node (a hub joins its blades)
     done = node_label >= 0
     if done.any() and not done.all():
         _, nearest = cKDTree(centre[done]).query(centre[~done], k=1, workers=-1)
         node_label[~done] = node_label[done][nearest]
     elif not done.any():
         node_label[:] = HULL
-    return node_label
+    # names from the parts' final shapes, where they touch the hull now that its pieces are in it
+    hull = node_label == HULL
+    hull_tree = cKDTree(centre[hull]) if hull.any() else None
+    next_id = 4
+    taken: set[int] = set()
+    final = node_label.copy()
+    for pid in part_ids:
+        members = np.flatnonzero(node_label == pid)
+        touching = np.zeros(len(members), bool)
+        if hull_tree is not None:
+            d, _ = hull_tree.query(centre[members], k=1, distance_upper_bound=link_m, workers=-1)
+            touching = np.isfinite(d)
+        cid = _shape_name(centre[members], count[members], touching) if name_parts else None
+        if cid is None or cid == HULL or cid in taken:
+            cid = next_id
+            next_id += 1
+        taken.add(cid)
+        final[members] = cid
+    return final
 
 
 def partition_agreement(truth: np.ndarray, labels: np.ndarray) -> dict:
