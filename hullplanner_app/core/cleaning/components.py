@@ -189,18 +189,18 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     q = centre - mean
     vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
     s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
+    centre_along = spread = 0.0
+    if touching.any():  # where along its length the part touches the hull
+        along = q[touching] @ vecs[:, 2]
+        tw = w[touching] / w[touching].sum()
+        centre_along = float(tw @ along)
+        spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
+    if spread > 0.35 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
+        return HULL  # a plate or a bar attached along its length: a fin (a skeg, a keel bar)
     if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
         return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
-    if not touching.any():
+    if not touching.any() or spread > 0.35 * s1:
         return None
-    # where along its length the part touches the hull
-    along = q[touching] @ vecs[:, 2]
-    tw = w[touching] / w[touching].sum()
-    centre_along = float(tw @ along)
-    spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
-    if spread > 0.35 * s1:
-        # attached along its length: a fin (a skeg, a keel bar; a plate or a bar) meshes with the hull
-        return HULL if s3 < 0.6 * s2 else None
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
         return PROPELLER
     if abs(centre_along) > 0.8 * s1:
@@ -418,6 +418,31 @@ def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, 
     return piece
 
 
+def _absorb_fins(centre: np.ndarray, count: np.ndarray, parts: list, node_label: np.ndarray, link_m: float) -> list:
+    """Give the hull (in ``node_label``) the parts that are fins by their shape, and
+    again those that then touch the hull along their length (the bar along a
+    keel's bottom edge hangs from the keel's fin, not from the hull's skin).
+    Returns the other parts, with their touching flags measured anew."""
+    while parts:
+        hull = node_label == HULL
+        tree = cKDTree(centre[hull]) if hull.any() else None
+        kept, absorbed = [], False
+        for weight, members, _ in parts:
+            touching = np.zeros(len(members), bool)
+            if tree is not None:
+                d, _ = tree.query(centre[members], k=1, distance_upper_bound=link_m, workers=-1)
+                touching = np.isfinite(d)
+            if _shape_name(centre[members], count[members], touching) == HULL:
+                node_label[members] = HULL
+                absorbed = True
+            else:
+                kept.append((weight, members, touching))
+        parts = kept
+        if not absorbed:
+            break
+    return parts
+
+
 def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: float, name_parts: bool) -> list:
     """Join the pieces of one part that the survey's gaps cut apart: a propeller's
     blades, swept in separate bands, come out as separate clusters.
@@ -488,6 +513,8 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
             if touch_per[c] > 0.5 * pts_per[c]:
                 continue  # a fin along the hull (a keel bar): meshes with the hull
             parts.append((float(pts_per[c]), rest[lab == c], near_hull[lab == c]))
+    if name_parts:
+        parts = _absorb_fins(centre, count, parts, node_label, link_m)
     parts = _group_pieces(centre, count, parts, 1.5 * thin_m, name_parts)
     parts.sort(key=lambda item: -item[0])
     part_ids = []
