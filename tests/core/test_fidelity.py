@@ -194,3 +194,28 @@ def test_a_detached_part_is_welded_before_the_final_poisson():
     assert timings["welds"] == 1 and timings["final_poisson_runs"] == 1
     assert (final.face_attributes["origin"] == ORIGIN_WELD).any()
     assert final.vertices[:, 0].max() > 0.85  # the part is kept, not dropped as a second piece
+
+
+def test_a_big_part_far_from_the_hull_is_welded_not_dropped():
+    """A part of 0.8 m2 whose nearest point is 0.45 m from the hull (beyond the 0.3 m of
+    an ordinary weld; the Nantucket preset's shaft and propeller came out so) is
+    welded with a thicker capsule and kept; a speck as far away is still dropped."""
+    from hullplanner_app.core.base.mesh_quality import ORIGIN_WELD
+    from hullplanner_app.core.meshing.meshing import FAR_JOIN_AREA_M2, merge_and_close
+
+    hull = sphere(0.5, (0.0, 0.0, -2.0), 30)
+    part = sphere(0.25, (1.2, 0.0, -2.0), 20)  # gap 1.2 - 0.5 - 0.25 = 0.45 m
+    speck = sphere(0.08, (0.0, 1.05, -2.0), 10)  # 0.08 m2, gap 0.47 m
+    assert part.face_areas().sum() >= FAR_JOIN_AREA_M2 > speck.face_areas().sum()
+    settings = replace(FAST, final_depth=8)
+    timings: dict = {}
+    final = merge_and_close({"hull": hull, "part": part, "speck": speck}, settings, timings=timings)
+    topo = mesh_topology(final.vertices, final.faces)
+    assert topo["watertight"] and topo["pieces"] == 1
+    assert timings["welds"] == 1
+    assert final.vertices[:, 0].max() > 1.4  # the part is kept
+    assert final.vertices[:, 1].max() < 0.6  # the speck is not
+    weld = final.face_attributes["origin"] == ORIGIN_WELD
+    c = final.vertices[final.faces[weld]].mean(axis=1)
+    assert weld.any() and (c[:, 0] > 0.4).all() and (c[:, 0] < 1.05).all()  # the weld spans the gap
+    assert 0.03 < timings["dropped_area_m2"] < 0.12  # only the speck

@@ -90,6 +90,21 @@ def test_even_subsample_honours_the_fraction_and_is_even():
         even_subsample(points, 0.0)
 
 
+def test_even_subsample_means_average_the_range_noise():
+    """The voxel means mesh_component uses lie closer to the surface than the kept
+    points themselves: the average of about ten noisy echoes each."""
+    rng = np.random.default_rng(5)
+    points = np.column_stack([rng.random((40000, 2)) * 4, rng.normal(0, 0.02, 40000)])
+    idx, means = even_subsample(points, 0.1, seed=0, return_means=True)
+    np.testing.assert_array_equal(idx, even_subsample(points, 0.1, seed=0))
+    assert means.shape == (len(idx), 3)
+    assert np.abs(means[:, 2]).mean() < 0.7 * np.abs(points[idx, 2]).mean()  # measured 0.57 (cubic voxels slice the noise)
+    # each mean is that of the points in the kept point's neighbourhood, not of far ones
+    assert np.linalg.norm(means[:, :2] - points[idx, :2], axis=1).max() < 0.2
+    small_idx, small_means = even_subsample(points[:5], 1.0, return_means=True)
+    np.testing.assert_array_equal(small_means, points[:5])
+
+
 # ---------------------------------------------------------------- normals
 
 

@@ -68,7 +68,7 @@ def _from_dict(cls, data: dict, what: str):
 class ComponentSettings:
     """How one component is meshed."""
 
-    subsample: float = 0.1  # fraction of the points kept by even spatial sub-sampling
+    subsample: float = 0.1  # fraction of the points kept by even spatial sub-sampling (at their voxel means)
     depth: int = 9  # Poisson octree depth (cells = 1.1 x component extent / 2**depth)
     duplicate_far_side: bool = False  # flat part seen from one side: mirror points behind it
     offset_m: float | None = None  # far-side offset; None: three Poisson cells (or half the spacing)
@@ -248,24 +248,25 @@ class MeshSettings:
 # ---------------------------------------------------------------------------- steps
 
 
-def even_subsample(points: np.ndarray, fraction: float, seed: int = 0, tolerance: float = 0.02) -> np.ndarray:
+def even_subsample(points: np.ndarray, fraction: float, seed: int = 0, tolerance: float = 0.02,
+                   return_means: bool = False):
     """Indices (sorted) of about ``fraction`` of the points, spread evenly in space.
 
     A voxel grid keeps one real point per occupied voxel (the one nearest the voxel
     centre); the voxel size is found by bisection so the count is within
     ``tolerance`` of ``fraction * N``. The grid origin is shifted at random (seeded).
+    With ``return_means``, also the mean position of each kept point's voxel (same order).
     """
     points = np.asarray(points, np.float64).reshape(-1, 3)
     n = len(points)
     if not 0 < fraction <= 1:
         raise InputError(f"the sub-sampling fraction must be in (0, 1], not {fraction}")
     target = max(1, int(round(fraction * n)))
-    if target >= n or n < 2:
-        return np.arange(n)
+    if target >= n or n < 2 or float(np.ptp(points, axis=0).max()) <= 0:
+        idx = np.arange(n if target >= n or n < 2 else min(target, n))
+        return (idx, points[idx]) if return_means else idx
     lo_p = points.min(axis=0)
     extent = float((points.max(axis=0) - lo_p).max())
-    if extent <= 0:
-        return np.arange(min(target, n))
     rng = np.random.default_rng(seed)
     shift = rng.random(3)
 
@@ -300,6 +301,14 @@ def even_subsample(points: np.ndarray, fraction: float, seed: int = 0, tolerance
     order = np.lexsort((d2, k))
     first = np.ones(n, bool)
     first[1:] = k[order][1:] != k[order][:-1]
+    if return_means:
+        group = np.cumsum(first) - 1  # voxel of each point in `order`
+        sums = np.zeros((int(group[-1]) + 1, 3))
+        np.add.at(sums, group, points[order])
+        means = sums / np.bincount(group)[:, None]
+        kept = order[first]
+        sort = np.argsort(kept)
+        return kept[sort], means[sort]
     return np.sort(order[first])
 
 
@@ -421,23 +430,29 @@ def component_depth(points: np.ndarray, spacing: float, depth: int) -> int:
 
 def mesh_component(points: np.ndarray, sensor: np.ndarray | None, settings: ComponentSettings,
                    name: str = "component", keep_within_spacings: float = 3.0, seed: int = 0,
-                   neighbours: np.ndarray | None = None, junction_m: float = 0.3) -> TriangleMesh:
+                   neighbours: np.ndarray | None = None, junction_m: float = 0.05) -> TriangleMesh:
     """Poisson mesh of one component, kept only near its data (so it may be open).
 
-    Sub-sample evenly, estimate normals facing the sonar, optionally duplicate to
+    Sub-sample evenly (each kept point at its voxel's mean), estimate normals facing the sonar, optionally duplicate to
     the far side (by ``offset_m``, or three Poisson cells), Poisson at
     ``component_depth`` (``settings.depth`` at most), drop the lowest-density vertices away from the samples, then
     the triangles farther than ``keep_within_spacings`` sample spacings (or Poisson
     cells, whichever is larger) from every input point. With ``neighbours`` (the
     points of the other components), surface within ``junction_m`` of them and of
     this component's data is kept too: where two parts join, the data is often
-    occluded, and this overlap lets the final Poisson join them into one piece."""
+    occluded, and this overlap lets the final Poisson join them into one piece.
+    (0.3 m before: measured on the CAD-like open stern, that overlap is Poisson's
+    guess and the final mesh followed it, truth -> mesh 2.32 / 6.51 -> 2.21 / 6.10 cm,
+    mesh -> truth 2.15 / 6.33 -> 1.99 / 5.68 cm, mean / p95; parts it no longer joins
+    are welded, merge_and_close.)"""
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) < 3:
         raise InputError(f"component {name!r} has only {len(points)} points; at least 3 are needed to mesh it")
     _check_spread(points, name)
-    idx = even_subsample(points, settings.subsample, seed=seed)
-    p = points[idx]
+    # each kept point stands at the mean of its voxel's points: the average of the range noise.
+    # Measured on the CAD-like open stern (truth components, bench_fidelity's survey): truth -> mesh
+    # 2.21 / 6.10 -> 2.16 / 5.86 cm, mesh -> truth 1.99 / 5.68 -> 1.92 / 5.44 cm (mean / p95)
+    idx, p = even_subsample(points, settings.subsample, seed=seed, return_means=True)
     s = None if sensor is None else np.asarray(sensor, np.float64).reshape(-1, 3)[idx]
     if len(p) < MIN_SUBSAMPLED:
         raise InputError(f"component {name!r} keeps only {len(p)} of its {len(points):,} points after sub-sampling "
@@ -815,18 +830,31 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
     for c in real:
         v = mesh.vertices[np.unique(mesh.faces[clusters == c])]
         verts[c] = v[:: max(1, len(v) // 20000)]
-    return _nearest_pair_welds(real, verts, join_m)
+    return _nearest_pair_welds(real, verts, join_m, {c: float(areas[c]) for c in real})
 
 
-def _nearest_pair_welds(real: list, verts: dict, join_m: float) -> list[tuple[np.ndarray, np.ndarray]]:
+FAR_JOIN_FACTOR = 4.0  # two big pieces are welded across up to this many times join_m ...
+FAR_JOIN_AREA_M2 = 0.5  # ... when both have at least this area (real parts, not specks)
+WELD_LONG_M = 0.3  # welds longer than this get a thicker capsule (_add_welds)
+
+
+def _nearest_pair_welds(real: list, verts: dict, join_m: float, areas: dict | None = None
+                        ) -> list[tuple[np.ndarray, np.ndarray]]:
     """The nearest points of every two pieces (``verts``: a sample of each piece's
-    points) closer than ``join_m``, joined along a spanning tree (_spanning_welds)."""
+    points) closer than ``join_m``, joined along a spanning tree (_spanning_welds).
+
+    With ``areas`` (per piece), two pieces of at least FAR_JOIN_AREA_M2 each are
+    also joined across up to FAR_JOIN_FACTOR * join_m: measured on the Nantucket
+    preset (bench_fidelity, a third of the frames), the shaft and propeller came out
+    0.37 m from the hull's skeg and the final mesh dropped their 5.5 m2 (propeller
+    recovered 0 %); a weld, labelled invented, keeps the data instead."""
     trees = {c: kdtree(v) for c, v in verts.items()}
     pairs = []
     for i, a in enumerate(real):
         for b in real[i + 1:]:
             small, big = (a, b) if len(verts[a]) < len(verts[b]) else (b, a)
-            d, j = trees[big].query(verts[small], distance_upper_bound=join_m)
+            both_big = areas is not None and min(areas[a], areas[b]) >= FAR_JOIN_AREA_M2
+            d, j = trees[big].query(verts[small], distance_upper_bound=FAR_JOIN_FACTOR * join_m if both_big else join_m)
             if np.isfinite(d).any():
                 k = int(np.argmin(d))
                 pairs.append((float(d[k]), small, big, verts[small][k], verts[big][j[k]]))
@@ -898,7 +926,7 @@ def _sample_welds(pts: np.ndarray, area_m2: np.ndarray, join_m: float, min_area_
     for c in real:
         v = pts[lab == c]
         verts[c] = v[:: max(1, len(v) // 20000)]
-    return _nearest_pair_welds(real, verts, join_m)
+    return _nearest_pair_welds(real, verts, join_m, {c: float(areas[c]) for c in real})
 
 
 def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, welds, cell: float, seed: int,
@@ -916,7 +944,9 @@ def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, weld
         axis = b - a
         length = float(np.linalg.norm(axis))
         u = axis / length if length > 0 else np.array([0.0, 0.0, 1.0])
-        r = float(np.clip(0.3 * length, 3 * cell, 0.06))
+        # a weld across a long gap (a far weld, _nearest_pair_welds) gets a thicker capsule: at 6 cm
+        # the simplification cut its 0.37 m tube on the Nantucket preset and could not reach the budget
+        r = float(np.clip(0.3 * length, 3 * cell, 0.06 if length <= WELD_LONG_M else 0.12))
         a0, b0 = a - r * u, b + r * u  # reach into both pieces
         seg = b0 - a0
         t = np.clip(((pts - a0) @ seg) / (seg @ seg), 0, 1)
