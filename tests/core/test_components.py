@@ -127,3 +127,48 @@ def test_auto_partition_finds_rudder_and_propeller_on_a_simulated_stern():
     # the rudder mostly carries the rudder id, the propeller the propeller id
     assert (labels[truth == 3] == P.RUDDER).mean() > 0.7
     assert (labels[truth == 2] == P.PROPELLER).mean() > 0.9
+
+
+def test_a_fin_along_the_hull_joins_the_hull():
+    """A thin plate attached along its whole length under a flat bottom (a skeg, a
+    keel bar) meshes with the hull: no part of its own; the same plate hanging by
+    one end is a rudder."""
+    rng = np.random.default_rng(6)
+    n = 60_000
+    bottom = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-2, 2, n), rng.normal(0, 0.005, n)])
+    keep = ~((np.abs(bottom[:, 0]) < 0.03) & (np.abs(bottom[:, 1]) < 1.0))  # where the fin meets it
+    bottom = bottom[keep]
+    b_sensor = bottom + np.column_stack([rng.normal(0, 0.5, len(bottom)), rng.normal(0, 0.5, len(bottom)),
+                                         np.full(len(bottom), -2.5)])
+    for size, is_fin in (((0.3, 2.0), True), ((1.2, 0.4), False)):  # (height, length along the bottom)
+        plate, p_sensor = _plate_pair(0.05, size, 0.0, 2500, rng)
+        pts, sensor = np.vstack([bottom, plate]), np.vstack([b_sensor, p_sensor])
+        labels, names = P.auto_partition(pts, sensor)
+        on_plate = labels[len(bottom):]
+        if is_fin:
+            assert (on_plate == P.HULL).mean() > 0.9 and set(names) == {P.HULL}
+        else:
+            assert (on_plate == P.RUDDER).mean() > 0.9 and names[P.RUDDER] == "rudder"
+        assert (labels[:len(bottom)] == P.HULL).mean() > 0.98
+
+
+def test_auto_partition_of_a_sparse_survey_of_the_open_cad_stern():
+    """The CAD-like open stern (issue 14) surveyed with a third of the frames, as
+    bench_fidelity does: the sweeps lie farther apart than the working voxels, so
+    the flat bottom's sweeps are sampled as separate lines. Before, it came out as
+    a "rudder" of 7,602 hull points and twelve hull "parts", and the propeller and
+    rudder as "part 1" and "part 2"; now exactly hull, propeller and rudder."""
+    from hullplanner_app.core.survey.model_sterns import build_model
+    from hullplanner_app.core.survey.simulator import NoiseModel, SurveyPattern, fitted_pattern, simulate
+
+    truth = build_model("open-stern", frame="app")
+    pattern = fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())
+    pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / 0.34)
+    cloud = simulate(truth, pattern=pattern, seed=6).cloud
+    surface = cloud.attributes["truth"] < 200  # cleaned by the truth labels, as the benchmark does
+    labels, names = P.auto_partition(cloud.points[surface], cloud.attributes["sensor"][surface])
+    t = cloud.attributes["truth"][surface]
+    assert names == {P.HULL: "hull", P.PROPELLER: "propeller", P.RUDDER: "rudder"}
+    assert (labels[t == 0] == P.HULL).mean() > 0.99
+    assert (labels[t == 2] == P.PROPELLER).mean() > 0.9
+    assert (labels[t == 3] == P.RUDDER).mean() > 0.9

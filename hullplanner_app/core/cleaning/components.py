@@ -11,24 +11,34 @@ thin part is seen from both sides, or at least has water right behind it that
 the sonar looked through on its way to something else. So, with no assumption
 about the hull's shape or the axis directions:
 
-1. Voxels (a quarter of ``thin_m``) with normals by PCA over ``thin_m``; each
-   voxel splits into nodes by the side its points were seen from (``sensor``),
-   with normals oriented towards the sonar.
+1. Voxels (a quarter of ``thin_m``) with normals by PCA over twice ``thin_m`` (a
+   sparse survey samples a surface in sweeps up to about ``thin_m`` apart, and a
+   neighbourhood holding one sweep has no normal); each voxel splits into nodes
+   by the side its points were seen from (``sensor``), with normals oriented
+   towards the sonar.
 2. A node is thin when, within ``thin_m`` and behind it, nodes face the other way
    (the back face was seen), or when the voxels just behind it were crossed by
    sonar rays (free water). Flags are smoothed by a vote of neighbours.
-3. The largest connected region of nodes that are not thin is the hull. What is
-   connected once the hull is taken away is a candidate part (a propeller hub,
-   not thin itself, joins its blades); candidates that are coplanar and close
-   are joined (the sonar sweeps a rudder in bands with gaps between them).
-4. Candidates big enough and mostly thin become parts, named by shape where the
-   shape says enough (``_shape_name``) and "part N" otherwise; fins along the
-   hull and small leftovers join the component of their nearest labelled node.
+3. The largest connected region of nodes that are not thin is the hull, with the
+   regions that are mostly not thin within ``thin_m`` of it (pieces cut off by
+   the gaps between sweeps). What is connected once the hull is taken away is a
+   candidate part (a propeller hub, not thin itself, joins its blades);
+   candidates that are coplanar and close are joined (the sonar sweeps a rudder
+   in bands with gaps between them).
+4. Candidates big enough and mostly thin become parts. Fins (a plate or a bar
+   attached to the hull along its length: a skeg, a keel bar) join the hull,
+   again once the hull has grown; pieces of one part cut apart by the gaps (a
+   propeller's blades) are grouped unless one is a rudder; small leftovers join
+   the component of their nearest labelled node; each part is then named by its
+   final shape where the shape says enough (``_shape_name``), "part N" otherwise.
 
-Measured on simulated surveys (cleaned with ``cleaning.auto_clean``): hull,
-propeller and rudder each land >= 95 % in components dominated by them; the
-shaft's truth includes its boss, which meshes with the hull and is labelled
-hull. The operator corrects the result by hand; this is only a first guess.
+Measured on simulated surveys (cleaned by the truth labels, bench_fidelity's
+third of the frames, and on Nantucket with ``cleaning.auto_clean``): on the
+Nantucket and Curtiss presets and the CAD-like open stern the hull is labelled
+hull to the point and the only parts are the propeller and the rudder, named;
+the shaft's truth is mostly its boss, which meshes with the hull and is labelled
+hull, and the bare shaft joins the propeller. The operator corrects the result
+by hand; this is only a first guess.
 """
 
 from __future__ import annotations
