@@ -100,8 +100,13 @@ class ComponentSettings:
 
 def default_per_component() -> dict[str, ComponentSettings]:
     """Settings for the usual stern parts. Thin parts have few points, so keep them
-    all; the rudder is flat and smooth, so average more noise."""
+    all; the rudder is flat and smooth, so average more noise. The hull's normals
+    come from 48 neighbours (24 before): its sub-sample is sparse and noisy, and it
+    is smooth; measured on the CAD-like open stern (truth components), truth -> mesh
+    2.16 / 5.86 -> 2.07 / 5.67 cm, mesh -> truth 1.92 / 5.44 -> 1.78 / 5.04 cm (mean /
+    p95); 48 on the thin parts lost shaft and propeller."""
     return {
+        "hull": ComponentSettings(normal_neighbours=48),
         "propeller": ComponentSettings(subsample=1.0, depth=9, samples_per_node=1.5),
         "shaft": ComponentSettings(subsample=1.0, depth=8, samples_per_node=3.0),
         "rudder": ComponentSettings(subsample=0.5, depth=9, samples_per_node=3.0),
