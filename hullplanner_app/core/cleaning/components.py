@@ -527,13 +527,14 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         parts = _absorb_fins(centre, count, parts, node_label, link_m)
     parts = _group_pieces(centre, count, parts, 1.5 * thin_m, name_parts)
     parts.sort(key=lambda item: -item[0])
-    part_ids = []
+    part_ids, own_touch = [], []
     for k, (_, members, touching) in enumerate(parts):
         if name_parts and _shape_name(centre[members], count[members], touching) == HULL:
             node_label[members] = HULL  # a fin along the hull
         else:
             node_label[members] = 1000 + k  # provisional, named below
             part_ids.append(1000 + k)
+            own_touch.append(members[touching])
     # leftovers join the component of their nearest labelled node (a hub joins its blades)
     done = node_label >= 0
     if done.any() and not done.all():
@@ -541,18 +542,15 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         node_label[~done] = node_label[done][nearest]
     elif not done.any():
         node_label[:] = HULL
-    # names from the parts' final shapes, where they touch the hull now that its pieces are in it
-    hull = node_label == HULL
-    hull_tree = cKDTree(centre[hull]) if hull.any() else None
+    # names from the parts' final shapes (a hub joins its blades), and where their own thin nodes
+    # touch the hull (leftovers near the hull, at a rudder's top, would make it look attached along
+    # its length: the sample survey's rudder came out "part 1" so)
     next_id = 4
     taken: set[int] = set()
     final = node_label.copy()
-    for pid in part_ids:
+    for pid, touched in zip(part_ids, own_touch):
         members = np.flatnonzero(node_label == pid)
-        touching = np.zeros(len(members), bool)
-        if hull_tree is not None:
-            d, _ = hull_tree.query(centre[members], k=1, distance_upper_bound=link_m, workers=-1)
-            touching = np.isfinite(d)
+        touching = np.isin(members, touched)
         cid = _shape_name(centre[members], count[members], touching) if name_parts else None
         if cid is None or cid == HULL or cid in taken:
             cid = next_id
