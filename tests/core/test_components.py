@@ -152,12 +152,10 @@ def test_a_fin_along_the_hull_joins_the_hull():
         assert (labels[:len(bottom)] == P.HULL).mean() > 0.98
 
 
-def test_auto_partition_of_a_sparse_survey_of_the_open_cad_stern():
+@pytest.fixture(scope="module")
+def sparse_cad_survey():
     """The CAD-like open stern (issue 14) surveyed with a third of the frames, as
-    bench_fidelity does: the sweeps lie farther apart than the working voxels, so
-    the flat bottom's sweeps are sampled as separate lines. Before, it came out as
-    a "rudder" of 7,602 hull points and twelve hull "parts", and the propeller and
-    rudder as "part 1" and "part 2"; now exactly hull, propeller and rudder."""
+    bench_fidelity does, cleaned by the truth labels: points, sensor, truth."""
     from hullplanner_app.core.survey.model_sterns import build_model
     from hullplanner_app.core.survey.simulator import NoiseModel, SurveyPattern, fitted_pattern, simulate
 
@@ -165,10 +163,32 @@ def test_auto_partition_of_a_sparse_survey_of_the_open_cad_stern():
     pattern = fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / 0.34)
     cloud = simulate(truth, pattern=pattern, seed=6).cloud
-    surface = cloud.attributes["truth"] < 200  # cleaned by the truth labels, as the benchmark does
-    labels, names = P.auto_partition(cloud.points[surface], cloud.attributes["sensor"][surface])
-    t = cloud.attributes["truth"][surface]
+    surface = cloud.attributes["truth"] < 200
+    return cloud.points[surface], cloud.attributes["sensor"][surface], cloud.attributes["truth"][surface]
+
+
+def test_auto_partition_of_a_sparse_survey_of_the_open_cad_stern(sparse_cad_survey):
+    """The sweeps lie farther apart than the working voxels, so the flat bottom's
+    sweeps are sampled as separate lines. Before, it came out as a "rudder" of
+    7,602 hull points and twelve hull "parts", and the propeller and rudder as
+    "part 1" and "part 2"; now exactly hull, propeller and rudder."""
+    points, sensor, t = sparse_cad_survey
+    labels, names = P.auto_partition(points, sensor)
     assert names == {P.HULL: "hull", P.PROPELLER: "propeller", P.RUDDER: "rudder"}
     assert (labels[t == 0] == P.HULL).mean() > 0.99
     assert (labels[t == 2] == P.PROPELLER).mean() > 0.9
     assert (labels[t == 3] == P.RUDDER).mean() > 0.9
+
+
+def test_auto_partition_does_not_depend_on_the_axes_or_the_unit(sparse_cad_survey):
+    """The same survey with ship length along x (the CAD convention) and in
+    millimetres: the same parts. (On a grid, connectivity depended on where the grid
+    fell: turned x forward, the skeg joined the propeller through the boss.)"""
+    points, sensor, t = sparse_cad_survey
+    x_forward = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for transform in (lambda v: v @ x_forward.T, lambda v: 1000.0 * v):
+        labels, names = P.auto_partition(transform(points), transform(sensor))
+        assert names == {P.HULL: "hull", P.PROPELLER: "propeller", P.RUDDER: "rudder"}
+        assert (labels[t == 0] == P.HULL).mean() > 0.99
+        assert (labels[t == 2] == P.PROPELLER).mean() > 0.9
+        assert (labels[t == 3] == P.RUDDER).mean() > 0.9

@@ -46,7 +46,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.cleaning.cleaning import voxel_clusters
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud
 from hullplanner_app.core.document.project import DEFAULT_COMPONENTS, UNASSIGNED
@@ -205,8 +204,8 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
         tw = w[touching] / w[touching].sum()
         centre_along = float(tw @ along)
         spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
-    if spread > 0.35 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
-        return HULL  # a plate or a bar attached along its length: a fin (a skeg, a keel bar)
+    if spread > 0.35 * s1 and s2 < 0.7 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
+        return HULL  # a long plate or a bar attached along its length: a fin (a skeg, a keel bar)
     if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
         return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
     if not touching.any() or spread > 0.35 * s1:
@@ -403,6 +402,22 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     return lab
 
 
+def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
+    """Connected groups of nodes closer than ``link_m`` (group id per node). Measured by
+    distance, not on a grid (cleaning.voxel_clusters, used before, links from half to 1.7 times its
+    distance by where the grid falls): on the open CAD stern turned x forward, the
+    grid joined the skeg to the propeller through the boss."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(centre)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
 def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, hull: np.ndarray,
                  reach_m: float) -> np.ndarray:
     """Which clusters are pieces of the hull: mostly not thin, and within ``reach_m`` of
@@ -428,11 +443,14 @@ def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, 
     return piece
 
 
-def _absorb_fins(centre: np.ndarray, count: np.ndarray, parts: list, node_label: np.ndarray, link_m: float) -> list:
+def _absorb_fins(centre: np.ndarray, count: np.ndarray, parts: list, node_label: np.ndarray, touch_m: float) -> list:
     """Give the hull (in ``node_label``) the parts that are fins by their shape, and
     again those that then touch the hull along their length (the bar along a
     keel's bottom edge hangs from the keel's fin, not from the hull's skin).
-    Returns the other parts, with their touching flags measured anew."""
+    A part touches the hull where it comes within ``touch_m`` of it (thin_m: the
+    sweeps of a sparse survey lie up to about that far apart, so a fin's root may be
+    that far from the nearest hull node). Returns the other parts, with their
+    touching flags measured anew."""
     while parts:
         hull = node_label == HULL
         tree = cKDTree(centre[hull]) if hull.any() else None
@@ -440,7 +458,7 @@ def _absorb_fins(centre: np.ndarray, count: np.ndarray, parts: list, node_label:
         for weight, members, _ in parts:
             touching = np.zeros(len(members), bool)
             if tree is not None:
-                d, _ = tree.query(centre[members], k=1, distance_upper_bound=link_m, workers=-1)
+                d, _ = tree.query(centre[members], k=1, distance_upper_bound=touch_m, workers=-1)
                 touching = np.isfinite(d)
             if _shape_name(centre[members], count[members], touching) == HULL:
                 node_label[members] = HULL
@@ -472,12 +490,22 @@ def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: 
             i = group[i]
         return i
 
+    members = {i: [i] for i in range(len(parts))}
     for i in range(len(parts)):
         for j in range(i + 1, len(parts)):
             if RUDDER in (kind[i], kind[j]) or HULL in (kind[i], kind[j]):
                 continue
-            if trees[i].sparse_distance_matrix(trees[j], bridge_m).nnz:
-                group[find(j)] = find(i)
+            gi, gj = find(i), find(j)
+            if gi == gj or not trees[i].sparse_distance_matrix(trees[j], bridge_m).nnz:
+                continue
+            if name_parts:  # not when the union would be a fin along the hull (a propeller by a skeg)
+                union = members[gi] + members[gj]
+                nodes = np.concatenate([parts[k][1] for k in union])
+                touching = np.concatenate([parts[k][2] for k in union])
+                if _shape_name(centre[nodes], count[nodes], touching) == HULL:
+                    continue
+            group[gj] = gi
+            members[gi] += members.pop(gj)
     out: dict[int, list] = {}
     for i, item in enumerate(parts):
         out.setdefault(find(i), []).append(item)
@@ -491,7 +519,7 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     # the hull: the largest connected region of nodes that are not thin
     thick = np.flatnonzero(~thin)
     if len(thick):
-        lab, _ = voxel_clusters(centre[thick], link_m)
+        lab = _linked(centre[thick], link_m)
         pts_per = np.bincount(lab, weights=count[thick])
         node_label[thick[lab == int(np.argmax(pts_per))]] = HULL
     hull = node_label == HULL
@@ -499,7 +527,7 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     rest = np.flatnonzero(~hull)
     parts: list[tuple[float, np.ndarray, np.ndarray]] = []
     if len(rest):
-        lab, _ = voxel_clusters(centre[rest], link_m)
+        lab = _linked(centre[rest], link_m)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
@@ -524,7 +552,7 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
                 continue  # a fin along the hull (a keel bar): meshes with the hull
             parts.append((float(pts_per[c]), rest[lab == c], near_hull[lab == c]))
     if name_parts:
-        parts = _absorb_fins(centre, count, parts, node_label, link_m)
+        parts = _absorb_fins(centre, count, parts, node_label, thin_m)
     parts = _group_pieces(centre, count, parts, 1.5 * thin_m, name_parts)
     parts.sort(key=lambda item: -item[0])
     part_ids, own_touch = [], []
