@@ -1112,11 +1112,20 @@ def _transfer_origin(mesh: TriangleMesh, before: TriangleMesh, origin: np.ndarra
 CAP_CELLS = 8
 
 
+# The final Poisson: samples 0.8 of a component mesh's median edge apart (1.0 before), and at
+# least 3 per octree node (1.5 before: the octree then stays coarse between samples, which is
+# faster and as accurate). Measured on the CAD-like open stern (truth components, bench_fidelity's
+# survey): truth -> mesh 2.07 / 5.67 -> 1.94 / 5.40 cm, mesh -> truth 1.78 / 5.04 -> 1.77 / 4.99
+# cm (mean / p95); the bundled sample's `hullplanner mesh` used the same CPU time (14.1 s and
+# 14.2 s, two runs each, a loaded machine) and its truth -> mesh mean went 3.71 -> 3.58 cm.
+FINAL_SAMPLES_PER_NODE = 3.0
+
+
 def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSettings,
                     labelled_points: np.ndarray | None = None, labels: np.ndarray | None = None,
                     names: dict[int, str] | None = None, seed: int = 0,
                     timings: dict | None = None, progress: Callable[[float, str], None] | None = None,
-                    cancel: Callable[[], bool] | None = None, sample_edges: float = 1.0,
+                    cancel: Callable[[], bool] | None = None, sample_edges: float = 0.8,
                     join_m: float = 0.3, join_min_area_m2: float = 0.05) -> TriangleMesh:
     """One watertight, edge- and vertex-manifold piece over the union of the components.
 
@@ -1183,7 +1192,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
     timings["welds_from_samples_s"] = time.perf_counter() - clock
     step(0.25, f"final Poisson reconstruction (depth {depth})")
     clock = time.perf_counter()
-    mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+    mesh = poisson(pts, nrm, depth, 0.0, "the merged components", FINAL_SAMPLES_PER_NODE)
     timings["final_poisson_runs"] = 1
     for _ in range(2):
         welds = _welds(mesh, join_m, join_min_area_m2, cell)
@@ -1192,7 +1201,7 @@ def merge_and_close(component_meshes: dict[str, TriangleMesh], settings: MeshSet
         step(0.5, "joining detached parts")
         timings["welds"] += len(welds)
         pts, nrm, kinds = _add_welds(mesh, pts, nrm, welds, cell, seed, kinds)
-        mesh = poisson(pts, nrm, depth, 0.0, "the merged components")
+        mesh = poisson(pts, nrm, depth, 0.0, "the merged components", FINAL_SAMPLES_PER_NODE)
         timings["final_poisson_runs"] += 1
     timings["final_poisson_s"] = time.perf_counter() - clock
     step(0.8, "keeping one closed manifold piece")
