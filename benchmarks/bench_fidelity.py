@@ -21,7 +21,7 @@ the Nantucket stern without its deck and forward-cut faces (box pattern); and wi
 --curtiss the Curtiss preset (slow on a busy machine).
 
     OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_fidelity.py [--density 0.34] [--curtiss]
-        [--only nantucket|open-stern|curtiss] [--no-baseline] [--no-auto]
+        [--only nantucket|cad-stern|open-stern|curtiss] [--no-baseline] [--no-auto]
 """
 
 from __future__ import annotations
