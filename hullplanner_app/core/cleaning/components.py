@@ -11,24 +11,34 @@ thin part is seen from both sides, or at least has water right behind it that
 the sonar looked through on its way to something else. So, with no assumption
 about the hull's shape or the axis directions:
 
-1. Voxels (a quarter of ``thin_m``) with normals by PCA over ``thin_m``; each
-   voxel splits into nodes by the side its points were seen from (``sensor``),
-   with normals oriented towards the sonar.
+1. Voxels (a quarter of ``thin_m``) with normals by PCA over twice ``thin_m`` (a
+   sparse survey samples a surface in sweeps up to about ``thin_m`` apart, and a
+   neighbourhood holding one sweep has no normal); each voxel splits into nodes
+   by the side its points were seen from (``sensor``), with normals oriented
+   towards the sonar.
 2. A node is thin when, within ``thin_m`` and behind it, nodes face the other way
    (the back face was seen), or when the voxels just behind it were crossed by
    sonar rays (free water). Flags are smoothed by a vote of neighbours.
-3. The largest connected region of nodes that are not thin is the hull. What is
-   connected once the hull is taken away is a candidate part (a propeller hub,
-   not thin itself, joins its blades); candidates that are coplanar and close
-   are joined (the sonar sweeps a rudder in bands with gaps between them).
-4. Candidates big enough and mostly thin become parts, named by shape where the
-   shape says enough (``_shape_name``) and "part N" otherwise; fins along the
-   hull and small leftovers join the component of their nearest labelled node.
+3. The largest connected region of nodes that are not thin is the hull, with the
+   regions that are mostly not thin within ``thin_m`` of it (pieces cut off by
+   the gaps between sweeps). What is connected once the hull is taken away is a
+   candidate part (a propeller hub, not thin itself, joins its blades);
+   candidates that are coplanar and close are joined (the sonar sweeps a rudder
+   in bands with gaps between them).
+4. Candidates big enough and mostly thin become parts. Fins (a plate or a bar
+   attached to the hull along its length: a skeg, a keel bar) join the hull,
+   again once the hull has grown; pieces of one part cut apart by the gaps (a
+   propeller's blades) are grouped unless one is a rudder; small leftovers join
+   the component of their nearest labelled node; each part is then named by its
+   final shape where the shape says enough (``_shape_name``), "part N" otherwise.
 
-Measured on simulated surveys (cleaned with ``cleaning.auto_clean``): hull,
-propeller and rudder each land >= 95 % in components dominated by them; the
-shaft's truth includes its boss, which meshes with the hull and is labelled
-hull. The operator corrects the result by hand; this is only a first guess.
+Measured on simulated surveys (cleaned by the truth labels, bench_fidelity's
+third of the frames, and on Nantucket with ``cleaning.auto_clean``): on the
+Nantucket and Curtiss presets and the CAD-like open stern the hull is labelled
+hull to the point and the only parts are the propeller and the rudder, named;
+the shaft's truth is mostly its boss, which meshes with the hull and is labelled
+hull, and the bare shaft joins the propeller. The operator corrects the result
+by hand; this is only a first guess.
 """
 
 from __future__ import annotations
@@ -36,7 +46,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hullplanner_app.core.cleaning.cleaning import voxel_clusters
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.geometry import PointCloud
 from hullplanner_app.core.document.project import DEFAULT_COMPONENTS, UNASSIGNED
@@ -189,17 +198,18 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     q = centre - mean
     vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
     s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
-    if s2 > 0.7 * s1:
-        return PROPELLER
-    if not touching.any():
+    centre_along = spread = 0.0
+    if touching.any():  # where along its length the part touches the hull
+        along = q[touching] @ vecs[:, 2]
+        tw = w[touching] / w[touching].sum()
+        centre_along = float(tw @ along)
+        spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
+    if spread > 0.35 * s1 and s2 < 0.7 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
+        return HULL  # a long plate or a bar attached along its length: a fin (a skeg, a keel bar)
+    if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
+        return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
+    if not touching.any() or spread > 0.35 * s1:
         return None
-    # where along its length the part touches the hull
-    along = q[touching] @ vecs[:, 2]
-    tw = w[touching] / w[touching].sum()
-    centre_along = float(tw @ along)
-    spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
-    if spread > 0.35 * s1:
-        return None  # attached along its length
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
         return PROPELLER
     if abs(centre_along) > 0.8 * s1:
@@ -249,7 +259,9 @@ def thin_flags(points: np.ndarray, sensor: np.ndarray, thin_m: float, voxel_m: f
         voxel_m, (vox, centre, count) = _working_voxels(points, thin_m)
     else:
         vox, centre, count = _voxels(points, voxel_m)
-    _, normal = _local_shape(centre, count, thin_m, 48)
+    # normals over twice thin_m: a sparse survey samples a surface in sweeps up to about thin_m apart,
+    # and a neighbourhood holding one sweep only has no defined normal (the sweep's line)
+    _, normal = _local_shape(centre, count, 2.0 * thin_m, 128)
     node, _, nnormal, ncentre, ncount = _side_nodes(points, sensor, vox, normal, grazing_cos)
     # cue 1: the other face of the part was seen, close behind
     thin = _thin_nodes(ncentre, nnormal, ncount, thin_m, 64, opposite_cos, min_share, 0.15 * thin_m)
@@ -390,13 +402,124 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     return lab
 
 
+def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
+    """Connected groups of nodes closer than ``link_m`` (group id per node). Measured by
+    distance, not on a grid (cleaning.voxel_clusters, used before, links from half to 1.7 times its
+    distance by where the grid falls): on the open CAD stern turned x forward, the
+    grid joined the skeg to the propeller through the boss."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(centre)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, hull: np.ndarray,
+                 reach_m: float) -> np.ndarray:
+    """Which clusters are pieces of the hull: mostly not thin, and within ``reach_m`` of
+    the hull or of another such piece (the gap between two sweeps of the sonar). A
+    propeller's hub, not thin either, sits out on its shaft, away from the hull.
+
+    ``lab`` is the cluster of each node, ``mostly_thick`` a flag per cluster; returns
+    a flag per cluster."""
+    piece = np.zeros(len(mostly_thick), bool)
+    if not len(hull) or not mostly_thick.any():
+        return piece
+    todo = np.flatnonzero(mostly_thick[lab])
+    grown = hull
+    while len(todo):
+        d, _ = cKDTree(grown).query(centre[todo], k=1, distance_upper_bound=reach_m, workers=-1)
+        new = np.unique(lab[todo[np.isfinite(d)]])
+        if not len(new):
+            break
+        piece[new] = True
+        joined = np.isin(lab[todo], new)
+        grown = centre[todo[joined]]
+        todo = todo[~joined]
+    return piece
+
+
+def _absorb_fins(centre: np.ndarray, count: np.ndarray, parts: list, node_label: np.ndarray, touch_m: float) -> list:
+    """Give the hull (in ``node_label``) the parts that are fins by their shape, and
+    again those that then touch the hull along their length (the bar along a
+    keel's bottom edge hangs from the keel's fin, not from the hull's skin).
+    A part touches the hull where it comes within ``touch_m`` of it (thin_m: the
+    sweeps of a sparse survey lie up to about that far apart, so a fin's root may be
+    that far from the nearest hull node). Returns the other parts, with their
+    touching flags measured anew."""
+    while parts:
+        hull = node_label == HULL
+        tree = cKDTree(centre[hull]) if hull.any() else None
+        kept, absorbed = [], False
+        for weight, members, _ in parts:
+            touching = np.zeros(len(members), bool)
+            if tree is not None:
+                d, _ = tree.query(centre[members], k=1, distance_upper_bound=touch_m, workers=-1)
+                touching = np.isfinite(d)
+            if _shape_name(centre[members], count[members], touching) == HULL:
+                node_label[members] = HULL
+                absorbed = True
+            else:
+                kept.append((weight, members, touching))
+        parts = kept
+        if not absorbed:
+            break
+    return parts
+
+
+def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: float, name_parts: bool) -> list:
+    """Join the pieces of one part that the survey's gaps cut apart: a propeller's
+    blades, swept in separate bands, come out as separate clusters.
+
+    Two parts less than ``bridge_m`` apart are one when neither is a rudder or a fin
+    by its shape (a rudder hangs just behind the propeller and stays apart) and,
+    without names, always. Each part is (points, node indices, touching flags)."""
+    if len(parts) < 2:
+        return parts
+    kind = [_shape_name(centre[m], count[m], t) if name_parts else None for _, m, t in parts]
+    trees = [cKDTree(centre[m]) for _, m, _ in parts]
+    group = list(range(len(parts)))
+
+    def find(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+
+    members = {i: [i] for i in range(len(parts))}
+    for i in range(len(parts)):
+        for j in range(i + 1, len(parts)):
+            if RUDDER in (kind[i], kind[j]) or HULL in (kind[i], kind[j]):
+                continue
+            gi, gj = find(i), find(j)
+            if gi == gj or not trees[i].sparse_distance_matrix(trees[j], bridge_m).nnz:
+                continue
+            if name_parts:  # not when the union would be a fin along the hull (a propeller by a skeg)
+                union = members[gi] + members[gj]
+                nodes = np.concatenate([parts[k][1] for k in union])
+                touching = np.concatenate([parts[k][2] for k in union])
+                if _shape_name(centre[nodes], count[nodes], touching) == HULL:
+                    continue
+            group[gj] = gi
+            members[gi] += members.pop(gj)
+    out: dict[int, list] = {}
+    for i, item in enumerate(parts):
+        out.setdefault(find(i), []).append(item)
+    return [(sum(p[0] for p in items), np.concatenate([p[1] for p in items]), np.concatenate([p[2] for p in items]))
+            for items in out.values()]
+
+
 def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts) -> np.ndarray:
     m = len(centre)
     node_label = np.full(m, UNASSIGNED, np.int64)
     # the hull: the largest connected region of nodes that are not thin
     thick = np.flatnonzero(~thin)
     if len(thick):
-        lab, _ = voxel_clusters(centre[thick], link_m)
+        lab = _linked(centre[thick], link_m)
         pts_per = np.bincount(lab, weights=count[thick])
         node_label[thick[lab == int(np.argmax(pts_per))]] = HULL
     hull = node_label == HULL
@@ -404,42 +527,65 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     rest = np.flatnonzero(~hull)
     parts: list[tuple[float, np.ndarray, np.ndarray]] = []
     if len(rest):
-        lab, _ = voxel_clusters(centre[rest], link_m)
+        lab = _linked(centre[rest], link_m)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
         lab = _merge_coplanar(centre[rest], normal[rest], count[rest], lab, plates, 1.5 * thin_m)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
+        # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
+        # sweeps (a sparse survey samples the hull in lines farther apart than link_m)
+        thick_cluster = thin_per < 0.3 * pts_per
+        cut_off = _hull_pieces(centre[rest], lab, thick_cluster, centre[hull], thin_m)
+        node_label[rest[cut_off[lab]]] = HULL
+        hull = node_label == HULL
         near_hull = np.zeros(len(rest), bool)
         if hull.any():
             d, _ = cKDTree(centre[hull]).query(centre[rest], k=1, distance_upper_bound=link_m, workers=-1)
-            near_hull = np.isfinite(d)
+            near_hull = np.isfinite(d) & ~cut_off[lab]
         touch_per = np.bincount(lab, weights=count[rest] * near_hull)
         for c in np.flatnonzero(pts_per >= min_points):
-            if thin_per[c] < 0.3 * pts_per[c]:
-                continue  # mostly not thin: a piece of hull cut off by a thin strip
+            if thick_cluster[c]:
+                continue  # a piece of hull (or a hub far from its blades: it joins its nearest part below)
             if touch_per[c] > 0.5 * pts_per[c]:
                 continue  # a fin along the hull (a keel bar): meshes with the hull
             parts.append((float(pts_per[c]), rest[lab == c], near_hull[lab == c]))
+    if name_parts:
+        parts = _absorb_fins(centre, count, parts, node_label, thin_m)
+    parts = _group_pieces(centre, count, parts, 1.5 * thin_m, name_parts)
     parts.sort(key=lambda item: -item[0])
-    next_id = 4
-    taken: set[int] = set()
-    for _, members, touching in parts:
-        cid = _shape_name(centre[members], count[members], touching) if name_parts else None
-        if cid is None or cid in taken:
-            cid = next_id
-            next_id += 1
-        taken.add(cid)
-        node_label[members] = cid
-    # leftovers join the component of their nearest labelled node
+    part_ids, own_touch = [], []
+    for k, (_, members, touching) in enumerate(parts):
+        if name_parts and _shape_name(centre[members], count[members], touching) == HULL:
+            node_label[members] = HULL  # a fin along the hull
+        else:
+            node_label[members] = 1000 + k  # provisional, named below
+            part_ids.append(1000 + k)
+            own_touch.append(members[touching])
+    # leftovers join the component of their nearest labelled node (a hub joins its blades)
     done = node_label >= 0
     if done.any() and not done.all():
         _, nearest = cKDTree(centre[done]).query(centre[~done], k=1, workers=-1)
         node_label[~done] = node_label[done][nearest]
     elif not done.any():
         node_label[:] = HULL
-    return node_label
+    # names from the parts' final shapes (a hub joins its blades), and where their own thin nodes
+    # touch the hull (leftovers near the hull, at a rudder's top, would make it look attached along
+    # its length: the sample survey's rudder came out "part 1" so)
+    next_id = 4
+    taken: set[int] = set()
+    final = node_label.copy()
+    for pid, touched in zip(part_ids, own_touch):
+        members = np.flatnonzero(node_label == pid)
+        touching = np.isin(members, touched)
+        cid = _shape_name(centre[members], count[members], touching) if name_parts else None
+        if cid is None or cid == HULL or cid in taken:
+            cid = next_id
+            next_id += 1
+        taken.add(cid)
+        final[members] = cid
+    return final
 
 
 def partition_agreement(truth: np.ndarray, labels: np.ndarray) -> dict:
