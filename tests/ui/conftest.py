@@ -58,3 +58,19 @@ def import_dialog_takes_its_defaults(monkeypatch):
         return self.result()
 
     monkeypatch.setattr(ImportDialog, "exec", press_ok)
+
+
+def simplified_stern(triangles: int):
+    """The Nantucket stern's true surface, simplified to about ``triangles`` triangles
+    (a small final mesh for the GUI tests)."""
+    import numpy as np
+    import open3d as o3d
+
+    from hullplanner_app.core.base.geometry import TriangleMesh
+    from hullplanner_app.core.survey.stern import build_stern
+
+    stern = build_stern("nantucket")
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
+                                  o3d.utility.Vector3iVector(stern.faces.astype(np.int32)))
+    m = m.simplify_quadric_decimation(triangles)
+    return TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))

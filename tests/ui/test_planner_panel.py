@@ -14,7 +14,7 @@ from PySide6 import QtCore, QtWidgets
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import open_and_wait
+from tests.ui.conftest import open_and_wait, simplified_stern
 
 pytestmark = pytest.mark.gui
 
@@ -22,13 +22,7 @@ pytestmark = pytest.mark.gui
 @pytest.fixture(scope="module")
 def small_stern():
     """The Nantucket stern's true surface, simplified to about 3000 triangles."""
-    from hullplanner_app.core.survey.stern import build_stern
-
-    stern = build_stern("nantucket")
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
-                                  o3d.utility.Vector3iVector(stern.faces.astype(np.int32)))
-    m = m.simplify_quadric_decimation(3000)
-    return TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))
+    return simplified_stern(3000)
 
 
 def _distance(mesh: TriangleMesh, points) -> np.ndarray:

@@ -5,14 +5,12 @@ framing everything shown (the plan's stations and sectors too)."""
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import pytest
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import SAMPLE, open_and_wait
+from tests.ui.conftest import SAMPLE, open_and_wait, simplified_stern
 
 pytestmark = pytest.mark.gui
 
@@ -99,13 +97,8 @@ def test_view_menu_toolbar_axes_and_orthographic(qtbot, window, tmp_path):
 
 @pytest.fixture(scope="module")
 def small_stern():
-    from hullplanner_app.core.survey.stern import build_stern
-
-    stern = build_stern("nantucket")
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(stern.vertices),
-                                  o3d.utility.Vector3iVector(stern.faces.astype(np.int32)))
-    m = m.simplify_quadric_decimation(1000)
-    return TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))
+    """The Nantucket stern's true surface, simplified to about 1000 triangles."""
+    return simplified_stern(1000)
 
 
 def test_reset_view_frames_the_plan_too(qtbot, window, small_stern, tmp_path):
