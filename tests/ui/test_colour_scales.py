@@ -112,3 +112,16 @@ def test_the_colour_bar_is_in_the_saved_screenshot(qtbot, window, tmp_path, monk
     assert top.blue() > top.red() and top.lightness() < 110, top.name()  # deep: dark blue
     assert bottom.red() > bottom.blue() + 20 and bottom.lightness() > 180, bottom.name()  # shallow: pale yellow
     assert len({c.name() for c in column}) > 8  # a scale, not one colour
+
+
+def test_frames_are_coloured_by_survey_time(qtbot, window):
+    open_and_wait(qtbot, window, SAMPLE)
+    panel, project = window.survey_panel, window.project
+    panel.show_colouring("frame")
+    assert panel.colour_by.currentText() == "Survey time"
+    values, (lo, hi) = _shown(window)
+    keep = project.layers["keep"]
+    times = project.survey.time_s[project.cloud.attributes["frame"][keep]] - project.survey.time_s[0]
+    assert np.allclose(np.sort(values), np.sort(times), atol=1e-3)  # seconds from the start, not frame numbers
+    assert (lo, hi) == pytest.approx((times.min(), times.max()), abs=1e-3)
+    assert "Survey time (s)" in window.viewport.plotter.scalar_bars and panel.range_low.suffix() == " s"

@@ -19,7 +19,7 @@ ROBUST = (2.0, 98.0)  # the percentiles of the kept points an automatic depth ra
 COLOURINGS = {
     "intensity": "Echo intensity",
     "height": "Depth below the surface",
-    "frame": "Survey frame (time)",
+    "frame": "Survey time",
     "truth": "Truth label (simulated)",
     "component": "Component",
 }
@@ -183,8 +183,9 @@ class SurveyPanel(QtWidgets.QWidget):
                 z = p.cloud.points[keep, 2] if keep.any() else p.cloud.points[:, 2]
                 lo, hi = (np.percentile(self._site().depth_m(z), ROBUST) if len(z) else (0.0, 1.0))
             else:
-                frames = p.cloud.attributes[key][keep] if keep.any() else p.cloud.attributes[key]
-                lo, hi = (float(frames.min()), float(frames.max())) if len(frames) else (0.0, 1.0)
+                values = self._frame_values(p.cloud)[0]
+                values = values[keep] if keep.any() else values
+                lo, hi = (float(values.min()), float(values.max())) if len(values) else (0.0, 1.0)
             ranges[key] = (float(lo), float(hi) if hi > lo else float(lo) + 1.0)
         return ranges[key]
 
@@ -216,9 +217,12 @@ class SurveyPanel(QtWidgets.QWidget):
         if not ranged:
             return
         low, high = self.colour_range(key)
+        suffix = RANGED[key]
+        if key == "frame" and self._frame_values(self.project.cloud)[1].endswith("(s)"):
+            suffix = " s"
         for box, value in ((self.range_low, low), (self.range_high, high)):
             box.blockSignals(True)
-            box.setSuffix(RANGED[key])
+            box.setSuffix(suffix)
             box.setSingleStep(0.1 if key == "height" else 1.0)
             box.setValue(value)
             box.blockSignals(False)
@@ -248,6 +252,18 @@ class SurveyPanel(QtWidgets.QWidget):
     def show_ground_truth(self) -> bool:
         return self.truth_box.isChecked()
 
+    def _frame_values(self, cloud: PointCloud) -> tuple[np.ndarray, str]:
+        """Each point's survey time in seconds from the start (its frame's time), and the
+        colour bar's title; the frame number where the survey's times are not known (a
+        cloud file with frame numbers only)."""
+        frames = cloud.attributes["frame"]
+        survey = None if self.project is None else self.project.survey
+        times = None if survey is None else np.asarray(survey.time_s, np.float64)
+        if times is not None and len(times) and len(frames) and 0 <= int(frames.min()) and \
+                int(frames.max()) < len(times):
+            return (times[frames] - times[0]).astype(np.float32), "Survey time (s)"
+        return frames.astype(np.float32), "Frame"
+
     def colouring(self, cloud: PointCloud):
         """(scalars, title, colour map, limits, categorical) for the chosen colouring."""
         key = self.colour_by.currentData() or "height"
@@ -255,7 +271,8 @@ class SurveyPanel(QtWidgets.QWidget):
         if key == "intensity":
             return cloud.attributes["intensity"].astype(np.float32), "Intensity", "viridis", clim, False
         if key == "frame":
-            return cloud.attributes["frame"].astype(np.float32), "Frame", "turbo", clim, False
+            values, title = self._frame_values(cloud)
+            return values, title, "turbo", clim, False
         if key == "component" and self.project is not None:
             colours = {c.id: c.color for c in self.project.components}
             layer = self.project.layers["component"]
