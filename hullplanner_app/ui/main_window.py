@@ -116,6 +116,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.statusBar().addPermanentWidget(self.points_label)
         self._build_actions()
         self._restore_layout()
+        self._tabs_readable()
         self.setAcceptDrops(True)
         self._start_autosave()
         self._update_workflow()
@@ -750,6 +751,17 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             action = self.recent_menu.addAction(f"&{i + 1} {item}")
             action.triggered.connect(lambda checked=False, p=item: self.open_path(p))
         self.recent_menu.setEnabled(bool(recent))
+
+    def _tabs_readable(self) -> None:
+        """The panel tabs keep their whole names and marks ("Components •"), with scroll
+        arrows when they do not fit, instead of names cut to "Compo…" in a narrow window."""
+        for bar in self.findChildren(QtWidgets.QTabBar):
+            bar.setElideMode(QtCore.Qt.ElideNone)
+            bar.setUsesScrollButtons(True)
+
+    def showEvent(self, event: QtGui.QShowEvent) -> None:  # noqa: N802 (Qt's name)
+        super().showEvent(event)
+        self._tabs_readable()  # tab bars the layout made since (a restored or rearranged layout)
 
     def _restore_layout(self) -> None:
         settings = app_settings()

@@ -138,3 +138,15 @@ def test_command_line_opens_the_sample_and_saves_a_picture(tmp_path):
     res = subprocess.run([sys.executable, "-m", "hullplanner_app", str(bad), "--screenshot", str(tmp_path / "b.png")],
                          capture_output=True, text=True, timeout=180, env=env)
     assert res.returncode == 2 and "bad.obj" in res.stderr
+
+
+def test_the_panel_tabs_keep_their_names_in_a_narrow_window(qtbot, window):
+    window.resize(760, 700)
+    window.resizeDocks([window.docks["survey"]], [360], QtCore.Qt.Horizontal)  # the panels' narrowest
+    qtbot.waitUntil(lambda: window.docks["survey"].width() <= 400)
+    bars = [b for b in window.findChildren(QtWidgets.QTabBar)
+            if any(b.tabText(i).startswith("Planner") for i in range(b.count()))]
+    assert bars
+    bar = bars[0]
+    for i in range(bar.count()):  # every tab wide enough for its whole name and mark (scroll arrows instead)
+        assert bar.tabRect(i).width() >= bar.fontMetrics().horizontalAdvance(bar.tabText(i)), bar.tabText(i)
