@@ -16,7 +16,13 @@ Baseline in the same run: each thread job's work function called on the GUI thre
 inputs. Process jobs (Mesh, Plan) have no baseline: on the GUI thread they froze the
 window for their whole run, which is their wall time.
 
-    .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR]
+    .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR] [--where]
+
+``--where`` also says where each job's stalls were spent: a thread samples the GUI
+thread's Python stack every 5 ms while no tick has come for 30 ms, and the table after
+the results gives each job's most frequent stacks (our innermost frames, then the
+innermost frames of any module). A stack ending in ``wait_until`` with nothing below it
+is time in C++ under the event loop: Qt's painting, VTK's paintGL, or a wait for the GIL.
 """
 
 from __future__ import annotations
@@ -61,6 +67,46 @@ def simulated(preset: str, cache: Path) -> Path:
     return survey
 
 
+class StackSampler:
+    """Samples the GUI thread's Python stack while it stalls (``--where``)."""
+
+    def __init__(self, watch, period_s: float = 0.005, after_s: float = 0.03):
+        import collections
+        import threading
+
+        self.watch, self.period_s, self.after_s = watch, period_s, after_s
+        self.job = None
+        self.samples = collections.Counter()
+        self._gui = threading.get_ident()
+        self._stop = threading.Event()
+        threading.Thread(target=self._run, name="bench-gui-sampler", daemon=True).start()
+
+    def _run(self) -> None:
+        import traceback
+
+        while not self._stop.wait(self.period_s):
+            last = self.watch._last
+            if self.job is None or last is None or time.perf_counter() - last < self.after_s:
+                continue
+            frame = sys._current_frames().get(self._gui)
+            if frame is None:
+                continue
+            stack = traceback.extract_stack(frame)
+            ours = [f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in stack
+                    if "hullplanner_app" in f.filename or f.filename.endswith("bench_gui.py")][-3:]
+            inner = [f"{Path(f.filename).parent.name}/{Path(f.filename).name}:{f.lineno} {f.name}" for f in stack[-2:]]
+            self.samples[(self.job, " < ".join(reversed(ours)) + " | " + " < ".join(reversed(inner)))] += 1
+
+    def report(self, top: int = 4) -> list[str]:
+        self._stop.set()
+        lines = []
+        for job in dict.fromkeys(j for j, _ in self.samples):
+            lines.append(f"  {job}:")
+            mine = sorted(((n, st) for (j, st), n in self.samples.items() if j == job), reverse=True)[:top]
+            lines += [f"    {n * self.period_s * 1000:6.0f} ms  {st}" for n, st in mine]
+        return lines
+
+
 class Driver:
     """The window, the watch, and a wait that keeps the event loop running (no processEvents spin)."""
 
@@ -76,6 +122,7 @@ class Driver:
         self.window.quiet = True  # errors are printed, not shown in boxes nobody answers
         self.window.show()
         self.watch = StallWatch(10)
+        self.sampler = StackSampler(self.watch) if where[0] else None
         self.folder = folder
         self.wait_until(self.window.isVisible, 30)
 
@@ -96,10 +143,14 @@ class Driver:
         """Start a job, wait until ``done()``, with the watch running; one table row."""
         self.window.last_error = None
         self.watch.start()
+        if self.sampler is not None:
+            self.sampler.job = job
         t0 = time.perf_counter()
         start()
         self.wait_until(done, timeout_s)
         wall = time.perf_counter() - t0
+        if self.sampler is not None:
+            self.sampler.job = None
         self.watch.stop()
         if self.window.last_error:
             raise SystemExit(f"bench_gui.py: {job}: {self.window.last_error}")
@@ -129,6 +180,7 @@ class Driver:
 
 
 renderer, budget = ["unknown"], ["every"]  # what the runs drew with (for the summary)
+where, wheres = [False], []  # --where: sample the stalls' stacks; their report lines
 
 
 def _click(panel, text: str):
@@ -208,6 +260,8 @@ def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
         r["points"] = points
     assert np.any(w.project.layers["keep"])
     w.project.dirty = False
+    if d.sampler is not None:
+        wheres.extend([f"Where the stalls went ({name}):"] + d.sampler.report())
     w.close()
     return rows
 
@@ -219,7 +273,9 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", choices=sorted(SEEDS), action="append", help="only these presets")
     parser.add_argument("--cache", type=Path, help="keep the simulated surveys here between runs")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/gui.json"))
+    parser.add_argument("--where", action="store_true", help="also sample where the GUI thread's stalls went")
     args = parser.parse_args(argv)
+    where[0] = args.where
     _under_xvfb(argv)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     surveys = [("sample", SAMPLE)]
@@ -245,6 +301,8 @@ def main(argv=None) -> int:
           f"{sum(r['longest_stall_ms'] > LIMIT_MS for r in rows)} of {len(rows)} jobs stalled the GUI over "
           f"{LIMIT_MS:.0f} ms at least once, {within} of them by no more than one and a half frames of the scene. "
           f"Renderer: {renderer[0]}; the view draws {budget[0]} points at most.")
+    for line in wheres:
+        print(line)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"rows": rows, "limit_ms": LIMIT_MS}, indent=1), encoding="utf-8")
     return 0
