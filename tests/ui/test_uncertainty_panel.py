@@ -51,6 +51,14 @@ def test_slider_recolours_the_mesh_and_result_is_stored(qtbot, window, stern_inp
     assert before is not None and len(before) == len(stern_inputs[0].vertices)
     actors = window.viewport.actors
     assert actors["uncertainty"].GetVisibility() and not actors["final mesh"].GetVisibility()
+    # the variance's colour bar is in the view (so in its screenshots), beside the cloud's, and goes with the layer
+    bars = window.viewport.plotter.scalar_bars
+    assert "Norm. variance" in bars and bars["Norm. variance"].GetVisibility()
+    panel.show_box.setChecked(False)
+    assert "Norm. variance" not in bars and actors.get("uncertainty") is None
+    panel.show_box.setChecked(True)
+    assert "Norm. variance" in window.viewport.plotter.scalar_bars
+    before = panel.mesh_colours()
     stored = window.project.results["uncertainty"]
     assert stored["meta"]["settings"]["w_space"] == pytest.approx(1.0)
     # drag the spatial weight up by keyboard, as a person would: the preview, then the full result

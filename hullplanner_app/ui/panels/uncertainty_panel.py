@@ -436,11 +436,14 @@ class UncertaintyPanel(JobPanel):
         viewport.remove(LAYER)
         self._poly = mesh_to_polydata(mesh)
         self._poly.point_data[BAR_TITLE] = values
-        # the colour bar is the panel's own (ColourBar): the view's single scalar bar
-        # belongs to the cloud colouring, which removes it without a title
+        # its colour bar in the view (and its screenshots) on the left, the cloud's on the right;
+        # shown and hidden with the layer (Viewport.bars)
         viewport.actors[LAYER] = viewport.plotter.add_mesh(
             self._poly, scalars=BAR_TITLE, cmap=CMAP, clim=(0.0, 1.0), reset_camera=False, **SMOOTH,
-            name=LAYER, show_scalar_bar=False)
+            name=LAYER, show_scalar_bar=True,
+            scalar_bar_args={"title": BAR_TITLE, "vertical": True, "position_x": 0.08, "position_y": 0.3,
+                             "height": 0.6, "width": 0.06, "fmt": "%.1f", "color": "white"})
+        viewport.bars[LAYER] = BAR_TITLE
         viewport.plotter.render()
 
     def mesh_colours(self) -> np.ndarray | None:

@@ -88,6 +88,7 @@ class Viewport(QtWidgets.QWidget):
         self.actors: dict[str, object] = {}
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
+        self.bars: dict[str, str] = {}  # layer -> the title of its colour bar in the view
         self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
         self.point_budget_default = True  # False once the operator chose (View > Draw Every Point)
         self.drawn_points = 0  # points the cloud layer draws now
@@ -151,6 +152,9 @@ class Viewport(QtWidgets.QWidget):
         if name == "cloud":
             self._shown_cloud = None
             self.drawn_points = 0
+        title = self.bars.pop(name, None)
+        if title is not None and title in self.plotter.scalar_bars:
+            self.plotter.remove_scalar_bar(title, render=False)
         if actor is not None:
             self.plotter.remove_actor(actor, reset_camera=False, render=False)
 
@@ -166,7 +170,6 @@ class Viewport(QtWidgets.QWidget):
             return
         self.remove("cloud")
         self._shown_cloud = inputs
-        self.plotter.remove_scalar_bar() if self.plotter.scalar_bars else None
         mask = self.drawn_mask(cloud, mask)
         points = cloud.points if mask is None else cloud.points[mask]
         values = scalars if mask is None else scalars[mask]
@@ -188,6 +191,7 @@ class Viewport(QtWidgets.QWidget):
             show_scalar_bar=True, categories=categories, reset_camera=False,
             scalar_bar_args={"title": title, "vertical": True, "position_x": 0.88, "position_y": 0.1,
                              "height": 0.7, "width": 0.06, "fmt": fmt, "color": "white"})
+        self.bars["cloud"] = title
         self.plotter.render()
 
     def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
@@ -254,10 +258,11 @@ class Viewport(QtWidgets.QWidget):
                 if abs(actor.GetProperty().GetOpacity() - opacity) > 1e-6:
                     actor.GetProperty().SetOpacity(opacity)
             self._styled[name] = (actor, base, hidden)
-        cloud_shown = (self.styles.get("cloud") or {}).get("visible", True)
-        for bar in self.plotter.scalar_bars.values():  # the colour bar is the cloud's
-            if bar.GetVisibility() != cloud_shown:
-                bar.SetVisibility(cloud_shown)
+        for name, title in self.bars.items():  # a layer's colour bar is shown with it
+            bar = self.plotter.scalar_bars[title] if title in self.plotter.scalar_bars else None
+            shown = (self.styles.get(name) or {}).get("visible", True)
+            if bar is not None and bar.GetVisibility() != shown:
+                bar.SetVisibility(shown)
         for name in set(self._styled) - set(self.actors):
             del self._styled[name]
         names = tuple(self.actors)
@@ -271,8 +276,8 @@ class Viewport(QtWidgets.QWidget):
     def clear(self) -> None:
         for name in list(self.actors):
             self.remove(name)
-        if self.plotter.scalar_bars:
-            self.plotter.remove_scalar_bar()
+        for title in list(self.plotter.scalar_bars.keys()):
+            self.plotter.remove_scalar_bar(title, render=False)
         self.plotter.render()
 
     def reset_camera(self, focus: np.ndarray | None = None, view: str | None = None) -> None:
