@@ -32,7 +32,7 @@ class CleaningPanel(JobPanel):
         g.addWidget(self.histogram)
         row = QtWidgets.QHBoxLayout()
         self.threshold = ispin(d.min_intensity, 0, 255, "Points with a weaker echo than this are removed")
-        self.threshold.valueChanged.connect(self._draw_histogram)
+        self.threshold.valueChanged.connect(self.histogram.set_marker)  # only the red line moves
         apply_threshold = self.threshold_button = QtWidgets.QPushButton("Apply threshold")
         apply_threshold.clicked.connect(self.apply_threshold)
         row.addWidget(QtWidgets.QLabel("Minimum"))
@@ -164,7 +164,7 @@ class CleaningPanel(JobPanel):
                 self.last_frame.setValue(top)
         self._draw_histogram()
 
-    def _draw_histogram(self, *_):
+    def _draw_histogram(self) -> None:
         """The kept points' intensities with the threshold."""
         cloud = self.project.cloud
         if cloud is not None and "intensity" in cloud.attributes:

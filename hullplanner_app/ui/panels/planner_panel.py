@@ -269,6 +269,14 @@ class PlannerPanel(JobPanel):
                             alpha=self.alpha.value(), variance_floor=noise_floor(self.project),
                             fit_alpha=self.fit_alpha.isChecked() and self.rule.currentData() == "uncertainty").to_dict()
 
+    def _form_settings(self) -> dict | None:
+        """settings_dict(), or None after saying in one sentence why the form describes no plan."""
+        try:
+            return self.settings_dict()
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return None
+
     def show_settings(self, settings: dict) -> None:
         """Set the form to a plan's settings (PlanSettings.to_dict), so that Plan repeats it;
         the water levels are the site's (SiteFields). A rule whose inputs are gone (the
@@ -281,9 +289,7 @@ class PlannerPanel(JobPanel):
             if settings.get(key) is not None:
                 self.set_stop(kind, settings[key])
                 break
-        for key, box in (("alpha", self.alpha), ("redundancy", self.redundancy), ("clearance_m", self.clearance),
-                         ("min_range_m", self.min_range), ("max_range_m", self.max_range), ("scan_s", self.scan),
-                         ("speed_m_s", self.speed), ("seed", self.seed)):
+        for key, box in {**self._vehicle_fields(), "alpha": self.alpha, "seed": self.seed}.items():
             if settings.get(key) is not None:
                 box.setValue(type(box.value())(settings[key]))
         if settings.get("heading_span_deg") is not None:
@@ -378,10 +384,8 @@ class PlannerPanel(JobPanel):
         if not self.site.store():
             self.window.show_error(self.site.problem)
             return
-        try:
-            settings = self.settings_dict()
-        except InputError as exc:
-            self.window.show_error(str(exc))
+        settings = self._form_settings()
+        if settings is None:
             return
         variance = self._variance() if settings["rule"] in NEEDS_VARIANCE else None
         self._remember_vehicle()
@@ -415,10 +419,8 @@ class PlannerPanel(JobPanel):
             self.window.show_error("Comparing the rules needs the survey's kept points: the GP measures each "
                                    "rule's reduction from them.")
             return
-        try:
-            settings = self.settings_dict()
-        except InputError as exc:
-            self.window.show_error(str(exc))
+        settings = self._form_settings()
+        if settings is None:
             return
         self._inputs = inputs_for(self.project, PLAN)
         project = self.project

@@ -78,7 +78,7 @@ class SurveyPanel(QtWidgets.QWidget):
         self.range_auto.setCheckable(True)
         self.range_auto.setChecked(True)
         self.range_auto.setToolTip("The range from the data: depth over the 2nd to 98th percentile of the kept "
-                                   "points, intensity 0-255, frames first to last")
+                                   "points, intensity 0-255, survey time first to last")
         self.range_auto.clicked.connect(self._range_auto_clicked)
         range_row.addWidget(self.range_auto)
         form.addRow("Colour range", range_row)
@@ -166,7 +166,7 @@ class SurveyPanel(QtWidgets.QWidget):
     def auto_range(self, key: str) -> tuple[float, float] | None:
         """The range a colouring takes from the data: depth below the surface over the
         kept points' 2nd to 98th percentile (the noise's far points would make the hull
-        one colour), intensity 0-255, frames first to last. Computed once per cloud,
+        one colour), intensity 0-255, survey time first to last. Computed once per cloud,
         kept points and water surface."""
         p = self.project
         if p is None or p.cloud is None or key not in RANGED:
@@ -217,9 +217,7 @@ class SurveyPanel(QtWidgets.QWidget):
         if not ranged:
             return
         low, high = self.colour_range(key)
-        suffix = RANGED[key]
-        if key == "frame" and self._frame_values(self.project.cloud)[1].endswith("(s)"):
-            suffix = " s"
+        suffix = " s" if key == "frame" and self._frame_times(self.project.cloud) is not None else RANGED[key]
         for box, value in ((self.range_low, low), (self.range_high, high)):
             box.blockSignals(True)
             box.setSuffix(suffix)
@@ -252,17 +250,24 @@ class SurveyPanel(QtWidgets.QWidget):
     def show_ground_truth(self) -> bool:
         return self.truth_box.isChecked()
 
-    def _frame_values(self, cloud: PointCloud) -> tuple[np.ndarray, str]:
-        """Each point's survey time in seconds from the start (its frame's time), and the
-        colour bar's title; the frame number where the survey's times are not known (a
-        cloud file with frame numbers only)."""
+    def _frame_times(self, cloud: PointCloud) -> np.ndarray | None:
+        """The survey's frame times when they cover the cloud's frame numbers; None where
+        they are not known (a cloud file with frame numbers only)."""
         frames = cloud.attributes["frame"]
         survey = None if self.project is None else self.project.survey
         times = None if survey is None else np.asarray(survey.time_s, np.float64)
-        if times is not None and len(times) and len(frames) and 0 <= int(frames.min()) and \
-                int(frames.max()) < len(times):
-            return (times[frames] - times[0]).astype(np.float32), "Survey time (s)"
-        return frames.astype(np.float32), "Frame"
+        if times is None or not len(times) or not len(frames) or int(frames.min()) < 0 or \
+                int(frames.max()) >= len(times):
+            return None
+        return times
+
+    def _frame_values(self, cloud: PointCloud) -> tuple[np.ndarray, str]:
+        """Each point's survey time in seconds from the start (its frame's time), and the
+        colour bar's title; the frame number where the survey's times are not known."""
+        frames, times = cloud.attributes["frame"], self._frame_times(cloud)
+        if times is None:
+            return frames.astype(np.float32), "Frame"
+        return (times[frames] - times[0]).astype(np.float32), "Survey time (s)"
 
     def colouring(self, cloud: PointCloud):
         """(scalars, title, colour map, limits, categorical) for the chosen colouring."""

@@ -15,13 +15,13 @@ from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, 
 SMOOTH = {"smooth_shading": False, "interpolation": "phong"}
 
 
-def mesh_to_polydata(mesh: TriangleMesh, normals: bool = True) -> pv.PolyData:
+def mesh_to_polydata(mesh: TriangleMesh) -> pv.PolyData:
     """The mesh as VTK data, with its vertex normals as the active normals: drawn with
     ``SMOOTH`` it is smooth-shaded without pyvista's normals filter, which ran on the GUI
     thread at every upload and again at every render after a recolour."""
     faces = np.hstack([np.full((len(mesh.faces), 1), 3, np.int64), mesh.faces]).ravel()
     poly = pv.PolyData(mesh.vertices, faces)
-    if normals and len(mesh.faces):
+    if len(mesh.faces):
         poly.point_data["Normals"] = mesh.vertex_normals()
         poly.point_data.active_normals_name = "Normals"
     return poly
@@ -67,7 +67,8 @@ class Interactor(QtInteractor):
 
 
 class Viewport(QtWidgets.QWidget):
-    """Layers by name ('cloud', 'ground truth', mesh names); one colour bar for the cloud.
+    """Layers by name ('cloud', 'ground truth', mesh names), each with its colour bar if it
+    has one (``bars``: the cloud's on the right, the variance's on the left).
     ``styles`` (the layer list's, name: {"visible", "opacity"}) apply to every layer of that
     name before each frame, whoever drew it, and outlive its redraws."""
 
