@@ -43,6 +43,8 @@ by hand; this is only a first guess.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -342,6 +344,15 @@ def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
     return float(values[order][np.searchsorted(cum, 0.5 * cum[-1])])
 
 
+def _root(parent, i: int) -> int:
+    """The root of ``i`` in a union-find forest ``parent`` (a list or dict: item -> parent),
+    halving the path on the way."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
 def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, lab: np.ndarray,
                     candidates: np.ndarray, bridge_m: float, min_alignment: float = 0.5) -> np.ndarray:
     """Join clusters of thin nodes less than ``bridge_m`` apart that lie in one plane.
@@ -372,12 +383,7 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     links = links[np.argsort(-np.maximum([weight[int(a)] for a in links[:, 0]],
                                          [weight[int(b)] for b in links[:, 1]]))]
     group = {c: c for c in members}
-
-    def find(c: int) -> int:
-        while group[c] != c:
-            group[c] = group[group[c]]
-            c = group[c]
-        return c
+    find = partial(_root, group)
 
     changed = True
     while changed:  # a group's plane gets better defined as bands join it: test again
@@ -483,12 +489,7 @@ def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: 
     kind = [_shape_name(centre[m], count[m], t) if name_parts else None for _, m, t in parts]
     trees = [cKDTree(centre[m]) for _, m, _ in parts]
     group = list(range(len(parts)))
-
-    def find(i: int) -> int:
-        while group[i] != i:
-            group[i] = group[group[i]]
-            i = group[i]
-        return i
+    find = partial(_root, group)
 
     members = {i: [i] for i in range(len(parts))}
     for i in range(len(parts)):
