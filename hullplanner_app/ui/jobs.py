@@ -92,23 +92,25 @@ class JobRunner(QtCore.QObject):
                            "cancelled": on_cancelled}
         self._dead_since = None
         self.started_count += 1
+        mailbox: queue.Queue = queue.Queue()
+        self._queue = mailbox
         if mode == "process":
             ctx = multiprocessing.get_context("spawn")
-            self._queue = ctx.Queue()
+            channel = ctx.Queue()
             self._cancel_event = ctx.Event()  # kept referenced: the child opens it after start
             self.state = None
             self.thread = None
             self.process = ctx.Process(target=run_in_process,
-                                       args=(self._queue, self._cancel_event, func, args, kwargs), daemon=True)
+                                       args=(channel, self._cancel_event, func, args, kwargs), daemon=True)
             # start() writes the pickled arguments into a pipe the child reads only after its
             # interpreter started and imported ``func``'s module: 0.3-2 s on the GUI thread
-            # before (bench_gui); a launcher thread waits instead
-            self.launcher = threading.Thread(target=self._launch, args=(self.process, self._queue),
+            # before (bench_gui); a launcher thread waits instead, then relays the child's
+            # messages into the mailbox: reading a large result (a mesh) from the pipe waits
+            # for the child to write all of it, 0.4-0.9 s on the GUI thread before (bench_gui)
+            self.launcher = threading.Thread(target=self._launch, args=(self.process, channel, mailbox),
                                              name=f"hullplanner-{self.name}-launch", daemon=True)
             self.launcher.start()
         else:
-            mailbox: queue.Queue = queue.Queue()
-            self._queue = mailbox
             state = self.state = TaskState(mailbox.put)
             self.process = self.launcher = None
             self.thread = threading.Thread(target=lambda: mailbox.put(run_task(func, args, kwargs, state)),
@@ -136,13 +138,27 @@ class JobRunner(QtCore.QObject):
         return not self.running
 
     # -- internals -----------------------------------------------------------------
-    @staticmethod
-    def _launch(process, mailbox) -> None:
-        """Start ``process`` (on the launcher thread); a start that fails is the job's error."""
+    def _launch(self, process, channel, mailbox) -> None:
+        """Start ``process`` (on the launcher thread; a start that fails is the job's error),
+        then move what it sends on ``channel`` into ``mailbox`` until its last message, its
+        death, or the job's end (the GUI thread drops the mailbox)."""
         try:
             process.start()
         except Exception as exc:  # e.g. an argument that does not pickle: a bug, said in one sentence
             mailbox.put(("error", f"The worker process could not start: {exc.__class__.__name__}: {exc}"))
+            return
+        while self._queue is mailbox:
+            try:
+                message = channel.get(timeout=0.1)
+            except queue.Empty:
+                if not process.is_alive() and channel.empty():
+                    return  # died without a last word: _poll reports it after the grace period
+                continue
+            except (OSError, EOFError, ValueError):
+                return
+            mailbox.put(message)
+            if message[0] in ("done", "error", "cancelled"):
+                return
 
     def _stop(self) -> None:
         if self.state is not None:
@@ -180,7 +196,7 @@ class JobRunner(QtCore.QObject):
         while self._queue is mailbox:
             try:
                 message = mailbox.get_nowait()
-            except (queue.Empty, OSError, EOFError, ValueError):
+            except queue.Empty:
                 break
             kind = message[0]
             if kind == "progress":
@@ -208,8 +224,9 @@ class JobRunner(QtCore.QObject):
                                     f"{f' (exit code {code})' if code is not None else ''}; nothing was changed.")
 
     def _alive(self) -> bool:
-        if self.process is not None:
-            return (self.launcher is not None and self.launcher.is_alive()) or self.process.is_alive()
+        if self.process is not None:  # starting (the launcher is alive and no exit code yet) or running
+            starting = self.launcher is not None and self.launcher.is_alive() and self.process.exitcode is None
+            return starting or self.process.is_alive()
         return self.thread is not None and self.thread.is_alive()
 
     def _end(self, how: str, payload=None) -> None:

@@ -111,6 +111,35 @@ def test_a_failure_is_one_sentence_and_a_cancelled_job_says_so(qtbot):
 
 
 # -- the steps, as the operator starts them ---------------------------------------------------
+def _big_result(n: int, emit):
+    """A process job's work: progress, then a result of ``n`` float64s (a mesh's size)."""
+    emit("progress", 0.5, "half way")
+    return np.arange(n, dtype=np.float64)
+
+
+def test_a_process_job_s_messages_are_read_off_the_gui_thread(qtbot, monkeypatch):
+    """Reading a large result from the worker's pipe waits until the worker has written
+    all of it: the runner's relay thread reads, never the GUI thread."""
+    import multiprocessing.queues
+
+    readers = []
+    real_get = multiprocessing.queues.Queue.get
+
+    def get(self, *args, **kwargs):
+        message = real_get(self, *args, **kwargs)
+        readers.append((threading.get_ident(), message[0]))
+        return message
+
+    monkeypatch.setattr(multiprocessing.queues.Queue, "get", get)
+    monkeypatch.setattr(multiprocessing.queues.Queue, "get_nowait", lambda self: get(self, False))
+    runner, got = JobRunner(name="test"), []
+    with qtbot.waitSignal(runner.ended, timeout=60000):
+        runner.start(_big_result, 2_000_000, mode="process", what="Sending", on_finished=got.append)
+    assert len(got) == 1 and got[0].shape == (2_000_000,) and got[0][-1] == 1_999_999
+    assert [kind for _, kind in readers] == ["progress", "done"]
+    assert all(thread != GUI_THREAD for thread, _ in readers)
+
+
 @pytest.fixture
 def watch(qtbot):
     w = StallWatch(10)
