@@ -27,6 +27,7 @@ model for the state object and the start / cancel / partial-result calls).
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 import threading
 import time
@@ -38,6 +39,9 @@ from hullplanner_app.core.base.jobs import TaskState, run_in_process, run_task
 
 POLL_MS = 30
 PROCESS_GRACE_S = 1.0  # how long a dead process's last words may take to arrive
+# a worker process runs this much below the window's CPU priority: on a machine whose cores
+# the job fills, the window (and a software renderer's drawing threads) are served first
+WORKER_NICE = int(os.environ.get("HULLPLANNER_WORKER_NICE", "10"))
 REPAINTS_PER_S = 10  # the progress bar's repaint can redraw the 3-D view (30 ms on a software-rendered one)
 
 
@@ -101,7 +105,8 @@ class JobRunner(QtCore.QObject):
             self.state = None
             self.thread = None
             self.process = ctx.Process(target=run_in_process,
-                                       args=(channel, self._cancel_event, func, args, kwargs), daemon=True)
+                                       args=(channel, self._cancel_event, func, args, kwargs, WORKER_NICE),
+                                       daemon=True)
             # start() writes the pickled arguments into a pipe the child reads only after its
             # interpreter started and imported ``func``'s module: 0.3-2 s on the GUI thread
             # before (bench_gui); a launcher thread waits instead, then relays the child's
@@ -113,7 +118,7 @@ class JobRunner(QtCore.QObject):
         else:
             state = self.state = TaskState(mailbox.put)
             self.process = self.launcher = None
-            self.thread = threading.Thread(target=lambda: mailbox.put(run_task(func, args, kwargs, state)),
+            self.thread = threading.Thread(target=self._work, args=(mailbox, func, args, kwargs, state),
                                            name=f"hullplanner-{self.name}", daemon=True)
             self.thread.start()
         self._timer.start()
@@ -159,6 +164,18 @@ class JobRunner(QtCore.QObject):
             mailbox.put(message)
             if message[0] in ("done", "error", "cancelled"):
                 return
+
+    @staticmethod
+    def _work(mailbox, func, args, kwargs, state) -> None:
+        """A thread job's thread: below the window's priority where threads have their own
+        (Linux; the threads it starts inherit it), then the work."""
+        if WORKER_NICE and hasattr(os, "setpriority"):
+            try:
+                tid = threading.get_native_id()
+                os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + WORKER_NICE))
+            except OSError:
+                pass
+        mailbox.put(run_task(func, args, kwargs, state))
 
     def _stop(self) -> None:
         if self.state is not None:

@@ -140,6 +140,29 @@ def test_a_process_job_s_messages_are_read_off_the_gui_thread(qtbot, monkeypatch
     assert all(thread != GUI_THREAD for thread, _ in readers)
 
 
+def _niceness(emit):
+    import os
+
+    return os.nice(0)
+
+
+def test_a_worker_process_runs_below_the_window_s_priority(qtbot):
+    """On a machine whose cores a job fills, the window is served first."""
+    import os
+
+    from hullplanner_app.ui.jobs import WORKER_NICE
+
+    runner, got = JobRunner(name="test"), []
+    with qtbot.waitSignal(runner.ended, timeout=60000):
+        runner.start(_niceness, mode="process", what="Asking", on_finished=got.append)
+    assert WORKER_NICE > 0 and got == [min(19, os.nice(0) + WORKER_NICE)]
+    if hasattr(os, "setpriority") and os.uname().sysname == "Linux":  # a thread of its own priority
+        with qtbot.waitSignal(runner.ended, timeout=10000):
+            runner.start(lambda emit: os.getpriority(os.PRIO_PROCESS, threading.get_native_id()),
+                         on_finished=got.append)
+        assert got[-1] == min(19, os.nice(0) + WORKER_NICE)
+
+
 @pytest.fixture
 def watch(qtbot):
     w = StallWatch(10)

@@ -19,6 +19,8 @@ plain Python, so the CLI and the tests use it without a display.
 
 from __future__ import annotations
 
+import os
+
 import threading
 import traceback
 from typing import Callable
@@ -118,8 +120,15 @@ def run_task(func: Callable, args: tuple, kwargs: dict, state: TaskState) -> tup
     return ("done", result)
 
 
-def run_in_process(queue, cancel_event, func: Callable, args: tuple, kwargs: dict) -> None:
+def run_in_process(queue, cancel_event, func: Callable, args: tuple, kwargs: dict, nice: int = 0) -> None:
     """Entry of a worker process (ui/jobs.py): run ``func`` with a TaskState that puts
-    its reports on ``queue``, then put how it ended."""
+    its reports on ``queue``, then put how it ended. ``nice`` lowers the process's CPU
+    priority first (where the system has it), so that the window that started it is
+    served first when both want the CPU."""
+    if nice and hasattr(os, "nice"):
+        try:
+            os.nice(nice)
+        except OSError:
+            pass  # not allowed here: the job runs at the window's priority
     state = TaskState(queue.put, cancel_event)
     queue.put(run_task(func, args, kwargs, state))
