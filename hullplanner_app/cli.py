@@ -17,6 +17,7 @@ from pathlib import Path
 from hullplanner_app import __version__
 from hullplanner_app.core.base.atomic import check_writable, make_folder
 from hullplanner_app.core.base.errors import InputError
+from hullplanner_app.core.io.import_transform import UNITS
 
 COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
             "export-cloud", "export-mesh", "models", "import")
@@ -70,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     src.add_argument("--model", choices=list(_model_names()),
                      help="a stern shaped like a CAD model (open hull, cut forward; see `hullplanner models`), "
                           "surveyed in the app's frame and in metres")
-    sim.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh (default m)")
+    sim.add_argument("--units", default="m", choices=list(UNITS), help="units of --mesh (default m)")
     sim.add_argument("--scale", type=float, default=1.0, help="multiply the mesh's coordinates by this")
     sim.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives the same files")
     sim.add_argument("--out", type=Path, required=True, help="folder to write the survey into")
@@ -121,7 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     clean.add_argument("--no-align", action="store_true",
                        help="keep the navigation as it is (by default the passes of a dense survey are aligned to "
                             "each other to correct navigation drift)")
-    clean.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    clean.add_argument("--units", default="m", choices=list(UNITS))
     clean.add_argument("--json", action="store_true")
 
     mesh = sub.add_parser("mesh", help="mesh each component with Poisson, then one closed mesh over all")
@@ -143,7 +144,7 @@ def _parser() -> argparse.ArgumentParser:
                            "(default 0.2, like the published meshes; 0 keeps every triangle)")
     mesh.add_argument("--ground-truth", type=Path, help="a true mesh (with per-face components) to score against")
     mesh.add_argument("--components-out", type=Path, help="also write each component's mesh into this folder")
-    mesh.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    mesh.add_argument("--units", default="m", choices=list(UNITS))
     mesh.add_argument("--json", action="store_true")
 
     plan = sub.add_parser("plan", help="plan the inspection: roadmap of views, selection, collision-free tour, mission")
@@ -180,7 +181,7 @@ def _parser() -> argparse.ArgumentParser:
                            "sigma_n^2: the project's, else 0.01; 0 turns it off)")
     plan.add_argument("--seed", type=int, default=Default("hullplanner_app.core.planning.planner:PlanSettings.seed"))
     _site_options(plan)
-    plan.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    plan.add_argument("--units", default="m", choices=list(UNITS))
     plan.add_argument("--json", action="store_true")
 
     ev = sub.add_parser("evaluate", help="compare the selection rules: coverage and uncertainty reduction against "
@@ -206,7 +207,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--project-out", type=Path, metavar="PROJECT",
                     help="also keep the comparison in a project (.hullproj): CLOUD's project, or a new one "
                          "around MESH and the points; the Planner draws its curves")
-    ev.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    ev.add_argument("--units", default="m", choices=list(UNITS))
     ev.add_argument("--json", action="store_true")
 
     tour = sub.add_parser("tour", help="a closed tour over stations, with RRT detours around the hull")
@@ -233,7 +234,7 @@ def _parser() -> argparse.ArgumentParser:
     tour.add_argument("--max-rounds", type=int, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.max_rounds"),
                       help="most TSP solves in the repair loop (default %(default)s)")
     tour.add_argument("--seed", type=int, default=Default("hullplanner_app.core.planning.tour:plan_tour_job.seed"))
-    tour.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of the mesh file")
+    tour.add_argument("--units", default="m", choices=list(UNITS), help="units of the mesh file")
     tour.add_argument("--json", action="store_true")
 
     export = sub.add_parser("export", help="write a mission for the vehicle: HAUV mission, CSV, QGC WPL, QGC plan or "
@@ -251,7 +252,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="html: add an evaluation curve image (repeatable)")
     export.add_argument("--yaw-commands", action="store_true", help="qgc-wpl, qgc-plan: add a MAV_CMD_CONDITION_YAW "
                         "after each station (ArduSub turns by these, not by the waypoint's yaw)")
-    export.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of --mesh")
+    export.add_argument("--units", default="m", choices=list(UNITS), help="units of --mesh")
     export.add_argument("--json", action="store_true")
 
     unc = sub.add_parser("uncertainty", help="GPIS variance on the mesh (normals as extra inputs)")
@@ -282,12 +283,12 @@ def _parser() -> argparse.ArgumentParser:
     unc.add_argument("--precision", default="double", choices=["double", "single"],
                      help="arithmetic of the fast and local GPs: double (default) or single (float32, about a "
                           "quarter faster, variances within a few %% of double)")
-    unc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    unc.add_argument("--units", default="m", choices=list(UNITS))
     unc.add_argument("--json", action="store_true")
 
     info = sub.add_parser("info", help="describe a survey, cloud, mesh or project file")
     info.add_argument("file", type=Path)
-    info.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"])
+    info.add_argument("--units", default="m", choices=list(UNITS))
     info.add_argument("--json", action="store_true")
 
     tsp = sub.add_parser("tsp", help="solve a TSPLIB instance with the tour solver (to check it against published optima)")
@@ -307,7 +308,7 @@ def _parser() -> argparse.ArgumentParser:
     xc.add_argument("input", type=Path, help="a project (its kept points), a survey or a cloud file")
     xc.add_argument("-o", "--out", type=Path, required=True, help="the file to write: .ply (every attribute), "
                     ".las or .laz (intensity; other attributes as extra dimensions)")
-    xc.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of a cloud file")
+    xc.add_argument("--units", default="m", choices=list(UNITS), help="units of a cloud file")
     xc.add_argument("--json", action="store_true")
     xm = sub.add_parser("export-mesh", help="write the final mesh or the component meshes as PLY, OBJ or STL")
     xm.add_argument("input", type=Path, help="a project (its final or component meshes) or a mesh file")
@@ -319,7 +320,7 @@ def _parser() -> argparse.ArgumentParser:
                     "NAME.FORMAT")
     xm.add_argument("--format", default="ply", choices=["ply", "obj", "stl"], help="format of the files in "
                     "--all-components (default ply)")
-    xm.add_argument("--units", default="m", choices=["m", "cm", "mm", "in", "ft"], help="units of a mesh file")
+    xm.add_argument("--units", default="m", choices=list(UNITS), help="units of a mesh file")
     xm.add_argument("--json", action="store_true")
     _import_parser(sub)
     _add_import_options(sub)
