@@ -6,8 +6,9 @@ Mesh, Compute (the GP), Plan, Save, File > Export > Kept Cloud and the Planner's
 report, on the sample survey (--quick) or on the simulated preset surveys. While each
 job runs, ui/watchdog.StallWatch ticks a 10 ms timer on the GUI thread and records the
 gaps between ticks: a gap beyond 10 ms is a stall (no repaint, no click taken). Per job
-the table gives the job's wall time, the longest stall, the stalls over 100 ms, the
-ticks seen, and what one frame of the scene costs once the job is done (the quicker of
+the table gives the job's wall time, the longest stall and the GUI thread's own CPU time
+in it (much less than the stall: the thread waited for a core, the GIL or the software
+renderer's threads), the stalls over 100 ms, the ticks seen, and what one frame of the scene costs once the job is done (the quicker of
 two renders): with a software renderer (Xvfb: Mesa's llvmpipe) every frame holds the
 GUI thread, so a stall of about one frame is the drawing of the result, not the job.
 
@@ -68,7 +69,8 @@ def simulated(preset: str, cache: Path) -> Path:
 
 
 class StackSampler:
-    """Samples the GUI thread's Python stack while it stalls (``--where``)."""
+    """Samples the GUI thread's Python stack while it stalls, and the job's threads' (named
+``hullplanner-*``: the one holding the GIL shows where a GIL wait comes from) (``--where``)."""
 
     def __init__(self, watch, period_s: float = 0.005, after_s: float = 0.03):
         import collections
@@ -82,22 +84,29 @@ class StackSampler:
         threading.Thread(target=self._run, name="bench-gui-sampler", daemon=True).start()
 
     def _run(self) -> None:
+        import threading
         import traceback
 
         while not self._stop.wait(self.period_s):
             last = self.watch._last
             if self.job is None or last is None or time.perf_counter() - last < self.after_s:
                 continue
-            frame = sys._current_frames().get(self._gui)
-            if frame is None:
+            frames = sys._current_frames()
+            if self._gui not in frames:
                 continue
-            stack = traceback.extract_stack(frame)
-            ours = [f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in stack
-                    if "hullplanner_app" in f.filename or f.filename.endswith("bench_gui.py")][-3:]
-            inner = [f"{Path(f.filename).parent.name}/{Path(f.filename).name}:{f.lineno} {f.name}" for f in stack[-2:]]
-            self.samples[(self.job, " < ".join(reversed(ours)) + " | " + " < ".join(reversed(inner)))] += 1
+            names = {t.ident: t.name for t in threading.enumerate()}
+            for ident, frame in frames.items():  # the GUI thread, and the job's threads (a GIL holder)
+                if ident == threading.get_ident() or not (ident == self._gui or "hullplanner" in names.get(ident, "")):
+                    continue
+                stack = traceback.extract_stack(frame)
+                ours = [f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in stack
+                        if "hullplanner_app" in f.filename or f.filename.endswith("bench_gui.py")][-3:]
+                inner = [f"{Path(f.filename).parent.name}/{Path(f.filename).name}:{f.lineno} {f.name}"
+                         for f in stack[-2:]]
+                who = "GUI" if ident == self._gui else names[ident]
+                self.samples[(self.job, f"[{who}] " + " < ".join(reversed(ours)) + " | " + " < ".join(reversed(inner)))] += 1
 
-    def report(self, top: int = 4) -> list[str]:
+    def report(self, top: int = 6) -> list[str]:
         self._stop.set()
         lines = []
         for job in dict.fromkeys(j for j, _ in self.samples):
@@ -155,6 +164,7 @@ class Driver:
         if self.window.last_error:
             raise SystemExit(f"bench_gui.py: {job}: {self.window.last_error}")
         return {"job": job, "mode": mode, "wall_s": round(wall, 2), "longest_stall_ms": round(self.watch.longest_ms, 1),
+                "stall_cpu_ms": round(self.watch.longest_cpu_ms, 1),
                 "stalls_over_100ms": self.watch.stalls_over(LIMIT_MS), "ticks": self.watch.ticks,
                 "frame_ms": round(self.frame_ms(), 1)}
 
@@ -289,11 +299,11 @@ def main(argv=None) -> int:
             folder.mkdir(parents=True)
             rows += run_preset(name, survey, folder)
     print(f"{'survey':<10} {'points':>10}  {'job':<22} {'mode':<8} {'wall s':>8} {'longest stall ms':>17} "
-          f"{'stalls >100 ms':>15} {'ticks':>7} {'one frame ms':>13} {'on the GUI thread ms':>21}")
+          f"{'GUI CPU in it ms':>17} {'stalls >100 ms':>15} {'ticks':>7} {'one frame ms':>13} {'on the GUI thread ms':>21}")
     for r in rows:
         base = "—" if r["baseline_stall_ms"] is None else f"{r['baseline_stall_ms']:.0f}"
         print(f"{r['survey']:<10} {r['points']:>10,}  {r['job']:<22} {r['mode']:<8} {r['wall_s']:>8.2f} "
-              f"{r['longest_stall_ms']:>17.1f} {r['stalls_over_100ms']:>15} {r['ticks']:>7} {r['frame_ms']:>13.0f} "
+              f"{r['longest_stall_ms']:>17.1f} {r['stall_cpu_ms']:>17.1f} {r['stalls_over_100ms']:>15} {r['ticks']:>7} {r['frame_ms']:>13.0f} "
               f"{base:>21}")
     worst = max(rows, key=lambda r: r["longest_stall_ms"])
     within = sum(LIMIT_MS < r["longest_stall_ms"] <= 1.5 * r["frame_ms"] for r in rows)
