@@ -292,3 +292,18 @@ def test_the_nearest_face_search_before_plan_is_not_on_the_gui_thread(qtbot, win
     panel.cancel()
     assert not panel.running and "cancelled" in panel.status.text()
     assert calls == []  # the kept points' normals are searched in the worker, never here
+
+
+def test_the_watch_tells_a_busy_stall_from_a_waiting_one(qtbot):
+    def busy():
+        end = time.thread_time() + 0.15
+        while time.thread_time() < end:
+            pass
+
+    for stall, worked in ((busy, True), (lambda: time.sleep(0.15), False)):
+        watch = StallWatch(10).start()
+        QtCore.QTimer.singleShot(20, stall)
+        qtbot.wait(300)
+        watch.stop()
+        assert watch.longest_ms >= 140
+        assert (watch.longest_cpu_ms >= 140) == worked, (watch.longest_ms, watch.longest_cpu_ms)
