@@ -41,8 +41,8 @@ POLL_MS = 30
 PROCESS_GRACE_S = 1.0  # how long a dead process's last words may take to arrive
 # a worker process runs this much below the window's CPU priority: on a machine whose cores
 # the job fills, the window (and a software renderer's drawing threads) are served first
-WORKER_NICE = int(os.environ.get("HULLPLANNER_WORKER_NICE", "10")) if os.environ.get(
-    "HULLPLANNER_WORKER_NICE", "10").lstrip("-").isdigit() else 10
+_NICE = os.environ.get("HULLPLANNER_WORKER_NICE", "10").strip()
+WORKER_NICE = int(_NICE) if _NICE.lstrip("-").isdigit() else 10  # not a whole number: the default
 REPAINTS_PER_S = 10  # the progress bar's repaint can redraw the 3-D view (30 ms on a software-rendered one)
 
 
