@@ -131,6 +131,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
     # -- mesh ---------------------------------------------------------------------------------------
     window.show_step("mesh")
     meshing = window.meshing_panel
+    meshing.simplify.setValue(0.25)  # a setting of the operator's own: kept with the mesh, repeated by the CLI
     qtbot.mouseClick(meshing.run_button, QtCore.Qt.LeftButton)
     qtbot.waitUntil(lambda: not meshing.running and window.settled, timeout=900000)
     assert window.last_error is None, window.last_error
@@ -222,6 +223,9 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
         assert {k: v.status for k, v in again.step_states.items()} == before["states"]
         assert again.planner_panel.table.rowCount() == 9
         assert again.planner_panel.site.origin_lat.text() == "42.3601"  # the georeference came back with the job
+        # the Meshing panel shows the settings the mesh was made with, so Mesh repeats it
+        assert again.meshing_panel.simplify.value() == 0.25
+        assert again.meshing_panel.settings().to_dict() == p.results["meshing"]["meta"]["settings"]
         assert again.planner_panel.export_to(tmp_path / "again.json", "hauv", wait=True) is not None
         assert _mission_doc(tmp_path / "again.json") == _mission_doc(geo)
         _shot(qtbot, again, artefacts, "08-reopened")
@@ -230,7 +234,7 @@ def test_the_whole_job_in_the_gui_then_headless_gives_the_same_mission(qtbot, wi
         again.close()
 
     # -- the same job headless ---------------------------------------------------------------------------------
-    meshed = _cli("mesh", handwork, "-o", tmp_path / "cli-mesh.hullproj")
+    meshed = _cli("mesh", handwork, "-o", tmp_path / "cli-mesh.hullproj", "--triangles-per-point", "0.25")
     assert meshed["triangles"] == final.n_triangles
     _cli("uncertainty", tmp_path / "cli-mesh.hullproj", "-o", tmp_path / "cli-unc.hullproj",
          "--w-space", repr(gp["w_space"]), "--w-normal", repr(gp["w_normal"]), "--sigma-f", repr(gp["sf"]),

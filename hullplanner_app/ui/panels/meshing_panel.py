@@ -30,6 +30,8 @@ class MeshingPanel(JobPanel):
         # ComponentSettings by component name, from MeshSettings' own (thin parts keep all their points)
         self._per: dict[str, object] = dict(defaults.per_component)
         self._default = defaults.default
+        self._base = defaults  # the settings the form has no field for: the defaults, or the shown result's
+        self._settings_of = None  # the stored meshing whose settings the form shows (show_stored_settings)
         layout = QtWidgets.QVBoxLayout(self)
         self.table = QtWidgets.QTableWidget(0, 5)
         self._rows_shown: list | None = None  # the (component, points) rows the table shows
@@ -118,6 +120,27 @@ class MeshingPanel(JobPanel):
         meta = results.meta(self.project, MESHING)
         if not self.running:
             self.report.setText(_report_html(meta.get("report")) if meta.get("report") else "")
+            self.show_stored_settings(meta)
+
+    def show_stored_settings(self, meta: dict) -> None:
+        """Once per stored meshing (a reopened project, a new result): the form shows the
+        settings it was made with, so Mesh repeats it; the operator's changes to the form
+        stay until another result comes."""
+        from hullplanner_app.core.meshing.meshing import MeshSettings
+
+        if meta is self._settings_of or not meta.get("settings"):
+            return
+        self._settings_of = meta
+        try:
+            stored = MeshSettings.from_dict(meta["settings"])
+        except InputError:
+            return  # settings of another version: the form keeps its own
+        self._base, self._default, self._per = stored, stored.default, dict(stored.per_component)
+        self.final_depth.setValue(stored.final_depth)
+        self.subdivide.setValue(stored.subdivide_edge_m or 0.0)
+        self.simplify.setValue(stored.triangles_per_point or 0.0)
+        self.table.setRowCount(0)  # rebuilt from the stored settings, not read back into them
+        self._fill_table(self._component_counts())
 
     def _fill_table(self, rows: list[tuple[str, int]]) -> None:
         """One row per component with points: its count and its Poisson settings."""
@@ -150,12 +173,11 @@ class MeshingPanel(JobPanel):
         self._rows_shown = rows
 
     def settings(self):
-        from hullplanner_app.core.meshing.meshing import MeshSettings
-
         self._read_table()
         sub, simple = self.subdivide.value(), self.simplify.value()
-        return MeshSettings(default=self._default, per_component=dict(self._per), final_depth=self.final_depth.value(),
-                            subdivide_edge_m=sub if sub > 0 else None, triangles_per_point=simple if simple > 0 else None)
+        return replace(self._base, default=self._default, per_component=dict(self._per),
+                       final_depth=self.final_depth.value(), subdivide_edge_m=sub if sub > 0 else None,
+                       triangles_per_point=simple if simple > 0 else None)
 
     # -- running --------------------------------------------------------------
     def run(self) -> None:
