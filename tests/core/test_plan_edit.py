@@ -123,3 +123,84 @@ def test_a_new_plan_forgets_the_old_plans_edits_but_not_the_cleaning():
     assert [e.kind for e in project.history.edits] == ["crop", "crop"] and project.history.position == 1
     project.redo()
     assert not project.layers["keep"][1]
+
+
+def _cube_checker(clearance_m: float = 0.5):
+    """A 2 m cube centred at (2, 2, -2) inside the square mission's stations, and the
+    clearance check the planner would use around it."""
+    from hullplanner_app.core.planning.paths import ClearanceChecker
+    from tests.core.planning_fixtures import box
+
+    cube = box(2.0, (2.0, 2.0, -2.0))
+    return cube, ClearanceChecker(cube, clearance_m, [-6, -6, -8.0], [10, 10, -0.5], surface_z_m=-0.5)
+
+
+def test_a_typed_position_replans_its_legs_and_a_position_in_the_clearance_is_refused():
+    from hullplanner_app.core.planning.plan_edit import set_station
+
+    mission = _square_mission()
+    _, checker = _cube_checker()
+    # out along -y: both new legs pass the cube clear of it, so none stays unchecked
+    edited, unchecked = set_station(mission, 0, position_m=[0.0, -1.0, -2.0], checker=checker, planned_views=4)
+    assert unchecked == [] and np.allclose(edited.stations[0].position_m, [0.0, -1.0, -2.0])
+    assert edited.stations[0].view == 4  # no longer the planned view: not counted in coverage
+    assert edited.legs[0].length_m == pytest.approx(math.hypot(4, 1))
+    assert edited.legs[1].waypoints_m.shape == (3, 3)  # the untouched leg keeps its detour
+    later = [s.arrival_s for s in edited.stations]
+    assert later[1] == pytest.approx(10.0 + math.hypot(4, 1) / 0.5)
+    # across the square: the leg to station 2 runs through the cube and stays unchecked
+    edited, unchecked = set_station(mission, 0, position_m=[3.0, 4.5, -2.0], checker=checker)
+    assert 0 in unchecked
+    # into the cube's clearance, or above the water: refused with a sentence, nothing changed
+    with pytest.raises(InputError, match=r"Station 1 cannot go to .* from the hull, closer than the clearance"):
+        set_station(mission, 0, position_m=[2.0, 0.8, -2.0], checker=checker)
+    with pytest.raises(InputError, match="inside the mesh|from the hull"):
+        set_station(mission, 0, position_m=[2.0, 2.0, -2.0], checker=checker)
+    with pytest.raises(InputError, match="above the water surface"):
+        set_station(mission, 0, position_m=[0.0, 0.0, 0.5], checker=checker)
+
+
+def test_heading_and_dwell_keep_the_legs_and_the_dwell_sets_the_times_and_the_qgc_hold(tmp_path):
+    from hullplanner_app.core.base.geodesy import GeoOrigin
+    from hullplanner_app.core.mission.export import export_mission, read_qgc_plan
+    from hullplanner_app.core.planning.plan_edit import set_station
+
+    mission = _square_mission()
+    edited, unchecked = set_station(mission, 1, heading_rad=math.pi, dwell_s=42.0)
+    assert unchecked == [] and [len(leg.waypoints_m) for leg in edited.legs] == [2, 3, 2, 2]
+    assert edited.stations[1].heading_rad == pytest.approx(math.pi) and edited.stations[1].view == 4
+    assert edited.mission_time_s == pytest.approx(mission.mission_time_s + 32.0)
+    assert edited.stations[2].arrival_s == pytest.approx(mission.stations[2].arrival_s + 32.0)
+    same, _ = set_station(mission, 1, dwell_s=42.0)
+    assert same.stations[1].view == 1  # a longer hover looks where the planned view did
+    with pytest.raises(InputError, match="hover time of station 2 must be zero or more"):
+        set_station(mission, 1, dwell_s=-1.0)
+    # the hover time is the waypoint's hold time (PARAM1) in the QGroundControl plan
+    export_mission(edited.georeferenced(GeoOrigin(42.36, -71.05, 0.0, 90.0)), "qgc-plan", tmp_path / "m.plan")
+    _, items = read_qgc_plan(tmp_path / "m.plan")
+    holds = [i.params[0] for i in items if i.params[0] > 0]
+    assert holds == [10.0, 42.0, 10.0, 10.0]
+
+
+def test_move_in_order_and_insert_at_the_middle_of_a_leg():
+    from hullplanner_app.core.planning.plan_edit import insert_after, move_in_order
+
+    mission = _square_mission()
+    _, checker = _cube_checker()
+    moved, unchecked = move_in_order(mission, 3, 2)  # visit (0, 4) before (4, 4)
+    assert [s.view for s in moved.stations] == [0, 1, 3, 2]
+    assert [len(leg.waypoints_m) for leg in moved.legs][0] == 2 and unchecked == [1, 2, 3]
+    # with the cube in the middle: the diagonal legs 1 -> 3 and 2 -> 0 pass through it
+    _, unchecked = move_in_order(mission, 3, 2, checker=checker)
+    assert unchecked == [1, 3]
+    with pytest.raises(InputError, match="cannot move to place 5"):
+        move_in_order(mission, 0, 4)
+    # half-way along the detour leg 1 -> 2 (4, 0) -> (5, 2) -> (4, 4): at its bend
+    inserted, index, unchecked = insert_after(mission, 1, checker=checker, planned_views=4)
+    assert index == 2 and np.allclose(inserted.stations[2].position_m, [5.0, 2.0, -2.0])
+    assert inserted.stations[2].view == 4 and inserted.stations[2].heading_rad == pytest.approx(0.5)
+    assert unchecked == [] and len(inserted.stations) == 5
+    assert inserted.path_length_m == pytest.approx(mission.path_length_m)
+    Mission.from_dict(inserted.to_dict())
+    with pytest.raises(InputError, match="Station 2 cannot go to"):
+        insert_after(mission, 0, position_m=[2.0, 2.0, -2.0], checker=checker)

@@ -1,4 +1,6 @@
-"""Hand edits of a planned mission: delete a station, add one, re-solve the tour.
+"""Hand edits of a planned mission: delete a station, add one, type a station's
+position, depth, heading or hover time, move it in the visiting order, insert
+one half-way along a leg, re-solve the tour.
 
 The Planner panel lets the operator drop a station the planner chose or add one
 where they want a closer look. Until the tour is solved again, the stations
@@ -11,7 +13,18 @@ time and view index kept.
 
 The plan result (core/document/results.py, ``results.plan``) holds, besides the mission, which
 faces each planned view sees (CSR arrays) and which faces any feasible view can
-see, so the coverage after an edit is recomputed rather than guessed.
+see, so the coverage after an edit is recomputed rather than guessed. A station
+moved or turned by hand no longer looks where its planned view did, so it gets a
+view index past the planned ones (``planned_views``) and, like one added by hand,
+no longer counts toward that coverage.
+
+Every edit can be checked against the hull (``checker``, a
+core/planning/paths.py ClearanceChecker built as the plan was, see
+:func:`edit_checker`): a station the edit would place in the hull's clearance,
+inside the hull, above the water or below the seafloor is refused with one
+sentence, and each new straight leg is tested as the tour planner tests its
+edges, so only the legs that really pass too close stay unchecked (and need
+the tour re-solved).
 """
 
 from __future__ import annotations
@@ -26,6 +39,7 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.base.jobs import no_emit
 from hullplanner_app.core.mission.mission import Mission
+from hullplanner_app.core.planning.paths import ClearanceChecker
 from hullplanner_app.core.planning.planner import PlanSettings
 from hullplanner_app.core.planning.roadmap import workspace_box
 from hullplanner_app.core.planning.tour import plan_tour_job
@@ -80,9 +94,11 @@ def _edited(mission: Mission) -> list[EditedStation]:
                           float(s.dwell_s)) for s in mission.stations]
 
 
-def delete_station(mission: Mission, index: int) -> tuple[Mission, list[int]]:
+def delete_station(mission: Mission, index: int, checker: ClearanceChecker | None = None
+                   ) -> tuple[Mission, list[int]]:
     """The mission without station ``index`` (visiting order); its neighbours are
-    joined by a straight unchecked leg. Returns (mission, unchecked leg indices)."""
+    joined by a straight leg, unchecked unless the ``checker`` passes it. Returns
+    (mission, unchecked leg indices)."""
     n = len(mission.stations)
     if not 0 <= index < n:
         raise InputError(f"there is no station {index + 1}; the mission has {n}")
@@ -90,15 +106,17 @@ def delete_station(mission: Mission, index: int) -> tuple[Mission, list[int]]:
         raise InputError("the mission has only this station; a mission needs at least one")
     stations = _edited(mission)
     del stations[index]
-    return _rebuild(mission, stations)
+    rebuilt, unchecked = _rebuild(mission, stations)
+    return rebuilt, blocked_legs(rebuilt, unchecked, checker)
 
 
-def add_station(mission: Mission, position_m, heading_rad: float, dwell_s: float | None = None
-                ) -> tuple[Mission, int, list[int]]:
+def add_station(mission: Mission, position_m, heading_rad: float, dwell_s: float | None = None,
+                checker: ClearanceChecker | None = None, planned_views: int = 0) -> tuple[Mission, int, list[int]]:
     """The mission with a new station at ``position_m`` (x, y, z metres, hull
     frame) looking along ``heading_rad``, inserted where it lengthens the
     straight-line tour least. Returns (mission, the new station's index,
-    unchecked leg indices). Its view index follows every existing one."""
+    unchecked leg indices: every new one, or those the ``checker`` finds blocked).
+    Its view index follows every existing and planned (``planned_views``) one."""
     p = np.asarray(position_m, np.float64).ravel()
     if p.shape != (3,) or not np.all(np.isfinite(p)) or not math.isfinite(heading_rad):
         raise InputError("a new station needs a finite position x, y, z in metres and a finite heading")
@@ -107,11 +125,144 @@ def add_station(mission: Mission, position_m, heading_rad: float, dwell_s: float
     nxt = np.roll(xyz, -1, axis=0)
     added = np.linalg.norm(xyz - p, axis=1) + np.linalg.norm(nxt - p, axis=1) - np.linalg.norm(nxt - xyz, axis=1)
     after = int(np.argmin(added)) if len(stations) > 1 else 0
-    view = max((s.view for s in stations), default=-1) + 1
+    _check_position(checker, after + 2, p)
+    view = _free_view(stations, planned_views)
     dwell = mission.vehicle.scan_s if dwell_s is None else float(dwell_s)
     stations.insert(after + 1, EditedStation(None, p, float(heading_rad), view, dwell))
     rebuilt, unchecked = _rebuild(mission, stations)
-    return rebuilt, after + 1, unchecked
+    return rebuilt, after + 1, blocked_legs(rebuilt, unchecked, checker)
+
+
+def _free_view(stations: list[EditedStation], planned_views: int) -> int:
+    """A view index no planned view and no station has (so coverage does not count it)."""
+    return max(max((s.view for s in stations), default=-1) + 1, int(planned_views))
+
+
+def blocked_legs(mission: Mission, unchecked: list[int], checker: ClearanceChecker | None) -> list[int]:
+    """Of the new straight legs ``unchecked`` (indices into ``mission.legs``), those
+    the clearance check does not pass (all of them without a ``checker``)."""
+    if checker is None or not unchecked:
+        return list(unchecked)
+    ends = np.array([[mission.legs[k].waypoints_m[0], mission.legs[k].waypoints_m[-1]] for k in unchecked])
+    free = checker.segments_free(ends[:, 0], ends[:, 1])
+    return [k for k, ok in zip(unchecked, free) if not ok]
+
+
+def _check_position(checker: ClearanceChecker | None, number: int, p: np.ndarray) -> None:
+    if checker is None:
+        return
+    why = checker.why_not_free(p)
+    if why is not None:
+        raise InputError(f"station {number} cannot go to x = {p[0]:.2f}, y = {p[1]:.2f}, z = {p[2]:.2f} m, "
+                         f"which {why}")
+
+
+def set_station(mission: Mission, index: int, position_m=None, heading_rad: float | None = None,
+                dwell_s: float | None = None, checker: ClearanceChecker | None = None,
+                planned_views: int = 0) -> tuple[Mission, list[int]]:
+    """Station ``index`` (visiting order) given a new ``position_m`` (x, y, z metres,
+    hull frame), ``heading_rad`` (hull frame, from +x toward +y) and/or hover time
+    ``dwell_s`` (seconds); what is None stays. A move replaces its two legs by
+    straight ones. Returns (mission, the legs still unchecked: new legs the
+    ``checker`` finds blocked, or every new leg without one). InputError, the
+    mission untouched, for a position that is not free water or a negative time."""
+    n = len(mission.stations)
+    if not 0 <= index < n:
+        raise InputError(f"there is no station {index + 1}; the mission has {n}")
+    stations = _edited(mission)
+    s = stations[index]
+    moved = turned = False
+    if position_m is not None:
+        p = np.asarray(position_m, np.float64).ravel()
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InputError(f"station {index + 1} needs a finite position x, y, z in metres")
+        moved = bool(np.linalg.norm(p - s.position_m) > 1e-9)
+        if moved:
+            _check_position(checker, index + 1, p)
+            s.position_m = p
+    if heading_rad is not None:
+        if not math.isfinite(heading_rad):
+            raise InputError(f"station {index + 1} needs a finite heading")
+        turned = abs(math.remainder(float(heading_rad) - s.heading_rad, 2 * math.pi)) > 1e-9
+        s.heading_rad = float(math.remainder(float(heading_rad), 2 * math.pi))
+    if dwell_s is not None:
+        if not (math.isfinite(dwell_s) and dwell_s >= 0):
+            raise InputError(f"the hover time of station {index + 1} must be zero or more seconds")
+        s.dwell_s = float(dwell_s)
+    if moved or turned:
+        s.view = _free_view(stations, planned_views)
+    if moved:  # its legs are new: no old leg joins a station that is not where it was
+        s.old = None
+    rebuilt, unchecked = _rebuild(mission, stations)
+    return rebuilt, blocked_legs(rebuilt, unchecked, checker)
+
+
+def move_in_order(mission: Mission, index: int, new_index: int,
+                  checker: ClearanceChecker | None = None) -> tuple[Mission, list[int]]:
+    """Station ``index`` visited at place ``new_index`` instead (visiting order, the
+    others keep theirs); the legs around the old and new places become straight
+    ones. Returns (mission, the legs still unchecked)."""
+    n = len(mission.stations)
+    if not 0 <= index < n:
+        raise InputError(f"there is no station {index + 1}; the mission has {n}")
+    if not 0 <= new_index < n:
+        raise InputError(f"station {index + 1} cannot move to place {new_index + 1}; the mission has {n} stations")
+    stations = _edited(mission)
+    stations.insert(new_index, stations.pop(index))
+    rebuilt, unchecked = _rebuild(mission, stations)
+    return rebuilt, blocked_legs(rebuilt, unchecked, checker)
+
+
+def insert_after(mission: Mission, index: int, position_m=None, heading_rad: float | None = None,
+                 checker: ClearanceChecker | None = None, planned_views: int = 0
+                 ) -> tuple[Mission, int, list[int]]:
+    """A new station visited right after station ``index``: at ``position_m``, or
+    half-way along the leg from it (the middle of the leg's length, detours
+    included), heading as station ``index`` unless ``heading_rad`` is given, with
+    the vehicle's scan time. Returns (mission, the new station's index, the legs
+    still unchecked)."""
+    n = len(mission.stations)
+    if not 0 <= index < n:
+        raise InputError(f"there is no station {index + 1}; the mission has {n}")
+    stations = _edited(mission)
+    if position_m is None:
+        leg = next((leg for leg in mission.legs if leg.from_station == index), None)
+        if leg is None:
+            raise InputError("a one-station mission has no leg to insert a station on; add one by picking")
+        p = _along(np.asarray(leg.waypoints_m, np.float64), 0.5)
+    else:
+        p = np.asarray(position_m, np.float64).ravel()
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise InputError("a new station needs a finite position x, y, z in metres")
+    _check_position(checker, index + 2, p)
+    heading = stations[index].heading_rad if heading_rad is None else float(heading_rad)
+    stations.insert(index + 1, EditedStation(None, p, heading, _free_view(stations, planned_views),
+                                             mission.vehicle.scan_s))
+    rebuilt, unchecked = _rebuild(mission, stations)
+    return rebuilt, index + 1, blocked_legs(rebuilt, unchecked, checker)
+
+
+def _along(polyline: np.ndarray, fraction: float) -> np.ndarray:
+    """The point ``fraction`` of the way along ``polyline`` (k, 3) by length."""
+    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    total = float(seg.sum())
+    if total <= 0:
+        return polyline[0].copy()
+    target, run = fraction * total, np.concatenate([[0.0], np.cumsum(seg)])
+    k = int(np.clip(np.searchsorted(run, target, side="right") - 1, 0, len(seg) - 1))
+    t = (target - run[k]) / seg[k] if seg[k] > 0 else 0.0
+    return polyline[k] + t * (polyline[k + 1] - polyline[k])
+
+
+def edit_checker(mesh, settings: dict) -> ClearanceChecker:
+    """The clearance check the plan's legs were planned with (its clearance, workspace
+    box, water surface and seafloor), for checking hand edits in the GUI thread
+    (building it and checking a station or two legs takes milliseconds)."""
+    s = PlanSettings.from_dict(settings)
+    lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
+    return ClearanceChecker(mesh, s.clearance_m, lo, hi,
+                            float(s.surface_z_m) if s.surface_z_m is not None else float("inf"),
+                            seafloor_z_m=s.seafloor_z_m)
 
 
 def station_from_pick(point_m, normal, clearance_m: float, standoff_m: float = PICK_STANDOFF_M
