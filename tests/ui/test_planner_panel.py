@@ -96,7 +96,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert result["arrays"]["candidate_views"].shape[1] == 4 and len(result["arrays"]["candidate_views"]) > 8
     assert panel.table.rowCount() == 8
     assert [panel.table.item(r, 0).text() for r in range(8)] == [str(i) for i in range(1, 9)]
-    arrivals = [float(panel.table.item(r, 6).text()) for r in range(8)]
+    arrivals = [float(panel.table.item(r, 7).text()) for r in range(8)]
     assert arrivals == sorted(arrivals) and arrivals[0] == 0.0
     for layer in ("plan: candidates", "plan: tour", "plan: stations", "plan: sectors", "plan: labels"):
         assert window.viewport.has_layer(layer), layer

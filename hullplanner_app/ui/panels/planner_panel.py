@@ -60,6 +60,7 @@ class PlannerPanel(JobPanel):
         from hullplanner_app.core.planning.planner import PlanSettings
 
         self._settings_shown = None  # (project, settings) of the plan whose settings the form took
+        self.last_refusal: str | None = None  # the sentence of the last waypoint edit refused
         self.picker = SurfacePicker(window.viewport, FINAL, self._mesh, self.add_station_at,
                                     lambda sentence: window.statusBar().showMessage(sentence, 4000), self)
         self.picker.active_changed.connect(lambda on: None if on else self.set_picking(False))
@@ -166,20 +167,45 @@ class PlannerPanel(JobPanel):
         group = QtWidgets.QGroupBox("Waypoints")
         g = QtWidgets.QVBoxLayout(group)
         self.table = WaypointTable()
-        self.table.itemSelectionChanged.connect(lambda: self.draw() if self.show_seen.isChecked() else None)
+        self.table.itemSelectionChanged.connect(self._selection_changed)
+        self.table.edited.connect(self.edit_station, QtCore.Qt.QueuedConnection)  # after the editor has closed
         g.addWidget(self.table)
-        delete = QtGui.QShortcut(QtGui.QKeySequence(QtGui.QKeySequence.StandardKey.Delete), self.table)
-        delete.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
-        delete.activated.connect(self.delete_selected)
+        for keys, slot in ((QtGui.QKeySequence.StandardKey.Delete, self.delete_selected),
+                           ("Ctrl+Up", lambda: self.move_selected(-1)), ("Ctrl+Down", lambda: self.move_selected(1)),
+                           ("Ins", self.insert_selected)):
+            shortcut = QtGui.QShortcut(QtGui.QKeySequence(keys), self.table)
+            shortcut.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
+            shortcut.activated.connect(slot)
+        row = QtWidgets.QHBoxLayout()
+        self.up_button = QtWidgets.QPushButton("Up")
+        self.up_button.setToolTip("Visit the selected station one place earlier (Ctrl+Up); its legs become "
+                                  "straight ones, checked against the clearance")
+        self.up_button.clicked.connect(lambda: self.move_selected(-1))
+        self.down_button = QtWidgets.QPushButton("Down")
+        self.down_button.setToolTip("Visit the selected station one place later (Ctrl+Down)")
+        self.down_button.clicked.connect(lambda: self.move_selected(1))
+        self.insert_button = QtWidgets.QPushButton("Insert")
+        self.insert_button.setToolTip("A new station half-way along the leg after the selected one (Ins), "
+                                      "looking the same way; type its position, or add by picking instead")
+        self.insert_button.clicked.connect(self.insert_selected)
+        self.map_button = QtWidgets.QPushButton("Map")
+        self.map_button.setCheckable(True)
+        self.map_button.setToolTip("The tour from above, with the hull's outline, in east/north metres when the "
+                                   "project is georeferenced (Ctrl+M)")
+        self.map_button.toggled.connect(self.show_map)
+        for b in (self.up_button, self.down_button, self.insert_button, self.map_button):
+            row.addWidget(b)
+        g.addLayout(row)
         row = QtWidgets.QHBoxLayout()
         self.delete_button = QtWidgets.QPushButton("Delete")
-        self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight until "
-                                      "you re-solve the tour")
+        self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight, "
+                                      "checked against the clearance")
         self.delete_button.clicked.connect(self.delete_selected)
         self.add_button = QtWidgets.QPushButton("Add by picking")
         self.add_button.setCheckable(True)
         self.add_button.setToolTip("Click the hull in the 3-D view: a station is placed the clearance plus 1 m out "
-                                   "along the surface normal, looking at the point (Esc to stop)")
+                                   "along the surface normal, looking at the point, after the selected station "
+                                   "(else where the tour grows least); Esc to stop")
         self.add_button.toggled.connect(self.set_picking)
         self.resolve_button = QtWidgets.QPushButton("Re-solve tour")
         self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now")
@@ -188,6 +214,7 @@ class PlannerPanel(JobPanel):
             row.addWidget(b)
         g.addLayout(row)
         layout.addWidget(group)
+        self._build_map(window)
 
         # -- summary and plots ---------------------------------------------------
         self.summary = QtWidgets.QLabel("")
@@ -235,6 +262,42 @@ class PlannerPanel(JobPanel):
             combo.setMinimumContentsLength(12)
         self._rule_changed()
         self.refresh()
+
+    # -- the tour map (ui/widgets/tour_map.py), a dock of its own ---------------------
+    def _build_map(self, window) -> None:
+        """The top-down map in a dock beside the view (hidden until Map or Ctrl+M);
+        the window's saved layout restores it by its object name."""
+        from hullplanner_app.ui.widgets.tour_map import TourMap
+
+        pane = QtWidgets.QWidget()
+        box = QtWidgets.QVBoxLayout(pane)
+        box.setContentsMargins(2, 2, 2, 2)
+        self.tour_map = TourMap(pane)
+        self.tour_map.station_clicked.connect(self.select_station)
+        pane.cursor_label = QtWidgets.QLabel("")
+        pane.cursor_label.setToolTip("The position under the cursor on the map")
+        box.addWidget(self.tour_map, 1)
+        box.addWidget(pane.cursor_label)
+        self.map_dock = QtWidgets.QDockWidget("Tour map", window)
+        self.map_dock.setObjectName("dock-tour-map")
+        self.map_dock.setWidget(pane)
+        self.map_dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea
+                                      | QtCore.Qt.BottomDockWidgetArea)
+        window.addDockWidget(QtCore.Qt.RightDockWidgetArea, self.map_dock)
+        self.map_dock.hide()
+        self.map_dock.visibilityChanged.connect(self._map_shown)
+        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+M"), window)
+        shortcut.activated.connect(lambda: self.show_map(not self.map_dock.isVisible()))
+
+    def show_map(self, on: bool) -> None:
+        self.map_dock.setVisible(bool(on))
+        if on:
+            self.map_dock.raise_()
+
+    def _map_shown(self, *_args) -> None:
+        self.map_button.blockSignals(True)
+        self.map_button.setChecked(self.map_dock.isVisible())
+        self.map_button.blockSignals(False)
 
     @property
     def project(self):
@@ -367,7 +430,7 @@ class PlannerPanel(JobPanel):
     def _start(self, what: str, func, *args, on_finished, **kwargs) -> None:
         # OMPL's solve and open3d hold the GIL: a worker process
         self.jobs.start(func, *args, mode="process", what=what, on_finished=on_finished, **kwargs)
-        for b in (self.resolve_button, self.delete_button, self.add_button):
+        for b in self._edit_buttons():
             b.setEnabled(False)  # no edit while the worker plans on the stations as they were
         self.set_picking(False)
 
@@ -489,11 +552,14 @@ class PlannerPanel(JobPanel):
         self.window.statusBar().showMessage(label, 5000)
         self.window.after_edit()
 
-    def _edited(self, mission, pairs: set, label: str) -> None:
+    def _edited(self, mission, pairs: set, label: str, note: str = "") -> None:
         meta = dict(self._meta())
         meta["mission"] = mission.to_dict()
         meta["unchecked_legs"] = sorted([list(p) for p in pairs])
+        self.last_refusal = None
         self._record(meta, label)
+        if note:
+            self.window.statusBar().showMessage(f"{label}: {note}", 8000)
 
     def _unchecked(self, mission, new_legs) -> set:
         """Unchecked legs as (view, view) pairs, which stay true through later
@@ -504,11 +570,142 @@ class PlannerPanel(JobPanel):
         old = {tuple(p) for p in (self._meta() or {}).get("unchecked_legs", [])}
         return {(views[k], views[(k + 1) % n]) for k in new_legs} | (old & flown)
 
+    def _checker(self):
+        """The plan's clearance check (core/planning/plan_edit.py edit_checker), kept while
+        the mesh and the plan's settings stay; None without a mesh (edits stay unchecked)."""
+        from hullplanner_app.core.planning.plan_edit import edit_checker
+
+        mesh, meta = self._mesh(), self._meta()
+        if mesh is None or meta is None or not meta.get("settings"):
+            return None
+        key = (id(mesh), repr(sorted(meta["settings"].items())))
+        cached = getattr(self, "_checker_cache", None)
+        if cached is None or cached[0] != key:
+            try:
+                cached = (key, edit_checker(mesh, meta["settings"]))
+            except InputError:
+                cached = (key, None)
+            self._checker_cache = cached
+        return cached[1]
+
+    def _planned_views(self) -> int:
+        """How many views the plan's seen-face arrays cover (new views are numbered past them)."""
+        indptr = results.plan_arrays(self.project).get("seen_indptr")
+        return 0 if indptr is None else max(len(indptr) - 1, 0)
+
+    def _can_edit(self) -> bool:
+        if self.running:
+            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+            return False
+        return True
+
+    def _legs_note(self, mission, blocked) -> str:
+        """What the edit's new legs came to, in one sentence."""
+        if not blocked:
+            return "its legs keep the clearance."
+        n = len(mission.stations)
+        names = ", ".join(f"{k + 1} → {(k + 1) % n + 1}" for k in blocked)
+        return f"the leg{'s' if len(blocked) > 1 else ''} {names} pass{'' if len(blocked) > 1 else 'es'} closer " \
+               f"than the clearance: re-solve the tour."
+
+    def _refuse(self, exc: InputError) -> None:
+        """An edit that cannot be made: one sentence in the status line, the table as it was."""
+        self.window.statusBar().showMessage(str(exc), 10000)
+        self.last_refusal = str(exc)
+        self._fill_table(self.mission())
+
+    def edit_station(self, row: int, field: str, value: float) -> None:
+        """The operator typed ``value`` into ``field`` of station ``row`` (waypoint_table.py
+        FIELDS, in the units the table shows): one undoable edit, checked against the
+        clearance; an impossible position is refused in the status line."""
+        from hullplanner_app.core.planning.plan_edit import set_station
+        from hullplanner_app.ui.widgets.waypoint_table import hull_heading_rad
+
+        if not self._can_edit():
+            self._fill_table(self.mission())
+            return
+        mission = self.mission()
+        if mission is None or not 0 <= row < len(mission.stations):
+            return
+        try:
+            site = site_of(self.project)
+        except InputError:
+            site = Site()
+        station = mission.stations[row]
+        position = np.array(station.position_m, np.float64)
+        change = {}
+        if field in ("x", "y"):
+            position["xy".index(field)] = value
+            change["position_m"] = position
+        elif field == "depth":
+            position[2] = site.surface_z_m - value
+            change["position_m"] = position
+        elif field == "heading":
+            change["heading_rad"] = hull_heading_rad(value, site)
+        elif field == "dwell":
+            change["dwell_s"] = value
+        else:
+            return
+        what = {"x": "moved", "y": "moved", "depth": "moved", "heading": "turned", "dwell": "hover time set"}[field]
+        try:
+            edited, blocked = set_station(mission, row, checker=self._checker(), planned_views=self._planned_views(),
+                                          **change)
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        label = f"Station {row + 1} {what}" + (f" to {value:g} s" if field == "dwell" else "")
+        self._edited(edited, self._unchecked(edited, blocked), label,
+                     self._legs_note(edited, blocked) if "position_m" in change else "")
+        self.select_station(row)
+
+    def move_selected(self, step: int) -> None:
+        """The selected station one place earlier (``step`` -1) or later (+1) in the tour."""
+        from hullplanner_app.core.planning.plan_edit import move_in_order
+
+        if not self._can_edit():
+            return
+        mission, rows = self.mission(), sorted(self.table.selected_rows())
+        if mission is None or len(rows) != 1:
+            self.window.statusBar().showMessage("Select one station to move in the visiting order.", 4000)
+            return
+        row, target = rows[0], rows[0] + step
+        if not 0 <= target < len(mission.stations):
+            self.window.statusBar().showMessage(f"Station {row + 1} is already "
+                                                f"{'first' if step < 0 else 'last'}.", 4000)
+            return
+        try:
+            edited, blocked = move_in_order(mission, row, target, checker=self._checker())
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        self._edited(edited, self._unchecked(edited, blocked), f"Station {row + 1} moved to place {target + 1}",
+                     self._legs_note(edited, blocked))
+        self.select_station(target)
+
+    def insert_selected(self) -> None:
+        """A new station half-way along the leg after the selected one."""
+        from hullplanner_app.core.planning.plan_edit import insert_after
+
+        if not self._can_edit():
+            return
+        mission, rows = self.mission(), sorted(self.table.selected_rows())
+        if mission is None or len(rows) != 1:
+            self.window.statusBar().showMessage("Select the station after which to insert one.", 4000)
+            return
+        try:
+            edited, index, blocked = insert_after(mission, rows[0], checker=self._checker(),
+                                                  planned_views=self._planned_views())
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        self._edited(edited, self._unchecked(edited, blocked), f"Inserted station {index + 1}",
+                     self._legs_note(edited, blocked))
+        self.select_station(index)
+
     def delete_selected(self) -> None:
         from hullplanner_app.core.planning.plan_edit import delete_station
 
-        if self.running:
-            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+        if not self._can_edit():
             return
         mission = self.mission()
         rows = sorted(self.table.selected_rows(), reverse=True)
@@ -516,9 +713,10 @@ class PlannerPanel(JobPanel):
             self.window.statusBar().showMessage("Select the stations to delete in the table.", 4000)
             return
         pairs = {tuple(p) for p in self._meta().get("unchecked_legs", [])}
+        checker = self._checker()
         try:
             for row in rows:  # from the last, so the earlier indices stay valid
-                mission, legs = delete_station(mission, row)
+                mission, legs = delete_station(mission, row, checker=checker)
                 views = [s.view for s in mission.stations]
                 n = len(views)
                 flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
@@ -527,25 +725,59 @@ class PlannerPanel(JobPanel):
             self.window.show_error(str(exc))
             return
         names = ", ".join(str(r + 1) for r in sorted(rows))
-        self._edited(mission, pairs, f"Deleted station{'s' if len(rows) > 1 else ''} {names}")
         self.table.clearSelection()
+        self._edited(mission, pairs, f"Deleted station{'s' if len(rows) > 1 else ''} {names}")
 
     def add_station_at(self, point_m, normal) -> None:
-        """A new station looking at the hull point ``point_m`` whose face normal is ``normal``."""
-        from hullplanner_app.core.planning.plan_edit import add_station, station_from_pick
+        """A new station looking at the hull point ``point_m`` whose face normal is
+        ``normal``: after the one selected station, else where the tour grows least."""
+        from hullplanner_app.core.planning.plan_edit import add_station, insert_after, station_from_pick
 
         mission = self.mission()
         if mission is None:
             self.window.show_error("Plan a mission first.")
             return
+        rows = sorted(self.table.selected_rows())
         try:
             position, heading = station_from_pick(point_m, normal, float(self._meta()["settings"]["clearance_m"]))
-            mission, index, unchecked = add_station(mission, position, heading)
+            if len(rows) == 1:
+                mission, index, unchecked = insert_after(mission, rows[0], position, heading, self._checker(),
+                                                         self._planned_views())
+            else:
+                mission, index, unchecked = add_station(mission, position, heading, checker=self._checker(),
+                                                        planned_views=self._planned_views())
         except InputError as exc:
-            self.window.show_error(str(exc))
+            self._refuse(exc)
             return
-        self._edited(mission, self._unchecked(mission, unchecked), f"Added station {index + 1}")
-        self.table.selectRow(index)
+        self._edited(mission, self._unchecked(mission, unchecked), f"Added station {index + 1}",
+                     self._legs_note(mission, unchecked))
+        self.select_station(index)
+
+    # -- one selection for the table, the 3-D view and the map ---------------------------
+    def select_station(self, index: int) -> None:
+        """Select station ``index`` (visiting order, 0 first) alone and scroll the table to
+        it; the view and the map ring it (a click on a station in either comes here)."""
+        if not 0 <= index < self.table.rowCount():
+            return
+        self.table.select_rows({index}, index)
+        self.table.scrollToItem(self.table.item(index, 0))
+
+    def selected_stations(self) -> list[int]:
+        return sorted(self.table.selected_rows())
+
+    def _selection_changed(self) -> None:
+        from hullplanner_app.ui.view.plan_layers import draw_selection
+
+        rows = self.table.selected_rows()
+        if self.show_seen.isChecked():
+            self.draw()  # the seen faces follow the selection too
+        else:
+            try:
+                mission = self.mission()
+            except InputError:
+                mission = None
+            draw_selection(self.window.viewport, mission, rows)
+        self.tour_map.set_selection(rows)
 
     # -- picking ---------------------------------------------------------------------
     def set_picking(self, on: bool) -> None:
@@ -593,12 +825,15 @@ class PlannerPanel(JobPanel):
             self.summary.setText(self._summary_html(meta, mission))
         elif meta is None:
             self.summary.setText("No plan yet.")
-        for b in (self.delete_button, self.add_button):
+        for b in self._edit_buttons():
             b.setEnabled(mission is not None and not self.running)
         self.export_button.setEnabled(mission is not None)
-        self.resolve_button.setEnabled(mission is not None and not self.running)
         self.compare_button.setEnabled(self._mesh() is not None and not self.running)
         self._draw_plots()
+
+    def _edit_buttons(self) -> tuple:
+        return (self.delete_button, self.add_button, self.resolve_button, self.up_button, self.down_button,
+                self.insert_button)
 
     def _fill_table(self, mission) -> None:
         try:
@@ -606,6 +841,7 @@ class PlannerPanel(JobPanel):
         except InputError:
             site = Site()
         self.table.show_mission(mission, site)
+        self.tour_map.show_plan(mission, self._mesh(), site, self.table.selected_rows())
 
     def figures(self) -> dict:
         """Views, path length, mission time, coverage and expected reduction of the plan as it stands."""

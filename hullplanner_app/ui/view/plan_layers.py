@@ -1,6 +1,11 @@
-"""The plan's layers in the 3-D view: candidate views, the tour with its RRT detours,
-the stations as numbered sonar sectors along their heading, and the faces chosen
-stations see. Drawn by the Planner panel from the stored plan (core/document/results.py)."""
+"""The plan's layers in the 3-D view: candidate views, the tour with its RRT detours
+and an arrow half-way along every leg in the direction it is flown, the stations as
+numbered sonar sectors along their heading, a start marker on station 1 (the
+launch), the stations selected in the waypoint table, and the faces chosen
+stations see. Drawn by the Planner panel from the stored plan (core/document/results.py).
+
+The station numbers are always-on-top labels on a dark box: readable wherever the
+camera is, never hidden by (nor mistaken for something on) the hull behind them."""
 
 from __future__ import annotations
 
@@ -11,8 +16,11 @@ import pyvista as pv
 
 from hullplanner_app.ui.view.viewport import mesh_to_polydata
 
-LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: stations", "plan: sectors", "plan: labels",
-          "plan: faces seen")
+LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: arrows", "plan: stations", "plan: start",
+          "plan: sectors", "plan: labels", "plan: selected", "plan: faces seen")
+SELECTED = "plan: selected"
+SELECTED_COLOUR = "#ffffff"
+START_COLOUR = "#3ddc84"
 
 
 def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, seen: bool = False,
@@ -43,6 +51,10 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
         tour = pv.PolyData(points, lines=np.array(cells))
         viewport.add_actor("plan: tour", plotter.add_mesh(tour, color="#ffd23f", line_width=3, reset_camera=False,
                                                              pickable=False))
+        arrows = leg_arrows(path, arrow_size_m(mission))
+        if arrows.n_points:
+            viewport.add_actor("plan: arrows", plotter.add_mesh(arrows, color="#ffd23f", reset_camera=False,
+                                                                 pickable=False, lighting=False))
         inner = np.vstack([leg[1:-1] for leg in path if len(leg) > 2] or [np.zeros((0, 3))])
         if len(inner):
             viewport.add_actor("plan: detours", plotter.add_mesh(
@@ -57,12 +69,64 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
     viewport.add_actor("plan: sectors", plotter.add_mesh(
         sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
         color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
+    viewport.add_actor("plan: start", plotter.add_mesh(
+        pv.PolyData(xyz[:1]), color=START_COLOUR, point_size=22, render_points_as_spheres=True, reset_camera=False,
+        pickable=False))
+    names = ["1 start"] + [str(i + 1) for i in range(1, len(xyz))]
     viewport.add_actor("plan: labels", plotter.add_point_labels(
-        xyz, [str(i + 1) for i in range(len(xyz))], font_size=14, text_color="white", shape_color="#28323f",
-        shape_opacity=0.7, point_size=1, always_visible=True, reset_camera=False, pickable=False))
+        xyz, names, font_size=14, text_color="white", shape_color="#28323f", shape_opacity=0.8, point_size=1,
+        always_visible=True, reset_camera=False, pickable=False))
+    draw_selection(viewport, mission, rows or set(), render=False)
     if seen:
         _draw_seen(viewport, mission, arrays, mesh, rows or set())
     plotter.render()
+
+
+def draw_selection(viewport, mission, rows: set, render: bool = True) -> None:
+    """Ring the stations at visiting-order indices ``rows`` (the waypoint table's
+    selection) in white, bigger than the others, in layer ``plan: selected``; only this
+    layer is redrawn, so following the table's selection is cheap."""
+    viewport.remove(SELECTED)
+    rows = sorted(r for r in (rows or ()) if mission is not None and 0 <= r < len(mission.stations))
+    if rows:
+        xyz = np.array([mission.stations[r].position_m for r in rows])
+        viewport.add_actor(SELECTED, viewport.plotter.add_mesh(
+            pv.PolyData(xyz), color=SELECTED_COLOUR, point_size=19, render_points_as_spheres=True,
+            reset_camera=False, pickable=False))
+    if render:
+        viewport.plotter.render()
+
+
+def arrow_size_m(mission) -> float:
+    """Arrow length for the tour's legs: 4 % of the stations' spread, 0.15 to 0.6 m."""
+    xyz = np.array([s.position_m for s in mission.stations])
+    spread = float(np.linalg.norm(np.ptp(xyz, axis=0))) if len(xyz) > 1 else 0.0
+    return float(np.clip(0.04 * spread, 0.15, 0.6))
+
+
+def leg_arrows(legs: list[np.ndarray], size_m: float) -> pv.PolyData:
+    """A cone half-way along each leg (by length, detours included) pointing the way
+    the leg is flown."""
+    centres, directions = [], []
+    for leg in legs:
+        leg = np.asarray(leg, np.float64)
+        seg = np.diff(leg, axis=0)
+        lengths = np.linalg.norm(seg, axis=1)
+        total = float(lengths.sum())
+        if total <= 1e-9:
+            continue
+        run = np.concatenate([[0.0], np.cumsum(lengths)])
+        k = int(np.clip(np.searchsorted(run, total / 2, side="right") - 1, 0, len(seg) - 1))
+        t = (total / 2 - run[k]) / lengths[k] if lengths[k] > 0 else 0.0
+        centres.append(leg[k] + t * seg[k])
+        directions.append(seg[k] / max(lengths[k], 1e-12))
+    if not centres:
+        return pv.PolyData()
+    points = pv.PolyData(np.array(centres))
+    points["direction"] = np.array(directions)
+    cone = pv.Cone(center=(0.0, 0.0, 0.0), direction=(1.0, 0.0, 0.0), height=size_m, radius=size_m * 0.4,
+                   resolution=12)
+    return points.glyph(orient="direction", scale=False, geom=cone)
 
 
 def _draw_seen(viewport, mission, arrays: dict, mesh, rows: set) -> None:

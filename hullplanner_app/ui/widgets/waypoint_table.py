@@ -1,56 +1,155 @@
-"""The mission's stations as a table an operator reads: visiting order, position, depth
-below the water surface, heading (compass degrees true when the project is
-georeferenced, else clockwise from the bow), the leg to the next station and the
-arrival time. Rows are selected whole; the selection survives a refill."""
+"""The mission's stations as a table an operator reads and edits, as QGroundControl's
+mission list: visiting order, position, depth below the water surface, heading
+(compass degrees true when the project is georeferenced, else clockwise from the
+bow), hover (dwell) time, the leg to the next station and the arrival time.
+
+x, y, depth, heading and dwell are typed in place (double-click, F2 or Enter on a
+cell); the table does not change its own rows but emits ``edited(row, field,
+value)`` in the units the column shows, and the Planner panel applies the edit
+to the mission (one undo step, checked against the clearance) and refills the
+table. Rows are selected whole; the selection survives a refill."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.survey.site import Site, bow_heading_deg
 
-COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Leg (m)", "Arrival (s)")
+COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Dwell (s)", "Leg (m)", "Arrival (s)")
 HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
+HEADING_COLUMN = 4
+FIELDS = {1: "x", 2: "y", 3: "depth", 4: "heading", 5: "dwell"}  # the columns one may type in
+TIPS = {0: "Visiting order; station 1 is where the vehicle starts (the launch) and the tour ends",
+        1: "Hull frame x, metres to starboard of the hull's origin (type to move the station)",
+        2: "Hull frame y, metres forward of the hull's origin (type to move the station)",
+        3: "Depth below the water surface, metres (type to move the station up or down)",
+        4: "The way the sonar looks: degrees true (clockwise from north) when the project is georeferenced, "
+           "else degrees clockwise from the bow (type to turn the station)",
+        5: "Hover time at the station while the sonar sweeps (the QGroundControl waypoint's hold time)",
+        6: "Length of the transit to the next station, around the hull where the straight line is blocked",
+        7: "Expected time of arrival from the mission start, seconds"}
+
+
+def shown_heading_deg(heading_rad, site: Site):
+    """Hull-frame headings (radians from +x toward +y) as the table shows them."""
+    origin = site.origin()
+    headings = np.asarray(heading_rad, np.float64)
+    shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
+    return np.mod(shown, 360.0)
+
+
+def hull_heading_rad(shown_deg: float, site: Site) -> float:
+    """The inverse of :func:`shown_heading_deg`: a typed heading back to the hull frame."""
+    origin = site.origin()
+    if origin is not None:
+        return float(origin.hull_heading_rad(shown_deg))
+    return math.remainder(math.radians(90.0 - shown_deg), 2 * math.pi)
+
+
+class _NumberDelegate(QtWidgets.QStyledItemDelegate):
+    """A line edit that takes a number (dot decimal) and hands it to the table's
+    ``edited`` signal instead of writing the cell: the panel decides."""
+
+    def __init__(self, table: "WaypointTable"):
+        super().__init__(table)
+        self.table = table
+
+    def createEditor(self, parent, option, index):  # noqa: N802 (Qt's name)
+        editor = QtWidgets.QLineEdit(parent)
+        validator = QtGui.QDoubleValidator(-1e6, 1e6, 4, editor)
+        validator.setLocale(QtCore.QLocale.c())
+        validator.setNotation(QtGui.QDoubleValidator.StandardNotation)
+        editor.setValidator(validator)
+        editor.setAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
+        return editor
+
+    def setEditorData(self, editor, index):  # noqa: N802 (Qt's name)
+        editor.setText(index.data() or "")
+        editor.selectAll()
+
+    def setModelData(self, editor, model, index):  # noqa: N802 (Qt's name)
+        text = editor.text().strip()
+        try:
+            value = float(text)
+        except ValueError:
+            return
+        if text != (index.data() or "") and math.isfinite(value):
+            self.table.edited.emit(index.row(), FIELDS[index.column()], value)
 
 
 class WaypointTable(QtWidgets.QTableWidget):
+    """``edited(row, field, value)``: the operator typed ``value`` into ``field`` (x, y,
+    depth in metres; heading in the column's degrees; dwell in seconds) of row ``row``."""
+
+    edited = QtCore.Signal(int, str, float)
+
     def __init__(self, parent=None):
         super().__init__(0, len(COLUMNS), parent)
         self.setHorizontalHeaderLabels(COLUMNS)
+        for c, tip in TIPS.items():
+            self.horizontalHeaderItem(c).setToolTip(tip)
         self.verticalHeader().setVisible(False)
-        self.setEditTriggers(QtWidgets.QAbstractItemView.NoEditTriggers)
+        self.setEditTriggers(QtWidgets.QAbstractItemView.DoubleClicked | QtWidgets.QAbstractItemView.EditKeyPressed
+                             | QtWidgets.QAbstractItemView.SelectedClicked)
         self.setSelectionBehavior(QtWidgets.QAbstractItemView.SelectRows)
+        delegate = _NumberDelegate(self)
+        for c in FIELDS:
+            self.setItemDelegateForColumn(c, delegate)
         self.setMinimumHeight(240)
-        self.setToolTip("Stations in visiting order: leg is the transit to the next station (around the hull "
-                        "where the straight line is blocked), arrival the time from the mission start")
+        self.setToolTip("Stations in visiting order: double-click (or F2) x, y, depth, heading or dwell to type a "
+                        "new value; leg is the transit to the next station (around the hull where the straight "
+                        "line is blocked), arrival the time from the mission start")
 
     def selected_rows(self) -> set[int]:
         return {i.row() for i in self.selectedIndexes()}
+
+    def keyPressEvent(self, event) -> None:  # noqa: N802 (Qt's name)
+        """Enter on a cell starts typing in it, as in a spreadsheet."""
+        if event.key() in (QtCore.Qt.Key_Return, QtCore.Qt.Key_Enter) and self.state() != QtWidgets.QAbstractItemView.State.EditingState:
+            item = self.currentItem()
+            if item is not None and item.column() in FIELDS:
+                self.editItem(item)
+                return
+        super().keyPressEvent(event)
+
+    def select_rows(self, rows, current: int | None = None) -> None:
+        """Select ``rows`` (the others not), the current cell on row ``current`` (keeping its column)."""
+        column = max(self.currentColumn(), 0)
+        self.clearSelection()
+        model, flags = self.selectionModel(), QtCore.QItemSelectionModel
+        selection = QtCore.QItemSelection()
+        for r in sorted(rows):
+            if 0 <= r < self.rowCount():
+                selection.select(self.model().index(r, 0), self.model().index(r, self.columnCount() - 1))
+        if current is not None and 0 <= current < self.rowCount():
+            model.setCurrentIndex(self.model().index(current, column), flags.NoUpdate)
+        model.select(selection, flags.Select)
 
     def show_mission(self, mission, site: Site) -> None:
         """Fill the rows from ``mission`` (None: empty) as seen from ``site``, keeping the selection."""
         stations = [] if mission is None else mission.stations
         legs = {} if mission is None else {leg.from_station: leg for leg in mission.legs}
-        selected = self.selected_rows()
+        selected, current = self.selected_rows(), self.currentRow()
         origin = site.origin()
-        self.horizontalHeaderItem(4).setText(COLUMNS[4] if origin is not None else HEADING_FROM_BOW)
-        headings = np.array([s.heading_rad for s in stations])
-        shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
+        self.horizontalHeaderItem(HEADING_COLUMN).setText(COLUMNS[HEADING_COLUMN] if origin is not None
+                                                          else HEADING_FROM_BOW)
+        shown = shown_heading_deg([s.heading_rad for s in stations], site)
         self.blockSignals(True)
         self.setRowCount(len(stations))
         for r, s in enumerate(stations):
             leg = legs.get(s.index)
             values = (f"{r + 1}", f"{s.position_m[0]:.2f}", f"{s.position_m[1]:.2f}",
-                      f"{site.depth_m(s.position_m[2]):.2f}", f"{shown[r] % 360:.1f}",
+                      f"{site.depth_m(s.position_m[2]):.2f}", f"{shown[r]:.1f}", f"{s.dwell_s:g}",
                       "" if leg is None else f"{leg.length_m:.2f}", f"{s.arrival_s:.1f}")
             for c, text in enumerate(values):
                 item = QtWidgets.QTableWidgetItem(text)
                 item.setTextAlignment(QtCore.Qt.AlignRight | QtCore.Qt.AlignVCenter)
+                if c not in FIELDS:
+                    item.setFlags(item.flags() & ~QtCore.Qt.ItemIsEditable)
                 self.setItem(r, c, item)
         self.resizeColumnsToContents()
-        self.clearSelection()
-        for r in selected:
-            if r < len(stations):
-                self.selectRow(r)
+        self.select_rows(selected, current if current >= 0 else None)
         self.blockSignals(False)

@@ -1,0 +1,237 @@
+"""Waypoint editing as in QGroundControl (issue 17): type a station's position, depth,
+heading and hover time in the table, reorder and insert stations, one selection for
+the table, the 3-D view and the top-down map, direction arrows and a start marker.
+Each edit is one undo step and is checked against the plan's clearance.
+
+The plan is made once per module, in this process (planning itself is the Planner
+panel's other tests' business), and stored in each test's project as the panel's
+Plan stores it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtWidgets
+
+from tests.ui.conftest import simplified_stern
+
+pytestmark = pytest.mark.gui
+
+
+@pytest.fixture(scope="module")
+def planned():
+    """A small stern (about 1500 triangles) and a coverage plan of 6 stations on it."""
+    from hullplanner_app.core.planning.planner import PlanSettings, plan_job
+
+    mesh = simplified_stern(1500)
+    settings = PlanSettings(rule="coverage", n_views=6, clearance_m=0.5, seed=3, tsp_time_limit_s=0.1,
+                            rrt_time_limit_s=0.2).to_dict()
+    mission, figures, arrays = plan_job(mesh.vertices, mesh.faces, None, settings, details=True)
+    return mesh, mission, figures, arrays, settings
+
+
+@pytest.fixture
+def panel(window, planned):
+    from hullplanner_app.core.document.results import store_plan
+
+    mesh, mission, figures, arrays, settings = planned
+    window.quiet = True
+    window.project.meshes["final mesh"] = mesh
+    store_plan(window.project, mission, figures, arrays, settings, None)
+    window.project_edited()
+    window.refresh_view(reset_camera=True)
+    window.flush_view()
+    window.docks["planner"].raise_()
+    return window.planner_panel
+
+
+def _type_into(qtbot, table, row: int, column: int, text: str) -> None:
+    """Select the cell, press F2, type, press Enter: as the operator does."""
+    table.setFocus()
+    table.setCurrentCell(row, column)
+    qtbot.keyClick(table, QtCore.Qt.Key_F2)
+    editor = QtWidgets.QApplication.focusWidget()
+    assert isinstance(editor, QtWidgets.QLineEdit)
+    editor.selectAll()
+    qtbot.keyClicks(editor, text)
+    qtbot.keyClick(editor, QtCore.Qt.Key_Return)
+
+
+def _cell(panel, row: int, column: int) -> float:
+    return float(panel.table.item(row, column).text())
+
+
+def _free_spot(panel, near, clearance: float):
+    """A point within a metre of ``near`` in free water, at least 0.3 m beyond the clearance."""
+    checker = panel._checker()
+    rng = np.random.default_rng(1)
+    for _ in range(400):
+        p = np.asarray(near) + rng.uniform(-1, 1, 3) * [1.0, 1.0, 0.5]
+        if checker.why_not_free(p) is None and checker.distance(p)[0] > clearance + 0.3:
+            return p
+    raise AssertionError("no free water near the station")
+
+
+def test_typed_position_depth_heading_and_dwell_each_one_undo_step(qtbot, window, panel):
+    project = window.project
+    table = panel.table
+    mission = panel.mission()
+    n = len(mission.stations)
+    assert table.rowCount() == n and table.horizontalHeaderItem(5).text() == "Dwell (s)"
+    assert "from bow" in table.horizontalHeaderItem(4).text()  # not georeferenced
+    before_time = panel.figures()["mission_time_s"]
+
+    # dwell: the hover time of station 2 becomes 12 s; every later arrival is 7 s later
+    arrivals = [_cell(panel, r, 7) for r in range(n)]
+    _type_into(qtbot, table, 1, 5, "12")
+    qtbot.waitUntil(lambda: _cell(panel, 1, 5) == 12.0, timeout=3000)
+    assert [_cell(panel, r, 7) for r in range(2, n)] == pytest.approx([a + 7.0 for a in arrivals[2:]], abs=0.11)
+    assert panel.figures()["mission_time_s"] == pytest.approx(before_time + 7.0, abs=0.1)
+    assert project.results["plan"]["meta"]["unchecked_legs"] == []
+
+    # heading: typed from the bow, clockwise; stored as the hull-frame angle
+    _type_into(qtbot, table, 2, 4, "45")
+    qtbot.waitUntil(lambda: _cell(panel, 2, 4) == 45.0, timeout=3000)
+    assert panel.mission().stations[2].heading_rad == pytest.approx(math.radians(45.0))  # 45° from bow = 45° from +x
+    assert window.viewport.has_layer("plan: sectors")
+
+    # position: x and depth typed; the station moves to free water and its legs are checked
+    target = _free_spot(panel, mission.stations[3].position_m, 0.5)
+    _type_into(qtbot, table, 3, 1, f"{target[0]:.2f}")
+    qtbot.waitUntil(lambda: _cell(panel, 3, 1) == pytest.approx(target[0], abs=0.006), timeout=3000)
+    depth = panel.site.site().surface_z_m - target[2]
+    _type_into(qtbot, table, 3, 3, f"{depth:.2f}")
+    qtbot.waitUntil(lambda: _cell(panel, 3, 3) == pytest.approx(depth, abs=0.006), timeout=3000)
+    moved = panel.mission().stations[3]
+    assert moved.position_m[2] == pytest.approx(target[2], abs=0.006)
+    legs = {leg.from_station: leg for leg in panel.mission().legs}
+    assert np.allclose(legs[3].waypoints_m[0], moved.position_m) and np.allclose(legs[2].waypoints_m[-1],
+                                                                                 moved.position_m)
+    unchecked = project.results["plan"]["meta"]["unchecked_legs"]
+    checker = panel._checker()
+    for k in (2, 3):  # a new leg is unchecked exactly when it fails the clearance check
+        leg = legs[k]
+        blocked = not checker.segments_free(leg.waypoints_m[:1], leg.waypoints_m[-1:])[0]
+        pair = [panel.mission().stations[k].view, panel.mission().stations[(k + 1) % n].view]
+        assert (pair in unchecked) == blocked
+    assert table.selected_rows() == {3}  # the edited station stays selected
+
+    # each was one undo step: four Ctrl+Z bring the plan back
+    for _ in range(4):
+        qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert np.allclose(panel.mission().stations[3].position_m, mission.stations[3].position_m)
+    assert panel.mission().stations[1].dwell_s == mission.stations[1].dwell_s
+    assert panel.figures()["mission_time_s"] == pytest.approx(before_time)
+
+    # into the hull: refused in one sentence in the status line, nothing changes
+    inside = panel._mesh().vertices.mean(axis=0)
+    edits = len(project.history.edits)
+    _type_into(qtbot, table, 0, 1, f"{inside[0]:.2f}")
+    _type_into(qtbot, table, 0, 2, f"{inside[1]:.2f}")
+    qtbot.waitUntil(lambda: panel.last_refusal is not None, timeout=3000)
+    message = window.statusBar().currentMessage()
+    assert message.startswith("Station 1 cannot go to") and message.count(".") >= 1
+    assert "inside" in message or "closer than the clearance" in message
+    assert len(project.history.edits) <= edits + 1  # the x alone may have been free water
+
+
+def test_heading_column_is_compass_true_when_georeferenced(qtbot, window, panel):
+    from hullplanner_app.core.document.results import store_site
+    from hullplanner_app.core.survey.site import Site
+
+    store_site(window.project, Site(lat_deg=42.36, lon_deg=-71.05, ship_heading_deg=90.0))
+    window.project_edited()
+    assert panel.table.horizontalHeaderItem(4).text() == "Heading (° true)"
+    _type_into(qtbot, panel.table, 0, 4, "0")  # due north, the bow pointing east: the hull's -x (port)
+    qtbot.waitUntil(lambda: _cell(panel, 0, 4) == 0.0, timeout=3000)
+    heading = panel.mission().stations[0].heading_rad
+    assert math.cos(heading) == pytest.approx(-1.0, abs=1e-6)
+
+
+def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, panel):
+    table = panel.table
+    mission = panel.mission()
+    n = len(mission.stations)
+    views = [s.view for s in mission.stations]
+
+    # the start marker, the arrows (one per leg) and the labels are drawn
+    for layer in ("plan: start", "plan: arrows", "plan: labels"):
+        assert window.viewport.has_layer(layer), layer
+    start = window.viewport.actors["plan: start"].GetMapper().GetInput()
+    assert np.allclose(start.GetPoint(0), mission.stations[0].position_m)
+    assert window.viewport.actors["plan: arrows"].GetMapper().GetInput().GetNumberOfCells() > 0
+
+    # select_station: the row is selected and the station ringed in the view and on the map
+    panel.select_station(4)
+    assert table.selected_rows() == {4}
+    ring = window.viewport.actors["plan: selected"].GetMapper().GetInput()
+    assert ring.GetNumberOfPoints() == 1 and np.allclose(ring.GetPoint(0), mission.stations[4].position_m)
+    assert panel.tour_map.rows == {4}
+
+    # Ctrl+Up: station 5 is visited fourth; the selection follows it; one undo step
+    table.setFocus()
+    qtbot.keyClick(table, QtCore.Qt.Key_Up, QtCore.Qt.ControlModifier)
+    assert [s.view for s in panel.mission().stations] == views[:3] + [views[4], views[3]] + views[5:]
+    assert table.selected_rows() == {3}
+    assert np.allclose(window.viewport.actors["plan: selected"].GetMapper().GetInput().GetPoint(0),
+                       mission.stations[4].position_m)
+    qtbot.mouseClick(panel.down_button, QtCore.Qt.LeftButton)
+    assert [s.view for s in panel.mission().stations] == views and table.selected_rows() == {4}
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert [s.view for s in panel.mission().stations] != views
+
+    # Ins: a new station half-way along the leg after the selected one, selected, one undo step
+    from hullplanner_app.core.planning.plan_edit import _along
+
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    legs = {leg.from_station: leg for leg in panel.mission().legs}
+    checker = panel._checker()
+    row = next(k for k in range(n) if checker.why_not_free(_along(legs[k].waypoints_m, 0.5)) is None)
+    panel.select_station(row)
+    table.setFocus()
+    qtbot.keyClick(table, QtCore.Qt.Key_Insert)
+    assert panel.last_refusal is None
+    inserted = panel.mission().stations[row + 1]
+    assert len(panel.mission().stations) == n + 1 and table.selected_rows() == {row + 1}
+    assert np.allclose(inserted.position_m, _along(legs[row].waypoints_m, 0.5))
+    assert inserted.view >= panel._planned_views() and panel.figures()["added_by_hand"] == 1
+    assert "Inserted station" in window.statusBar().currentMessage()
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert len(panel.mission().stations) == n
+
+    # a click on a station on the map selects its row
+    panel.show_map(True)
+    qtbot.waitUntil(panel.tour_map.isVisible, timeout=3000)
+    m = panel.tour_map
+    px = m.to_pixels(m.station_xy())[n - 1]
+    qtbot.mouseClick(m, QtCore.Qt.LeftButton, pos=QtCore.QPoint(int(round(px[0])), int(round(px[1]))))
+    assert table.selected_rows() == {n - 1}
+    assert m.rows == {n - 1}
+    assert m.axis_names() == ("x, starboard (m)", "y, forward (m)")
+    assert m.describe(*px).startswith("x ")
+
+
+def test_map_draws_the_hull_outline_and_east_north_axes_when_georeferenced(qtbot, window, panel):
+    from hullplanner_app.core.document.results import store_site
+    from hullplanner_app.core.survey.site import Site
+
+    store_site(window.project, Site(lat_deg=42.36, lon_deg=-71.05, ship_heading_deg=90.0))
+    window.project_edited()
+    panel.show_map(True)
+    m = panel.tour_map
+    qtbot.waitUntil(m.isVisible, timeout=3000)
+    assert m.axis_names() == ("East (m)", "North (m)")
+    # ship heading east: the bow (+y) points east on the map, so the hull is longer east-west than north-south
+    mesh = panel._mesh()
+    en = m.plan_xy(mesh.vertices[:, :2])
+    assert np.ptp(en[:, 0]) == pytest.approx(np.ptp(mesh.vertices[:, 1]), rel=1e-6)
+    image = m.grab().toImage()
+    centre = m.to_pixels(en.mean(axis=0, keepdims=True))[0]
+    colour = image.pixelColor(int(centre[0]), int(centre[1]))
+    assert (colour.red(), colour.green(), colour.blue()) != (0xf4, 0xf6, 0xf9)  # the hull's footprint is painted
+    text = m.describe(*centre)
+    lat, lon = (float(v) for v in text.split("(")[1].rstrip(")").split(","))
+    expected = m.site.origin().east_north_to_lat_lon(m.to_metres(*centre))[0]
+    assert text.startswith("E ") and (lat, lon) == pytest.approx(tuple(expected), abs=2e-7)
