@@ -105,16 +105,20 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     panel.show_seen.setChecked(True)
     assert window.viewport.has_layer("plan: faces seen")
 
-    # delete the third station with the Del key; the gap is a straight unchecked leg
+    # delete the third station with the Del key; the gap is a straight leg, unchecked
+    # exactly when it fails the plan's clearance check
     third = [panel.table.item(2, c).text() for c in (1, 2, 3)]
     panel.table.setFocus()
     panel.table.selectRow(2)
     qtbot.keyClick(panel.table, QtCore.Qt.Key_Delete)
     assert panel.table.rowCount() == 7
     assert [panel.table.item(2, c).text() for c in (1, 2, 3)] != third
-    assert "Re-solve the tour" in panel.summary.text()
-    assert panel.export_to(tmp_path / "refused.json", "hauv", wait=True) is None
-    assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.json").exists()
+    gap = panel.mission().legs[1].waypoints_m
+    blocked = not panel._checker().segments_free(gap[:1], gap[-1:])[0]
+    assert bool(project.results["plan"]["meta"]["unchecked_legs"]) == blocked
+    assert ("Re-solve the tour" in panel.summary.text()) == blocked
+    if blocked:  # (the refusal itself: tests/ui/test_waypoint_editing.py, on a leg made to cross the hull)
+        assert panel.export_to(tmp_path / "refused.json", "hauv", wait=True) is None
     # undo and redo from the keyboard, through the window's Edit menu
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert panel.table.rowCount() == 8 and [panel.table.item(2, c).text() for c in (1, 2, 3)] == third

@@ -235,3 +235,32 @@ def test_map_draws_the_hull_outline_and_east_north_axes_when_georeferenced(qtbot
     lat, lon = (float(v) for v in text.split("(")[1].rstrip(")").split(","))
     expected = m.site.origin().east_north_to_lat_lon(m.to_metres(*centre))[0]
     assert text.startswith("E ") and (lat, lon) == pytest.approx(tuple(expected), abs=2e-7)
+
+
+def test_a_move_across_the_hull_leaves_a_blocked_leg_that_export_refuses(qtbot, window, panel, tmp_path):
+    """Typing x to put a station on the far side of the hull: the station is in free water,
+    but a straight leg to a neighbour now runs through the hull; it stays unchecked,
+    the status line and the summary say to re-solve, and the export is refused."""
+    mission = panel.mission()
+    n = len(mission.stations)
+    checker = panel._checker()
+    found = None
+    for r in range(n):
+        s = mission.stations[r]
+        prev, nxt = mission.stations[r - 1].position_m, mission.stations[(r + 1) % n].position_m
+        for x in np.linspace(-6, 6, 49):
+            p = np.array([x, s.position_m[1], s.position_m[2]])
+            if checker.why_not_free(p) is None and not checker.segments_free(np.array([prev, p]),
+                                                                               np.array([p, nxt])).all():
+                found = (r, x)
+                break
+        if found:
+            break
+    assert found is not None, "no station can be moved across the hull"
+    r, x = found
+    _type_into(qtbot, panel.table, r, 1, f"{x:.2f}")
+    qtbot.waitUntil(lambda: bool(window.project.results["plan"]["meta"]["unchecked_legs"]), timeout=3000)
+    assert "closer than the clearance: re-solve the tour" in window.statusBar().currentMessage()
+    assert "Re-solve the tour" in panel.summary.text()
+    assert panel.export_to(tmp_path / "refused.plan", "qgc-plan", wait=True) is None
+    assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.plan").exists()

@@ -19,7 +19,7 @@ from hullplanner_app.ui.view.viewport import mesh_to_polydata
 LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: arrows", "plan: stations", "plan: start",
           "plan: sectors", "plan: labels", "plan: selected", "plan: faces seen")
 SELECTED = "plan: selected"
-SELECTED_COLOUR = "#ffffff"
+SELECTED_COLOUR = "#ff3df2"  # magenta: stands out on the grey hull, the cyan sectors and the yellow tour
 START_COLOUR = "#3ddc84"
 
 
@@ -83,15 +83,15 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
 
 
 def draw_selection(viewport, mission, rows: set, render: bool = True) -> None:
-    """Ring the stations at visiting-order indices ``rows`` (the waypoint table's
-    selection) in white, bigger than the others, in layer ``plan: selected``; only this
+    """Mark the stations at visiting-order indices ``rows`` (the waypoint table's
+    selection) in magenta, bigger than the others, in layer ``plan: selected``; only this
     layer is redrawn, so following the table's selection is cheap."""
     viewport.remove(SELECTED)
     rows = sorted(r for r in (rows or ()) if mission is not None and 0 <= r < len(mission.stations))
     if rows:
         xyz = np.array([mission.stations[r].position_m for r in rows])
         viewport.add_actor(SELECTED, viewport.plotter.add_mesh(
-            pv.PolyData(xyz), color=SELECTED_COLOUR, point_size=19, render_points_as_spheres=True,
+            pv.PolyData(xyz), color=SELECTED_COLOUR, point_size=22, render_points_as_spheres=True,
             reset_camera=False, pickable=False))
     if render:
         viewport.plotter.render()

@@ -270,7 +270,9 @@ class TourMap(QtWidgets.QWidget):
             p.drawEllipse(QtCore.QPointF(*q), radius, radius)
             p.setPen(QtGui.QColor("#1b1f27"))
             label = "1 start" if k == 0 else str(k + 1)
-            p.drawText(QtCore.QRectF(q[0] + 7, q[1] - 18, 60, 14), QtCore.Qt.AlignLeft, label)
+            width = p.fontMetrics().horizontalAdvance(label) + 2
+            x = q[0] + 7 if q[0] + 7 + width <= self.width() - 2 else q[0] - 7 - width  # kept inside the map
+            p.drawText(QtCore.QRectF(x, q[1] - 18, width, 14), QtCore.Qt.AlignLeft, label)
 
     # -- the mouse -------------------------------------------------------------------
     def station_at(self, px: float, py: float, reach_px: float = 10.0) -> int | None:
