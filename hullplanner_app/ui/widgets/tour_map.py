@@ -7,8 +7,10 @@ with the latitude and longitude under the cursor; else the hull frame's x
 (starboard) and y (forward), bow up. A click on a station selects it.
 
 Painted with QPainter from a few hundred numbers; the hull's outline is a raster
-footprint of the mesh's triangles (numpy and scipy.ndimage), worked out once per
-mesh and heading, so repainting costs next to nothing on the GUI thread.
+footprint of the mesh's triangles (numpy and scipy.ndimage), worked out at the first
+paint once per mesh and heading (under half a second on the full Curtiss stern, see
+benchmarks/bench_plan_edit.py; nothing while the map is hidden), so repainting costs
+next to nothing on the GUI thread.
 """
 
 from __future__ import annotations
@@ -85,14 +87,22 @@ class TourMap(QtWidgets.QWidget):
         self.setToolTip("The tour from above: click a station to select it; the status line under the map gives "
                         "the position under the cursor")
         self.mission, self.site, self.rows = None, Site(), set()
-        self._footprint_key, self._footprint = None, None  # (image, (x0, y0), cell) in the plot frame
+        self._mesh = None
+        self._footprint_key, self._footprint = None, None  # (image, (x0, y0), cell, shape) in the map's frame
         self.cursor_text = ""
         self._transform = None
 
     # -- data ----------------------------------------------------------------------
     def show_plan(self, mission, mesh, site: Site, rows=()) -> None:
-        self.mission, self.site, self.rows = mission, site, set(rows)
-        origin = site.origin()
+        """Show ``mission`` over ``mesh``'s outline as ``site`` places it, ``rows`` selected.
+        The outline is worked out at the first paint (so a hidden map costs nothing)."""
+        self.mission, self.site, self.rows, self._mesh = mission, site, set(rows), mesh
+        self._transform = None
+        self.update()
+
+    def _outline(self):
+        """The footprint of the mesh shown, made once per mesh and ship heading."""
+        mesh, origin = getattr(self, "_mesh", None), self.site.origin()
         key = None if mesh is None else (id(mesh), None if origin is None else origin.ship_heading_deg)
         if key != self._footprint_key:
             self._footprint_key = key
@@ -100,7 +110,7 @@ class TourMap(QtWidgets.QWidget):
             if mesh is not None and len(mesh.faces):
                 mask, corner, cell = footprint(self.plan_xy(mesh.vertices[:, :2]), np.asarray(mesh.faces))
                 self._footprint = (_footprint_image(mask), corner, cell, mask.shape)
-        self.update()
+        return self._footprint
 
     def set_selection(self, rows) -> None:
         self.rows = set(rows)
@@ -133,7 +143,7 @@ class TourMap(QtWidgets.QWidget):
             for leg in self.mission.legs:
                 p = self.plan_xy(np.asarray(leg.waypoints_m)[:, :2])
                 boxes += [p.min(axis=0), p.max(axis=0)]
-        if self._footprint is not None:
+        if self._outline() is not None:
             _, (x0, y0), cell, (rows, cols) = self._footprint
             boxes += [np.array([x0, y0]), np.array([x0 + cols * cell, y0 + rows * cell])]
         if not boxes:
@@ -180,7 +190,7 @@ class TourMap(QtWidgets.QWidget):
         p = QtGui.QPainter(self)
         p.setRenderHint(QtGui.QPainter.Antialiasing)
         p.fillRect(self.rect(), QtGui.QColor("#f4f6f9"))
-        if self.mission is None and self._footprint is None:
+        if self.mission is None and self._outline() is None:
             p.setPen(QtGui.QColor("#50596a"))
             p.drawText(self.rect(), QtCore.Qt.AlignCenter, "No plan yet")
             return
