@@ -92,6 +92,9 @@ class WaypointTable(QtWidgets.QTableWidget):
         for c, tip in TIPS.items():
             self.horizontalHeaderItem(c).setToolTip(tip)
         self.verticalHeader().setVisible(False)
+        header = self.horizontalHeader()  # long names wrap to two lines instead of widening the table
+        header.setDefaultAlignment(QtCore.Qt.AlignCenter | QtCore.Qt.TextWordWrap)
+        header.setMinimumHeight(2 * header.fontMetrics().height() + 10)
         self.setEditTriggers(QtWidgets.QAbstractItemView.DoubleClicked | QtWidgets.QAbstractItemView.EditKeyPressed
                              | QtWidgets.QAbstractItemView.SelectedClicked)
         self.setSelectionBehavior(QtWidgets.QAbstractItemView.SelectRows)
@@ -128,6 +131,12 @@ class WaypointTable(QtWidgets.QTableWidget):
             model.setCurrentIndex(self.model().index(current, column), flags.NoUpdate)
         model.select(selection, flags.Select)
 
+    def _two_lines(self, text: str) -> int:
+        """The width in pixels that sets ``text`` in the header on two lines."""
+        metrics, words = self.horizontalHeader().fontMetrics(), text.split()
+        return min(max(metrics.horizontalAdvance(" ".join(words[:k])), metrics.horizontalAdvance(" ".join(words[k:])))
+                   for k in range(1, len(words) + 1)) + 18
+
     def show_mission(self, mission, site: Site) -> None:
         """Fill the rows from ``mission`` (None: empty) as seen from ``site``, keeping the selection."""
         stations = [] if mission is None else mission.stations
@@ -151,5 +160,7 @@ class WaypointTable(QtWidgets.QTableWidget):
                     item.setFlags(item.flags() & ~QtCore.Qt.ItemIsEditable)
                 self.setItem(r, c, item)
         self.resizeColumnsToContents()
+        self.setColumnWidth(HEADING_COLUMN, max(self.sizeHintForColumn(HEADING_COLUMN), self._two_lines(
+            self.horizontalHeaderItem(HEADING_COLUMN).text()), 64))
         self.select_rows(selected, current if current >= 0 else None)
         self.blockSignals(False)
