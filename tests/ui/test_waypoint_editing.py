@@ -264,3 +264,28 @@ def test_a_move_across_the_hull_leaves_a_blocked_leg_that_export_refuses(qtbot, 
     assert "Re-solve the tour" in panel.summary.text()
     assert panel.export_to(tmp_path / "refused.plan", "qgc-plan", wait=True) is None
     assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.plan").exists()
+
+
+def test_a_row_dropped_on_another_is_visited_there(qtbot, window, panel):
+    """The drop end of a drag in the table (QDrag's own loop needs a real mouse, so the
+    drop event is sent as the drag would deliver it): station 2 dropped on row 5."""
+    from PySide6 import QtGui
+
+    table = panel.table
+    views = [s.view for s in panel.mission().stations]
+    panel.select_station(1)
+    mime = table.model().mimeData([table.model().index(1, c) for c in range(table.columnCount())])
+    target = table.visualItemRect(table.item(4, 0)).center()
+    for kind in (QtCore.QEvent.DragEnter, QtCore.QEvent.DragMove):
+        cls = QtGui.QDragEnterEvent if kind == QtCore.QEvent.DragEnter else QtGui.QDragMoveEvent
+        QtWidgets.QApplication.sendEvent(table.viewport(), cls(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime,
+                                                               QtCore.Qt.LeftButton, QtCore.Qt.NoModifier))
+    drop = QtGui.QDropEvent(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime, QtCore.Qt.LeftButton,
+                            QtCore.Qt.NoModifier)
+    QtWidgets.QApplication.sendEvent(table.viewport(), drop)
+    qtbot.waitUntil(lambda: [s.view for s in panel.mission().stations] != views, timeout=3000)
+    assert [s.view for s in panel.mission().stations] == [views[0]] + views[2:5] + [views[1]] + views[5:]
+    assert table.rowCount() == len(views) and table.selected_rows() == {4}
+    assert all(table.item(r, 1).text() for r in range(table.rowCount()))  # no row cleared by the drag
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert [s.view for s in panel.mission().stations] == views

@@ -169,6 +169,7 @@ class PlannerPanel(JobPanel):
         self.table = WaypointTable()
         self.table.itemSelectionChanged.connect(self._selection_changed)
         self.table.edited.connect(self.edit_station, QtCore.Qt.QueuedConnection)  # after the editor has closed
+        self.table.dropped.connect(self.move_station, QtCore.Qt.QueuedConnection)  # after the drag has ended
         g.addWidget(self.table)
         for keys, slot in ((QtGui.QKeySequence.StandardKey.Delete, self.delete_selected),
                            ("Ctrl+Up", lambda: self.move_selected(-1)), ("Ctrl+Down", lambda: self.move_selected(1)),
@@ -660,8 +661,6 @@ class PlannerPanel(JobPanel):
 
     def move_selected(self, step: int) -> None:
         """The selected station one place earlier (``step`` -1) or later (+1) in the tour."""
-        from hullplanner_app.core.planning.plan_edit import move_in_order
-
         if not self._can_edit():
             return
         mission, rows = self.mission(), sorted(self.table.selected_rows())
@@ -672,6 +671,16 @@ class PlannerPanel(JobPanel):
         if not 0 <= target < len(mission.stations):
             self.window.statusBar().showMessage(f"Station {row + 1} is already "
                                                 f"{'first' if step < 0 else 'last'}.", 4000)
+            return
+        self.move_station(row, target)
+
+    def move_station(self, row: int, target: int) -> None:
+        """Station ``row`` visited at place ``target`` (both 0 first): one undoable edit, its
+        new legs checked against the clearance; the station stays selected."""
+        from hullplanner_app.core.planning.plan_edit import move_in_order
+
+        mission = self.mission()
+        if not self._can_edit() or mission is None or row == target:
             return
         try:
             edited, blocked = move_in_order(mission, row, target, checker=self._checker())

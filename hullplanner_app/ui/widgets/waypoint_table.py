@@ -82,9 +82,11 @@ class _NumberDelegate(QtWidgets.QStyledItemDelegate):
 
 class WaypointTable(QtWidgets.QTableWidget):
     """``edited(row, field, value)``: the operator typed ``value`` into ``field`` (x, y,
-    depth in metres; heading in the column's degrees; dwell in seconds) of row ``row``."""
+    depth in metres; heading in the column's degrees; dwell in seconds) of row ``row``;
+    ``dropped(row, place)``: the operator dragged row ``row`` onto row ``place``."""
 
     edited = QtCore.Signal(int, str, float)
+    dropped = QtCore.Signal(int, int)  # a row dragged onto another: (row, the place it should take)
 
     def __init__(self, parent=None):
         super().__init__(0, len(COLUMNS), parent)
@@ -101,9 +103,16 @@ class WaypointTable(QtWidgets.QTableWidget):
         delegate = _NumberDelegate(self)
         for c in FIELDS:
             self.setItemDelegateForColumn(c, delegate)
+        # drag a row onto another to visit it there (the panel moves it; the table keeps its rows)
+        self.setDragEnabled(True)
+        self.setAcceptDrops(True)
+        self.viewport().setAcceptDrops(True)
+        self.setDragDropMode(QtWidgets.QAbstractItemView.InternalMove)
+        self.setDragDropOverwriteMode(False)
+        self.setDropIndicatorShown(True)
         self.setMinimumHeight(240)
         self.setToolTip("Stations in visiting order: double-click (or F2) x, y, depth, heading or dwell to type a "
-                        "new value; leg is the transit to the next station (around the hull where the straight "
+                        "new value; drag a row onto another to visit it there; leg is the transit to the next station (around the hull where the straight "
                         "line is blocked), arrival the time from the mission start")
 
     def selected_rows(self) -> set[int]:
@@ -117,6 +126,38 @@ class WaypointTable(QtWidgets.QTableWidget):
                 self.editItem(item)
                 return
         super().keyPressEvent(event)
+
+    def _own_rows(self, event) -> bool:
+        """A drag of this table's rows: Qt's drag loop names the table as the source; a
+        drop delivered without that loop (the GUI test sends the events) names none."""
+        return event.source() in (None, self) and event.mimeData().hasFormat(self.model().mimeTypes()[0])
+
+    def dragEnterEvent(self, event) -> None:  # noqa: N802 (Qt's name)
+        super().dragEnterEvent(event)
+        if not event.isAccepted() and self._own_rows(event):
+            event.accept()
+
+    def dragMoveEvent(self, event) -> None:  # noqa: N802 (Qt's name)
+        super().dragMoveEvent(event)
+        if not event.isAccepted() and self._own_rows(event):
+            event.accept()
+
+    def dropEvent(self, event) -> None:  # noqa: N802 (Qt's name)
+        """A row dropped on row ``place`` (below the last row: the end) asks for
+        ``dropped(row, place)``; nothing is moved here (a copy action, so the drag
+        does not clear the source row either)."""
+        if not self._own_rows(event):
+            event.ignore()
+            return
+        rows = sorted(self.selected_rows())
+        event.setDropAction(QtCore.Qt.CopyAction)
+        event.accept()
+        if len(rows) != 1:
+            return
+        index = self.indexAt(event.position().toPoint())
+        place = index.row() if index.isValid() else self.rowCount() - 1
+        if place != rows[0]:
+            self.dropped.emit(rows[0], place)
 
     def select_rows(self, rows, current: int | None = None) -> None:
         """Select ``rows`` (the others not), the current cell on row ``current`` (keeping its column)."""
