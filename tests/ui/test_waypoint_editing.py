@@ -219,9 +219,10 @@ def test_map_draws_the_hull_outline_and_east_north_axes_when_georeferenced(qtbot
 
     store_site(window.project, Site(lat_deg=42.36, lon_deg=-71.05, ship_heading_deg=90.0))
     window.project_edited()
-    panel.show_map(True)
+    qtbot.keyClick(window, QtCore.Qt.Key_M, QtCore.Qt.ControlModifier | QtCore.Qt.ShiftModifier)
     m = panel.tour_map
     qtbot.waitUntil(m.isVisible, timeout=3000)
+    assert panel.map_button.isChecked()
     assert m.axis_names() == ("East (m)", "North (m)")
     # ship heading east: the bow (+y) points east on the map, so the hull is longer east-west than north-south
     mesh = panel._mesh()

@@ -5,12 +5,18 @@ Planning (roadmap, view selection, collision-free tour) runs core/planning/plann
 and Cancel, as the Meshing panel does. The result is stored as
 the project's plan (core/document/results.py): meta {"settings", "figures", "mission",
 "unchecked_legs"} and arrays {"candidate_views", "seen_indptr", "seen_indices",
-"inspectable"}; it is saved with the project. Waypoint edits (delete, add by
-picking on the mesh, re-solve the tour) replace the meta's mission as one
-undoable edit each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in
-the window's Edit menu undo and redo them. Until the tour is re-solved, an edit
-leaves straight legs nobody checked against the hull; the panel says so and
-will not export such a mission.
+"inspectable"}; it is saved with the project. Waypoint edits (a position, depth,
+heading or hover time typed in the table, move up / down or drag in the visiting
+order, insert at a leg's middle, delete, add by picking on the mesh, re-solve the
+tour; core/planning/plan_edit.py) replace the meta's mission as one undoable edit
+each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in the window's Edit
+menu undo and redo them. Each is checked against the plan's clearance: a station
+in the clearance (or inside the hull, above the water) is refused with one
+sentence in the status line, and a new straight leg that passes too close stays
+unchecked until the tour is re-solved; the panel says so and will not export
+such a mission. One selection serves the table, the 3-D view (plan_layers.py's
+``plan: selected``) and the Tour map dock (ui/widgets/tour_map.py);
+``select_station(i)`` is how a click on a station elsewhere selects it.
 """
 
 from __future__ import annotations
@@ -192,7 +198,7 @@ class PlannerPanel(JobPanel):
         self.map_button = QtWidgets.QPushButton("Map")
         self.map_button.setCheckable(True)
         self.map_button.setToolTip("The tour from above, with the hull's outline, in east/north metres when the "
-                                   "project is georeferenced (Ctrl+M)")
+                                   "project is georeferenced (Ctrl+Shift+M)")
         self.map_button.toggled.connect(self.show_map)
         for b in (self.up_button, self.down_button, self.insert_button, self.map_button):
             row.addWidget(b)
@@ -266,7 +272,7 @@ class PlannerPanel(JobPanel):
 
     # -- the tour map (ui/widgets/tour_map.py), a dock of its own ---------------------
     def _build_map(self, window) -> None:
-        """The top-down map in a dock beside the view (hidden until Map or Ctrl+M);
+        """The top-down map in a dock beside the view (hidden until Map or Ctrl+Shift+M);
         the window's saved layout restores it by its object name."""
         from hullplanner_app.ui.widgets.tour_map import TourMap
 
@@ -287,7 +293,7 @@ class PlannerPanel(JobPanel):
         window.addDockWidget(QtCore.Qt.RightDockWidgetArea, self.map_dock)
         self.map_dock.hide()
         self.map_dock.visibilityChanged.connect(self._map_shown)
-        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+M"), window)
+        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+Shift+M"), window)  # (Ctrl+M meshes)
         shortcut.activated.connect(lambda: self.show_map(not self.map_dock.isVisible()))
 
     def show_map(self, on: bool) -> None:
