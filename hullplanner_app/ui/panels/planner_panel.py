@@ -882,7 +882,7 @@ class PlannerPanel(JobPanel):
         lines = [f"<b>{f['views']}</b> stations ({f['rule']} rule), path <b>{f['path_length_m']:.1f} m</b>, "
                  f"mission <b>{f['mission_time_s']:.0f} s</b> ({f['mission_time_s'] / 60:.1f} min)"]
         if f["coverage_pct"] is not None:
-            extra = f" (not counting {f['added_by_hand']} added by hand)" if f["added_by_hand"] else ""
+            extra = f" (not counting {f['added_by_hand']} added, moved or turned by hand)" if f["added_by_hand"] else ""
             lines.append(f"Coverage of the inspectable hull: <b>{f['coverage_pct']:.1f} %</b>{extra}")
         if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
             note = " (as planned, before the edits)" if f["edited"] else ""

@@ -17,8 +17,8 @@ import pyvista as pv
 from hullplanner_app.ui.view.viewport import mesh_to_polydata
 
 LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: arrows", "plan: stations", "plan: start",
-          "plan: sectors", "plan: labels", "plan: selected", "plan: faces seen")
-SELECTED = "plan: selected"
+          "plan: sectors", "plan: labels", "plan: selected", "plan: selected labels", "plan: faces seen")
+SELECTED, SELECTED_LABELS = "plan: selected", "plan: selected labels"
 SELECTED_COLOUR = "#ff3df2"  # magenta: stands out on the grey hull, the cyan sectors and the yellow tour
 START_COLOUR = "#3ddc84"
 
@@ -87,12 +87,18 @@ def draw_selection(viewport, mission, rows: set, render: bool = True) -> None:
     selection) in magenta, bigger than the others, in layer ``plan: selected``; only this
     layer is redrawn, so following the table's selection is cheap."""
     viewport.remove(SELECTED)
+    viewport.remove(SELECTED_LABELS)
     rows = sorted(r for r in (rows or ()) if mission is not None and 0 <= r < len(mission.stations))
     if rows:
         xyz = np.array([mission.stations[r].position_m for r in rows])
         viewport.add_actor(SELECTED, viewport.plotter.add_mesh(
             pv.PolyData(xyz), color=SELECTED_COLOUR, point_size=22, render_points_as_spheres=True,
             reset_camera=False, pickable=False))
+        # the selected stations' numbers on magenta, over the others' (always on top, like them)
+        viewport.add_actor(SELECTED_LABELS, viewport.plotter.add_point_labels(
+            xyz, ["1 start" if r == 0 else str(r + 1) for r in rows], font_size=15, text_color="white",
+            shape_color=SELECTED_COLOUR, shape_opacity=0.95, point_size=1, always_visible=True,
+            reset_camera=False, pickable=False, bold=True))
     if render:
         viewport.plotter.render()
 

@@ -1,8 +1,8 @@
 """The tour from above, as QGroundControl's plan map: the hull's outline seen from
 above, the legs with an arrow the way each is flown, the stations numbered (station
 1, the launch, in green) with a tick along the sonar's heading, the selected ones
-ringed. Axes are east and north metres from the hull frame's origin, north up, when
-the project is georeferenced (core/survey/site.py: the origin and the ship heading),
+ringed in magenta (as in the 3-D view). Axes are east and north metres from the hull
+frame's origin, north up, when the project is georeferenced (core/survey/site.py: the origin and the ship heading),
 with the latitude and longitude under the cursor; else the hull frame's x
 (starboard) and y (forward), bow up. A click on a station selects it.
 
@@ -23,7 +23,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from hullplanner_app.core.survey.site import Site
 
 FOOTPRINT_CELLS = 320  # the footprint raster's cells along its longer side
-START_COLOUR, STATION_COLOUR, SELECTED_COLOUR = "#2fb96f", "#ff5a5f", "#ffffff"
+START_COLOUR, STATION_COLOUR, SELECTED_COLOUR = "#2fb96f", "#ff5a5f", "#ff3df2"  # selected: as in the 3-D view
 TOUR_COLOUR, HULL_FILL, HULL_EDGE = "#d9a400", "#b8c4d2", "#4f5d6e"
 
 
@@ -208,7 +208,7 @@ class TourMap(QtWidgets.QWidget):
         s, ox, oy = self._transform
         x_lo, y_hi = self.to_metres(46, 10)
         x_hi, y_lo = self.to_metres(self.width() - 10, self.height() - 34)
-        step = nice_step(max(x_hi - x_lo, y_hi - y_lo))
+        step = nice_step(min(x_hi - x_lo, y_hi - y_lo), 4)  # ticks on the shorter side too
         grid, text = QtGui.QPen(QtGui.QColor("#dde2ea")), QtGui.QColor("#50596a")
         font = p.font()
         font.setPointSizeF(max(font.pointSizeF() * 0.85, 6.0))
@@ -274,7 +274,7 @@ class TourMap(QtWidgets.QWidget):
             p.setPen(QtGui.QPen(QtGui.QColor("#177e89"), 2))
             p.drawLine(QtCore.QPointF(*q), QtCore.QPointF(q[0] + 14 * d[0], q[1] - 14 * d[1]))
             selected = k in self.rows
-            p.setPen(QtGui.QPen(QtGui.QColor("#1b1f27" if selected else SELECTED_COLOUR), 2.5 if selected else 1))
+            p.setPen(QtGui.QPen(QtGui.QColor(SELECTED_COLOUR if selected else "#ffffff"), 3.5 if selected else 1))
             p.setBrush(QtGui.QColor(START_COLOUR if k == 0 else STATION_COLOUR))
             radius = 8 if selected else 6
             p.drawEllipse(QtCore.QPointF(*q), radius, radius)
