@@ -15,17 +15,17 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 
-from tests.ui.conftest import simplified_stern
-
 pytestmark = pytest.mark.gui
 
 
 @pytest.fixture(scope="module")
 def planned():
-    """A small stern (about 1500 triangles) and a coverage plan of 6 stations on it."""
+    """The Nantucket stern built coarse (about 3700 triangles: a tenth of a second, where
+    simplifying the full one takes seconds) and a coverage plan of 6 stations on it."""
     from hullplanner_app.core.planning.planner import PlanSettings, plan_job
+    from hullplanner_app.core.survey.stern import PRESETS, build_stern
 
-    mesh = simplified_stern(1500)
+    mesh = build_stern(PRESETS["nantucket"].scaled(resolution=0.2))
     settings = PlanSettings(rule="coverage", n_views=6, clearance_m=0.5, seed=3, tsp_time_limit_s=0.1,
                             rrt_time_limit_s=0.2).to_dict()
     mission, figures, arrays = plan_job(mesh.vertices, mesh.faces, None, settings, details=True)
@@ -125,16 +125,24 @@ def test_typed_position_depth_heading_and_dwell_each_one_undo_step(qtbot, window
     assert panel.mission().stations[1].dwell_s == mission.stations[1].dwell_s
     assert panel.figures()["mission_time_s"] == pytest.approx(before_time)
 
-    # into the hull: refused in one sentence in the status line, nothing changes
-    inside = panel._mesh().vertices.mean(axis=0)
-    edits = len(project.history.edits)
-    _type_into(qtbot, table, 0, 1, f"{inside[0]:.2f}")
-    _type_into(qtbot, table, 0, 2, f"{inside[1]:.2f}")
+    # into the hull's clearance (an x that puts a station there), or above the water: each
+    # refused in one sentence in the status line, the mission and the table as they were
+    def too_close(p):
+        return (checker.why_not_free(p) or "").startswith(("is inside the mesh", "is 0."))
+
+    row, bad_x = next((r, x) for r, s in enumerate(panel.mission().stations) for x in np.linspace(-6, 6, 97)
+                      if too_close([x, s.position_m[1], s.position_m[2]]))
+    where = panel.mission().stations[row].position_m.copy()
+    edits, shown = len(project.history.edits), table.item(row, 1).text()
+    _type_into(qtbot, table, row, 1, f"{bad_x:.3f}")
     qtbot.waitUntil(lambda: panel.last_refusal is not None, timeout=3000)
     message = window.statusBar().currentMessage()
-    assert message.startswith("Station 1 cannot go to") and message.count(".") >= 1
-    assert "inside" in message or "closer than the clearance" in message
-    assert len(project.history.edits) <= edits + 1  # the x alone may have been free water
+    assert message.startswith(f"Station {row + 1} cannot go to x = ") and message.endswith(".")
+    assert "inside the mesh" in message or "closer than the clearance of 0.5 m" in message
+    assert len(project.history.edits) == edits and table.item(row, 1).text() == shown
+    _type_into(qtbot, table, row, 3, "-1")  # a depth of -1 m: a metre above the surface
+    qtbot.waitUntil(lambda: "above the water surface" in window.statusBar().currentMessage(), timeout=3000)
+    assert len(project.history.edits) == edits and np.allclose(panel.mission().stations[row].position_m, where)
 
 
 def test_heading_column_is_compass_true_when_georeferenced(qtbot, window, panel):
@@ -195,7 +203,7 @@ def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, 
     assert panel.last_refusal is None
     inserted = panel.mission().stations[row + 1]
     assert len(panel.mission().stations) == n + 1 and table.selected_rows() == {row + 1}
-    assert np.allclose(inserted.position_m, _along(legs[row].waypoints_m, 0.5))
+    assert np.allclose(inserted.position_m, _along(legs[row].waypoints_m, 0.5), atol=1e-3)  # 0.1 mm in the file
     assert inserted.view >= panel._planned_views() and panel.figures()["added_by_hand"] == 1
     assert "Inserted station" in window.statusBar().currentMessage()
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
@@ -290,3 +298,45 @@ def test_a_row_dropped_on_another_is_visited_there(qtbot, window, panel):
     assert all(table.item(r, 1).text() for r in range(table.rowCount()))  # no row cleared by the drag
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert [s.view for s in panel.mission().stations] == views
+
+
+def _free_pick_pixel(window, panel, mesh, standoff_m: float):
+    """A pixel over the hull, nearest the middle of the view, whose picked station
+    (``standoff_m`` out along the face normal) is in the plan's free water."""
+    from hullplanner_app.core.cleaning.cleaning import project_to_pixels
+    from hullplanner_app.ui.view.selection import view_projection
+    from tests.ui.test_planner_panel import _pick
+
+    m, w, h = view_projection(window.viewport)
+    px, visible = project_to_pixels(mesh.vertices[mesh.faces].mean(axis=1), m, w, h)
+    checker, eye = panel._checker(), np.array(window.viewport.plotter.camera_position[0])
+    for face in np.flatnonzero(visible)[np.argsort(np.linalg.norm(px[visible] - [w / 2, h / 2], axis=1))][:300]:
+        pixel = (int(px[face][0]), int(px[face][1]))
+        hit, point = _pick(window, *pixel)
+        if hit is None or hit < 0:
+            continue
+        normal = mesh.face_normals()[hit]
+        normal = normal if np.dot(normal, eye - point) >= 0 else -normal  # turned to the camera, as the picker does
+        if checker.why_not_free(point + standoff_m * normal) is None:
+            return pixel, normal, point
+    raise AssertionError("no face of the view leaves room for a station")
+
+
+def test_a_pick_with_one_station_selected_is_visited_right_after_it(qtbot, window, panel, planned):
+    mesh = planned[0]
+    n = len(panel.mission().stations)
+    panel.select_station(2)
+    qtbot.mouseClick(panel.add_button, QtCore.Qt.LeftButton)
+    assert panel.add_button.isChecked()
+    (x, y), normal, point = _free_pick_pixel(window, panel, mesh, 1.5)
+    qtbot.mouseClick(window.viewport.plotter, QtCore.Qt.LeftButton, pos=QtCore.QPoint(int(x), int(y)))
+    assert panel.last_refusal is None
+    mission = panel.mission()
+    assert len(mission.stations) == n + 1 and panel.table.selected_rows() == {3}
+    # the clearance (0.5 m) + 1 m out along the face normal, right after station 3
+    assert np.allclose(mission.stations[3].position_m, point + 1.5 * normal, atol=0.01)
+    window.flush_view()
+    drawn = window.viewport.actors["plan: stations"].GetMapper().GetInput()
+    assert drawn.GetNumberOfPoints() == n + 1 and np.allclose(drawn.GetPoint(3), mission.stations[3].position_m)
+    qtbot.keyClick(window.viewport.plotter, QtCore.Qt.Key_Escape)
+    assert not panel.add_button.isChecked()
