@@ -14,15 +14,18 @@ from PySide6 import QtCore, QtWidgets
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import open_and_wait, simplified_stern
+from tests.ui.conftest import open_and_wait
 
 pytestmark = pytest.mark.gui
 
 
 @pytest.fixture(scope="module")
 def small_stern():
-    """The Nantucket stern's true surface, simplified to about 3000 triangles."""
-    return simplified_stern(3000)
+    """The Nantucket stern built coarse, about 3700 triangles (a tenth of a second;
+    simplifying the full surface to that size took five)."""
+    from hullplanner_app.core.survey.stern import PRESETS, build_stern
+
+    return build_stern(PRESETS["nantucket"].scaled(resolution=0.2))
 
 
 def _distance(mesh: TriangleMesh, points) -> np.ndarray:
