@@ -13,7 +13,9 @@ import math
 
 import numpy as np
 import pytest
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hullplanner_app.core.planning.plan_edit import point_along
 
 pytestmark = pytest.mark.gui
 
@@ -145,19 +147,6 @@ def test_typed_position_depth_heading_and_dwell_each_one_undo_step(qtbot, window
     assert len(project.history.edits) == edits and np.allclose(panel.mission().stations[row].position_m, where)
 
 
-def test_heading_column_is_compass_true_when_georeferenced(qtbot, window, panel):
-    from hullplanner_app.core.document.results import store_site
-    from hullplanner_app.core.survey.site import Site
-
-    store_site(window.project, Site(lat_deg=42.36, lon_deg=-71.05, ship_heading_deg=90.0))
-    window.project_edited()
-    assert panel.table.horizontalHeaderItem(4).text() == "Heading (° true)"
-    _type_into(qtbot, panel.table, 0, 4, "0")  # due north, the bow pointing east: the hull's -x (port)
-    qtbot.waitUntil(lambda: _cell(panel, 0, 4) == 0.0, timeout=3000)
-    heading = panel.mission().stations[0].heading_rad
-    assert math.cos(heading) == pytest.approx(-1.0, abs=1e-6)
-
-
 def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, panel):
     table = panel.table
     mission = panel.mission()
@@ -191,23 +180,41 @@ def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, 
     assert [s.view for s in panel.mission().stations] != views
 
     # Ins: a new station half-way along the leg after the selected one, selected, one undo step
-    from hullplanner_app.core.planning.plan_edit import _along
-
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     legs = {leg.from_station: leg for leg in panel.mission().legs}
     checker = panel._checker()
-    row = next(k for k in range(n) if checker.why_not_free(_along(legs[k].waypoints_m, 0.5)) is None)
+    row = next(k for k in range(n) if checker.why_not_free(point_along(legs[k].waypoints_m, 0.5)) is None)
     panel.select_station(row)
     table.setFocus()
     qtbot.keyClick(table, QtCore.Qt.Key_Insert)
     assert panel.last_refusal is None
     inserted = panel.mission().stations[row + 1]
     assert len(panel.mission().stations) == n + 1 and table.selected_rows() == {row + 1}
-    assert np.allclose(inserted.position_m, _along(legs[row].waypoints_m, 0.5), atol=1e-3)  # 0.1 mm in the file
+    assert np.allclose(inserted.position_m, point_along(legs[row].waypoints_m, 0.5), atol=1e-3)  # 0.1 mm in the file
     assert inserted.view >= panel._planned_views() and panel.figures()["added_by_hand"] == 1
     assert "Inserted station" in window.statusBar().currentMessage()
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert len(panel.mission().stations) == n
+
+    # dragging row 2 onto row 5 (the drop end of the drag: QDrag's own loop needs a real
+    # mouse, so the drop events are sent as the drag delivers them)
+    views = [s.view for s in panel.mission().stations]
+    panel.select_station(1)
+    mime = table.model().mimeData([table.model().index(1, c) for c in range(table.columnCount())])
+    target = table.visualItemRect(table.item(4, 0)).center()
+    for kind in (QtCore.QEvent.DragEnter, QtCore.QEvent.DragMove):
+        cls = QtGui.QDragEnterEvent if kind == QtCore.QEvent.DragEnter else QtGui.QDragMoveEvent
+        QtWidgets.QApplication.sendEvent(table.viewport(), cls(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime,
+                                                               QtCore.Qt.LeftButton, QtCore.Qt.NoModifier))
+    drop = QtGui.QDropEvent(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime, QtCore.Qt.LeftButton,
+                            QtCore.Qt.NoModifier)
+    QtWidgets.QApplication.sendEvent(table.viewport(), drop)
+    qtbot.waitUntil(lambda: [s.view for s in panel.mission().stations] != views, timeout=3000)
+    assert [s.view for s in panel.mission().stations] == [views[0]] + views[2:5] + [views[1]] + views[5:]
+    assert table.rowCount() == len(views) and table.selected_rows() == {4}
+    assert all(table.item(r, 1).text() for r in range(table.rowCount()))  # no row cleared by the drag
+    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
+    assert [s.view for s in panel.mission().stations] == views
 
     # a click on a station on the map selects its row
     panel.show_map(True)
@@ -221,12 +228,19 @@ def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, 
     assert m.describe(*px).startswith("x ")
 
 
-def test_map_draws_the_hull_outline_and_east_north_axes_when_georeferenced(qtbot, window, panel):
+def test_georeferenced_headings_are_compass_true_and_the_map_is_east_north(qtbot, window, panel):
     from hullplanner_app.core.document.results import store_site
     from hullplanner_app.core.survey.site import Site
 
     store_site(window.project, Site(lat_deg=42.36, lon_deg=-71.05, ship_heading_deg=90.0))
     window.project_edited()
+    # the heading column is degrees true: typed due north with the bow pointing east, the hull's -x (port)
+    assert panel.table.horizontalHeaderItem(4).text() == "Heading (° true)"
+    _type_into(qtbot, panel.table, 0, 4, "0")
+    qtbot.waitUntil(lambda: _cell(panel, 0, 4) == 0.0, timeout=3000)
+    assert math.cos(panel.mission().stations[0].heading_rad) == pytest.approx(-1.0, abs=1e-6)
+
+    # the map: east / north axes, the hull's outline turned with the ship, lat / lon under the cursor
     qtbot.keyClick(window, QtCore.Qt.Key_M, QtCore.Qt.ControlModifier | QtCore.Qt.ShiftModifier)
     m = panel.tour_map
     qtbot.waitUntil(m.isVisible, timeout=3000)
@@ -273,31 +287,6 @@ def test_a_move_across_the_hull_leaves_a_blocked_leg_that_export_refuses(qtbot, 
     assert "Re-solve the tour" in panel.summary.text()
     assert panel.export_to(tmp_path / "refused.plan", "qgc-plan", wait=True) is None
     assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.plan").exists()
-
-
-def test_a_row_dropped_on_another_is_visited_there(qtbot, window, panel):
-    """The drop end of a drag in the table (QDrag's own loop needs a real mouse, so the
-    drop event is sent as the drag would deliver it): station 2 dropped on row 5."""
-    from PySide6 import QtGui
-
-    table = panel.table
-    views = [s.view for s in panel.mission().stations]
-    panel.select_station(1)
-    mime = table.model().mimeData([table.model().index(1, c) for c in range(table.columnCount())])
-    target = table.visualItemRect(table.item(4, 0)).center()
-    for kind in (QtCore.QEvent.DragEnter, QtCore.QEvent.DragMove):
-        cls = QtGui.QDragEnterEvent if kind == QtCore.QEvent.DragEnter else QtGui.QDragMoveEvent
-        QtWidgets.QApplication.sendEvent(table.viewport(), cls(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime,
-                                                               QtCore.Qt.LeftButton, QtCore.Qt.NoModifier))
-    drop = QtGui.QDropEvent(QtCore.QPointF(target), QtCore.Qt.MoveAction, mime, QtCore.Qt.LeftButton,
-                            QtCore.Qt.NoModifier)
-    QtWidgets.QApplication.sendEvent(table.viewport(), drop)
-    qtbot.waitUntil(lambda: [s.view for s in panel.mission().stations] != views, timeout=3000)
-    assert [s.view for s in panel.mission().stations] == [views[0]] + views[2:5] + [views[1]] + views[5:]
-    assert table.rowCount() == len(views) and table.selected_rows() == {4}
-    assert all(table.item(r, 1).text() for r in range(table.rowCount()))  # no row cleared by the drag
-    qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
-    assert [s.view for s in panel.mission().stations] == views
 
 
 def _free_pick_pixel(window, panel, mesh, standoff_m: float):

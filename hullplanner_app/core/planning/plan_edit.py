@@ -229,7 +229,7 @@ def insert_after(mission: Mission, index: int, position_m=None, heading_rad: flo
         leg = next((leg for leg in mission.legs if leg.from_station == index), None)
         if leg is None:
             raise InputError("a one-station mission has no leg to insert a station on; add one by picking")
-        p = _along(np.asarray(leg.waypoints_m, np.float64), 0.5)
+        p = point_along(np.asarray(leg.waypoints_m, np.float64), 0.5)
     else:
         p = np.asarray(position_m, np.float64).ravel()
         if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -242,7 +242,7 @@ def insert_after(mission: Mission, index: int, position_m=None, heading_rad: flo
     return rebuilt, index + 1, blocked_legs(rebuilt, unchecked, checker)
 
 
-def _along(polyline: np.ndarray, fraction: float) -> np.ndarray:
+def point_along(polyline: np.ndarray, fraction: float) -> np.ndarray:
     """The point ``fraction`` of the way along ``polyline`` (k, 3) by length."""
     seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
     total = float(seg.sum())
