@@ -204,3 +204,33 @@ def test_move_in_order_and_insert_at_the_middle_of_a_leg():
     Mission.from_dict(inserted.to_dict())
     with pytest.raises(InputError, match="Station 2 cannot go to"):
         insert_after(mission, 0, position_m=[2.0, 2.0, -2.0], checker=checker)
+
+
+def test_a_station_placed_by_hand_counts_what_the_sonar_model_sees_from_it():
+    """Two plates facing -y; the plan saw the first; a station moved to face the second
+    adds its faces to the coverage, a deleted one's record goes with it."""
+    from hullplanner_app.core.base.geometry import TriangleMesh
+    from hullplanner_app.core.planning.plan_edit import hand_seen_faces, set_station, visibility_engine
+    from hullplanner_app.core.planning.planner import PlanSettings
+    from tests.core.planning_fixtures import plate
+
+    a, b = plate((0.0, 0.0, -3.0)), plate((6.0, 0.0, -3.0))
+    mesh = TriangleMesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
+    xyz = np.array([[0.0, -2.5, -3.0], [-3.0, -6.0, -3.0]])
+    tour = SimpleNamespace(stations=xyz, order=np.arange(2), legs=[xyz[[0, 1]], xyz[[1, 0]]])
+    mission = Mission.from_tour(tour, [math.pi / 2, math.pi / 2])
+    n_a = len(a.faces)
+    indptr, indices = np.array([0, n_a, n_a]), np.arange(n_a)  # view 0 saw plate a, view 1 nothing
+    inspectable, areas = np.ones(mesh.n_triangles, bool), mesh.face_areas()
+    views = [s.view for s in mission.stations]
+    assert coverage_pct(indptr, indices, inspectable, areas, views) == pytest.approx(50.0)
+    engine = visibility_engine(mesh, PlanSettings(n_views=2).to_dict())
+    moved, _ = set_station(mission, 1, position_m=[6.0, -2.5, -3.0], planned_views=2)
+    seen = hand_seen_faces(engine, moved, planned_views=2)
+    assert list(seen) == [2] and set(seen[2].tolist()) == set(range(n_a, mesh.n_triangles))
+    assert coverage_pct(indptr, indices, inspectable, areas, [s.view for s in moved.stations],
+                        seen) == pytest.approx(100.0)
+    # known views are not seen again, and views no station has any more are dropped
+    assert hand_seen_faces(engine, moved, 2, {2: [0], 9: [1]}) == {2: [0]}
+    back, _ = delete_station(moved, 1)
+    assert hand_seen_faces(engine, back, 2, seen) == {}

@@ -184,6 +184,7 @@ def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, 
     legs = {leg.from_station: leg for leg in panel.mission().legs}
     checker = panel._checker()
     row = next(k for k in range(n) if checker.why_not_free(point_along(legs[k].waypoints_m, 0.5)) is None)
+    coverage = panel.figures()["coverage_pct"]
     panel.select_station(row)
     table.setFocus()
     qtbot.keyClick(table, QtCore.Qt.Key_Insert)
@@ -191,7 +192,13 @@ def test_reorder_insert_and_one_selection_for_table_view_and_map(qtbot, window, 
     inserted = panel.mission().stations[row + 1]
     assert len(panel.mission().stations) == n + 1 and table.selected_rows() == {row + 1}
     assert np.allclose(inserted.position_m, point_along(legs[row].waypoints_m, 0.5), atol=1e-3)  # 0.1 mm in the file
-    assert inserted.view >= panel._planned_views() and panel.figures()["added_by_hand"] == 1
+    # not the planned view it sits between: what it sees comes from the plan's sonar model, so the
+    # coverage is recomputed with it (one more station sees no less)
+    assert inserted.view >= panel._planned_views()
+    assert str(inserted.view) in window.project.results["plan"]["meta"]["hand_seen"]
+    figures = panel.figures()
+    assert figures["placed_by_hand"] == 1 and figures["added_by_hand"] == 0
+    assert figures["coverage_pct"] >= coverage and "counting 1 station placed by hand" in panel.summary.text()
     assert "Inserted station" in window.statusBar().currentMessage()
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert len(panel.mission().stations) == n

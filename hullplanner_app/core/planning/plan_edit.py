@@ -15,8 +15,9 @@ The plan result (core/document/results.py, ``results.plan``) holds, besides the 
 faces each planned view sees (CSR arrays) and which faces any feasible view can
 see, so the coverage after an edit is recomputed rather than guessed. A station
 moved or turned by hand no longer looks where its planned view did, so it gets a
-view index past the planned ones (``planned_views``) and, like one added by hand,
-no longer counts toward that coverage.
+view index past the planned ones (``planned_views``), and what it sees is worked
+out with the plan's sonar model, as for a station added by hand
+(:func:`hand_seen_faces`, kept in the plan's meta as ``hand_seen``).
 
 Every edit can be checked against the hull (``checker``, a
 core/planning/paths.py ClearanceChecker built as the plan was, see
@@ -318,13 +319,45 @@ def resolved_mission(mission: Mission, tour) -> Mission:
     return replace(rebuilt, provenance=dict(mission.provenance, edited=True))
 
 
-def coverage_pct(seen_indptr, seen_indices, inspectable, face_areas, views) -> float:
-    """Percent of the inspectable area that the planned views among ``views``
-    see (views beyond the planned ones, added by hand, are not counted)."""
+def coverage_pct(seen_indptr, seen_indices, inspectable, face_areas, views, hand_seen: dict | None = None) -> float:
+    """Percent of the inspectable area that the views among ``views`` see: planned
+    views by the plan's CSR arrays, views past them (placed, moved or turned by hand)
+    by ``hand_seen`` ({view: face indices}, :func:`hand_seen_faces`); a hand view
+    without an entry is not counted."""
     indptr = np.asarray(seen_indptr)
     seen = np.zeros(len(face_areas), bool)
+    hand_seen = hand_seen or {}
     for v in views:
         if 0 <= v < len(indptr) - 1:
             seen[np.asarray(seen_indices)[indptr[v]:indptr[v + 1]]] = True
-    total = float(np.asarray(face_areas)[np.asarray(inspectable, bool)].sum())
-    return 100.0 * float(np.asarray(face_areas)[seen].sum()) / max(total, 1e-12)
+        elif int(v) in hand_seen:
+            seen[np.asarray(hand_seen[int(v)], np.int64)] = True
+    inspectable = np.asarray(inspectable, bool)
+    total = float(np.asarray(face_areas)[inspectable].sum())
+    return 100.0 * float(np.asarray(face_areas)[seen & inspectable].sum()) / max(total, 1e-12)
+
+
+def visibility_engine(mesh, settings: dict):
+    """The plan's sonar model on ``mesh`` (core/planning/views.py VisibilityEngine), to
+    work out what a station placed by hand sees as the planner would have."""
+    from hullplanner_app.core.planning.views import VisibilityEngine
+
+    return VisibilityEngine(mesh, PlanSettings.from_dict(settings).view_model())
+
+
+def hand_seen_faces(engine, mission: Mission, planned_views: int, known: dict | None = None) -> dict[int, np.ndarray]:
+    """{view: sorted face indices} for every station of ``mission`` past the planned
+    views: taken from ``known`` where it has the view, else seen through ``engine``
+    from the station's pose (milliseconds a station). Views no station has are dropped,
+    so the record follows deletions."""
+    known = {int(k): v for k, v in (known or {}).items()}
+    out: dict[int, np.ndarray] = {}
+    todo = [s for s in mission.stations if s.view >= planned_views]
+    missing = [s for s in todo if s.view not in known]
+    if missing:
+        views = np.array([[*s.position_m, s.heading_rad] for s in missing], np.float64)
+        for s, faces in zip(missing, engine.visible(views)):
+            known[s.view] = faces
+    for s in todo:
+        out[s.view] = np.asarray(known[s.view], np.int64)
+    return out

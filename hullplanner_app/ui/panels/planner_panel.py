@@ -563,6 +563,9 @@ class PlannerPanel(JobPanel):
         meta = dict(self._meta())
         meta["mission"] = mission.to_dict()
         meta["unchecked_legs"] = sorted([list(p) for p in pairs])
+        hand = self._hand_seen_of(mission, meta)
+        if hand is not None:
+            meta["hand_seen"] = {str(v): faces.tolist() for v, faces in hand.items()}
         self.last_refusal = None
         self._record(meta, label)
         if note:
@@ -594,6 +597,38 @@ class PlannerPanel(JobPanel):
                 cached = (key, None)
             self._checker_cache = cached
         return cached[1]
+
+    def _engine(self):
+        """The plan's sonar model on the final mesh (plan_edit.visibility_engine), kept like the checker."""
+        from hullplanner_app.core.planning.plan_edit import visibility_engine
+
+        mesh, meta = self._mesh(), self._meta()
+        if mesh is None or meta is None or not meta.get("settings"):
+            return None
+        key = (id(mesh), repr(sorted(meta["settings"].items())))
+        cached = getattr(self, "_engine_cache", None)
+        if cached is None or cached[0] != key:
+            try:
+                cached = (key, visibility_engine(mesh, meta["settings"]))
+            except InputError:
+                cached = (key, None)
+            self._engine_cache = cached
+        return cached[1]
+
+    @staticmethod
+    def _hand_seen(meta: dict | None) -> dict:
+        """The faces each station placed by hand sees, {view: face indices}, as stored."""
+        return {int(k): np.asarray(v, np.int64) for k, v in ((meta or {}).get("hand_seen") or {}).items()}
+
+    def _hand_seen_of(self, mission, meta: dict):
+        """What the stations placed, moved or turned by hand in ``mission`` see (the stored
+        record, completed through the sonar model); None when there is no model to see with."""
+        from hullplanner_app.core.planning.plan_edit import hand_seen_faces
+
+        engine, planned = self._engine(), self._planned_views()
+        if engine is None or not planned:
+            return None
+        return hand_seen_faces(engine, mission, planned, self._hand_seen(meta))
 
     def _planned_views(self) -> int:
         """How many views the plan's seen-face arrays cover (new views are numbered past them)."""
@@ -867,13 +902,16 @@ class PlannerPanel(JobPanel):
         arrays = results.plan_arrays(self.project)
         mesh = self._mesh()
         coverage = planned.get("coverage_pct")
-        added = sum(1 for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1)
+        hand = self._hand_seen(meta)
+        past = [s.view for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1]
+        added = sum(1 for v in past if v not in hand)  # placed by hand with nothing known of what they see
         if "seen_indptr" in arrays and mesh is not None and len(arrays["inspectable"]) == mesh.n_triangles:
             coverage = round(coverage_pct(arrays["seen_indptr"], arrays["seen_indices"], arrays["inspectable"],
-                                          mesh.face_areas(), [s.view for s in mission.stations]), 2)
+                                          mesh.face_areas(), [s.view for s in mission.stations], hand), 2)
         return {"views": len(mission.stations), "path_length_m": round(mission.path_length_m, 2),
                 "mission_time_s": round(mission.mission_time_s, 1), "coverage_pct": coverage,
                 "expected_reduction_pct": planned.get("expected_reduction_pct"), "added_by_hand": added,
+                "placed_by_hand": len(past),
                 "edited": bool(mission.provenance.get("edited")), "unchecked": bool(meta.get("unchecked_legs")),
                 "rule": planned.get("rule", meta.get("settings", {}).get("rule"))}
 
@@ -882,7 +920,9 @@ class PlannerPanel(JobPanel):
         lines = [f"<b>{f['views']}</b> stations ({f['rule']} rule), path <b>{f['path_length_m']:.1f} m</b>, "
                  f"mission <b>{f['mission_time_s']:.0f} s</b> ({f['mission_time_s'] / 60:.1f} min)"]
         if f["coverage_pct"] is not None:
-            extra = f" (not counting {f['added_by_hand']} added, moved or turned by hand)" if f["added_by_hand"] else ""
+            extra = (f" (not counting {f['added_by_hand']} placed by hand)" if f["added_by_hand"] else
+                     f" (counting {f['placed_by_hand']} station{'s' if f['placed_by_hand'] > 1 else ''} placed by "
+                     f"hand by what the sonar sees from them)" if f["placed_by_hand"] else "")
             lines.append(f"Coverage of the inspectable hull: <b>{f['coverage_pct']:.1f} %</b>{extra}")
         if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
             note = " (as planned, before the edits)" if f["edited"] else ""
@@ -919,7 +959,8 @@ class PlannerPanel(JobPanel):
         except InputError:
             mission = None
         rows = self.table.selected_rows()
-        draw_plan(self.window.viewport, mission, results.plan_arrays(self.project), self._mesh(),
+        arrays = dict(results.plan_arrays(self.project), hand_seen=self._hand_seen(self._meta()))
+        draw_plan(self.window.viewport, mission, arrays, self._mesh(),
                   candidates=self.show_candidates.isChecked(), seen=self.show_seen.isChecked(), rows=rows)
 
     # -- export ---------------------------------------------------------------------------

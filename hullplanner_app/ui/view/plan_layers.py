@@ -26,7 +26,8 @@ START_COLOUR = "#3ddc84"
 def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, seen: bool = False,
               rows: set | None = None) -> None:
     """Replace the plan's layers in ``viewport`` by ``mission``'s (none when it is None).
-    ``arrays``: the plan's (candidate_views, seen_indptr, seen_indices); ``rows``: the
+    ``arrays``: the plan's (candidate_views, seen_indptr, seen_indices, and hand_seen:
+    {view: faces} of the stations placed by hand); ``rows``: the
     waypoint-table rows whose seen faces to show (all stations when empty)."""
     had = any(viewport.has_layer(name) for name in LAYERS)
     for name in LAYERS:
@@ -141,9 +142,12 @@ def _draw_seen(viewport, mission, arrays: dict, mesh, rows: set) -> None:
         return
     views = [s.view for k, s in enumerate(mission.stations) if not rows or k in rows]
     seen = np.zeros(mesh.n_triangles, bool)
+    hand = arrays.get("hand_seen") or {}  # stations placed, moved or turned by hand
     for v in views:
         if 0 <= v < len(indptr) - 1:
             seen[np.asarray(arrays["seen_indices"])[indptr[v]:indptr[v + 1]]] = True
+        elif v in hand:
+            seen[np.asarray(hand[v], np.int64)] = True
     if not seen.any():
         return
     poly = mesh_to_polydata(mesh).extract_cells(np.flatnonzero(seen))
