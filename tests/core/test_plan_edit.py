@@ -234,3 +234,24 @@ def test_a_station_placed_by_hand_counts_what_the_sonar_model_sees_from_it():
     assert hand_seen_faces(engine, moved, 2, {2: [0], 9: [1]}) == {2: [0]}
     back, _ = delete_station(moved, 1)
     assert hand_seen_faces(engine, back, 2, seen) == {}
+
+
+def test_replan_legs_routes_the_blocked_leg_around_and_keeps_the_order():
+    from hullplanner_app.core.planning.plan_edit import move_in_order, replan_legs_job
+
+    cube, checker = _cube_checker()
+    mission = _square_mission()
+    crossed, unchecked = move_in_order(mission, 3, 2, checker=checker)  # diagonals through the cube
+    assert unchecked == [1, 3]
+    kwargs = {"clearance_m": 0.5, "workspace_low": checker.low, "workspace_high": checker.high,
+              "surface_z_m": -0.5, "rrt_time_limit_s": 1.0}
+    doc = replan_legs_job(cube.vertices, cube.faces, crossed.to_dict(), kwargs)
+    replanned = Mission.from_dict(doc)
+    assert [s.view for s in replanned.stations] == [s.view for s in crossed.stations]  # the order as it was
+    for k, leg in enumerate(replanned.legs):
+        assert checker.polyline_free(leg.waypoints_m), k
+        if k in (1, 3):
+            assert len(leg.waypoints_m) > 2  # round the cube
+        else:
+            assert np.allclose(leg.waypoints_m, crossed.legs[k].waypoints_m, atol=1e-4)
+    assert replanned.path_length_m > crossed.path_length_m

@@ -267,10 +267,11 @@ def test_georeferenced_headings_are_compass_true_and_the_map_is_east_north(qtbot
     assert text.startswith("E ") and (lat, lon) == pytest.approx(tuple(expected), abs=2e-7)
 
 
-def test_a_move_across_the_hull_leaves_a_blocked_leg_that_export_refuses(qtbot, window, panel, tmp_path):
+def test_a_leg_blocked_by_a_move_refuses_export_until_re_planned_in_order(qtbot, window, panel, tmp_path):
     """Typing x to put a station on the far side of the hull: the station is in free water,
     but a straight leg to a neighbour now runs through the hull; it stays unchecked,
-    the status line and the summary say to re-solve, and the export is refused."""
+    the status line and the summary say so, and the export is refused until Re-plan
+    legs routes it round the hull in the visiting order the operator chose."""
     mission = panel.mission()
     n = len(mission.stations)
     checker = panel._checker()
@@ -290,10 +291,22 @@ def test_a_move_across_the_hull_leaves_a_blocked_leg_that_export_refuses(qtbot, 
     r, x = found
     _type_into(qtbot, panel.table, r, 1, f"{x:.2f}")
     qtbot.waitUntil(lambda: bool(window.project.results["plan"]["meta"]["unchecked_legs"]), timeout=3000)
-    assert "closer than the clearance: re-solve the tour" in window.statusBar().currentMessage()
-    assert "Re-solve the tour" in panel.summary.text()
+    assert "closer than the clearance: re-plan the legs" in window.statusBar().currentMessage()
+    assert "Re-solve the tour" in panel.summary.text() and panel.replan_button.isEnabled()
     assert panel.export_to(tmp_path / "refused.plan", "qgc-plan", wait=True) is None
     assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.plan").exists()
+
+    # Re-plan legs: the blocked legs go round the hull (a worker process), the order stays
+    views = [s.view for s in panel.mission().stations]
+    qtbot.mouseClick(panel.replan_button, QtCore.Qt.LeftButton)
+    assert panel.running
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
+    assert window.project.results["plan"]["meta"]["unchecked_legs"] == []
+    replanned = panel.mission()
+    assert [s.view for s in replanned.stations] == views
+    assert all(checker.polyline_free(leg.waypoints_m) for leg in replanned.legs)
+    assert "Re-solve the tour" not in panel.summary.text()
+    assert panel.export_to(tmp_path / "mission.json", "hauv", wait=True) is not None
 
 
 def _free_pick_pixel(window, panel, mesh, standoff_m: float):

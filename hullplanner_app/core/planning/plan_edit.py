@@ -256,14 +256,13 @@ def point_along(polyline: np.ndarray, fraction: float) -> np.ndarray:
 
 
 def edit_checker(mesh, settings: dict) -> ClearanceChecker:
-    """The clearance check the plan's legs were planned with (its clearance, workspace
-    box, water surface and seafloor), for checking hand edits in the GUI thread
-    (building it and checking a station or two legs takes milliseconds)."""
-    s = PlanSettings.from_dict(settings)
-    lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
-    return ClearanceChecker(mesh, s.clearance_m, lo, hi,
-                            float(s.surface_z_m) if s.surface_z_m is not None else float("inf"),
-                            seafloor_z_m=s.seafloor_z_m)
+    """The clearance check the plan's legs were planned with (:func:`tour_arguments`: its
+    clearance, workspace box, water surface and seafloor), for checking hand edits in
+    the GUI thread (building it takes a tenth of a second on a full stern, checking a
+    station or two legs milliseconds: benchmarks/bench_plan_edit.py)."""
+    k = tour_arguments(mesh, settings)
+    return ClearanceChecker(mesh, k["clearance_m"], k["workspace_low"], k["workspace_high"], k["surface_z_m"],
+                            seafloor_z_m=k["seafloor_z_m"])
 
 
 def station_from_pick(point_m, normal, clearance_m: float, standoff_m: float = PICK_STANDOFF_M
@@ -291,7 +290,8 @@ def tour_arguments(mesh, settings: dict) -> dict:
     lo, hi = workspace_box(mesh, s.view_model(), s.roadmap_settings())
     return {"clearance_m": s.clearance_m, "workspace_low": lo, "workspace_high": hi,
             "surface_z_m": float(s.surface_z_m) if s.surface_z_m is not None else float("inf"),
-            "tsp_time_limit_s": s.tsp_time_limit_s, "rrt_time_limit_s": s.rrt_time_limit_s, "seed": s.seed}
+            "tsp_time_limit_s": s.tsp_time_limit_s, "rrt_time_limit_s": s.rrt_time_limit_s, "seed": s.seed,
+            "seafloor_z_m": s.seafloor_z_m}
 
 
 def resolve_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Callable = no_emit,
@@ -302,6 +302,35 @@ def resolve_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Cal
     mission = Mission.from_dict(mission_doc)
     tour = plan_tour_job(vertices, faces, np.array([s.position_m for s in mission.stations]),
                          cancel_event=cancel_event, emit=emit, **tour_kwargs)
+    return resolved_mission(mission, tour).to_dict()
+
+
+def replan_legs_job(vertices, faces, mission_doc: dict, tour_kwargs: dict, emit: Callable = no_emit,
+                    cancel_event=None) -> dict:
+    """Worker-process entry: every leg of ``mission_doc`` checked against the hull as
+    the tour planner checks its edges, and each one that fails planned around the
+    hull by RRT (core/planning/paths.py plan_path), in the visiting order as it is
+    (Re-solve tour solves the order again; this keeps the operator's). Returns the
+    new mission's dictionary; PlanningError names a leg no path joins."""
+    from hullplanner_app.core.planning.paths import plan_path
+
+    mission = Mission.from_dict(mission_doc)
+    k = tour_kwargs
+    checker = ClearanceChecker((vertices, faces), k["clearance_m"], k.get("workspace_low"), k.get("workspace_high"),
+                               k.get("surface_z_m", 0.0), seafloor_z_m=k.get("seafloor_z_m"))
+    n = len(mission.stations)
+    legs = []
+    for i, leg in enumerate(mission.legs):
+        emit("progress", i / max(len(mission.legs), 1), f"Checking leg {i + 1} of {len(mission.legs)}")
+        wp = np.asarray(leg.waypoints_m, np.float64)
+        if checker.polyline_free(wp):
+            legs.append(wp)
+        else:
+            legs.append(plan_path(wp[0], wp[-1], checker, k.get("rrt_time_limit_s", 1.0), k.get("seed", 0),
+                                  cancel=cancel_event, names=(f"station {i + 1}", f"station {(i + 1) % n + 1}")))
+    emit("progress", 1.0, "Legs planned")
+    tour = SimpleNamespace(stations=np.array([s.position_m for s in mission.stations]), order=np.arange(n),
+                           legs=legs)
     return resolved_mission(mission, tour).to_dict()
 
 

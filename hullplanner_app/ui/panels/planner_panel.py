@@ -215,9 +215,14 @@ class PlannerPanel(JobPanel):
                                    "(else where the tour grows least); Esc to stop")
         self.add_button.toggled.connect(self.set_picking)
         self.resolve_button = QtWidgets.QPushButton("Re-solve tour")
-        self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now")
+        self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now "
+                                       "(the visiting order may change)")
         self.resolve_button.clicked.connect(self.resolve)
-        for b in (self.delete_button, self.add_button, self.resolve_button):
+        self.replan_button = QtWidgets.QPushButton("Re-plan legs")
+        self.replan_button.setToolTip("Plan the legs that pass too close to the hull around it, keeping the "
+                                      "visiting order as it is (runs in the background)")
+        self.replan_button.clicked.connect(self.replan_legs)
+        for b in (self.delete_button, self.add_button, self.replan_button, self.resolve_button):
             row.addWidget(b)
         g.addLayout(row)
         layout.addWidget(group)
@@ -526,6 +531,30 @@ class PlannerPanel(JobPanel):
         self._start("Re-solving the tour", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
                     on_finished=self._resolved)
 
+    def replan_legs(self) -> None:
+        """Plan the blocked legs around the hull in the order as it is (in a worker process)."""
+        from hullplanner_app.core.planning.plan_edit import replan_legs_job, tour_arguments
+
+        if self.running:
+            return
+        meta, mesh = self._meta(), self._mesh()
+        if meta is None or mesh is None:
+            self.window.show_error("Plan a mission first.")
+            return
+        try:
+            kwargs = tour_arguments(mesh, meta["settings"])
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._start("Planning the legs", replan_legs_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
+                    on_finished=self._replanned)
+
+    def _replanned(self, result) -> None:
+        meta = dict(self._meta())
+        meta["mission"], meta["unchecked_legs"] = result, []
+        self._record(meta, "Re-planned the legs")
+        self.status.setText("Legs re-planned in the visiting order: every leg is collision-free.")
+
     def _planned(self, result) -> None:
         mission, figures, arrays = result
         store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
@@ -648,7 +677,7 @@ class PlannerPanel(JobPanel):
         n = len(mission.stations)
         names = ", ".join(f"{k + 1} → {(k + 1) % n + 1}" for k in blocked)
         return f"the leg{'s' if len(blocked) > 1 else ''} {names} pass{'' if len(blocked) > 1 else 'es'} closer " \
-               f"than the clearance: re-solve the tour."
+               f"than the clearance: re-plan the legs (the order kept) or re-solve the tour."
 
     def _refuse(self, exc: InputError) -> None:
         """An edit that cannot be made: one sentence in the status line, the table as it was."""
@@ -882,8 +911,8 @@ class PlannerPanel(JobPanel):
         self._draw_plots()
 
     def _edit_buttons(self) -> tuple:
-        return (self.delete_button, self.add_button, self.resolve_button, self.up_button, self.down_button,
-                self.insert_button)
+        return (self.delete_button, self.add_button, self.resolve_button, self.replan_button, self.up_button,
+                self.down_button, self.insert_button)
 
     def _fill_table(self, mission) -> None:
         try:
@@ -938,8 +967,9 @@ class PlannerPanel(JobPanel):
             sentence = unseeable_sentence(unseeable)
             lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span>")
         if f["unchecked"]:
-            lines.append("<span style='color:#c04000'>Edited: some legs are straight lines nobody checked against "
-                         "the hull. Re-solve the tour before exporting.</span>")
+            lines.append("<span style='color:#c04000'>Edited: some straight legs are not known to keep the "
+                         "clearance from the hull. Re-plan legs (the order kept) or Re-solve the tour before "
+                         "exporting.</span>")
         return "<br>".join(lines)
 
     def _draw_plots(self) -> None:
