@@ -183,7 +183,6 @@ class PlannerPanel(JobPanel):
             shortcut = QtGui.QShortcut(QtGui.QKeySequence(keys), self.table)
             shortcut.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
             shortcut.activated.connect(slot)
-        row = QtWidgets.QHBoxLayout()
         self.up_button = QtWidgets.QPushButton("Up")
         self.up_button.setToolTip("Visit the selected station one place earlier (Ctrl+Up); its legs become "
                                   "straight ones, checked against the clearance")
@@ -200,10 +199,6 @@ class PlannerPanel(JobPanel):
         self.map_button.setToolTip("The tour from above, with the hull's outline, in east/north metres when the "
                                    "project is georeferenced (Ctrl+Shift+M)")
         self.map_button.toggled.connect(self.show_map)
-        for b in (self.up_button, self.down_button, self.insert_button, self.map_button):
-            row.addWidget(b)
-        g.addLayout(row)
-        row = QtWidgets.QHBoxLayout()
         self.delete_button = QtWidgets.QPushButton("Delete")
         self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight, "
                                       "checked against the clearance")
@@ -222,9 +217,12 @@ class PlannerPanel(JobPanel):
         self.replan_button.setToolTip("Plan the legs that pass too close to the hull around it, keeping the "
                                       "visiting order as it is (runs in the background)")
         self.replan_button.clicked.connect(self.replan_legs)
-        for b in (self.delete_button, self.add_button, self.replan_button, self.resolve_button):
-            row.addWidget(b)
-        g.addLayout(row)
+        grid = QtWidgets.QGridLayout()  # three to a row: the panel keeps its narrowest width
+        buttons = (self.up_button, self.down_button, self.insert_button, self.delete_button, self.add_button,
+                   self.map_button, self.replan_button, self.resolve_button)
+        for k, b in enumerate(buttons):
+            grid.addWidget(b, k // 3, k % 3)
+        g.addLayout(grid)
         layout.addWidget(group)
         self._build_map(window)
 
