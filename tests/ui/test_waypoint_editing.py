@@ -349,3 +349,24 @@ def test_a_pick_with_one_station_selected_is_visited_right_after_it(qtbot, windo
     assert drawn.GetNumberOfPoints() == n + 1 and np.allclose(drawn.GetPoint(3), mission.stations[3].position_m)
     qtbot.keyClick(window.viewport.plotter, QtCore.Qt.Key_Escape)
     assert not panel.add_button.isChecked()
+
+
+def test_the_map_outline_is_the_area_the_hull_covers_from_above():
+    """A 2 m x 1 m plate lying flat (two big triangles) and a ring of thin triangles
+    round a 1 m hole: the footprint covers their area from above, the hole filled
+    (a hull seen from above has no holes), to a cell or two at the edges."""
+    from hullplanner_app.ui.widgets.tour_map import footprint
+
+    xy = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])
+    mask, (x0, y0), cell = footprint(xy, np.array([[0, 1, 2], [0, 2, 3]]), cells=200)
+    assert cell == pytest.approx(0.01) and mask.sum() * cell ** 2 == pytest.approx(2.0, rel=0.05)
+    assert x0 < 0 and y0 < 0  # a margin round the outline
+    angles = np.linspace(0, 2 * np.pi, 65)[:-1]
+    inner, outer = 0.5 * np.column_stack([np.cos(angles), np.sin(angles)]), np.column_stack([np.cos(angles),
+                                                                                            np.sin(angles)])
+    ring = np.vstack([inner, outer])
+    k = np.arange(64)
+    faces = np.vstack([np.column_stack([k, (k + 1) % 64, 64 + k]), np.column_stack([(k + 1) % 64, 64 + (k + 1) % 64,
+                                                                                     64 + k])])
+    mask, _, cell = footprint(ring, faces, cells=200)
+    assert mask.sum() * cell ** 2 == pytest.approx(np.pi, rel=0.05)  # the whole disc, hole filled

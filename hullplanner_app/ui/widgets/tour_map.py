@@ -30,27 +30,53 @@ TOUR_COLOUR, HULL_FILL, HULL_EDGE = "#d9a400", "#b8c4d2", "#4f5d6e"
 def footprint(xy: np.ndarray, faces: np.ndarray, cells: int = FOOTPRINT_CELLS):
     """The area a mesh covers seen from above: (mask (rows, cols) bool, row 0 at the
     lowest y; (x0, y0) of the lower-left corner; the cell size in metres), from its
-    vertices' plan positions ``xy`` (n, 2) and its triangles."""
+    vertices' plan positions ``xy`` (n, 2) and its triangles. Triangles are sampled on a
+    barycentric grid finer than a cell (the few more than 16 cells across: every cell
+    centre they cover), gaps of a cell closed and holes filled (a hull seen from above
+    has none)."""
     from scipy import ndimage
 
+    xy = np.asarray(xy, np.float64)
+    faces = np.asarray(faces, np.int64)
     lo, hi = xy.min(axis=0), xy.max(axis=0)
-    cell = float(max(hi - lo)) / cells if float(max(hi - lo)) > 0 else 1.0
+    span = float(max(hi - lo))
+    cell = span / cells if span > 0 else 1.0
     lo = lo - 2 * cell
     shape = (int(math.ceil((hi[1] - lo[1]) / cell)) + 3, int(math.ceil((hi[0] - lo[0]) / cell)) + 3)
-    tri = xy[faces]  # (f, 3, 2)
-    edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
     mask = np.zeros(shape, bool)
-    # every triangle sampled on a barycentric grid no coarser than a cell (big ones finer)
-    for level in np.unique(np.clip(np.ceil(edges / cell), 1, 24).astype(int)):
-        pick = np.ceil(np.clip(edges / cell, 1, 24)).astype(int) == level
+    tri = xy[faces]  # (f, 3, 2)
+
+    def mark(points: np.ndarray) -> None:
+        col = np.clip(((points[:, 0] - lo[0]) / cell).astype(int), 0, shape[1] - 1)
+        row = np.clip(((points[:, 1] - lo[1]) / cell).astype(int), 0, shape[0] - 1)
+        mask[row, col] = True
+
+    edges = np.ptp(tri, axis=1).max(axis=1) / cell  # each triangle's extent in cells
+    levels = np.ceil(edges).astype(int)
+    # triangles up to 16 cells across: points on a barycentric grid finer than a cell, in one go per level
+    for level in np.unique(np.clip(levels, 1, 16)):
+        pick = np.clip(levels, 1, 16) == level
+        pick &= levels <= 16
+        if not pick.any():
+            continue
         i, j = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
         keep = i + j <= level
         w = np.stack([i[keep], j[keep], level - i[keep] - j[keep]], axis=1) / level  # (k, 3)
-        points = np.einsum("kc,fcd->fkd", w, tri[pick]).reshape(-1, 2)
-        col = ((points[:, 0] - lo[0]) / cell).astype(int)
-        row = ((points[:, 1] - lo[1]) / cell).astype(int)
-        mask[np.clip(row, 0, shape[0] - 1), np.clip(col, 0, shape[1] - 1)] = True
-    mask = ndimage.binary_fill_holes(ndimage.binary_closing(mask, iterations=2))
+        mark(np.einsum("kc,fcd->fkd", w, tri[pick]).reshape(-1, 2))
+    for t in tri[levels > 16]:  # the few big ones (a flat deck's, a cap's): the cells their area covers
+        c0 = np.floor((t.min(axis=0) - lo) / cell).astype(int)
+        c1 = np.ceil((t.max(axis=0) - lo) / cell).astype(int)
+        cx = lo[0] + (np.arange(c0[0], c1[0] + 1) + 0.5) * cell
+        cy = lo[1] + (np.arange(c0[1], c1[1] + 1) + 0.5) * cell
+        px, py = np.meshgrid(cx, cy)
+        a, b, c = t
+        d1 = (px - b[0]) * (a[1] - b[1]) - (a[0] - b[0]) * (py - b[1])
+        d2 = (px - c[0]) * (b[1] - c[1]) - (b[0] - c[0]) * (py - c[1])
+        d3 = (px - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (py - a[1])
+        inside = ~(((d1 < 0) | (d2 < 0) | (d3 < 0)) & ((d1 > 0) | (d2 > 0) | (d3 > 0)))
+        rows, cols = np.nonzero(inside)
+        mask[np.clip(rows + c0[1], 0, shape[0] - 1), np.clip(cols + c0[0], 0, shape[1] - 1)] = True
+    mask = ndimage.binary_fill_holes(ndimage.binary_closing(mask, iterations=1))
     return mask, (float(lo[0]), float(lo[1])), cell
 
 
