@@ -13,8 +13,10 @@ each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in the window's Edi
 menu undo and redo them. Each is checked against the plan's clearance: a station
 in the clearance (or inside the hull, above the water) is refused with one
 sentence in the status line, and a new straight leg that passes too close stays
-unchecked until the tour is re-solved; the panel says so and will not export
-such a mission. One selection serves the table, the 3-D view (plan_layers.py's
+unchecked until Re-plan legs (RRT round the hull, the order kept) or Re-solve
+tour; the panel says so and will not export such a mission. What a station placed,
+moved or turned by hand sees is worked out with the plan's sonar model (meta
+"hand_seen"), so the coverage follows the edits. One selection serves the table, the 3-D view (plan_layers.py's
 ``plan: selected``) and the Tour map dock (ui/widgets/tour_map.py);
 ``select_station(i)`` is how a click on a station elsewhere selects it.
 """
