@@ -951,7 +951,8 @@ class PlannerPanel(JobPanel):
         if f["coverage_pct"] is not None:
             extra = (f" (not counting {f['added_by_hand']} placed by hand)" if f["added_by_hand"] else
                      f" (counting {f['placed_by_hand']} station{'s' if f['placed_by_hand'] > 1 else ''} placed by "
-                     f"hand by what the sonar sees from them)" if f["placed_by_hand"] else "")
+                     f"hand by what the sonar sees from {'them' if f['placed_by_hand'] > 1 else 'it'})"
+                     if f["placed_by_hand"] else "")
             lines.append(f"Coverage of the inspectable hull: <b>{f['coverage_pct']:.1f} %</b>{extra}")
         if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
             note = " (as planned, before the edits)" if f["edited"] else ""
