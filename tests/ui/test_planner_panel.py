@@ -14,15 +14,18 @@ from PySide6 import QtCore, QtWidgets
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import open_and_wait, simplified_stern
+from tests.ui.conftest import open_and_wait
 
 pytestmark = pytest.mark.gui
 
 
 @pytest.fixture(scope="module")
 def small_stern():
-    """The Nantucket stern's true surface, simplified to about 3000 triangles."""
-    return simplified_stern(3000)
+    """The Nantucket stern built coarse, about 3700 triangles (a tenth of a second;
+    simplifying the full surface to that size took five)."""
+    from hullplanner_app.core.survey.stern import PRESETS, build_stern
+
+    return build_stern(PRESETS["nantucket"].scaled(resolution=0.2))
 
 
 def _distance(mesh: TriangleMesh, points) -> np.ndarray:
@@ -96,7 +99,7 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     assert result["arrays"]["candidate_views"].shape[1] == 4 and len(result["arrays"]["candidate_views"]) > 8
     assert panel.table.rowCount() == 8
     assert [panel.table.item(r, 0).text() for r in range(8)] == [str(i) for i in range(1, 9)]
-    arrivals = [float(panel.table.item(r, 6).text()) for r in range(8)]
+    arrivals = [float(panel.table.item(r, 7).text()) for r in range(8)]
     assert arrivals == sorted(arrivals) and arrivals[0] == 0.0
     for layer in ("plan: candidates", "plan: tour", "plan: stations", "plan: sectors", "plan: labels"):
         assert window.viewport.has_layer(layer), layer
@@ -105,16 +108,20 @@ def test_plan_edit_undo_resolve_and_export(qtbot, window, small_stern, tmp_path)
     panel.show_seen.setChecked(True)
     assert window.viewport.has_layer("plan: faces seen")
 
-    # delete the third station with the Del key; the gap is a straight unchecked leg
+    # delete the third station with the Del key; the gap is a straight leg, unchecked
+    # exactly when it fails the plan's clearance check
     third = [panel.table.item(2, c).text() for c in (1, 2, 3)]
     panel.table.setFocus()
     panel.table.selectRow(2)
     qtbot.keyClick(panel.table, QtCore.Qt.Key_Delete)
     assert panel.table.rowCount() == 7
     assert [panel.table.item(2, c).text() for c in (1, 2, 3)] != third
-    assert "Re-solve the tour" in panel.summary.text()
-    assert panel.export_to(tmp_path / "refused.json", "hauv", wait=True) is None
-    assert "re-solve the tour" in window.last_error and not (tmp_path / "refused.json").exists()
+    gap = panel.mission().legs[1].waypoints_m
+    blocked = not panel._checker().segments_free(gap[:1], gap[-1:])[0]
+    assert bool(project.results["plan"]["meta"]["unchecked_legs"]) == blocked
+    assert ("Re-solve the tour" in panel.summary.text()) == blocked
+    if blocked:  # (the refusal itself: tests/ui/test_waypoint_editing.py, on a leg made to cross the hull)
+        assert panel.export_to(tmp_path / "refused.json", "hauv", wait=True) is None
     # undo and redo from the keyboard, through the window's Edit menu
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)
     assert panel.table.rowCount() == 8 and [panel.table.item(2, c).text() for c in (1, 2, 3)] == third

@@ -5,12 +5,20 @@ Planning (roadmap, view selection, collision-free tour) runs core/planning/plann
 and Cancel, as the Meshing panel does. The result is stored as
 the project's plan (core/document/results.py): meta {"settings", "figures", "mission",
 "unchecked_legs"} and arrays {"candidate_views", "seen_indptr", "seen_indices",
-"inspectable"}; it is saved with the project. Waypoint edits (delete, add by
-picking on the mesh, re-solve the tour) replace the meta's mission as one
-undoable edit each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in
-the window's Edit menu undo and redo them. Until the tour is re-solved, an edit
-leaves straight legs nobody checked against the hull; the panel says so and
-will not export such a mission.
+"inspectable"}; it is saved with the project. Waypoint edits (a position, depth,
+heading or hover time typed in the table, move up / down or drag in the visiting
+order, insert at a leg's middle, delete, add by picking on the mesh, re-solve the
+tour; core/planning/plan_edit.py) replace the meta's mission as one undoable edit
+each (Project.replace_result_meta), so Ctrl+Z / Ctrl+Shift+Z in the window's Edit
+menu undo and redo them. Each is checked against the plan's clearance: a station
+in the clearance (or inside the hull, above the water) is refused with one
+sentence in the status line, and a new straight leg that passes too close stays
+unchecked until Re-plan legs (RRT round the hull, the order kept) or Re-solve
+tour; the panel says so and will not export such a mission. What a station placed,
+moved or turned by hand sees is worked out with the plan's sonar model (meta
+"hand_seen"), so the coverage follows the edits. One selection serves the table, the 3-D view (plan_layers.py's
+``plan: selected``) and the Tour map dock (ui/widgets/tour_map.py);
+``select_station(i)`` is how a click on a station elsewhere selects it.
 """
 
 from __future__ import annotations
@@ -60,6 +68,7 @@ class PlannerPanel(JobPanel):
         from hullplanner_app.core.planning.planner import PlanSettings
 
         self._settings_shown = None  # (project, settings) of the plan whose settings the form took
+        self.last_refusal: str | None = None  # the sentence of the last waypoint edit refused
         self.picker = SurfacePicker(window.viewport, FINAL, self._mesh, self.add_station_at,
                                     lambda sentence: window.statusBar().showMessage(sentence, 4000), self)
         self.picker.active_changed.connect(lambda on: None if on else self.set_picking(False))
@@ -166,28 +175,58 @@ class PlannerPanel(JobPanel):
         group = QtWidgets.QGroupBox("Waypoints")
         g = QtWidgets.QVBoxLayout(group)
         self.table = WaypointTable()
-        self.table.itemSelectionChanged.connect(lambda: self.draw() if self.show_seen.isChecked() else None)
+        self.table.itemSelectionChanged.connect(self._selection_changed)
+        self.table.edited.connect(self.edit_station, QtCore.Qt.QueuedConnection)  # after the editor has closed
+        self.table.dropped.connect(self.move_station, QtCore.Qt.QueuedConnection)  # after the drag has ended
         g.addWidget(self.table)
-        delete = QtGui.QShortcut(QtGui.QKeySequence(QtGui.QKeySequence.StandardKey.Delete), self.table)
-        delete.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
-        delete.activated.connect(self.delete_selected)
-        row = QtWidgets.QHBoxLayout()
+        for keys, slot in ((QtGui.QKeySequence.StandardKey.Delete, self.delete_selected),
+                           ("Ctrl+Up", lambda: self.move_selected(-1)), ("Ctrl+Down", lambda: self.move_selected(1)),
+                           ("Ins", self.insert_selected)):
+            shortcut = QtGui.QShortcut(QtGui.QKeySequence(keys), self.table)
+            shortcut.setContext(QtCore.Qt.WidgetWithChildrenShortcut)
+            shortcut.activated.connect(slot)
+        self.up_button = QtWidgets.QPushButton("Up")
+        self.up_button.setToolTip("Visit the selected station one place earlier (Ctrl+Up); its legs become "
+                                  "straight ones, checked against the clearance")
+        self.up_button.clicked.connect(lambda: self.move_selected(-1))
+        self.down_button = QtWidgets.QPushButton("Down")
+        self.down_button.setToolTip("Visit the selected station one place later (Ctrl+Down)")
+        self.down_button.clicked.connect(lambda: self.move_selected(1))
+        self.insert_button = QtWidgets.QPushButton("Insert")
+        self.insert_button.setToolTip("A new station half-way along the leg after the selected one (Ins), "
+                                      "looking the same way; type its position, or add by picking instead")
+        self.insert_button.clicked.connect(self.insert_selected)
+        self.map_button = QtWidgets.QPushButton("Map")
+        self.map_button.setCheckable(True)
+        self.map_button.setToolTip("The tour from above, with the hull's outline, in east/north metres when the "
+                                   "project is georeferenced (Ctrl+Shift+M)")
+        self.map_button.toggled.connect(self.show_map)
         self.delete_button = QtWidgets.QPushButton("Delete")
-        self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight until "
-                                      "you re-solve the tour")
+        self.delete_button.setToolTip("Drop the selected stations (Del); their neighbours are joined straight, "
+                                      "checked against the clearance")
         self.delete_button.clicked.connect(self.delete_selected)
         self.add_button = QtWidgets.QPushButton("Add by picking")
         self.add_button.setCheckable(True)
         self.add_button.setToolTip("Click the hull in the 3-D view: a station is placed the clearance plus 1 m out "
-                                   "along the surface normal, looking at the point (Esc to stop)")
+                                   "along the surface normal, looking at the point, after the selected station "
+                                   "(else where the tour grows least); Esc to stop")
         self.add_button.toggled.connect(self.set_picking)
         self.resolve_button = QtWidgets.QPushButton("Re-solve tour")
-        self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now")
+        self.resolve_button.setToolTip("Plan the shortest collision-free tour over the stations as they are now "
+                                       "(the visiting order may change)")
         self.resolve_button.clicked.connect(self.resolve)
-        for b in (self.delete_button, self.add_button, self.resolve_button):
-            row.addWidget(b)
-        g.addLayout(row)
+        self.replan_button = QtWidgets.QPushButton("Re-plan legs")
+        self.replan_button.setToolTip("Plan the legs that pass too close to the hull around it, keeping the "
+                                      "visiting order as it is (runs in the background)")
+        self.replan_button.clicked.connect(self.replan_legs)
+        grid = QtWidgets.QGridLayout()  # three to a row: the panel keeps its narrowest width
+        buttons = (self.up_button, self.down_button, self.insert_button, self.delete_button, self.add_button,
+                   self.map_button, self.replan_button, self.resolve_button)
+        for k, b in enumerate(buttons):
+            grid.addWidget(b, k // 3, k % 3)
+        g.addLayout(grid)
         layout.addWidget(group)
+        self._build_map(window)
 
         # -- summary and plots ---------------------------------------------------
         self.summary = QtWidgets.QLabel("")
@@ -235,6 +274,42 @@ class PlannerPanel(JobPanel):
             combo.setMinimumContentsLength(12)
         self._rule_changed()
         self.refresh()
+
+    # -- the tour map (ui/widgets/tour_map.py), a dock of its own ---------------------
+    def _build_map(self, window) -> None:
+        """The top-down map in a dock beside the view (hidden until Map or Ctrl+Shift+M);
+        the window's saved layout restores it by its object name."""
+        from hullplanner_app.ui.widgets.tour_map import TourMap
+
+        pane = QtWidgets.QWidget()
+        box = QtWidgets.QVBoxLayout(pane)
+        box.setContentsMargins(2, 2, 2, 2)
+        self.tour_map = TourMap(pane)
+        self.tour_map.station_clicked.connect(self.select_station)
+        pane.cursor_label = QtWidgets.QLabel("")
+        pane.cursor_label.setToolTip("The position under the cursor on the map")
+        box.addWidget(self.tour_map, 1)
+        box.addWidget(pane.cursor_label)
+        self.map_dock = QtWidgets.QDockWidget("Tour map", window)
+        self.map_dock.setObjectName("dock-tour-map")
+        self.map_dock.setWidget(pane)
+        self.map_dock.setAllowedAreas(QtCore.Qt.LeftDockWidgetArea | QtCore.Qt.RightDockWidgetArea
+                                      | QtCore.Qt.BottomDockWidgetArea)
+        window.addDockWidget(QtCore.Qt.RightDockWidgetArea, self.map_dock)
+        self.map_dock.hide()
+        self.map_dock.visibilityChanged.connect(self._map_shown)
+        shortcut = QtGui.QShortcut(QtGui.QKeySequence("Ctrl+Shift+M"), window)  # (Ctrl+M meshes)
+        shortcut.activated.connect(lambda: self.show_map(not self.map_dock.isVisible()))
+
+    def show_map(self, on: bool) -> None:
+        self.map_dock.setVisible(bool(on))
+        if on:
+            self.map_dock.raise_()
+
+    def _map_shown(self, *_args) -> None:
+        self.map_button.blockSignals(True)
+        self.map_button.setChecked(self.map_dock.isVisible())
+        self.map_button.blockSignals(False)
 
     @property
     def project(self):
@@ -367,7 +442,7 @@ class PlannerPanel(JobPanel):
     def _start(self, what: str, func, *args, on_finished, **kwargs) -> None:
         # OMPL's solve and open3d hold the GIL: a worker process
         self.jobs.start(func, *args, mode="process", what=what, on_finished=on_finished, **kwargs)
-        for b in (self.resolve_button, self.delete_button, self.add_button):
+        for b in self._edit_buttons():
             b.setEnabled(False)  # no edit while the worker plans on the stations as they were
         self.set_picking(False)
 
@@ -456,6 +531,30 @@ class PlannerPanel(JobPanel):
         self._start("Re-solving the tour", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
                     on_finished=self._resolved)
 
+    def replan_legs(self) -> None:
+        """Plan the blocked legs around the hull in the order as it is (in a worker process)."""
+        from hullplanner_app.core.planning.plan_edit import replan_legs_job, tour_arguments
+
+        if self.running:
+            return
+        meta, mesh = self._meta(), self._mesh()
+        if meta is None or mesh is None:
+            self.window.show_error("Plan a mission first.")
+            return
+        try:
+            kwargs = tour_arguments(mesh, meta["settings"])
+        except InputError as exc:
+            self.window.show_error(str(exc))
+            return
+        self._start("Planning the legs", replan_legs_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
+                    on_finished=self._replanned)
+
+    def _replanned(self, result) -> None:
+        meta = dict(self._meta())
+        meta["mission"], meta["unchecked_legs"] = result, []
+        self._record(meta, "Re-planned the legs")
+        self.status.setText("Legs re-planned in the visiting order: every leg is collision-free.")
+
     def _planned(self, result) -> None:
         mission, figures, arrays = result
         store_plan(self.project, mission, figures, arrays, self._settings, self._inputs)
@@ -489,11 +588,17 @@ class PlannerPanel(JobPanel):
         self.window.statusBar().showMessage(label, 5000)
         self.window.after_edit()
 
-    def _edited(self, mission, pairs: set, label: str) -> None:
+    def _edited(self, mission, pairs: set, label: str, note: str = "") -> None:
         meta = dict(self._meta())
         meta["mission"] = mission.to_dict()
         meta["unchecked_legs"] = sorted([list(p) for p in pairs])
+        hand = self._hand_seen_of(mission, meta)
+        if hand is not None:
+            meta["hand_seen"] = {str(v): faces.tolist() for v, faces in hand.items()}
+        self.last_refusal = None
         self._record(meta, label)
+        if note:
+            self.window.statusBar().showMessage(f"{label}: {note}", 8000)
 
     def _unchecked(self, mission, new_legs) -> set:
         """Unchecked legs as (view, view) pairs, which stay true through later
@@ -504,11 +609,182 @@ class PlannerPanel(JobPanel):
         old = {tuple(p) for p in (self._meta() or {}).get("unchecked_legs", [])}
         return {(views[k], views[(k + 1) % n]) for k in new_legs} | (old & flown)
 
+    def _checker(self):
+        """The plan's clearance check (core/planning/plan_edit.py edit_checker), kept while
+        the mesh and the plan's settings stay; None without a mesh (edits stay unchecked)."""
+        from hullplanner_app.core.planning.plan_edit import edit_checker
+
+        mesh, meta = self._mesh(), self._meta()
+        if mesh is None or meta is None or not meta.get("settings"):
+            return None
+        key = (id(mesh), repr(sorted(meta["settings"].items())))
+        cached = getattr(self, "_checker_cache", None)
+        if cached is None or cached[0] != key:
+            try:
+                cached = (key, edit_checker(mesh, meta["settings"]))
+            except InputError:
+                cached = (key, None)
+            self._checker_cache = cached
+        return cached[1]
+
+    def _engine(self):
+        """The plan's sonar model on the final mesh (plan_edit.visibility_engine), kept like the checker."""
+        from hullplanner_app.core.planning.plan_edit import visibility_engine
+
+        mesh, meta = self._mesh(), self._meta()
+        if mesh is None or meta is None or not meta.get("settings"):
+            return None
+        key = (id(mesh), repr(sorted(meta["settings"].items())))
+        cached = getattr(self, "_engine_cache", None)
+        if cached is None or cached[0] != key:
+            try:
+                cached = (key, visibility_engine(mesh, meta["settings"]))
+            except InputError:
+                cached = (key, None)
+            self._engine_cache = cached
+        return cached[1]
+
+    @staticmethod
+    def _hand_seen(meta: dict | None) -> dict:
+        """The faces each station placed by hand sees, {view: face indices}, as stored."""
+        return {int(k): np.asarray(v, np.int64) for k, v in ((meta or {}).get("hand_seen") or {}).items()}
+
+    def _hand_seen_of(self, mission, meta: dict):
+        """What the stations placed, moved or turned by hand in ``mission`` see (the stored
+        record, completed through the sonar model); None when there is no model to see with."""
+        from hullplanner_app.core.planning.plan_edit import hand_seen_faces
+
+        engine, planned = self._engine(), self._planned_views()
+        if engine is None or not planned:
+            return None
+        return hand_seen_faces(engine, mission, planned, self._hand_seen(meta))
+
+    def _planned_views(self) -> int:
+        """How many views the plan's seen-face arrays cover (new views are numbered past them)."""
+        indptr = results.plan_arrays(self.project).get("seen_indptr")
+        return 0 if indptr is None else max(len(indptr) - 1, 0)
+
+    def _can_edit(self) -> bool:
+        if self.running:
+            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+            return False
+        return True
+
+    def _legs_note(self, mission, blocked) -> str:
+        """What the edit's new legs came to, in one sentence."""
+        if not blocked:
+            return "its legs keep the clearance."
+        n = len(mission.stations)
+        names = ", ".join(f"{k + 1} → {(k + 1) % n + 1}" for k in blocked)
+        return f"the leg{'s' if len(blocked) > 1 else ''} {names} pass{'' if len(blocked) > 1 else 'es'} closer " \
+               f"than the clearance: re-plan the legs (the order kept) or re-solve the tour."
+
+    def _refuse(self, exc: InputError) -> None:
+        """An edit that cannot be made: one sentence in the status line, the table as it was."""
+        self.window.statusBar().showMessage(str(exc), 10000)
+        self.last_refusal = str(exc)
+        self._fill_table(self.mission())
+
+    def edit_station(self, row: int, field: str, value: float) -> None:
+        """The operator typed ``value`` into ``field`` of station ``row`` (waypoint_table.py
+        FIELDS, in the units the table shows): one undoable edit, checked against the
+        clearance; an impossible position is refused in the status line."""
+        from hullplanner_app.core.planning.plan_edit import set_station
+        from hullplanner_app.ui.widgets.waypoint_table import hull_heading_rad
+
+        if not self._can_edit():
+            self._fill_table(self.mission())
+            return
+        mission = self.mission()
+        if mission is None or not 0 <= row < len(mission.stations):
+            return
+        try:
+            site = site_of(self.project)
+        except InputError:
+            site = Site()
+        station = mission.stations[row]
+        position = np.array(station.position_m, np.float64)
+        change = {}
+        if field in ("x", "y"):
+            position["xy".index(field)] = value
+            change["position_m"] = position
+        elif field == "depth":
+            position[2] = site.surface_z_m - value
+            change["position_m"] = position
+        elif field == "heading":
+            change["heading_rad"] = hull_heading_rad(value, site)
+        elif field == "dwell":
+            change["dwell_s"] = value
+        else:
+            return
+        what = {"x": "moved", "y": "moved", "depth": "moved", "heading": "turned", "dwell": "hover time set"}[field]
+        try:
+            edited, blocked = set_station(mission, row, checker=self._checker(), planned_views=self._planned_views(),
+                                          **change)
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        label = f"Station {row + 1} {what}" + (f" to {value:g} s" if field == "dwell" else "")
+        self._edited(edited, self._unchecked(edited, blocked), label,
+                     self._legs_note(edited, blocked) if "position_m" in change else "")
+        self.select_station(row)
+
+    def move_selected(self, step: int) -> None:
+        """The selected station one place earlier (``step`` -1) or later (+1) in the tour."""
+        if not self._can_edit():
+            return
+        mission, rows = self.mission(), sorted(self.table.selected_rows())
+        if mission is None or len(rows) != 1:
+            self.window.statusBar().showMessage("Select one station to move in the visiting order.", 4000)
+            return
+        row, target = rows[0], rows[0] + step
+        if not 0 <= target < len(mission.stations):
+            self.window.statusBar().showMessage(f"Station {row + 1} is already "
+                                                f"{'first' if step < 0 else 'last'}.", 4000)
+            return
+        self.move_station(row, target)
+
+    def move_station(self, row: int, target: int) -> None:
+        """Station ``row`` visited at place ``target`` (both 0 first): one undoable edit, its
+        new legs checked against the clearance; the station stays selected."""
+        from hullplanner_app.core.planning.plan_edit import move_in_order
+
+        mission = self.mission()
+        if not self._can_edit() or mission is None or row == target:
+            return
+        try:
+            edited, blocked = move_in_order(mission, row, target, checker=self._checker())
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        self._edited(edited, self._unchecked(edited, blocked), f"Station {row + 1} moved to place {target + 1}",
+                     self._legs_note(edited, blocked))
+        self.select_station(target)
+
+    def insert_selected(self) -> None:
+        """A new station half-way along the leg after the selected one."""
+        from hullplanner_app.core.planning.plan_edit import insert_after
+
+        if not self._can_edit():
+            return
+        mission, rows = self.mission(), sorted(self.table.selected_rows())
+        if mission is None or len(rows) != 1:
+            self.window.statusBar().showMessage("Select the station after which to insert one.", 4000)
+            return
+        try:
+            edited, index, blocked = insert_after(mission, rows[0], checker=self._checker(),
+                                                  planned_views=self._planned_views())
+        except InputError as exc:
+            self._refuse(exc)
+            return
+        self._edited(edited, self._unchecked(edited, blocked), f"Inserted station {index + 1}",
+                     self._legs_note(edited, blocked))
+        self.select_station(index)
+
     def delete_selected(self) -> None:
         from hullplanner_app.core.planning.plan_edit import delete_station
 
-        if self.running:
-            self.window.statusBar().showMessage("Wait for the planning worker to finish before editing.", 4000)
+        if not self._can_edit():
             return
         mission = self.mission()
         rows = sorted(self.table.selected_rows(), reverse=True)
@@ -516,9 +792,10 @@ class PlannerPanel(JobPanel):
             self.window.statusBar().showMessage("Select the stations to delete in the table.", 4000)
             return
         pairs = {tuple(p) for p in self._meta().get("unchecked_legs", [])}
+        checker = self._checker()
         try:
             for row in rows:  # from the last, so the earlier indices stay valid
-                mission, legs = delete_station(mission, row)
+                mission, legs = delete_station(mission, row, checker=checker)
                 views = [s.view for s in mission.stations]
                 n = len(views)
                 flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
@@ -527,25 +804,59 @@ class PlannerPanel(JobPanel):
             self.window.show_error(str(exc))
             return
         names = ", ".join(str(r + 1) for r in sorted(rows))
-        self._edited(mission, pairs, f"Deleted station{'s' if len(rows) > 1 else ''} {names}")
         self.table.clearSelection()
+        self._edited(mission, pairs, f"Deleted station{'s' if len(rows) > 1 else ''} {names}")
 
     def add_station_at(self, point_m, normal) -> None:
-        """A new station looking at the hull point ``point_m`` whose face normal is ``normal``."""
-        from hullplanner_app.core.planning.plan_edit import add_station, station_from_pick
+        """A new station looking at the hull point ``point_m`` whose face normal is
+        ``normal``: after the one selected station, else where the tour grows least."""
+        from hullplanner_app.core.planning.plan_edit import add_station, insert_after, station_from_pick
 
         mission = self.mission()
         if mission is None:
             self.window.show_error("Plan a mission first.")
             return
+        rows = sorted(self.table.selected_rows())
         try:
             position, heading = station_from_pick(point_m, normal, float(self._meta()["settings"]["clearance_m"]))
-            mission, index, unchecked = add_station(mission, position, heading)
+            if len(rows) == 1:
+                mission, index, unchecked = insert_after(mission, rows[0], position, heading, self._checker(),
+                                                         self._planned_views())
+            else:
+                mission, index, unchecked = add_station(mission, position, heading, checker=self._checker(),
+                                                        planned_views=self._planned_views())
         except InputError as exc:
-            self.window.show_error(str(exc))
+            self._refuse(exc)
             return
-        self._edited(mission, self._unchecked(mission, unchecked), f"Added station {index + 1}")
-        self.table.selectRow(index)
+        self._edited(mission, self._unchecked(mission, unchecked), f"Added station {index + 1}",
+                     self._legs_note(mission, unchecked))
+        self.select_station(index)
+
+    # -- one selection for the table, the 3-D view and the map ---------------------------
+    def select_station(self, index: int) -> None:
+        """Select station ``index`` (visiting order, 0 first) alone and scroll the table to
+        it; the view and the map ring it (a click on a station in either comes here)."""
+        if not 0 <= index < self.table.rowCount():
+            return
+        self.table.select_rows({index}, index)
+        self.table.scrollToItem(self.table.item(index, 0))
+
+    def selected_stations(self) -> list[int]:
+        return sorted(self.table.selected_rows())
+
+    def _selection_changed(self) -> None:
+        from hullplanner_app.ui.view.plan_layers import draw_selection
+
+        rows = self.table.selected_rows()
+        if self.show_seen.isChecked():
+            self.draw()  # the seen faces follow the selection too
+        else:
+            try:
+                mission = self.mission()
+            except InputError:
+                mission = None
+            draw_selection(self.window.viewport, mission, rows)
+        self.tour_map.set_selection(rows)
 
     # -- picking ---------------------------------------------------------------------
     def set_picking(self, on: bool) -> None:
@@ -593,12 +904,15 @@ class PlannerPanel(JobPanel):
             self.summary.setText(self._summary_html(meta, mission))
         elif meta is None:
             self.summary.setText("No plan yet.")
-        for b in (self.delete_button, self.add_button):
+        for b in self._edit_buttons():
             b.setEnabled(mission is not None and not self.running)
         self.export_button.setEnabled(mission is not None)
-        self.resolve_button.setEnabled(mission is not None and not self.running)
         self.compare_button.setEnabled(self._mesh() is not None and not self.running)
         self._draw_plots()
+
+    def _edit_buttons(self) -> tuple:
+        return (self.delete_button, self.add_button, self.resolve_button, self.replan_button, self.up_button,
+                self.down_button, self.insert_button)
 
     def _fill_table(self, mission) -> None:
         try:
@@ -606,6 +920,7 @@ class PlannerPanel(JobPanel):
         except InputError:
             site = Site()
         self.table.show_mission(mission, site)
+        self.tour_map.show_plan(mission, self._mesh(), site, self.table.selected_rows())
 
     def figures(self) -> dict:
         """Views, path length, mission time, coverage and expected reduction of the plan as it stands."""
@@ -616,13 +931,16 @@ class PlannerPanel(JobPanel):
         arrays = results.plan_arrays(self.project)
         mesh = self._mesh()
         coverage = planned.get("coverage_pct")
-        added = sum(1 for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1)
+        hand = self._hand_seen(meta)
+        past = [s.view for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1]
+        added = sum(1 for v in past if v not in hand)  # placed by hand with nothing known of what they see
         if "seen_indptr" in arrays and mesh is not None and len(arrays["inspectable"]) == mesh.n_triangles:
             coverage = round(coverage_pct(arrays["seen_indptr"], arrays["seen_indices"], arrays["inspectable"],
-                                          mesh.face_areas(), [s.view for s in mission.stations]), 2)
+                                          mesh.face_areas(), [s.view for s in mission.stations], hand), 2)
         return {"views": len(mission.stations), "path_length_m": round(mission.path_length_m, 2),
                 "mission_time_s": round(mission.mission_time_s, 1), "coverage_pct": coverage,
                 "expected_reduction_pct": planned.get("expected_reduction_pct"), "added_by_hand": added,
+                "placed_by_hand": len(past),
                 "edited": bool(mission.provenance.get("edited")), "unchecked": bool(meta.get("unchecked_legs")),
                 "rule": planned.get("rule", meta.get("settings", {}).get("rule"))}
 
@@ -631,7 +949,10 @@ class PlannerPanel(JobPanel):
         lines = [f"<b>{f['views']}</b> stations ({f['rule']} rule), path <b>{f['path_length_m']:.1f} m</b>, "
                  f"mission <b>{f['mission_time_s']:.0f} s</b> ({f['mission_time_s'] / 60:.1f} min)"]
         if f["coverage_pct"] is not None:
-            extra = f" (not counting {f['added_by_hand']} added by hand)" if f["added_by_hand"] else ""
+            extra = (f" (not counting {f['added_by_hand']} placed by hand)" if f["added_by_hand"] else
+                     f" (counting {f['placed_by_hand']} station{'s' if f['placed_by_hand'] > 1 else ''} placed by "
+                     f"hand by what the sonar sees from {'them' if f['placed_by_hand'] > 1 else 'it'})"
+                     if f["placed_by_hand"] else "")
             lines.append(f"Coverage of the inspectable hull: <b>{f['coverage_pct']:.1f} %</b>{extra}")
         if f["expected_reduction_pct"] is not None and f["rule"] in NEEDS_VARIANCE:
             note = " (as planned, before the edits)" if f["edited"] else ""
@@ -647,8 +968,9 @@ class PlannerPanel(JobPanel):
             sentence = unseeable_sentence(unseeable)
             lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span>")
         if f["unchecked"]:
-            lines.append("<span style='color:#c04000'>Edited: some legs are straight lines nobody checked against "
-                         "the hull. Re-solve the tour before exporting.</span>")
+            lines.append("<span style='color:#c04000'>Edited: some straight legs are not known to keep the "
+                         "clearance from the hull. Re-plan legs (the order kept) or Re-solve the tour before "
+                         "exporting.</span>")
         return "<br>".join(lines)
 
     def _draw_plots(self) -> None:
@@ -668,7 +990,8 @@ class PlannerPanel(JobPanel):
         except InputError:
             mission = None
         rows = self.table.selected_rows()
-        draw_plan(self.window.viewport, mission, results.plan_arrays(self.project), self._mesh(),
+        arrays = dict(results.plan_arrays(self.project), hand_seen=self._hand_seen(self._meta()))
+        draw_plan(self.window.viewport, mission, arrays, self._mesh(),
                   candidates=self.show_candidates.isChecked(), seen=self.show_seen.isChecked(), rows=rows)
 
     # -- export ---------------------------------------------------------------------------
