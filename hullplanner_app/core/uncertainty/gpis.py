@@ -107,6 +107,7 @@ _JITTER_SINGLE = 1e-5  # the same in single precision (its round-off on the quer
 _EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
 _BLOCK_QUERIES = 4_096  # queries per block of the fast path (one block per worker thread at a time)
 _CANDIDATE_FACTOR = 3.0  # candidates per group, in units of k (one search per group)
+_NEAR_CHUNK = 100_000  # member-candidate distances per step of _member_distances (0.8 MB)
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -488,14 +489,9 @@ def _group_neighbours(tree: cKDTree, train: np.ndarray, query: np.ndarray, block
         c = centre[todo]
         dc, cand = _knn(tree, c, kc, workers)
         reach = dc[:, -1] if kc < n else np.full(len(sub), np.inf)
-        # member-to-candidate squared distances, centred on the group (no cancellation)
-        z = train[cand] - c[:, None, :]  # (groups, kc, d)
         y = np.zeros(sub.shape + (query.shape[1],))
         y[sub_valid] = query[sub[sub_valid]] - c[sub_owner]
-        d2 = np.einsum("gcd,gcd->gc", z, z)[:, None, :] + np.einsum("gmd,gmd->gm", y, y)[:, :, None]
-        d2 -= 2.0 * np.matmul(y, z.transpose(0, 2, 1))
-        d2 = np.maximum(d2[sub_valid], 0.0)  # (members, kc)
-        kth = np.partition(d2, k - 1, axis=1)[:, k - 1]
+        d2, kth = _member_distances(train, cand, c, y, sub_valid, k)
         off = np.linalg.norm(y[sub_valid], axis=1)
         fail = np.zeros(len(sub), bool)
         fail[sub_owner[(np.sqrt(kth) + off) * (1.0 + 1e-9) + 1e-12 >= reach[sub_owner]]] = True
@@ -528,6 +524,30 @@ def _in_rows(values: np.ndarray, lists: np.ndarray) -> np.ndarray:
     at = np.searchsorted(flat, (values + offset).ravel()).reshape(values.shape)
     found = flat[np.minimum(at, len(flat) - 1)].reshape(values.shape) == values + offset
     return found & (values >= 0)
+
+
+def _member_distances(train: np.ndarray, cand: np.ndarray, centre: np.ndarray, y: np.ndarray, valid: np.ndarray,
+                      k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances (members, candidates) from each group's members (``y``: their
+    offsets from the group's ``centre``, ``valid`` where a member is) to the group's
+    candidates, centred on the group (no cancellation), and each member's k-th smallest.
+    Computed a few groups at a time so that the temporaries stay in cache (on the whole
+    block they were memory-bound: 13 ns per entry on a busy machine, 3x the arithmetic)."""
+    rows_per = max(1, _NEAR_CHUNK // max(1, cand.shape[1] * y.shape[1]))
+    starts = np.concatenate([[0], np.cumsum(valid.sum(1))])
+    d2 = np.empty((int(starts[-1]), cand.shape[1]))
+    for a in range(0, len(cand), rows_per):
+        b = min(len(cand), a + rows_per)
+        z = train[cand[a:b]]
+        z -= centre[a:b, None, :]  # (groups, kc, d)
+        yy = y[a:b]
+        part = np.matmul(yy, z.transpose(0, 2, 1))
+        part *= -2.0
+        part += np.einsum("gcd,gcd->gc", z, z)[:, None, :]
+        part += np.einsum("gmd,gmd->gm", yy, yy)[:, :, None]
+        np.maximum(part, 0.0, out=part)
+        d2[starts[a]:starts[b]] = part[valid[a:b]]
+    return d2, np.partition(d2, k - 1, axis=1)[:, k - 1]
 
 
 def _packed(cand: np.ndarray, hit: np.ndarray) -> np.ndarray:
