@@ -104,7 +104,7 @@ METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
 _JITTER_SINGLE = 1e-5  # the same in single precision (its round-off on the query block is about 1e-6)
-_EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
+_EXP_BLOCKS = 12  # row blocks of the lower-triangle kernel evaluation (54 % of the entries)
 _BLOCK_QUERIES = 4_096  # queries per block of the fast path (one block per worker thread at a time)
 _CANDIDATE_FACTOR = 3.0  # candidates per group, in units of k (one search per group)
 _NEAR_CHUNK = 100_000  # member-candidate distances per step of _member_distances (0.8 MB)
@@ -773,15 +773,19 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     right[:, :, d] = 1.0
     right[:, :, d + 1] = 1.0
     right[:, :, d + 2] = np.where(valid, -sq, -1e4)
-    A = np.matmul(left, right.transpose(0, 2, 1))
-    # the Cholesky reads the lower triangle only: exponentiate that (in row blocks),
-    # the upper keeps the exponent. exp is most of this function's time (about 10 ns
-    # per entry in double precision on a CPU without AVX-512), so this saves ~40 %.
+    # the Cholesky reads the lower triangle only: build and exponentiate that, in row
+    # blocks (54 % of the entries), the upper triangle is never written nor read. Each
+    # block is built contiguous, exponentiated there and copied in: exp is most of this
+    # function's time, about 5 ns per entry in double precision on a CPU without AVX-512
+    # on contiguous memory and 8 ns on a strided view (28 % less than in place).
+    A = np.empty((G, n, n), dt)
     edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
+    right_t = right.transpose(0, 2, 1)
     for a, b in zip(edges[:-1], edges[1:]):
-        block = A[:, a:b, :b]
+        block = np.matmul(left[:, a:b], right_t[:, :, :b])
         np.minimum(block, np.log(sf2), out=block)  # round-off could put a'.b' a hair above ln sf^2
         np.exp(block, out=block)
+        A[:, a:b, :b] = block
     last = n - 1
     A[:, last, :M] = valid_u
     A[:, :M, last] = valid_u
@@ -808,7 +812,7 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
             if single:  # round-off made it indefinite: this chunk again in double precision
                 return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
             raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
-    L22 = (A[:, M:last, M:last] * np.tri(g, dtype=bool)).astype(np.float64)
+    L22 = np.where(np.tri(g, dtype=bool), A[:, M:last, M:last], 0.0).astype(np.float64)  # the upper is unset
     var = np.einsum("gij,gij->gi", L22, L22) - eps
     s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
     mean = m0 * (1.0 - s)
