@@ -31,6 +31,7 @@ import argparse
 import importlib.util
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -51,6 +52,7 @@ from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
 from timing import cli_json  # noqa: E402
 
 BASELINE = "de876e1"  # gpis.py before the merged observations (the fast path on every point)
+SESSION_BASELINE = ("96f86f8", "hullplanner_app/core/uncertainty/gpis.py")  # gpis.py before this session's changes
 SIZES = {"nantucket": {"triangles": 43_000, "published_points": 21_246, "published_triangles": 42_088,
                        "target_s": 0.7, "seed": 1},
          "curtiss": {"triangles": 216_000, "published_points": 107_712, "published_triangles": 214_419,
@@ -62,21 +64,22 @@ PREVIEW_TARGET_S = 0.1
 SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
 
 
-def baseline_module(folder: Path):
-    """gpis.py at BASELINE, importable (None without git or that commit)."""
+def baseline_module(folder: Path, commit: str = BASELINE, where: str = "hullplanner_app/core/gpis.py",
+                    name: str = "gpis_baseline"):
+    """gpis.py at ``commit`` (its path then: ``where``), importable (None without git or that commit)."""
     try:
-        src = subprocess.run(["git", "show", f"{BASELINE}:hullplanner_app/core/gpis.py"], cwd=ROOT,
+        src = subprocess.run(["git", "show", f"{commit}:{where}"], cwd=ROOT,
                              capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
     # the package's layout moved after BASELINE (core/ became stage packages): its imports, renamed
     for before, after in LAYOUT_MOVES.items():
         src = src.replace(f"hullplanner_app.core.{before} import", f"hullplanner_app.core.{after} import")
-    path = folder / "gpis_baseline.py"
+    path = folder / f"{name}.py"
     path.write_text(src, encoding="utf-8")
-    spec = importlib.util.spec_from_file_location("gpis_baseline", path)
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
-    sys.modules["gpis_baseline"] = module
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
 
@@ -139,16 +142,30 @@ def merging_effect(merged: np.ndarray, full: np.ndarray, mesh, cloud) -> dict:
     return out
 
 
-def user_path(preset: str, data: dict, old, quick: bool) -> dict:
+def children_cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes so far."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def user_path(preset: str, data: dict, old, quick: bool, session=None) -> dict:
     mesh, cloud = data["mesh"], data["cloud"]
     size = SIZES[preset]
     row = {"preset": preset, "setting": "user path (full kept cloud)", "vertices": int(len(mesh.vertices)),
            "points": int(len(cloud)), "target_s": size["target_s"]}
+    cpu0 = children_cpu()
     fig, wall = cli_json("uncertainty", str(data["mesh_path"]), str(data["cleaned"]), "-o",
                     str(data["cleaned"].with_name("variance.ply")), "--k", "100")
-    row.update(cli_wall_s=round(wall, 2), cli_reported_s=fig["seconds"], observations=fig["points_used"])
+    row.update(cli_wall_s=round(wall, 2), cli_cpu_s=round(children_cpu() - cpu0, 2), cli_reported_s=fig["seconds"],
+               observations=fig["points_used"])
+    if session is not None:  # the same call with gpis.py as it was before this session (a fresh model: no caches)
+        before, row["session_baseline_s"], row["session_baseline_cpu_s"] = timed(
+            lambda: session.UncertaintyModel(mesh, cloud.points).predict(session.GPISettings(k=100)))
     model = gpis.UncertaintyModel(mesh, cloud.points)
     new, row["new_s"], row["new_cpu_s"] = timed(lambda: model.predict(gpis.GPISettings(k=100)))
+    if session is not None:
+        row["session_speedup_cpu"] = round(row["session_baseline_cpu_s"] / row["new_cpu_s"], 2)
+        row["session_max_rel_difference"] = float(np.max(np.abs(new.variance - before.variance) / before.variance))
     every, row["every_point_s"], row["every_point_cpu_s"] = timed(
         lambda: model.predict(gpis.GPISettings(k=100, points_per_vertex=0)))
     row["target_met"] = bool(row["new_s"] <= size["target_s"])
@@ -170,7 +187,7 @@ def user_path(preset: str, data: dict, old, quick: bool) -> dict:
     if old is not None:
         row["preview_baseline_s"] = round(preview_seconds(old.UncertaintyModel(mesh, cloud.points), old), 3)
     for key in ("new_s", "new_cpu_s", "every_point_s", "every_point_cpu_s", "baseline_s", "baseline_cpu_s",
-                "single_s", "single_cpu_s"):
+                "single_s", "single_cpu_s", "session_baseline_s", "session_baseline_cpu_s"):
         if key in row:
             row[key] = round(row[key], 2)
     return row
@@ -188,6 +205,9 @@ def breakdown(data: dict) -> dict:
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
     out = {"start_and_imports_s": round(time.perf_counter() - t0, 2)}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import open3d"], cwd=ROOT, env=env, check=True)
+    out["open3d_import_alone_s"] = round(time.perf_counter() - t0, 2)  # of the above: the training normals need it
     from hullplanner_app.core.document.documents import open_document
     from hullplanner_app.core.io.fileio import read_mesh
 
@@ -303,8 +323,10 @@ def main() -> None:
         cache = args.cache or Path(tmp)
         cache.mkdir(parents=True, exist_ok=True)
         old = baseline_module(Path(tmp))
+        session = baseline_module(Path(tmp), *SESSION_BASELINE, name="gpis_session")
         data = {p: inputs(p, cache, args.quick) for p in presets}
-        rows = [user_path(p, data[p], old, args.quick) for p in presets]
+        load_start = os.getloadavg()[0]
+        rows = [user_path(p, data[p], old, args.quick, session) for p in presets]
         for r in rows:
             r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
@@ -312,7 +334,8 @@ def main() -> None:
         big = million(data["curtiss"]) if "curtiss" in data and not args.quick else None
 
     base = f"baseline: gpis.py at {BASELINE}" if old is not None else "baseline: not available (no git)"
-    print(f"GPIS, k = 100; {base}; wall seconds (cpu seconds); machine load {os.getloadavg()[0]:.1f}")
+    print(f"GPIS, k = 100; {base}; wall seconds (cpu seconds); machine load {load_start:.1f} at the start, "
+          f"{os.getloadavg()[0]:.1f} at the end (2 cores: above 2, wall times are inflated; compare the CPU seconds)")
     print(f"{'preset':10} {'setting':36} {'verts':>8} {'points':>9} {'obs':>8} {'new s':>13} {'every pt s':>13} "
           f"{'baseline s':>13} {'x':>5} {'target':>7} {'CLI wall':>8}")
     for r in rows:
@@ -337,10 +360,18 @@ def main() -> None:
           + ", ".join(f"{r['preset']} {r['preview_s']:.3f} s (baseline {r.get('preview_baseline_s', float('nan')):.3f})"
                       for r in rows) + (f", 1 M vertices {big['preview_s']:.3f} s" if big else ""))
     for r in rows:
+        if "session_baseline_s" in r:
+            print(f"{r['preset']}: user path in process, gpis.py before this session ({SESSION_BASELINE[0]}) "
+                  f"{r['session_baseline_s']:.2f} s ({r['session_baseline_cpu_s']:.2f} cpu), now {r['new_s']:.2f} s "
+                  f"({r['new_cpu_s']:.2f} cpu): x{r['session_speedup_cpu']} in CPU, variances the same to "
+                  f"{r['session_max_rel_difference']:.1e} (relative); the CLI as a process {r['cli_wall_s']:.2f} s wall, "
+                  f"{r['cli_cpu_s']:.2f} s cpu")
+    for r in rows:
         b = r["cli_breakdown"]
         print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
               f"{b['start_and_imports_s']:.2f}, " + ", ".join(
-                  f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list)))
+                  f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list))
+              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f}")
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
@@ -360,7 +391,9 @@ def main() -> None:
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     result = {"user_path": rows, "published_sizes": reduced, "bound_patch": bound, "million_vertices": big,
-              "baseline": BASELINE if old is not None else None, "load_average": os.getloadavg()[0]}
+              "baseline": BASELINE if old is not None else None,
+              "session_baseline": SESSION_BASELINE[0] if session is not None else None,
+              "load_average": os.getloadavg()[0], "load_average_start": load_start}
     (out / ("gpis_quick.json" if args.quick else "gpis.json")).write_text(json.dumps(result, indent=2))
 
 
