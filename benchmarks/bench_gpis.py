@@ -11,7 +11,9 @@ the same run:
   (UncertaintyModel(mesh, kept points).predict(), what the panel runs): the default
   (the points merged into about one observation per vertex), every point
   (points_per_vertex 0), and the implementation before this change (BASELINE, loaded
-  from git) on every point, the baseline; the effect of merging on the variance;
+  from git) on every point, the baseline; the effect of merging on the variance; and
+  the default with gpis.py as it was before the last session's work (SESSION_BASELINE,
+  also from git; on 1 M vertices too), with the CLI process's CPU seconds beside its wall;
 * the reduced setting: the published point counts (21,246 / 107,712 surface points,
   a random subset) on the published triangle counts, new and baseline;
 * the bound at scale, both ways: a patch of the Nantucket survey (about 5,000 kept
@@ -295,7 +297,7 @@ def bound_patch(data: dict) -> dict:
     return out
 
 
-def million(data: dict) -> dict:
+def million(data: dict, session=None) -> dict:
     t0 = time.perf_counter()
     # decimate the truth to 125k triangles, then two midpoint subdivisions: 2 M triangles,
     # 1 M vertices in seconds (decimating a twice-subdivided truth took 5 minutes)
@@ -305,8 +307,12 @@ def million(data: dict) -> dict:
     cloud = data["cloud"]
     model = gpis.UncertaintyModel(mesh, cloud.points)
     r, wall, cpu = timed(lambda: model.predict(gpis.GPISettings(k=100)))
+    before = {}
+    if session is not None:  # gpis.py before this session, in the same run
+        _, w, c = timed(lambda: session.UncertaintyModel(mesh, cloud.points).predict(session.GPISettings(k=100)))
+        before = {"session_baseline_s": round(w, 2), "session_baseline_cpu_s": round(c, 2)}
     return {"vertices": int(len(mesh.vertices)), "points": int(len(cloud)), "observations": r.points_used,
-            "mesh_build_s": round(build, 1), "new_s": round(wall, 2), "new_cpu_s": round(cpu, 2),
+            "mesh_build_s": round(build, 1), "new_s": round(wall, 2), "new_cpu_s": round(cpu, 2), **before,
             "target_s": MILLION_TARGET_S, "target_met": bool(wall <= MILLION_TARGET_S),
             "preview_s": round(preview_seconds(model, gpis), 3)}
 
@@ -331,7 +337,7 @@ def main() -> None:
             r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
         bound = bound_patch(data[presets[0]])
-        big = million(data["curtiss"]) if "curtiss" in data and not args.quick else None
+        big = million(data["curtiss"], session) if "curtiss" in data and not args.quick else None
 
     base = f"baseline: gpis.py at {BASELINE}" if old is not None else "baseline: not available (no git)"
     print(f"GPIS, k = 100; {base}; wall seconds (cpu seconds); machine load {load_start:.1f} at the start, "
@@ -355,7 +361,9 @@ def main() -> None:
     if big:
         print(f"{'curtiss':10} {'1 M vertices (subdivided truth)':36} {big['vertices']:8d} {big['points']:9d} "
               f"{big['observations']:8d} {big['new_s']:6.2f} ({big['new_cpu_s']:4.1f}) {'':13} {'':13} {'':5} "
-              f"{('met' if big['target_met'] else 'MISS') + ' 20':>7}")
+              f"{('met' if big['target_met'] else 'MISS') + ' 20':>7}"
+              + (f"   before this session {big['session_baseline_s']:.2f} ({big['session_baseline_cpu_s']:.1f})"
+                 if "session_baseline_s" in big else ""))
     print("slider preview (coarse GP + colours, median of 5 values; target 0.1 s): "
           + ", ".join(f"{r['preset']} {r['preview_s']:.3f} s (baseline {r.get('preview_baseline_s', float('nan')):.3f})"
                       for r in rows) + (f", 1 M vertices {big['preview_s']:.3f} s" if big else ""))
