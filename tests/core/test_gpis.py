@@ -179,15 +179,19 @@ def test_merged_cloud_variance_stays_near_the_full_clouds(surveyed_plate):
 
 
 @pytest.mark.parametrize("group_size", [4, 16, 64])
-def test_one_search_per_group_finds_every_members_k_nearest(sheet, group_size):
+def test_one_search_per_group_finds_every_members_k_nearest(sheet, group_size, monkeypatch):
     """The fast path searches once per group (candidates around the group's centre)
     and keeps a member's neighbours only where no nearer point can lie outside the
     candidates; groups that fail search again with twice the candidates, then per
     member. Every member ends with exactly the KD-tree's own k nearest, on all three
-    paths (300 scattered queries: groups are wide against the neighbourhoods)."""
+    paths (300 scattered queries: groups are wide against the neighbourhoods), with
+    the member-candidate distances computed a few groups at a time (a small step here,
+    so that every search takes several)."""
     from scipy.spatial import cKDTree
 
     from hullplanner_app.core.uncertainty import gpis
+
+    monkeypatch.setattr(gpis, "_NEAR_CHUNK", 3 * 316 * group_size)  # three groups per step
 
     train, tn, query, qn = sheet
     s = GPISettings(group_size=group_size)

@@ -75,12 +75,24 @@ Work runs in chunks; between chunks a ``cancel()`` callback is polled (True rais
 ``Cancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
 ufuncs release the GIL, so the GUI runs this in a thread, and chunks (on the fast
 path, blocks of 4,096 queries: their searches and factorisations) run on up to
-``workers`` threads. Where the time goes on the presets (bench_gpis.py prints it):
-per query of the fast path about 25 us of CPU, half the exp of the kernel's lower
-triangle (about 6 ns per entry in double precision on this AVX2 machine) and half
-LAPACK's potrf (n of about 190 per group of 16); float32 would halve both but its
-round-off (1e-7 of sf^2 per kernel entry, amplified by the ill-conditioned K) is
-larger than the smallest variances (1e-4) and breaks the bound, so it is not used.
+``workers`` threads. Where the time goes on the presets (bench_gpis.py prints it;
+measured on Nantucket, one thread): about 50 us of CPU per query of the fast path,
+20 us the neighbour searches (the KD-tree's 316 nearest of each group's centre, about
+60 us per group, a second search for the quarter of the groups whose members are
+spread wider than that, and a per-member search for the rest), 25 us the
+factorisations: the kernel's lower triangle (groups of 12 queries on average over a
+union of about 155 points: 1,400 entries per query at 5 ns each for the exp in
+double precision on contiguous memory on this AVX2 machine, 2 ns for the matmul and
+the copy into the factor) and LAPACK's potrf (164 kflop per query at 16 GFLOP/s).
+float32 would halve both but its round-off (1e-7 of sf^2 per kernel entry, amplified
+by the ill-conditioned K) is larger than the smallest variances (1e-4) and breaks the
+bound, so it is not the default. Tried and measured, not kept: group sizes 8 to 48
+(16 to 24 within 3 %), more candidates per group search (2.5 to 5 x k: no faster),
+one guaranteed ball search per group (radius r_c + 2 max |q - c|: balls of thousands
+of points in sparse regions), halving failed groups before searching again (slower),
+and a numpy exact nearest face for the training normals instead of open3d's (whose
+import is 0.65-0.85 s of the command's start): 50-100 x slower than open3d's BVH on a
+decimated mesh with large faces.
 """
 
 from __future__ import annotations
