@@ -191,7 +191,7 @@ def test_one_search_per_group_finds_every_members_k_nearest(sheet, group_size, m
 
     from hullplanner_app.core.uncertainty import gpis
 
-    monkeypatch.setattr(gpis, "_NEAR_CHUNK", 3 * 316 * group_size)  # three groups per step
+    monkeypatch.setattr(gpis, "_NEAR_CHUNK", 3 * 316 * group_size)  # two or three groups per step
 
     train, tn, query, qn = sheet
     s = GPISettings(group_size=group_size)
