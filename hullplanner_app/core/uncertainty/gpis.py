@@ -75,12 +75,24 @@ Work runs in chunks; between chunks a ``cancel()`` callback is polled (True rais
 ``Cancelled``) and ``progress(fraction)`` is called. numpy's linear algebra and
 ufuncs release the GIL, so the GUI runs this in a thread, and chunks (on the fast
 path, blocks of 4,096 queries: their searches and factorisations) run on up to
-``workers`` threads. Where the time goes on the presets (bench_gpis.py prints it):
-per query of the fast path about 25 us of CPU, half the exp of the kernel's lower
-triangle (about 6 ns per entry in double precision on this AVX2 machine) and half
-LAPACK's potrf (n of about 190 per group of 16); float32 would halve both but its
-round-off (1e-7 of sf^2 per kernel entry, amplified by the ill-conditioned K) is
-larger than the smallest variances (1e-4) and breaks the bound, so it is not used.
+``workers`` threads. Where the time goes on the presets (bench_gpis.py prints it;
+measured on Nantucket, one thread): about 50 us of CPU per query of the fast path,
+20 us the neighbour searches (the KD-tree's 316 nearest of each group's centre, about
+60 us per group, a second search for the quarter of the groups whose members are
+spread wider than that, and a per-member search for the rest), 25 us the
+factorisations: the kernel's lower triangle (groups of 12 queries on average over a
+union of about 155 points: 1,400 entries per query at 5 ns each for the exp in
+double precision on contiguous memory on this AVX2 machine, 2 ns for the matmul and
+the copy into the factor) and LAPACK's potrf (164 kflop per query at 16 GFLOP/s).
+float32 would halve both but its round-off (1e-7 of sf^2 per kernel entry, amplified
+by the ill-conditioned K) is larger than the smallest variances (1e-4) and breaks the
+bound, so it is not the default. Tried and measured, not kept: group sizes 8 to 48
+(16 to 24 within 3 %), more candidates per group search (2.5 to 5 x k: no faster),
+one guaranteed ball search per group (radius r_c + 2 max |q - c|: balls of thousands
+of points in sparse regions), halving failed groups before searching again (slower),
+and a numpy exact nearest face for the training normals instead of open3d's (whose
+import is 0.65-0.85 s of the command's start): 50-100 x slower than open3d's BVH on a
+decimated mesh with large faces.
 """
 
 from __future__ import annotations
@@ -104,9 +116,10 @@ METHODS = ("fast", "local", "exact")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
 _JITTER_SINGLE = 1e-5  # the same in single precision (its round-off on the query block is about 1e-6)
-_EXP_BLOCKS = 6  # row blocks of the lower-triangle kernel evaluation (58 % of the entries)
+_EXP_BLOCKS = 12  # row blocks of the lower-triangle kernel evaluation (54 % of the entries)
 _BLOCK_QUERIES = 4_096  # queries per block of the fast path (one block per worker thread at a time)
 _CANDIDATE_FACTOR = 3.0  # candidates per group, in units of k (one search per group)
+_NEAR_CHUNK = 100_000  # member-candidate distances per step of _member_distances (0.8 MB)
 _CHUNK_DOUBLES = 400_000  # doubles per (groups, n, n) matrix stack in one chunk (3.2 MB: stays in cache)
 
 Cancel = Callable[[], bool]
@@ -488,14 +501,9 @@ def _group_neighbours(tree: cKDTree, train: np.ndarray, query: np.ndarray, block
         c = centre[todo]
         dc, cand = _knn(tree, c, kc, workers)
         reach = dc[:, -1] if kc < n else np.full(len(sub), np.inf)
-        # member-to-candidate squared distances, centred on the group (no cancellation)
-        z = train[cand] - c[:, None, :]  # (groups, kc, d)
         y = np.zeros(sub.shape + (query.shape[1],))
         y[sub_valid] = query[sub[sub_valid]] - c[sub_owner]
-        d2 = np.einsum("gcd,gcd->gc", z, z)[:, None, :] + np.einsum("gmd,gmd->gm", y, y)[:, :, None]
-        d2 -= 2.0 * np.matmul(y, z.transpose(0, 2, 1))
-        d2 = np.maximum(d2[sub_valid], 0.0)  # (members, kc)
-        kth = np.partition(d2, k - 1, axis=1)[:, k - 1]
+        d2, kth = _member_distances(train, cand, c, y, sub_valid, k)
         off = np.linalg.norm(y[sub_valid], axis=1)
         fail = np.zeros(len(sub), bool)
         fail[sub_owner[(np.sqrt(kth) + off) * (1.0 + 1e-9) + 1e-12 >= reach[sub_owner]]] = True
@@ -528,6 +536,30 @@ def _in_rows(values: np.ndarray, lists: np.ndarray) -> np.ndarray:
     at = np.searchsorted(flat, (values + offset).ravel()).reshape(values.shape)
     found = flat[np.minimum(at, len(flat) - 1)].reshape(values.shape) == values + offset
     return found & (values >= 0)
+
+
+def _member_distances(train: np.ndarray, cand: np.ndarray, centre: np.ndarray, y: np.ndarray, valid: np.ndarray,
+                      k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances (members, candidates) from each group's members (``y``: their
+    offsets from the group's ``centre``, ``valid`` where a member is) to the group's
+    candidates, centred on the group (no cancellation), and each member's k-th smallest.
+    Computed a few groups at a time so that the temporaries stay in cache (on the whole
+    block they were memory-bound: 13 ns per entry on a busy machine, 3x the arithmetic)."""
+    rows_per = max(1, _NEAR_CHUNK // max(1, cand.shape[1] * y.shape[1]))
+    starts = np.concatenate([[0], np.cumsum(valid.sum(1))])
+    d2 = np.empty((int(starts[-1]), cand.shape[1]))
+    for a in range(0, len(cand), rows_per):
+        b = min(len(cand), a + rows_per)
+        z = train[cand[a:b]]
+        z -= centre[a:b, None, :]  # (groups, kc, d)
+        yy = y[a:b]
+        part = np.matmul(yy, z.transpose(0, 2, 1))
+        part *= -2.0
+        part += np.einsum("gcd,gcd->gc", z, z)[:, None, :]
+        part += np.einsum("gmd,gmd->gm", yy, yy)[:, :, None]
+        np.maximum(part, 0.0, out=part)
+        d2[starts[a]:starts[b]] = part[valid[a:b]]
+    return d2, np.partition(d2, k - 1, axis=1)[:, k - 1]
 
 
 def _packed(cand: np.ndarray, hit: np.ndarray) -> np.ndarray:
@@ -753,15 +785,19 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     right[:, :, d] = 1.0
     right[:, :, d + 1] = 1.0
     right[:, :, d + 2] = np.where(valid, -sq, -1e4)
-    A = np.matmul(left, right.transpose(0, 2, 1))
-    # the Cholesky reads the lower triangle only: exponentiate that (in row blocks),
-    # the upper keeps the exponent. exp is most of this function's time (about 10 ns
-    # per entry in double precision on a CPU without AVX-512), so this saves ~40 %.
+    # the Cholesky reads the lower triangle only: build and exponentiate that, in row
+    # blocks (54 % of the entries), the upper triangle is never written nor read. Each
+    # block is built contiguous, exponentiated there and copied in: exp is most of this
+    # function's time, about 5 ns per entry in double precision on a CPU without AVX-512
+    # on contiguous memory and 8 ns on a strided view (28 % less than in place).
+    A = np.empty((G, n, n), dt)
     edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
+    right_t = right.transpose(0, 2, 1)
     for a, b in zip(edges[:-1], edges[1:]):
-        block = A[:, a:b, :b]
+        block = np.matmul(left[:, a:b], right_t[:, :, :b])
         np.minimum(block, np.log(sf2), out=block)  # round-off could put a'.b' a hair above ln sf^2
         np.exp(block, out=block)
+        A[:, a:b, :b] = block
     last = n - 1
     A[:, last, :M] = valid_u
     A[:, :M, last] = valid_u
@@ -788,7 +824,7 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
             if single:  # round-off made it indefinite: this chunk again in double precision
                 return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
             raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
-    L22 = (A[:, M:last, M:last] * np.tri(g, dtype=bool)).astype(np.float64)
+    L22 = np.where(np.tri(g, dtype=bool), A[:, M:last, M:last], 0.0).astype(np.float64)  # the upper is unset
     var = np.einsum("gij,gij->gi", L22, L22) - eps
     s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
     mean = m0 * (1.0 - s)
