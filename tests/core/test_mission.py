@@ -286,6 +286,24 @@ def test_wpl_round_trip(mission, tmp_path):
     assert np.allclose(np.cos(headings - [p.heading_rad for p in points]), 1.0)
 
 
+def test_the_vehicle_side_reads_the_wpl_file_as_written(mission, tmp_path):
+    """pymavlink's own mission loader (what MAVProxy and ArduSub tooling use) reads the
+    exported file: every waypoint with its frame, hold time, yaw and position."""
+    from pymavlink import mavwp
+    path = tmp_path / "m.waypoints"
+    export_mission(mission, "qgc-wpl", path)
+    loader = mavwp.MAVWPLoader()
+    assert loader.load(str(path)) == len(route(mission)) + 1  # home, then one item per waypoint
+    home = loader.wp(0)
+    assert (home.command, home.frame, home.current) == (16, 0, 1)
+    assert (home.x, home.y) == pytest.approx((ORIGIN.lat_deg, ORIGIN.lon_deg))
+    for k, p in enumerate(route(mission), start=1):
+        item = loader.wp(k)
+        assert (item.seq, item.command, item.frame, item.autocontinue) == (k, 16, 3, 1)
+        assert item.param1 == p.hold_s and item.param4 == pytest.approx(p.compass_deg)
+        assert (item.x, item.y, item.z) == pytest.approx((p.lat_deg, p.lon_deg, -p.depth_m))
+
+
 def test_wpl_reader_names_the_bad_line(tmp_path):
     path = _write(tmp_path / "bad.waypoints", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t1\t2\t0\t1\n"
                                                "1 0 3 16 0 0 0 0 1 2 -1 1\n")
