@@ -113,6 +113,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.job_blocks[key] = JobControls(runner, None, compact=True, parent=self)
             self.statusBar().addPermanentWidget(self.job_blocks[key])
         self.job_blocks["save"].cancel_button.hide()  # a save is not cancelled half-way: the write finishes
+        self._build_picking()
         self.statusBar().addPermanentWidget(self.points_label)
         self._build_actions()
         self._restore_layout()
@@ -189,6 +190,9 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         for action in (*self.view_actions.values(), self.ortho_action):
             view.addAction(action)
             views_bar.addAction(action)
+        view.addSeparator()
+        view.addAction(self.measure_action)
+        views_bar.addAction(self.measure_action)
         view.addSeparator()
         layers_action = self.layers_dock.toggleViewAction()
         layers_action.setShortcut(QtGui.QKeySequence("Ctrl+L"))
@@ -633,6 +637,65 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         if visible and self.project.cloud is not None:
             self.survey_panel.show_colouring("component")
 
+    # -- picking: the hover readout, the distance tool, show in view (issue 17) ----------
+    def _build_picking(self) -> None:
+        from hullplanner_app.ui.view.measure import MeasureTool
+        from hullplanner_app.ui.view.pick_readout import HoverReadout
+
+        self.pick_label = QtWidgets.QLabel("")
+        self.pick_label.setToolTip("What is under the cursor in the 3-D view: its position in the hull frame "
+                                   "(x to starboard, y to the bow, z up, metres), its depth below the water surface "
+                                   "(m), and a point's echo intensity (0-255) and component, a face's variance "
+                                   "(Uncertainty layer) and component, or a station's number, heading and arrival")
+        self.statusBar().addPermanentWidget(self.pick_label, 1)
+        self.readout = HoverReadout(self)
+        self.readout.changed.connect(self.pick_label.setText)
+        select = getattr(self.planner_panel, "select_station", None)  # the waypoint table's row (issue 17)
+        if select is not None:
+            self.readout.station_clicked.connect(select)
+        self.measure = MeasureTool(self.viewport, lambda text: self.statusBar().showMessage(text))
+        self.measure_action = self._action("&Measure Distance", self.toggle_measure, "M",
+                                           "Click two places on the points or a surface: the distance between them "
+                                           "in metres, in the view and the status bar; Esc ends (M)")
+        self.measure_action.setCheckable(True)
+        self.measure.active_changed.connect(self.measure_action.setChecked)
+
+    def toggle_measure(self, on: bool | None = None) -> None:
+        on = self.measure_action.isChecked() if on is None else on
+        if on:
+            self.lasso.set_active(False)
+            self.planner_panel.picker.set_active(False)
+        self.measure.set_active(on)
+
+    def show_unseeable(self) -> bool:
+        """Frame the view on the faces no collision-free view can see and mark them
+        (the layer "Unseeable faces", ui/view/focus.py); False when there are none."""
+        from hullplanner_app.core.document import results
+        from hullplanner_app.ui.view.focus import UNSEEABLE_LAYER, show_places, unseeable_faces
+
+        self.flush_view()
+        meta = results.plan(self.project) or {}
+        report = (meta.get("figures") or {}).get("unseeable") or {}
+        mesh = self.project.meshes.get(results.FINAL_MESH)
+        faces = unseeable_faces(mesh, results.plan_arrays(self.project).get("inspectable"))
+        if not show_places(self.viewport, report.get("places_m") or [], mesh, faces):
+            self.statusBar().showMessage("No face is out of every collision-free view.", 5000)
+            return False
+        self._unseeable_of = meta
+        n = report.get("faces", 0 if faces is None else len(faces))
+        self.statusBar().showMessage(f"{n:,} faces no collision-free view can see, {report.get('area_m2', 0):.2f} m², "
+                                     f"in magenta (the layer {UNSEEABLE_LAYER.capitalize()!r}); Reset View "
+                                     f"(Ctrl+R) frames everything again", 8000)
+        return True
+
+    def _drop_stale_unseeable(self) -> None:
+        from hullplanner_app.core.document import results
+        from hullplanner_app.ui.view.focus import UNSEEABLE_LAYER
+
+        if self.viewport.has_layer(UNSEEABLE_LAYER) and results.plan(self.project) is not getattr(
+                self, "_unseeable_of", None):
+            self.viewport.remove(UNSEEABLE_LAYER)  # another plan (or none): its unseeable faces are not these
+
     # -- view ---------------------------------------------------------------
     def refresh_view(self, reset_camera: bool = False) -> None:
         """Bring the 3-D view up to the project on the next turn of the event loop: every
@@ -665,6 +728,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.viewport.remove("ground truth")
         self._sync_meshes()
         self.planner_panel.draw()
+        self._drop_stale_unseeable()
         self._update_status()
         if reset_camera:
             self.viewport.reset_camera(self._view_focus())

@@ -192,7 +192,8 @@ class PlannerPanel(JobPanel):
         # -- summary and plots ---------------------------------------------------
         self.summary = QtWidgets.QLabel("")
         self.summary.setWordWrap(True)
-        self.summary.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        self.summary.setTextInteractionFlags(QtCore.Qt.TextBrowserInteraction)  # "Show in view" is a link
+        self.summary.linkActivated.connect(lambda link: self.window.show_unseeable() if link == "#unseeable" else None)
         layout.addWidget(self.summary)
         self.figure = Figure(figsize=(3.4, 3.2), dpi=90, tight_layout=True)
         self.canvas = FigureCanvasQTAgg(self.figure)
@@ -645,7 +646,8 @@ class PlannerPanel(JobPanel):
             from hullplanner_app.core.planning.roadmap import unseeable_sentence
 
             sentence = unseeable_sentence(unseeable)
-            lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span>")
+            lines.append(f"<span style='color:#c04000'>{html.escape(sentence[:1].upper() + sentence[1:])}.</span> "
+                         "<a href='#unseeable'>Show in view</a>")
         if f["unchecked"]:
             lines.append("<span style='color:#c04000'>Edited: some legs are straight lines nobody checked against "
                          "the hull. Re-solve the tour before exporting.</span>")

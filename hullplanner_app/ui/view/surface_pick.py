@@ -3,15 +3,14 @@
 While active, the view's mouse is the picker's: a click (press and release within
 4 pixels; a drag does nothing) on the layer's mesh gives ``on_pick(point, normal)``,
 the normal turned towards the camera; Esc stops.
-The Planner's "Add by picking" uses it on the final mesh.
+The Planner's "Add by picking" uses it on the final mesh; the pick itself is the view's
+picker's (ui/view/picking.py), as for the hover readout and the distance tool.
 """
 
 from __future__ import annotations
 
 from typing import Callable
 
-import numpy as np
-import vtk
 from PySide6 import QtCore
 
 
@@ -60,24 +59,12 @@ class SurfacePicker(QtCore.QObject):
 
     def pick(self, x_px: float, y_px: float) -> bool:
         """Pick the layer's mesh under widget pixel (x, y), y down; True if a face was hit
-        (and ``on_pick`` called)."""
-        actor, mesh = self.viewport.actors.get(self.layer), self.mesh_of()
-        if actor is None or mesh is None:
+        (and ``on_pick`` called). The view's one picker (ui/view/picking.py) does it."""
+        if self.viewport.actors.get(self.layer) is None or self.mesh_of() is None:
             return False
-        plotter = self.viewport.plotter
-        ratio = plotter.devicePixelRatioF()
-        picker = vtk.vtkCellPicker()
-        picker.SetTolerance(0.0005)
-        picker.PickFromListOn()
-        picker.AddPickList(actor)
-        if not picker.Pick(x_px * ratio, (plotter.height() - y_px) * ratio, 0, plotter.renderer):
+        hit = self.viewport.picker.pick_surface(x_px, y_px, [self.layer])
+        if hit is None or hit.normal is None:
             self.status("Nothing under the cursor; click on the mesh.")
             return False
-        face = picker.GetCellId()
-        if not 0 <= face < mesh.n_triangles:
-            return False
-        point, normal = np.array(picker.GetPickPosition()), mesh.face_normals()[face]
-        if np.dot(normal, np.array(plotter.camera_position[0]) - point) < 0:
-            normal = -normal  # a face wound inward: the point's side is the one the operator looks at
-        self.on_pick(point, normal)
+        self.on_pick(hit.point, hit.normal)
         return True

@@ -8,6 +8,7 @@ from pyvistaqt import QtInteractor
 from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud, TriangleMesh
+from hullplanner_app.ui.view.picking import ViewPicker
 from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, framing_box, place_camera, robust_box
 
 
@@ -87,12 +88,14 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.set_background("#1d2430", top="#3b4a5e")
         self.plotter.add_axes(xlabel=AXIS_LABELS[0], ylabel=AXIS_LABELS[1], zlabel=AXIS_LABELS[2])
         self.actors: dict[str, object] = {}
+        self.meshes: dict[str, TriangleMesh] = {}  # the mesh each show_mesh layer draws (for what a pick hit)
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
         self.bars: dict[str, str] = {}  # layer -> the title of its colour bar in the view
         self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
         self.point_budget_default = True  # False once the operator chose (View > Draw Every Point)
         self.drawn_points = 0  # points the cloud layer draws now
+        self.cloud_index: np.ndarray | None = None  # the whole cloud's index of each drawn point (None: all drawn)
         self._rank: np.ndarray | None = None
         self._rank_of: np.ndarray | None = None
         self.point_size = 2.0
@@ -102,6 +105,7 @@ class Viewport(QtWidgets.QWidget):
         self._layer_names: tuple = ()
         self.plotter.before_render = self.apply_styles
         self._focus_box: tuple | None = None  # (key of the focus points, their robust box)
+        self.picker = ViewPicker(self)  # what is under a pixel (ui/view/picking.py), its caches kept
 
     SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer", "swr")
     # Points drawn at most with a software renderer: a frame of 278k points took 0.14 s and
@@ -150,9 +154,11 @@ class Viewport(QtWidgets.QWidget):
     def remove(self, name: str) -> None:
         actor = self.actors.pop(name, None)
         self._shown.pop(name, None)
+        self.meshes.pop(name, None)
         if name == "cloud":
             self._shown_cloud = None
             self.drawn_points = 0
+            self.cloud_index = None
         title = self.bars.pop(name, None)
         if title is not None and title in self.plotter.scalar_bars:
             self.plotter.remove_scalar_bar(title, render=False)
@@ -175,6 +181,7 @@ class Viewport(QtWidgets.QWidget):
         points = cloud.points if mask is None else cloud.points[mask]
         values = scalars if mask is None else scalars[mask]
         self.drawn_points = len(points)
+        self.cloud_index = None if mask is None else np.flatnonzero(mask)
         if len(points) == 0:
             self.plotter.render()
             return
@@ -210,6 +217,7 @@ class Viewport(QtWidgets.QWidget):
         else:
             actor = self.plotter.add_mesh(poly, color=color, opacity=opacity, reset_camera=False, name=name, **SMOOTH)
         self.actors[name] = actor
+        self.meshes[name] = mesh
         self._shown[name] = key
         self.plotter.render()
 

@@ -1,0 +1,205 @@
+"""Picking in the 3-D view as an operator uses it (issue 17): hover for the readout in the
+status bar, click a station, measure a distance (M, two clicks, Esc), and "Show in view"
+for the faces no collision-free view can see."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.ui.view.selection import view_projection
+from tests.ui.conftest import simplified_stern
+
+pytestmark = pytest.mark.gui
+K = QtCore.Qt
+
+
+@pytest.fixture(scope="module")
+def planned_stern():
+    """A small stern and its plan of 4 stations by the coverage rule, as `hullplanner plan
+    --project-out` stores it (core/planning/planner.plan_mission, in this process)."""
+    from hullplanner_app.core.planning.planner import PlanSettings, plan_mission
+
+    mesh = simplified_stern(1000)
+    settings = PlanSettings(rule="coverage", n_views=4)
+    plan = plan_mission(mesh, None, settings)
+    chosen = plan.roadmap.seen[plan.selection.order]
+    arrays = {"candidate_views": plan.roadmap.views, "seen_indptr": chosen.indptr.astype("int64"),
+              "seen_indices": chosen.indices.astype("int32"), "inspectable": plan.roadmap.counts > 0}
+    return mesh, plan.mission.to_dict(), plan.figures, arrays, settings.to_dict()
+
+
+def _load(qtbot, window, planned_stern, cloud: bool = True):
+    """The stern as the final mesh, its vertices as a kept cloud (with intensities), and its plan."""
+    from hullplanner_app.core.document import results
+
+    mesh, mission, figures, arrays, settings = planned_stern
+    project = window.project
+    if cloud:
+        intensity = np.arange(len(mesh.vertices)) % 200 + 40.0
+        project.set_cloud(PointCloud(mesh.vertices.copy(), {"intensity": intensity}))
+    project.meshes["final mesh"] = mesh
+    results.store_plan(project, mission, figures, arrays, settings, None)
+    window.quiet = True
+    window.project_edited()
+    window.refresh_view(reset_camera=True)
+    qtbot.waitUntil(lambda: window.settled, timeout=10000)
+    window.flush_view()
+    window.viewport.plotter.render_now()
+
+
+def _pixel(window, point):
+    m, w, h = view_projection(window.viewport)
+    clip = m @ np.append(point, 1.0)
+    ndc = clip[:3] / clip[3]
+    return QtCore.QPoint(round((ndc[0] + 1) / 2 * w), round((1 - ndc[1]) / 2 * h))
+
+
+def _move(window, pos):
+    """The mouse moved to ``pos`` over the view, no button held (QTest's mouseMove moves the
+    X cursor, whose events Xvfb delivers at another offset)."""
+    plotter = window.viewport.plotter
+    event = QtGui.QMouseEvent(QtCore.QEvent.MouseMove, QtCore.QPointF(pos), QtCore.QPointF(plotter.mapToGlobal(pos)),
+                              K.NoButton, K.NoButton, K.NoModifier)
+    QtWidgets.QApplication.sendEvent(plotter, event)
+
+
+def _hover(qtbot, window, pos):
+    """Hover at ``pos`` until the readout has picked there."""
+    picks = window.readout.picks
+    _move(window, pos)
+    qtbot.waitUntil(lambda: window.readout.picks > picks, timeout=3000)
+
+
+def _front_point(window, points):
+    """Of ``points``, the one nearest the camera among those near the view's centre and
+    at least 25 px off every station on the screen."""
+    m, w, h = view_projection(window.viewport)
+    eye = np.array(window.viewport.plotter.camera_position[0])
+    clip = np.c_[points, np.ones(len(points))] @ m.T
+    px = np.c_[(clip[:, 0] / clip[:, 3] + 1) / 2 * w, (1 - clip[:, 1] / clip[:, 3]) / 2 * h]
+    near = np.hypot(px[:, 0] - w / 2, px[:, 1] - h / 2) < min(w, h) / 4
+    for s in window.planner_panel.mission().stations:
+        near &= np.hypot(*(px - _pixel(window, s.position_m).toTuple()).T) > 25
+    near = np.flatnonzero(near)
+    return int(near[np.argmin(np.linalg.norm(points[near] - eye, axis=1))])
+
+
+def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path):
+    _load(qtbot, window, planned_stern)
+    mission = window.planner_panel.mission()
+    readout, label = window.readout, window.pick_label
+    # over a station: its number, depth, heading and arrival; a click says which station
+    eye = np.array(window.viewport.plotter.camera_position[0])
+    k = int(np.argmin([np.linalg.norm(s.position_m - eye) for s in mission.stations]))  # in front of the hull
+    station = mission.stations[k]
+    pos = _pixel(window, station.position_m)
+    _hover(qtbot, window, pos)
+    text = label.text()
+    assert text.startswith(f"Station {k + 1} of 4:"), text
+    assert f"depth {-station.position_m[2]:.2f} m" in text
+    assert f"arrival {station.arrival_s:.0f} s" in text and "heading" in text
+    clicked = []
+    readout.station_clicked.connect(clicked.append)
+    qtbot.mouseClick(window.viewport.plotter, K.LeftButton, pos=pos)
+    assert clicked == [k]
+    window.grab().save(str(tmp_path / "station-readout.png"))
+
+    # over a kept point of the hull: its number, position, intensity and component
+    cloud = window.project.cloud.points
+    i = _front_point(window, cloud)
+    _hover(qtbot, window, _pixel(window, cloud[i]))
+    text = label.text()
+    assert text.startswith("Point ") and "(kept)" in text and "intensity" in text and "component unassigned" in text
+    picked = readout.last
+    assert picked.layer == "cloud"
+    # the point under the cursor: within a few pixels of it and not behind the mesh
+    assert np.hypot(*(np.array(_pixel(window, picked.point).toTuple()) - _pixel(window, cloud[i]).toTuple())) < 8
+    assert f"intensity {window.project.cloud.attributes['intensity'][picked.index]:.0f}" in text
+
+    # the points hidden: the mesh's face under the cursor, and its component
+    window.layer_list.set_visible("cloud", False)
+    window.viewport.plotter.render_now()
+    mesh = window.project.meshes["final mesh"]
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    face = _front_point(window, centroids)
+    _hover(qtbot, window, _pixel(window, centroids[face]))
+    assert label.text().startswith("Final mesh, face"), label.text()
+    hit = readout.last
+    assert hit.layer == "final mesh" and hit.normal is not None
+    assert np.linalg.norm(hit.point - centroids[face]) < 0.2  # the face under the cursor, or its neighbour
+    assert "component" in label.text() or "component" not in mesh.vertex_attributes
+
+    # many moves in a burst are picked at most once per 50 ms, and leaving the view clears the readout
+    before = readout.picks
+    for dx in range(30):
+        _move(window, pos + QtCore.QPoint(dx, 0))
+    qtbot.wait(120)
+    assert readout.picks - before <= 4
+    QtCore.QCoreApplication.sendEvent(window.viewport.plotter, QtCore.QEvent(QtCore.QEvent.Leave))
+    assert label.text() == ""
+
+
+def test_measure_distance_between_two_points(qtbot, window, planned_stern, tmp_path):
+    _load(qtbot, window, planned_stern)
+    cloud = window.project.cloud.points
+    i = _front_point(window, cloud)
+    m, w, h = view_projection(window.viewport)
+    # a second point some way off the first, also in front
+    others = np.flatnonzero(np.linalg.norm(cloud - cloud[i], axis=1) > 1.0)
+    j = int(others[_front_point(window, cloud[others])])
+    qtbot.keyClick(window, K.Key_M)
+    assert window.measure_action.isChecked() and window.measure.active
+    plotter = window.viewport.plotter
+    qtbot.mouseClick(plotter, K.LeftButton, pos=_pixel(window, cloud[i]))
+    assert window.viewport.has_layer("measure") and not window.viewport.has_layer("measure: distance")
+    qtbot.mouseClick(plotter, K.LeftButton, pos=_pixel(window, cloud[j]))
+    # each end snapped to the point under the cursor: the distance is the two points' to the millimetre
+    a, b = (p for p, _ in window.measure.ends)
+    assert any(np.allclose(a, c) for c in cloud) and any(np.allclose(b, c) for c in cloud)
+    assert window.measure.distance_m == pytest.approx(np.linalg.norm(b - a))
+    assert window.measure.distance_m > 0.5
+    message = window.statusBar().currentMessage()
+    assert message.startswith(f"Distance {window.measure.distance_m:.3f} m") and "from the point" in message
+    assert window.viewport.has_layer("measure: distance")
+    window.viewport.screenshot(str(tmp_path / "measure.png"))
+    # Esc ends the tool and clears its marks
+    qtbot.keyClick(plotter, K.Key_Escape)
+    assert not window.measure.active and not window.measure_action.isChecked()
+    assert not window.viewport.has_layer("measure") and not window.viewport.has_layer("measure: distance")
+
+
+def test_show_unseeable_faces_in_view(qtbot, window, planned_stern, tmp_path):
+    from hullplanner_app.ui.view.focus import COLOUR, UNSEEABLE_LAYER
+
+    _load(qtbot, window, planned_stern, cloud=False)
+    mesh, _, figures, arrays, _ = planned_stern
+    window.docks["planner"].raise_()
+    summary = window.planner_panel.summary
+    assert "href='#unseeable'" in summary.text() and "Show in view" in summary.text()
+    m, w, h = view_projection(window.viewport)
+    before = np.array([list(v) for v in window.viewport.plotter.camera_position])
+    summary.linkActivated.emit("#unseeable")  # what a click on the link does
+    viewport = window.viewport
+    assert viewport.has_layer(UNSEEABLE_LAYER)
+    qtbot.waitUntil(lambda: any(window.layer_list.table.item(r, 0).text() == "Unseeable faces"
+                                for r in range(window.layer_list.table.rowCount())), timeout=3000)
+    actor = viewport.actors[UNSEEABLE_LAYER]
+    assert np.allclose(actor.GetProperty().GetColor(), [int(COLOUR[k:k + 2], 16) / 255 for k in (1, 3, 5)])
+    # the highlighted faces are the unseeable ones: as many as the plan's report counts
+    assert actor.GetMapper().GetInput().GetNumberOfPolys() == figures["unseeable"]["faces"]
+    # the camera moved and frames every place of the report, closer than the whole hull
+    assert not np.allclose(np.array([list(v) for v in viewport.plotter.camera_position]), before)
+    m, w, h = view_projection(viewport)
+    places = np.array(figures["unseeable"]["places_m"])
+    clip = np.c_[places, np.ones(len(places))] @ m.T
+    ndc = clip[:, :3] / clip[:, 3:]
+    assert np.all(np.abs(ndc[:, :2]) <= 1.0)
+    viewport.screenshot(str(tmp_path / "unseeable.png"))
+    # another plan (none here): the marks of the old one go
+    window.project.results.pop("plan")
+    window.after_edit()
+    window.flush_view()
+    assert not viewport.has_layer(UNSEEABLE_LAYER)
