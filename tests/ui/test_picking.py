@@ -203,3 +203,25 @@ def test_show_unseeable_faces_in_view(qtbot, window, planned_stern, tmp_path):
     window.after_edit()
     window.flush_view()
     assert not viewport.has_layer(UNSEEABLE_LAYER)
+
+
+def test_hover_over_the_variance_reads_it(qtbot, window, planned_stern):
+    _load(qtbot, window, planned_stern)
+    window.layer_list.set_visible("cloud", False)
+    panel = window.uncertainty_panel
+    window.docks["uncertainty"].raise_()
+    qtbot.mouseClick(panel.compute_button, K.LeftButton)
+    qtbot.waitUntil(lambda: panel.result is not None and not panel.result.coarse and window.settled, timeout=60000)
+    window.flush_view()
+    window.viewport.plotter.render_now()
+    assert window.viewport.actors["uncertainty"].GetVisibility()
+    mesh = window.project.meshes["final mesh"]
+    centroids = mesh.vertices[mesh.faces].mean(axis=1)
+    face = _front_point(window, centroids)
+    _hover(qtbot, window, _pixel(window, centroids[face]))
+    hit, text = window.readout.last, window.pick_label.text()
+    assert hit.layer == "uncertainty" and text.startswith("Uncertainty, face"), text
+    # the variance at the hit, between those of the face's corners (interpolated over the face)
+    corners = panel.result.variance[mesh.faces[hit.index]]
+    shown = float(text.split("variance ")[1].split()[0])
+    assert corners.min() * 0.99 - 1e-12 <= shown <= corners.max() * 1.01 + 1e-12

@@ -16,7 +16,7 @@ from hullplanner_app.ui.view.layer_list import layer_title
 from hullplanner_app.ui.view.pick_readout import CLICK_PX
 
 LINE_LAYER, LABEL_LAYER = "measure", "measure: distance"
-COLOUR = "#ff3df5"
+COLOUR = "#f2f2f2"  # white: the plan has yellow, red, cyan and green, the unseeable faces magenta
 
 
 class MeasureTool(QtCore.QObject):
@@ -107,7 +107,7 @@ class MeasureTool(QtCore.QObject):
         if self.distance_m is not None:
             middle = points.mean(axis=0, keepdims=True)
             viewport.add_actor(LABEL_LAYER, plotter.add_point_labels(
-                middle, [f"{self.distance_m:.2f} m"], font_size=16, text_color="white", shape_color=COLOUR,
+                middle, [f"{self.distance_m:.2f} m"], font_size=16, text_color="black", shape_color=COLOUR,
                 shape_opacity=0.8, point_size=1, always_visible=True, reset_camera=False, pickable=False))
         plotter.render()
 

@@ -160,6 +160,7 @@ def _station_text(pick: Pick, window, where: str) -> str:
     if compass is not None:
         heading = f"heading {float(compass[pick.index]) % 360:.0f}° true"
     else:
-        heading = f"heading {math.degrees(station.heading_rad) % 360:.0f}° from starboard (+x) towards the bow"
+        # not georeferenced: the heading relative to the bow, clockwise (90° is to starboard)
+        heading = f"heading {(90.0 - math.degrees(station.heading_rad)) % 360:.0f}° from the bow, clockwise"
     return (f"Station {pick.index + 1} of {len(mission.stations)}: {where} · {heading} · "
             f"arrival {station.arrival_s:.0f} s ({station.arrival_s / 60:.1f} min) · dwell {station.dwell_s:.0f} s")
