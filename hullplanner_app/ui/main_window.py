@@ -114,6 +114,8 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.statusBar().addPermanentWidget(self.job_blocks[key])
         self.job_blocks["save"].cancel_button.hide()  # a save is not cancelled half-way: the write finishes
         self._build_picking()
+        self.points_label.setToolTip("Points in the cloud, those the cleaning keeps, and those the view draws (counts); "
+                                     "or the meshes open when there is no cloud")
         self.statusBar().addPermanentWidget(self.points_label)
         self._build_actions()
         self._restore_layout()

@@ -10,6 +10,7 @@ from hullplanner_app.core.cleaning import cleaning
 from hullplanner_app.ui.jobs import JobPanel
 from hullplanner_app.ui.widgets.histogram import Histogram
 from hullplanner_app.ui.widgets.spin import dspin, ispin
+from hullplanner_app.ui.widgets.tips import label
 
 
 class CleaningPanel(JobPanel):
@@ -35,7 +36,8 @@ class CleaningPanel(JobPanel):
         self.threshold.valueChanged.connect(self.histogram.set_marker)  # only the red line moves
         apply_threshold = self.threshold_button = QtWidgets.QPushButton("Apply threshold")
         apply_threshold.clicked.connect(self.apply_threshold)
-        row.addWidget(QtWidgets.QLabel("Minimum"))
+        apply_threshold.setToolTip("Remove the kept points whose echo is weaker than the minimum (one undoable edit)")
+        row.addWidget(label("Minimum (0-255)", "The weakest echo intensity kept, on the sonar's 0-255 scale"))
         row.addWidget(self.threshold)
         row.addWidget(apply_threshold)
         g.addLayout(row)
@@ -49,25 +51,29 @@ class CleaningPanel(JobPanel):
         b = QtWidgets.QPushButton("Second returns")
         b.setToolTip("Keep only the first strong return along each beam: removes multipath ghosts behind the hull")
         b.clicked.connect(self.apply_second_return)
-        form.addWidget(QtWidgets.QLabel("Strong echo"), 0, 0)
+        form.addWidget(label("Strong echo (0-255), after (m)", "The intensity a first real return has at least "
+                             "(0-255), and how far beyond it along the beam points are kept (metres)"), 0, 0)
         form.addWidget(self.strong, 0, 1)
         form.addWidget(self.after, 0, 2)
         form.addWidget(b, 0, 3)
-        self.radius = dspin(d.radius_m, 0.01, 5.0, 0.01, 2, " m", "Neighbourhood radius")
+        self.radius = dspin(d.radius_m, 0.01, 5.0, 0.01, 2, " m", "Neighbourhood radius, metres")
         self.neighbours = ispin(d.min_neighbours, 1, 200, "Points with fewer neighbours within the radius are removed")
         b = QtWidgets.QPushButton("Isolated points")
         b.setToolTip("Radius filter: removes speckle and stray returns that have few neighbours")
         b.clicked.connect(self.apply_radius)
-        form.addWidget(QtWidgets.QLabel("Radius"), 1, 0)
+        form.addWidget(label("Radius (m), neighbours", "The neighbourhood radius (metres) and the fewest neighbours "
+                             "within it a point keeps"), 1, 0)
         form.addWidget(self.radius, 1, 1)
         form.addWidget(self.neighbours, 1, 2)
         form.addWidget(b, 1, 3)
-        self.k = ispin(d.statistical_k, 2, 200, "Neighbours compared")
-        self.std = dspin(d.std_ratio, 0.1, 10.0, 0.1, 1, "", "Points whose mean neighbour distance is this many standard deviations above average are removed")
+        self.k = ispin(d.statistical_k, 2, 200, "Neighbours each point's mean distance is measured over (a count)")
+        self.std = dspin(d.std_ratio, 0.1, 10.0, 0.1, 1, " σ", "Points whose mean neighbour distance is this many standard deviations above average are removed")
         b = QtWidgets.QPushButton("Outliers")
         b.setToolTip("Statistical outlier filter")
         b.clicked.connect(self.apply_statistical)
-        form.addWidget(QtWidgets.QLabel("Neighbours, σ"), 2, 0)
+        form.addWidget(label("Neighbours k, σ ratio", "k: the neighbours each point is compared with (a count); "
+                             "σ ratio: how many standard deviations above the average mean neighbour distance a "
+                             "point may lie before it is removed"), 2, 0)
         form.addWidget(self.k, 2, 1)
         form.addWidget(self.std, 2, 2)
         form.addWidget(b, 2, 3)
@@ -76,7 +82,8 @@ class CleaningPanel(JobPanel):
         b = QtWidgets.QPushButton("Keep frames")
         b.setToolTip("Remove every point measured outside this frame range")
         b.clicked.connect(self.apply_frames)
-        form.addWidget(QtWidgets.QLabel("Frames"), 3, 0)
+        form.addWidget(label("Frames (first, last)", "The survey's sonar frames to keep, by number (0 is the first "
+                             "frame); the points of every other frame are removed"), 3, 0)
         form.addWidget(self.first_frame, 3, 1)
         form.addWidget(self.last_frame, 3, 2)
         form.addWidget(b, 3, 3)
@@ -100,7 +107,10 @@ class CleaningPanel(JobPanel):
         self.keep_inside = QtWidgets.QRadioButton("Keep inside")
         self.remove_inside = QtWidgets.QRadioButton("Remove inside")
         self.remove_inside.setChecked(True)
+        self.keep_inside.setToolTip("Apply box keeps only the kept points inside the box")
+        self.remove_inside.setToolTip("Apply box removes the kept points inside the box")
         apply_box = QtWidgets.QPushButton("Apply box")
+        apply_box.setToolTip("Keep or remove the points inside the box (one undoable edit)")
         apply_box.clicked.connect(self.apply_box)
         reset = QtWidgets.QPushButton("Reset (keep all)")
         reset.setToolTip("Bring back every point (undoable)")
@@ -127,6 +137,9 @@ class CleaningPanel(JobPanel):
 
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
+        self.summary.setToolTip("Points kept and removed by the edits so far (counts). With a simulated survey's "
+                                "truth: precision, the share of removed points that were noise; recall, the share "
+                                "of the noise removed; surface points lost, the share of hull points removed (%)")
         layout.addWidget(self.summary)
         layout.addStretch(1)
 

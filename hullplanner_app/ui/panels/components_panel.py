@@ -27,6 +27,7 @@ class ComponentsPanel(JobPanel):
         add.setToolTip("A new component with a name of your choice")
         add.clicked.connect(self.add_component)
         rename = QtWidgets.QPushButton("Rename…")
+        rename.setToolTip("Give the selected component another name")
         rename.clicked.connect(self.rename_component)
         auto = self.auto_button = QtWidgets.QPushButton("Auto partition")
         auto.setToolTip("A first split of the kept points into hull and thin parts, to correct by hand")
@@ -50,6 +51,8 @@ class ComponentsPanel(JobPanel):
         self.add_job_controls(layout, None)  # Cancel, progress and status of Auto partition
         self.summary = QtWidgets.QLabel()
         self.summary.setWordWrap(True)
+        self.summary.setToolTip("How many kept points (a count) belong to no component yet; each component's own "
+                                "count is in the list")
         layout.addWidget(self.summary)
         window.bind_lasso(self, self.lasso_button, lambda inside, polygon: self._assign(
             inside, "label-lasso", {"polygon_px": polygon.round(1).tolist()}))
@@ -71,6 +74,7 @@ class ComponentsPanel(JobPanel):
         for comp in self.project.components:
             count = 0 if layer is None else int(np.sum((layer == comp.id) & keep))
             item = QtWidgets.QListWidgetItem(f"{comp.name}  ({count:,} points)")
+            item.setToolTip(f"{comp.name}: {count:,} kept points; meshed on its own")
             pix = QtGui.QPixmap(14, 14)
             pix.fill(QtGui.QColor.fromRgbF(*comp.color))
             item.setIcon(QtGui.QIcon(pix))

@@ -14,6 +14,7 @@ from hullplanner_app.core.document.results import COMPONENT_PREFIX as PREFIX
 from hullplanner_app.core.document.results import FINAL_MESH as FINAL
 from hullplanner_app.core.document.results import MESHING, inputs_for, store_meshing
 from hullplanner_app.ui.jobs import JobPanel
+from hullplanner_app.ui.widgets.tips import explain
 
 INVENTED = FINAL + " (invented)"  # the view layer of the final mesh's caps, welds and filled holes
 
@@ -34,6 +35,12 @@ class MeshingPanel(JobPanel):
         self.table = QtWidgets.QTableWidget(0, 5)
         self._rows_shown: list | None = None  # the (component, points) rows the table shows
         self.table.setHorizontalHeaderLabels(["Component", "Points", "Sub-sample %", "Depth", "Two-sided"])
+        for column, tip in enumerate(("The component's name (Components panel)",
+                                      "Kept points of the component (a count)",
+                                      "Share of the component's points Poisson sees, per cent",
+                                      "Poisson octree depth (levels): each level halves the smallest cell",
+                                      "Copy a flat part seen from one side to its far side so Poisson can close it")):
+            self.table.horizontalHeaderItem(column).setToolTip(tip)
         self.table.horizontalHeader().setStretchLastSection(True)
         self.table.verticalHeader().setVisible(False)
         self.table.setToolTip("Each component is meshed on its own. Two-sided: copy a flat part seen from one side "
@@ -44,7 +51,10 @@ class MeshingPanel(JobPanel):
         self.final_depth.setRange(5, 12)
         self.final_depth.setValue(defaults.final_depth)
         self.final_depth.setToolTip("Octree depth of the final Poisson over all components: higher keeps thinner parts")
-        form.addRow("Final depth", self.final_depth)
+        self.final_depth.setSuffix(" levels")
+        form.addRow("Final depth (octree)", self.final_depth)
+        explain(form, self.final_depth, "Octree depth of the final Poisson over all components, in levels (each "
+                "halves the smallest cell): higher keeps thinner parts")
         self.subdivide = QtWidgets.QDoubleSpinBox()
         self.subdivide.setRange(0.0, 5.0)
         self.subdivide.setDecimals(3)
@@ -52,7 +62,9 @@ class MeshingPanel(JobPanel):
         self.subdivide.setSuffix(" m")
         self.subdivide.setSpecialValueText("off")
         self.subdivide.setToolTip("Subdivide the final mesh until its edges are this short (inspection granularity)")
-        form.addRow("Subdivide to", self.subdivide)
+        form.addRow("Subdivide to (edge, m)", self.subdivide)
+        explain(form, self.subdivide, "Subdivide the final mesh until its edges are this short, in metres "
+                "(inspection granularity); off keeps Poisson's edges")
         self.simplify = QtWidgets.QDoubleSpinBox()
         self.simplify.setRange(0.0, 5.0)
         self.simplify.setDecimals(2)
@@ -62,7 +74,8 @@ class MeshingPanel(JobPanel):
         self.simplify.setToolTip("Simplify the final mesh to this many triangles per cleaned point (0.2 gives meshes "
                                  "like the published ones); it stays closed. Smaller meshes make uncertainty and "
                                  "planning faster")
-        form.addRow("Triangles per point", self.simplify)
+        form.addRow("Triangles per point (ratio)", self.simplify)
+        form.labelForField(self.simplify).setToolTip(self.simplify.toolTip())
         layout.addLayout(form)
         self.add_job_controls(layout, "Mesh (Ctrl+M)",
                               "Mesh every component, then close one watertight mesh over all of them", self.run)
@@ -71,7 +84,11 @@ class MeshingPanel(JobPanel):
         row = QtWidgets.QHBoxLayout()
         self.show_components = QtWidgets.QCheckBox("Show component meshes")
         self.show_components.setChecked(True)
+        self.show_components.setToolTip("Draw each component's own mesh in the view, in its colour (while meshing, "
+                                        "and when the final mesh is hidden)")
         self.show_final = QtWidgets.QCheckBox("Show final mesh")
+        self.show_final.setToolTip("Draw the closed final mesh, coloured by component; its invented faces (caps, "
+                                   "welds, filled holes) in translucent grey")
         self.show_final.setChecked(True)
         for box in (self.show_components, self.show_final):
             box.toggled.connect(lambda *_: self.window.refresh_view())
@@ -79,6 +96,10 @@ class MeshingPanel(JobPanel):
         layout.addLayout(row)
         self.report = QtWidgets.QLabel("")
         self.report.setWordWrap(True)
+        self.report.setToolTip("The final mesh's quality: triangles (a count), watertight and manifold, pieces; "
+                               "with a simulated survey's truth the distances between mesh and truth in cm (mean "
+                               "and 95th percentile) and the share of each part recovered within 10 cm; the "
+                               "invented area in m²")
         self.report.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
         layout.addWidget(self.report)
         layout.addStretch(1)
@@ -136,13 +157,16 @@ class MeshingPanel(JobPanel):
             sub.setRange(0.5, 100.0)
             sub.setDecimals(1)
             sub.setValue(100.0 * s.subsample)
-            sub.setToolTip("Share of this component's points that Poisson sees, evenly spread")
+            sub.setSuffix(" %")
+            sub.setToolTip("Share of this component's points that Poisson sees, evenly spread, per cent")
             depth = QtWidgets.QSpinBox()
             depth.setRange(4, 12)
             depth.setValue(s.depth)
-            depth.setToolTip("Poisson octree depth: detail against fitting the noise")
+            depth.setToolTip("Poisson octree depth, in levels: detail against fitting the noise")
             two = QtWidgets.QCheckBox()
             two.setChecked(s.duplicate_far_side)
+            two.setToolTip("Two-sided: copy this part's points to its far side so Poisson can close it")
+            count.setToolTip(f"{n:,} kept points of {name}")
             self.table.setCellWidget(r, 2, sub)
             self.table.setCellWidget(r, 3, depth)
             self.table.setCellWidget(r, 4, two)

@@ -11,10 +11,26 @@ from hullplanner_app.core.document.project import Project
 from hullplanner_app.core.document.results import site_of
 from hullplanner_app.core.survey.site import Site
 from hullplanner_app.core.survey.survey import SPECKLE
+from hullplanner_app.ui.widgets.tips import explain
 
 # colourings by a number with a display range (the others are categories)
 RANGED = {"intensity": "", "height": " m", "frame": ""}
 ROBUST = (2.0, 98.0)  # the percentiles of the kept points an automatic depth range spans
+
+# the figures shown: key, label (with the unit where the value has none), what it is
+FIGURES = (
+    ("source", "Source", "The survey folder or file the points came from"),
+    ("frames", "Frames (count)", "Sonar frames (pings) in the survey"),
+    ("duration", "Survey time (min)", "Time from the survey's first frame to its last, in minutes"),
+    ("points", "Points (count)", "Points extracted from the survey's frames"),
+    ("kept", "Kept (count, %)", "Points the cleaning edits keep, and their share of all points"),
+    ("bbox", "Extent (x × y × z)", "Size of the points' bounding box along the hull frame's x (starboard), "
+                                   "y (bow) and z (up) axes, in metres"),
+    ("noise", "Noise (truth, %)", "Share of the points a simulated survey made as noise (speckle, multipath, "
+                                  "fish), from its truth labels"),
+    ("imported", "Imported as", "The units, axes and matrix the file was read with, and the transformations "
+                                "applied since (Edit > Apply Transformation)"),
+)
 
 COLOURINGS = {
     "intensity": "Echo intensity",
@@ -50,18 +66,20 @@ class SurveyPanel(QtWidgets.QWidget):
         self._figures: dict = {}
         form = QtWidgets.QFormLayout(self)
         self.labels: dict[str, QtWidgets.QLabel] = {}
-        for key, text in (("source", "Source"), ("frames", "Frames"), ("duration", "Survey time"),
-                          ("points", "Points"), ("kept", "Kept"), ("bbox", "Extent"), ("noise", "Noise (truth)"),
-                          ("imported", "Imported as")):
+        for key, text, tip in FIGURES:
             label = QtWidgets.QLabel("–")
             label.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
             label.setWordWrap(True)
             self.labels[key] = label
             form.addRow(text, label)
+            explain(form, label, tip)
         self.colour_by = QtWidgets.QComboBox()
         self.colour_by.setToolTip("What the colours of the points show")
         self.colour_by.currentIndexChanged.connect(lambda *_: self.display_changed.emit())
         form.addRow("Colour by", self.colour_by)
+        explain(form, self.colour_by, "What the colours of the points show: echo intensity (0-255), depth below "
+                "the water surface (m), survey time (s from the start; frame number when the times are not "
+                "known), the simulation's truth label, or the component")
         self._ranges: dict[str, tuple[float, float]] = {}  # colouring: the operator's range (absent: automatic)
         self._auto: tuple | None = None  # (key of the inputs, the automatic ranges)
         self._surface_shown: float | None = None  # the water surface the depth colours were made for
@@ -82,6 +100,9 @@ class SurveyPanel(QtWidgets.QWidget):
         self.range_auto.clicked.connect(self._range_auto_clicked)
         range_row.addWidget(self.range_auto)
         form.addRow("Colour range", range_row)
+        self.range_label = form.labelForField(range_row)  # its unit follows the colouring (_show_range)
+        self.range_label.setToolTip("The values the colour scale's ends stand for, in the colouring's "
+                                                 "unit (m for depth, s for survey time, 0-255 for intensity)")
         self.colour_by.currentIndexChanged.connect(lambda *_: self._show_range())
         self.size = QtWidgets.QDoubleSpinBox()
         self.size.setRange(1.0, 10.0)
@@ -89,7 +110,9 @@ class SurveyPanel(QtWidgets.QWidget):
         self.size.setValue(2.0)
         self.size.setToolTip("Size of the points on screen, in pixels")
         self.size.valueChanged.connect(lambda *_: self.display_changed.emit())
+        self.size.setSuffix(" px")
         form.addRow("Point size", self.size)
+        explain(form, self.size, "Size of the points on screen, in pixels")
         self.truth_box = QtWidgets.QCheckBox("Show ground-truth mesh")
         self.truth_box.setToolTip("Overlay the true hull a simulated survey was made from")
         self.truth_box.toggled.connect(lambda *_: self.display_changed.emit())
@@ -139,7 +162,7 @@ class SurveyPanel(QtWidgets.QWidget):
             if p.survey is not None:
                 values["frames"] = f"{p.survey.n_frames:,}"
                 if p.survey.n_frames:
-                    values["duration"] = f"{p.survey.time_s[-1] / 60:.1f} min"
+                    values["duration"] = f"{p.survey.time_s[-1] / 60:.1f}"
             if p.cloud is not None:
                 n = len(p.cloud)
                 kept = int(p.layers["keep"].sum())
@@ -215,9 +238,11 @@ class SurveyPanel(QtWidgets.QWidget):
         if key == "height":
             self._surface_shown = self._site().surface_z_m
         if not ranged:
+            self.range_label.setText("Colour range (off)")  # categories, or no points: no range
             return
         low, high = self.colour_range(key)
         suffix = " s" if key == "frame" and self._frame_times(self.project.cloud) is not None else RANGED[key]
+        self.range_label.setText(f"Colour range ({suffix.strip() or ('0-255' if key == 'intensity' else 'number')})")
         for box, value in ((self.range_low, low), (self.range_high, high)):
             box.blockSignals(True)
             box.setSuffix(suffix)

@@ -126,20 +126,28 @@ class UncertaintyPanel(JobPanel):
                                  "evidence fades with distance (sparsity); normal weight: with a change of surface "
                                  "orientation (variability).")
         intro.setWordWrap(True)
+        intro.setToolTip("The Gaussian-process implicit surface (GPIS) of the kept points gives each mesh vertex a "
+                         "variance (m²): low where many points measured it, high where none did")
         layout.addWidget(intro)
         form = QtWidgets.QFormLayout()
         self.w_space = LogSlider(0.01, 100.0, d.w_space)
         self.w_space.setToolTip("Kernel weight of x, y, z (1/m²): higher = evidence fades faster with distance")
-        form.addRow("Spatial weight", self.w_space)
+        form.addRow("Spatial weight (1/m²)", self.w_space)
+        form.labelForField(self.w_space).setToolTip(self.w_space.toolTip())
         self.w_normal = LogSlider(0.01, 100.0, d.w_normal)
-        self.w_normal.setToolTip("Kernel weight of the normal: higher = curved and complex parts more uncertain")
-        form.addRow("Normal weight", self.w_normal)
+        self.w_normal.setToolTip("Kernel weight of the normal (no unit: normals are unit vectors): higher = curved "
+                                 "and complex parts more uncertain")
+        form.addRow("Normal weight (no unit)", self.w_normal)
+        form.labelForField(self.w_normal).setToolTip(self.w_normal.toolTip())
         self.sf = LogSlider(0.1, 10.0, d.sf)
-        self.sf.setToolTip("Prior standard deviation of the implicit surface")
-        form.addRow("σf", self.sf)
+        self.sf.setToolTip("Prior standard deviation of the implicit surface, in metres (its value is a signed "
+                           "distance); σf² is the variance where nothing was measured")
+        form.addRow("σf (m)", self.sf)
+        form.labelForField(self.sf).setToolTip(self.sf.toolTip())
         self.sn = LogSlider(0.01, 1.0, d.sn)
-        self.sn.setToolTip("Measurement noise standard deviation")
-        form.addRow("σn", self.sn)
+        self.sn.setToolTip("Measurement noise standard deviation, in metres")
+        form.addRow("σn (m)", self.sn)
+        form.labelForField(self.sn).setToolTip(self.sn.toolTip())
         self.k = QtWidgets.QSlider(QtCore.Qt.Horizontal)
         self.k.setRange(5, 200)
         self.k.setValue(d.k)
@@ -154,8 +162,9 @@ class UncertaintyPanel(JobPanel):
         krow.addWidget(self.k, 1)
         krow.addWidget(self.k_box)
         for widget in (self.k, self.k_box):
-            widget.setToolTip("Neighbours of the local GP per vertex (published: 100)")
-        form.addRow("Neighbours k", krow)
+            widget.setToolTip("Neighbours of the local GP per vertex, a count of observations (published: 100)")
+        form.addRow("Neighbours k (count)", krow)
+        form.labelForField(krow).setToolTip(self.k.toolTip())
         self.augmented = QtWidgets.QCheckBox("Augmented inputs (normals)")
         self.augmented.setChecked(d.augmented)
         self.augmented.setToolTip("Use the surface normal as extra GP inputs, so complex parts light up")
@@ -168,6 +177,7 @@ class UncertaintyPanel(JobPanel):
         form.addRow(self.subsample)
         self.live = QtWidgets.QCheckBox("Recompute while the sliders move")
         self.live.setChecked(True)
+        self.live.setToolTip("Recompute at every slider move, a quick coarse pass first; off: only on Compute")
         form.addRow(self.live)
         layout.addLayout(form)
         for slider in (self.w_space, self.w_normal, self.sf, self.sn):
@@ -180,12 +190,18 @@ class UncertaintyPanel(JobPanel):
                               self.compute)
         self.compute_button = self.run_button
         self.status.setTextInteractionFlags(QtCore.Qt.TextSelectableByMouse)
+        self.status.setToolTip("A variance is in σf's unit squared (m²) and runs from 0 (certain) to σf² (nothing "
+                               "known). J_avg: the variance summed over the hull, each vertex's variance times its "
+                               "area (m²), the figure the planner lowers; the mean variance is J_avg over the "
+                               "hull's area (m²); J_max: the largest variance of a vertex")
         self.compare_button = QtWidgets.QPushButton("Compare with / without normals…")
         self.compare_button.setToolTip("Side by side: the variance with and without augmented inputs")
         self.compare_button.clicked.connect(self.compare)
         layout.addWidget(self.compare_button)
         self.show_box = QtWidgets.QCheckBox("Show the variance on the mesh")
         self.show_box.setChecked(True)
+        self.show_box.setToolTip("Colour the final mesh by the variance (the Uncertainty layer), with its colour "
+                                 "bar in the view")
         self.show_box.toggled.connect(lambda *_: self._draw())
         self.scale = QtWidgets.QComboBox()
         self.scale.addItem("log scale", "log")
@@ -200,6 +216,8 @@ class UncertaintyPanel(JobPanel):
         bar = QtWidgets.QHBoxLayout()
         self.bar_low = QtWidgets.QLabel("low")
         self.bar_high = QtWidgets.QLabel("high")
+        self.bar_low.setToolTip("Lowest variance on the mesh (blue), m²")
+        self.bar_high.setToolTip("Highest variance on the mesh (red), m²")
         bar.addWidget(self.bar_low)
         bar.addWidget(ColourBar(), 1)
         bar.addWidget(self.bar_high)
@@ -417,10 +435,8 @@ class UncertaintyPanel(JobPanel):
         if mesh is None:
             return
         values = normalized(self.result.variance, self.scale.currentData())
-        self.bar_low.setText(f"{self.result.variance.min():.2g}")
-        self.bar_high.setText(f"{self.result.variance.max():.2g}")
-        self.bar_low.setToolTip("Lowest variance on the mesh (blue)")
-        self.bar_high.setToolTip("Highest variance on the mesh (red)")
+        self.bar_low.setText(f"{self.result.variance.min():.2g} m²")
+        self.bar_high.setText(f"{self.result.variance.max():.2g} m²")
         if len(values) != len(mesh.vertices):
             return
         final = viewport.actors.get(FINAL)

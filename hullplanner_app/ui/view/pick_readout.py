@@ -136,7 +136,7 @@ def describe(pick: Pick, window) -> str:
         var = shown.variance if shown is not None else variance(project)
         if var is not None and pick.vertices is not None and np.all(pick.vertices < len(var)):
             w = pick.weights if pick.weights is not None else np.full(len(pick.vertices), 1 / len(pick.vertices))
-            parts.append(f"variance {float(np.dot(w, np.asarray(var)[pick.vertices])):.3g}")
+            parts.append(f"variance {float(np.dot(w, np.asarray(var)[pick.vertices])):.3g} m²")
     return " · ".join(parts)
 
 
