@@ -14,7 +14,7 @@ then each picker picks a grid of pixels over the view. Rows:
 The GUI thread is held for the whole of a pick; the hover readout picks at most every
 50 ms (ui/view/pick_readout.py).
 
-    .venv/bin/python benchmarks/bench_pick.py [--triangles N] [--grid N] [--out FILE]
+    .venv/bin/python benchmarks/bench_pick.py [--quick] [--triangles N] [--grid N] [--out FILE]
 """
 
 from __future__ import annotations
@@ -73,8 +73,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--triangles", type=int, default=40000)
     parser.add_argument("--grid", type=int, default=12, help="picks per side of the pixel grid")
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "runs" / "pick.json")
+    parser.add_argument("--quick", action="store_true", help="a 10,000-triangle mesh and 6 x 6 picks (a smoke run)")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "pick.json")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.triangles, args.grid = 10000, 6
     _under_xvfb(argv)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import tempfile

@@ -193,8 +193,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             view.addAction(action)
             views_bar.addAction(action)
         view.addSeparator()
-        view.addAction(self.measure_action)
-        views_bar.addAction(self.measure_action)
+        view.addAction(self.measure_action)  # on the main toolbar with the other tools (Lasso, Box)
         view.addSeparator()
         layers_action = self.layers_dock.toggleViewAction()
         layers_action.setShortcut(QtGui.QKeySequence("Ctrl+L"))
@@ -219,7 +218,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         toolbar = self.addToolBar("Main")
         toolbar.setObjectName("toolbar-main")
         for action in (self.new_action, self.open_action, self.save_action, self.undo_action, self.redo_action,
-                       self.reset_view_action, self.lasso_action, self.box_action):
+                       self.reset_view_action, self.lasso_action, self.box_action, self.measure_action):
             toolbar.addAction(action)
         self.addToolBar(views_bar)
         self._build_workflow_bar()
@@ -661,6 +660,8 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
                                            "in metres, in the view and the status bar; Esc ends (M)")
         self.measure_action.setCheckable(True)
         self.measure.active_changed.connect(self.measure_action.setChecked)
+        for other in (self.lasso, self.planner_panel.picker):  # one tool owns the view's clicks at a time
+            other.active_changed.connect(lambda on: self.measure.set_active(False) if on else None)
 
     def toggle_measure(self, on: bool | None = None) -> None:
         on = self.measure_action.isChecked() if on is None else on

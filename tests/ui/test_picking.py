@@ -169,6 +169,12 @@ def test_measure_distance_between_two_points(qtbot, window, planned_stern, tmp_p
     qtbot.keyClick(plotter, K.Key_Escape)
     assert not window.measure.active and not window.measure_action.isChecked()
     assert not window.viewport.has_layer("measure") and not window.viewport.has_layer("measure: distance")
+    # one tool owns the view's clicks: the lasso (L) ends the distance tool
+    qtbot.keyClick(window, K.Key_M)
+    assert window.measure.active
+    qtbot.keyClick(window, K.Key_L)
+    assert window.lasso.active and not window.measure.active and not window.measure_action.isChecked()
+    window.lasso.set_active(False)
 
 
 def test_show_unseeable_faces_in_view(qtbot, window, planned_stern, tmp_path):

@@ -63,7 +63,7 @@ class ViewPicker:
         self._locators: dict[int, tuple] = {}  # id(dataset): (dataset, its MTime, locator)
         self._projected: dict[str, tuple] = {}  # layer: (dataset, key, pixels, in view)
         self._cell_picker = vtk.vtkCellPicker()
-        self._cell_picker.SetTolerance(0.0)  # exact ray-triangle hits (the locators find them)
+        self._cell_picker.SetTolerance(0.0005)
 
     # -- layers -------------------------------------------------------------
     def surface_layers(self) -> list[str]:
