@@ -25,7 +25,9 @@ POINT_LAYERS = ("cloud", "plan: stations")
 # layers never picked: the plan's drawings in the water and the tools' own marks
 UNPICKED_PREFIXES = ("plan: ", "measure", "unseeable faces")
 POINT_RADIUS_PX = {"cloud": 4.0, "plan: stations": 9.0}  # how near the cursor a point counts as under it
-DEPTH_SLACK = 0.02  # a point up to 2 % of its camera distance behind a surface hit is on that surface, not hidden
+# a point up to this far behind an opaque surface's hit lies on that surface (the mesh is fitted through the
+# points' noise), not behind it; a translucent surface (opacity below 0.99) hides no point
+DEPTH_SLACK_M = 0.05
 
 
 @dataclass
@@ -78,13 +80,13 @@ class ViewPicker:
 
     def _locator(self, data):
         known = self._locators.get(id(data))
-        if known is not None and known[0] is data and known[1] == data.GetMTime():
+        if known is not None and known[0] is data and known[1] == _geometry_time(data):
             return known[2]
         locator = vtk.vtkStaticCellLocator()
         locator.SetDataSet(data)
         locator.BuildLocator()
         self._locators = {k: v for k, v in self._locators.items() if v[0] in self._live()}
-        self._locators[id(data)] = (data, data.GetMTime(), locator)
+        self._locators[id(data)] = (data, _geometry_time(data), locator)
         return locator
 
     def _live(self) -> list:
@@ -97,7 +99,9 @@ class ViewPicker:
         surfaces = [n for n in self.surface_layers() if layers is None or n in layers]
         hit = self.pick_surface(x_px, y_px, surfaces) if surfaces else None
         eye = np.array(self.viewport.plotter.camera_position[0])
-        reach = np.inf if hit is None else float(np.linalg.norm(hit.point - eye)) * (1 + DEPTH_SLACK)
+        reach = np.inf
+        if hit is not None and self._opaque(hit.layer):
+            reach = float(np.linalg.norm(hit.point - eye)) + DEPTH_SLACK_M
         for name in ("plan: stations", "cloud"):  # a station before the hull's points, a point before its surface
             if layers is not None and name not in layers:
                 continue
@@ -105,6 +109,11 @@ class ViewPicker:
             if found is not None and float(np.linalg.norm(found.point - eye)) <= reach:
                 return found
         return hit
+
+    def _opaque(self, layer: str) -> bool:
+        actor = self.viewport.actors.get(layer)
+        prop = actor.GetProperty() if actor is not None and hasattr(actor, "GetProperty") else None
+        return prop is None or prop.GetOpacity() >= 0.99
 
     def pick_surface(self, x_px: float, y_px: float, layers) -> Pick | None:
         actors = {self.viewport.actors[n]: n for n in layers if n in self.viewport.actors}
@@ -171,7 +180,7 @@ class ViewPicker:
         """The layer's points on the screen, kept while the camera's matrix, the view's size
         and the points stay (a hover over a still view projects them once)."""
         m, w, h = view_projection(self.viewport)
-        key = (data.GetMTime(), m.tobytes(), w, h)
+        key = (_geometry_time(data), m.tobytes(), w, h)
         known = self._projected.get(layer)
         # the dataset itself is kept (VTK hands out one Python object per dataset only while one lives)
         if known is not None and known[0] is data and known[1] == key:
@@ -179,6 +188,15 @@ class ViewPicker:
         px, visible = screen_pixels(points, m, w, h)
         self._projected[layer] = (data, key, px, visible)
         return px, visible
+
+
+def _geometry_time(data) -> tuple:
+    """When the dataset's points and faces last changed (not its colours: a recolour of the
+    variance keeps the locator and the projection)."""
+    points = data.GetPoints()
+    polys = data.GetPolys() if hasattr(data, "GetPolys") else None
+    return (None if points is None else points.GetMTime(), None if polys is None else polys.GetMTime(),
+            data.GetNumberOfPoints(), data.GetNumberOfCells())
 
 
 def screen_pixels(points: np.ndarray, view_projection: np.ndarray, width_px: float, height_px: float):
