@@ -10,7 +10,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import simplified_stern
+from tests.ui.plans import coarse_stern, coverage_plan, store_plan
 
 pytestmark = pytest.mark.gui
 K = QtCore.Qt
@@ -18,33 +18,18 @@ K = QtCore.Qt
 
 @pytest.fixture(scope="module")
 def planned_stern():
-    """A small stern and its plan of 4 stations by the coverage rule, as `hullplanner plan
-    --project-out` stores it (core/planning/planner.plan_mission, in this process)."""
-    from hullplanner_app.core.planning.planner import PlanSettings, plan_mission
-
-    mesh = simplified_stern(1000)
-    settings = PlanSettings(rule="coverage", n_views=4)
-    plan = plan_mission(mesh, None, settings)
-    chosen = plan.roadmap.seen[plan.selection.order]
-    arrays = {"candidate_views": plan.roadmap.views, "seen_indptr": chosen.indptr.astype("int64"),
-              "seen_indices": chosen.indices.astype("int32"), "inspectable": plan.roadmap.counts > 0}
-    return mesh, plan.mission.to_dict(), plan.figures, arrays, settings.to_dict()
+    """A small stern and its plan of 4 stations by the coverage rule (tests/ui/plans.py)."""
+    mesh = coarse_stern()
+    return mesh, *coverage_plan(mesh, 4)
 
 
 def _load(qtbot, window, planned_stern, cloud: bool = True):
     """The stern as the final mesh, its vertices as a kept cloud (with intensities), and its plan."""
-    from hullplanner_app.core.document import results
-
-    mesh, mission, figures, arrays, settings = planned_stern
-    project = window.project
+    mesh, plan = planned_stern[0], planned_stern[1:]
     if cloud:
         intensity = np.arange(len(mesh.vertices)) % 200 + 40.0
-        project.set_cloud(PointCloud(mesh.vertices.copy(), {"intensity": intensity}))
-    project.meshes["final mesh"] = mesh
-    results.store_plan(project, mission, figures, arrays, settings, None)
-    window.quiet = True
-    window.project_edited()
-    window.refresh_view(reset_camera=True)
+        window.project.set_cloud(PointCloud(mesh.vertices.copy(), {"intensity": intensity}))
+    store_plan(window, mesh, plan)
     qtbot.waitUntil(lambda: window.settled, timeout=10000)
     window.flush_view()
     window.viewport.plotter.render_now()

@@ -10,7 +10,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.cleaning.cleaning import project_to_pixels
 from hullplanner_app.ui.view.selection import view_projection
-from tests.ui.conftest import SAMPLE, open_and_wait, simplified_stern
+from tests.ui.conftest import SAMPLE, open_and_wait
+from tests.ui.plans import coarse_stern, coverage_plan, store_plan
 
 pytestmark = pytest.mark.gui
 
@@ -97,21 +98,17 @@ def test_view_menu_toolbar_axes_and_orthographic(qtbot, window, tmp_path):
 
 @pytest.fixture(scope="module")
 def small_stern():
-    """The Nantucket stern's true surface, simplified to about 1000 triangles."""
-    return simplified_stern(1000)
+    """A small stern and a coverage plan of 4 stations over it (tests/ui/plans.py: made in
+    this process; planning through the panel is test_planner_panel's)."""
+    mesh = coarse_stern()
+    return mesh, coverage_plan(mesh, 4)
 
 
 def test_reset_view_frames_the_plan_too(qtbot, window, small_stern, tmp_path):
-    window.quiet = True
-    window.project.meshes["final mesh"] = small_stern
-    window.project_edited()
-    window.refresh_view(reset_camera=True)
+    small_stern, plan = small_stern
+    store_plan(window, small_stern, plan)
     panel = window.planner_panel
-    panel.set_rule("coverage")
-    panel.set_stop("views", 4)
-    qtbot.keyClick(window, K.Key_P, K.ControlModifier)
-    qtbot.waitUntil(lambda: not panel.running and window.settled, timeout=120000)
-    assert window.last_error is None, window.last_error
+    qtbot.waitUntil(lambda: window.settled, timeout=10000)
     stations = np.array([s.position_m for s in panel.mission().stations])
     sectors = np.asarray(window.viewport.actors["plan: sectors"].GetMapper().GetInput().GetPoints().GetData())
     # the stations stand off the hull, some outside the mesh's box
