@@ -103,6 +103,13 @@ def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path)
     # the point under the cursor: within a few pixels of it and not behind the mesh
     assert np.hypot(*(np.array(_pixel(window, picked.point).toTuple()) - _pixel(window, cloud[i]).toTuple())) < 8
     assert f"intensity {window.project.cloud.attributes['intensity'][picked.index]:.0f}" in text
+    # an edit removes that point: the readout follows without a move (the point is no longer drawn)
+    keep = window.project.layers["keep"].copy()
+    keep[picked.index] = False
+    picks = readout.picks
+    window.record("keep", keep, "crop", "Removed 1 point", {})
+    qtbot.waitUntil(lambda: readout.picks > picks, timeout=3000)
+    assert not label.text().startswith(f"Point {picked.index:,} ")
 
     # the points hidden: the mesh's face under the cursor, and its component
     window.layer_list.set_visible("cloud", False)

@@ -50,6 +50,11 @@ class HoverReadout(QtCore.QObject):
         widget = self.viewport.plotter
         widget.setMouseTracking(True)  # moves without a button held reach the filter
         widget.installEventFilter(self)
+        window.project_changed.connect(self._again)  # an edit, a new plan: what is under the cursor may differ
+
+    def _again(self) -> None:
+        if self._xy is not None and not self._timer.isActive():
+            self._timer.start()  # after the view's refresh of this turn
 
     def eventFilter(self, obj, event) -> bool:  # noqa: N802 (Qt's name)
         t = event.type()
