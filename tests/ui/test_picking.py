@@ -9,6 +9,7 @@ import pytest
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.base.geometry import PointCloud
+from hullplanner_app.core.survey.site import bow_heading_deg
 from hullplanner_app.ui.view.selection import view_projection
 from tests.ui.plans import coarse_stern, coverage_plan, store_plan
 
@@ -85,7 +86,9 @@ def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path)
     text = label.text()
     assert text.startswith(f"Station {k + 1} of 4:"), text
     assert f"depth {-station.position_m[2]:.2f} m" in text
-    assert f"arrival {station.arrival_s:.0f} s" in text and "heading" in text
+    assert f"arrival {station.arrival_s:.0f} s" in text
+    # the heading as the waypoint table reads it without a georeference: clockwise from the bow
+    assert f"heading {bow_heading_deg(station.heading_rad) % 360:.1f}° from the bow" in text
     clicked = []
     readout.station_clicked.connect(clicked.append)
     qtbot.mouseClick(window.viewport.plotter, K.LeftButton, pos=pos)

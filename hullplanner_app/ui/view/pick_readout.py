@@ -11,15 +11,13 @@ never held by the moves themselves. A click on a station emits ``station_clicked
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from PySide6 import QtCore
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document.project import UNASSIGNED
 from hullplanner_app.core.document.results import FINAL_MESH, site_of, variance
-from hullplanner_app.core.survey.site import Site
+from hullplanner_app.core.survey.site import Site, bow_heading_deg
 from hullplanner_app.ui.view.layer_list import layer_title
 from hullplanner_app.ui.view.picking import Pick
 
@@ -161,11 +159,11 @@ def _station_text(pick: Pick, window, where: str) -> str:
     if mission is None or not 0 <= pick.index < len(mission.stations):
         return f"Station {pick.index + 1}: {where}"
     station = mission.stations[pick.index]
-    compass = mission.compass_headings_deg()
-    if compass is not None:
-        heading = f"heading {float(compass[pick.index]) % 360:.0f}° true"
+    # as the waypoint table reads it: compass degrees true with a georeference, else clockwise from the bow
+    origin = _site(window.project).origin()
+    if origin is not None:
+        heading = f"heading {float(origin.compass_heading_deg([station.heading_rad])[0]) % 360:.1f}° true"
     else:
-        # not georeferenced: the heading relative to the bow, clockwise (90° is to starboard)
-        heading = f"heading {(90.0 - math.degrees(station.heading_rad)) % 360:.0f}° from the bow, clockwise"
+        heading = f"heading {float(bow_heading_deg(np.array([station.heading_rad]))[0]) % 360:.1f}° from the bow, clockwise"
     return (f"Station {pick.index + 1} of {len(mission.stations)}: {where} · {heading} · "
             f"arrival {station.arrival_s:.0f} s ({station.arrival_s / 60:.1f} min) · dwell {station.dwell_s:.0f} s")
