@@ -648,7 +648,8 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
                                    "(x to starboard, y to the bow, z up, metres), its depth below the water surface "
                                    "(m), and a point's echo intensity (0-255) and component, a face's variance "
                                    "(Uncertainty layer) and component, or a station's number, heading and arrival")
-        self.statusBar().addPermanentWidget(self.pick_label, 1)
+        self.pick_label.setContentsMargins(0, 0, 12, 0)  # apart from the point count
+        self.statusBar().addPermanentWidget(self.pick_label)  # no stretch: the messages keep the left
         self.readout = HoverReadout(self)
         self.readout.changed.connect(self.pick_label.setText)
         select = getattr(self.planner_panel, "select_station", None)  # the waypoint table's row (issue 17)
