@@ -79,8 +79,8 @@ class HoverReadout(QtCore.QObject):
         return False  # the view still gets every event (turning, zooming)
 
     def _pick_now(self) -> None:
-        if self._xy is None:
-            return
+        if self._xy is None or getattr(self.viewport.plotter, "_closed", False):
+            return  # the cursor left, or the window closes
         self.picks += 1
         self._set(self.viewport.picker.pick(*self._xy))
 
