@@ -226,3 +226,18 @@ def test_hover_over_the_variance_reads_it(qtbot, window, planned_stern):
     corners = panel.result.variance[mesh.faces[hit.index]]
     shown = float(text.split("variance ")[1].split()[0])
     assert corners.min() * 0.99 - 1e-12 <= shown <= corners.max() * 1.01 + 1e-12
+
+
+def test_screen_pixels_agree_with_the_lasso_projection():
+    """The hover pick's projection (float32, element-wise) puts points where the lasso's does."""
+    from hullplanner_app.core.cleaning.cleaning import project_to_pixels
+    from hullplanner_app.ui.view.picking import screen_pixels
+
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-5, 5, (2000, 3))
+    m = np.array([[1.2, 0.1, 0.0, 0.3], [0.0, 1.1, 0.2, -0.1], [0.0, 0.0, -1.0, -2.0], [0.0, 0.0, -1.0, 12.0]])
+    px, visible = screen_pixels(points, m, 800, 600)
+    expected, inside = project_to_pixels(points, m, 800, 600)
+    assert inside.sum() > 500
+    assert np.all(visible[inside])  # every point the lasso sees, the pick sees (it skips only the depth test)
+    assert np.allclose(px[inside], expected[inside], atol=0.01)

@@ -201,17 +201,18 @@ def _geometry_time(data) -> tuple:
 
 def screen_pixels(points: np.ndarray, view_projection: np.ndarray, width_px: float, height_px: float):
     """Widget pixels (N, 2; y down) of ``points`` (N, 3) and a mask of those in front of the
-    camera and inside the view: core/cleaning's project_to_pixels in float32 and without the
-    depth test (a hover pick needs neither), about a fifth of its time on 80k points."""
-    rows = np.asarray(view_projection, np.float64).reshape(4, 4)[[0, 1, 3]]
-    clip = np.asarray(points, np.float32) @ rows[:, :3].T.astype(np.float32) + rows[:, 3].astype(np.float32)
-    w = clip[:, 2]
+    camera and inside the view: core/cleaning's project_to_pixels in float32, without the
+    depth test (a hover pick needs neither) and without a matrix product (BLAS's threads
+    on two busy cores made one projection of 80k points 15-30 ms; element-wise, 4-5 ms)."""
+    rows = np.asarray(view_projection, np.float64).reshape(4, 4)[[0, 1, 3]].astype(np.float32)
+    x, y, z = (np.asarray(points[:, k], np.float32) for k in range(3))
+    cx, cy, w = (x * r[0] + y * r[1] + z * r[2] + r[3] for r in rows)
     visible = w > 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = (clip[:, 0] / w + 1.0) * (width_px / 2.0)
-        y = (1.0 - clip[:, 1] / w) * (height_px / 2.0)
-    visible &= (x >= 0) & (x <= width_px) & (y >= 0) & (y <= height_px)
-    return np.stack([x, y], axis=1), visible
+        px = (cx / w + 1.0) * np.float32(width_px / 2.0)
+        py = (1.0 - cy / w) * np.float32(height_px / 2.0)
+    visible &= (px >= 0) & (px <= width_px) & (py >= 0) & (py <= height_px)
+    return np.stack([px, py], axis=1), visible
 
 
 def barycentric(point: np.ndarray, corners: np.ndarray) -> np.ndarray:
