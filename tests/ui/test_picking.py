@@ -157,7 +157,7 @@ def test_measure_distance_between_two_points(qtbot, window, planned_stern, tmp_p
     assert window.measure.distance_m == pytest.approx(np.linalg.norm(b - a))
     assert window.measure.distance_m > 0.5
     message = window.statusBar().currentMessage()
-    assert message.startswith(f"Distance {window.measure.distance_m:.3f} m") and "from the point" in message
+    assert message.startswith(f"Distance {window.measure.distance_m:.3f} m") and "point to point" in message
     assert window.viewport.has_layer("measure: distance")
     window.viewport.screenshot(str(tmp_path / "measure.png"))
     # Esc ends the tool and clears its marks

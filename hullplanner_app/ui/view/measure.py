@@ -86,7 +86,7 @@ class MeasureTool(QtCore.QObject):
             d = b - a
             self.distance_m = float(np.linalg.norm(d))
             text = (f"Distance {self.distance_m:.3f} m (horizontal {float(np.hypot(d[0], d[1])):.3f} m, "
-                    f"vertical {abs(float(d[2])):.3f} m) from the {wa} at {_xyz(a)} to the {wb} at {_xyz(b)}")
+                    f"vertical {abs(float(d[2])):.3f} m), {wa} to {wb}; Esc ends")
             self.status(text)
             self.measured.emit(self.distance_m, text)
         self._draw()
