@@ -688,7 +688,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self._unseeable_of = meta
         n = report.get("faces", 0 if faces is None else len(faces))
         self.statusBar().showMessage(f"{n:,} faces no collision-free view can see, {report.get('area_m2', 0):.2f} m², "
-                                     f"in magenta (the layer {UNSEEABLE_LAYER.capitalize()!r}); Reset View "
+                                     f"in violet (the layer {UNSEEABLE_LAYER.capitalize()!r}); Reset View "
                                      f"(Ctrl+R) frames everything again", 8000)
         return True
 

@@ -93,6 +93,9 @@ def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path)
     readout.station_clicked.connect(clicked.append)
     qtbot.mouseClick(window.viewport.plotter, K.LeftButton, pos=pos)
     assert clicked == [k]
+    panel = window.planner_panel
+    if hasattr(panel, "select_station"):  # the waypoint table's row follows (wp's half of issue 17)
+        assert panel.table.selected_rows() == {k}
     window.grab().save(str(tmp_path / "station-readout.png"))
 
     # over a kept point of the hull: its number, position, intensity and component

@@ -11,7 +11,9 @@ from hullplanner_app.core.base.geometry import TriangleMesh
 from hullplanner_app.ui.view.camera import place_camera
 
 UNSEEABLE_LAYER = "unseeable faces"  # "Unseeable faces" in the Layers list
-COLOUR = "#ff2fd0"  # magenta: no other layer of the view is drawn in it
+# violet: no other layer has it (the plan's selection is magenta, faces seen green, the tour yellow and orange,
+# stations red, sectors cyan, the distance tool white)
+COLOUR = "#9b4dff"
 MARGIN_M = 1.0  # the framed box reaches this far past the places (a lone face is not framed at a metre's width)
 
 

@@ -16,7 +16,7 @@ from hullplanner_app.ui.view.layer_list import layer_title
 from hullplanner_app.ui.view.pick_readout import CLICK_PX
 
 LINE_LAYER, LABEL_LAYER = "measure", "measure: distance"
-COLOUR = "#f2f2f2"  # white: the plan has yellow, red, cyan and green, the unseeable faces magenta
+COLOUR = "#f2f2f2"  # white: the plan has yellow, red, cyan and green, the unseeable faces violet
 
 
 class MeasureTool(QtCore.QObject):
