@@ -96,6 +96,8 @@ def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path)
     panel = window.planner_panel
     if hasattr(panel, "select_station"):  # the waypoint table's row follows (wp's half of issue 17)
         assert panel.table.selected_rows() == {k}
+    # the readout is shown whole in the status bar (it takes its own width once the layout has run)
+    qtbot.waitUntil(lambda: label.isVisible() and label.width() >= label.sizeHint().width(), timeout=3000)
     window.grab().save(str(tmp_path / "station-readout.png"))
 
     # over a kept point of the hull: its number, position, intensity and component
