@@ -73,6 +73,23 @@ def _front_point(window, points):
     return int(near[np.argmin(np.linalg.norm(points[near] - eye, axis=1))])
 
 
+def _hidden_stations(window, mission) -> list[int]:
+    """The stations the final mesh hides from the camera (a ray from the eye meets the mesh
+    more than 10 cm before the station), by open3d's ray casting."""
+    import open3d as o3d
+
+    mesh = window.project.meshes["final mesh"]
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    eye = np.array(window.viewport.plotter.camera_position[0])
+    xyz = np.array([s.position_m for s in mission.stations])
+    far = np.linalg.norm(xyz - eye, axis=1)
+    rays = np.c_[np.repeat(eye[None], len(xyz), axis=0), (xyz - eye) / far[:, None]].astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    return [int(j) for j in np.flatnonzero(hit < far - 0.1)]
+
+
 def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path):
     _load(qtbot, window, planned_stern)
     mission = window.planner_panel.mission()
@@ -93,6 +110,18 @@ def test_hover_readout_and_station_click(qtbot, window, planned_stern, tmp_path)
     readout.station_clicked.connect(clicked.append)
     qtbot.mouseClick(window.viewport.plotter, K.LeftButton, pos=pos)
     assert clicked == [k]
+    # a click where a station behind the hull projects selects nothing (the hull is under the cursor)
+    for view in ("bow", "stern", "port", "starboard", "top", "bottom"):  # a standard view that hides one
+        window.standard_view(view)
+        window.viewport.plotter.render_now()
+        hidden = _hidden_stations(window, mission)
+        if hidden:
+            break
+    assert hidden, "some standard view hides a station behind the hull"
+    qtbot.mouseClick(window.viewport.plotter, K.LeftButton, pos=_pixel(window, mission.stations[hidden[0]].position_m))
+    assert clicked == [k]
+    window.reset_view()
+    window.flush_view()
     panel = window.planner_panel
     if hasattr(panel, "select_station"):  # the waypoint table's row follows (wp's half of issue 17)
         assert panel.table.selected_rows() == {k}

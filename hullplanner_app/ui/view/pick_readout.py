@@ -73,8 +73,8 @@ class HoverReadout(QtCore.QObject):
             p, start = event.position(), self._press
             self._press = None
             if abs(p.x() - start[0]) + abs(p.y() - start[1]) <= CLICK_PX:
-                found = self.viewport.picker.pick(p.x(), p.y(), layers=("plan: stations",))
-                if found is not None:
+                found = self.viewport.picker.pick(p.x(), p.y())  # a station the hull hides is not clicked
+                if found is not None and found.layer == "plan: stations":
                     self.station_clicked.emit(found.index)
         return False  # the view still gets every event (turning, zooming)
 
