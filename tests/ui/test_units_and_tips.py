@@ -1,4 +1,4 @@
-"""Every figure and field of the Survey, Cleaning, Components, Meshing and Uncertainty panels
+"""Every figure and field of the Survey, Cleaning, Components, Meshing, Uncertainty and Planner panels
 and of the status bar says what it is (a tooltip) and in which unit (issue 17)."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from PySide6 import QtWidgets
 
 pytestmark = pytest.mark.gui
 
-PANELS = ("survey", "cleaning", "components", "meshing", "uncertainty")
+PANELS = ("survey", "cleaning", "components", "meshing", "uncertainty", "planner")
 FIELDS = (QtWidgets.QAbstractButton, QtWidgets.QAbstractSpinBox, QtWidgets.QComboBox, QtWidgets.QSlider,
           QtWidgets.QTableWidget, QtWidgets.QListWidget)
-NO_UNIT = ("Source", "Imported as", "Colour by")  # rows that are words, not figures
+NO_UNIT = ("Source", "Imported as", "Colour by", "Seed")  # rows that are words or a name (a seed), not figures
 
 
 def _spin_of(field):

@@ -45,6 +45,7 @@ from hullplanner_app.ui.view.plan_layers import draw_plan
 from hullplanner_app.ui.view.surface_pick import SurfacePicker
 from hullplanner_app.ui.widgets.site_fields import SiteFields
 from hullplanner_app.ui.widgets.spin import dspin, ispin
+from hullplanner_app.ui.widgets.tips import label_rows
 from hullplanner_app.ui.widgets.waypoint_table import WaypointTable
 
 # what the rules need and what a planner calls them
@@ -89,7 +90,8 @@ class PlannerPanel(WaypointEdits, JobPanel):
                              "seen yet; random is the baseline to compare against")
         form.addRow("Rule", self.rule)
         self.alpha = dspin(d.alpha, 0.01, 10.0, 0.05, 2, "", "Uncertainty rule: a face seen v times keeps "
-                            "exp(-v/alpha) of its value; small alpha: one look is enough, large: look again")
+                            "exp(-v/alpha) of its value (alpha in views, like v); small alpha: one look is enough, "
+                            "large: look again")
         self.fit_alpha = QtWidgets.QCheckBox("Fit to the GP")
         self.fit_alpha.setToolTip("Fit alpha against the GP's exact reductions on this mesh, as published "
                                   "(slow: many GP runs; needs the kept survey points)")
@@ -97,7 +99,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
         row = QtWidgets.QHBoxLayout()
         row.addWidget(self.alpha)
         row.addWidget(self.fit_alpha)
-        self.alpha_label = QtWidgets.QLabel("Alpha")
+        self.alpha_label = QtWidgets.QLabel("Alpha (views)")
         form.addRow(self.alpha_label, row)
         self.rule.currentIndexChanged.connect(self._rule_changed)
         self.variance_note = QtWidgets.QLabel("")
@@ -274,6 +276,8 @@ class PlannerPanel(WaypointEdits, JobPanel):
         for combo in self.findChildren(QtWidgets.QComboBox):  # long labels must not widen the dock
             combo.setSizeAdjustPolicy(QtWidgets.QComboBox.AdjustToMinimumContentsLengthWithIcon)
             combo.setMinimumContentsLength(12)
+        for row_form in self.findChildren(QtWidgets.QFormLayout):  # a row's label explains it as its field does
+            label_rows(row_form)
         self._rule_changed()
         self.refresh()
 
