@@ -726,6 +726,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             scalars, title, cmap, clim, categorical = panel.colouring(cloud)
             self.viewport.point_size = panel.point_size()
             self.viewport.show_cloud(cloud, project.layers["keep"], scalars, title, cmap, clim, categorical)
+            self.viewport.show_removed(cloud, ~project.layers["keep"])
         if project.ground_truth is not None and panel.show_ground_truth():
             self.viewport.show_mesh("ground truth", project.ground_truth, color="#d8c9a8", opacity=0.35)
         else:

@@ -68,3 +68,34 @@ def test_hide_and_fade_layers_kept_with_the_project(qtbot, window, tmp_path):
     viewport.plotter.render_now()
     assert viewport.actors["cloud"].GetVisibility()
     assert all(bar.GetVisibility() for bar in viewport.plotter.scalar_bars.values())
+
+
+def test_the_removed_points_can_be_shown_beside_the_kept_ones(qtbot, window):
+    from hullplanner_app.ui.view.viewport import REMOVED
+
+    open_and_wait(qtbot, window, SAMPLE)
+    cleaning, viewport = window.cleaning_panel, window.viewport
+    window.show_step("clean")
+    cleaning.threshold.setValue(60)
+    qtbot.mouseClick(cleaning.threshold_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: window.settled, timeout=5000)
+    removed = int((~window.project.layers["keep"]).sum())
+    assert removed > 0 and REMOVED in viewport.actors
+    viewport.plotter.render_now()
+    assert not viewport.actors[REMOVED].GetVisibility() and not cleaning.show_removed.isChecked()  # hidden at first
+    cleaning.show_removed.setChecked(True)
+    viewport.plotter.render_now()
+    actor = viewport.actors[REMOVED]
+    assert actor.GetVisibility()
+    assert actor.GetMapper().GetInput().GetNumberOfPoints() == int(viewport.drawn_mask(
+        window.project.cloud, ~window.project.layers["keep"]).sum()) > 0
+    layers = window.layer_list
+    layers.rebuild()
+    row = _row(layers, "Points (removed)")
+    assert layers.table.item(row, 0).checkState() == QtCore.Qt.Checked
+    # the Layers list hides them again; the panel follows
+    item = layers.table.item(row, 0)
+    rect = layers.table.visualItemRect(item)
+    qtbot.mouseClick(layers.table.viewport(), QtCore.Qt.LeftButton, pos=QtCore.QPoint(rect.left() + 10, rect.center().y()))
+    viewport.plotter.render_now()
+    assert not viewport.actors[REMOVED].GetVisibility() and not cleaning.show_removed.isChecked()

@@ -8,6 +8,7 @@ from PySide6 import QtWidgets
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.cleaning import cleaning
 from hullplanner_app.ui.jobs import JobPanel
+from hullplanner_app.ui.view.viewport import REMOVED
 from hullplanner_app.ui.widgets.histogram import Histogram
 from hullplanner_app.ui.widgets.spin import dspin, ispin
 from hullplanner_app.ui.widgets.tips import label
@@ -140,7 +141,14 @@ class CleaningPanel(JobPanel):
         self.summary.setToolTip("Points kept and removed by the edits so far (counts). With a simulated survey's "
                                 "truth: precision, the share of removed points that were noise; recall, the share "
                                 "of the noise removed; surface points lost, the share of hull points removed (%)")
+        self.show_removed = QtWidgets.QCheckBox("Show removed points")
+        self.show_removed.setToolTip("Draw the points the edits removed, in orange beside the kept ones, to judge a "
+                                     "filter or a crop (the layer 'Points (removed)' of the Layers list; saved with "
+                                     "the project)")
+        self.show_removed.toggled.connect(self._show_removed)
+        window.viewport.styles_changed.connect(self._sync_show_removed)  # the Layers list can show them too
         layout.addWidget(self.summary)
+        layout.addWidget(self.show_removed)
         layout.addStretch(1)
 
         window.bind_lasso(self, self.lasso_button,
@@ -151,8 +159,17 @@ class CleaningPanel(JobPanel):
     def project(self):
         return self.window.project
 
+    def _show_removed(self, on: bool) -> None:
+        self.window.layer_list.set_visible(REMOVED, on)
+
+    def _sync_show_removed(self) -> None:
+        self.show_removed.blockSignals(True)  # as the Layers list has it (the project's looks)
+        self.show_removed.setChecked(bool(self.window.viewport.style_of(REMOVED).get("visible", True)))
+        self.show_removed.blockSignals(False)
+
     def refresh(self) -> None:
         """Show the project's kept / removed counts and noise scores; redraw the histogram."""
+        self._sync_show_removed()
         cloud = self.project.cloud
         if cloud is None:
             self.summary.setText("No points loaded.")

@@ -8,7 +8,7 @@ from PySide6 import QtCore, QtWidgets
 
 from hullplanner_app.core.document.results import store_view_layers, view_layers
 
-NAMES = {"cloud": "Points (kept)", "ground truth": "Ground truth (simulated)"}
+NAMES = {"cloud": "Points (kept)", "removed points": "Points (removed)", "ground truth": "Ground truth (simulated)"}
 
 
 def layer_title(name: str) -> str:
@@ -59,7 +59,7 @@ class LayerList(QtWidgets.QWidget):
         self.table.blockSignals(True)
         self.table.setRowCount(len(names))
         for row, name in enumerate(names):
-            style = self.viewport.styles.get(name) or {}
+            style = self.viewport.style_of(name)
             item = QtWidgets.QTableWidgetItem(layer_title(name))
             item.setData(QtCore.Qt.UserRole, name)
             item.setFlags(QtCore.Qt.ItemIsEnabled | QtCore.Qt.ItemIsUserCheckable)

@@ -13,6 +13,8 @@ from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, 
 
 
 # add_mesh's shading for a mesh_to_polydata mesh: smooth by the normals it carries
+REMOVED = "removed points"  # the layer of the points the cleaning removed
+REMOVED_COLOUR = "#e0703c"
 SMOOTH = {"smooth_shading": False, "interpolation": "phong"}
 
 
@@ -74,6 +76,7 @@ class Viewport(QtWidgets.QWidget):
     name before each frame, whoever drew it, and outlive its redraws."""
 
     layers_changed = QtCore.Signal()  # the layer names changed (seen before a frame)
+    styles_changed = QtCore.Signal()  # a layer was shown, hidden or faded (set_style)
 
     def __init__(self, parent=None):
         super().__init__(parent)
@@ -91,6 +94,7 @@ class Viewport(QtWidgets.QWidget):
         self.meshes: dict[str, TriangleMesh] = {}  # the mesh each show_mesh layer draws (for what a pick hit)
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
+        self._shown_removed: tuple | None = None  # what the removed points' layer shows (show_removed)
         self.bars: dict[str, str] = {}  # layer -> the title of its colour bar in the view
         self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
         self.point_budget_default = True  # False once the operator chose (View > Draw Every Point)
@@ -155,6 +159,8 @@ class Viewport(QtWidgets.QWidget):
         actor = self.actors.pop(name, None)
         self._shown.pop(name, None)
         self.meshes.pop(name, None)
+        if name == REMOVED:
+            self._shown_removed = None
         if name == "cloud":
             self._shown_cloud = None
             self.drawn_points = 0
@@ -202,6 +208,24 @@ class Viewport(QtWidgets.QWidget):
         self.bars["cloud"] = title
         self.plotter.render()
 
+    def show_removed(self, cloud: PointCloud, removed: np.ndarray) -> None:
+        """The points the cleaning removed (``removed``, a mask), in one colour, as the layer
+        REMOVED (hidden until shown, DEFAULT_STYLES): beside the kept points they show what a
+        filter or a crop took away. The same points again are free."""
+        inputs = (cloud.points, removed.copy(), self.point_size, self.point_budget)
+        shown = self._shown_removed
+        if shown is not None and REMOVED in self.actors and all(_same(a, b) for a, b in zip(inputs, shown)):
+            return
+        self.remove(REMOVED)
+        self._shown_removed = inputs
+        if not removed.any():
+            return
+        mask = self.drawn_mask(cloud, removed)
+        self.actors[REMOVED] = self.plotter.add_mesh(pv.PolyData(cloud.points[mask]), color=REMOVED_COLOUR,
+                                                     point_size=self.point_size, render_points_as_spheres=False,
+                                                     reset_camera=False)
+        self.plotter.render()
+
     def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
                   vertex_rgb: np.ndarray | None = None) -> None:
         """Draw a mesh under ``name``; drawing the same mesh with the same style again is free."""
@@ -236,15 +260,23 @@ class Viewport(QtWidgets.QWidget):
             actor.SetVisibility(visible)
             self.plotter.render()
 
+    # layers that start hidden until the operator shows them (the Layers list, the Cleaning panel)
+    DEFAULT_STYLES = {REMOVED: {"visible": False, "opacity": 1.0}}
+
+    def style_of(self, name: str) -> dict:
+        """Layer ``name``'s look: the operator's, else its default (shown, fully opaque)."""
+        return self.styles.get(name) or self.DEFAULT_STYLES.get(name) or {"visible": True, "opacity": 1.0}
+
     def set_style(self, name: str, visible: bool | None = None, opacity: float | None = None) -> None:
         """Show or hide layer ``name`` and scale its own opacity (0..1), now and after every redraw."""
-        style = dict(self.styles.get(name) or {"visible": True, "opacity": 1.0})
+        style = dict(self.style_of(name))
         if visible is not None:
             style["visible"] = bool(visible)
         if opacity is not None:
             style["opacity"] = min(max(float(opacity), 0.0), 1.0)
         self.styles[name] = style
         self.plotter.render()
+        self.styles_changed.emit()
 
     def apply_styles(self) -> None:
         """The styles onto the layers drawn now (cheap: only what differs is set)."""
@@ -254,7 +286,7 @@ class Viewport(QtWidgets.QWidget):
                 prop = actor.GetProperty() if hasattr(actor, "GetProperty") else None
                 known = (actor, 1.0 if prop is None else prop.GetOpacity(), False)
             actor_, base, hidden = known
-            style = self.styles.get(name) or {}
+            style = self.style_of(name)
             if not style.get("visible", True):
                 if actor.GetVisibility():
                     actor.SetVisibility(False)
@@ -269,7 +301,7 @@ class Viewport(QtWidgets.QWidget):
             self._styled[name] = (actor, base, hidden)
         for name, title in self.bars.items():  # a layer's colour bar is shown with it
             bar = self.plotter.scalar_bars[title] if title in self.plotter.scalar_bars else None
-            shown = (self.styles.get(name) or {}).get("visible", True)
+            shown = self.style_of(name).get("visible", True)
             if bar is not None and bar.GetVisibility() != shown:
                 bar.SetVisibility(shown)
         for name in set(self._styled) - set(self.actors):
@@ -303,7 +335,9 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.render()
 
     def framing_box(self, focus: np.ndarray | None = None):
-        """(lo, hi) around what the view shows, or None when it shows nothing."""
+        """(lo, hi) around what the view shows, or None when it shows nothing. The removed
+        points (mostly noise, far out) are shown where they lie but never framed."""
+        self.apply_styles()  # the layers' visibility as the next frame has it
         focus_box = None
         cloud = self.actors.get("cloud")
         if cloud is not None and not cloud.GetVisibility():
@@ -313,7 +347,7 @@ class Viewport(QtWidgets.QWidget):
             if self._focus_box is None or self._focus_box[0] != key:
                 self._focus_box = (key, robust_box(focus))
             focus_box = self._focus_box[1]
-        return framing_box(self.actors, {"cloud"} if focus_box is not None else set(), focus_box)
+        return framing_box(self.actors, {"cloud", REMOVED} if focus_box is not None else {REMOVED}, focus_box)
 
     @property
     def orthographic(self) -> bool:
