@@ -997,10 +997,11 @@ def cmd_evaluate(args) -> dict:
 def cmd_export(args) -> dict:
     from hullplanner_app.core.mission.export import export_mission
     from hullplanner_app.core.base.geodesy import parse_origin
-    from hullplanner_app.core.mission.mission import read_mission_and_evaluation
+    from hullplanner_app.core.mission.mission import read_for_report
 
     check_writable(args.out)
-    mission, compared = read_mission_and_evaluation(args.mission)  # a project's rule comparison goes in the report
+    report = read_for_report(args.mission)  # a project's rule comparison, mesh and variance go in the report
+    mission = report.mission
     if args.origin:
         heading = args.ship_heading if args.ship_heading is not None else (
             mission.origin.ship_heading_deg if mission.origin else None)
@@ -1015,9 +1016,10 @@ def cmd_export(args) -> dict:
             raise InputError("--ship-heading needs --origin LAT,LON,DEPTH, as the mission has no geodetic origin")
         mission = mission.georeferenced(parse_origin(f"{mission.origin.lat_deg},{mission.origin.lon_deg},"
                                                      f"{mission.origin.depth_m}", args.ship_heading))
-    mesh = _read_mesh(args.mesh, args.units) if args.mesh else None
+    mesh, variance = (_read_mesh(args.mesh, args.units), None) if args.mesh else (report.mesh, report.variance)
     figures = export_mission(mission, args.format, args.out, mesh=mesh, plot_paths=args.plot,
-                             yaw_commands=args.yaw_commands, evaluation_rows=compared)
+                             yaw_commands=args.yaw_commands, evaluation_rows=report.evaluation_rows,
+                             variance=variance)
     figures["out"] = str(args.out)
     if not args.json:
         print(f"Wrote {args.out} ({args.format}): {figures['waypoints']} waypoints over {figures['stations']} "

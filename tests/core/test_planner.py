@@ -167,6 +167,11 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
         assert main(["export", str(tmp_path / "planned.hullproj"), "--format", fmt, "-o", str(out)]) == 0
     assert Mission.read(tmp_path / "from_project.hauv").to_dict()["items"] == Mission.read(tmp_path / "m.json").to_dict()["items"]
     assert sum(r["kind"] == "station" for r in read_csv(tmp_path / "from_project.csv")) == 4
+    # the project's report shows the hull's variance with its colour bar; a mission file's has none to show
+    assert main(["export", str(tmp_path / "planned.hullproj"), "--format", "html", "-o", str(tmp_path / "r.html")]) == 0
+    assert "<h2>Uncertainty</h2>" in (tmp_path / "r.html").read_text()
+    assert main(["export", str(tmp_path / "m.json"), "--format", "html", "-o", str(tmp_path / "plain.html")]) == 0
+    assert "<h2>Uncertainty</h2>" not in (tmp_path / "plain.html").read_text()
     assert main(["plan", str(tmp_path / "m.json"), "--views", "3", "-o", str(tmp_path / "x.json"),
                  "--project-out", str(tmp_path / "y.hullproj")]) == 2
 

@@ -281,11 +281,11 @@ def read_csv(path) -> list[dict]:
 
 # -- one entry point -------------------------------------------------------------------------
 def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=(), yaw_commands: bool = False,
-                   evaluation_rows=()) -> dict:
+                   evaluation_rows=(), variance=None) -> dict:
     """Write ``mission`` as ``fmt`` (one of FORMATS) to ``path``; returns the
     figures the CLI prints (format, waypoints, path_length_m, mission_time_s).
-    ``mesh``, ``plot_paths``, ``evaluation_rows`` (the project's rule comparison): for
-    the HTML report; ``yaw_commands``: for the QGC formats (see the module docstring)."""
+    ``mesh``, ``plot_paths``, ``evaluation_rows`` (the project's rule comparison),
+    ``variance`` (per vertex of ``mesh``): for the HTML report; ``yaw_commands``: for the QGC formats (see the module docstring)."""
     if os.path.isdir(path):
         raise InputError("is a folder; give the file to write", path)
     if fmt == "hauv":
@@ -298,7 +298,8 @@ def export_mission(mission: Mission, fmt: str, path, mesh=None, plot_paths=(), y
     if fmt == "qgc-plan":
         return write_qgc_plan(mission, path, yaw_commands)
     if fmt == "html":
-        write_report(mission, path, mesh=mesh, plot_paths=plot_paths, evaluation_rows=evaluation_rows)
+        write_report(mission, path, mesh=mesh, plot_paths=plot_paths, evaluation_rows=evaluation_rows,
+                     variance=variance)
         return _figures(mission, "html", len(route(mission)))
     raise InputError(f"the export format must be one of {', '.join(FORMATS)}, not {fmt!r}")
 

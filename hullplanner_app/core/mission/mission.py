@@ -266,19 +266,33 @@ def read_mission(path) -> Mission:
     """A mission from a mission file (.json) or from a project (.hullproj)
     that holds one: its plan's mission (as the Planner and ``plan --project-out``
     store it, core/document/results.py), placed at the project's georeference (core/survey/site.py) when it has one."""
-    return read_mission_and_evaluation(path)[0]
+    return read_for_report(path).mission
 
 
-def read_mission_and_evaluation(path) -> tuple[Mission, list[dict]]:
-    """:func:`read_mission`, with the project's rule comparison (the rows of ``evaluate
-    --project-out`` or the Planner's Compare; empty for a mission file) for the report."""
+@dataclass
+class ReportInputs:
+    """What a mission's report shows besides the mission: a project's rule comparison (the
+    rows of ``evaluate --project-out`` or the Planner's Compare), its final mesh and the
+    Uncertainty step's variance on it (None / empty for a mission file)."""
+
+    mission: Mission
+    evaluation_rows: list
+    mesh: object | None = None
+    variance: np.ndarray | None = None
+
+
+def read_for_report(path) -> ReportInputs:
+    """:func:`read_mission`, with what the report draws beside it (ReportInputs)."""
     path = os.fspath(path)
     if not path.lower().endswith(".hullproj"):
-        return Mission.read(path), []
+        return ReportInputs(Mission.read(path), [])
     if not os.path.exists(path):
         raise InputError("does not exist", path)
     project = Project.load(path)
-    return _project_mission(project, path), results.evaluation_rows(project)
+    mesh, variance = project.meshes.get(results.FINAL_MESH), results.variance(project)
+    if mesh is None or variance is None or len(variance) != len(mesh.vertices):
+        variance = None
+    return ReportInputs(_project_mission(project, path), results.evaluation_rows(project), mesh, variance)
 
 
 def _project_mission(project, path) -> Mission:

@@ -2,7 +2,8 @@
 
 It shows the tour (top and side views of the stations, their headings, the
 legs with their RRT detours and, when given, the hull's outline), the summary,
-the waypoint table and any evaluation curves, with every picture inlined as a
+the hull's GP variance with its colour bar (when the project has one), the waypoint
+table and any evaluation curves, with every picture inlined as a
 base64 PNG so the file can be mailed or opened on the boat without the app.
 Pictures are drawn with matplotlib's Agg canvas directly: pyplot and its
 global backend are left alone, so this is safe beside the Qt GUI.
@@ -66,6 +67,47 @@ def evaluation_png(rows: list[dict], dpi: int = 110) -> bytes:
     plot_evaluation(figure, rows)
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
+
+
+MAX_VARIANCE_POINTS = 60_000  # vertices drawn in the variance picture (an even share of a larger mesh)
+
+
+def variance_png(mesh, variance: np.ndarray, stations: np.ndarray | None = None, dpi: int = 110) -> bytes:
+    """The GP variance of the mesh's vertices from above and from starboard, with its
+    colour bar (m²) and the stations, as PNG bytes: the report's picture of where the
+    model is uncertain, coloured as the 3-D view colours it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    vertices = np.asarray(mesh.vertices if hasattr(mesh, "vertices") else mesh[0], np.float64)
+    variance = np.asarray(variance, np.float64)
+    if len(vertices) > MAX_VARIANCE_POINTS:
+        pick = np.random.default_rng(0).choice(len(vertices), MAX_VARIANCE_POINTS, replace=False)
+        vertices, variance = vertices[pick], variance[pick]
+    fig = Figure(figsize=(11, 4.8), dpi=dpi)
+    fig.subplots_adjust(left=0.06, right=0.92, bottom=0.11, top=0.92, wspace=0.18)
+    FigureCanvasAgg(fig)
+    lo, hi = (float(v) for v in np.percentile(variance, [2, 98])) if len(variance) else (0.0, 1.0)
+    drawn = None
+    for col, (a, b, depth, title, xlabel, ylabel) in enumerate((
+            (0, 1, 2, "From above (x starboard, y forward)", "x (m)", "y (m)"),
+            (1, 2, 0, "From starboard (y forward, z up)", "y (m)", "z (m)"))):
+        ax = fig.add_subplot(1, 2, col + 1)
+        order = np.argsort(vertices[:, depth])  # the side the view looks from drawn last, on top
+        drawn = ax.scatter(vertices[order, a], vertices[order, b], c=variance[order], s=2, cmap="magma",
+                           vmin=lo, vmax=hi if hi > lo else lo + 1e-12, linewidths=0, rasterized=True)
+        if stations is not None and len(stations):
+            ax.plot(stations[:, a], stations[:, b], "o", color="tab:cyan", ms=4, mec="k", mew=0.5)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, lw=0.3)
+    bar = fig.colorbar(drawn, cax=fig.add_axes([0.935, 0.15, 0.015, 0.7]))
+    bar.set_label("GP variance (m²)")
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
     return buffer.getvalue()
 
 
@@ -172,9 +214,12 @@ def _img(data: bytes, alt: str) -> str:
 
 
 def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission",
-                evaluation_rows=()) -> str:
+                evaluation_rows=(), variance=None) -> str:
     """The report as HTML text; ``plot_paths``: PNG files to add, ``evaluation_rows``: the
-    project's rule comparison (results.evaluation_rows), drawn as its curves."""
+    project's rule comparison (results.evaluation_rows), drawn as its curves; ``variance``:
+    the GP variance per vertex of ``mesh`` (the Uncertainty step's), drawn with its colour bar."""
+    if variance is not None and (mesh is None or len(variance) != len(mesh.vertices)):
+        raise InputError("the variance has one value per vertex of the mesh it was computed on; this mesh differs")
     plots = [(os.fspath(p), _png_data(p)) for p in plot_paths]  # check every plot before drawing anything
     if evaluation_rows:
         plots.insert(0, ("the rules compared: reduction and coverage against mission time",
@@ -223,6 +268,13 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
         "<h2>Tour</h2>", _img(tour_png(mission, mesh), "top and side views of the tour"),
         "<p>Red: stations, numbered in visiting order (every station up to 60, then evenly spaced), with their headings (arrow length: the sonar's near "
         "range). Orange: the legs, with RRT detour points. Grey: the hull.</p>"]
+    if variance is not None:
+        stations = np.array([st.position_m for st in mission.stations]).reshape(-1, 3)
+        parts += ["<h2>Uncertainty</h2>", _img(variance_png(mesh, variance, stations), "the GP variance of the hull"),
+                  f"<p>The surface model's variance per vertex (the Gaussian process of the Uncertainty step; "
+                  f"colour scale from its 2nd to 98th percentile, {np.percentile(variance, 2):.3g} to "
+                  f"{np.percentile(variance, 98):.3g} m²): dark is well measured, bright uncertain. "
+                  "Cyan: the stations.</p>"]
     if plots:
         parts.append("<h2>Evaluation</h2>")
         parts += [f"<figure>{_img(data, Path(p).name)}<figcaption>{html.escape(Path(p).name)}</figcaption></figure>"
@@ -238,8 +290,8 @@ def report_html(mission: Mission, mesh=None, plot_paths=(), title: str = "HullPl
 
 
 def write_report(mission: Mission, path, mesh=None, plot_paths=(), title: str = "HullPlanner inspection mission",
-                 evaluation_rows=()) -> None:
+                 evaluation_rows=(), variance=None) -> None:
     """Write the HTML report atomically."""
-    text = report_html(mission, mesh, plot_paths, title, evaluation_rows)
+    text = report_html(mission, mesh, plot_paths, title, evaluation_rows, variance)
     with atomic_write(path, "w") as handle:
         handle.write(text)

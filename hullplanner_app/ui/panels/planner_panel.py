@@ -765,11 +765,12 @@ class PlannerPanel(WaypointEdits, JobPanel):
             self.window.show_error(str(exc))
             return None
         rows, mesh = (results.evaluation_rows(self.project) if fmt == "html" else []), self._mesh()
+        variance = self._variance() if fmt == "html" else None
 
         def work(emit):
             emit("progress", 0.0, f"Writing {Path(path).name}…")
             try:  # the report's plots are drawn here, off the GUI thread, on Agg figures of their own
-                return export_mission(mission, fmt, os.fspath(path), mesh=mesh, evaluation_rows=rows)
+                return export_mission(mission, fmt, os.fspath(path), mesh=mesh, evaluation_rows=rows, variance=variance)
             except OSError as exc:
                 raise InputError(f"cannot be written ({exc.strerror or exc})", path) from None
 
