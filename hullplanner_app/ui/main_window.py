@@ -29,7 +29,7 @@ from hullplanner_app.ui.panels.survey_panel import SurveyPanel
 from hullplanner_app.ui.panels.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.view.camera import ORTHO_KEY, VIEWS
 from hullplanner_app.ui.view.layer_list import LayerList
-from hullplanner_app.ui.view.viewport import Viewport
+from hullplanner_app.ui.view.viewport import Viewport, component_points_layer
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
                "*.e57 *.obj *.stl *.off);;Projects (*.hullproj);;Surveys (survey.json);;"
@@ -725,7 +725,12 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         else:
             scalars, title, cmap, clim, categorical = panel.colouring(cloud)
             self.viewport.point_size = panel.point_size()
-            self.viewport.show_cloud(cloud, project.layers["keep"], scalars, title, cmap, clim, categorical)
+            shown = project.layers["keep"]
+            hidden = [c.id for c in project.components
+                      if not self.viewport.style_of(component_points_layer(c.name)).get("visible", True)]
+            if hidden:  # components the Components panel hides
+                shown = shown & ~np.isin(project.layers["component"], hidden)
+            self.viewport.show_cloud(cloud, shown, scalars, title, cmap, clim, categorical)
             self.viewport.show_removed(cloud, ~project.layers["keep"])
         if project.ground_truth is not None and panel.show_ground_truth():
             self.viewport.show_mesh("ground truth", project.ground_truth, color="#d8c9a8", opacity=0.35)

@@ -99,3 +99,30 @@ def test_the_removed_points_can_be_shown_beside_the_kept_ones(qtbot, window):
     qtbot.mouseClick(layers.table.viewport(), QtCore.Qt.LeftButton, pos=QtCore.QPoint(rect.left() + 10, rect.center().y()))
     viewport.plotter.render_now()
     assert not viewport.actors[REMOVED].GetVisibility() and not cleaning.show_removed.isChecked()
+
+
+def test_a_component_s_points_can_be_hidden_and_stay_hidden_in_the_project(qtbot, window, tmp_path):
+    open_and_wait(qtbot, window, SAMPLE)
+    window.show_step("components")
+    parts = window.components_panel
+    qtbot.mouseClick(parts.auto_button, QtCore.Qt.LeftButton)
+    qtbot.waitUntil(lambda: not parts.running and window.settled, timeout=60000)
+    project, viewport = window.project, window.viewport
+    keep, labels = project.layers["keep"], project.layers["component"]
+    hull = next(c for c in project.components if c.name == "hull")
+    row = next(r for r in range(parts.list.count()) if int(parts.list.item(r).data(QtCore.Qt.UserRole)) == hull.id)
+    before = viewport.drawn_points
+    assert before == int(keep.sum()) and parts.list.item(row).checkState() == QtCore.Qt.Checked
+    parts.list.item(row).setCheckState(QtCore.Qt.Unchecked)  # what a click on its box does
+    qtbot.waitUntil(lambda: window.settled, timeout=5000)
+    assert viewport.drawn_points == int((keep & (labels != hull.id)).sum()) < before
+    path = window.project.save(tmp_path / "hidden.hullproj")
+    window.project.dirty = False
+    open_and_wait(qtbot, window, path)
+    qtbot.waitUntil(lambda: window.settled, timeout=5000)
+    assert viewport.drawn_points == int((keep & (labels != hull.id)).sum())
+    row = next(r for r in range(parts.list.count()) if parts.list.item(r).text().startswith("hull"))
+    assert parts.list.item(row).checkState() == QtCore.Qt.Unchecked
+    parts.list.item(row).setCheckState(QtCore.Qt.Checked)
+    qtbot.waitUntil(lambda: window.settled, timeout=5000)
+    assert viewport.drawn_points == before

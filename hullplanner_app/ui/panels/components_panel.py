@@ -7,6 +7,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from hullplanner_app.core.document.project import UNASSIGNED, Component
 from hullplanner_app.ui.jobs import JobPanel
+from hullplanner_app.ui.view.viewport import component_points_layer
 
 PALETTE = [(0.35, 0.55, 0.85), (0.85, 0.35, 0.3), (0.95, 0.7, 0.2), (0.3, 0.75, 0.45), (0.65, 0.45, 0.8),
            (0.2, 0.75, 0.8), (0.85, 0.5, 0.7), (0.6, 0.6, 0.3), (0.9, 0.55, 0.35), (0.5, 0.8, 0.9)]
@@ -20,7 +21,9 @@ class ComponentsPanel(JobPanel):
         super().__init__(window, "partition")
         layout = QtWidgets.QVBoxLayout(self)
         self.list = QtWidgets.QListWidget()
-        self.list.setToolTip("Components; the selected one receives the points you lasso or box")
+        self.list.setToolTip("Components; the selected one receives the points you lasso or box. Untick one to "
+                             "hide its points in the view (saved with the project's looks)")
+        self.list.itemChanged.connect(self._ticked)
         layout.addWidget(self.list)
         row = QtWidgets.QHBoxLayout()
         add = QtWidgets.QPushButton("Add…")
@@ -79,6 +82,9 @@ class ComponentsPanel(JobPanel):
             pix.fill(QtGui.QColor.fromRgbF(*comp.color))
             item.setIcon(QtGui.QIcon(pix))
             item.setData(QtCore.Qt.UserRole, comp.id)
+            item.setFlags(item.flags() | QtCore.Qt.ItemIsUserCheckable)
+            shown = self.window.viewport.style_of(component_points_layer(comp.name)).get("visible", True)
+            item.setCheckState(QtCore.Qt.Checked if shown else QtCore.Qt.Unchecked)
             self.list.addItem(item)
             if comp.id == current:
                 self.list.setCurrentItem(item)
@@ -90,6 +96,15 @@ class ComponentsPanel(JobPanel):
             self.summary.setText(f"{unassigned:,} kept points belong to no component.")
         else:
             self.summary.setText("")
+
+    def _ticked(self, item) -> None:
+        """Show or hide a component's points in the view (a look, kept with the project)."""
+        cid = int(item.data(QtCore.Qt.UserRole))
+        comp = next((c for c in self.project.components if c.id == cid), None)
+        if comp is not None:
+            self.window.layer_list.set_visible(component_points_layer(comp.name),
+                                               item.checkState() == QtCore.Qt.Checked)
+            self.window.refresh_view()
 
     def add_component(self, name: str | None = None) -> Component | None:
         if not name:

@@ -15,6 +15,12 @@ from hullplanner_app.ui.view.camera import AXIS_LABELS, RESET_DIRECTION, VIEWS, 
 # add_mesh's shading for a mesh_to_polydata mesh: smooth by the normals it carries
 REMOVED = "removed points"  # the layer of the points the cleaning removed
 REMOVED_COLOUR = "#e0703c"
+
+
+def component_points_layer(name: str) -> str:
+    """The look (Viewport.styles) that shows or hides component ``name``'s points in the
+    cloud layer (the Components panel's tick boxes)."""
+    return f"points: {name}"
 SMOOTH = {"smooth_shading": False, "interpolation": "phong"}
 
 
