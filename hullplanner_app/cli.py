@@ -19,8 +19,8 @@ from hullplanner_app.core.base.atomic import check_writable, make_folder
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.io.import_transform import UNITS
 
-COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "evaluate", "tour", "tsp", "export",
-            "export-cloud", "export-mesh", "models", "import")
+COMMANDS = ("simulate", "info", "clean", "mesh", "uncertainty", "plan", "edit-plan", "evaluate", "tour", "tsp",
+            "export", "export-cloud", "export-mesh", "models", "import")
 
 
 
@@ -254,6 +254,26 @@ def _parser() -> argparse.ArgumentParser:
                         "after each station (ArduSub turns by these, not by the waypoint's yaw)")
     export.add_argument("--units", default="m", choices=list(UNITS), help="units of --mesh")
     export.add_argument("--json", action="store_true")
+
+    ed = sub.add_parser("edit-plan", help="edit a project's planned mission as the Planner's waypoint table does: "
+                                         "one station's position, depth, heading or dwell, its place in the tour, "
+                                         "an inserted or a deleted station (checked against the clearance)")
+    ed.add_argument("project", type=Path, help="a project (.hullproj) holding a plan")
+    ed.add_argument("-o", "--out", type=Path, required=True, help="the edited project (.hullproj; may be PROJECT)")
+    ed.add_argument("--station", type=int, metavar="N", required=True, help="the station, numbered as in the table "
+                    "(1 first)")
+    ed.add_argument("--x", type=float, help="new hull-frame x, metres to starboard")
+    ed.add_argument("--y", type=float, help="new hull-frame y, metres forward")
+    ed.add_argument("--depth", type=float, help="new depth below the water surface, metres")
+    ed.add_argument("--heading", type=float, metavar="DEG", help="new heading: degrees true when the project is "
+                    "georeferenced, else degrees clockwise from the bow")
+    ed.add_argument("--dwell", type=float, metavar="S", help="new hover time at the station, seconds")
+    what = ed.add_mutually_exclusive_group()
+    what.add_argument("--move-to", type=int, metavar="M", help="visit the station at place M instead")
+    what.add_argument("--insert-after", action="store_true", help="insert a new station half-way along the "
+                      "station's leg")
+    what.add_argument("--delete", action="store_true", help="delete the station")
+    ed.add_argument("--json", action="store_true")
 
     unc = sub.add_parser("uncertainty", help="GPIS variance on the mesh (normals as extra inputs)")
     unc.add_argument("mesh", type=Path, help="the final mesh (.ply, .obj, .stl, .off), or a project: its final mesh")
@@ -991,6 +1011,71 @@ def cmd_evaluate(args) -> dict:
             t99 = "never" if r["t99_coverage_s"] is None else f"{r['t99_coverage_s']} s"
             print(f"{rule:12} 99 % coverage: {t99:>9}; reduction {r['reduction_pct_at']}")
         print(f"Wrote {', '.join(result['files'])}")
+    return figures
+
+
+def cmd_edit_plan(args) -> dict:
+    """One waypoint edit of a project's plan, as the Planner panel makes it (core/planning/plan_edit.py)."""
+    import numpy as np
+
+    from hullplanner_app.core.document import results
+    from hullplanner_app.core.document.project import Project
+    from hullplanner_app.core.mission.mission import Mission
+    from hullplanner_app.core.planning import plan_edit
+    from hullplanner_app.core.survey.site import typed_heading_rad
+
+    check_writable(args.out)
+    project = Project.load(args.project)
+    if not results.has_plan(project):
+        raise InputError("holds no plan yet (plan one first: hullplanner plan PROJECT --project-out)", args.project)
+    meta = results.plan(project)
+    mission = Mission.from_dict(meta["mission"], args.project)
+    mesh, settings = project.meshes.get(results.FINAL_MESH), meta.get("settings") or {}
+    checker = plan_edit.edit_checker(mesh, settings) if mesh is not None and settings else None
+    indptr = results.plan_arrays(project).get("seen_indptr")
+    planned = 0 if indptr is None else max(len(indptr) - 1, 0)
+    n, index = len(mission.stations), args.station - 1
+    if not 0 <= index < n:
+        raise InputError(f"--station {args.station}: the mission has stations 1 to {n}")
+    change = {}
+    if args.x is not None or args.y is not None or args.depth is not None:
+        position = np.array(mission.stations[index].position_m, np.float64)
+        for axis, value in ((0, args.x), (1, args.y)):
+            if value is not None:
+                position[axis] = value
+        if args.depth is not None:
+            position[2] = results.site_of(project).surface_z_m - args.depth
+        change["position_m"] = position
+    if args.heading is not None:
+        change["heading_rad"] = typed_heading_rad(args.heading, results.site_of(project))
+    if args.dwell is not None:
+        change["dwell_s"] = args.dwell
+    if sum(bool(v) for v in (change, args.move_to is not None, args.insert_after, args.delete)) != 1:
+        raise InputError("give one edit: --x/--y/--depth/--heading/--dwell, --move-to M, --insert-after or --delete")
+    if change:
+        edited, blocked = plan_edit.set_station(mission, index, checker=checker, planned_views=planned, **change)
+        label = f"Station {args.station} edited"
+    elif args.move_to is not None:
+        edited, blocked = plan_edit.move_in_order(mission, index, args.move_to - 1, checker=checker)
+        label = f"Station {args.station} moved to place {args.move_to}"
+    elif args.insert_after:
+        edited, new, blocked = plan_edit.insert_after(mission, index, checker=checker, planned_views=planned)
+        label = f"Inserted station {new + 1}"
+    else:
+        edited, blocked = plan_edit.delete_station(mission, index, checker=checker)
+        label = f"Deleted station {args.station}"
+    pairs = plan_edit.unchecked_pairs(edited, blocked, meta.get("unchecked_legs", []))
+    engine = plan_edit.visibility_engine(mesh, settings) if mesh is not None and settings and planned else None
+    hand = None if engine is None else plan_edit.hand_seen_faces(engine, edited, planned,
+                                                                 plan_edit.stored_hand_seen(meta))
+    results.replace_plan(project, plan_edit.edited_plan_meta(meta, edited, pairs, hand), label)
+    project.save(args.out)
+    figures = {"edit": label, "stations": len(edited.stations), "unchecked_legs": sorted([list(p) for p in pairs]),
+               "mission_time_s": round(edited.mission_time_s, 1), "out": str(args.out)}
+    if not args.json:
+        note = (f"; {len(pairs)} leg(s) pass closer than the clearance: re-solve the tour in the Planner before "
+                "exporting") if pairs else "; every leg keeps the clearance"
+        print(f"{label}: {len(edited.stations)} stations, {figures['mission_time_s']} s{note}. Wrote {args.out}")
     return figures
 
 

@@ -172,6 +172,27 @@ def test_a_project_goes_through_uncertainty_and_plan_and_keeps_each_result(small
     assert "<h2>Uncertainty</h2>" in (tmp_path / "r.html").read_text()
     assert main(["export", str(tmp_path / "m.json"), "--format", "html", "-o", str(tmp_path / "plain.html")]) == 0
     assert "<h2>Uncertainty</h2>" not in (tmp_path / "plain.html").read_text()
+    # the waypoint table's edits from the command line: each one undoable edit of the plan, checked
+    edited = tmp_path / "edited.hullproj"
+    capsys.readouterr()
+    assert main(["edit-plan", str(tmp_path / "planned.hullproj"), "--station", "2", "--dwell", "9",
+                 "-o", str(edited), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stations"] == 4
+    assert Mission.from_dict(Project.load(edited).results["plan"]["meta"]["mission"]).stations[1].dwell_s == 9
+    assert Project.load(edited).history.edits[-1].label == "Station 2 edited"
+    assert main(["edit-plan", str(edited), "--station", "1", "--move-to", "3", "-o", str(edited)]) == 0
+    assert main(["edit-plan", str(edited), "--station", "4", "--delete", "-o", str(edited)]) == 0
+    again = Project.load(edited)
+    assert [e.label for e in again.history.edits[-3:]] == ["Station 2 edited", "Station 1 moved to place 3",
+                                                             "Deleted station 4"]
+    assert len(again.results["plan"]["meta"]["mission"]["items"]) < len(planned.results["plan"]["meta"]["mission"]["items"])
+    capsys.readouterr()
+    inside = mesh.vertices.mean(axis=0)  # the middle of the stern: inside the hull
+    assert main(["edit-plan", str(edited), "--station", "1", "--x", repr(float(inside[0])), "--y",
+                 repr(float(inside[1])), "-o", str(tmp_path / "no.hullproj")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Station 1 cannot go to" in err and not (tmp_path / "no.hullproj").exists()
+    assert main(["edit-plan", str(edited), "--station", "9", "--delete", "-o", str(tmp_path / "no.hullproj")]) == 2
     assert main(["plan", str(tmp_path / "m.json"), "--views", "3", "-o", str(tmp_path / "x.json"),
                  "--project-out", str(tmp_path / "y.hullproj")]) == 2
 

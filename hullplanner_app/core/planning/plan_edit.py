@@ -243,6 +243,33 @@ def insert_after(mission: Mission, index: int, position_m=None, heading_rad: flo
     return rebuilt, index + 1, blocked_legs(rebuilt, unchecked, checker)
 
 
+def unchecked_pairs(mission: Mission, new_legs, earlier=()) -> set[tuple[int, int]]:
+    """The mission's unchecked legs as (view, view) pairs, which stay true through later
+    edits: ``new_legs`` (leg indices of ``mission`` an edit made and the checker did not
+    pass) and those of the ``earlier`` pairs the mission still flies."""
+    views = [s.view for s in mission.stations]
+    n = len(views)
+    flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
+    return {(views[k], views[(k + 1) % n]) for k in new_legs} | ({tuple(p) for p in earlier} & flown)
+
+
+def stored_hand_seen(meta: dict | None) -> dict[int, np.ndarray]:
+    """The faces each station placed by hand sees, {view: face indices}, as a plan's meta stores them."""
+    return {int(k): np.asarray(v, np.int64) for k, v in ((meta or {}).get("hand_seen") or {}).items()}
+
+
+def edited_plan_meta(meta: dict, mission: Mission, pairs, hand_seen: dict | None) -> dict:
+    """A plan's meta with ``mission`` as edited: its unchecked leg ``pairs``
+    (unchecked_pairs) and what its hand-placed stations see (hand_seen_faces; None
+    keeps the stored record). The Planner panel and ``hullplanner edit-plan`` store it."""
+    out = dict(meta)
+    out["mission"] = mission.to_dict()
+    out["unchecked_legs"] = sorted([list(p) for p in pairs])
+    if hand_seen is not None:
+        out["hand_seen"] = {str(v): np.asarray(faces).tolist() for v, faces in hand_seen.items()}
+    return out
+
+
 def point_along(polyline: np.ndarray, fraction: float) -> np.ndarray:
     """The point ``fraction`` of the way along ``polyline`` (k, 3) by length."""
     seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)

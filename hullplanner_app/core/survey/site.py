@@ -103,3 +103,24 @@ def bow_heading_deg(hull_heading_rad):
     import numpy as np
 
     return np.mod(90.0 - np.degrees(np.asarray(hull_heading_rad, np.float64)), 360.0)
+
+
+def shown_heading_deg(heading_rad, site: "Site"):
+    """Hull-frame headings (radians from +x toward +y) as a planner reads them: compass
+    degrees true when ``site`` is georeferenced, else degrees clockwise from the bow."""
+    import numpy as np
+
+    origin = site.origin()
+    headings = np.asarray(heading_rad, np.float64)
+    shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
+    return np.mod(shown, 360.0)
+
+
+def typed_heading_rad(shown_deg: float, site: "Site") -> float:
+    """The inverse of :func:`shown_heading_deg`: a typed heading back to the hull frame."""
+    import math
+
+    origin = site.origin()
+    if origin is not None:
+        return float(origin.hull_heading_rad(shown_deg))
+    return math.remainder(math.radians(90.0 - shown_deg), 2 * math.pi)

@@ -37,7 +37,7 @@ from hullplanner_app.core.document import results
 from hullplanner_app.core.document.results import FINAL_MESH as FINAL
 from hullplanner_app.core.document.results import PLAN, inputs_for, record_export, site_of, store_plan
 from hullplanner_app.core.mission.report import plot_evaluation
-from hullplanner_app.core.planning.plan_edit import coverage_pct
+from hullplanner_app.core.planning.plan_edit import coverage_pct, stored_hand_seen
 from hullplanner_app.core.survey.site import Site
 from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
 from hullplanner_app.ui.panels.waypoint_edits import WaypointEdits
@@ -659,7 +659,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
         arrays = results.plan_arrays(self.project)
         mesh = self._mesh()
         coverage = planned.get("coverage_pct")
-        hand = self._hand_seen(meta)
+        hand = stored_hand_seen(meta)
         past = [s.view for s in mission.stations if "seen_indptr" in arrays and s.view >= len(arrays["seen_indptr"]) - 1]
         added = sum(1 for v in past if v not in hand)  # placed by hand with nothing known of what they see
         if "seen_indptr" in arrays and mesh is not None and len(arrays["inspectable"]) == mesh.n_triangles:
@@ -719,7 +719,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
         except InputError:
             mission = None
         rows = self.table.selected_rows()
-        arrays = dict(results.plan_arrays(self.project), hand_seen=self._hand_seen(self._meta()))
+        arrays = dict(results.plan_arrays(self.project), hand_seen=stored_hand_seen(self._meta()))
         draw_plan(self.window.viewport, mission, arrays, self._mesh(),
                   candidates=self.show_candidates.isChecked(), seen=self.show_seen.isChecked(), rows=rows)
 

@@ -18,7 +18,8 @@ import numpy as np
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document import results
 from hullplanner_app.core.document.results import site_of
-from hullplanner_app.core.survey.site import Site
+from hullplanner_app.core.planning.plan_edit import edited_plan_meta, stored_hand_seen, unchecked_pairs
+from hullplanner_app.core.survey.site import Site, typed_heading_rad
 
 
 class WaypointEdits:
@@ -34,25 +35,16 @@ class WaypointEdits:
         self.window.after_edit()
 
     def _edited(self, mission, pairs: set, label: str, note: str = "") -> None:
-        meta = dict(self._meta())
-        meta["mission"] = mission.to_dict()
-        meta["unchecked_legs"] = sorted([list(p) for p in pairs])
-        hand = self._hand_seen_of(mission, meta)
-        if hand is not None:
-            meta["hand_seen"] = {str(v): faces.tolist() for v, faces in hand.items()}
+        meta = self._meta()
         self.last_refusal = None
-        self._record(meta, label)
+        self._record(edited_plan_meta(meta, mission, pairs, self._hand_seen_of(mission, meta)), label)
         if note:
             self.window.statusBar().showMessage(f"{label}: {note}", 8000)
 
     def _unchecked(self, mission, new_legs) -> set:
         """Unchecked legs as (view, view) pairs, which stay true through later
         edits: this edit's new straight legs, and the earlier ones still flown."""
-        views = [s.view for s in mission.stations]
-        n = len(views)
-        flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
-        old = {tuple(p) for p in (self._meta() or {}).get("unchecked_legs", [])}
-        return {(views[k], views[(k + 1) % n]) for k in new_legs} | (old & flown)
+        return unchecked_pairs(mission, new_legs, (self._meta() or {}).get("unchecked_legs", []))
 
     def _checker(self):
         """The plan's clearance check (core/planning/plan_edit.py edit_checker), kept while
@@ -89,11 +81,6 @@ class WaypointEdits:
             self._engine_cache = cached
         return cached[1]
 
-    @staticmethod
-    def _hand_seen(meta: dict | None) -> dict:
-        """The faces each station placed by hand sees, {view: face indices}, as stored."""
-        return {int(k): np.asarray(v, np.int64) for k, v in ((meta or {}).get("hand_seen") or {}).items()}
-
     def _hand_seen_of(self, mission, meta: dict):
         """What the stations placed, moved or turned by hand in ``mission`` see (the stored
         record, completed through the sonar model); None when there is no model to see with."""
@@ -102,7 +89,7 @@ class WaypointEdits:
         engine, planned = self._engine(), self._planned_views()
         if engine is None or not planned:
             return None
-        return hand_seen_faces(engine, mission, planned, self._hand_seen(meta))
+        return hand_seen_faces(engine, mission, planned, stored_hand_seen(meta))
 
     def _planned_views(self) -> int:
         """How many views the plan's seen-face arrays cover (new views are numbered past them)."""
@@ -135,7 +122,6 @@ class WaypointEdits:
         FIELDS, in the units the table shows): one undoable edit, checked against the
         clearance; an impossible position is refused in the status line."""
         from hullplanner_app.core.planning.plan_edit import set_station
-        from hullplanner_app.ui.widgets.waypoint_table import hull_heading_rad
 
         if not self._can_edit():
             self._fill_table(self.mission())
@@ -157,7 +143,7 @@ class WaypointEdits:
             position[2] = site.surface_z_m - value
             change["position_m"] = position
         elif field == "heading":
-            change["heading_rad"] = hull_heading_rad(value, site)
+            change["heading_rad"] = typed_heading_rad(value, site)
         elif field == "dwell":
             change["dwell_s"] = value
         else:
@@ -241,10 +227,7 @@ class WaypointEdits:
         try:
             for row in rows:  # from the last, so the earlier indices stay valid
                 mission, legs = delete_station(mission, row, checker=checker)
-                views = [s.view for s in mission.stations]
-                n = len(views)
-                flown = {(views[k], views[(k + 1) % n]) for k in range(len(mission.legs))}
-                pairs = {(views[k], views[(k + 1) % n]) for k in legs} | (pairs & flown)
+                pairs = unchecked_pairs(mission, legs, pairs)
         except InputError as exc:
             self.window.show_error(str(exc))
             return

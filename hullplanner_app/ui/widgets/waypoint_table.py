@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from hullplanner_app.core.survey.site import Site, bow_heading_deg
+from hullplanner_app.core.survey.site import Site, shown_heading_deg
 
 COLUMNS = ("#", "x (m)", "y (m)", "Depth (m)", "Heading (° true)", "Dwell (s)", "Leg (m)", "Arrival (s)")
 HEADING_FROM_BOW = "Heading (° from bow, clockwise)"  # the heading column without a georeference
@@ -31,22 +30,6 @@ TIPS = {0: "Visiting order; station 1 is where the vehicle starts (the launch) a
         5: "Hover time at the station while the sonar sweeps (the QGroundControl waypoint's hold time)",
         6: "Length of the transit to the next station, around the hull where the straight line is blocked",
         7: "Expected time of arrival from the mission start, seconds"}
-
-
-def shown_heading_deg(heading_rad, site: Site):
-    """Hull-frame headings (radians from +x toward +y) as the table shows them."""
-    origin = site.origin()
-    headings = np.asarray(heading_rad, np.float64)
-    shown = origin.compass_heading_deg(headings) if origin is not None else bow_heading_deg(headings)
-    return np.mod(shown, 360.0)
-
-
-def hull_heading_rad(shown_deg: float, site: Site) -> float:
-    """The inverse of :func:`shown_heading_deg`: a typed heading back to the hull frame."""
-    origin = site.origin()
-    if origin is not None:
-        return float(origin.hull_heading_rad(shown_deg))
-    return math.remainder(math.radians(90.0 - shown_deg), 2 * math.pi)
 
 
 class _NumberDelegate(QtWidgets.QStyledItemDelegate):
