@@ -521,25 +521,19 @@ class PlannerPanel(WaypointEdits, JobPanel):
 
     def resolve(self) -> None:
         """Solve the tour again over the stations as edited (in a worker process)."""
-        from hullplanner_app.core.planning.plan_edit import resolve_job, tour_arguments
+        from hullplanner_app.core.planning.plan_edit import resolve_job
 
-        if self.running:
-            return
-        meta, mesh = self._meta(), self._mesh()
-        if meta is None or mesh is None:
-            self.window.show_error("Plan a mission first.")
-            return
-        try:
-            kwargs = tour_arguments(mesh, meta["settings"])
-        except InputError as exc:
-            self.window.show_error(str(exc))
-            return
-        self._start("Re-solving the tour", resolve_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
-                    on_finished=self._resolved)
+        self._tour_job("Re-solving the tour", resolve_job, self._resolved)
 
     def replan_legs(self) -> None:
         """Plan the blocked legs around the hull in the order as it is (in a worker process)."""
-        from hullplanner_app.core.planning.plan_edit import replan_legs_job, tour_arguments
+        from hullplanner_app.core.planning.plan_edit import replan_legs_job
+
+        self._tour_job("Planning the legs", replan_legs_job, self._replanned)
+
+    def _tour_job(self, what: str, job, on_finished) -> None:
+        """``job`` (plan_edit.resolve_job or replan_legs_job) over the stored mission, with the plan's tour settings."""
+        from hullplanner_app.core.planning.plan_edit import tour_arguments
 
         if self.running:
             return
@@ -552,8 +546,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
         except InputError as exc:
             self.window.show_error(str(exc))
             return
-        self._start("Planning the legs", replan_legs_job, mesh.vertices, mesh.faces, meta["mission"], kwargs,
-                    on_finished=self._replanned)
+        self._start(what, job, mesh.vertices, mesh.faces, meta["mission"], kwargs, on_finished=on_finished)
 
     def _replanned(self, result) -> None:
         meta = dict(self._meta())
