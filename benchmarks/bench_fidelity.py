@@ -105,7 +105,7 @@ def run_one(geometry, points, sensor, labels, names, truth, components, closing,
     started = time.perf_counter()
     final, parts = reconstruct(points, sensor, labels, names, MeshSettings(closing=closing), timings=timings)
     seconds = time.perf_counter() - started
-    q = mesh_quality(final, truth, points, self_intersection=False)
+    q = mesh_quality(final, truth, points, self_intersection=False, measured_sensor=sensor)
     far, far_labelled = _far_from_truth(final, truth)
     row = {"geometry": geometry, "components": components, "closing": closing,
            "method": "HullPlanner (closing over the data)" if closing == "data" else "baseline: main's box caps",

@@ -273,6 +273,25 @@ def test_quality_of_a_known_case():
     assert half["unscored_area_m2"] > 2.0
 
 
+def test_a_surface_buried_in_another_part_is_not_scored_as_seen():
+    """A shaft's boss sunk into the skeg, blade roots in the hub: surface inside another
+    part lies near measured points, but no sonar saw it. With the sonar positions the
+    quality counts only what was in sight (issue 14: the CAD stern's shaft was 92 %
+    recovered because half its truth is buried in the hull)."""
+    outer = _ball_truth()
+    inner = _ball_truth(0.92)  # 8 cm inside: within the 10 cm "seen" radius of the outer points
+    inner.face_attributes["component"][:] = 1
+    truth = TriangleMesh.concatenate([outer, inner])
+    truth.component_names = {0: "ball", 1: "buried"}
+    measured, _ = sample_surface(outer, 8000, seed=3)
+    sensor = 2.0 * measured  # 1 m out along the normal
+    near = mesh_quality(outer, truth, measured, samples_per_m2=1000, self_intersection=False)
+    sight = mesh_quality(outer, truth, measured, samples_per_m2=1000, self_intersection=False, measured_sensor=sensor)
+    assert near["seen_area_m2"]["buried"] > 9.0 and near["truth_to_mesh_mean_m"] > 0.03
+    assert sight["seen_area_m2"]["buried"] == 0 and sight["recovered_fraction"]["buried"] is None
+    assert abs(sight["seen_area_m2"]["ball"] - 4 * np.pi) < 0.05 and sight["truth_to_mesh_mean_m"] < 1e-3
+
+
 # ---------------------------------------------------------------- a simulated survey
 
 

@@ -3,7 +3,10 @@
 Topology (watertight, manifold, connected pieces) needs only the mesh. With the
 ground truth of a simulated survey and the measured points, the distances are
 scored where they mean something: truth -> reconstruction over the part of the
-true surface the survey saw (truth within ``seen_radius_m`` of a measured point),
+true surface the survey saw (truth within ``seen_radius_m`` of a measured point and,
+when the sonar positions are given, in sight of the sonar that measured one of those
+points: a part's surface buried in another part, a shaft's boss in the skeg or a
+blade's root in the hub, lies near measured points but no sonar saw it),
 reconstruction -> truth over the reconstruction near the data (within
 ``scored_radius_m`` of a measured point; the rest, caps that close unsurveyed
 openings such as the deck or the forward cut, is reported as unscored area).
@@ -251,6 +254,39 @@ def topology(mesh: TriangleMesh, self_intersection: bool = True) -> dict:
     return out
 
 
+def in_sight(truth: TriangleMesh, samples: np.ndarray, tree: cKDTree, sensor: np.ndarray, radius_m: float,
+             k: int = 16, tolerance_m: float = 0.004, chunk: int = 200_000) -> np.ndarray:
+    """Which ``samples`` on ``truth`` the sonar saw: within ``radius_m`` of a measured point
+    (``tree`` over the measured points, ``sensor`` where the sonar was for each), and
+    reached unobstructed by the ray from the sonar position of one of their ``k``
+    nearest measured points (the ray's first hit on ``truth`` is the sample itself,
+    within ``tolerance_m``).
+
+    Being near a measured point is not enough: where parts overlap (a boss sunk into
+    the skeg, a shaft running into the hub, blades cut into it) the buried surface lies
+    a few cm from the visible one, so it is near points, but no sonar can see it and
+    no reconstruction of the visible surface comes near it."""
+    samples = np.asarray(samples, np.float64)
+    sensor = np.asarray(sensor, np.float64)
+    dist, nb = tree.query(samples, k=k, distance_upper_bound=radius_m, workers=-1)
+    dist, nb = dist.reshape(len(samples), -1), nb.reshape(len(samples), -1)
+    near = np.isfinite(dist)
+    seen = np.zeros(len(samples), bool)
+    if not near.any():
+        return seen
+    scene = raycasting_scene(truth)
+    rows, cols = np.nonzero(near)
+    for a in range(0, len(rows), chunk):
+        r, c = rows[a:a + chunk], cols[a:a + chunk]
+        origin = sensor[nb[r, c]]
+        ray = samples[r] - origin
+        length = np.linalg.norm(ray, axis=1)
+        unit = ray / np.maximum(length, 1e-9)[:, None]
+        hit = scene.cast_rays(o3d.core.Tensor(np.hstack([origin, unit]).astype(np.float32)))["t_hit"].numpy()
+        seen[r[hit >= length - tolerance_m]] = True
+    return seen
+
+
 def _keep(mesh: TriangleMesh, faces: np.ndarray) -> TriangleMesh:
     return TriangleMesh(mesh.vertices, mesh.faces[faces])
 
@@ -262,13 +298,15 @@ def _sample_count(area: float, per_m2: float, cap: int, floor: int = 2000) -> in
 def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured_points: np.ndarray | None = None,
                  truth_labels_names: dict[int, str] | None = None, seen_radius_m: float = 0.10,
                  scored_radius_m: float = 0.5, recovered_within_m: float = 0.10, samples_per_m2: float = 10000.0,
-                 max_samples: int = 300_000, seed: int = 0, self_intersection: bool = True) -> dict:
+                 max_samples: int = 300_000, seed: int = 0, self_intersection: bool = True,
+                 measured_sensor: np.ndarray | None = None) -> dict:
     """Quality figures of ``mesh``; distances when ``truth`` and ``measured_points`` are given.
 
     ``truth`` carries ``face_attributes['component']`` and ``component_names``
     (``truth_labels_names`` overrides those names). ``recovered_fraction`` holds, for
     the whole truth and each component, the fraction of its seen area lying within
-    ``recovered_within_m`` of the reconstruction.
+    ``recovered_within_m`` of the reconstruction. ``measured_sensor`` (where the sonar
+    was for each measured point) makes "seen" mean in sight of the sonar too (``in_sight``).
     """
 
     out = topology(mesh, self_intersection)
@@ -284,7 +322,10 @@ def mesh_quality(mesh: TriangleMesh, truth: TriangleMesh | None = None, measured
     # truth -> reconstruction, over the seen part of the truth
     t_area = float(truth.face_areas().sum())
     t_pts, t_face = sample_surface(truth, _sample_count(t_area, samples_per_m2, max_samples), seed)
-    t_seen = np.isfinite(tree.query(t_pts, distance_upper_bound=seen_radius_m)[0])
+    if measured_sensor is not None and len(measured_sensor) == len(measured):
+        t_seen = in_sight(truth, t_pts, tree, measured_sensor, seen_radius_m)
+    else:
+        t_seen = np.isfinite(tree.query(t_pts, distance_upper_bound=seen_radius_m)[0])
     scored_mesh = _keep(mesh, reconstructed) if labelled else mesh
     d_truth = distance_to(scored_mesh, t_pts[t_seen])
     # reconstruction -> truth, over the reconstructed faces (or, unlabelled, the reconstruction near the data)

@@ -120,7 +120,8 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
                                 progress=lambda f, m: emit("progress", 0.95 * f, m), timings=timings,
                                 on_component=lambda name, mesh: emit("component", name, mesh))
     emit("progress", 0.95, "Scoring the meshes")
-    report = {"final": mesh_quality(final, truth, points if truth is not None else None),
+    report = {"final": mesh_quality(final, truth, points if truth is not None else None,
+                                    measured_sensor=sensor if truth is not None else None),
               "components": {n: mesh_quality(m) for n, m in meshes.items()}}
     if "simplification" in timings:  # reached the triangle budget, or why not
         report["final"]["simplification"] = timings["simplification"]
