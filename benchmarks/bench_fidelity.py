@@ -14,13 +14,19 @@ Baseline in the same run: the earlier method (MeshSettings(closing="box"): every
 box cap, one simplification attempt), scored as main scored it then (all faces
 within 0.5 m of the data, both directions pooled) and on its reconstructed faces.
 
+Densities: first the CLI's default (1.0: `simulate` with its defaults, then `clean`,
+which aligns the passes), then a third of the frames (0.34) as reduced settings for a
+busy machine. At 0.34 the frames lie 0.22 to 0.25 m apart, too far for the alignment
+(navigation.DriftSettings.max_frame_spacing_m, 0.12 m: `clean` then reports it skipped),
+so those rows carry the navigation drift uncorrected.
+
 Geometries: the Nantucket preset; cad-stern, the CAD-like open stern of issue 14
 (core/survey/model_sterns.py: 5.5 x 7.4 x 2.7 m, no deck, cut forward, four blades),
 surveyed with the fitted pattern `simulate --model open-stern` flies; open-stern,
 the Nantucket stern without its deck and forward-cut faces (box pattern); and with
 --curtiss the Curtiss preset (slow on a busy machine).
 
-    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_fidelity.py [--density 0.34] [--curtiss]
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_fidelity.py [--density 1.0 0.34] [--curtiss]
         [--only nantucket|cad-stern|open-stern|curtiss] [--no-baseline] [--no-auto]
 """
 
@@ -78,12 +84,14 @@ def survey(name: str, density: float, seed: int):
     sim = simulate(truth, pattern=pattern, seed=seed)
     cloud = sim.cloud
     clean = cloud.attributes["truth"] < 200
-    try:
+    try:  # as `clean` aligns
         moved, _ = drift_corrected_points(cloud, clean)
-    except InputError:  # too sparse to align
-        moved = cloud.points
+        aligned = True
+    except InputError:  # too sparse to align: `clean` reports it skipped
+        moved, aligned = cloud.points, False
     return (moved[clean], cloud.attributes["sensor"][clean], cloud.attributes["truth"][clean].astype(np.int32),
-            dict(sim.ground_truth.component_names), sim.ground_truth)
+            dict(sim.ground_truth.component_names), sim.ground_truth,
+            {"frame_spacing_m": round(pattern.frame_spacing_m, 3), "aligned": aligned})
 
 
 def _far_from_truth(mesh: TriangleMesh, truth: TriangleMesh) -> tuple[float, float]:
@@ -94,7 +102,8 @@ def _far_from_truth(mesh: TriangleMesh, truth: TriangleMesh) -> tuple[float, flo
     return float(areas[far].sum()), float(areas[far & invented_mask(mesh)].sum())
 
 
-def run_one(geometry, points, sensor, labels, names, truth, components, closing, auto_cache) -> dict:
+def run_one(geometry, points, sensor, labels, names, truth, components, closing, auto_cache,
+            density: float = 1.0, survey_info: dict | None = None) -> dict:
     if components == "auto":
         if "labels" not in auto_cache:
             started = time.perf_counter()
@@ -107,7 +116,8 @@ def run_one(geometry, points, sensor, labels, names, truth, components, closing,
     seconds = time.perf_counter() - started
     q = mesh_quality(final, truth, points, self_intersection=False, measured_sensor=sensor)
     far, far_labelled = _far_from_truth(final, truth)
-    row = {"geometry": geometry, "components": components, "closing": closing,
+    row = {"geometry": geometry, "density": density, **(survey_info or {}), "components": components,
+           "closing": closing,
            "method": "HullPlanner (closing over the data)" if closing == "data" else "baseline: main's box caps",
            "points": int(len(points)), "parts": sorted(parts), "mesh_s": round(seconds, 1),
            "partition_s": round(auto_cache.get("seconds", 0.0), 1) if components == "auto" else 0.0,
@@ -123,7 +133,7 @@ def run_one(geometry, points, sensor, labels, names, truth, components, closing,
 
 
 def check_targets(rows: list[dict]) -> None:
-    by = {(r["geometry"], r["components"], r["closing"]): r for r in rows}
+    by = {(r["geometry"], r.get("density", 0.34), r["components"], r["closing"]): r for r in rows}
     for r in rows:
         rec = {k: v for k, v in r["recovered_fraction"].items() if k != "overall" and v is not None}
         met = {
@@ -133,7 +143,7 @@ def check_targets(rows: list[dict]) -> None:
             "invented_reported": "invented_area_m2" in r,
             "budget_reached": bool(r.get("stages_s", {}).get("simplification", {}).get("reached", True)),
         }
-        twin = by.get((r["geometry"], "truth", r["closing"]))
+        twin = by.get((r["geometry"], r.get("density", 0.34), "truth", r["closing"]))
         if r["components"] == "auto" and twin is not None:
             within = []
             for key in ("mean_error_m", "p95_error_m", "triangles"):
@@ -143,11 +153,17 @@ def check_targets(rows: list[dict]) -> None:
         r["targets_met"] = met
 
 
+def _density(r: dict) -> str:
+    if "frame_spacing_m" not in r:
+        return f"{r.get('density', 0.34):g}"
+    return f"{r['density']:g} ({r['frame_spacing_m']:.3f} m, {'aligned' if r['aligned'] else 'not aligned'})"
+
+
 def table(rows: list[dict]) -> str:
-    head = ("| geometry | components | method | truth→mesh mean / p95 | mesh→truth mean / p95 | main's pooled "
+    head = ("| geometry | density (frames apart, aligned) | components | method | truth→mesh mean / p95 | mesh→truth mean / p95 | main's pooled "
             "mean / p95 | recovered (worst part) | invented m² (cap / weld / hole) | > 10 cm from truth m² "
             "(labelled) | triangles (budget) | s |")
-    lines = [head, "|" + " --- |" * 11]
+    lines = [head, "|" + " --- |" * 12]
     for r in rows:
         rec = {k: v for k, v in r["recovered_fraction"].items() if k != "overall" and v is not None}
         worst = min(rec, key=rec.get) if rec else "overall"
@@ -157,7 +173,7 @@ def table(rows: list[dict]) -> str:
         main = r.get("main_scoring")
         pooled = f"{100 * main['mean_error_m']:.1f} / {100 * main['p95_error_m']:.1f} cm" if main else ""
         lines.append(
-            f"| {r['geometry']} | {r['components']} | {r['method']} "
+            f"| {r['geometry']} | {_density(r)} | {r['components']} | {r['method']} "
             f"| {100 * r['truth_to_mesh_mean_m']:.1f} / {100 * r['truth_to_mesh_p95_m']:.1f} cm "
             f"| {100 * r['mesh_to_truth_mean_m']:.1f} / {100 * r['mesh_to_truth_p95_m']:.1f} cm | {pooled} "
             f"| {100 * rec.get(worst, r['recovered_fraction']['overall']):.1f} % ({worst}) "
@@ -169,8 +185,9 @@ def table(rows: list[dict]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--density", type=float, default=0.34,
-                        help="frames per metre relative to the presets (default 0.34: a third, for a busy machine)")
+    parser.add_argument("--density", type=float, nargs="+", default=[1.0, 0.34],
+                        help="frames per metre relative to the CLI's default, each a set of rows (default: 1.0, "
+                             "the user's path, then 0.34, a third of the frames, for a busy machine)")
     parser.add_argument("--curtiss", action="store_true", help="also the Curtiss preset (slow)")
     parser.add_argument("--only", choices=["nantucket", "cad-stern", "open-stern", "curtiss"], action="append",
                         help="only this geometry (repeatable)")
@@ -190,24 +207,27 @@ def main() -> None:
         geometries = args.only
     seeds = {"nantucket": 21, "cad-stern": 6, "open-stern": 5, "curtiss": 22}
     rows = []
-    for geometry in geometries:
-        started = time.perf_counter()
-        points, sensor, labels, names, truth = survey(geometry, args.density, seeds[geometry])
-        print(f"{geometry}: {len(points):,} cleaned points, simulated in {time.perf_counter() - started:.0f} s",
-              flush=True)
-        auto_cache: dict = {}
-        for components in ["truth"] + ([] if args.no_auto else ["auto"]):
-            for closing in ["data"] + ([] if args.no_baseline else ["box"]):
-                rows.append(run_one(geometry, points, sensor, labels, names, truth, components, closing, auto_cache))
-                r = rows[-1]
-                print(f"  {components:5} {closing:4} {r['mesh_s']:.0f} s, {r['triangles']:,} triangles, "
-                      f"invented {r.get('invented_area_m2')}", flush=True)
-                args.out.parent.mkdir(parents=True, exist_ok=True)
-                args.out.write_text(json.dumps(rows, indent=2, default=str))
+    for density in args.density:
+        for geometry in geometries:
+            started = time.perf_counter()
+            points, sensor, labels, names, truth, info = survey(geometry, density, seeds[geometry])
+            print(f"{geometry} at density {density:g} (frames {info['frame_spacing_m']} m apart, "
+                  f"{'aligned' if info['aligned'] else 'too sparse to align'}): {len(points):,} cleaned points, "
+                  f"simulated in {time.perf_counter() - started:.0f} s", flush=True)
+            auto_cache: dict = {}
+            for components in ["truth"] + ([] if args.no_auto else ["auto"]):
+                for closing in ["data"] + ([] if args.no_baseline else ["box"]):
+                    rows.append(run_one(geometry, points, sensor, labels, names, truth, components, closing,
+                                        auto_cache, density, info))
+                    r = rows[-1]
+                    print(f"  {components:5} {closing:4} {r['mesh_s']:.0f} s, {r['triangles']:,} triangles, "
+                          f"invented {r.get('invented_area_m2')}", flush=True)
+                    args.out.parent.mkdir(parents=True, exist_ok=True)
+                    args.out.write_text(json.dumps(rows, indent=2, default=str))
     check_targets(rows)
     print(table(rows))
     for r in rows:
-        print(f"{r['geometry']} {r['components']} {r['closing']}: targets {r['targets_met']}")
+        print(f"{r['geometry']} {r['density']:g} {r['components']} {r['closing']}: targets {r['targets_met']}")
     args.out.write_text(json.dumps(rows, indent=2, default=str))
     print(f"wrote {args.out}")
 
