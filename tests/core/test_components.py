@@ -181,12 +181,17 @@ def test_auto_partition_of_a_sparse_survey_of_the_open_cad_stern(sparse_cad_surv
 
 
 def test_auto_partition_does_not_depend_on_the_axes_or_the_unit(sparse_cad_survey):
-    """The same survey with ship length along x (the CAD convention) and in
-    millimetres: the same parts. (On a grid, connectivity depended on where the grid
-    fell: turned x forward, the skeg joined the propeller through the boss.)"""
+    """The same survey with ship length along x (the CAD convention), and tilted 20
+    degrees about x in millimetres: the same parts. (On a grid, connectivity depended
+    on where the grid fell: turned x forward, the skeg joined the propeller through
+    the boss. Tilted, the box along the axes was larger, so thin_m was; one stray
+    point 14 cm from the hub joined the rudder to the propeller, which then went to the
+    hull as a fin; and a blade's tip, seen from one side, was a piece of hull.)"""
     points, sensor, t = sparse_cad_survey
     x_forward = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    for transform in (lambda v: v @ x_forward.T, lambda v: 1000.0 * v):
+    c, s = np.cos(np.radians(20)), np.sin(np.radians(20))
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    for transform in (lambda v: v @ x_forward.T, lambda v: 1000.0 * v @ tilt.T):  # measured 0.94 / 0.94 / 0.95
         labels, names = P.auto_partition(transform(points), transform(sensor))
         assert names == {P.HULL: "hull", P.PROPELLER: "propeller", P.RUDDER: "rudder"}
         assert (labels[t == 0] == P.HULL).mean() > 0.99

@@ -230,8 +230,17 @@ def _robust_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def robust_size(points: np.ndarray) -> float:
-    """Diagonal in metres of the box holding the central 99 % of the points along each axis."""
-    lo, hi = _robust_bounds(points)
+    """Diagonal in metres of the box holding the central 99 % of the points along each
+    of their principal axes: the same for the model in any orientation. Along the
+    coordinate axes the sparse survey of the open CAD stern measured 9.7 m in the
+    app's frame and 11.6 m turned 20 degrees about x and 45 about z (10.3 m both ways
+    along its principal axes), and ``thin_m`` followed: turned, the propeller went to
+    the hull."""
+    step = max(1, len(points) // 100_000)
+    sample = np.asarray(points[::step], np.float64)
+    centred = sample - sample.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    lo, hi = _robust_bounds(centred @ axes)
     return float(np.linalg.norm(hi - lo))
 
 
@@ -408,18 +417,34 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     return lab
 
 
-def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
+def _linked(centre: np.ndarray, link_m: float, count: np.ndarray | None = None) -> np.ndarray:
     """Connected groups of nodes closer than ``link_m`` (group id per node). Measured by
     distance, not on a grid (cleaning.voxel_clusters, used before, links from half to 1.7 times its
     distance by where the grid falls): on the open CAD stern turned x forward, the
-    grid joined the skeg to the propeller through the boss."""
+    grid joined the skeg to the propeller through the boss.
+
+    With ``count`` (points per node), a node of a single point does not bridge: it
+    joins only its nearest node of two or more points (within ``link_m``). On the
+    open CAD stern tilted 20 degrees about x, one stray point on the rudder's leading
+    edge, 14 cm from a two-point node on the hub, made rudder and propeller one part
+    (issue 14): the gap between them is 11 cm, ``link_m`` 15 cm."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     n = len(centre)
     if n == 0:
         return np.zeros(0, np.int64)
-    pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
+    if count is None:
+        pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
+    else:
+        heavy, light = np.flatnonzero(count >= 2), np.flatnonzero(count < 2)
+        pairs = np.zeros((0, 2), np.int64)
+        if len(heavy) > 1:
+            pairs = heavy[cKDTree(centre[heavy]).query_pairs(link_m, output_type="ndarray")]
+        if len(heavy) and len(light):
+            d, near = cKDTree(centre[heavy]).query(centre[light], k=1, distance_upper_bound=link_m, workers=-1)
+            ok = np.isfinite(d)
+            pairs = np.vstack([pairs, np.column_stack([light[ok], heavy[near[ok]]])])
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
@@ -528,7 +553,7 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     rest = np.flatnonzero(~hull)
     parts: list[tuple[float, np.ndarray, np.ndarray]] = []
     if len(rest):
-        lab = _linked(centre[rest], link_m)
+        lab = _linked(centre[rest], link_m, count[rest])
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
@@ -536,8 +561,11 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
-        # sweeps (a sparse survey samples the hull in lines farther apart than link_m)
-        thick_cluster = thin_per < 0.3 * pts_per
+        # sweeps (a sparse survey samples the hull in lines farther apart than link_m). The hull's
+        # pieces on the open CAD stern are 0 to 1 % thin; a blade's tip seen from one side only is
+        # 23 to 34 % thin by how the grid falls (the model turned or tilted), and at 30 % it went
+        # to the hull in some orientations
+        thick_cluster = thin_per < 0.15 * pts_per
         cut_off = _hull_pieces(centre[rest], lab, thick_cluster, centre[hull], thin_m)
         node_label[rest[cut_off[lab]]] = HULL
         hull = node_label == HULL
