@@ -275,15 +275,16 @@ def in_sight(truth: TriangleMesh, samples: np.ndarray, tree: cKDTree, sensor: np
     if not near.any():
         return seen
     scene = raycasting_scene(truth)
-    rows, cols = np.nonzero(near)
-    for a in range(0, len(rows), chunk):
-        r, c = rows[a:a + chunk], cols[a:a + chunk]
-        origin = sensor[nb[r, c]]
-        ray = samples[r] - origin
-        length = np.linalg.norm(ray, axis=1)
-        unit = ray / np.maximum(length, 1e-9)[:, None]
-        hit = scene.cast_rays(o3d.core.Tensor(np.hstack([origin, unit]).astype(np.float32)))["t_hit"].numpy()
-        seen[r[hit >= length - tolerance_m]] = True
+    for c in range(nb.shape[1]):  # nearest point's sonar first; only the samples not yet seen try the next
+        todo = np.flatnonzero(near[:, c] & ~seen)
+        for a in range(0, len(todo), chunk):
+            r = todo[a:a + chunk]
+            origin = sensor[nb[r, c]]
+            ray = samples[r] - origin
+            length = np.linalg.norm(ray, axis=1)
+            unit = ray / np.maximum(length, 1e-9)[:, None]
+            hit = scene.cast_rays(o3d.core.Tensor(np.hstack([origin, unit]).astype(np.float32)))["t_hit"].numpy()
+            seen[r[hit >= length - tolerance_m]] = True
     return seen
 
 
