@@ -417,34 +417,18 @@ def _merge_coplanar(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, l
     return lab
 
 
-def _linked(centre: np.ndarray, link_m: float, count: np.ndarray | None = None) -> np.ndarray:
+def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
     """Connected groups of nodes closer than ``link_m`` (group id per node). Measured by
     distance, not on a grid (cleaning.voxel_clusters, used before, links from half to 1.7 times its
     distance by where the grid falls): on the open CAD stern turned x forward, the
-    grid joined the skeg to the propeller through the boss.
-
-    With ``count`` (points per node), a node of a single point does not bridge: it
-    joins only its nearest node of two or more points (within ``link_m``). On the
-    open CAD stern tilted 20 degrees about x, one stray point on the rudder's leading
-    edge, 14 cm from a two-point node on the hub, made rudder and propeller one part
-    (issue 14): the gap between them is 11 cm, ``link_m`` 15 cm."""
+    grid joined the skeg to the propeller through the boss."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     n = len(centre)
     if n == 0:
         return np.zeros(0, np.int64)
-    if count is None:
-        pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
-    else:
-        heavy, light = np.flatnonzero(count >= 2), np.flatnonzero(count < 2)
-        pairs = np.zeros((0, 2), np.int64)
-        if len(heavy) > 1:
-            pairs = heavy[cKDTree(centre[heavy]).query_pairs(link_m, output_type="ndarray")]
-        if len(heavy) and len(light):
-            d, near = cKDTree(centre[heavy]).query(centre[light], k=1, distance_upper_bound=link_m, workers=-1)
-            ok = np.isfinite(d)
-            pairs = np.vstack([pairs, np.column_stack([light[ok], heavy[near[ok]]])])
+    pairs = cKDTree(centre).query_pairs(link_m, output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
@@ -553,7 +537,7 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     rest = np.flatnonzero(~hull)
     parts: list[tuple[float, np.ndarray, np.ndarray]] = []
     if len(rest):
-        lab = _linked(centre[rest], link_m, count[rest])
+        lab = _linked(centre[rest], link_m)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
