@@ -4,8 +4,9 @@ For each geometry the survey is simulated, cleaned as `clean` does (noise remove
 by the truth labels, navigation drift corrected), meshed with the true components
 and with the automatic partition, and scored against the ground truth on the
 faces reconstructed from the points (face_attributes['origin'] == data), in both
-directions: truth -> mesh over the seen truth, mesh -> truth over the
-reconstructed faces. Also: the fraction of each part's seen area recovered
+directions: truth -> mesh over the truth the sonar saw (mesh_quality.in_sight: near
+a measured point and in sight of its sonar, so not surface buried in another part),
+mesh -> truth over the reconstructed faces. Also: the fraction of each part's seen area recovered
 (within 10 cm), the invented area by kind (caps, welds, filled holes), the area
 lying > 10 cm from any true surface and how much of it is labelled invented,
 triangles against the budget, seconds.
