@@ -230,8 +230,17 @@ def _robust_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def robust_size(points: np.ndarray) -> float:
-    """Diagonal in metres of the box holding the central 99 % of the points along each axis."""
-    lo, hi = _robust_bounds(points)
+    """Diagonal in metres of the box holding the central 99 % of the points along each
+    of their principal axes: the same for the model in any orientation. Along the
+    coordinate axes the sparse survey of the open CAD stern measured 9.7 m in the
+    app's frame and 11.6 m turned 20 degrees about x and 45 about z (10.3 m both ways
+    along its principal axes), and ``thin_m`` followed: turned, the propeller went to
+    the hull."""
+    step = max(1, len(points) // 100_000)
+    sample = np.asarray(points[::step], np.float64)
+    centred = sample - sample.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    lo, hi = _robust_bounds(centred @ axes)
     return float(np.linalg.norm(hi - lo))
 
 
@@ -536,8 +545,11 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
-        # sweeps (a sparse survey samples the hull in lines farther apart than link_m)
-        thick_cluster = thin_per < 0.3 * pts_per
+        # sweeps (a sparse survey samples the hull in lines farther apart than link_m). The hull's
+        # pieces on the open CAD stern are 0 to 1 % thin; a blade's tip seen from one side only is
+        # 23 to 34 % thin by how the grid falls (the model turned or tilted), and at 30 % it went
+        # to the hull in some orientations
+        thick_cluster = thin_per < 0.15 * pts_per
         cut_off = _hull_pieces(centre[rest], lab, thick_cluster, centre[hull], thin_m)
         node_label[rest[cut_off[lab]]] = HULL
         hull = node_label == HULL
