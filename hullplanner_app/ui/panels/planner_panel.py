@@ -577,7 +577,13 @@ class PlannerPanel(WaypointEdits, JobPanel):
         from hullplanner_app.core.mission.mission import Mission
 
         meta = self._meta()
-        return None if meta is None else Mission.from_dict(meta["mission"])
+        if meta is None:
+            return None
+        document = meta["mission"]
+        cached = getattr(self, "_mission_of", None)  # (document, Mission): a refresh asks several times
+        if cached is None or cached[0] is not document:
+            cached = self._mission_of = (document, Mission.from_dict(document))
+        return cached[1]
 
     # -- picking ---------------------------------------------------------------------
     def set_picking(self, on: bool) -> None:
