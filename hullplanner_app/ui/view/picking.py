@@ -23,7 +23,7 @@ from hullplanner_app.ui.view.selection import view_projection
 # the view's point layers that can be picked; every other 3-D layer with faces is a surface
 POINT_LAYERS = ("cloud", "plan: stations")
 # layers never picked: the plan's drawings in the water and the tools' own marks
-UNPICKED_PREFIXES = ("plan: ", "measure", "unseeable faces")
+UNPICKED_PREFIXES = ("plan: ", "measure", "unseeable faces", "removed points")  # (the removed: the noise, mostly)
 POINT_RADIUS_PX = {"cloud": 4.0, "plan: stations": 9.0}  # how near the cursor a point counts as under it
 # a point up to this far behind an opaque surface's hit lies on that surface (the mesh is fitted through the
 # points' noise), not behind it; a translucent surface (opacity below 0.99) hides no point
@@ -52,8 +52,7 @@ def _dataset(actor):
 
 
 def _shown(viewport, name: str, actor) -> bool:
-    style = viewport.styles.get(name) or {}
-    return bool(actor.GetVisibility()) and style.get("visible", True)
+    return bool(actor.GetVisibility()) and viewport.style_of(name).get("visible", True)
 
 
 class ViewPicker:
