@@ -346,7 +346,8 @@ def test_fast_path_in_blocks_is_the_same_and_cancels_between_them(sheet, monkeyp
     m_one, v_one = predict_points(train, tn, query, qn, GPISettings(), "fast")
     monkeypatch.setattr(gpis, "_BLOCK_QUERIES", 48)
     seen = []
-    m_blocks, v_blocks = predict_points(train, tn, query, qn, GPISettings(), "fast", progress=seen.append)
+    # one worker: a report per block (two threads may finish two blocks between reports)
+    m_blocks, v_blocks = predict_points(train, tn, query, qn, GPISettings(), "fast", progress=seen.append, workers=1)
     np.testing.assert_allclose(v_blocks, v_one, rtol=1e-9, atol=1e-14)  # chunks batch differently: round-off
     np.testing.assert_allclose(m_blocks, m_one, rtol=1e-9, atol=1e-12)
     assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and len(seen) > 5
