@@ -717,6 +717,17 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             reset, self._view_pending, self._view_reset_camera = self._view_reset_camera, False, False
             self._refresh_view_now(reset)
 
+    def shown_points(self) -> np.ndarray:
+        """The kept points the view draws: all but those of the components the Components
+        panel hides (the lasso and box assign only these)."""
+        project = self.project
+        shown = project.layers["keep"]
+        hidden = [c.id for c in project.components
+                  if not self.viewport.style_of(component_points_layer(c.name)).get("visible", True)]
+        if hidden:
+            shown = shown & ~np.isin(project.layers["component"], hidden)
+        return shown
+
     def _refresh_view_now(self, reset_camera: bool) -> None:
         project, panel = self.project, self.survey_panel
         cloud = project.cloud
@@ -725,12 +736,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         else:
             scalars, title, cmap, clim, categorical = panel.colouring(cloud)
             self.viewport.point_size = panel.point_size()
-            shown = project.layers["keep"]
-            hidden = [c.id for c in project.components
-                      if not self.viewport.style_of(component_points_layer(c.name)).get("visible", True)]
-            if hidden:  # components the Components panel hides
-                shown = shown & ~np.isin(project.layers["component"], hidden)
-            self.viewport.show_cloud(cloud, shown, scalars, title, cmap, clim, categorical)
+            self.viewport.show_cloud(cloud, self.shown_points(), scalars, title, cmap, clim, categorical)
             self.viewport.show_removed(cloud, ~project.layers["keep"])
         if project.ground_truth is not None and panel.show_ground_truth():
             self.viewport.show_mesh("ground truth", project.ground_truth, color="#d8c9a8", opacity=0.35)

@@ -180,7 +180,7 @@ class ComponentsPanel(JobPanel):
             self.window.show_error("Select a component first.")
             return
         layer = self.project.layers["component"].copy()
-        target = inside & self.project.layers["keep"]
+        target = inside & self.window.shown_points()  # kept points of the components shown, as the view draws them
         layer[target] = cid
         name = "no component" if cid == UNASSIGNED else next(c.name for c in self.project.components if c.id == cid)
         self.window.record("component", layer, kind, f"{int(target.sum()):,} points to {name}",
