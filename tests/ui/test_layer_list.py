@@ -125,6 +125,14 @@ def test_a_component_s_points_can_be_hidden_and_stay_hidden_in_the_project(qtbot
     assert (labels[keep & (labels != hull.id)] == parts.selected_id()).all() and (labels == hull.id).any()
     window.undo()
     labels = project.layers["component"]
+    # a crop keeps the hidden hull as it is: "keep inside" a box round nothing removes every shown point only
+    window.box.show(project.cloud.points.min(axis=0) - 3, project.cloud.points.min(axis=0) - 2)
+    window.cleaning_panel.keep_inside.setChecked(True)
+    window.cleaning_panel.apply_box()
+    kept = project.layers["keep"]
+    assert kept[keep & (labels == hull.id)].all() and not kept[keep & (labels != hull.id)].any()
+    window.undo()
+    assert (project.layers["keep"] == keep).all()
     path = window.project.save(tmp_path / "hidden.hullproj")
     window.project.dirty = False
     open_and_wait(qtbot, window, path)

@@ -331,10 +331,11 @@ class CleaningPanel(JobPanel):
     # -- hand tools -----------------------------------------------------------
     def _crop(self, inside: np.ndarray, kind: str, params: dict) -> None:
         keep = self.project.layers["keep"]
+        hidden = keep & ~self.window.shown_points()  # a hidden component's points: not cropped, as they are not seen
         if self.keep_inside.isChecked():
-            new, verb = keep & inside, "kept inside"
+            new, verb = keep & (inside | hidden), "kept inside"
         else:
-            new, verb = keep & ~inside, "removed inside"
+            new, verb = keep & ~(inside & ~hidden), "removed inside"
         params = dict(params, mode="keep-inside" if self.keep_inside.isChecked() else "remove-inside")
         self._record(new, kind, f"{kind.capitalize()} ({verb}): removed {{removed}} points", params)
 
