@@ -1016,13 +1016,10 @@ def cmd_evaluate(args) -> dict:
 
 def cmd_edit_plan(args) -> dict:
     """One waypoint edit of a project's plan, as the Planner panel makes it (core/planning/plan_edit.py)."""
-    import numpy as np
-
     from hullplanner_app.core.document import results
     from hullplanner_app.core.document.project import Project
     from hullplanner_app.core.mission.mission import Mission
     from hullplanner_app.core.planning import plan_edit
-    from hullplanner_app.core.survey.site import typed_heading_rad
 
     check_writable(args.out)
     project = Project.load(args.project)
@@ -1037,19 +1034,8 @@ def cmd_edit_plan(args) -> dict:
     n, index = len(mission.stations), args.station - 1
     if not 0 <= index < n:
         raise InputError(f"--station {args.station}: the mission has stations 1 to {n}")
-    change = {}
-    if args.x is not None or args.y is not None or args.depth is not None:
-        position = np.array(mission.stations[index].position_m, np.float64)
-        for axis, value in ((0, args.x), (1, args.y)):
-            if value is not None:
-                position[axis] = value
-        if args.depth is not None:
-            position[2] = results.site_of(project).surface_z_m - args.depth
-        change["position_m"] = position
-    if args.heading is not None:
-        change["heading_rad"] = typed_heading_rad(args.heading, results.site_of(project))
-    if args.dwell is not None:
-        change["dwell_s"] = args.dwell
+    change = plan_edit.typed_change(mission.stations[index], results.site_of(project), x=args.x, y=args.y,
+                                    depth=args.depth, heading_deg=args.heading, dwell_s=args.dwell)
     if sum(bool(v) for v in (change, args.move_to is not None, args.insert_after, args.delete)) != 1:
         raise InputError("give one edit: --x/--y/--depth/--heading/--dwell, --move-to M, --insert-after or --delete")
     if change:

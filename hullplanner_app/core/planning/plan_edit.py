@@ -44,6 +44,7 @@ from hullplanner_app.core.planning.paths import ClearanceChecker
 from hullplanner_app.core.planning.planner import PlanSettings
 from hullplanner_app.core.planning.roadmap import workspace_box
 from hullplanner_app.core.planning.tour import plan_tour_job
+from hullplanner_app.core.survey.site import typed_heading_rad
 
 PICK_STANDOFF_M = 1.0  # a picked station sits this far beyond the clearance, out along the face normal
 
@@ -241,6 +242,28 @@ def insert_after(mission: Mission, index: int, position_m=None, heading_rad: flo
                                              mission.vehicle.scan_s))
     rebuilt, unchecked = _rebuild(mission, stations)
     return rebuilt, index + 1, blocked_legs(rebuilt, unchecked, checker)
+
+
+def typed_change(station, site, x: float | None = None, y: float | None = None, depth: float | None = None,
+                 heading_deg: float | None = None, dwell_s: float | None = None) -> dict:
+    """What an operator typed for ``station`` (the waypoint table's cells, ``hullplanner
+    edit-plan``'s options) as :func:`set_station`'s keywords: x and y in metres (hull
+    frame), depth in metres below ``site``'s water surface, heading in degrees as
+    site.shown_heading_deg shows it, dwell in seconds; None leaves a value as it is."""
+    change = {}
+    if x is not None or y is not None or depth is not None:
+        position = np.array(station.position_m, np.float64)
+        for axis, value in ((0, x), (1, y)):
+            if value is not None:
+                position[axis] = value
+        if depth is not None:
+            position[2] = site.surface_z_m - depth
+        change["position_m"] = position
+    if heading_deg is not None:
+        change["heading_rad"] = typed_heading_rad(heading_deg, site)
+    if dwell_s is not None:
+        change["dwell_s"] = dwell_s
+    return change
 
 
 def unchecked_pairs(mission: Mission, new_legs, earlier=()) -> set[tuple[int, int]]:

@@ -13,13 +13,12 @@ One selection serves the table, the 3-D view and the Tour map: ``select_station`
 
 from __future__ import annotations
 
-import numpy as np
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.document import results
 from hullplanner_app.core.document.results import site_of
 from hullplanner_app.core.planning.plan_edit import edited_plan_meta, stored_hand_seen, unchecked_pairs
-from hullplanner_app.core.survey.site import Site, typed_heading_rad
+from hullplanner_app.core.survey.site import Site
 
 
 class WaypointEdits:
@@ -121,7 +120,7 @@ class WaypointEdits:
         """The operator typed ``value`` into ``field`` of station ``row`` (waypoint_table.py
         FIELDS, in the units the table shows): one undoable edit, checked against the
         clearance; an impossible position is refused in the status line."""
-        from hullplanner_app.core.planning.plan_edit import set_station
+        from hullplanner_app.core.planning.plan_edit import set_station, typed_change
 
         if not self._can_edit():
             self._fill_table(self.mission())
@@ -133,21 +132,10 @@ class WaypointEdits:
             site = site_of(self.project)
         except InputError:
             site = Site()
-        station = mission.stations[row]
-        position = np.array(station.position_m, np.float64)
-        change = {}
-        if field in ("x", "y"):
-            position["xy".index(field)] = value
-            change["position_m"] = position
-        elif field == "depth":
-            position[2] = site.surface_z_m - value
-            change["position_m"] = position
-        elif field == "heading":
-            change["heading_rad"] = typed_heading_rad(value, site)
-        elif field == "dwell":
-            change["dwell_s"] = value
-        else:
+        keyword = {"x": "x", "y": "y", "depth": "depth", "heading": "heading_deg", "dwell": "dwell_s"}.get(field)
+        if keyword is None:
             return
+        change = typed_change(mission.stations[row], site, **{keyword: value})
         what = {"x": "moved", "y": "moved", "depth": "moved", "heading": "turned", "dwell": "hover time set"}[field]
         try:
             edited, blocked = set_station(mission, row, checker=self._checker(), planned_views=self._planned_views(),
