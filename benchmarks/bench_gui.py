@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -41,21 +40,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from timing import rerun_under_xvfb  # noqa: E402
+
 SAMPLE = ROOT / "resources" / "sample_survey" / "survey.json"
 SEEDS = {"nantucket": 1, "curtiss": 2}
 LIMIT_MS = 100.0  # the issue's bound on a stall
-
-
-def _under_xvfb(argv: list[str]) -> None:
-    """Re-run under xvfb-run when there is no display (the 3-D view needs an X server)."""
-    if os.environ.get("DISPLAY") or os.environ.get("HULLPLANNER_BENCH_XVFB"):
-        return
-    xvfb = shutil.which("xvfb-run")
-    if xvfb is None:
-        raise SystemExit("bench_gui.py: no display and no xvfb-run; run it under an X server")
-    env = dict(os.environ, HULLPLANNER_BENCH_XVFB="1")
-    raise SystemExit(subprocess.call([xvfb, "-a", "-s", "-screen 0 1600x1000x24", sys.executable, __file__, *argv],
-                                     env=env))
 
 
 def simulated(preset: str, cache: Path) -> Path:
@@ -286,7 +275,7 @@ def main(argv=None) -> int:
     parser.add_argument("--where", action="store_true", help="also sample where the GUI thread's stalls went")
     args = parser.parse_args(argv)
     where[0] = args.where
-    _under_xvfb(argv)
+    rerun_under_xvfb(__file__, argv)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     surveys = [("sample", SAMPLE)]
     rows = []

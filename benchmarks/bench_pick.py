@@ -22,8 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,18 +29,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from timing import rerun_under_xvfb  # noqa: E402
+
 SAMPLE = ROOT / "resources" / "sample_survey" / "survey.json"
-
-
-def _under_xvfb(argv: list[str]) -> None:
-    if os.environ.get("DISPLAY") or os.environ.get("HULLPLANNER_BENCH_XVFB"):
-        return
-    xvfb = shutil.which("xvfb-run")
-    if xvfb is None:
-        raise SystemExit("bench_pick.py: no display and no xvfb-run; run it under an X server")
-    env = dict(os.environ, HULLPLANNER_BENCH_XVFB="1")
-    raise SystemExit(subprocess.call([xvfb, "-a", "-s", "-screen 0 1600x1000x24", sys.executable, __file__, *argv],
-                                     env=env))
 
 
 def _stern(triangles: int):
@@ -78,7 +67,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.triangles, args.grid = 10000, 6
-    _under_xvfb(argv)
+    rerun_under_xvfb(__file__, argv)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import tempfile
 

@@ -1,11 +1,12 @@
-"""What the benchmarks share: the best wall time of repeated runs, and a CLI command
-run as the user runs it (its own process), timed."""
+"""What the benchmarks share: the best wall time of repeated runs, a CLI command run as
+the user runs it (its own process), timed, and a GUI benchmark's re-run under Xvfb."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -38,3 +39,16 @@ def cli_json(*args) -> tuple[dict, float]:
     if proc.returncode:
         raise SystemExit(f"hullplanner {args[0]} failed: {proc.stderr.strip()[-400:]}")
     return json.loads(proc.stdout), seconds
+
+
+def rerun_under_xvfb(script: str, argv: list[str]) -> None:
+    """Re-run ``script`` with ``argv`` under xvfb-run when there is no display (the 3-D
+    view needs an X server), and exit with its status; return when there is one."""
+    if os.environ.get("DISPLAY") or os.environ.get("HULLPLANNER_BENCH_XVFB"):
+        return
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        raise SystemExit(f"{Path(script).name}: no display and no xvfb-run; run it under an X server")
+    env = dict(os.environ, HULLPLANNER_BENCH_XVFB="1")
+    raise SystemExit(subprocess.call([xvfb, "-a", "-s", "-screen 0 1600x1000x24", sys.executable, script, *argv],
+                                     env=env))
