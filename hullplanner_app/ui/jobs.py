@@ -191,9 +191,7 @@ class JobRunner(QtCore.QObject):
         """Terminate stopped processes once started, kill them 2 s later, join the dead."""
         still = []
         for process, launcher, since in self._dying:
-            if launcher is not None and launcher.is_alive():
-                still.append((process, launcher, since))  # still starting: terminated once it runs
-            elif process.is_alive():
+            if process.is_alive():  # (the launcher may still be relaying: the job's mailbox is gone)
                 if since is None:
                     process.terminate()
                     since = time.monotonic()
@@ -202,6 +200,8 @@ class JobRunner(QtCore.QObject):
                 still.append((process, launcher, since))
             elif process.exitcode is not None:
                 process.join(0)
+            elif launcher is not None and launcher.is_alive():
+                still.append((process, launcher, since))  # still starting: terminated once it runs
         self._dying = still
 
     def _poll(self) -> None:
