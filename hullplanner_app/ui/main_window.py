@@ -797,9 +797,11 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             self.points_label.setText(f"{meshes} mesh{'es' if meshes != 1 else ''}" if meshes else "No survey loaded")
         else:
             kept = int(np.count_nonzero(self.project.layers["keep"]))
-            drawn = self.viewport.drawn_points
-            thinned = f", {drawn:,} drawn (View > Draw Every Point)" if 0 < drawn < kept else ""
-            self.points_label.setText(f"{len(cloud):,} points, {kept:,} kept{thinned}")
+            shown, drawn = int(np.count_nonzero(self.shown_points())), self.viewport.drawn_points
+            extra = f", {shown:,} shown (components hidden)" if shown < kept else ""
+            if 0 < drawn < shown:  # the software renderer's point budget, not a choice of the operator's
+                extra += f", {drawn:,} drawn (View > Draw Every Point)"
+            self.points_label.setText(f"{len(cloud):,} points, {kept:,} kept{extra}")
         self.undo_action.setEnabled(self.project.history.can_undo)
         self.redo_action.setEnabled(self.project.history.can_redo)
 

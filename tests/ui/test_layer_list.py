@@ -116,6 +116,8 @@ def test_a_component_s_points_can_be_hidden_and_stay_hidden_in_the_project(qtbot
     parts.list.item(row).setCheckState(QtCore.Qt.Unchecked)  # what a click on its box does
     qtbot.waitUntil(lambda: window.settled, timeout=5000)
     assert viewport.drawn_points == int((keep & (labels != hull.id)).sum()) < before
+    assert f"{viewport.drawn_points:,} shown (components hidden)" in window.points_label.text()
+    assert "Draw Every Point" not in window.points_label.text()  # not the renderer's point budget
     # a box assigns only the points the view shows: the hidden hull keeps its own
     window.box.show(project.cloud.points.min(axis=0) - 1, project.cloud.points.max(axis=0) + 1)  # round everything
     rudder = next(r for r in range(parts.list.count()) if parts.list.item(r).text().startswith("rudder"))
