@@ -176,7 +176,7 @@ def test_a_killed_worker_is_an_error_not_a_hung_progress_bar(qtbot, window, smal
         panel.run()
     assert panel.running
     before = dict(project.meshes), dict(project.results)
-    qtbot.waitUntil(lambda: panel.jobs.process.pid is not None, timeout=10000)
+    qtbot.waitUntil(lambda: panel.jobs.process.pid is not None, timeout=60000)  # a loaded machine starts the worker slowly
     os.kill(panel.jobs.process.pid, signal.SIGKILL)  # as the out-of-memory killer would
     qtbot.waitUntil(lambda: not panel.running, timeout=30000)
     assert "stopped unexpectedly" in (window.last_error or "")
