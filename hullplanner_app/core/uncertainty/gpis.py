@@ -108,7 +108,7 @@ from scipy.spatial import cKDTree
 
 from hullplanner_app.core.base.errors import Cancelled, InputError
 from hullplanner_app.core.base.geometry import TriangleMesh
-from hullplanner_app.core.base.mesh_quality import raycasting_scene
+from hullplanner_app.core.base.open3d_import import import_open3d
 from hullplanner_app.core.document import results
 from hullplanner_app.core.survey.survey import MAX_COMPONENTS
 
@@ -240,10 +240,11 @@ def vertex_areas(mesh: TriangleMesh) -> np.ndarray:
 
 def nearest_face_normals(mesh: TriangleMesh, points: np.ndarray) -> np.ndarray:
     """The unit normal of the mesh face nearest to each point (training normals)."""
-    import open3d as o3d
-
     if len(points) == 0:
         return np.zeros((0, 3))
+    o3d = import_open3d()  # open3d's geometry only (not its notebook viewer's dash and plotly)
+    from hullplanner_app.core.base.mesh_quality import raycasting_scene
+
     scene = raycasting_scene(mesh)
     hit = scene.compute_closest_points(o3d.core.Tensor(np.asarray(points, np.float32)))
     face = hit["primitive_ids"].numpy().astype(np.int64)
@@ -759,7 +760,8 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     The kernel comes from one batched matmul of inputs extended by two columns
     (see below) and one exp: two passes over memory instead of a distance matrix."""
     if settings.precision == "mixed":
-        return _condition_rows_mixed(train, query, sets, groups, settings, counts)
+        fn = _condition_rows_mixed2 if _MIXED_VARIANT == 2 else _condition_rows_mixed
+        return fn(train, query, sets, groups, settings, counts)
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
     single = settings.precision == "single"
     dt = np.float32 if single else np.float64
@@ -835,6 +837,72 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     return mean, np.maximum(var, 0.0)
 
 
+_ROUNDED_KERNEL = False
+_MIXED_VARIANT = 2
+
+
+def _condition_rows_mixed2(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
+                           settings: GPISettings, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg.blas import dsymm, strsm
+    from scipy.linalg.lapack import spotrf, spotrs
+
+    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
+    G, M = sets.shape
+    g = groups.shape[1]
+    n = M + g
+    valid_u, valid_q = sets >= 0, groups >= 0
+    valid = np.concatenate([valid_u, valid_q], axis=1)
+    d = train.shape[1]
+    left = np.zeros((G, n, d + 3))
+    right = np.zeros((G, n, d + 3))
+    z = right[:, :, :d]
+    z[:, :M] = train[np.where(valid_u, sets, 0)]
+    z[:, M:] = query[np.where(valid_q, groups, 0)]
+    z -= z[:, M:M + 1].copy()
+    z[~valid] = 0.0
+    sq = np.einsum("gid,gid->gi", z, z)
+    left[:, :, :d] = 2.0 * z
+    left[:, :, d] = np.where(valid, -sq, -1e4)
+    left[:, :, d + 1] = np.log(sf2)
+    left[:, :, d + 2] = 1.0
+    right[:, :, d] = 1.0
+    right[:, :, d + 1] = 1.0
+    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
+    A = np.empty((G, n, n))
+    edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
+    right_t = right.transpose(0, 2, 1)
+    for a, b in zip(edges[:-1], edges[1:]):
+        block = np.matmul(left[:, a:b], right_t[:, :, :b])
+        np.minimum(block, np.log(sf2), out=block)
+        np.exp(block, out=block)
+        A[:, a:b, :b] = block
+    noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
+    A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
+    F = A[:, :M, :M].astype(np.float32)  # contiguous: the float32 factor of K_UU + noise
+    for i in range(G):
+        _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
+        if info:
+            return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
+    kq = A[:, M:, :M]  # (G, g, M): each query's kernel row against U
+    x32 = kq.astype(np.float32)
+    for i in range(G):
+        spotrs(F[i].T, x32[i].T, lower=0, overwrite_b=1)
+    y = np.zeros((G, g, n))
+    y[:, :, :M] = x32
+    x = y[:, :, :M]
+    kx = np.empty((G, g, M))
+    for i in range(G):  # K x, from the lower triangle of the double-precision kernel
+        kx[i] = dsymm(1.0, A[i].T, y[i].T, side=0, lower=0)[:M].T
+    r = kq - kx
+    rhs = np.empty((G, g + 1, M), np.float32)
+    rhs[:, :g] = r
+    rhs[:, g] = 1.0
+    for i in range(G):  # L^-1 [r, 1]
+        strsm(1.0, F[i].T, rhs[i].T, side=0, lower=0, trans_a=1, overwrite_b=1)
+    w = rhs[:, :g].astype(np.float64)
+    var = sf2 - np.einsum("gij,gij->gi", kq, x) - np.einsum("gij,gij->gi", x, r) - np.einsum("gij,gij->gi", w, w)
+    mean = m0 * (1.0 - x.sum(2) - np.einsum("gij,gj->gi", w, rhs[:, g].astype(np.float64)))
+    return mean, np.maximum(var, 0.0)
 _REFINE_STEPS = 1  # refinement steps of the mixed path before its second-order variance
 
 
@@ -894,6 +962,9 @@ def _condition_rows_mixed(train: np.ndarray, query: np.ndarray, sets: np.ndarray
         noise = sn2 / counts[np.where(valid_u, sets, 0)]
     K[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
     F = K.astype(np.float32)
+    if _ROUNDED_KERNEL:  # experiment: the residual against the float32 kernel
+        K = F.astype(np.float64)
+        kq = kq.astype(np.float32).astype(np.float64)
     for i in range(G):
         _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
         if info:  # indefinite in float32: this chunk in double precision
