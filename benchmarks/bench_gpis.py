@@ -258,8 +258,8 @@ def published_setting(preset: str, data: dict, old, quick: bool) -> dict:
     return row
 
 
-def bound_patch(data: dict) -> dict:
-    """exact <= fast <= local on a realistic patch (every point, and merged)."""
+def _bound_patch_inputs(data: dict):
+    """A patch of the survey (about 5,000 kept points on the hull), the mesh under it, its radius."""
     mesh, cloud = data["mesh"], data["cloud"]
     pts = cloud.points
     centre = mesh.vertices[np.argmin(np.abs(mesh.vertices[:, 2] - np.median(mesh.vertices[:, 2]))
@@ -272,7 +272,12 @@ def bound_patch(data: dict) -> dict:
     remap = np.full(len(mesh.vertices), -1)
     remap[used] = np.arange(len(used))
     patch = TriangleMesh(mesh.vertices[used], remap[faces])
-    points = pts[d_pts < radius]
+    return patch, pts[d_pts < radius], radius
+
+
+def bound_patch(data: dict) -> dict:
+    """exact <= fast <= local on a realistic patch (every point, and merged)."""
+    patch, points, radius = _bound_patch_inputs(data)
     model = gpis.UncertaintyModel(patch, points)
     out = {"vertices": int(len(patch.vertices)), "points": int(len(points)), "radius_m": round(radius, 2)}
     reference = None
@@ -294,6 +299,160 @@ def bound_patch(data: dict) -> dict:
                       "median_local_minus_exact": float(np.median(lo - ex)),
                       "median_local_minus_fast": float(np.median(lo - fa)),
                       "share_fast_tighter_than_local": round(float(np.mean(fa < lo - 1e-9)), 3)}
+    return out
+
+
+# -- tried, not kept: mixed precision with refinement ------------------------------------------
+def _mixed_rows(train, query, sets, groups, settings, counts=None, rounded_kernel=False):
+    """gpis._condition_rows in mixed precision (the experiment, not in gpis.py): the
+    kernel in double precision (as the double path builds it, lower triangle), its
+    Cholesky factor and the solves in float32, and one refinement in double precision.
+    Per group, with K = K_UU + noise and the queries' kernel rows k: x0 = K^-1 k from
+    the float32 factor L, r0 = k - K x0 in double precision (dsymm on the lower
+    triangle), w = L^-1 r0 in float32; then exactly var = sf^2 - k^T x0 - x0^T r0 -
+    r0^T K^-1 r0, and |w|^2 for the last term errs by the product of two float32
+    round-offs (second order). ``rounded_kernel``: the residual against the float32
+    kernel instead (the question whether the double kernel is needed at all)."""
+    from scipy.linalg.blas import dsymm, strsm
+    from scipy.linalg.lapack import spotrf, spotrs
+
+    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
+    G, M = sets.shape
+    g = groups.shape[1]
+    n = M + g
+    valid_u, valid_q = sets >= 0, groups >= 0
+    valid = np.concatenate([valid_u, valid_q], axis=1)
+    d = train.shape[1]
+    left = np.zeros((G, n, d + 3))
+    right = np.zeros((G, n, d + 3))
+    z = right[:, :, :d]
+    z[:, :M] = train[np.where(valid_u, sets, 0)]
+    z[:, M:] = query[np.where(valid_q, groups, 0)]
+    z -= z[:, M:M + 1].copy()
+    z[~valid] = 0.0
+    sq = np.einsum("gid,gid->gi", z, z)
+    left[:, :, :d] = 2.0 * z
+    left[:, :, d] = np.where(valid, -sq, -1e4)
+    left[:, :, d + 1] = np.log(sf2)
+    left[:, :, d + 2] = 1.0
+    right[:, :, d] = 1.0
+    right[:, :, d + 1] = 1.0
+    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
+    A = np.empty((G, n, n))
+    edges = np.unique(np.linspace(0, n, gpis._EXP_BLOCKS + 1).astype(int))
+    right_t = right.transpose(0, 2, 1)
+    for a, b in zip(edges[:-1], edges[1:]):
+        block = np.matmul(left[:, a:b], right_t[:, :, :b])
+        np.minimum(block, np.log(sf2), out=block)
+        np.exp(block, out=block)
+        A[:, a:b, :b] = block
+    noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
+    A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
+    if rounded_kernel:
+        A = A.astype(np.float32).astype(np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):  # the unset upper triangle: never read
+        F = A[:, :M, :M].astype(np.float32)
+    for i in range(G):
+        _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
+        if info:
+            return gpis._condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
+    kq = A[:, M:, :M]
+    x32 = kq.astype(np.float32)
+    for i in range(G):
+        spotrs(F[i].T, x32[i].T, lower=0, overwrite_b=1)
+    y = np.zeros((G, g, n))
+    y[:, :, :M] = x32
+    x = y[:, :, :M]
+    kx = np.empty((G, g, M))
+    for i in range(G):
+        kx[i] = dsymm(1.0, A[i].T, y[i].T, side=0, lower=0)[:M].T
+    r = kq - kx
+    rhs = np.empty((G, g + 1, M), np.float32)
+    rhs[:, :g] = r
+    rhs[:, g] = 1.0
+    for i in range(G):
+        strsm(1.0, F[i].T, rhs[i].T, side=0, lower=0, trans_a=1, overwrite_b=1)
+    w = rhs[:, :g].astype(np.float64)
+    var = sf2 - np.einsum("gij,gij->gi", kq, x) - np.einsum("gij,gij->gi", x, r) - np.einsum("gij,gij->gi", w, w)
+    mean = m0 * (1.0 - x.sum(2) - np.einsum("gij,gj->gi", w, rhs[:, g].astype(np.float64)))
+    return mean, np.maximum(var, 0.0)
+
+
+class _Mixed:
+    """gpis._condition_rows routed to _mixed_rows for precision "mixed" (and
+    "mixed-rounded") while in the block; double and single as they are."""
+
+    def __enter__(self):
+        self.original = original = gpis._condition_rows
+
+        def rows(train, query, sets, groups, settings, counts=None):
+            if settings.precision.startswith("mixed"):
+                return _mixed_rows(train, query, sets, groups, settings, counts,
+                                   rounded_kernel=settings.precision == "mixed-rounded")
+            return original(train, query, sets, groups, settings, counts)
+
+        gpis._condition_rows = rows
+        return self
+
+    def __exit__(self, *exc):
+        gpis._condition_rows = self.original
+
+
+def mixed_precision(preset: str, data: dict, share: float = 0.25) -> dict:
+    """The factorisations of the user path (merged observations, k = 100) in double,
+    single and mixed precision on the same blocks (every 1/share-th block of queries,
+    one thread): CPU microseconds per query and the variances against double."""
+    mesh, cloud = data["mesh"], data["cloud"]
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    base = gpis.GPISettings(k=100)
+    pts, normals, counts = model.training(base.points_per_vertex)
+    train = gpis.weighted_inputs(pts, normals, base)
+    query = gpis.weighted_inputs(mesh.vertices, model.vertex_normals, base)
+    tree = gpis.cKDTree(train)
+    groups = gpis.query_groups(query, base.group_size)
+    step = max(1, gpis._BLOCK_QUERIES // groups.shape[1])
+    blocks = [groups[a:a + step] for a in range(0, len(groups), step)][::max(1, round(1 / share))]
+    work = []
+    for block in blocks:
+        members = block[block >= 0]
+        work.append((query[members], gpis._block_parts(tree, train, query, block, base.k, 1)))
+    out = {"preset": preset, "queries": int(sum(len(q) for q, _ in work))}
+    results = {}
+    with gpis._one_blas_thread(), _Mixed():
+        for precision in ("double", "single", "mixed", "mixed-rounded"):
+            s = replace(base, precision=precision)
+            c0 = time.process_time()
+            results[precision] = [gpis._condition(train, q, parts, s, None, None, 1, counts) for q, parts in work]
+            out[f"{precision}_us_per_query"] = round((time.process_time() - c0) / out["queries"] * 1e6, 1)
+    ref_mean = np.concatenate([m for m, _ in results["double"]])
+    ref = np.concatenate([v for _, v in results["double"]])
+    for precision in ("single", "mixed", "mixed-rounded"):
+        mean = np.concatenate([m for m, _ in results[precision]])
+        var = np.concatenate([v for _, v in results[precision]])
+        rel = np.abs(var - ref) / ref
+        out[f"{precision}_vs_double_rel"] = {"median": float(np.median(rel)), "max": float(rel.max()),
+                                             "mean_max_abs": float(np.abs(mean - ref_mean).max())}
+    return out
+
+
+def mixed_bound(data: dict) -> dict:
+    """exact <= fast <= local with fast and local in mixed precision (the exact GP in
+    double) on the bound patch: queries beyond 1e-6 relative, either way."""
+    patch, points, _ = _bound_patch_inputs(data)
+    model = gpis.UncertaintyModel(patch, points)
+    out = {}
+    for label, ppv in (("every point", 0.0), ("merged", 1.0)):
+        s = gpis.GPISettings(k=100, points_per_vertex=ppv)
+        exact = model.predict(s, method="exact").variance
+        pts, normals, counts = model.training(ppv)
+        train = gpis.weighted_inputs(pts, normals, s)
+        query = gpis.weighted_inputs(patch.vertices, model.vertex_normals, s)
+        with gpis._one_blas_thread(), _Mixed():
+            mixed = replace(s, precision="mixed")
+            _, fast = gpis.fast_gp(train, query, mixed, counts=counts)
+            _, local = gpis.local_gp(train, query, mixed, counts=counts)
+        out[label] = {"exact_above_fast": int(np.sum(exact > fast * (1 + 1e-6))),
+                      "fast_above_local": int(np.sum(fast > local * (1 + 1e-6))), "vertices": int(len(fast))}
     return out
 
 

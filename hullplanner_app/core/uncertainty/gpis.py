@@ -113,7 +113,6 @@ from hullplanner_app.core.document import results
 from hullplanner_app.core.survey.survey import MAX_COMPONENTS
 
 METHODS = ("fast", "local", "exact")
-PRECISIONS = ("mixed", "double", "single")
 EXACT_MAX_POINTS = 12_000  # the exact GP's N x N factor is 1.1 GB here; beyond it use "fast"
 _JITTER = 1e-9  # relative to sf^2, on the query block only (duplicate queries make it singular)
 _JITTER_SINGLE = 1e-5  # the same in single precision (its round-off on the query block is about 1e-6)
@@ -185,9 +184,8 @@ class GPISettings:
         if not np.isfinite(self.points_per_vertex) or self.points_per_vertex < 0:
             raise InputError("the GP setting points_per_vertex must be zero (every point) or a positive number, "
                              f"not {self.points_per_vertex}")
-        if self.precision not in PRECISIONS:
-            raise InputError(f"the GP setting precision must be one of {', '.join(PRECISIONS)}, "
-                             f"not {self.precision!r}")
+        if self.precision not in ("double", "single"):
+            raise InputError(f"the GP setting precision must be double or single, not {self.precision!r}")
         if self.prior_mean is not None and (not np.isfinite(self.prior_mean) or self.prior_mean <= 0):
             raise InputError("the prior mean must be positive (outside the surface)")
         return self
@@ -759,9 +757,6 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
 
     The kernel comes from one batched matmul of inputs extended by two columns
     (see below) and one exp: two passes over memory instead of a distance matrix."""
-    if settings.precision == "mixed":
-        fn = _condition_rows_mixed2 if _MIXED_VARIANT == 2 else _condition_rows_mixed
-        return fn(train, query, sets, groups, settings, counts)
     sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
     single = settings.precision == "single"
     dt = np.float32 if single else np.float64
@@ -834,156 +829,6 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     var = np.einsum("gij,gij->gi", L22, L22) - eps
     s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
     mean = m0 * (1.0 - s)
-    return mean, np.maximum(var, 0.0)
-
-
-_ROUNDED_KERNEL = False
-_MIXED_VARIANT = 2
-
-
-def _condition_rows_mixed2(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
-                           settings: GPISettings, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg.blas import dsymm, strsm
-    from scipy.linalg.lapack import spotrf, spotrs
-
-    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
-    G, M = sets.shape
-    g = groups.shape[1]
-    n = M + g
-    valid_u, valid_q = sets >= 0, groups >= 0
-    valid = np.concatenate([valid_u, valid_q], axis=1)
-    d = train.shape[1]
-    left = np.zeros((G, n, d + 3))
-    right = np.zeros((G, n, d + 3))
-    z = right[:, :, :d]
-    z[:, :M] = train[np.where(valid_u, sets, 0)]
-    z[:, M:] = query[np.where(valid_q, groups, 0)]
-    z -= z[:, M:M + 1].copy()
-    z[~valid] = 0.0
-    sq = np.einsum("gid,gid->gi", z, z)
-    left[:, :, :d] = 2.0 * z
-    left[:, :, d] = np.where(valid, -sq, -1e4)
-    left[:, :, d + 1] = np.log(sf2)
-    left[:, :, d + 2] = 1.0
-    right[:, :, d] = 1.0
-    right[:, :, d + 1] = 1.0
-    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
-    A = np.empty((G, n, n))
-    edges = np.unique(np.linspace(0, n, _EXP_BLOCKS + 1).astype(int))
-    right_t = right.transpose(0, 2, 1)
-    for a, b in zip(edges[:-1], edges[1:]):
-        block = np.matmul(left[:, a:b], right_t[:, :, :b])
-        np.minimum(block, np.log(sf2), out=block)
-        np.exp(block, out=block)
-        A[:, a:b, :b] = block
-    noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
-    A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
-    F = A[:, :M, :M].astype(np.float32)  # contiguous: the float32 factor of K_UU + noise
-    for i in range(G):
-        _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
-        if info:
-            return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
-    kq = A[:, M:, :M]  # (G, g, M): each query's kernel row against U
-    x32 = kq.astype(np.float32)
-    for i in range(G):
-        spotrs(F[i].T, x32[i].T, lower=0, overwrite_b=1)
-    y = np.zeros((G, g, n))
-    y[:, :, :M] = x32
-    x = y[:, :, :M]
-    kx = np.empty((G, g, M))
-    for i in range(G):  # K x, from the lower triangle of the double-precision kernel
-        kx[i] = dsymm(1.0, A[i].T, y[i].T, side=0, lower=0)[:M].T
-    r = kq - kx
-    rhs = np.empty((G, g + 1, M), np.float32)
-    rhs[:, :g] = r
-    rhs[:, g] = 1.0
-    for i in range(G):  # L^-1 [r, 1]
-        strsm(1.0, F[i].T, rhs[i].T, side=0, lower=0, trans_a=1, overwrite_b=1)
-    w = rhs[:, :g].astype(np.float64)
-    var = sf2 - np.einsum("gij,gij->gi", kq, x) - np.einsum("gij,gij->gi", x, r) - np.einsum("gij,gij->gi", w, w)
-    mean = m0 * (1.0 - x.sum(2) - np.einsum("gij,gj->gi", w, rhs[:, g].astype(np.float64)))
-    return mean, np.maximum(var, 0.0)
-_REFINE_STEPS = 1  # refinement steps of the mixed path before its second-order variance
-
-
-def _condition_rows_mixed(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray,
-                          settings: GPISettings, counts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """One chunk in mixed precision: the kernel in double precision, its Cholesky
-    factor and the solves in float32, refined in double precision.
-
-    Per group, K = K_UU + diag(noise) (M x M, padding rows identity) and the queries'
-    kernel rows k_q (g x M): x0 = K^-1 k_q from the float32 factor, its residual
-    r0 = k_q - K x0 in double precision, and d = K^-1 r0 from the float32 factor
-    again. Then, exactly, var = sf^2 - k^T x0 - x0^T r0 - r0^T K^-1 r0, and with d
-    for K^-1 r0 the error is r0^T (K^-1 r0 - d): the product of two float32
-    round-offs (second order), not the first-order error of x0 that breaks the
-    bound in plain float32. The mean uses x0 + d."""
-    from scipy.linalg.lapack import spotrf, spotrs
-
-    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
-    G, M = sets.shape
-    g = groups.shape[1]
-    n = M + g
-    valid_u, valid_q = sets >= 0, groups >= 0
-    valid = np.concatenate([valid_u, valid_q], axis=1)
-    d = train.shape[1]
-    left = np.zeros((G, n, d + 3))
-    right = np.zeros((G, n, d + 3))
-    z = right[:, :, :d]
-    z[:, :M] = train[np.where(valid_u, sets, 0)]
-    z[:, M:] = query[np.where(valid_q, groups, 0)]
-    z -= z[:, M:M + 1].copy()
-    z[~valid] = 0.0
-    sq = np.einsum("gid,gid->gi", z, z)
-    left[:, :, :d] = 2.0 * z
-    left[:, :, d] = np.where(valid, -sq, -1e4)
-    left[:, :, d + 1] = np.log(sf2)
-    left[:, :, d + 2] = 1.0
-    right[:, :, d] = 1.0
-    right[:, :, d + 1] = 1.0
-    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
-    # K_UU: its lower triangle in row blocks, each mirrored into the upper (the
-    # residual needs the whole matrix); then the queries' rows against U
-    K = np.empty((G, M, M))
-    right_t = right[:, :M].transpose(0, 2, 1)
-    edges = np.unique(np.linspace(0, M, _EXP_BLOCKS + 1).astype(int))
-    for a, b in zip(edges[:-1], edges[1:]):
-        block = np.matmul(left[:, a:b], right_t[:, :, :b])
-        np.minimum(block, np.log(sf2), out=block)
-        np.exp(block, out=block)
-        K[:, a:b, :b] = block
-        K[:, :a, a:b] = block[:, :, :a].transpose(0, 2, 1)
-    kq = np.matmul(left[:, M:], right_t)
-    np.minimum(kq, np.log(sf2), out=kq)
-    np.exp(kq, out=kq)  # (G, g, M): k_q^T per query
-    if counts is None:
-        noise = sn2
-    else:
-        noise = sn2 / counts[np.where(valid_u, sets, 0)]
-    K[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
-    F = K.astype(np.float32)
-    if _ROUNDED_KERNEL:  # experiment: the residual against the float32 kernel
-        K = F.astype(np.float64)
-        kq = kq.astype(np.float32).astype(np.float64)
-    for i in range(G):
-        _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
-        if info:  # indefinite in float32: this chunk in double precision
-            return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
-
-    def solve(rhs: np.ndarray) -> np.ndarray:
-        out = rhs.astype(np.float32)  # (G, g, M): out[i].T is (M, g) in Fortran order
-        for i in range(G):
-            x, _ = spotrs(F[i].T, out[i].T, lower=0, overwrite_b=1)
-            out[i] = x.T
-        return out.astype(np.float64)
-
-    x = solve(kq)
-    for _ in range(max(0, _REFINE_STEPS - 1)):
-        x += solve(kq - np.matmul(x, K))
-    r = kq - np.matmul(x, K)  # K is symmetric: (K x^T)^T = x K
-    dx = solve(r)
-    var = sf2 - np.einsum("gij,gij->gi", kq, x) - np.einsum("gij,gij->gi", x, r) - np.einsum("gij,gij->gi", r, dx)
-    mean = m0 * (1.0 - (x + dx).sum(2))
     return mean, np.maximum(var, 0.0)
 
 
