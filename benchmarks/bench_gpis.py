@@ -201,15 +201,21 @@ def breakdown(data: dict) -> dict:
     the inputs, the training set (the sides of the points, merging, training normals),
     the GP (neighbour searches and factorisations), the per-component figures (the
     survey has truth labels), writing the mesh."""
+    # the imports as the command makes them: open3d (for the training normals) without its viewer
     code = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
-            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio")
+            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio, sys; "
+            "from hullplanner_app.core.base.open3d_import import import_open3d; import_open3d(); "
+            "print(int('dash' in sys.modules))")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
-    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2)}
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import open3d"], cwd=ROOT, env=env, check=True)
-    out["open3d_import_alone_s"] = round(time.perf_counter() - t0, 2)  # of the above: the training normals need it
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True, capture_output=True, text=True)
+    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2), "dash_imported": proc.stdout.strip() == "1"}
+    for key, line in (("open3d_import_alone_s", "import open3d"),  # of the above: the training normals need it
+                      ("open3d_without_viewer_s", "from hullplanner_app.core.base.open3d_import import import_open3d; "
+                                                  "import_open3d()")):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", line], cwd=ROOT, env=env, check=True)
+        out[key] = round(time.perf_counter() - t0, 2)
     from hullplanner_app.core.document.documents import open_document
     from hullplanner_app.core.io.fileio import read_mesh
 
@@ -496,6 +502,8 @@ def main() -> None:
             r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
         bound = bound_patch(data[presets[0]])
+        mixed = [mixed_precision(p, data[p], 0.25 if p == "nantucket" else 0.1) for p in presets]
+        mb = mixed_bound(data[presets[0]])
         big = million(data["curtiss"], session) if "curtiss" in data and not args.quick else None
 
     base = f"baseline: gpis.py at {BASELINE}" if old is not None else "baseline: not available (no git)"
@@ -538,7 +546,8 @@ def main() -> None:
         print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
               f"{b['start_and_imports_s']:.2f}, " + ", ".join(
                   f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list))
-              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f}")
+              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f}, without its viewer (dash, plotly) "
+                f"{b['open3d_without_viewer_s']:.2f}{' (dash was imported!)' if b['dash_imported'] else ''}")
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
@@ -557,7 +566,17 @@ def main() -> None:
           + ", ".join(f"{k.split(':')[0]} {v}" for k, v in bound.items() if k.endswith("median")))
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
+    for m in mixed:
+        e, r = m["mixed_vs_double_rel"], m["mixed-rounded_vs_double_rel"]
+        print(f"{m['preset']:10} {'tried: mixed precision (refined)':36} the factorisations of {m['queries']:,} queries "
+              f"of the user path, one thread, CPU us per query: double {m['double_us_per_query']}, single "
+              f"{m['single_us_per_query']}, mixed {m['mixed_us_per_query']} (variance vs double: median "
+              f"{e['median']:.1e}, max {e['max']:.1e}); residual against the float32 kernel: max {r['max']:.1e}")
+    print("mixed precision on the bound patch, vertices beyond 1e-6 relative: " + "; ".join(
+        f"{k}: exact > fast at {v['exact_above_fast']}, fast > local at {v['fast_above_local']} of {v['vertices']}"
+        for k, v in mb.items()))
     result = {"user_path": rows, "published_sizes": reduced, "bound_patch": bound, "million_vertices": big,
+              "mixed_precision": mixed, "mixed_precision_bound": mb,
               "baseline": BASELINE if old is not None else None,
               "session_baseline": SESSION_BASELINE[0] if session is not None else None,
               "load_average": os.getloadavg()[0], "load_average_start": load_start}

@@ -90,9 +90,18 @@ bound, so it is not the default. Tried and measured, not kept: group sizes 8 to 
 (16 to 24 within 3 %), more candidates per group search (2.5 to 5 x k: no faster),
 one guaranteed ball search per group (radius r_c + 2 max |q - c|: balls of thousands
 of points in sparse regions), halving failed groups before searching again (slower),
-and a numpy exact nearest face for the training normals instead of open3d's (whose
-import is 0.65-0.85 s of the command's start): 50-100 x slower than open3d's BVH on a
-decimated mesh with large faces.
+a numpy exact nearest face for the training normals instead of open3d's: 50-100 x
+slower than open3d's BVH on a decimated mesh with large faces (open3d is imported
+without its notebook viewer instead, core/base/open3d_import.py), and mixed precision
+with refinement (bench_gpis.py's _mixed_rows: the float32 factor of K_UU, x0 = K^-1 k
+from it, the residual r0 = k - K x0 in double precision, then var = sf^2 - k^T x0 -
+x0^T r0 - |L^-1 r0|^2, whose error is second order): double precision's variances to
+3e-7 (median 1e-9), but 25-60 % slower than double here, because a group's
+refinement costs O(M^2 g) (about 6 M^2 g flops for the solves and the residual, with
+g about 12 queries over M about 170 points) against the M^3 / 6 that halving the
+factorisation saves, and the residual needs the double-precision kernel (against the
+float32 kernel the variances are only within 1e-3), so the exp, the largest cost,
+stays in double precision.
 """
 
 from __future__ import annotations
@@ -144,7 +153,9 @@ class GPISettings:
     ``double`` or ``single`` (float32: the factorisations about twice as fast, the
     whole GP 25-40 %; variances within a few per cent of double precision, median
     3e-4 to 6e-4 and at most 1.6 % and 3.1 % on the Nantucket and Curtiss presets, so
-    the bound holds only to that; bench_gpis.py measures both).
+    the bound holds only to that; bench_gpis.py measures both; mixed precision with
+    refinement, tried and measured there, keeps double's variances but is slower
+    than double on this machine: see the module docstring).
     """
 
     sf: float = 1.0
