@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 import uuid
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from hullplanner_app.core.base.geometry import TriangleMesh
-from hullplanner_app.core.base.open3d_import import import_deferring
+from hullplanner_app.core.base.open3d_import import defer_subpackage
 from hullplanner_app.core.uncertainty import gpis
 
 
@@ -29,26 +30,31 @@ def package(tmp_path, monkeypatch):
     (root / "heavy" / "part.py").write_text("PART = 'part'\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     yield name
+    sys.meta_path[:] = [f for f in sys.meta_path if not str(getattr(f, "name", "")).startswith(name)]
     for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
         del sys.modules[key]
 
 
 def test_sub_package_runs_at_its_first_use_and_only_once(package):
-    module = import_deferring(package, "heavy")
+    defer_subpackage(f"{package}.heavy")
+    defer_subpackage(f"{package}.heavy")  # pending already: one deferral
+    assert sum(getattr(f, "name", None) == f"{package}.heavy" for f in sys.meta_path) == 1
+    module = importlib.import_module(package)
     assert module.LIGHT == 1 and module.runs == []  # the package imported, its sub-package not run
+    assert not any(getattr(f, "name", None) == f"{package}.heavy" for f in sys.meta_path)  # used once
     assert module.heavy.VALUE == 42 and module.runs == [1]
-    from importlib import import_module
-
-    assert import_module(f"{package}.heavy") is module.heavy
-    assert import_module(f"{package}.heavy.part").PART == module.heavy.PART == "part"
+    assert importlib.import_module(f"{package}.heavy") is module.heavy
+    assert importlib.import_module(f"{package}.heavy.part").PART == module.heavy.PART == "part"
     assert module.runs == [1]  # not run again
     with pytest.raises(AttributeError, match="no_such_name"):
         module.heavy.no_such_name
-    assert import_deferring(package, "heavy") is module  # imported already: as it is
+    defer_subpackage(f"{package}.heavy")  # imported already: nothing to defer
+    assert not any(getattr(f, "name", None) == f"{package}.heavy" for f in sys.meta_path)
 
 
 def test_from_import_of_the_sub_package_loads_it(package):
-    module = import_deferring(package, "heavy")
+    defer_subpackage(f"{package}.heavy")
+    module = importlib.import_module(package)
     namespace: dict = {}
     exec(f"from {package}.heavy import VALUE", namespace)
     assert namespace["VALUE"] == 42 and module.runs == [1]

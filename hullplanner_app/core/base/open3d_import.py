@@ -3,75 +3,103 @@
 ``import open3d`` imports ``open3d.visualization``, which imports plotly and dash (a
 web framework) for its notebook viewer: 0.3-0.7 s of a command's start-up on this
 machine, in processes that only need open3d's geometry (ray casting, Poisson,
-decimation). ``import_open3d()`` imports open3d with that package registered as a
-deferred module: its code runs, unchanged, at the first access to one of its names
+decimation). ``defer_open3d_viewer()`` (cheap: it imports nothing) makes the next
+``import open3d``, wherever it happens, bind ``open3d.visualization`` to a deferred
+module: its code runs, unchanged, at the first access to one of its names
 (``open3d.visualization.draw``, ``from open3d.visualization import gui``), so nothing
-that uses it breaks. It only helps when it runs before the process's first
-``import open3d``; after that it returns the module as it is.
+that uses it breaks. ``import_open3d()`` does that and imports open3d. Neither changes
+an open3d that is imported already.
 """
 
 from __future__ import annotations
 
-import importlib
+import importlib.abc
+import importlib.machinery
 import importlib.util
 import sys
 import threading
-import types
-from pathlib import Path
 
 
 def import_open3d():
     """The open3d module, imported without loading open3d.visualization yet."""
-    return import_deferring("open3d", "visualization")
+    defer_open3d_viewer()
+    import open3d
+
+    return open3d
 
 
-def import_deferring(package: str, subpackage: str):
-    """``import package``, with ``package.subpackage`` (which the package's own
-    __init__ imports) registered first as a module whose code runs at its first use."""
-    if package in sys.modules:
-        return sys.modules[package]
-    name = f"{package}.{subpackage}"
-    stub = None
-    spec = importlib.util.find_spec(package)  # a top-level spec: does not import the package
-    if spec is not None and spec.submodule_search_locations and name not in sys.modules:
-        folder = Path(list(spec.submodule_search_locations)[0]) / subpackage
-        sub = importlib.util.spec_from_file_location(name, folder / "__init__.py",
-                                                     submodule_search_locations=[str(folder)])
-        if sub is not None and sub.loader is not None and (folder / "__init__.py").is_file():
-            stub = _deferred_module(sub)
-            sys.modules[name] = stub
-    try:
-        module = importlib.import_module(package)
-    except BaseException:
-        if stub is not None and sys.modules.get(name) is stub:
-            del sys.modules[name]
-        raise
-    if stub is not None and subpackage not in vars(module):
-        setattr(module, subpackage, stub)  # what `import package.subpackage` would have bound
-    return module
+def defer_open3d_viewer() -> None:
+    """Let the next ``import open3d`` leave open3d.visualization for its first use."""
+    defer_subpackage("open3d.visualization")
 
 
-def _deferred_module(spec) -> types.ModuleType:
-    """A module for ``spec`` whose code runs, in that same module object, at the first
-    access to a name it does not have yet (a module-level __getattr__, PEP 562; the
-    import system's own look-ups, __spec__ and __path__, are there from the start and
-    do not load it, unlike importlib.util.LazyLoader's module, which they load)."""
-    module = importlib.util.module_from_spec(spec)
-    lock = threading.RLock()
+def defer_subpackage(name: str) -> None:
+    """The next import of module ``name`` (e.g. by its package's __init__) gives a
+    module whose code runs at the first access to a name it does not have yet; the
+    import system binds it to its package as usual. Nothing happens when it is
+    imported already or a deferral of it is pending."""
+    if name in sys.modules or any(isinstance(f, _DeferringFinder) and f.name == name for f in sys.meta_path):
+        return
+    sys.meta_path.insert(0, _DeferringFinder(name))
 
-    def __getattr__(name: str):
-        with lock:
-            if module.__dict__.get("__getattr__") is __getattr__:
-                del module.__dict__["__getattr__"]
-                try:
-                    spec.loader.exec_module(module)
-                except BaseException:
-                    module.__getattr__ = __getattr__  # the next use tries again (and raises again)
-                    raise
-        try:
-            return module.__dict__[name]
-        except KeyError:
-            raise AttributeError(f"module {spec.name!r} has no attribute {name!r}") from None
 
-    module.__getattr__ = __getattr__
-    return module
+class _DeferringFinder(importlib.abc.MetaPathFinder):
+    """Finds ``name`` once, with the other finders, and wraps its loader."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def find_spec(self, fullname, path, target=None):
+        if fullname != self.name:
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)  # once
+        for finder in list(sys.meta_path):
+            find = getattr(finder, "find_spec", None)
+            real = find(fullname, path, target) if find is not None else None
+            if real is not None:
+                break
+        else:
+            return None
+        if real.loader is None or not hasattr(real.loader, "exec_module"):
+            return real
+        spec = importlib.machinery.ModuleSpec(fullname, _DeferredLoader(real.loader), origin=real.origin,
+                                              is_package=real.submodule_search_locations is not None)
+        if real.submodule_search_locations is not None:
+            spec.submodule_search_locations = list(real.submodule_search_locations)
+        spec.has_location = real.has_location
+        spec.cached = real.cached
+        return spec
+
+
+class _DeferredLoader(importlib.abc.Loader):
+    """Creates the module as the real loader would and runs its code later, in that
+    same module object, at the first access to a name it does not have yet (a
+    module-level __getattr__, PEP 562: the import system's own look-ups, __spec__
+    and __path__, are there from the start and do not run it, unlike
+    importlib.util.LazyLoader's module, which they run)."""
+
+    def __init__(self, real: importlib.abc.Loader):
+        self.real = real
+
+    def create_module(self, spec):
+        return None  # the default module
+
+    def exec_module(self, module) -> None:
+        real, lock = self.real, threading.RLock()
+
+        def __getattr__(name: str):
+            with lock:
+                if module.__dict__.get("__getattr__") is __getattr__:
+                    del module.__dict__["__getattr__"]
+                    try:
+                        real.exec_module(module)
+                    except BaseException:
+                        module.__getattr__ = __getattr__  # the next use tries again (and raises again)
+                        raise
+            try:
+                return module.__dict__[name]
+            except KeyError:
+                raise AttributeError(f"module {module.__name__!r} has no attribute {name!r}") from None
+
+        module.__getattr__ = __getattr__
