@@ -354,9 +354,9 @@ def _mixed_rows(train, query, sets, groups, settings, counts=None, rounded_kerne
         A[:, a:b, :b] = block
     noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
     A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
-    if rounded_kernel:
-        A = A.astype(np.float32).astype(np.float64)
     with np.errstate(over="ignore", invalid="ignore"):  # the unset upper triangle: never read
+        if rounded_kernel:
+            A = A.astype(np.float32).astype(np.float64)
         F = A[:, :M, :M].astype(np.float32)
     for i in range(G):
         _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
