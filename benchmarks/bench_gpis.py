@@ -197,25 +197,30 @@ def user_path(preset: str, data: dict, old, quick: bool, session=None) -> dict:
 
 def breakdown(data: dict) -> dict:
     """Where the CLI's seconds go, step by step as cmd_uncertainty runs them (CPU
-    seconds in brackets): Python start and the imports (a process of its own), reading
+    seconds in brackets): Python start and the imports (a process of its own; and the
+    same with a plain `import open3d`, as before core/base/open3d_import.py), reading
     the inputs, the training set (the sides of the points, merging, training normals),
     the GP (neighbour searches and factorisations), the per-component figures (the
     survey has truth labels), writing the mesh."""
-    # the imports as the command makes them: open3d (for the training normals) without its viewer
-    code = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
-            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio, sys; "
-            "from hullplanner_app.core.base.open3d_import import import_open3d; import_open3d(); "
-            "print(int('dash' in sys.modules))")
+    # the imports as the command makes them: open3d (for the training normals) without its
+    # viewer; and before (a plain `import open3d`, which imports dash and plotly), in the same run
+    imports = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
+               "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio, sys; ")
+    now = "from hullplanner_app.core.base.open3d_import import import_open3d; import_open3d(); "
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True, capture_output=True, text=True)
-    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2), "dash_imported": proc.stdout.strip() == "1"}
-    for key, line in (("open3d_import_alone_s", "import open3d"),  # of the above: the training normals need it
-                      ("open3d_without_viewer_s", "from hullplanner_app.core.base.open3d_import import import_open3d; "
-                                                  "import_open3d()")):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", line], cwd=ROOT, env=env, check=True)
-        out[key] = round(time.perf_counter() - t0, 2)
+
+    def process(code: str) -> tuple[float, float, str]:
+        cpu0, t0 = children_cpu(), time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True, capture_output=True,
+                              text=True)
+        return round(time.perf_counter() - t0, 2), round(children_cpu() - cpu0, 2), proc.stdout.strip()
+
+    wall, cpu, dash = process(imports + now + "print(int('dash' in sys.modules))")
+    out = {"start_and_imports_s": wall, "start_and_imports_cpu_s": cpu, "dash_imported": dash == "1"}
+    out["start_and_imports_before_s"], out["start_and_imports_before_cpu_s"], _ = process(imports + "import open3d")
+    # of the above: the training normals need open3d
+    out["open3d_import_alone_s"], out["open3d_import_alone_cpu_s"], _ = process("import open3d")
+    out["open3d_without_viewer_s"], out["open3d_without_viewer_cpu_s"], _ = process(now)
     from hullplanner_app.core.document.documents import open_document
     from hullplanner_app.core.io.fileio import read_mesh
 
@@ -544,10 +549,12 @@ def main() -> None:
     for r in rows:
         b = r["cli_breakdown"]
         print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
-              f"{b['start_and_imports_s']:.2f}, " + ", ".join(
+              f"{b['start_and_imports_s']:.2f} ({b['start_and_imports_cpu_s']:.2f}; with a plain import of open3d "
+              f"{b['start_and_imports_before_s']:.2f} ({b['start_and_imports_before_cpu_s']:.2f})), " + ", ".join(
                   f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list))
-              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f}, without its viewer (dash, plotly) "
-                f"{b['open3d_without_viewer_s']:.2f}{' (dash was imported!)' if b['dash_imported'] else ''}")
+              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f} ({b['open3d_import_alone_cpu_s']:.2f}), "
+                f"without its viewer (dash, plotly) {b['open3d_without_viewer_s']:.2f} "
+                f"({b['open3d_without_viewer_cpu_s']:.2f}){' (dash was imported!)' if b['dash_imported'] else ''}")
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
