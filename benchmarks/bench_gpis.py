@@ -22,7 +22,15 @@ the same run:
 * 1 M vertices: the Curtiss truth decimated to 125k triangles and subdivided twice
   (2 M triangles), with the Curtiss cleaned cloud (not in --quick);
 * the slider preview: what a slider move computes (the coarse GP and the colour
-  scale), median over five slider values, at every size.
+  scale), median over five slider values, at every size;
+* where the CLI's seconds go, its start-up with open3d imported as the command now
+  imports it (without its notebook viewer, core/base/open3d_import.py) and with a
+  plain ``import open3d`` (before), in CPU seconds too;
+* tried, not kept: mixed precision with refinement (``_mixed_rows``: float32 factor,
+  one refinement in double precision) on a share of the user path's blocks, one
+  thread, against double and single on the same blocks (CPU microseconds per query,
+  the variances against double), the same with the residual against the float32
+  kernel, and its bound exact <= fast <= local on the patch beyond 1e-6, both ways.
 
     .venv/bin/python benchmarks/bench_gpis.py [--quick] [--preset nantucket|curtiss] [--cache DIR]
 """
