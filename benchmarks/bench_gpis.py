@@ -72,6 +72,7 @@ LAYOUT_MOVES = {"errors": "base.errors", "geometry": "base.geometry", "mesh_qual
 MILLION_TARGET_S = 20.0
 PREVIEW_TARGET_S = 0.1
 SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
+ROUNDS = 3  # interleaved rounds of the mixed-precision experiment
 
 
 def baseline_module(folder: Path, commit: str = BASELINE, where: str = "hullplanner_app/core/gpis.py",
@@ -420,7 +421,8 @@ class _Mixed:
 def mixed_precision(preset: str, data: dict, share: float = 0.25) -> dict:
     """The factorisations of the user path (merged observations, k = 100) in double,
     single and mixed precision on the same blocks (every 1/share-th block of queries,
-    one thread): CPU microseconds per query and the variances against double."""
+    one thread): CPU microseconds per query (the least of ROUNDS interleaved rounds)
+    and the variances against double."""
     mesh, cloud = data["mesh"], data["cloud"]
     model = gpis.UncertaintyModel(mesh, cloud.points)
     base = gpis.GPISettings(k=100)
@@ -438,11 +440,13 @@ def mixed_precision(preset: str, data: dict, share: float = 0.25) -> dict:
     out = {"preset": preset, "queries": int(sum(len(q) for q, _ in work))}
     results = {}
     with gpis._one_blas_thread(), _Mixed():
-        for precision in ("double", "single", "mixed", "mixed-rounded"):
-            s = replace(base, precision=precision)
-            c0 = time.process_time()
-            results[precision] = [gpis._condition(train, q, parts, s, None, None, 1, counts) for q, parts in work]
-            out[f"{precision}_us_per_query"] = round((time.process_time() - c0) / out["queries"] * 1e6, 1)
+        for _ in range(ROUNDS):  # interleaved rounds, the least CPU time of each (the machine is shared)
+            for precision in ("double", "single", "mixed", "mixed-rounded"):
+                s = replace(base, precision=precision)
+                c0 = time.process_time()
+                results[precision] = [gpis._condition(train, q, parts, s, None, None, 1, counts) for q, parts in work]
+                us = round((time.process_time() - c0) / out["queries"] * 1e6, 1)
+                out[f"{precision}_us_per_query"] = min(us, out.get(f"{precision}_us_per_query", us))
     ref_mean = np.concatenate([m for m, _ in results["double"]])
     ref = np.concatenate([v for _, v in results["double"]])
     for precision in ("single", "mixed", "mixed-rounded"):

@@ -96,7 +96,9 @@ without its notebook viewer instead, core/base/open3d_import.py), and mixed prec
 with refinement (bench_gpis.py's _mixed_rows: the float32 factor of K_UU, x0 = K^-1 k
 from it, the residual r0 = k - K x0 in double precision, then var = sf^2 - k^T x0 -
 x0^T r0 - |L^-1 r0|^2, whose error is second order): double precision's variances to
-3e-7 (median 1e-9), but 25-60 % slower than double here, because a group's
+3e-7 (median 1e-9), but slower than double here (CPU per query, interleaved runs on
+the same blocks: Nantucket 41 us against 31, Curtiss 34 against 28; single 19 and
+16), because a group's
 refinement costs O(M^2 g) (about 6 M^2 g flops for the solves and the residual, with
 g about 12 queries over M about 170 points) against the M^3 / 6 that halving the
 factorisation saves, and the residual needs the double-precision kernel (against the
