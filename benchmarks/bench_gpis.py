@@ -22,7 +22,15 @@ the same run:
 * 1 M vertices: the Curtiss truth decimated to 125k triangles and subdivided twice
   (2 M triangles), with the Curtiss cleaned cloud (not in --quick);
 * the slider preview: what a slider move computes (the coarse GP and the colour
-  scale), median over five slider values, at every size.
+  scale), median over five slider values, at every size;
+* where the CLI's seconds go, its start-up with open3d imported as the command now
+  imports it (without its notebook viewer, core/base/open3d_import.py) and with a
+  plain ``import open3d`` (before), in CPU seconds too;
+* tried, not kept: mixed precision with refinement (``_mixed_rows``: float32 factor,
+  one refinement in double precision) on a share of the user path's blocks, one
+  thread, against double and single on the same blocks (CPU microseconds per query,
+  the variances against double), the same with the residual against the float32
+  kernel, and its bound exact <= fast <= local on the patch beyond 1e-6, both ways.
 
     .venv/bin/python benchmarks/bench_gpis.py [--quick] [--preset nantucket|curtiss] [--cache DIR]
 """
@@ -64,6 +72,7 @@ LAYOUT_MOVES = {"errors": "base.errors", "geometry": "base.geometry", "mesh_qual
 MILLION_TARGET_S = 20.0
 PREVIEW_TARGET_S = 0.1
 SLIDER_VALUES = (0.5, 0.8, 1.25, 2.0, 3.0)
+ROUNDS = 3  # interleaved rounds of the mixed-precision experiment
 
 
 def baseline_module(folder: Path, commit: str = BASELINE, where: str = "hullplanner_app/core/gpis.py",
@@ -197,19 +206,30 @@ def user_path(preset: str, data: dict, old, quick: bool, session=None) -> dict:
 
 def breakdown(data: dict) -> dict:
     """Where the CLI's seconds go, step by step as cmd_uncertainty runs them (CPU
-    seconds in brackets): Python start and the imports (a process of its own), reading
+    seconds in brackets): Python start and the imports (a process of its own; and the
+    same with a plain `import open3d`, as before core/base/open3d_import.py), reading
     the inputs, the training set (the sides of the points, merging, training normals),
     the GP (neighbour searches and factorisations), the per-component figures (the
     survey has truth labels), writing the mesh."""
-    code = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
-            "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio")
+    # the imports as the command makes them: open3d (for the training normals) without its
+    # viewer; and before (a plain `import open3d`, which imports dash and plotly), in the same run
+    imports = ("import hullplanner_app.cli, hullplanner_app.core.uncertainty.gpis, "
+               "hullplanner_app.core.document.documents, hullplanner_app.core.io.fileio, sys; ")
+    now = "from hullplanner_app.core.base.open3d_import import import_open3d; import_open3d(); "
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True)
-    out = {"start_and_imports_s": round(time.perf_counter() - t0, 2)}
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import open3d"], cwd=ROOT, env=env, check=True)
-    out["open3d_import_alone_s"] = round(time.perf_counter() - t0, 2)  # of the above: the training normals need it
+
+    def process(code: str) -> tuple[float, float, str]:
+        cpu0, t0 = children_cpu(), time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True, capture_output=True,
+                              text=True)
+        return round(time.perf_counter() - t0, 2), round(children_cpu() - cpu0, 2), proc.stdout.strip()
+
+    wall, cpu, dash = process(imports + now + "print(int('dash' in sys.modules))")
+    out = {"start_and_imports_s": wall, "start_and_imports_cpu_s": cpu, "dash_imported": dash == "1"}
+    out["start_and_imports_before_s"], out["start_and_imports_before_cpu_s"], _ = process(imports + "import open3d")
+    # of the above: the training normals need open3d
+    out["open3d_import_alone_s"], out["open3d_import_alone_cpu_s"], _ = process("import open3d")
+    out["open3d_without_viewer_s"], out["open3d_without_viewer_cpu_s"], _ = process(now)
     from hullplanner_app.core.document.documents import open_document
     from hullplanner_app.core.io.fileio import read_mesh
 
@@ -258,8 +278,8 @@ def published_setting(preset: str, data: dict, old, quick: bool) -> dict:
     return row
 
 
-def bound_patch(data: dict) -> dict:
-    """exact <= fast <= local on a realistic patch (every point, and merged)."""
+def _bound_patch_inputs(data: dict):
+    """A patch of the survey (about 5,000 kept points on the hull), the mesh under it, its radius."""
     mesh, cloud = data["mesh"], data["cloud"]
     pts = cloud.points
     centre = mesh.vertices[np.argmin(np.abs(mesh.vertices[:, 2] - np.median(mesh.vertices[:, 2]))
@@ -272,7 +292,12 @@ def bound_patch(data: dict) -> dict:
     remap = np.full(len(mesh.vertices), -1)
     remap[used] = np.arange(len(used))
     patch = TriangleMesh(mesh.vertices[used], remap[faces])
-    points = pts[d_pts < radius]
+    return patch, pts[d_pts < radius], radius
+
+
+def bound_patch(data: dict) -> dict:
+    """exact <= fast <= local on a realistic patch (every point, and merged)."""
+    patch, points, radius = _bound_patch_inputs(data)
     model = gpis.UncertaintyModel(patch, points)
     out = {"vertices": int(len(patch.vertices)), "points": int(len(points)), "radius_m": round(radius, 2)}
     reference = None
@@ -294,6 +319,163 @@ def bound_patch(data: dict) -> dict:
                       "median_local_minus_exact": float(np.median(lo - ex)),
                       "median_local_minus_fast": float(np.median(lo - fa)),
                       "share_fast_tighter_than_local": round(float(np.mean(fa < lo - 1e-9)), 3)}
+    return out
+
+
+# -- tried, not kept: mixed precision with refinement ------------------------------------------
+def _mixed_rows(train, query, sets, groups, settings, counts=None, rounded_kernel=False):
+    """gpis._condition_rows in mixed precision (the experiment, not in gpis.py): the
+    kernel in double precision (as the double path builds it, lower triangle), its
+    Cholesky factor and the solves in float32, and one refinement in double precision.
+    Per group, with K = K_UU + noise and the queries' kernel rows k: x0 = K^-1 k from
+    the float32 factor L, r0 = k - K x0 in double precision (dsymm on the lower
+    triangle), w = L^-1 r0 in float32; then exactly var = sf^2 - k^T x0 - x0^T r0 -
+    r0^T K^-1 r0, and |w|^2 for the last term errs by the product of two float32
+    round-offs (second order). ``rounded_kernel``: the residual against the float32
+    kernel instead (the question whether the double kernel is needed at all)."""
+    from scipy.linalg.blas import dsymm, strsm
+    from scipy.linalg.lapack import spotrf, spotrs
+
+    sf2, sn2, m0 = settings.sf ** 2, settings.sn ** 2, settings.m0
+    G, M = sets.shape
+    g = groups.shape[1]
+    n = M + g
+    valid_u, valid_q = sets >= 0, groups >= 0
+    valid = np.concatenate([valid_u, valid_q], axis=1)
+    d = train.shape[1]
+    left = np.zeros((G, n, d + 3))
+    right = np.zeros((G, n, d + 3))
+    z = right[:, :, :d]
+    z[:, :M] = train[np.where(valid_u, sets, 0)]
+    z[:, M:] = query[np.where(valid_q, groups, 0)]
+    z -= z[:, M:M + 1].copy()
+    z[~valid] = 0.0
+    sq = np.einsum("gid,gid->gi", z, z)
+    left[:, :, :d] = 2.0 * z
+    left[:, :, d] = np.where(valid, -sq, -1e4)
+    left[:, :, d + 1] = np.log(sf2)
+    left[:, :, d + 2] = 1.0
+    right[:, :, d] = 1.0
+    right[:, :, d + 1] = 1.0
+    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
+    A = np.empty((G, n, n))
+    edges = np.unique(np.linspace(0, n, gpis._EXP_BLOCKS + 1).astype(int))
+    right_t = right.transpose(0, 2, 1)
+    for a, b in zip(edges[:-1], edges[1:]):
+        block = np.matmul(left[:, a:b], right_t[:, :, :b])
+        np.minimum(block, np.log(sf2), out=block)
+        np.exp(block, out=block)
+        A[:, a:b, :b] = block
+    noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
+    A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
+    with np.errstate(over="ignore", invalid="ignore"):  # the unset upper triangle: never read
+        if rounded_kernel:
+            A = A.astype(np.float32).astype(np.float64)
+        F = A[:, :M, :M].astype(np.float32)
+    for i in range(G):
+        _, info = spotrf(F[i].T, lower=0, overwrite_a=1, clean=0)
+        if info:
+            return gpis._condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
+    kq = A[:, M:, :M]
+    x32 = kq.astype(np.float32)
+    for i in range(G):
+        spotrs(F[i].T, x32[i].T, lower=0, overwrite_b=1)
+    y = np.zeros((G, g, n))
+    y[:, :, :M] = x32
+    x = y[:, :, :M]
+    kx = np.empty((G, g, M))
+    for i in range(G):
+        kx[i] = dsymm(1.0, A[i].T, y[i].T, side=0, lower=0)[:M].T
+    r = kq - kx
+    rhs = np.empty((G, g + 1, M), np.float32)
+    rhs[:, :g] = r
+    rhs[:, g] = 1.0
+    for i in range(G):
+        strsm(1.0, F[i].T, rhs[i].T, side=0, lower=0, trans_a=1, overwrite_b=1)
+    w = rhs[:, :g].astype(np.float64)
+    var = sf2 - np.einsum("gij,gij->gi", kq, x) - np.einsum("gij,gij->gi", x, r) - np.einsum("gij,gij->gi", w, w)
+    mean = m0 * (1.0 - x.sum(2) - np.einsum("gij,gj->gi", w, rhs[:, g].astype(np.float64)))
+    return mean, np.maximum(var, 0.0)
+
+
+class _Mixed:
+    """gpis._condition_rows routed to _mixed_rows for precision "mixed" (and
+    "mixed-rounded") while in the block; double and single as they are."""
+
+    def __enter__(self):
+        self.original = original = gpis._condition_rows
+
+        def rows(train, query, sets, groups, settings, counts=None):
+            if settings.precision.startswith("mixed"):
+                return _mixed_rows(train, query, sets, groups, settings, counts,
+                                   rounded_kernel=settings.precision == "mixed-rounded")
+            return original(train, query, sets, groups, settings, counts)
+
+        gpis._condition_rows = rows
+        return self
+
+    def __exit__(self, *exc):
+        gpis._condition_rows = self.original
+
+
+def mixed_precision(preset: str, data: dict, share: float = 0.25) -> dict:
+    """The factorisations of the user path (merged observations, k = 100) in double,
+    single and mixed precision on the same blocks (every 1/share-th block of queries,
+    one thread): CPU microseconds per query (the least of ROUNDS interleaved rounds)
+    and the variances against double."""
+    mesh, cloud = data["mesh"], data["cloud"]
+    model = gpis.UncertaintyModel(mesh, cloud.points)
+    base = gpis.GPISettings(k=100)
+    pts, normals, counts = model.training(base.points_per_vertex)
+    train = gpis.weighted_inputs(pts, normals, base)
+    query = gpis.weighted_inputs(mesh.vertices, model.vertex_normals, base)
+    tree = gpis.cKDTree(train)
+    groups = gpis.query_groups(query, base.group_size)
+    step = max(1, gpis._BLOCK_QUERIES // groups.shape[1])
+    blocks = [groups[a:a + step] for a in range(0, len(groups), step)][::max(1, round(1 / share))]
+    work = []
+    for block in blocks:
+        members = block[block >= 0]
+        work.append((query[members], gpis._block_parts(tree, train, query, block, base.k, 1)))
+    out = {"preset": preset, "queries": int(sum(len(q) for q, _ in work))}
+    results = {}
+    with gpis._one_blas_thread(), _Mixed():
+        for _ in range(ROUNDS):  # interleaved rounds, the least CPU time of each (the machine is shared)
+            for precision in ("double", "single", "mixed", "mixed-rounded"):
+                s = replace(base, precision=precision)
+                c0 = time.process_time()
+                results[precision] = [gpis._condition(train, q, parts, s, None, None, 1, counts) for q, parts in work]
+                us = round((time.process_time() - c0) / out["queries"] * 1e6, 1)
+                out[f"{precision}_us_per_query"] = min(us, out.get(f"{precision}_us_per_query", us))
+    ref_mean = np.concatenate([m for m, _ in results["double"]])
+    ref = np.concatenate([v for _, v in results["double"]])
+    for precision in ("single", "mixed", "mixed-rounded"):
+        mean = np.concatenate([m for m, _ in results[precision]])
+        var = np.concatenate([v for _, v in results[precision]])
+        rel = np.abs(var - ref) / ref
+        out[f"{precision}_vs_double_rel"] = {"median": float(np.median(rel)), "max": float(rel.max()),
+                                             "mean_max_abs": float(np.abs(mean - ref_mean).max())}
+    return out
+
+
+def mixed_bound(data: dict) -> dict:
+    """exact <= fast <= local with fast and local in mixed precision (the exact GP in
+    double) on the bound patch: queries beyond 1e-6 relative, either way."""
+    patch, points, _ = _bound_patch_inputs(data)
+    model = gpis.UncertaintyModel(patch, points)
+    out = {}
+    for label, ppv in (("every point", 0.0), ("merged", 1.0)):
+        s = gpis.GPISettings(k=100, points_per_vertex=ppv)
+        exact = model.predict(s, method="exact").variance
+        pts, normals, counts = model.training(ppv)
+        train = gpis.weighted_inputs(pts, normals, s)
+        query = gpis.weighted_inputs(patch.vertices, model.vertex_normals, s)
+        with gpis._one_blas_thread(), _Mixed():
+            mixed = replace(s, precision="mixed")
+            _, fast = gpis.fast_gp(train, query, mixed, counts=counts)
+            _, local = gpis.local_gp(train, query, mixed, counts=counts)
+        out[label] = {"exact_above_fast": int(np.sum(exact > fast * (1 + 1e-6))),
+                      "fast_above_local": int(np.sum(fast > local * (1 + 1e-6))), "vertices": int(len(fast))}
     return out
 
 
@@ -337,6 +519,8 @@ def main() -> None:
             r["cli_breakdown"] = breakdown(data[r["preset"]])
         reduced = [published_setting(p, data[p], old, args.quick) for p in presets]
         bound = bound_patch(data[presets[0]])
+        mixed = [mixed_precision(p, data[p], 0.25 if p == "nantucket" else 0.1) for p in presets]
+        mb = mixed_bound(data[presets[0]])
         big = million(data["curtiss"], session) if "curtiss" in data and not args.quick else None
 
     base = f"baseline: gpis.py at {BASELINE}" if old is not None else "baseline: not available (no git)"
@@ -377,9 +561,12 @@ def main() -> None:
     for r in rows:
         b = r["cli_breakdown"]
         print(f"{r['preset']}: where the CLI's {r['cli_wall_s']:.2f} s go, wall (cpu) s: start + imports "
-              f"{b['start_and_imports_s']:.2f}, " + ", ".join(
+              f"{b['start_and_imports_s']:.2f} ({b['start_and_imports_cpu_s']:.2f}; with a plain import of open3d "
+              f"{b['start_and_imports_before_s']:.2f} ({b['start_and_imports_before_cpu_s']:.2f})), " + ", ".join(
                   f"{k[:-2].replace('_', ' ')} {v[0]:.2f} ({v[1]:.2f})" for k, v in b.items() if isinstance(v, list))
-              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f}")
+              + f"; open3d's import alone {b['open3d_import_alone_s']:.2f} ({b['open3d_import_alone_cpu_s']:.2f}), "
+                f"without its viewer (dash, plotly) {b['open3d_without_viewer_s']:.2f} "
+                f"({b['open3d_without_viewer_cpu_s']:.2f}){' (dash was imported!)' if b['dash_imported'] else ''}")
     for r in rows:
         m = r["merging_vs_every_point"]
         print(f"{r['preset']}: merged / every-point variance median {m['median_ratio']}, 10-90 % "
@@ -398,7 +585,17 @@ def main() -> None:
           + ", ".join(f"{k.split(':')[0]} {v}" for k, v in bound.items() if k.endswith("median")))
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
+    for m in mixed:
+        e, r = m["mixed_vs_double_rel"], m["mixed-rounded_vs_double_rel"]
+        print(f"{m['preset']:10} {'tried: mixed precision (refined)':36} the factorisations of {m['queries']:,} queries "
+              f"of the user path, one thread, CPU us per query: double {m['double_us_per_query']}, single "
+              f"{m['single_us_per_query']}, mixed {m['mixed_us_per_query']} (variance vs double: median "
+              f"{e['median']:.1e}, max {e['max']:.1e}); residual against the float32 kernel: max {r['max']:.1e}")
+    print("mixed precision on the bound patch, vertices beyond 1e-6 relative: " + "; ".join(
+        f"{k}: exact > fast at {v['exact_above_fast']}, fast > local at {v['fast_above_local']} of {v['vertices']}"
+        for k, v in mb.items()))
     result = {"user_path": rows, "published_sizes": reduced, "bound_patch": bound, "million_vertices": big,
+              "mixed_precision": mixed, "mixed_precision_bound": mb,
               "baseline": BASELINE if old is not None else None,
               "session_baseline": SESSION_BASELINE[0] if session is not None else None,
               "load_average": os.getloadavg()[0], "load_average_start": load_start}
