@@ -1191,6 +1191,9 @@ def cmd_uncertainty(args) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from hullplanner_app.core.base.open3d_import import defer_open3d_viewer
+
+    defer_open3d_viewer()  # no command and no panel uses open3d's notebook viewer (dash, plotly): 0.3-0.7 s of start-up
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or (argv[0] not in COMMANDS and argv[0] not in {"-h", "--help", "--version"}):
         from hullplanner_app.ui.app import run_gui
