@@ -29,7 +29,7 @@ from hullplanner_app.ui.panels.survey_panel import SurveyPanel
 from hullplanner_app.ui.panels.uncertainty_panel import UncertaintyPanel
 from hullplanner_app.ui.view.camera import ORTHO_KEY, VIEWS
 from hullplanner_app.ui.view.layer_list import LayerList
-from hullplanner_app.ui.view.viewport import Viewport, component_points_layer
+from hullplanner_app.ui.view.viewport import REMOVED, Viewport, component_points_layer
 
 OPEN_FILTER = ("All HullPlanner files (*.hullproj survey.json *.ply *.pcd *.xyz *.txt *.csv *.npy *.npz *.las *.laz "
                "*.e57 *.obj *.stl *.off);;Projects (*.hullproj);;Surveys (survey.json);;"
@@ -68,6 +68,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
         self.viewport = Viewport(self)
         self._view_pending = self._view_reset_camera = False  # a view refresh asked for this turn (refresh_view)
+        self._view_steps = None  # the steps of the refresh under way (_refresh_view_steps)
         self.setCentralWidget(self.viewport)
         self.lasso = LassoTool(self.viewport)
         self.box = BoxTool(self.viewport)
@@ -702,20 +703,47 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
 
     # -- view ---------------------------------------------------------------
     def refresh_view(self, reset_camera: bool = False) -> None:
-        """Bring the 3-D view up to the project on the next turn of the event loop: every
-        call in one turn (an edit, the panel that made it, a job's result) makes one
-        refresh, and the panels' own refreshes of this turn and the view's upload do not
-        add up to one long stall of the GUI thread."""
+        """Bring the 3-D view up to the project from the next turn of the event loop on:
+        every call in one turn (an edit, the panel that made it, a job's result) makes one
+        refresh, done one layer per turn (the cloud, the removed points, each mesh, the
+        plan, the camera) with one frame at the end, so the uploads of a job's result do
+        not add up to one long stall of the GUI thread. A call while a refresh is under way
+        starts it again (the layers already up to date cost nothing)."""
         self._view_reset_camera = self._view_reset_camera or reset_camera
+        self._view_steps = None  # (re)start from the first layer, with the project as it is now
         if not self._view_pending:
             self._view_pending = True
-            QtCore.QTimer.singleShot(0, self.flush_view)
+            self.viewport.plotter.hold_frames()
+            QtCore.QTimer.singleShot(0, self._view_step)
+
+    def _view_step(self) -> None:
+        """One step of the pending refresh (refresh_view); the next one on the next turn."""
+        if not self._view_pending:
+            return
+        if not self._run_view_step():
+            QtCore.QTimer.singleShot(0, self._view_step)
+
+    def _run_view_step(self) -> bool:
+        """Run the pending refresh's next step; True once it is done (its frame asked for)."""
+        steps = self._view_steps
+        if steps is None:
+            steps = self._view_steps = self._refresh_view_steps()
+        try:
+            done = next(steps, StopIteration) is StopIteration
+        except BaseException:
+            self._view_steps, self._view_pending = None, False
+            self.viewport.plotter.release_frames()
+            raise
+        if done and self._view_steps is steps:  # (not restarted by a step of its own)
+            self._view_steps, self._view_pending = None, False
+            self.viewport.plotter.release_frames()
+            return True
+        return False
 
     def flush_view(self) -> None:
-        """Refresh the view now if a refresh is pending (before a screenshot or a check)."""
-        if self._view_pending:
-            reset, self._view_pending, self._view_reset_camera = self._view_reset_camera, False, False
-            self._refresh_view_now(reset)
+        """Finish the pending refresh now, if any (before a screenshot or a check)."""
+        while self._view_pending and not self._run_view_step():
+            pass
 
     def shown_points(self) -> np.ndarray:
         """The kept points the view draws: all but those of the components the Components
@@ -728,25 +756,35 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             shown = shown & ~np.isin(project.layers["component"], hidden)
         return shown
 
-    def _refresh_view_now(self, reset_camera: bool) -> None:
+    def _refresh_view_steps(self):
+        """The view's refresh as steps, one layer each (see refresh_view)."""
         project, panel = self.project, self.survey_panel
         cloud = project.cloud
-        if cloud is None:
-            self.viewport.clear()
+        if cloud is None and getattr(self, "_view_of", None) is not project:
+            self.viewport.clear()  # another project: nothing of the last one stays
+        elif cloud is None:  # (the other layers follow in the steps below: none goes missing meanwhile)
+            self.viewport.remove("cloud")
+            self.viewport.remove(REMOVED)
         else:
             scalars, title, cmap, clim, categorical = panel.colouring(cloud)
             self.viewport.point_size = panel.point_size()
             self.viewport.show_cloud(cloud, self.shown_points(), scalars, title, cmap, clim, categorical)
+            yield
             self.viewport.show_removed(cloud, ~project.layers["keep"])
+            yield
         if project.ground_truth is not None and panel.show_ground_truth():
             self.viewport.show_mesh("ground truth", project.ground_truth, color="#d8c9a8", opacity=0.35)
+            yield
         else:
             self.viewport.remove("ground truth")
-        self._sync_meshes()
+        yield from self._sync_meshes()
         self.planner_panel.draw()
+        yield
+        self._view_of = project
         self._drop_stale_unseeable()
         self._update_status()
-        if reset_camera:
+        if self._view_reset_camera:
+            self._view_reset_camera = False
             self.viewport.reset_camera(self._view_focus())
         self.viewport.plotter.render()
 
@@ -769,14 +807,16 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.ortho_action.setChecked(on)
         self.viewport.set_orthographic(on)
 
-    def _sync_meshes(self) -> None:
-        """Meshes in the view follow the project; the Meshing panel says which to show."""
+    def _sync_meshes(self):
+        """Meshes in the view follow the project; the Meshing panel says which to show
+        (a step of the view's refresh per mesh uploaded)."""
         wanted = self.meshing_panel.visible_meshes()
         for name in self.viewport.mesh_layers():
             if name != "ground truth" and name not in wanted:
                 self.viewport.remove(name)
         for name, (mesh, style) in wanted.items():
-            self.viewport.show_mesh(name, mesh, **style)
+            if self.viewport.show_mesh(name, mesh, **style):
+                yield
 
     def reset_view(self) -> None:
         self.refresh_view(reset_camera=True)

@@ -391,12 +391,16 @@ class ProjectSnapshot:
 
     def __init__(self, writer: "_ArchiveWriter", manifest: dict):
         self._writer, self.manifest = writer, manifest
-        self._manifest_text = json.dumps(manifest, indent=1, default=json_default)  # later edits cannot reach it
+        # a copy later edits cannot reach, through the C encoder and decoder: the indented
+        # text (Python's pure-Python encoder, 0.1 s on the GUI thread for a planned sample
+        # project, benchmarks/bench_gui.py) is made by write(), on the saving thread
+        self._manifest_copy = json.loads(json.dumps(manifest, default=json_default))
 
     def write(self, path: str | os.PathLike) -> Path:
         """Write atomically to ``path`` (write beside, fsync, rename)."""
+        text = json.dumps(self._manifest_copy, indent=1)
         with atomic_write(path) as handle:
-            self._writer.write(handle, self._manifest_text)
+            self._writer.write(handle, text)
         return Path(path)
 
 

@@ -39,6 +39,7 @@ from hullplanner_app.core.document.results import PLAN, inputs_for, record_expor
 from hullplanner_app.core.mission.report import plot_evaluation
 from hullplanner_app.core.planning.plan_edit import coverage_pct, stored_hand_seen
 from hullplanner_app.core.survey.site import Site
+from hullplanner_app.ui.export_work import write_export
 from hullplanner_app.ui.jobs import JobControls, JobPanel, JobRunner
 from hullplanner_app.ui.panels.waypoint_edits import WaypointEdits
 from hullplanner_app.ui.view.plan_layers import draw_plan
@@ -738,8 +739,6 @@ class PlannerPanel(WaypointEdits, JobPanel):
         worker thread (the report's plots are drawn there too); one sentence on failure,
         and the project is never touched. None when refused at once; else True, or with
         ``wait`` (scripts, the self-test) the figures once written (None if it failed)."""
-        from hullplanner_app.core.mission.export import export_mission
-
         meta = self._meta()
         if meta is None:
             self.window.show_error("Plan a mission first.")
@@ -766,13 +765,6 @@ class PlannerPanel(WaypointEdits, JobPanel):
         rows, mesh = (results.evaluation_rows(self.project) if fmt == "html" else []), self._mesh()
         variance = self._variance() if fmt == "html" else None
 
-        def work(emit):
-            emit("progress", 0.0, f"Writing {Path(path).name}…")
-            try:  # the report's plots are drawn here, off the GUI thread, on Agg figures of their own
-                return export_mission(mission, fmt, os.fspath(path), mesh=mesh, evaluation_rows=rows, variance=variance)
-            except OSError as exc:
-                raise InputError(f"cannot be written ({exc.strerror or exc})", path) from None
-
         self.last_export = None
         project = self.project
 
@@ -788,8 +780,13 @@ class PlannerPanel(WaypointEdits, JobPanel):
             opener = f" <a href='{html.escape(link)}'>Open the report</a>" if fmt == "html" else ""
             self.export_controls.status.setText(f"Exported {figures['waypoints']} waypoints to {written_to}.{opener}")
 
-        self.export_jobs.start(work, what="The export", on_finished=written)
+        # the HTML report in a worker process: its plots (matplotlib) and surface sampling hold
+        # the GIL for long stretches, which stalled the window from a thread (211 ms with 1 ms
+        # of the GUI thread's own CPU, benchmarks/bench_gui.py); the other formats are quick
+        self.export_jobs.start(write_export, mission, fmt, os.fspath(path), mesh, rows, variance,
+                               mode="process" if fmt == "html" else "thread", what="The export", on_finished=written)
         if not wait:
             return True
         self.export_jobs.wait(600)
         return self.last_export
+

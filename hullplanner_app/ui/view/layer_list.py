@@ -37,6 +37,7 @@ class LayerList(QtWidgets.QWidget):
         self.names: list[str] = []
         self._pending = False
         self.viewport.layers_changed.connect(self._rebuild_soon)
+        self.viewport.styles_changed.connect(self._sync_ticks)  # a layer shown or hidden elsewhere (a panel's box)
 
     def set_project(self, project) -> None:
         """The project's stored looks onto the view."""
@@ -73,6 +74,18 @@ class LayerList(QtWidgets.QWidget):
             box.setToolTip(f"Opacity of {layer_title(name)}, per cent of its own")
             box.valueChanged.connect(lambda value, n=name: self.set_opacity(n, value / 100))
             self.table.setCellWidget(row, 1, box)
+        self.table.blockSignals(False)
+
+    def _sync_ticks(self) -> None:
+        """The rows' ticks as the view's styles have them now."""
+        self.table.blockSignals(True)
+        for row in range(self.table.rowCount()):
+            item = self.table.item(row, 0)
+            if item is not None:
+                shown = self.viewport.style_of(item.data(QtCore.Qt.UserRole)).get("visible", True)
+                state = QtCore.Qt.Checked if shown else QtCore.Qt.Unchecked
+                if item.checkState() != state:
+                    item.setCheckState(state)
         self.table.blockSignals(False)
 
     def _ticked(self, item) -> None:

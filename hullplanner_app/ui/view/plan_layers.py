@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pyvista as pv
 
-from hullplanner_app.ui.view.viewport import mesh_to_polydata
+from hullplanner_app.ui.view.actors import plain_actor
 
 LAYERS = ("plan: candidates", "plan: tour", "plan: detours", "plan: arrows", "plan: stations", "plan: start",
           "plan: sectors", "plan: labels", "plan: selected", "plan: selected labels", "plan: faces seen")
@@ -29,6 +29,11 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
     ``arrays``: the plan's (candidate_views, seen_indptr, seen_indices, and hand_seen:
     {view: faces} of the stations placed by hand); ``rows``: the
     waypoint-table rows whose seen faces to show (all stations when empty)."""
+    key = _drawn_key(mission, arrays, mesh, candidates, seen, rows)
+    drawn = getattr(viewport, "_plan_drawn", None)
+    if drawn is not None and _same_key(drawn, key) and (mission is None or viewport.has_layer("plan: stations")):
+        return  # the same plan drawn the same way: nothing to upload (a refresh after a cleaning edit)
+    viewport._plan_drawn = key
     had = any(viewport.has_layer(name) for name in LAYERS)
     for name in LAYERS:
         viewport.remove(name)
@@ -39,9 +44,8 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
     plotter = viewport.plotter
     cand = arrays.get("candidate_views")
     if candidates and cand is not None and len(cand):
-        viewport.add_actor("plan: candidates", plotter.add_mesh(
-            pv.PolyData(np.asarray(cand)[:, :3]), color="#a9bcd0", opacity=0.5, point_size=5,
-            render_points_as_spheres=True, reset_camera=False, pickable=False))
+        viewport.add_actor("plan: candidates", plain_actor(plotter, pv.PolyData(np.asarray(cand)[:, :3]), "#a9bcd0",
+                                                           opacity=0.5, point_size=5, spheres=True))
     path = [np.asarray(leg.waypoints_m) for leg in mission.legs]
     if path:
         points = np.vstack(path)
@@ -50,37 +54,47 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
             cells += [len(leg)] + list(range(start, start + len(leg)))
             start += len(leg)
         tour = pv.PolyData(points, lines=np.array(cells))
-        viewport.add_actor("plan: tour", plotter.add_mesh(tour, color="#ffd23f", line_width=3, reset_camera=False,
-                                                             pickable=False))
+        viewport.add_actor("plan: tour", plain_actor(plotter, tour, "#ffd23f", line_width=3))
         arrows = leg_arrows(path, arrow_size_m(mission))
         if arrows.n_points:
-            viewport.add_actor("plan: arrows", plotter.add_mesh(arrows, color="#ffd23f", reset_camera=False,
-                                                                 pickable=False, lighting=False))
+            viewport.add_actor("plan: arrows", plain_actor(plotter, arrows, "#ffd23f", lighting=False))
         inner = np.vstack([leg[1:-1] for leg in path if len(leg) > 2] or [np.zeros((0, 3))])
         if len(inner):
-            viewport.add_actor("plan: detours", plotter.add_mesh(
-                pv.PolyData(inner), color="#ff8c42", point_size=7, render_points_as_spheres=True,
-                reset_camera=False, pickable=False))
+            viewport.add_actor("plan: detours", plain_actor(plotter, pv.PolyData(inner), "#ff8c42", point_size=7,
+                                                            spheres=True))
     xyz = np.array([s.position_m for s in mission.stations])
     heading = np.array([s.heading_rad for s in mission.stations])
-    viewport.add_actor("plan: stations", plotter.add_mesh(
-        pv.PolyData(xyz), color="#ff5a5f", point_size=11, render_points_as_spheres=True, reset_camera=False,
-        pickable=False))
+    viewport.add_actor("plan: stations", plain_actor(plotter, pv.PolyData(xyz), "#ff5a5f", point_size=11,
+                                                     spheres=True))
     sonar = mission.vehicle.sonar
-    viewport.add_actor("plan: sectors", plotter.add_mesh(
-        sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m, sonar.range_max_m),
-        color="#5ee0d6", opacity=0.75, reset_camera=False, pickable=False, show_edges=False, lighting=False))
-    viewport.add_actor("plan: start", plotter.add_mesh(
-        pv.PolyData(xyz[:1]), color=START_COLOUR, point_size=22, render_points_as_spheres=True, reset_camera=False,
-        pickable=False))
+    viewport.add_actor("plan: sectors", plain_actor(
+        plotter, sector_glyphs(xyz, heading, math.radians(sonar.heading_sector_deg), sonar.range_min_m,
+                               sonar.range_max_m), "#5ee0d6", opacity=0.75, lighting=False))
+    viewport.add_actor("plan: start", plain_actor(plotter, pv.PolyData(xyz[:1]), START_COLOUR, point_size=22,
+                                                  spheres=True))
     names = ["1 start"] + [str(i + 1) for i in range(1, len(xyz))]
     viewport.add_actor("plan: labels", plotter.add_point_labels(
         xyz, names, font_size=14, text_color="white", shape_color="#28323f", shape_opacity=0.8, point_size=1,
-        always_visible=True, reset_camera=False, pickable=False))
+        always_visible=True, reset_camera=False, pickable=False, render=False))
     draw_selection(viewport, mission, rows or set(), render=False)
     if seen:
         _draw_seen(viewport, mission, arrays, mesh, rows or set())
     plotter.render()
+
+
+def _drawn_key(mission, arrays: dict, mesh, candidates: bool, seen: bool, rows) -> tuple:
+    """What a drawing of the plan depends on: the objects themselves (compared by identity,
+    kept alive by the key) and the options."""
+    hand = arrays.get("hand_seen") or {}
+    return (mission, mesh, bool(candidates), bool(seen), tuple(sorted(rows or ())),
+            tuple((k, v) for k, v in sorted(arrays.items()) if k != "hand_seen"),
+            tuple(sorted((k, np.asarray(v).tobytes()) for k, v in hand.items())))
+
+
+def _same_key(a: tuple, b: tuple) -> bool:
+    if len(a[5]) != len(b[5]) or any(ka != kb or va is not vb for (ka, va), (kb, vb) in zip(a[5], b[5])):
+        return False
+    return a[0] is b[0] and a[1] is b[1] and a[2:5] == b[2:5] and a[6] == b[6]
 
 
 def draw_selection(viewport, mission, rows: set, render: bool = True) -> None:
@@ -92,14 +106,13 @@ def draw_selection(viewport, mission, rows: set, render: bool = True) -> None:
     rows = sorted(r for r in (rows or ()) if mission is not None and 0 <= r < len(mission.stations))
     if rows:
         xyz = np.array([mission.stations[r].position_m for r in rows])
-        viewport.add_actor(SELECTED, viewport.plotter.add_mesh(
-            pv.PolyData(xyz), color=SELECTED_COLOUR, point_size=22, render_points_as_spheres=True,
-            reset_camera=False, pickable=False))
+        viewport.add_actor(SELECTED, plain_actor(viewport.plotter, pv.PolyData(xyz), SELECTED_COLOUR, point_size=22,
+                                                 spheres=True))
         # the selected stations' numbers on magenta, over the others' (always on top, like them)
         viewport.add_actor(SELECTED_LABELS, viewport.plotter.add_point_labels(
             xyz, ["1 start" if r == 0 else str(r + 1) for r in rows], font_size=15, text_color="white",
             shape_color=SELECTED_COLOUR, shape_opacity=0.95, point_size=1, always_visible=True,
-            reset_camera=False, pickable=False, bold=True))
+            reset_camera=False, pickable=False, bold=True, render=False))
     if render:
         viewport.plotter.render()
 
@@ -150,8 +163,9 @@ def _draw_seen(viewport, mission, arrays: dict, mesh, rows: set) -> None:
             seen[np.asarray(hand[v], np.int64)] = True
     if not seen.any():
         return
-    poly = mesh_to_polydata(mesh).extract_cells(np.flatnonzero(seen))
-    actor = viewport.plotter.add_mesh(poly, color="#7ddc1f", opacity=0.8, reset_camera=False, pickable=False)
+    chosen = np.asarray(mesh.faces)[seen]  # the seen faces alone, on the mesh's vertices
+    poly = pv.PolyData(mesh.vertices, np.hstack([np.full((len(chosen), 1), 3, np.int64), chosen]).ravel())
+    actor = plain_actor(viewport.plotter, poly, "#7ddc1f", opacity=0.8)
     actor.GetMapper().SetResolveCoincidentTopologyToPolygonOffset()
     actor.GetMapper().SetRelativeCoincidentTopologyPolygonOffsetParameters(-2, -2)
     viewport.add_actor("plan: faces seen", actor)

@@ -56,19 +56,53 @@ class Interactor(QtInteractor):
     re-renders the scene five times a second even when nothing changed, which kept the GUI
     thread busy most of the time (benchmarks/bench_gui.py)."""
 
+    _held = 0  # hold_frames() calls not yet released (class defaults: pyvista renders during __init__)
+    _frame_wanted = False  # render() asked while held
+    _paint_asked = False  # a paint is asked for the next turn
+
     def __init__(self, parent=None, **kwargs):
         super().__init__(parent, auto_update=False, **kwargs)
 
     def render(self) -> None:
         if getattr(self, "_closed", False) or not hasattr(self, "renderers"):
             return None
+        if self._held:
+            self._frame_wanted = True
+            return None
         self.renderers.on_plotter_render()  # what BasePlotter.render does before its frame
         hook = getattr(self, "before_render", None)
         if hook is not None:
             hook()
         self._rendered = True
-        self.update()  # Qt joins every update of this turn into one paintGL, which renders
+        # the paint is asked for on the next turn of the event loop, not this one: Qt
+        # delivers posted events (the paint) before timers, so an update() here would
+        # paint right after the work of this turn and the two would make one stall
+        if not self._paint_asked:
+            self._paint_asked = True
+            QtCore.QTimer.singleShot(0, self, self._ask_paint)
         return None
+
+    def _ask_paint(self) -> None:
+        self._paint_asked = False
+        if self._held:  # a refresh began meanwhile: its end asks again
+            self._frame_wanted = True
+            return
+        if not getattr(self, "_closed", False):
+            hook = getattr(self, "before_render", None)
+            if hook is not None:  # the styles onto layers added since render() was called
+                hook()
+            self.update()  # Qt joins every update into one paintGL, which renders
+
+    def hold_frames(self) -> None:
+        """Until release_frames: render() only notes that a frame is wanted (a refresh
+        done over several turns of the event loop draws one frame, at its end)."""
+        self._held += 1
+
+    def release_frames(self) -> None:
+        self._held = max(0, self._held - 1)
+        if not self._held and self._frame_wanted:
+            self._frame_wanted = False
+            self.render()
 
     def render_now(self) -> None:
         """Render at once (before a screenshot or a read of the rendered scene)."""
@@ -233,11 +267,12 @@ class Viewport(QtWidgets.QWidget):
         self.plotter.render()
 
     def show_mesh(self, name: str, mesh: TriangleMesh, color="#c9ced6", opacity: float = 1.0,
-                  vertex_rgb: np.ndarray | None = None) -> None:
-        """Draw a mesh under ``name``; drawing the same mesh with the same style again is free."""
+                  vertex_rgb: np.ndarray | None = None) -> bool:
+        """Draw a mesh under ``name``; drawing the same mesh with the same style again is
+        free. True when it was uploaded."""
         key = (id(mesh), color, opacity, None if vertex_rgb is None else vertex_rgb.tobytes().__hash__())
         if self._shown.get(name) == key and name in self.actors:
-            return
+            return False
         self.remove(name)
         poly = mesh_to_polydata(mesh)
         if vertex_rgb is not None:
@@ -250,6 +285,7 @@ class Viewport(QtWidgets.QWidget):
         self.meshes[name] = mesh
         self._shown[name] = key
         self.plotter.render()
+        return True
 
     def add_actor(self, name: str, actor) -> None:
         """Keep an actor made with ``self.plotter`` (the plan's glyphs, labels) as
