@@ -74,3 +74,22 @@ def simplified_stern(triangles: int):
                                   o3d.utility.Vector3iVector(stern.faces.astype(np.int32)))
     m = m.simplify_quadric_decimation(triangles)
     return TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The longest GUI stall of each test that watched the event loop (test_jobs.py's
+    ``watch``: jobs run at the sample's scale through the window's buttons), reported,
+    not asserted (benchmarks/bench_gui.py measures them at preset scale)."""
+    rows = []
+    for reports in terminalreporter.stats.values():
+        for report in reports:
+            if getattr(report, "when", None) != "teardown":
+                continue
+            for name, value in getattr(report, "user_properties", ()):
+                if name == "gui_stall":
+                    rows.append((report.nodeid.split("::")[-1], value))
+    if rows:
+        terminalreporter.section("GUI stalls while the jobs ran (ui/watchdog.StallWatch, 10 ms ticks)")
+        for test, v in sorted(rows):
+            terminalreporter.line(f"{test}: longest stall {v['longest_ms']:.0f} ms (GUI thread's own CPU in it "
+                                  f"{v['gui_cpu_ms']:.0f} ms), {v['over_100ms']} over 100 ms, {v['ticks']} ticks")

@@ -164,11 +164,17 @@ def test_a_worker_process_runs_below_the_window_s_priority(qtbot):
 
 
 @pytest.fixture
-def watch(qtbot):
+def watch(qtbot, request):
+    """The GUI loop watched for the whole test; its longest stall (and the GUI thread's own
+    CPU in it) is recorded on the test and reported at the end of the run (conftest's
+    terminal summary), never asserted: the figures that count are bench_gui's."""
     w = StallWatch(10)
     w.start()
     yield w
     w.stop()
+    request.node.user_properties.append(("gui_stall", {"longest_ms": round(w.longest_ms, 1),
+                                                       "gui_cpu_ms": round(w.longest_cpu_ms, 1),
+                                                       "over_100ms": w.stalls_over(100.0), "ticks": w.ticks}))
 
 
 def _button(panel, text: str) -> QtWidgets.QPushButton:
