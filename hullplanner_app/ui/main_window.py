@@ -769,6 +769,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
             scalars, title, cmap, clim, categorical = panel.colouring(cloud)
             self.viewport.point_size = panel.point_size()
             self.viewport.show_cloud(cloud, self.shown_points(), scalars, title, cmap, clim, categorical)
+            self._update_status()  # the points drawn, with the cloud that draws them
             yield
             self.viewport.show_removed(cloud, ~project.layers["keep"])
             yield
