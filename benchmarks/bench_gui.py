@@ -14,8 +14,8 @@ GUI thread, so a stall of about one frame is the drawing of the result, not the 
 
 Baseline in the same run: each thread job's work function called on the GUI thread
 (what the code did before the job runner: the stall is the whole job), on the same
-inputs. Process jobs (Mesh, Plan) have no baseline: on the GUI thread they froze the
-window for their whole run, which is their wall time.
+inputs. Process jobs (Mesh, Plan, the HTML report) have no baseline: on the GUI thread they
+froze the window for their whole run, which is their wall time.
 
     .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR] [--where]
 
@@ -253,7 +253,7 @@ def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
     row("export kept cloud", "thread", w.export_cloud_action.trigger, lambda: not w.export_jobs.running,
         lambda: d.blocking(lambda: export_cloud(w.project, folder / "baseline.las")))
     report = folder / f"{name}-report.html"
-    row("export HTML report", "thread", lambda: planner.export_to(report, "html"),
+    row("export HTML report", "process", lambda: planner.export_to(report, "html"),
         lambda: not planner.export_jobs.running)
     for r in rows:
         r["points"] = points
