@@ -230,6 +230,11 @@ class JobRunner(QtCore.QObject):
             self.partial.emit(kind, message[1:])
             if self._callbacks.get("partial"):
                 self._callbacks["partial"](kind, message[1:])
+            if self._queue is mailbox and not mailbox.empty():
+                # one partial result per turn of the event loop: its drawing (a preview's
+                # upload) and the next message's (the final result's) would make one stall
+                QtCore.QTimer.singleShot(0, self, self._poll)
+                return
         if last_progress is not None and self._queue is mailbox:
             self.progress.emit(float(last_progress[1]), str(last_progress[2]))
         if self._queue is mailbox and not self._alive():
