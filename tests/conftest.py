@@ -34,3 +34,10 @@ def pytest_collection_modifyitems(config, items):
     """The longest tests first (slow, then the GUI ones), so that with several workers
     (pytest-xdist, as packaging/test.sh runs the suite) none starts last and makes the tail."""
     items.sort(key=lambda item: (item.get_closest_marker("slow") is None, item.get_closest_marker("gui") is None))
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The GUI tests' stall figures at the end of the run (tests/ui/conftest.py)."""
+    from tests.ui.conftest import report_gui_stalls
+
+    report_gui_stalls(terminalreporter)

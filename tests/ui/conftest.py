@@ -76,10 +76,12 @@ def simplified_stern(triangles: int):
     return TriangleMesh(np.asarray(m.vertices), np.asarray(m.triangles))
 
 
-def pytest_terminal_summary(terminalreporter):
+def report_gui_stalls(terminalreporter) -> None:
     """The longest GUI stall of each test that watched the event loop (test_jobs.py's
     ``watch``: jobs run at the sample's scale through the window's buttons), reported,
-    not asserted (benchmarks/bench_gui.py measures them at preset scale)."""
+    not asserted (benchmarks/bench_gui.py measures them at preset scale). Called by
+    tests/conftest.py's terminal summary: under pytest-xdist the controller never loads
+    this file."""
     rows = []
     for reports in terminalreporter.stats.values():
         for report in reports:
