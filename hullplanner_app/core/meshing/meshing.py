@@ -164,10 +164,13 @@ class MeshSettings:
 
     default: ComponentSettings = field(default_factory=ComponentSettings)
     per_component: dict[str, ComponentSettings] = field(default_factory=default_per_component)
-    final_depth: int = 10  # at least this; raised so that final cells are <= final_cell_m
+    final_depth: int = 9  # at least this; raised so that final cells are <= final_cell_m
     subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
     min_points: int = 10  # components with fewer points are refused (the sub-sampling needs more: points_needed)
-    final_cell_m: float | None = 0.01  # finest final Poisson cell (thin blades survive); None: final_depth
+    # finest final Poisson cell: about the range noise (2 cm), finer cells add no detail the points support
+    # (issue 15: PoissonRecon's own log puts the Curtiss points at depth ~9.5, and depth 11 gave the faces of
+    # depth 10, 30 % slower); see FINAL_CELL_M. None: final_depth
+    final_cell_m: float | None = 0.02
     # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
     # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
     triangles_per_point: float | None = 0.2
@@ -429,7 +432,7 @@ def component_depth(points: np.ndarray, spacing: float, depth: int) -> int:
     if spacing <= 0:
         return int(depth)
     extent = 1.1 * float(np.ptp(points, axis=0).max())
-    supported = math.ceil(math.log2(max(extent * CELLS_PER_SPACING / spacing, 2.0)))
+    supported = math.floor(math.log2(max(extent * CELLS_PER_SPACING / spacing, 2.0)) + 1e-9)
     return int(max(4, min(int(depth), supported)))
 
 
@@ -841,6 +844,7 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
 FAR_JOIN_FACTOR = 4.0  # two big pieces are welded across up to this many times join_m ...
 FAR_JOIN_AREA_M2 = 0.5  # ... when both have at least this area (real parts, not specks)
 WELD_LONG_M = 0.3  # welds longer than this get a thicker capsule (_add_welds)
+WELD_SPACING_R = 0.25  # a weld capsule's samples lie this many radii apart (but at least a final cell)
 
 
 def _nearest_pair_welds(real: list, verts: dict, join_m: float, areas: dict | None = None
@@ -956,7 +960,10 @@ def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, weld
         seg = b0 - a0
         t = np.clip(((pts - a0) @ seg) / (seg @ seg), 0, 1)
         keep &= np.linalg.norm(pts - (a0 + t[:, None] * seg), axis=1) > r
-        n = int(4 * np.pi * r * (np.linalg.norm(seg) + r) / cell ** 2) + 50
+        # samples a quarter of the radius apart (25 around), no closer than a final cell: at one per
+        # cell the welds were 20k of the bundled sample's 73k final samples (WELD_SPACING_R)
+        spacing = max(cell, WELD_SPACING_R * r)
+        n = int(4 * np.pi * r * (np.linalg.norm(seg) + r) / spacing ** 2) + 50
         d = rng.normal(size=(n, 3))
         d -= np.outer(d @ u, u)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
