@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import tempfile
 import time
 from dataclasses import replace
@@ -75,14 +77,15 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
 
     def hullplanner(pts, lab, nam, method, extra):
         timings: dict = {}
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         final, components = reconstruct(pts, sensor, lab, nam, settings, timings=timings)
-        total_s = time.perf_counter() - started
+        total_s, cpu_s = time.perf_counter() - started, time.process_time() - cpu
         rows.append({
             "preset": label or preset, "method": method, "seed": seed,
             "points": int(len(cloud)), "cleaned_points": int(clean.sum()),
             "points_per_component": {nam[c]: int((lab == c).sum()) for c in nam if c in set(lab.tolist())},
-            "simulate_s": round(simulate_s, 2), "mesh_s": round(total_s, 2),
+            "simulate_s": round(simulate_s, 2), "mesh_s": round(total_s, 2), "mesh_cpu_s": round(cpu_s, 2),
+            "load": round(_load(), 2),
             "stages_s": {k: round(v, 2) if isinstance(v, float) else v for k, v in timings.items()},
             "component_triangles": {k: int(m.n_triangles) for k, m in components.items()},
             **extra, **_score(final, truth, pts),
@@ -116,20 +119,37 @@ def run_preset(preset: str, seed: int, quick: bool = False, noise: NoiseModel = 
 SAMPLE = Path(__file__).resolve().parent.parent / "resources" / "sample_survey"
 
 
+def _timed_cli(*args) -> tuple[dict, float, float]:
+    """cli_json, and the CPU seconds (user + system) the command's process used: on a
+    shared 2-core machine the wall time is inflated by the others, the CPU time much less."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    figures, seconds = cli_json(*args)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return figures, seconds, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+
+
+def _load() -> float:
+    """The one-minute load average (the machine's other work during a run)."""
+    return os.getloadavg()[0]
+
+
 def run_sample() -> list[dict]:
     """The bundled sample as a user meshes it: `clean`, then `mesh` (defaults)."""
     from hullplanner_app.core.io.fileio import read_cloud, read_mesh
 
+    load = _load()
     with tempfile.TemporaryDirectory() as tmp:
         cleaned = Path(tmp) / "clean.ply"
-        clean, clean_s = cli_json("clean", str(SAMPLE), "-o", str(cleaned))
-        mesh, mesh_s = cli_json("mesh", str(cleaned), "-o", str(Path(tmp) / "mesh.ply"), "--ground-truth",
-                            str(SAMPLE / "ground_truth.ply"))
+        clean, clean_s, clean_cpu = _timed_cli("clean", str(SAMPLE), "-o", str(cleaned))
+        mesh, mesh_s, mesh_cpu = _timed_cli("mesh", str(cleaned), "-o", str(Path(tmp) / "mesh.ply"), "--ground-truth",
+                                            str(SAMPLE / "ground_truth.ply"))
         cloud = read_cloud(cleaned)
     truth = read_mesh(SAMPLE / "ground_truth.ply")
     rows = [{"preset": "sample", "method": "the user's path: clean + mesh (CLI, automatic components)",
              "points": clean.get("points"), "cleaned_points": int(len(cloud)), "clean_s": round(clean_s, 2),
              "mesh_s": round(mesh_s, 2), "end_to_end_s": round(clean_s + mesh_s, 2),
+             "clean_cpu_s": round(clean_cpu, 2), "mesh_cpu_s": round(mesh_cpu, 2),
+             "end_to_end_cpu_s": round(clean_cpu + mesh_cpu, 2), "load": [round(load, 2), round(_load(), 2)],
              "stages_s": mesh.get("stage_seconds", {}),
              **{k: v for k, v in mesh.items() if k not in ("components", "stage_seconds", "out", "seconds")}}]
     settings = MeshSettings()
@@ -181,7 +201,9 @@ def main() -> None:
               + f" {r['unscored_area_m2']:7.1f} {r['mesh_s']:6.1f}")
     for r in rows:
         if "end_to_end_s" in r:
-            print(f"{r['preset']}, {r['method']}: end to end {r['end_to_end_s']} s")
+            cpu = f", {r['end_to_end_cpu_s']} CPU s" if "end_to_end_cpu_s" in r else ""
+            load = f", load {r['load'][0]} -> {r['load'][1]}" if "load" in r else ""
+            print(f"{r['preset']}, {r['method']}: end to end {r['end_to_end_s']} s{cpu}{load}")
     for r in rows:
         if "stages_s" in r:
             print(f"{r['preset']}: stages {r['stages_s']}, quality {r.get('quality_s', '-')} s, "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -139,25 +140,40 @@ def test_clean_bad_options_exit_2(capsys, small_survey_folder, tmp_path, option)
     assert code == 2 and len(err.strip().splitlines()) == 1
 
 
-def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder, tmp_path):
-    from hullplanner_app.core.io.fileio import read_mesh
+def test_mesh_truth_components_against_ground_truth(capsys, tmp_path):
+    """`clean` then `mesh --components truth --ground-truth` on a simulated Nantucket survey, as a
+    user runs them: the JSON figures, the files, and what the mesh must be (closed, one piece, its
+    thin parts recovered, simplified to its budget). One CLI run for what two tests checked on two
+    surveys (this one and tests/core/test_meshing.py's simulated Nantucket, which called
+    reconstruct itself): 30 s + 38 s before."""
+    from hullplanner_app.core.io.fileio import read_cloud, read_mesh
+    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, save_simulation, simulate
 
-    cleaned = tmp_path / "clean.hullproj"
-    assert _run(capsys, "clean", str(small_survey_folder), "-o", str(cleaned))[0] == 0
+    # sparse frames, the sonar nodding as often per metre as in the preset
+    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.2, pitch_period_frames=13)
+    survey = tmp_path / "survey"
+    save_simulation(simulate(build_stern("nantucket"), pattern=pattern, seed=7), survey)
+    cleaned = tmp_path / "clean.ply"
+    assert _run(capsys, "clean", str(survey), "-o", str(cleaned))[0] == 0
     out = tmp_path / "final.ply"
     code, text, err = _run(capsys, "mesh", str(cleaned), "-o", str(out), "--components", "truth",
-                           "--ground-truth", str(small_survey_folder / "ground_truth.ply"),
+                           "--ground-truth", str(survey / "ground_truth.ply"),
                            "--components-out", str(tmp_path / "parts"), "--json")
     assert code == 0, err
     fig = json.loads(text)
     for key in ("triangles", "watertight", "manifold", "pieces", "mean_error_m", "p95_error_m"):
         assert key in fig
-    assert fig["pieces"] == 1 and fig["manifold"]
+    assert fig["watertight"] and fig["manifold"] and fig["pieces"] == 1 and fig["volume_m3"] > 0
     assert set(fig["recovered_fraction"]) >= {"overall", "hull", "propeller", "rudder"}
-    assert fig["recovered_fraction"]["propeller"] > 0.5
+    # the junctions of propeller, shaft and rudder with the hull are not seen in this sparse
+    # survey, so they are welded (stage_seconds["welds"])
+    assert fig["recovered_fraction"]["propeller"] > 0.90
+    assert fig["recovered_fraction"]["rudder"] > 0.90
+    assert fig["p95_error_m"] < 0.12
+    assert fig["stage_seconds"]["dropped_area_m2"] < 0.5
     final = read_mesh(out)
     assert final.n_triangles == fig["triangles"]
-    assert set(np.unique(final.vertex_attributes["component"])) >= {0, 2, 3}
+    assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
     # what was invented (the deck and forward-cut caps at least), by kind, and the error both ways on the rest
     origin = final.face_attributes["origin"]
     invented = fig["invented_area_m2"]
@@ -165,7 +181,10 @@ def test_mesh_truth_components_against_ground_truth(capsys, small_survey_folder,
     assert abs(invented["total"] - final.face_areas()[origin != 0].sum()) < 0.01
     assert fig["mean_error_m"] == max(fig["truth_to_mesh_mean_m"], fig["mesh_to_truth_mean_m"])
     assert fig["p95_error_m"] == max(fig["truth_to_mesh_p95_m"], fig["mesh_to_truth_p95_m"])
-    assert fig["simplification"]["reached"] or fig["simplification"]["reason"]
+    # simplified to about the published density (0.2 triangles per cleaned point, but at least
+    # 250 per square metre for this sparse survey), still closed
+    target = max(0.2 * len(read_cloud(cleaned)), 250 * final.face_areas().sum())
+    assert fig["simplification"]["reached"] and final.n_triangles <= 1.05 * target
     assert {p.stem for p in (tmp_path / "parts").iterdir()} >= {"hull", "propeller", "rudder"}
 
 

@@ -292,37 +292,10 @@ def test_a_surface_buried_in_another_part_is_not_scored_as_seen():
     assert abs(sight["seen_area_m2"]["ball"] - 4 * np.pi) < 0.05 and sight["truth_to_mesh_mean_m"] < 1e-3
 
 
-# ---------------------------------------------------------------- a simulated survey
-
-
-def test_simulated_nantucket_survey_meshes_closed_with_its_thin_parts():
-    from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, simulate
-    from hullplanner_app.core.survey.stern import build_stern
-
-    # sparse frames, the sonar nodding as often per metre as in the preset
-    pattern = replace(PRESET_PATTERNS["nantucket"], frame_spacing_m=0.2, pitch_period_frames=13)
-    sim = simulate(build_stern("nantucket"), pattern=pattern, seed=7)
-    cloud = sim.cloud
-    keep = cloud.attributes["truth"] < 200
-    points, sensor = cloud.points[keep], cloud.attributes["sensor"][keep]
-    labels = cloud.attributes["truth"][keep].astype(int)
-    timings = {}
-    final, parts = reconstruct(points, sensor, labels, sim.ground_truth.component_names,
-                               MeshSettings(final_cell_m=0.015), timings=timings)
-    q = mesh_quality(final, sim.ground_truth, points)
-    assert q["watertight"] and q["manifold"] and q["pieces"] == 1
-    assert q["volume_m3"] > 0
-    # measured 0.98 and 0.95: the junctions of propeller, shaft and rudder with the
-    # hull are not seen in this sparse survey, so they are welded (timings["welds"])
-    assert q["recovered_fraction"]["propeller"] > 0.90
-    assert q["recovered_fraction"]["rudder"] > 0.90
-    assert q["p95_error_m"] < 0.12  # measured 0.092
-    assert timings["dropped_area_m2"] < 0.5
-    assert set(np.unique(final.vertex_attributes["component"])) == {0, 1, 2, 3}
-    # simplified to about the published density (0.2 triangles per cleaned point, but at least
-    # 250 per square metre for this sparse survey), still closed
-    target = max(0.2 * len(points), 250 * final.face_areas().sum())
-    assert timings["simplification"]["reached"] and final.n_triangles <= 1.05 * target
+# A simulated Nantucket survey, meshed as a user meshes it (`clean`, then `mesh --components truth
+# --ground-truth`), closed with its thin parts recovered and simplified to its budget:
+# tests/core/test_cli.py::test_mesh_truth_components_against_ground_truth (one CLI run for the checks
+# this file's own run of that survey made).
 
 
 def test_simplify_keeps_a_closed_mesh_closed_or_leaves_it():

@@ -576,6 +576,19 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
+PROBE_SPACING_CELLS = 0.5  # box_caps' coarse Poisson takes one sample per this many of its cells
+
+
+def _one_per_voxel(points: np.ndarray, size: float) -> np.ndarray:
+    """Indices (sorted) of one point per occupied cubic voxel of ``size`` metres: the first."""
+    if not len(points) or size <= 0:
+        return np.arange(len(points))
+    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+    dims = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    return np.sort(np.unique(keys, return_index=True)[1])
+
+
 def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None,
              cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0,
              behind_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -610,7 +623,10 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     inside_b = np.all((points >= lo) & (points <= hi), axis=1)
     points, normals = points[inside_b], normals[inside_b]
     depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
-    coarse = poisson(points, normals, depth, 0.0, "the openings")
+    # the coarse surface needs samples about its cell apart, not the component meshes' (which follow their
+    # data): thinned to one per half cell (PROBE_SPACING_CELLS); Poisson's cost follows its sample count
+    probe = _one_per_voxel(points, PROBE_SPACING_CELLS * h)
+    coarse = poisson(points[probe], normals[probe], depth, 0.0, "the openings")
     dims = np.maximum(np.ceil(extent / h).astype(int), 3)
     h_axis = extent / dims
     cp, cn = sample_oriented(coarse, h / 3, seed=seed, max_points=4_000_000)
