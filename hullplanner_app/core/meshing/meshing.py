@@ -164,12 +164,15 @@ class MeshSettings:
 
     default: ComponentSettings = field(default_factory=ComponentSettings)
     per_component: dict[str, ComponentSettings] = field(default_factory=default_per_component)
-    final_depth: int = 9  # at least this; raised so that final cells are <= final_cell_m
+    # at least this; raised so that final cells are <= final_cell_m. Not 9: on a sparse simulated
+    # Nantucket survey (frames 0.2 m apart) depth 9 left a 55 m2 hole that the repair filled flat
+    final_depth: int = 10
     subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
     min_points: int = 10  # components with fewer points are refused (the sub-sampling needs more: points_needed)
-    # finest final Poisson cell: about the range noise (2 cm), finer cells add no detail the points support
+    # finest final Poisson cell: about the range noise (2 cm); finer cells add no detail the points support
     # (issue 15: PoissonRecon's own log puts the Curtiss points at depth ~9.5, and depth 11 gave the faces of
-    # depth 10, 30 % slower); see FINAL_CELL_M. None: final_depth
+    # depth 10, 30 % slower). 1 cm before, which took the Curtiss preset to depth 11; measured there at
+    # depth 10 (automatic components): mean 1.84 cm, p95 4.19 cm, every part >= 97.7 % recovered. None: final_depth
     final_cell_m: float | None = 0.02
     # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
     # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
@@ -622,7 +625,9 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     extent = hi - lo
     inside_b = np.all((points >= lo) & (points <= hi), axis=1)
     points, normals = points[inside_b], normals[inside_b]
-    depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
+    # cells within a factor sqrt(2) of h (the nearest depth, not the next finer one): on the bundled
+    # sample 7 instead of 8, half the cost, the same caps
+    depth = int(np.clip(round(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
     # the coarse surface needs samples about its cell apart, not the component meshes' (which follow their
     # data): thinned to one per half cell (PROBE_SPACING_CELLS); Poisson's cost follows its sample count
     probe = _one_per_voxel(points, PROBE_SPACING_CELLS * h)

@@ -44,7 +44,9 @@ def component_inputs(project: Project, mode=None):
         truth = cloud.attributes.get("truth")
         if truth is None:
             raise InputError("the cloud has no truth labels (only simulated surveys do); use --components auto")
-        labels = np.where(truth[keep] < SPECKLE, truth[keep], UNASSIGNED).astype(np.int32)
+        # int32 before the where: with the uint8 truth, numpy 2 casts UNASSIGNED (-1) to 255, and the
+        # noise points the cleaning left became a component of their own
+        labels = np.where(truth[keep] < SPECKLE, truth[keep].astype(np.int32), UNASSIGNED).astype(np.int32)
         names.update({k: v for k, v in cloud.truth_names.items() if k < SPECKLE})
     elif mode == "auto" or (mode is None and not np.any(project.layers["component"][keep] >= 0)):
         from hullplanner_app.core.cleaning.components import auto_partition
@@ -104,7 +106,7 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     Returns (final mesh, {component name: mesh}, report) where the report holds
     ``final`` (mesh_quality of the final mesh, scored against ``truth`` when given,
     with ``invented_area_m2`` and ``simplification``) and ``components`` (topology
-    of each component mesh).
+    of each component mesh, without self-intersections).
     """
     from hullplanner_app.core.meshing.meshing import MeshSettings, reconstruct
     from hullplanner_app.core.base.mesh_quality import mesh_quality
@@ -122,7 +124,9 @@ def run_meshing(points: np.ndarray, sensor: np.ndarray | None, labels: np.ndarra
     emit("progress", 0.95, "Scoring the meshes")
     report = {"final": mesh_quality(final, truth, points if truth is not None else None,
                                     measured_sensor=sensor if truth is not None else None),
-              "components": {n: mesh_quality(m) for n, m in meshes.items()}}
+              # the components are open pieces: their crossings are not counted (the final mesh's are), which
+              # on the Curtiss preset took longer than their other figures
+              "components": {n: mesh_quality(m, self_intersection=False) for n, m in meshes.items()}}
     if "simplification" in timings:  # reached the triangle budget, or why not
         report["final"]["simplification"] = timings["simplification"]
     report["timings"] = {k: round(v, 3) if isinstance(v, float) else v for k, v in timings.items()
