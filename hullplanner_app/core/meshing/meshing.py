@@ -431,7 +431,11 @@ def component_depth(points: np.ndarray, spacing: float, depth: int) -> int:
     cells are no finer than a third of the sub-sampled points' spacing. Finer cells
     fit the noise and cost time without detail (method.md: "the octree depth is
     chosen to keep detail without fitting the noise"); a small part of a few dozen
-    sparse points, which auto partition makes, no longer costs a full-depth solve."""
+    sparse points, which auto partition makes, no longer costs a full-depth solve.
+    The depth is the finest whose cells are not finer than that (floor; the next finer
+    one before): on the bundled sample the hull went from 9 to 8 with the same 42k
+    triangles and 20 % less Poisson time, the propeller and rudder from 8 to 7, with
+    the same error and recovery (bench_meshing)."""
     if spacing <= 0:
         return int(depth)
     extent = 1.1 * float(np.ptp(points, axis=0).max())
@@ -1059,6 +1063,7 @@ def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = 
     info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0,
             "steps": []}
     best, why = mesh, None
+    best_area = float(best.face_areas().sum())
     ratio = STEP_RATIO if retry else math.inf
     while best.n_triangles > 1.1 * target and info["attempts"] < (8 if retry else 1):
         goal = max(target, int(best.n_triangles / ratio))
@@ -1066,12 +1071,13 @@ def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = 
         info["attempts"] += 1
         closed = topo["watertight"] and topo["pieces"] == 1
         # the repair keeps the largest piece: a part that came off (a thin blade) must not vanish
-        lost = float(best.face_areas().sum() - simple.face_areas().sum())
-        whole = lost <= 0.02 * float(best.face_areas().sum())
+        simple_area = float(simple.face_areas().sum())
+        lost = best_area - simple_area
+        whole = lost <= 0.02 * best_area
         ok = closed and whole and simple.n_triangles < best.n_triangles
         info["steps"].append([int(goal), int(simple.n_triangles), bool(ok)])
         if ok:
-            best = simple  # closer: go on from here (decimation may stop short of its goal)
+            best, best_area = simple, simple_area  # closer: go on from here (decimation may stop short of its goal)
             continue
         why = (f"{_why_not_closed(topo)} that the repair could not mend" if not closed else
                f"pieces of {lost:.2f} m² split off" if not whole else f"no fewer triangles ({simple.n_triangles:,})")
