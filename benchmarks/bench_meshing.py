@@ -30,16 +30,22 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import sys
+
 import numpy as np
 
-from hullplanner_app.core.cleaning.components import auto_partition
-from hullplanner_app.core.base.errors import InputError
-from hullplanner_app.core.base.mesh_quality import mesh_quality
-from hullplanner_app.core.meshing.meshing import ComponentSettings, MeshSettings, final_depth_for, mesh_component, reconstruct
-from hullplanner_app.core.survey.navigation import drift_corrected_points
-from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, simulate
-from hullplanner_app.core.survey.stern import build_stern
-from timing import cli_json
+# this checkout's code, not the installed (editable) package's, when run as a script
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from hullplanner_app.core.cleaning.components import auto_partition  # noqa: E402
+from hullplanner_app.core.base.errors import InputError  # noqa: E402
+from hullplanner_app.core.base.mesh_quality import mesh_quality  # noqa: E402
+from hullplanner_app.core.meshing.meshing import (ComponentSettings, MeshSettings, final_depth_for,  # noqa: E402
+                                                  mesh_component, reconstruct)
+from hullplanner_app.core.survey.navigation import drift_corrected_points  # noqa: E402
+from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, simulate  # noqa: E402
+from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
+from timing import cli_json  # noqa: E402
 
 TARGETS = {"mean_error_m": 0.03, "p95_error_m": 0.10, "recovered_thin": 0.90}
 
