@@ -583,7 +583,9 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
-PROBE_SPACING_CELLS = 0.5  # box_caps' coarse Poisson takes one sample per this many of its cells
+# box_caps' coarse Poisson takes one sample per cube of this many of its cells: 0.2 to 0.4 closed the open box
+# of tests/core/test_fidelity.py as before, 0.5 left most of its top uncapped
+PROBE_SPACING_CELLS = 0.25
 
 
 def _one_per_voxel(points: np.ndarray, size: float) -> np.ndarray:
@@ -633,7 +635,7 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     # sample 7 instead of 8, half the cost, the same caps
     depth = int(np.clip(round(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
     # the coarse surface needs samples about its cell apart, not the component meshes' (which follow their
-    # data): thinned to one per half cell (PROBE_SPACING_CELLS); Poisson's cost follows its sample count
+    # data): thinned to one per quarter cell (PROBE_SPACING_CELLS); Poisson's cost follows its sample count
     probe = _one_per_voxel(points, PROBE_SPACING_CELLS * h)
     coarse = poisson(points[probe], normals[probe], depth, 0.0, "the openings")
     dims = np.maximum(np.ceil(extent / h).astype(int), 3)
