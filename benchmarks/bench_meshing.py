@@ -12,7 +12,10 @@ First row, the user's path: the README's own commands on the bundled sample surv
 `hullplanner clean resources/sample_survey` then `hullplanner mesh` with its defaults
 (automatic components), each timed as a separate process the way a user runs it, with
 one Poisson over all the cleaned points in the same run as the baseline. For the
-presets, ``end_to_end_s`` of the automatic row is align + partition + mesh.
+presets, ``end_to_end_s`` of the automatic row is align + partition + mesh. Every row
+gives CPU seconds (``*_cpu_s``: the CLI processes' user + system time, or this process's)
+and the load average beside the wall seconds: on a shared machine the wall time is
+mostly the others' work.
 
     .venv/bin/python benchmarks/bench_meshing.py [--quick] [--only sample|nantucket|curtiss|curtiss-auto]
 
