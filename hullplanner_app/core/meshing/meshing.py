@@ -164,10 +164,16 @@ class MeshSettings:
 
     default: ComponentSettings = field(default_factory=ComponentSettings)
     per_component: dict[str, ComponentSettings] = field(default_factory=default_per_component)
-    final_depth: int = 10  # at least this; raised so that final cells are <= final_cell_m
+    # at least this; raised so that final cells are <= final_cell_m. Not 9: on a sparse simulated
+    # Nantucket survey (frames 0.2 m apart) depth 9 left a 55 m2 hole that the repair filled flat
+    final_depth: int = 10
     subdivide_edge_m: float | None = None  # subdivide the final mesh to this mean edge length
     min_points: int = 10  # components with fewer points are refused (the sub-sampling needs more: points_needed)
-    final_cell_m: float | None = 0.01  # finest final Poisson cell (thin blades survive); None: final_depth
+    # finest final Poisson cell: about the range noise (2 cm); finer cells add no detail the points support
+    # (issue 15: PoissonRecon's own log puts the Curtiss points at depth ~9.5, and depth 11 gave the faces of
+    # depth 10, 30 % slower). 1 cm before, which took the Curtiss preset to depth 11; measured there at
+    # depth 10 (automatic components): mean 1.84 cm, p95 4.19 cm, every part >= 97.7 % recovered. None: final_depth
+    final_cell_m: float | None = 0.02
     # the fine final Poisson makes ~2 triangles per cleaned point; simplify to this many per cleaned
     # point (0.2 = the published meshes' two triangles per 10 %-sub-sampled point); None: keep all
     triangles_per_point: float | None = 0.2
@@ -425,11 +431,15 @@ def component_depth(points: np.ndarray, spacing: float, depth: int) -> int:
     cells are no finer than a third of the sub-sampled points' spacing. Finer cells
     fit the noise and cost time without detail (method.md: "the octree depth is
     chosen to keep detail without fitting the noise"); a small part of a few dozen
-    sparse points, which auto partition makes, no longer costs a full-depth solve."""
+    sparse points, which auto partition makes, no longer costs a full-depth solve.
+    The depth is the finest whose cells are not finer than that (floor; the next finer
+    one before): on the bundled sample the hull went from 9 to 8 with the same 42k
+    triangles and 20 % less Poisson time, the propeller and rudder from 8 to 7, with
+    the same error and recovery (bench_meshing)."""
     if spacing <= 0:
         return int(depth)
     extent = 1.1 * float(np.ptp(points, axis=0).max())
-    supported = math.ceil(math.log2(max(extent * CELLS_PER_SPACING / spacing, 2.0)))
+    supported = math.floor(math.log2(max(extent * CELLS_PER_SPACING / spacing, 2.0)) + 1e-9)
     return int(max(4, min(int(depth), supported)))
 
 
@@ -573,6 +583,21 @@ def label_vertices(vertices: np.ndarray, labelled_points: np.ndarray, labels: np
     return np.asarray(labels)[nearest].astype(np.int16)
 
 
+# box_caps' coarse Poisson takes one sample per cube of this many of its cells: 0.2 to 0.4 closed the open box
+# of tests/core/test_fidelity.py as before, 0.5 left most of its top uncapped
+PROBE_SPACING_CELLS = 0.25
+
+
+def _one_per_voxel(points: np.ndarray, size: float) -> np.ndarray:
+    """Indices (sorted) of one point per occupied cubic voxel of ``size`` metres: the first."""
+    if not len(points) or size <= 0:
+        return np.arange(len(points))
+    cells = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
+    dims = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    return np.sort(np.unique(keys, return_index=True)[1])
+
+
 def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None = None,
              cell_m: float | None = None, max_voxels: float = 8e6, bridge_m: float = 0.3, seed: int = 0,
              behind_m: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -606,8 +631,13 @@ def box_caps(points: np.ndarray, normals: np.ndarray, box: tuple[np.ndarray, np.
     extent = hi - lo
     inside_b = np.all((points >= lo) & (points <= hi), axis=1)
     points, normals = points[inside_b], normals[inside_b]
-    depth = int(np.clip(math.ceil(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
-    coarse = poisson(points, normals, depth, 0.0, "the openings")
+    # cells within a factor sqrt(2) of h (the nearest depth, not the next finer one): on the bundled
+    # sample 7 instead of 8, half the cost, the same caps
+    depth = int(np.clip(round(math.log2(1.1 * float(extent.max()) / h)), 6, 10))
+    # the coarse surface needs samples about its cell apart, not the component meshes' (which follow their
+    # data): thinned to one per quarter cell (PROBE_SPACING_CELLS); Poisson's cost follows its sample count
+    probe = _one_per_voxel(points, PROBE_SPACING_CELLS * h)
+    coarse = poisson(points[probe], normals[probe], depth, 0.0, "the openings")
     dims = np.maximum(np.ceil(extent / h).astype(int), 3)
     h_axis = extent / dims
     cp, cn = sample_oriented(coarse, h / 3, seed=seed, max_points=4_000_000)
@@ -841,6 +871,7 @@ def _welds(mesh: TriangleMesh, join_m: float, min_area_m2: float, cell: float) -
 FAR_JOIN_FACTOR = 4.0  # two big pieces are welded across up to this many times join_m ...
 FAR_JOIN_AREA_M2 = 0.5  # ... when both have at least this area (real parts, not specks)
 WELD_LONG_M = 0.3  # welds longer than this get a thicker capsule (_add_welds)
+WELD_SPACING_R = 0.25  # a weld capsule's samples lie this many radii apart (but at least a final cell)
 
 
 def _nearest_pair_welds(real: list, verts: dict, join_m: float, areas: dict | None = None
@@ -956,7 +987,10 @@ def _add_welds(mesh: TriangleMesh | None, pts: np.ndarray, nrm: np.ndarray, weld
         seg = b0 - a0
         t = np.clip(((pts - a0) @ seg) / (seg @ seg), 0, 1)
         keep &= np.linalg.norm(pts - (a0 + t[:, None] * seg), axis=1) > r
-        n = int(4 * np.pi * r * (np.linalg.norm(seg) + r) / cell ** 2) + 50
+        # samples a quarter of the radius apart (25 around), no closer than a final cell: at one per
+        # cell the welds were 20k of the bundled sample's 73k final samples (WELD_SPACING_R)
+        spacing = max(cell, WELD_SPACING_R * r)
+        n = int(4 * np.pi * r * (np.linalg.norm(seg) + r) / spacing ** 2) + 50
         d = rng.normal(size=(n, 3))
         d -= np.outer(d @ u, u)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -1031,6 +1065,7 @@ def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = 
     info = {"target_triangles": target, "triangles": int(mesh.n_triangles), "reached": True, "attempts": 0,
             "steps": []}
     best, why = mesh, None
+    best_area = float(best.face_areas().sum())
     ratio = STEP_RATIO if retry else math.inf
     while best.n_triangles > 1.1 * target and info["attempts"] < (8 if retry else 1):
         goal = max(target, int(best.n_triangles / ratio))
@@ -1038,12 +1073,13 @@ def simplify_to_budget(mesh: TriangleMesh, target_triangles: int, retry: bool = 
         info["attempts"] += 1
         closed = topo["watertight"] and topo["pieces"] == 1
         # the repair keeps the largest piece: a part that came off (a thin blade) must not vanish
-        lost = float(best.face_areas().sum() - simple.face_areas().sum())
-        whole = lost <= 0.02 * float(best.face_areas().sum())
+        simple_area = float(simple.face_areas().sum())
+        lost = best_area - simple_area
+        whole = lost <= 0.02 * best_area
         ok = closed and whole and simple.n_triangles < best.n_triangles
         info["steps"].append([int(goal), int(simple.n_triangles), bool(ok)])
         if ok:
-            best = simple  # closer: go on from here (decimation may stop short of its goal)
+            best, best_area = simple, simple_area  # closer: go on from here (decimation may stop short of its goal)
             continue
         why = (f"{_why_not_closed(topo)} that the repair could not mend" if not closed else
                f"pieces of {lost:.2f} m² split off" if not whole else f"no fewer triangles ({simple.n_triangles:,})")
