@@ -29,6 +29,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
 
+from hullplanner_app.core.base.errors import InputError  # noqa: E402
 from hullplanner_app.core.base.mesh_quality import distance_to  # noqa: E402
 from hullplanner_app.core.survey.navigation import DriftCorrection, DriftSettings, correct_drift  # noqa: E402
 from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, SurveyPattern, fitted_pattern  # noqa: E402
@@ -63,7 +64,14 @@ def run_one(name: str, drift: bool, sample: int = 40_000) -> dict:
     sensor = cloud.attributes["sensor"][surface]
     pick = np.random.default_rng(0).choice(len(points), min(sample, len(points)), replace=False)
     started = time.perf_counter()
-    correction = correct_drift(points, frame, sensor, DriftSettings())
+    try:
+        correction = correct_drift(points, frame, sensor, DriftSettings())
+        rejected = None
+    except InputError as exc:  # the safety net: the navigation is kept, the points do not move
+        rejected = exc.problem
+        kept = np.unique(frame)
+        correction = DriftCorrection(kept, np.zeros((len(kept), 3)), np.zeros(len(kept)),
+                                     {"pair_rms_before_m": float("nan"), "pair_rms_after_m": float("nan")})
     seconds = time.perf_counter() - started
     moved = correction.apply(points, frame, sensor)
     frames = correction.frames
@@ -84,7 +92,7 @@ def run_one(name: str, drift: bool, sample: int = 40_000) -> dict:
         "shift_error_rms_cm": [round(100 * float(v), 1) for v in np.sqrt((error ** 2).mean(axis=0))],
         "pair_rms_cm": [round(100 * correction.figures["pair_rms_before_m"], 2),
                         round(100 * correction.figures["pair_rms_after_m"], 2)],
-        "seconds": round(seconds, 1),
+        "rejected": rejected, "seconds": round(seconds, 1),
     }
 
 
@@ -101,6 +109,8 @@ def table(rows: list[dict]) -> str:
             f"| {cm(r['aligned_cm'])} | {cm(r['aligned_mean_shift_removed_cm'])} | {cm(r['true_poses_cm'])} "
             f"| {' / '.join(map(str, r['shift_error_rms_cm']))} ({' / '.join(map(str, r['true_drift_rms_cm']))}) "
             f"| {r['pair_rms_cm'][0]} → {r['pair_rms_cm'][1]} | {r['seconds']:.0f} |")
+        if r.get("rejected"):
+            lines[-1] += " rejected: " + r["rejected"]
     return "\n".join(lines)
 
 

@@ -8,17 +8,20 @@ blurs the surface by the drift, not by the sonar's range noise.
 
 The correction cuts the track into pieces of a few metres, gives each piece an
 unknown correction (a translation and a heading change about the piece's
-centre), and solves for all corrections at once: point-to-plane distances
-between overlapping pieces must vanish (robustly weighted), while the
+centre), and solves for all corrections at once: the distances from one
+piece's points to the local planes of another piece's own points must vanish
+(robustly weighted, one observation per cell of overlap), while the
 corrections follow the random-walk prior of the navigation (neighbouring
-pieces differ by about drift * sqrt(length)) and the first piece stays where
-the survey started. Correspondences are found again after each solve, as in
+pieces differ by about drift * sqrt(length)) and their mean stays zero. Correspondences are found again after each solve, as in
 ICP. The points are then moved with the correction interpolated along the
 track, frame by frame.
 
 Only the relative geometry of the passes is observable: a drift that moves
 every pass the same way (the start fix itself) cannot be seen in the data and
-is left alone.
+is left alone. A correction the drift model cannot explain (a piece moved by
+more than ``max_drift_sigmas`` times the drift expected over the track), or one
+that does not lower the mismatch between the passes, is rejected with a
+sentence that says so (InputError: `clean` reports it as skipped).
 """
 
 from __future__ import annotations
@@ -49,7 +52,9 @@ class DriftSettings:
     robust_scale_m: float = 0.03  # Cauchy weight scale, about the range noise
     sample_points: int = 60000  # points used to estimate the corrections
     iterations: int = 20
-    normal_neighbours: int = 16
+    plane_neighbours: int = 20  # a piece's own points that make its local plane
+    cell_m: float = 0.25  # pairs in one cell (and pair of pieces) count as one observation
+    max_drift_sigmas: float = 4.0  # a correction beyond this many times the expected drift is rejected
     max_frame_spacing_m: float = 0.12  # sparser surveys overlap too little to align reliably
     seed: int = 0
 
@@ -82,17 +87,30 @@ class DriftCorrection:
         return out + sensor + shift
 
 
-def _normals(points: np.ndarray, k: int) -> np.ndarray:
-    import open3d as o3d
-
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k))
-    return np.asarray(pcd.normals)
-
-
 def _rotate(rel: np.ndarray, turn: np.ndarray) -> np.ndarray:
     c, s = np.cos(turn), np.sin(turn)
     return np.column_stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1], rel[:, 2]])
+
+
+def _local_planes(own: np.ndarray, own_sensor: np.ndarray, tree: cKDTree, query: np.ndarray, k: int,
+                  radius: float, query_view: np.ndarray):
+    """The plane of one piece's own points around each query point (all in that piece's frame):
+    centroid (M, 3), unit normal facing the piece's sonar (M, 3), and whether the plane is
+    usable: k points within ``radius``, flat, and seen from the same side as the query point
+    (a point on the far face of a rudder or blade is not the same surface)."""
+    dist, idx = tree.query(query, k=k, distance_upper_bound=radius, workers=-1)
+    full = np.isfinite(dist).all(axis=1)
+    idx = np.where(np.isfinite(dist), idx, 0)
+    near = own[idx]
+    centre = near.mean(axis=1)
+    spread = near - centre[:, None]
+    value, vector = np.linalg.eigh(np.einsum("mki,mkj->mij", spread, spread) / k)
+    normal = vector[:, :, 0]
+    flip = np.einsum("ij,ij->i", normal, own_sensor[idx].mean(axis=1) - centre) < 0
+    normal[flip] *= -1
+    flat = value[:, 0] < 0.3 * value[:, 1]
+    same_side = np.einsum("ij,ij->i", normal, query_view) > 0
+    return centre, normal, full & flat & same_side
 
 
 def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
@@ -104,6 +122,16 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
     ``points`` (N, 3) metres, ``frame`` (N,) the sonar frame of each point and
     ``sensor`` (N, 3) the navigation position of that frame (the survey's
     per-point attributes ``frame`` and ``sensor``).
+
+    Each sampled point is compared with the local plane of another piece's own
+    points (centroid and normal of its ``plane_neighbours`` nearest, all the
+    piece's points), not with one noisy point of the mixed cloud. Pairs that
+    share a cell of ``cell_m`` and a pair of pieces share their planes, so they
+    count as one observation together; without this the tens of thousands of
+    correlated pairs outweigh the navigation's prior by orders of magnitude and
+    the solve slides the passes along the hull by their noise (measured: 8 cm of
+    shift on a survey without any drift). The gauge is the mean correction (zero):
+    the data see only how the passes sit relative to each other.
     """
     started = time.perf_counter()
     points = np.asarray(points, np.float64)
@@ -128,18 +156,20 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
         identity.figures.update(seconds=round(time.perf_counter() - started, 2), pairs=0)
         return identity
 
+    all_piece = piece_of_frame[np.searchsorted(frames, frame)]
+    centres = np.zeros((n_pieces, 3))
+    np.add.at(centres, all_piece, sensor)
+    centres /= np.maximum(np.bincount(all_piece, minlength=n_pieces), 1)[:, None]
+    own = [points[all_piece == k] for k in range(n_pieces)]
+    own_sensor = [sensor[all_piece == k] for k in range(n_pieces)]
+    trees = [cKDTree(p) if len(p) >= settings.plane_neighbours else None for p in own]
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(len(points), min(settings.sample_points, len(points)), replace=False)
-    pts, fr, sen = points[pick], frame[pick], sensor[pick]
-    piece = piece_of_frame[np.searchsorted(frames, fr)]
-    centres = np.zeros((n_pieces, 3))
-    np.add.at(centres, piece, sen)
-    counts = np.bincount(piece, minlength=n_pieces)
-    centres /= np.maximum(counts, 1)[:, None]
+    pts, sen, piece = points[pick], sensor[pick], all_piece[pick]
 
     shift = np.zeros((n_pieces, 3))
     turn = np.zeros(n_pieces)
-    # random-walk prior between neighbouring pieces, anchor on the first
+    # random-walk prior between neighbouring pieces; gauge: the mean correction is zero
     step = np.diff(np.nan_to_num(piece_track, nan=0.0))
     step = np.maximum(np.abs(step), settings.piece_length_m * 0.5)
     sig_t = settings.drift_m_per_sqrt_m * np.sqrt(step)
@@ -154,48 +184,68 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
             prior_cols += [4 * k + d, 4 * (k - 1) + d]
             prior_vals += [w, -w]
             row += 1
-    for d in range(4):  # the survey starts at a fix: piece 0 has (almost) no correction
-        prior_rows.append(row)
-        prior_cols.append(d)
-        prior_vals.append(1e3)
+    for d in range(4):
+        prior_rows += [row] * n_pieces
+        prior_cols += list(4 * np.arange(n_pieces) + d)
+        prior_vals += [1e3 / n_pieces] * n_pieces
         row += 1
     prior = sp.csr_matrix((prior_vals, (prior_rows, prior_cols)), shape=(row, n_unknown))
     prior_ata = (prior.T @ prior).tocsc()
 
-    pairs_used = 0
+    pairs_used = cells_used = 0
     rms_before = rms_after = None
     for it in range(settings.iterations):
         if cancel is not None and cancel():
             raise Cancelled()
         moved = _rotate(pts - centres[piece], turn[piece]) + centres[piece] + shift[piece]
-        normals = _normals(moved, settings.normal_neighbours)
+        view = _rotate(sen - pts, turn[piece])  # toward the point's own sonar, in the world
         tree = cKDTree(moved, balanced_tree=False)
         dist, idx = tree.query(moved, k=12, distance_upper_bound=settings.max_pair_distance_m, workers=-1)
         valid = np.isfinite(dist)
         idx = np.where(valid, idx, 0)
         other = valid & (piece[idx] != piece[:, None])
         has = other.any(axis=1)
-        first_other = np.argmax(other, axis=1)
         src = np.nonzero(has)[0]
-        dst = idx[src, first_other[src]]
+        b = piece[idx[src, np.argmax(other, axis=1)[src]]]
+        order = np.argsort(b, kind="stable")
+        src, b = src[order], b[order]
+        bounds = np.searchsorted(b, np.arange(n_pieces + 1))
+        centre_w, normal_w = np.zeros((len(src), 3)), np.zeros((len(src), 3))
+        usable = np.zeros(len(src), bool)
+        for k in range(n_pieces):
+            lo, hi = bounds[k], bounds[k + 1]
+            if hi == lo or trees[k] is None:
+                continue
+            # the query in piece k's navigation frame, where its own points and tree are
+            query = _rotate(moved[src[lo:hi]] - shift[k] - centres[k], -turn[k]) + centres[k]
+            c, n, ok = _local_planes(own[k], own_sensor[k], trees[k], query, settings.plane_neighbours,
+                                     settings.max_pair_distance_m, _rotate(view[src[lo:hi]], -turn[k]))
+            centre_w[lo:hi] = _rotate(c - centres[k], turn[k]) + centres[k] + shift[k]
+            normal_w[lo:hi] = _rotate(n, turn[k])
+            usable[lo:hi] = ok
+        src, b, centre_w, n = src[usable], b[usable], centre_w[usable], normal_w[usable]
         if len(src) < 50:
             break
-        n = normals[dst]
-        r = np.einsum("ij,ij->i", moved[src] - moved[dst], n)
+        a = piece[src]
+        r = np.einsum("ij,ij->i", moved[src] - centre_w, n)
         w = 1.0 / (1.0 + (r / settings.robust_scale_m) ** 2)  # Cauchy
         rms = float(np.sqrt(np.mean(r ** 2)))
         if rms_before is None:
             rms_before = rms
         rms_after = rms
-        a, b = piece[src], piece[dst]
-        za = np.column_stack([-(moved[src, 1] - centres[a, 1]), moved[src, 0] - centres[a, 0]])
-        zb = np.column_stack([-(moved[dst, 1] - centres[b, 1]), moved[dst, 0] - centres[b, 0]])
+        # one observation per cell and pair of pieces: its pairs share the same planes
+        cell = np.floor(moved[src] / settings.cell_m).astype(np.int64)
+        key = np.column_stack([cell, np.minimum(a, b), np.maximum(a, b)])
+        _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        ca, cb = centres[a] + shift[a], centres[b] + shift[b]
+        za = np.column_stack([-(moved[src, 1] - ca[:, 1]), moved[src, 0] - ca[:, 0]])
+        zb = np.column_stack([-(centre_w[:, 1] - cb[:, 1]), centre_w[:, 0] - cb[:, 0]])
         ja = np.column_stack([n, n[:, 0] * za[:, 0] + n[:, 1] * za[:, 1]])
         jb = -np.column_stack([n, n[:, 0] * zb[:, 0] + n[:, 1] * zb[:, 1]])
         m = len(src)
         rows = np.repeat(np.arange(m), 8)
         cols = np.column_stack([4 * a[:, None] + np.arange(4), 4 * b[:, None] + np.arange(4)]).ravel()
-        sw = np.sqrt(w) / settings.robust_scale_m
+        sw = np.sqrt(w / count[inverse.ravel()]) / settings.robust_scale_m
         vals = (np.column_stack([ja, jb]) * sw[:, None]).ravel()
         jac = sp.csr_matrix((vals, (rows, cols)), shape=(m, n_unknown))
         current = np.column_stack([shift, turn]).ravel()
@@ -204,7 +254,7 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
         delta = spsolve(lhs, rhs)
         shift += delta.reshape(-1, 4)[:, :3]
         turn += delta.reshape(-1, 4)[:, 3]
-        pairs_used = m
+        pairs_used, cells_used = m, len(count)
         if progress is not None:
             progress((it + 1) / settings.iterations)
         if np.abs(delta.reshape(-1, 4)[:, :3]).max() < 2e-4:
@@ -218,15 +268,27 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
     centre_of_frame = np.column_stack([np.interp(track, piece_track[ok], centres[ok, d]) for d in range(3)])
     lever = frame_pos - centre_of_frame
     frame_shift += _rotate(lever, frame_turn) - lever
+    # the navigation's own drift model bounds what a correction can be: one far beyond it
+    # (or one that does not lower the mismatch) is a fit to something else, not drift
+    expected = settings.drift_m_per_sqrt_m * np.sqrt(max(float(track[-1]), settings.piece_length_m))
+    largest = float(np.linalg.norm(shift - shift.mean(axis=0), axis=1).max())
     figures = {
         "pieces": n_pieces, "track_m": round(float(track[-1]), 1), "pairs": int(pairs_used),
-        "iterations": it + 1,
+        "cells": int(cells_used), "iterations": it + 1,
         "pair_rms_before_m": None if rms_before is None else round(rms_before, 4),
         "pair_rms_after_m": None if rms_after is None else round(rms_after, 4),
         "max_shift_m": round(float(np.linalg.norm(frame_shift, axis=1).max()), 4),
         "max_turn_deg": round(float(np.degrees(np.abs(frame_turn).max())), 3),
+        "expected_drift_m": round(expected, 4),
         "seconds": round(time.perf_counter() - started, 2),
     }
+    if rms_before is not None and rms_after >= rms_before:
+        raise InputError(f"the alignment was rejected: it did not lower the mismatch between the passes "
+                         f"({100 * rms_before:.1f} -> {100 * rms_after:.1f} cm), so the navigation was kept")
+    if largest > settings.max_drift_sigmas * expected:
+        raise InputError(f"the alignment was rejected: it would move a piece of track by {100 * largest:.1f} cm, more "
+                         f"than {settings.max_drift_sigmas:g} times the {100 * expected:.1f} cm the navigation drifts "
+                         f"over {track[-1]:.0f} m, so the navigation was kept")
     return DriftCorrection(frames, frame_shift, frame_turn, figures)
 
 
