@@ -6,8 +6,9 @@ surface points (the truth labels) are aligned as `clean` aligns them
 (navigation.correct_drift with DriftSettings()). Figures: the points' distance to
 the true surface (mean / p95) as navigated, after the alignment, after the
 alignment with its mean shift taken out (the part of a correction no data can
-see), and placed with the true poses (the oracle: what is left is the range
-noise); and the error of the estimated per-frame shift against the true drift
+see), placed with the true poses (the oracle: what is left is the range noise),
+and with the true poses less their mean drift (the best an alignment can do from
+the data alone: a drift common to every pass, the start fix's, is not in them); and the error of the estimated per-frame shift against the true drift
 (rms per axis, relative to the first frame, which the alignment anchors).
 
 A survey without drift is the control: an alignment that moves it has found
@@ -80,6 +81,8 @@ def run_one(name: str, drift: bool, sample: int = 40_000) -> dict:
     true_shift = oracle.shift_m - oracle.shift_m[0]
     error = true_shift - (correction.shift_m - correction.shift_m[0])
     mean_shift = correction.shift_m[np.searchsorted(frames, frame)].mean(axis=0)
+    true_mean = oracle.shift_m[np.searchsorted(frames, frame)].mean(axis=0)
+    common_out = DriftCorrection(frames, oracle.shift_m - true_mean, oracle.turn_rad, {})
     truth = sim.ground_truth
     return {
         "geometry": name, "drift": "default" if drift else "none", "points": int(len(points)),
@@ -87,6 +90,8 @@ def run_one(name: str, drift: bool, sample: int = 40_000) -> dict:
         "navigated_cm": _score(truth, points[pick]), "aligned_cm": _score(truth, moved[pick]),
         "aligned_mean_shift_removed_cm": _score(truth, moved[pick] - mean_shift),
         "true_poses_cm": _score(truth, oracle.apply(points[pick], frame[pick], sensor[pick])),
+        "true_poses_common_out_cm": _score(truth, common_out.apply(points[pick], frame[pick], sensor[pick])),
+        "true_mean_drift_cm": [round(100 * float(v), 1) for v in true_mean],
         "mean_shift_cm": [round(100 * float(v), 1) for v in mean_shift],
         "true_drift_rms_cm": [round(100 * float(v), 1) for v in np.sqrt((true_shift ** 2).mean(axis=0))],
         "shift_error_rms_cm": [round(100 * float(v), 1) for v in np.sqrt((error ** 2).mean(axis=0))],
@@ -101,12 +106,13 @@ def table(rows: list[dict]) -> str:
         return f"{v[0]:.2f} / {v[1]:.2f}"
 
     lines = ["| geometry | drift | frames apart | navigated mean / p95 cm | aligned | aligned, mean shift out "
-             "| true poses | shift error rms x / y / z cm (true drift) | pair rms before → after cm | s |",
-             "|" + " --- |" * 10]
+             "| true poses | true poses, common drift out | shift error rms x / y / z cm (true drift) | pair rms before → after cm | s |",
+             "|" + " --- |" * 11]
     for r in rows:
         lines.append(
             f"| {r['geometry']} | {r['drift']} | {r['frame_spacing_m']} m | {cm(r['navigated_cm'])} "
             f"| {cm(r['aligned_cm'])} | {cm(r['aligned_mean_shift_removed_cm'])} | {cm(r['true_poses_cm'])} "
+            f"| {cm(r['true_poses_common_out_cm'])} "
             f"| {' / '.join(map(str, r['shift_error_rms_cm']))} ({' / '.join(map(str, r['true_drift_rms_cm']))}) "
             f"| {r['pair_rms_cm'][0]} → {r['pair_rms_cm'][1]} | {r['seconds']:.0f} |")
         if r.get("rejected"):

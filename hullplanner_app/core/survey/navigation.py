@@ -12,7 +12,8 @@ centre), and solves for all corrections at once: the distances from one
 piece's points to the local planes of another piece's own points must vanish
 (robustly weighted, one observation per cell of overlap), while the
 corrections follow the random-walk prior of the navigation (neighbouring
-pieces differ by about drift * sqrt(length)) and their mean stays zero. Correspondences are found again after each solve, as in
+pieces differ by about drift * sqrt(length), each by about drift * sqrt(track
+since the start)). Correspondences are found again after each solve, as in
 ICP. The points are then moved with the correction interpolated along the
 track, frame by frame.
 
@@ -49,7 +50,7 @@ class DriftSettings:
     drift_m_per_sqrt_m: float = 0.003  # expected navigation drift (position random walk)
     heading_drift_deg_per_sqrt_m: float = 0.01
     max_pair_distance_m: float = 0.25  # farther pairs are not the same surface
-    robust_scale_m: float = 0.03  # Cauchy weight scale, about the range noise
+    robust_scale_m: float = 0.03  # Geman-McClure weight scale, about the range noise
     sample_points: int = 60000  # points used to estimate the corrections
     iterations: int = 20
     plane_neighbours: int = 20  # a piece's own points that make its local plane
@@ -130,8 +131,10 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
     count as one observation together; without this the tens of thousands of
     correlated pairs outweigh the navigation's prior by orders of magnitude and
     the solve slides the passes along the hull by their noise (measured: 8 cm of
-    shift on a survey without any drift). The gauge is the mean correction (zero):
-    the data see only how the passes sit relative to each other.
+    shift on a survey without any drift). Besides the random walk between
+    neighbouring pieces, each piece's correction has the navigation's own prior,
+    N(0, drift^2 * track since the start): the data see only how the passes sit
+    relative to each other, so a common slide of all of them is left to the prior.
     """
     started = time.perf_counter()
     points = np.asarray(points, np.float64)
@@ -169,7 +172,7 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
 
     shift = np.zeros((n_pieces, 3))
     turn = np.zeros(n_pieces)
-    # random-walk prior between neighbouring pieces; gauge: the mean correction is zero
+    # random-walk prior between neighbouring pieces
     step = np.diff(np.nan_to_num(piece_track, nan=0.0))
     step = np.maximum(np.abs(step), settings.piece_length_m * 0.5)
     sig_t = settings.drift_m_per_sqrt_m * np.sqrt(step)
@@ -184,11 +187,15 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
             prior_cols += [4 * k + d, 4 * (k - 1) + d]
             prior_vals += [w, -w]
             row += 1
-    for d in range(4):
-        prior_rows += [row] * n_pieces
-        prior_cols += list(4 * np.arange(n_pieces) + d)
-        prior_vals += [1e3 / n_pieces] * n_pieces
-        row += 1
+    # the navigation's own model of each piece: its drift since the survey's start, N(0, drift^2 * track)
+    since_start = np.sqrt(np.maximum(np.nan_to_num(piece_track, nan=0.0), settings.piece_length_m))
+    for k in range(n_pieces):
+        for d in range(4):
+            sigma = settings.drift_m_per_sqrt_m if d < 3 else np.radians(settings.heading_drift_deg_per_sqrt_m)
+            prior_rows.append(row)
+            prior_cols.append(4 * k + d)
+            prior_vals.append(1.0 / (sigma * since_start[k]))
+            row += 1
     prior = sp.csr_matrix((prior_vals, (prior_rows, prior_cols)), shape=(row, n_unknown))
     prior_ata = (prior.T @ prior).tocsc()
 
@@ -228,7 +235,10 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
             break
         a = piece[src]
         r = np.einsum("ij,ij->i", moved[src] - centre_w, n)
-        w = 1.0 / (1.0 + (r / settings.robust_scale_m) ** 2)  # Cauchy
+        # Geman-McClure: a pair farther than a few range noises is another surface within reach (a
+        # rudder by the hull, a blade's root) and must not pull; Cauchy's weight let such pairs slide the
+        # passes (on a survey without drift: 2.90 cm from the hull with Cauchy, 2.82 with this, 2.74 true)
+        w = 1.0 / (1.0 + (r / settings.robust_scale_m) ** 2) ** 2
         rms = float(np.sqrt(np.mean(r ** 2)))
         if rms_before is None:
             rms_before = rms
