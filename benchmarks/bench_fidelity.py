@@ -85,14 +85,15 @@ def survey(name: str, density: float, seed: int):
     sim = simulate(truth, pattern=pattern, seed=seed)
     cloud = sim.cloud
     clean = cloud.attributes["truth"] < 200
+    skipped = None
     try:  # as `clean` aligns
         moved, _ = drift_corrected_points(cloud, clean)
         aligned = True
-    except InputError:  # too sparse to align: `clean` reports it skipped
-        moved, aligned = cloud.points, False
+    except InputError as exc:  # too sparse to align, or the alignment rejected: `clean` reports it skipped
+        moved, aligned, skipped = cloud.points, False, exc.problem
     return (moved[clean], cloud.attributes["sensor"][clean], cloud.attributes["truth"][clean].astype(np.int32),
             dict(sim.ground_truth.component_names), sim.ground_truth,
-            {"frame_spacing_m": round(pattern.frame_spacing_m, 3), "aligned": aligned})
+            {"frame_spacing_m": round(pattern.frame_spacing_m, 3), "aligned": aligned, "align_skipped": skipped})
 
 
 def _far_from_truth(mesh: TriangleMesh, truth: TriangleMesh) -> tuple[float, float]:
@@ -213,7 +214,7 @@ def main() -> None:
             started = time.perf_counter()
             points, sensor, labels, names, truth, info = survey(geometry, density, seeds[geometry])
             print(f"{geometry} at density {density:g} (frames {info['frame_spacing_m']} m apart, "
-                  f"{'aligned' if info['aligned'] else 'too sparse to align'}): {len(points):,} cleaned points, "
+                  f"{'aligned' if info['aligned'] else 'not aligned: ' + info['align_skipped']}): {len(points):,} cleaned points, "
                   f"simulated in {time.perf_counter() - started:.0f} s", flush=True)
             auto_cache: dict = {}
             for components in ["truth"] + ([] if args.no_auto else ["auto"]):
