@@ -23,6 +23,14 @@ is left alone. A correction the drift model cannot explain (a piece moved by
 more than ``max_drift_sigmas`` times the drift expected over the track), or one
 that does not lower the mismatch between the passes, is rejected with a
 sentence that says so (InputError: `clean` reports it as skipped).
+
+Measured (benchmarks/bench_alignment.py, mean distance of the points to the hull,
+navigated -> aligned, with the true poses; the true poses less their common drift,
+which no data show, in brackets): Nantucket with drift 2.88 -> 2.83 cm (2.50; 2.70),
+without drift 2.50 (rejected: no lower mismatch); the CAD-like open stern with drift
+3.34 -> 3.14 cm (2.74; 3.26), without drift 2.74 -> 2.80 cm. The solve this replaced
+(point-to-point pairs in the mixed cloud, Cauchy weights, every pair an independent
+observation, the first piece fixed) gave 2.67, 3.07, 5.20 and 5.08 cm.
 """
 
 from __future__ import annotations
