@@ -153,14 +153,22 @@ def test_a_fin_along_the_hull_joins_the_hull():
 
 
 @pytest.fixture(scope="module")
-def sparse_cad_survey():
-    """The CAD-like open stern (issue 14) surveyed with a third of the frames, as
-    bench_fidelity does, cleaned by the truth labels: points, sensor, truth."""
+def cad_stern():
+    """The CAD-like open stern (issue 14) and the fitted survey `simulate --model open-stern` flies."""
     from hullplanner_app.core.survey.model_sterns import build_model
-    from hullplanner_app.core.survey.simulator import NoiseModel, SurveyPattern, fitted_pattern, simulate
+    from hullplanner_app.core.survey.simulator import NoiseModel, SurveyPattern, fitted_pattern
 
     truth = build_model("open-stern", frame="app")
-    pattern = fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())
+    return truth, fitted_pattern(truth, SurveyPattern(), noise=NoiseModel())
+
+
+@pytest.fixture(scope="module")
+def sparse_cad_survey(cad_stern):
+    """The CAD-like open stern (issue 14) surveyed with a third of the frames, as
+    bench_fidelity does, cleaned by the truth labels: points, sensor, truth."""
+    from hullplanner_app.core.survey.simulator import simulate
+
+    truth, pattern = cad_stern
     pattern = replace(pattern, frame_spacing_m=pattern.frame_spacing_m / 0.34)
     cloud = simulate(truth, pattern=pattern, seed=6).cloud
     surface = cloud.attributes["truth"] < 200
@@ -197,3 +205,28 @@ def test_auto_partition_does_not_depend_on_the_axes_or_the_unit(sparse_cad_surve
         assert (labels[t == 0] == P.HULL).mean() > 0.99
         assert (labels[t == 2] == P.PROPELLER).mean() > 0.9
         assert (labels[t == 3] == P.RUDDER).mean() > 0.9
+
+
+def test_auto_partition_of_the_open_cad_stern_at_the_default_density(cad_stern):
+    """The CLI's default survey (frames 8.6 cm apart) of the open CAD stern, cleaned
+    by the truth labels, with no navigation drift (what `clean`'s alignment aims
+    at). The propeller's hub ends 11 cm from the rudder's leading edge, under the
+    link distance (15 cm): half the rudder fused with the propeller and the other
+    half, cut off by a gap between sweeps, joined it, so the rudder was labelled
+    propeller (bench_fidelity: hull and propeller only). Linked at twice the
+    measured node spacing the rudder's bands come apart from the propeller and are
+    taken out as one plate; the rudder, touching a hub node at mid-height, is not a
+    fin (a fin is held at both ends of its length). Measured: hull 100 %, propeller
+    84 % (its hub's back meshes with the hull), rudder 92 %."""
+    from hullplanner_app.core.survey.simulator import NoiseModel, simulate
+
+    truth, pattern = cad_stern
+    still = replace(NoiseModel(), nav_drift_m_per_sqrt_m=0.0, nav_heading_drift_deg_per_sqrt_m=0.0)
+    cloud = simulate(truth, pattern=pattern, noise=still, seed=6).cloud
+    surface = cloud.attributes["truth"] < 200
+    t = cloud.attributes["truth"][surface]
+    labels, names = P.auto_partition(cloud.points[surface], cloud.attributes["sensor"][surface])
+    assert names == {P.HULL: "hull", P.PROPELLER: "propeller", P.RUDDER: "rudder"}
+    assert (labels[t == 0] == P.HULL).mean() > 0.99
+    assert (labels[t == 2] == P.PROPELLER).mean() > 0.75
+    assert (labels[t == 3] == P.RUDDER).mean() > 0.85

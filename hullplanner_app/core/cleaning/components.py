@@ -201,16 +201,24 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
     s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
     centre_along = spread = 0.0
+    both_ends = False
     if touching.any():  # where along its length the part touches the hull
         along = q[touching] @ vecs[:, 2]
         tw = w[touching] / w[touching].sum()
         centre_along = float(tw @ along)
         spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
-    if spread > 0.35 * s1 and s2 < 0.7 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
-        return HULL  # a long plate or a bar attached along its length: a fin (a skeg, a keel bar)
+        # held at both ends of its length (the fifths at either end touch): a fin. A rudder hangs by
+        # its top; on the open CAD stern at density 1.0 it also passed a hub node labelled hull at
+        # mid-height, which spread its touching nodes as much as a fin's
+        ends = np.percentile(q @ vecs[:, 2], [2.0, 98.0])
+        fifth = 0.2 * (ends[1] - ends[0])
+        both_ends = bool((along <= ends[0] + fifth).any() and (along >= ends[1] - fifth).any())
+    held_along = spread > 0.35 * s1 and both_ends
+    if held_along and s2 < 0.7 * s1:
+        return HULL  # a long plate or a bar held along its length, at both ends: a fin (a skeg, a keel bar)
     if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
         return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
-    if not touching.any() or spread > 0.35 * s1:
+    if not touching.any() or held_along:
         return None
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
         return PROPELLER
@@ -327,8 +335,12 @@ def auto_partition(points: np.ndarray | PointCloud, sensor: np.ndarray | None = 
     link_m = float(link_m) if link_m else 2.0 * voxel_m
     _, (node, centre, normal, count, thin) = thin_flags(pts, sensor, thin_m, voxel_m, max_rays, voxels=voxels)
 
+    # the spacing of the nodes: twice it links a densely sampled surface (the coarser link
+    # bridges the gaps between sweeps, and fuses parts that come that close)
+    spacing, _ = cKDTree(centre).query(centre, k=2, workers=-1)
+    fine_m = 2.0 * float(np.median(spacing[:, 1]))
     node_label = _label_nodes(centre, normal, count, thin, thin_m, link_m,
-                              max(min_part_points, min_part_fraction * n), name_parts)
+                              max(min_part_points, min_part_fraction * n), name_parts, fine_m)
     labels[:] = node_label[node].astype(np.int16)
     names = _names_for(np.unique(labels))
     return labels, names
@@ -433,6 +445,40 @@ def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
+def _split_plates(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, thin: np.ndarray, lab: np.ndarray,
+                  fine_m: float, bridge_m: float, min_points: float) -> np.ndarray:
+    """Take a plate out of the clusters it was linked into.
+
+    Where two parts come closer than the link distance they fuse: on the open CAD
+    stern surveyed at the CLI's default density the propeller's hub ends 11 cm from
+    the rudder's leading edge, the link was 15 cm, and half the rudder went into one
+    cluster with the propeller (the other half, cut off by a gap between sweeps,
+    apart). Linked at ``fine_m`` (twice the measured spacing of the nodes) the parts
+    come apart, and the coplanar bands of a plate join again (``_merge_coplanar``):
+    a plate so found that spans several clusters, with at least ``min_points`` in
+    two of them, becomes a cluster of its own. ``lab`` is the cluster per node;
+    returns it with such plates split off."""
+    fine = _linked(centre, fine_m)
+    pts_per = np.bincount(fine, weights=count)
+    thin_per = np.bincount(fine, weights=count * thin)
+    plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= min_points))
+    if len(plates) < 2:
+        return lab
+    fine = _merge_coplanar(centre, normal, count, fine, plates, bridge_m)
+    lab = lab.copy()
+    next_id = int(lab.max()) + 1
+    for g in np.unique(fine[np.isin(fine, plates)]):
+        members = np.flatnonzero(fine == g)
+        w = count[members]
+        if np.average(thin[members], weights=w) < 0.5:
+            continue
+        spans = np.bincount(np.unique(lab[members], return_inverse=True)[1].ravel(), weights=w)
+        if (spans >= min_points).sum() >= 2:
+            lab[members] = next_id
+            next_id += 1
+    return lab
+
+
 def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, hull: np.ndarray,
                  reach_m: float) -> np.ndarray:
     """Which clusters are pieces of the hull: mostly not thin, and within ``reach_m`` of
@@ -523,7 +569,8 @@ def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: 
             for items in out.values()]
 
 
-def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts) -> np.ndarray:
+def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts,
+                 fine_m: float = np.inf) -> np.ndarray:
     m = len(centre)
     node_label = np.full(m, UNASSIGNED, np.int64)
     # the hull: the largest connected region of nodes that are not thin
@@ -542,6 +589,9 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
         lab = _merge_coplanar(centre[rest], normal[rest], count[rest], lab, plates, 1.5 * thin_m)
+        if fine_m < link_m:
+            lab = _split_plates(centre[rest], normal[rest], count[rest], thin[rest], lab, fine_m, 1.5 * thin_m,
+                                0.25 * min_points)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
