@@ -222,6 +222,11 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
         return None
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
         return PROPELLER
+    # held at its middle (the hub, by the shaft) though it passes the hull on one side too: a
+    # thick-set part with touching nodes near its centre (the open CAD stern at density 1.0, turned
+    # 20 degrees about y or 20 about x and 45 about z: s2 = 0.70 s1, s3 = 0.45 s2; its rudder 0.28)
+    if s3 > 0.4 * s2 and np.min(np.linalg.norm(q[touching], axis=1)) < 0.5 * s2:
+        return PROPELLER
     if abs(centre_along) > 0.8 * s1:
         if s2 < 0.3 * s1 and s3 > 0.5 * s2:
             return SHAFT
