@@ -217,7 +217,8 @@ def test_auto_partition_of_the_open_cad_stern_at_the_default_density(cad_stern):
     measured node spacing the rudder's bands come apart from the propeller and are
     taken out as one plate; the rudder, touching a hub node at mid-height, is not a
     fin (a fin is held at both ends of its length). Measured: hull 100 %, propeller
-    84 % (its hub's back meshes with the hull), rudder 92 %."""
+    84 % (its top blade, seen from one side only under the counter, is hull),
+    rudder 92 %; before: hull and propeller only, the rudder in the propeller."""
     from hullplanner_app.core.survey.simulator import NoiseModel, simulate
 
     truth, pattern = cad_stern

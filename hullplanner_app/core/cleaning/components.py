@@ -24,9 +24,12 @@ about the hull's shape or the axis directions:
    the gaps between sweeps). What is connected once the hull is taken away is a
    candidate part (a propeller hub, not thin itself, joins its blades);
    candidates that are coplanar and close are joined (the sonar sweeps a rudder
-   in bands with gaps between them).
+   in bands with gaps between them). Parts closer than the link fuse (on a dense
+   survey a hub ends closer to the rudder than the link reaches): linked at twice
+   the measured spacing of the nodes, a plate that spans several candidates is
+   taken out of them (``_split_plates``).
 4. Candidates big enough and mostly thin become parts. Fins (a plate or a bar
-   attached to the hull along its length: a skeg, a keel bar) join the hull,
+   held by the hull along its length, at both ends: a skeg, a keel bar) join the hull,
    again once the hull has grown; pieces of one part cut apart by the gaps (a
    propeller's blades) are grouped unless one is a rudder; small leftovers join
    the component of their nearest labelled node; each part is then named by its
@@ -36,6 +39,10 @@ Measured on simulated surveys (cleaned by the truth labels, bench_fidelity's
 third of the frames, and on Nantucket with ``cleaning.auto_clean``): on the
 Nantucket and Curtiss presets and the CAD-like open stern the hull is labelled
 hull to the point and the only parts are the propeller and the rudder, named;
+so too at the CLI's default density on Nantucket (no navigation drift) and on the
+open stern (aligned as `clean` does), in 13 orientations (turned about x, y and z,
+in millimetres) and at a third of the frames in the same 13, where a blade seen
+from one side only under the counter (14 % of the propeller's points) is hull;
 the shaft's truth is mostly its boss, which meshes with the hull and is labelled
 hull, and the bare shaft joins the propeller. The operator corrects the result
 by hand; this is only a first guess.
@@ -191,7 +198,9 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     its middle (by the shaft, through the hub); a rudder is a plate (s3 much less
     than s2, s2 not much less than s1) hanging from the hull by one end; a shaft a
     rod (s2 and s3 much less than s1) held by one end. A thin part attached along
-    its length (a skeg, a keel bar) or a narrow strip gets no name.
+    its length, at both ends (a skeg, a keel bar), is a fin of the hull; a narrow
+    strip gets no name. A thick-set part with touching nodes near its centre is a
+    propeller held at its hub, though it also passes the hull on one side.
     """
     if len(centre) < 10 or weight.sum() <= 0:
         return None
@@ -310,7 +319,9 @@ def auto_partition(points: np.ndarray | PointCloud, sensor: np.ndarray | None = 
     ``thin_m`` is the thickness below which a part counts as thin (default 3 % of
     the cloud's size: 0.3 m on a Nantucket-size stern); ``voxel_m`` (default a
     quarter of it) the working resolution; ``link_m`` (default twice the voxel) the
-    largest gap inside one component. Run it on a cleaned cloud: rays to ghosts
+    largest gap inside one component (a plate is also looked for at twice the
+    measured spacing of the nodes, where that is less, and split out of the
+    components it fused). Run it on a cleaned cloud: rays to ghosts
     behind the hull would show water inside it. Ids follow the project's defaults
     where the method can name a part (0 hull, 1 shaft, 2 propeller, 3 rudder);
     other parts get ids from 4 up, largest first.
