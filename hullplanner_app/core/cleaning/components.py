@@ -244,6 +244,14 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     return None
 
 
+def _flatness(centre: np.ndarray, weight: np.ndarray) -> float:
+    """s3 / s2 of a part's principal extents: 0 for a plate, larger for a thick-set part."""
+    w = weight / weight.sum()
+    q = centre - w @ centre
+    s3, s2, _ = np.sqrt(np.maximum(np.linalg.eigvalsh(np.einsum("n,ni,nj->ij", w, q, q)), 1e-12))
+    return float(s3 / s2)
+
+
 def _robust_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The box holding the central 99 % of the points along each axis (stray points left out)."""
     step = max(1, len(points) // 100_000)
@@ -652,13 +660,23 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     # names from the parts' final shapes (a hub joins its blades), and where their own thin nodes
     # touch the hull (leftovers near the hull, at a rudder's top, would make it look attached along
     # its length: the sample survey's rudder came out "part 1" so)
-    next_id = 4
-    taken: set[int] = set()
-    final = node_label.copy()
+    claims = []
     for pid, touched in zip(part_ids, own_touch):
         members = np.flatnonzero(node_label == pid)
         touching = np.isin(members, touched)
         cid = _shape_name(centre[members], count[members], touching) if name_parts else None
+        claims.append([members, cid, _flatness(centre[members], count[members])])
+    # a stern has one rudder: of the parts that look like one the flattest is it, and another, thicker,
+    # is the propeller when no part looks like that (the open CAD stern at density 1.0 turned 20 degrees
+    # about y: its propeller, held by its top blade's tip near the counter, looked like a rudder, s3 =
+    # 0.44 s2 against the rudder's 0.30, and being larger took the name)
+    rudders = sorted((c for c in claims if c[1] == RUDDER), key=lambda c: c[2])
+    for c in rudders[1:]:
+        c[1] = PROPELLER if all(d[1] != PROPELLER for d in claims) and c[2] > 0.3 else None
+    next_id = 4
+    taken: set[int] = set()
+    final = node_label.copy()
+    for members, cid, _ in claims:
         if cid is None or cid == HULL or cid in taken:
             cid = next_id
             next_id += 1
