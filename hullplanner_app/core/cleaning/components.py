@@ -24,9 +24,12 @@ about the hull's shape or the axis directions:
    the gaps between sweeps). What is connected once the hull is taken away is a
    candidate part (a propeller hub, not thin itself, joins its blades);
    candidates that are coplanar and close are joined (the sonar sweeps a rudder
-   in bands with gaps between them).
+   in bands with gaps between them). Parts closer than the link fuse (on a dense
+   survey a hub ends closer to the rudder than the link reaches): linked at twice
+   the measured spacing of the nodes, a plate that spans several candidates is
+   taken out of them (``_split_plates``).
 4. Candidates big enough and mostly thin become parts. Fins (a plate or a bar
-   attached to the hull along its length: a skeg, a keel bar) join the hull,
+   held by the hull along its length, at both ends: a skeg, a keel bar) join the hull,
    again once the hull has grown; pieces of one part cut apart by the gaps (a
    propeller's blades) are grouped unless one is a rudder; small leftovers join
    the component of their nearest labelled node; each part is then named by its
@@ -36,6 +39,10 @@ Measured on simulated surveys (cleaned by the truth labels, bench_fidelity's
 third of the frames, and on Nantucket with ``cleaning.auto_clean``): on the
 Nantucket and Curtiss presets and the CAD-like open stern the hull is labelled
 hull to the point and the only parts are the propeller and the rudder, named;
+so too at the CLI's default density on Nantucket (no navigation drift) and on the
+open stern (aligned as `clean` does), in 13 orientations (turned about x, y and z,
+in millimetres) and at a third of the frames in the same 13, where a blade seen
+from one side only under the counter (14 % of the propeller's points) is hull;
 the shaft's truth is mostly its boss, which meshes with the hull and is labelled
 hull, and the bare shaft joins the propeller. The operator corrects the result
 by hand; this is only a first guess.
@@ -191,7 +198,9 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     its middle (by the shaft, through the hub); a rudder is a plate (s3 much less
     than s2, s2 not much less than s1) hanging from the hull by one end; a shaft a
     rod (s2 and s3 much less than s1) held by one end. A thin part attached along
-    its length (a skeg, a keel bar) or a narrow strip gets no name.
+    its length, at both ends (a skeg, a keel bar), is a fin of the hull; a narrow
+    strip gets no name. A thick-set part with touching nodes near its centre is a
+    propeller held at its hub, though it also passes the hull on one side.
     """
     if len(centre) < 10 or weight.sum() <= 0:
         return None
@@ -201,18 +210,31 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
     s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
     centre_along = spread = 0.0
+    both_ends = False
     if touching.any():  # where along its length the part touches the hull
         along = q[touching] @ vecs[:, 2]
         tw = w[touching] / w[touching].sum()
         centre_along = float(tw @ along)
         spread = float(np.sqrt(tw @ (along - centre_along) ** 2))
-    if spread > 0.35 * s1 and s2 < 0.7 * s1 and (s3 < 0.6 * s2 or s2 < 0.3 * s1):
-        return HULL  # a long plate or a bar attached along its length: a fin (a skeg, a keel bar)
+        # held at both ends of its length (the fifths at either end touch): a fin. A rudder hangs by
+        # its top; on the open CAD stern at density 1.0 it also passed a hub node labelled hull at
+        # mid-height, which spread its touching nodes as much as a fin's
+        ends = np.percentile(q @ vecs[:, 2], [2.0, 98.0])
+        fifth = 0.2 * (ends[1] - ends[0])
+        both_ends = bool((along <= ends[0] + fifth).any() and (along >= ends[1] - fifth).any())
+    held_along = spread > 0.35 * s1 and both_ends
+    if held_along and s2 < 0.7 * s1:
+        return HULL  # a long plate or a bar held along its length, at both ends: a fin (a skeg, a keel bar)
     if s2 > 0.7 * s1 or (s3 > 0.5 * s2 and s2 > 0.4 * s1):
         return PROPELLER  # a disc of blades, or thick-set (blades round a hub, with a stub of shaft)
-    if not touching.any() or spread > 0.35 * s1:
+    if not touching.any() or held_along:
         return None
     if abs(centre_along) < 0.5 * s1 and s3 > 0.3 * s2:
+        return PROPELLER
+    # held at its middle (the hub, by the shaft) though it passes the hull on one side too: a
+    # thick-set part with touching nodes near its centre (the open CAD stern at density 1.0, turned
+    # 20 degrees about y or 20 about x and 45 about z: s2 = 0.70 s1, s3 = 0.45 s2; its rudder 0.28)
+    if s3 > 0.4 * s2 and np.min(np.linalg.norm(q[touching], axis=1)) < 0.5 * s2:
         return PROPELLER
     if abs(centre_along) > 0.8 * s1:
         if s2 < 0.3 * s1 and s3 > 0.5 * s2:
@@ -220,6 +242,14 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
         if s2 >= 0.3 * s1 and s3 < 0.5 * s2:
             return RUDDER
     return None
+
+
+def _flatness(centre: np.ndarray, weight: np.ndarray) -> float:
+    """s3 / s2 of a part's principal extents: 0 for a plate, larger for a thick-set part."""
+    w = weight / weight.sum()
+    q = centre - w @ centre
+    s3, s2, _ = np.sqrt(np.maximum(np.linalg.eigvalsh(np.einsum("n,ni,nj->ij", w, q, q)), 1e-12))
+    return float(s3 / s2)
 
 
 def _robust_bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -297,7 +327,9 @@ def auto_partition(points: np.ndarray | PointCloud, sensor: np.ndarray | None = 
     ``thin_m`` is the thickness below which a part counts as thin (default 3 % of
     the cloud's size: 0.3 m on a Nantucket-size stern); ``voxel_m`` (default a
     quarter of it) the working resolution; ``link_m`` (default twice the voxel) the
-    largest gap inside one component. Run it on a cleaned cloud: rays to ghosts
+    largest gap inside one component (a plate is also looked for at twice the
+    measured spacing of the nodes, where that is less, and split out of the
+    components it fused). Run it on a cleaned cloud: rays to ghosts
     behind the hull would show water inside it. Ids follow the project's defaults
     where the method can name a part (0 hull, 1 shaft, 2 propeller, 3 rudder);
     other parts get ids from 4 up, largest first.
@@ -327,8 +359,12 @@ def auto_partition(points: np.ndarray | PointCloud, sensor: np.ndarray | None = 
     link_m = float(link_m) if link_m else 2.0 * voxel_m
     _, (node, centre, normal, count, thin) = thin_flags(pts, sensor, thin_m, voxel_m, max_rays, voxels=voxels)
 
+    # the spacing of the nodes: twice it links a densely sampled surface (the coarser link
+    # bridges the gaps between sweeps, and fuses parts that come that close)
+    spacing, _ = cKDTree(centre).query(centre, k=2, workers=-1)
+    fine_m = 2.0 * float(np.median(spacing[:, 1]))
     node_label = _label_nodes(centre, normal, count, thin, thin_m, link_m,
-                              max(min_part_points, min_part_fraction * n), name_parts)
+                              max(min_part_points, min_part_fraction * n), name_parts, fine_m)
     labels[:] = node_label[node].astype(np.int16)
     names = _names_for(np.unique(labels))
     return labels, names
@@ -433,6 +469,40 @@ def _linked(centre: np.ndarray, link_m: float) -> np.ndarray:
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
+def _split_plates(centre: np.ndarray, normal: np.ndarray, count: np.ndarray, thin: np.ndarray, lab: np.ndarray,
+                  fine_m: float, bridge_m: float, min_points: float) -> np.ndarray:
+    """Take a plate out of the clusters it was linked into.
+
+    Where two parts come closer than the link distance they fuse: on the open CAD
+    stern surveyed at the CLI's default density the propeller's hub ends 11 cm from
+    the rudder's leading edge, the link was 15 cm, and half the rudder went into one
+    cluster with the propeller (the other half, cut off by a gap between sweeps,
+    apart). Linked at ``fine_m`` (twice the measured spacing of the nodes) the parts
+    come apart, and the coplanar bands of a plate join again (``_merge_coplanar``):
+    a plate so found that spans several clusters, with at least ``min_points`` in
+    two of them, becomes a cluster of its own. ``lab`` is the cluster per node;
+    returns it with such plates split off."""
+    fine = _linked(centre, fine_m)
+    pts_per = np.bincount(fine, weights=count)
+    thin_per = np.bincount(fine, weights=count * thin)
+    plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= min_points))
+    if len(plates) < 2:
+        return lab
+    fine = _merge_coplanar(centre, normal, count, fine, plates, bridge_m)
+    lab = lab.copy()
+    next_id = int(lab.max()) + 1
+    for g in np.unique(fine[np.isin(fine, plates)]):
+        members = np.flatnonzero(fine == g)
+        w = count[members]
+        if np.average(thin[members], weights=w) < 0.5:
+            continue
+        spans = np.bincount(np.unique(lab[members], return_inverse=True)[1].ravel(), weights=w)
+        if (spans >= min_points).sum() >= 2:
+            lab[members] = next_id
+            next_id += 1
+    return lab
+
+
 def _hull_pieces(centre: np.ndarray, lab: np.ndarray, mostly_thick: np.ndarray, hull: np.ndarray,
                  reach_m: float) -> np.ndarray:
     """Which clusters are pieces of the hull: mostly not thin, and within ``reach_m`` of
@@ -523,7 +593,8 @@ def _group_pieces(centre: np.ndarray, count: np.ndarray, parts: list, bridge_m: 
             for items in out.values()]
 
 
-def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts) -> np.ndarray:
+def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_parts,
+                 fine_m: float = np.inf) -> np.ndarray:
     m = len(centre)
     node_label = np.full(m, UNASSIGNED, np.int64)
     # the hull: the largest connected region of nodes that are not thin
@@ -542,6 +613,9 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         plates = np.flatnonzero((thin_per >= 0.3 * pts_per) & (pts_per >= 0.25 * min_points))
         lab = _merge_coplanar(centre[rest], normal[rest], count[rest], lab, plates, 1.5 * thin_m)
+        if fine_m < link_m:
+            lab = _split_plates(centre[rest], normal[rest], count[rest], thin[rest], lab, fine_m, 1.5 * thin_m,
+                                0.25 * min_points)
         pts_per = np.bincount(lab, weights=count[rest])
         thin_per = np.bincount(lab, weights=count[rest] * thin[rest])
         # mostly not thin: a piece of hull cut off by a thin strip or by the gaps between the sonar's
@@ -586,13 +660,23 @@ def _label_nodes(centre, normal, count, thin, thin_m, link_m, min_points, name_p
     # names from the parts' final shapes (a hub joins its blades), and where their own thin nodes
     # touch the hull (leftovers near the hull, at a rudder's top, would make it look attached along
     # its length: the sample survey's rudder came out "part 1" so)
-    next_id = 4
-    taken: set[int] = set()
-    final = node_label.copy()
+    claims = []
     for pid, touched in zip(part_ids, own_touch):
         members = np.flatnonzero(node_label == pid)
         touching = np.isin(members, touched)
         cid = _shape_name(centre[members], count[members], touching) if name_parts else None
+        claims.append([members, cid, _flatness(centre[members], count[members])])
+    # a stern has one rudder: of the parts that look like one the flattest is it, and another, thicker,
+    # is the propeller when no part looks like that (the open CAD stern at density 1.0 turned 20 degrees
+    # about y: its propeller, held by its top blade's tip near the counter, looked like a rudder, s3 =
+    # 0.44 s2 against the rudder's 0.30, and being larger took the name)
+    rudders = sorted((c for c in claims if c[1] == RUDDER), key=lambda c: c[2])
+    for c in rudders[1:]:
+        c[1] = PROPELLER if all(d[1] != PROPELLER for d in claims) and c[2] > 0.3 else None
+    next_id = 4
+    taken: set[int] = set()
+    final = node_label.copy()
+    for members, cid, _ in claims:
         if cid is None or cid == HULL or cid in taken:
             cid = next_id
             next_id += 1
