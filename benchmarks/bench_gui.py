@@ -14,7 +14,8 @@ GUI thread, so a stall of about one frame is the drawing of the result, not the 
 
 Baseline in the same run: each thread job's work function called on the GUI thread
 (what the code did before the job runner: the stall is the whole job), on the same
-inputs. Process jobs (Mesh, Plan, the HTML report) have no baseline: on the GUI thread they
+inputs; so too the cleaning jobs' (Auto clean, the filters, Auto partition), which run in
+a worker process. Mesh, Plan and the HTML report have no baseline: on the GUI thread they
 froze the window for their whole run, which is their wall time.
 
     .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR] [--where]
@@ -216,19 +217,19 @@ def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
     points = int(len(cloud))
     clean, parts = w.cleaning_panel, w.components_panel
     keep0 = w.project.layers["keep"].copy()
-    row("auto clean", "thread", _click(clean, "Auto clean"), lambda: not clean.running,
+    row("auto clean", "process", _click(clean, "Auto clean"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.auto_clean(cloud, clean.settings(), keep=keep0)))
     keep = w.project.layers["keep"].copy()
-    row("isolated points filter", "thread", _click(clean, "Isolated points"), lambda: not clean.running,
+    row("isolated points filter", "process", _click(clean, "Isolated points"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.radius_outlier_mask(cloud.points[keep], clean.radius.value(),
                                                                  clean.neighbours.value())))
-    row("outlier filter", "thread", _click(clean, "Outliers"), lambda: not clean.running,
+    row("outlier filter", "process", _click(clean, "Outliers"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.statistical_outlier_mask(cloud.points[keep], clean.k.value(),
                                                                       clean.std.value())))
     keep = w.project.layers["keep"].copy()
     sensor = cloud.attributes.get("sensor")
     w.docks["components"].raise_()
-    row("auto partition", "thread", parts.auto_button.click, lambda: not parts.running,
+    row("auto partition", "process", parts.auto_button.click, lambda: not parts.running,
         lambda: d.blocking(lambda: auto_partition(cloud.points[keep], None if sensor is None else sensor[keep])))
     mesh_panel = w.meshing_panel
     w.docks["meshing"].raise_()

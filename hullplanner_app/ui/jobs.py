@@ -6,7 +6,9 @@ core.base.jobs.TaskState: the ``emit(kind, *payload)`` callable of the core's jo
 functions and an Event-like cancel flag. It runs
 
 - in a worker **process** (``mode="process"``) when it holds the GIL for long: open3d's
-  Poisson, OMPL's solve. Cancel terminates the process; a process that dies
+  Poisson, OMPL's solve, numpy's sorts in the cleaning filters. The process is a spare
+  started ahead (WorkerPool, ui/worker.py), so the job does not wait for an interpreter
+  and its imports. Cancel terminates the process; a process that dies
   without an answer (crash, out-of-memory kill) is reported as an error, never as a
   hung progress bar. Arguments and results must pickle; ``func`` must be a
   module-level function.
@@ -35,7 +37,7 @@ from typing import Callable
 
 from PySide6 import QtCore, QtWidgets
 
-from hullplanner_app.core.base.jobs import TaskState, run_in_process, run_task
+from hullplanner_app.core.base.jobs import TaskState, run_task
 
 POLL_MS = 30
 PROCESS_GRACE_S = 1.0  # how long a dead process's last words may take to arrive
@@ -100,20 +102,18 @@ class JobRunner(QtCore.QObject):
         mailbox: queue.Queue = queue.Queue()
         self._queue = mailbox
         if mode == "process":
-            ctx = multiprocessing.get_context("spawn")
-            channel = ctx.Queue()
-            self._cancel_event = ctx.Event()  # kept referenced: the child opens it after start
+            worker = POOL.take()  # started ahead when it could be (WorkerPool): no interpreter start now
+            self._cancel_event = worker.cancel_event
             self.state = None
             self.thread = None
-            self.process = ctx.Process(target=run_in_process,
-                                       args=(channel, self._cancel_event, func, args, kwargs, WORKER_NICE),
-                                       daemon=True)
-            # start() writes the pickled arguments into a pipe the child reads only after its
+            self.process = worker.process
+            # a process's start writes its arguments into a pipe the child reads only after its
             # interpreter started and imported ``func``'s module: 0.3-2 s on the GUI thread
-            # before (bench_gui); a launcher thread waits instead, then relays the child's
-            # messages into the mailbox: reading a large result (a mesh) from the pipe waits
-            # for the child to write all of it, 0.4-0.9 s on the GUI thread before (bench_gui)
-            self.launcher = threading.Thread(target=self._launch, args=(self.process, channel, mailbox),
+            # before (bench_gui); a launcher thread starts it (or hands the job to the spare),
+            # then relays the child's messages into the mailbox: reading a large result (a
+            # mesh) from the pipe waits for the child to write all of it, 0.4-0.9 s on the GUI
+            # thread before (bench_gui)
+            self.launcher = threading.Thread(target=self._launch, args=(worker, (func, args, kwargs), mailbox),
                                              name=f"hullplanner-{self.name}-launch", daemon=True)
             self.launcher.start()
         else:
@@ -144,15 +144,22 @@ class JobRunner(QtCore.QObject):
         return not self.running
 
     # -- internals -----------------------------------------------------------------
-    def _launch(self, process, channel, mailbox) -> None:
-        """Start ``process`` (on the launcher thread; a start that fails is the job's error),
-        then move what it sends on ``channel`` into ``mailbox`` until its last message, its
-        death, or the job's end (the GUI thread drops the mailbox)."""
+    def _launch(self, worker: "Worker", job: tuple, mailbox) -> None:
+        """Start ``worker`` if it is not yet (on the launcher thread; a start that fails is the
+        job's error), hand it ``job``, then move what it sends into ``mailbox`` until its last
+        message, its death, or the job's end (the GUI thread drops the mailbox)."""
+        process, channel = worker.process, worker.channel
         try:
-            process.start()
+            if not worker.started:
+                worker.start()
+            worker.conn.send((*job, os.getcwd()))
+        except (BrokenPipeError, EOFError, ConnectionResetError):
+            return  # the worker died before its job reached it: _poll reports it after the grace period
         except Exception as exc:  # e.g. an argument that does not pickle: a bug, said in one sentence
             mailbox.put(("error", f"The worker process could not start: {exc.__class__.__name__}: {exc}"))
             return
+        finally:
+            worker.conn.close()
         while self._queue is mailbox:
             try:
                 message = channel.get(timeout=0.1)
@@ -253,6 +260,8 @@ class JobRunner(QtCore.QObject):
         return self.thread is not None and self.thread.is_alive()
 
     def _end(self, how: str, payload=None) -> None:
+        if self.process is not None:
+            POOL.warm()  # the spare for the next process job, started while this result is applied
         callback = self._callbacks.get(how)
         self._callbacks = {}
         if how == "finished":
@@ -265,6 +274,91 @@ class JobRunner(QtCore.QObject):
             callback(payload) if how in ("finished", "failed") else callback()
         if not self.running:  # (the callback may have started the next job: then it has not ended)
             self.ended.emit()
+
+
+class Worker:
+    """One worker process (ui/worker.serve) for one job: its pipe for the job, its queue for
+    the reports and its cancel flag, made before it starts (a spawned child gets them only
+    at its start)."""
+
+    def __init__(self, nice: int = WORKER_NICE):
+        from hullplanner_app.ui.worker import serve
+
+        ctx = multiprocessing.get_context("spawn")
+        self.conn, child_end = ctx.Pipe(duplex=False)[::-1]
+        self.channel = ctx.Queue()
+        self.cancel_event = ctx.Event()
+        self.process = ctx.Process(target=serve, args=(child_end, self.channel, self.cancel_event, nice),
+                                   daemon=True, name="hullplanner-worker")
+        self._child_end = child_end
+        self.started = False
+
+    def start(self) -> None:
+        self.process.start()
+        self._child_end.close()  # the child has its own: a dead child shows as EOF on ours
+        self.started = True
+
+    def usable(self) -> bool:
+        return self.started and self.process.is_alive()
+
+    def stop(self) -> None:
+        self.conn.close()  # the child's recv ends: it exits
+        if self.process.is_alive():
+            self.process.terminate()
+
+
+class WorkerPool:
+    """One spare worker process, started ahead on a thread of its own, so that a process job
+    starts without waiting 0.5-2 s for an interpreter and the imports (ui/worker.py; the
+    spare imports numpy, scipy's neighbour search and the cleaning while it waits, at the
+    worker priority). A job takes the spare; a new one is started when that job ends."""
+
+    def __init__(self):
+        self._spare: Worker | None = None
+        self._lock = threading.Lock()
+        self._starting = False
+
+    def take(self) -> Worker:
+        """The spare when there is a live one (taken: the next job gets a new one), else a new
+        worker, not started (the job's launcher thread starts it)."""
+        with self._lock:
+            spare, self._spare = self._spare, None
+        if spare is not None and spare.usable() and spare.process.pid is not None:
+            return spare
+        if spare is not None:
+            spare.stop()
+        return Worker()
+
+    def warm(self) -> None:
+        """Start a spare on a thread of its own unless there is one (or one starting)."""
+        with self._lock:
+            if self._spare is not None or self._starting:
+                return
+            self._starting = True
+        threading.Thread(target=self._start_spare, name="hullplanner-spare", daemon=True).start()
+
+    def _start_spare(self) -> None:
+        try:
+            worker = Worker()
+            worker.start()
+        except Exception:  # noqa: BLE001 (no spare: the next job starts its own worker and says why)
+            worker = None
+        with self._lock:
+            self._starting = False
+            if worker is not None and self._spare is None:
+                self._spare = worker
+            elif worker is not None:
+                worker.stop()
+
+    def drop(self) -> None:
+        """Stop the spare (tests, and a window's close when it is the last)."""
+        with self._lock:
+            spare, self._spare = self._spare, None
+        if spare is not None:
+            spare.stop()
+
+
+POOL = WorkerPool()
 
 
 def set_progress_value(bar: QtWidgets.QProgressBar, value: int) -> None:
@@ -364,6 +458,7 @@ class JobPanel(QtWidgets.QWidget):
         self.jobs = JobRunner(self, name)
         self.jobs.failed.connect(self._job_failed)
         self.controls: JobControls | None = None
+        QtCore.QTimer.singleShot(1000, POOL.warm)  # a worker process ready before the first process job
 
     def add_job_controls(self, layout, run_text: str | None, run_tip: str = "", run: Callable | None = None):
         """The Run / Cancel / progress / status block, added to ``layout``; also sets

@@ -5,8 +5,10 @@ cancelling the running one), then each step the operator starts by a button, wit
 event loop watched (ui/watchdog.StallWatch): the step's work function is held until the
 GUI's 10 ms timer has ticked three more times. On the GUI thread it could never see a
 tick (the loop is blocked while it waits), so "saw the ticks, on another thread" is
-the proof that the window stayed responsive while the work ran. No timing thresholds:
-the stalls themselves are measured in benchmarks/bench_gui.py.
+the proof that the window stayed responsive while the work ran. A step that runs in a
+worker process (the cleaning filters, Auto clean, Auto partition) has its core function
+replaced in this process by one that fails: its result shows the worker's copy ran. No
+timing thresholds: the stalls themselves are measured in benchmarks/bench_gui.py.
 """
 
 from __future__ import annotations
@@ -38,6 +40,29 @@ def held_until_ticks(real, watch: StallWatch, seen: list, ticks: int = 3, timeou
         seen.append((threading.get_ident(), watch.ticks - start))
         return real(*args, **kwargs)
     return wrapper
+
+
+def not_in_this_process(name: str):
+    """A stand-in for a job's core function in the window's process: a job that runs there
+    (on the GUI thread or a thread beside it) fails with this; a worker process imports
+    the real one."""
+    def here(*_args, **_kwargs):
+        raise AssertionError(f"{name} ran in the window's process")
+    return here
+
+
+def run_in_a_worker_process(qtbot, panel, watch, start) -> None:
+    """Start a panel's job; it runs in a worker process (the runner's process, a child of
+    this one) while the GUI loop keeps ticking, and ends."""
+    import os
+
+    ticks = watch.ticks
+    start()
+    assert panel.running and panel.cancel_button.isEnabled()
+    process = panel.jobs.process
+    assert process is not None and process.pid != os.getpid()
+    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
+    assert watch.ticks >= ticks + 3  # the event loop kept running while the work did
 
 
 def assert_ran_off_the_gui_thread(seen: list) -> None:
@@ -140,6 +165,27 @@ def test_a_process_job_s_messages_are_read_off_the_gui_thread(qtbot, monkeypatch
     assert all(thread != GUI_THREAD for thread, _ in readers)
 
 
+def _pid(emit):
+    import os
+
+    return os.getpid()
+
+
+def test_a_process_job_takes_the_worker_started_ahead_and_a_new_one_follows(qtbot):
+    """No interpreter start after the click: the job runs in the spare worker process."""
+    from hullplanner_app.ui.jobs import POOL
+
+    POOL.warm()
+    qtbot.waitUntil(lambda: POOL._spare is not None, timeout=30000)
+    spare = POOL._spare.process
+    runner, got = JobRunner(name="test"), []
+    with qtbot.waitSignal(runner.ended, timeout=60000):
+        runner.start(_pid, mode="process", what="Asking", on_finished=got.append)
+    assert got == [spare.pid]
+    qtbot.waitUntil(lambda: POOL._spare is not None, timeout=30000)  # the next job's, started when this one ended
+    assert POOL._spare.process is not spare and POOL._spare.process.is_alive()
+
+
 def _niceness(emit):
     import os
 
@@ -182,7 +228,8 @@ def _button(panel, text: str) -> QtWidgets.QPushButton:
 
 
 @pytest.mark.slow
-def test_opening_auto_clean_and_a_filter_run_off_the_gui_thread(qtbot, window, watch, monkeypatch):
+def test_opening_runs_off_the_gui_thread_auto_clean_and_a_filter_in_a_worker_process(qtbot, window, watch,
+                                                                                   monkeypatch):
     from hullplanner_app.core.cleaning import cleaning
     from hullplanner_app.ui import main_window
 
@@ -194,48 +241,36 @@ def test_opening_auto_clean_and_a_filter_run_off_the_gui_thread(qtbot, window, w
 
     panel, project = window.cleaning_panel, window.project
     window.docks["cleaning"].raise_()
-    seen.clear()
-    monkeypatch.setattr(cleaning, "auto_clean", held_until_ticks(cleaning.auto_clean, watch, seen))
+    monkeypatch.setattr(cleaning, "auto_clean", not_in_this_process("auto_clean"))
     edits = len(project.history.edits)
-    qtbot.mouseClick(panel.auto_button, QtCore.Qt.LeftButton)
-    assert panel.running and panel.cancel_button.isEnabled()
-    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
-    assert_ran_off_the_gui_thread(seen)
+    run_in_a_worker_process(qtbot, panel, watch, lambda: qtbot.mouseClick(panel.auto_button, QtCore.Qt.LeftButton))
     assert len(project.history.edits) >= edits + 3  # one undoable edit per step, applied at the end
 
-    seen.clear()
-    monkeypatch.setattr(cleaning, "radius_outlier_mask", held_until_ticks(cleaning.radius_outlier_mask, watch, seen))
+    monkeypatch.setattr(cleaning, "radius_outlier_mask", not_in_this_process("radius_outlier_mask"))
     panel.neighbours.setValue(40)
     kept = int(project.layers["keep"].sum())
-    qtbot.mouseClick(_button(panel, "Isolated points"), QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: not panel.running, timeout=60000)
-    assert_ran_off_the_gui_thread(seen)
+    run_in_a_worker_process(qtbot, panel, watch,
+                            lambda: qtbot.mouseClick(_button(panel, "Isolated points"), QtCore.Qt.LeftButton))
     assert project.history.edits[-1].kind == "radius" and int(project.layers["keep"].sum()) < kept
     qtbot.keyClick(window, QtCore.Qt.Key_Z, QtCore.Qt.ControlModifier)  # one Ctrl+Z undoes the whole filter
     assert int(project.layers["keep"].sum()) == kept
 
 
-def test_a_filter_result_is_dropped_when_the_project_changed_meanwhile(qtbot, window, watch, monkeypatch):
-    from hullplanner_app.core.cleaning import cleaning
-
+def test_a_filter_result_is_dropped_when_the_project_changed_meanwhile(qtbot, window, watch):
     open_and_wait(qtbot, window, SAMPLE)
     panel, project = window.cleaning_panel, window.project
-    gate = threading.Event()
-    real = cleaning.statistical_outlier_mask
-    monkeypatch.setattr(cleaning, "statistical_outlier_mask", lambda *a, **k: (gate.wait(10), real(*a, **k))[1])
     qtbot.mouseClick(_button(panel, "Outliers"), QtCore.Qt.LeftButton)
-    assert panel.running
+    assert panel.running and panel.jobs.process is not None  # its result comes from the worker, later
     keep = project.layers["keep"].copy()
     keep[:5] = False
     window.record("keep", keep, "box", "Remove 5 points", {})  # the operator edits while it runs
-    gate.set()
     qtbot.waitUntil(lambda: not panel.running, timeout=60000)
     assert project.history.edits[-1].kind == "box"  # the stale result was not applied over the edit
     assert "nothing was applied" in panel.status.text()
 
 
 @pytest.mark.slow
-def test_auto_partition_save_and_export_run_off_the_gui_thread(qtbot, window, watch, monkeypatch, tmp_path):
+def test_auto_partition_in_a_worker_process_save_and_export_off_the_gui_thread(qtbot, window, watch, monkeypatch, tmp_path):
     from hullplanner_app.core.cleaning import components
     from hullplanner_app.core.document import interchange
     from hullplanner_app.core.document import project as project_module
@@ -246,12 +281,10 @@ def test_auto_partition_save_and_export_run_off_the_gui_thread(qtbot, window, wa
     window.record("keep", truth < SPECKLE, "truth", "surface points only", {})
 
     seen = []
-    monkeypatch.setattr(components, "auto_partition", held_until_ticks(components.auto_partition, watch, seen))
+    monkeypatch.setattr(components, "auto_partition", not_in_this_process("auto_partition"))
     window.docks["components"].raise_()
     comps = window.components_panel
-    qtbot.mouseClick(comps.auto_button, QtCore.Qt.LeftButton)
-    qtbot.waitUntil(lambda: not comps.running, timeout=60000)
-    assert_ran_off_the_gui_thread(seen)
+    run_in_a_worker_process(qtbot, comps, watch, lambda: qtbot.mouseClick(comps.auto_button, QtCore.Qt.LeftButton))
     assert project.history.edits[-1].kind == "auto-partition"
     assert np.any(project.layers["component"][project.layers["keep"]] >= 0)
 

@@ -7,6 +7,7 @@ from PySide6 import QtWidgets
 
 from hullplanner_app.core.base.errors import InputError
 from hullplanner_app.core.cleaning import cleaning
+from hullplanner_app.ui import clean_work
 from hullplanner_app.ui.jobs import JobPanel
 from hullplanner_app.ui.view.viewport import REMOVED
 from hullplanner_app.ui.widgets.histogram import Histogram
@@ -15,10 +16,11 @@ from hullplanner_app.ui.widgets.tips import label
 
 
 class CleaningPanel(JobPanel):
-    """Filters change the project's keep layer through ``window.record``. The filters,
-    Auto clean and the pass alignment run on a worker thread (scipy's neighbour searches
-    and numpy release the GIL), with progress and Cancel in the panel; the result is
-    recorded as an edit when it arrives, unless the project changed meanwhile."""
+    """Filters change the project's keep layer through ``window.record``. The filters and
+    Auto clean run in a worker process (ui/clean_work.py: on a thread, numpy's sorts held
+    the GIL for 30-70 ms at a time beside the window), the pass alignment on a worker thread
+    (scipy's neighbour searches release the GIL), with progress and Cancel in the panel; the
+    result is recorded as an edit when it arrives, unless the project changed meanwhile."""
 
     def __init__(self, window):
         super().__init__(window, "cleaning")
@@ -232,65 +234,64 @@ class CleaningPanel(JobPanel):
         new = self.project.layers["keep"] & cleaning.threshold_mask(cloud.attributes["intensity"], t)
         self._record(new, "threshold", f"Threshold {t}: removed {{removed}} points", {"min_intensity": t})
 
-    def _guarded(self, compute, kind, label, params) -> None:
-        """Run ``compute(cloud, keep)`` (the new keep layer) on a worker thread; record it
-        as one edit when it arrives."""
-        if not self._need_cloud():
-            return
-        cloud, keep = self.project.cloud, self.project.layers["keep"].copy()
-        what = label.split(":")[0]
+    def _guarded(self, func, args: tuple, kind, label, params, mode: str = "process") -> None:
+        """Run ``func(*args)`` (the new keep layer) in a worker process (ui/clean_work.py);
+        record it as one edit when it arrives."""
+        self.start_edit_job(func, *args, mode=mode, what=label.split(":")[0],
+                            apply=lambda new: self._record(new, kind, label, params))
 
-        def work(emit):
-            emit("progress", 0.0, f"{what}…")
-            return compute(cloud, keep)
-
-        self.start_edit_job(work, what=what, apply=lambda new: self._record(new, kind, label, params))
+    def _inputs(self):
+        """The cloud's points and the filters' attributes, and a copy of the keep layer."""
+        points, attributes = clean_work.cleaning_inputs(self.project.cloud)
+        return points, attributes, self.project.layers["keep"].copy()
 
     def apply_second_return(self) -> None:
-        p = {"strong_intensity": self.strong.value(), "after_m": self.after.value()}
-        d = cleaning.CleanSettings()
-        self._guarded(lambda cloud, keep: keep & cleaning.second_return_mask(
-            cloud, keep=keep, strong_intensity=p["strong_intensity"], before_m=d.before_m, after_m=p["after_m"]),
-            "second-return", "Second returns: removed {removed} points", p)
-
-    def apply_radius(self) -> None:
-        p = {"radius_m": self.radius.value(), "min_neighbours": self.neighbours.value()}
-        self._guarded(lambda cloud, keep: _on_kept(keep, cleaning.radius_outlier_mask(
-            cloud.points[keep], p["radius_m"], p["min_neighbours"])),
-            "radius", "Isolated points: removed {removed} points", p)
-
-    def apply_statistical(self) -> None:
-        p = {"k": self.k.value(), "std_ratio": self.std.value()}
-        self._guarded(lambda cloud, keep: _on_kept(keep, cleaning.statistical_outlier_mask(
-            cloud.points[keep], p["k"], p["std_ratio"])),
-            "statistical", "Outliers: removed {removed} points", p)
-
-    def apply_frames(self) -> None:
-        p = {"first": self.first_frame.value(), "last": self.last_frame.value()}
-        self._guarded(lambda cloud, keep: keep & cleaning.frame_range_mask(cloud, p["first"], p["last"]), "frames",
-                      "Frames {first}-{last}: removed {{removed}} points".format(**p), p)
-
-    def apply_auto(self) -> None:
-        """Threshold, second returns, isolated points and outliers on a worker thread; one edit each."""
         if not self._need_cloud():
             return
-        settings, cloud, keep = self.settings(), self.project.cloud, self.project.layers["keep"].copy()
+        p = {"strong_intensity": self.strong.value(), "after_m": self.after.value()}
+        points, attributes, keep = self._inputs()
+        self._guarded(clean_work.second_return_job, (points, attributes, keep, p["strong_intensity"],
+                                                     cleaning.CleanSettings().before_m, p["after_m"]),
+                      "second-return", "Second returns: removed {removed} points", p)
 
-        def work(emit):
-            emit("progress", 0.0, "Auto clean…")
-            steps = cleaning.auto_clean(cloud, settings, keep=keep)
-            before = keep
-            for step in steps:  # none is recorded when one of them would leave no point
-                cleaning.check_keeps_points(before, step.keep, step.label.split(":")[0])
-                before = step.keep
-            return steps
+    def apply_radius(self) -> None:
+        if not self._need_cloud():
+            return
+        p = {"radius_m": self.radius.value(), "min_neighbours": self.neighbours.value()}
+        points, _attributes, keep = self._inputs()
+        self._guarded(clean_work.radius_job, (points, keep, p["radius_m"], p["min_neighbours"]),
+                      "radius", "Isolated points: removed {removed} points", p)
+
+    def apply_statistical(self) -> None:
+        if not self._need_cloud():
+            return
+        p = {"k": self.k.value(), "std_ratio": self.std.value()}
+        points, _attributes, keep = self._inputs()
+        self._guarded(clean_work.statistical_job, (points, keep, p["k"], p["std_ratio"]),
+                      "statistical", "Outliers: removed {removed} points", p)
+
+    def apply_frames(self) -> None:
+        if not self._need_cloud():
+            return
+        p = {"first": self.first_frame.value(), "last": self.last_frame.value()}
+        cloud, keep = self.project.cloud, self.project.layers["keep"].copy()
+        # one comparison over the frames (a few ms): a thread, no process start
+        self._guarded(lambda emit: keep & cleaning.frame_range_mask(cloud, p["first"], p["last"]), (), "frames",
+                      "Frames {first}-{last}: removed {{removed}} points".format(**p), p, mode="thread")
+
+    def apply_auto(self) -> None:
+        """Threshold, second returns, isolated points and outliers in a worker process; one edit each."""
+        if not self._need_cloud():
+            return
+        points, attributes, keep = self._inputs()
 
         def apply(steps) -> None:  # one undoable edit per step, the view refreshed once
             self.window.record_edits([("keep", step.keep, step.name, step.label, step.params) for step in steps])
             self.status.setText(f"Auto clean: {len(steps)} steps, {int(self.project.layers['keep'].sum()):,} points "
                                 "kept.")
 
-        self.start_edit_job(work, what="Auto clean", apply=apply)
+        self.start_edit_job(clean_work.auto_clean_job, points, attributes, self.settings(), keep, mode="process",
+                            what="Auto clean", apply=apply)
 
     def align_passes(self) -> None:
         """Estimate the drift correction on a worker thread (scipy releases the GIL), with progress and Cancel."""
@@ -356,9 +357,3 @@ class CleaningPanel(JobPanel):
             return
         self._crop(box.inside(self.project.cloud.points), "box", {"lo": box.bounds[0].tolist(), "hi": box.bounds[1].tolist()})
 
-
-def _on_kept(keep: np.ndarray, mask_over_kept: np.ndarray) -> np.ndarray:
-    """The keep layer with the kept points that ``mask_over_kept`` drops removed."""
-    keep = keep.copy()
-    keep[np.flatnonzero(keep)[~mask_over_kept]] = False
-    return keep

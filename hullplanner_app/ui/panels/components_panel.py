@@ -143,7 +143,9 @@ class ComponentsPanel(JobPanel):
                 self.list.setCurrentRow(row)
 
     def auto_partition(self) -> None:
-        from hullplanner_app.core.cleaning.components import auto_partition
+        """Auto partition in a worker process (ui/clean_work.py: on a thread, its numpy work
+        held the GIL beside the window); one edit when it arrives."""
+        from hullplanner_app.ui.clean_work import partition_job
 
         cloud = self.project.cloud
         if cloud is None:
@@ -153,13 +155,7 @@ class ComponentsPanel(JobPanel):
         if not keep.any():
             self.window.show_error("No points are kept, so there is nothing to partition.")
             return
-        keep = keep.copy()
-        points, sensor = cloud.points[keep], cloud.attributes.get("sensor")
-        sensor = None if sensor is None else sensor[keep]
-
-        def work(emit):
-            emit("progress", 0.0, "Auto partition: finding the hull and the thin parts…")
-            return auto_partition(points, sensor)
+        keep = keep.copy()  # the worker takes the kept points (the copies are made there)
 
         def apply(result) -> None:
             labels, names = result
@@ -172,7 +168,8 @@ class ComponentsPanel(JobPanel):
             self.window.record("component", layer, "auto-partition", "Auto partition into components", {})
             self.status.setText(f"Auto partition: {len(names)} components.")
 
-        self.start_edit_job(work, what="Auto partition", apply=apply)
+        self.start_edit_job(partition_job, cloud.points, cloud.attributes.get("sensor"), keep, mode="process",
+                            what="Auto partition", apply=apply)
 
     def _assign(self, inside: np.ndarray, kind: str, params: dict) -> None:
         cid = UNASSIGNED if self.unassign.isChecked() else self.selected_id()
