@@ -125,3 +125,35 @@ def test_frames_are_coloured_by_survey_time(qtbot, window):
     assert np.allclose(np.sort(values), np.sort(times), atol=1e-3)  # seconds from the start, not frame numbers
     assert (lo, hi) == pytest.approx((times.min(), times.max()), abs=1e-3)
     assert "Survey time (s)" in window.viewport.plotter.scalar_bars and panel.range_low.suffix() == " s"
+
+
+def test_an_edit_of_the_kept_points_redraws_them_in_the_cloud_s_own_actor(qtbot, window):
+    """A filter or a crop keeps the colouring: the new points go into the actor drawn now,
+    with its colour range and colour bar, instead of a new actor and bar each edit."""
+    open_and_wait(qtbot, window, SAMPLE)
+    project, viewport = window.project, window.viewport
+    window.survey_panel.show_colouring("height")
+    values, shown_range = _shown(window)
+    actor, bar = viewport.actors["cloud"], viewport.plotter.scalar_bars["Depth (m)"]
+    keep = project.layers["keep"].copy()
+    keep[::3] = False
+    window.record("keep", keep, "box", "Remove a third", {})
+    values, edited_range = _shown(window)
+    assert viewport.actors["cloud"] is actor and viewport.plotter.scalar_bars["Depth (m)"] is bar
+    assert viewport.drawn_points == len(values) == int(keep.sum())
+    depth = 0.0 - project.cloud.points[keep, 2]
+    assert np.allclose(np.sort(values), np.sort(depth), atol=1e-4)
+    # the robust range of the points kept now, on the mapper and on the colour bar's table
+    assert edited_range != shown_range
+    assert edited_range == pytest.approx(tuple(np.percentile(depth, [2, 98])), abs=1e-4)
+    assert tuple(bar.GetLookupTable().GetRange()) == pytest.approx(edited_range)
+    pick_index = viewport.cloud_index  # a picked point is found in the whole cloud
+    assert np.array_equal(pick_index, np.flatnonzero(keep))
+    window.undo()
+    values, _range = _shown(window)
+    assert viewport.actors["cloud"] is actor and len(values) == len(project.cloud)
+
+    window.survey_panel.show_colouring("intensity")  # another colouring: drawn anew, with its own bar
+    window.flush_view()
+    assert viewport.actors["cloud"] is not actor and "Intensity" in viewport.plotter.scalar_bars
+    assert "Depth (m)" not in viewport.plotter.scalar_bars

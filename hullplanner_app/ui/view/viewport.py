@@ -47,6 +47,14 @@ def _same(a, b) -> bool:
     return a == b
 
 
+def _bar_format(scalars: np.ndarray, clim) -> str:
+    """The cloud's colour bar's number format: a depth range of metres shows tenths."""
+    if scalars.ndim == 2 or not len(scalars):
+        return ""
+    span = (clim[1] - clim[0]) if clim is not None else float(np.ptp(scalars))
+    return "%.0f" if span >= 20 else "%.1f" if span >= 2 else "%.2f"
+
+
 class Interactor(QtInteractor):
     """A QtInteractor whose ``render()`` asks for one paint: every call in one turn of the
     event loop (pyvista's add_mesh renders, each panel's draw renders, the window renders)
@@ -134,6 +142,8 @@ class Viewport(QtWidgets.QWidget):
         self.meshes: dict[str, TriangleMesh] = {}  # the mesh each show_mesh layer draws (for what a pick hit)
         self._shown: dict[str, tuple] = {}
         self._shown_cloud: tuple | None = None  # what the cloud layer shows (show_cloud)
+        self._cloud_poly = None  # the dataset the cloud layer's actor draws
+        self._cloud_fmt = ""  # its colour bar's number format
         self._shown_removed: tuple | None = None  # what the removed points' layer shows (show_removed)
         self.bars: dict[str, str] = {}  # layer -> the title of its colour bar in the view
         self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
@@ -221,7 +231,17 @@ class Viewport(QtWidgets.QWidget):
         shown = self._shown_cloud
         if shown is not None and "cloud" in self.actors and all(_same(a, b) for a, b in zip(inputs, shown)):
             return
-        self.remove("cloud")
+        # the same colouring of other points (an edit of the kept points): the new points into
+        # the actor drawn now, which keeps its colour map and colour bar (no new actor, no
+        # new bar's text to lay out), with the range of the points kept now; a colouring
+        # that lets pyvista pick the range or the categories is drawn anew
+        fmt = _bar_format(scalars, clim)
+        same_look = (shown is not None and "cloud" in self.actors and (clim is not None or scalars.ndim == 2)
+                     and not categories and all(_same(inputs[i], shown[i]) for i in (3, 4, 6, 7, 8))
+                     and (shown[5] is None) == (clim is None) and fmt == self._cloud_fmt
+                     and getattr(shown[2], "ndim", None) == scalars.ndim and shown[2].dtype == scalars.dtype)
+        if not same_look:
+            self.remove("cloud")
         self._shown_cloud = inputs
         mask = self.drawn_mask(cloud, mask)
         points = cloud.points if mask is None else cloud.points[mask]
@@ -229,17 +249,27 @@ class Viewport(QtWidgets.QWidget):
         self.drawn_points = len(points)
         self.cloud_index = None if mask is None else np.flatnonzero(mask)
         if len(points) == 0:
+            self.remove("cloud")
+            self._shown_cloud = inputs
+            self.drawn_points, self.cloud_index = 0, None
             self.plotter.render()
             return
         poly = pv.PolyData(points)
         poly[title] = values
+        if same_look:  # into the dataset the actor's pipeline reads (its array by name stays)
+            self._cloud_poly.ShallowCopy(poly)
+            if clim is not None:
+                mapper = self.actors["cloud"].GetMapper()
+                mapper.SetScalarRange(*clim)
+                mapper.GetLookupTable().SetRange(*clim)  # (the colour bar's labels follow its table)
+            self.plotter.render()
+            return
+        self._cloud_poly, self._cloud_fmt = poly, fmt
         if values.ndim == 2:  # colours per point (components): no colour bar
             self.actors["cloud"] = self.plotter.add_mesh(poly, scalars=title, rgb=True, point_size=self.point_size,
                                                          render_points_as_spheres=False, reset_camera=False)
             self.plotter.render()
             return
-        span = (clim[1] - clim[0]) if clim is not None else float(np.ptp(values))
-        fmt = "%.0f" if span >= 20 else "%.1f" if span >= 2 else "%.2f"  # a depth range of metres shows tenths
         self.actors["cloud"] = self.plotter.add_mesh(
             poly, scalars=title, cmap=cmap, clim=clim, point_size=self.point_size, render_points_as_spheres=False,
             show_scalar_bar=True, categories=categories, reset_camera=False,
