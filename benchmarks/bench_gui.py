@@ -6,7 +6,7 @@ Mesh, Compute (the GP), Plan, Save, File > Export > Kept Cloud and the Planner's
 report, on the sample survey (--quick) or on the simulated preset surveys. While each
 job runs, ui/watchdog.StallWatch ticks a 10 ms timer on the GUI thread and records the
 gaps between ticks: a gap beyond 10 ms is a stall (no repaint, no click taken). Per job
-the table gives the job's wall time, the longest stall and the GUI thread's own CPU time
+the table gives the job's wall time (until its result is drawn), the longest stall and the GUI thread's own CPU time
 in it (much less than the stall: the thread waited for a core, the GIL or the software
 renderer's threads), the stalls over 100 ms, the ticks seen, and what one frame of the scene costs once the job is done (the quicker of
 two renders): with a software renderer (Xvfb: Mesa's llvmpipe) every frame holds the
@@ -146,7 +146,9 @@ class Driver:
             self.sampler.job = job
         t0 = time.perf_counter()
         start()
-        self.wait_until(done, timeout_s)
+        # the job's end and its result's drawing: the view's refresh runs over the turns after
+        # the result arrived, and its stalls are this job's, not the next one's
+        self.wait_until(lambda: done() and self.window.settled, timeout_s)
         wall = time.perf_counter() - t0
         if self.sampler is not None:
             self.sampler.job = None
