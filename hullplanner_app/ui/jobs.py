@@ -45,6 +45,7 @@ PROCESS_GRACE_S = 1.0  # how long a dead process's last words may take to arrive
 # the job fills, the window (and a software renderer's drawing threads) are served first
 _NICE = os.environ.get("HULLPLANNER_WORKER_NICE", "10").strip()
 WORKER_NICE = int(_NICE) if _NICE.lstrip("-").isdigit() else 10  # not a whole number: the default
+REFILL_MS = 2000  # a spare worker is started this long after a process job ended (WorkerPool)
 REPAINTS_PER_S = 10  # the progress bar's repaint can redraw the 3-D view (30 ms on a software-rendered one)
 
 
@@ -260,8 +261,8 @@ class JobRunner(QtCore.QObject):
         return self.thread is not None and self.thread.is_alive()
 
     def _end(self, how: str, payload=None) -> None:
-        if self.process is not None:
-            POOL.warm()  # the spare for the next process job, started while this result is applied
+        if self.process is not None:  # the spare for the next process job, once this result is drawn: its
+            QtCore.QTimer.singleShot(REFILL_MS, POOL.warm)  # interpreter start would compete with the drawing
         callback = self._callbacks.get(how)
         self._callbacks = {}
         if how == "finished":
@@ -288,7 +289,8 @@ class Worker:
         self.conn, child_end = ctx.Pipe(duplex=False)[::-1]
         self.channel = ctx.Queue()
         self.cancel_event = ctx.Event()
-        self.process = ctx.Process(target=serve, args=(child_end, self.channel, self.cancel_event, nice),
+        self.niceness = min(19, os.nice(0) + nice) if hasattr(os, "nice") else 0  # the worker's, absolute
+        self.process = ctx.Process(target=serve, args=(child_end, self.channel, self.cancel_event, self.niceness),
                                    daemon=True, name="hullplanner-worker")
         self._child_end = child_end
         self.started = False
@@ -297,6 +299,11 @@ class Worker:
         self.process.start()
         self._child_end.close()  # the child has its own: a dead child shows as EOF on ours
         self.started = True
+        if hasattr(os, "setpriority") and self.process.pid is not None:
+            try:  # below the window from its interpreter's start on, not only once it runs serve()
+                os.setpriority(os.PRIO_PROCESS, self.process.pid, self.niceness)
+            except OSError:
+                pass  # serve() lowers it itself
 
     def usable(self) -> bool:
         return self.started and self.process.is_alive()

@@ -17,12 +17,13 @@ import os
 WARM_MODULES = ("numpy", "scipy.spatial", "hullplanner_app.core.base.jobs", "hullplanner_app.ui.clean_work")
 
 
-def serve(conn, queue, cancel_event, nice: int = 0, warm: tuple = WARM_MODULES) -> None:
+def serve(conn, queue, cancel_event, niceness: int = 0, warm: tuple = WARM_MODULES) -> None:
     """Entry of a worker process: wait for ``(func, args, kwargs, cwd)`` on ``conn``, run it
-    reporting on ``queue``; nothing arrives (the window closed, the spare was dropped): end."""
-    if nice and hasattr(os, "nice"):
+    reporting on ``queue``; nothing arrives (the window closed, the spare was dropped): end.
+    ``niceness``: the CPU priority it runs at (absolute; the window may have set it already)."""
+    if hasattr(os, "nice") and os.nice(0) < niceness:
         try:
-            os.nice(nice)
+            os.nice(niceness - os.nice(0))
         except OSError:
             pass  # not allowed here: the job runs at the window's priority
     for name in warm:
