@@ -6,7 +6,7 @@ Mesh, Compute (the GP), Plan, Save, File > Export > Kept Cloud and the Planner's
 report, on the sample survey (--quick) or on the simulated preset surveys. While each
 job runs, ui/watchdog.StallWatch ticks a 10 ms timer on the GUI thread and records the
 gaps between ticks: a gap beyond 10 ms is a stall (no repaint, no click taken). Per job
-the table gives the job's wall time, the longest stall and the GUI thread's own CPU time
+the table gives the job's wall time (until its result is drawn), the longest stall and the GUI thread's own CPU time
 in it (much less than the stall: the thread waited for a core, the GIL or the software
 renderer's threads), the stalls over 100 ms, the ticks seen, and what one frame of the scene costs once the job is done (the quicker of
 two renders): with a software renderer (Xvfb: Mesa's llvmpipe) every frame holds the
@@ -14,7 +14,8 @@ GUI thread, so a stall of about one frame is the drawing of the result, not the 
 
 Baseline in the same run: each thread job's work function called on the GUI thread
 (what the code did before the job runner: the stall is the whole job), on the same
-inputs. Process jobs (Mesh, Plan, the HTML report) have no baseline: on the GUI thread they
+inputs; so too the cleaning jobs' (Auto clean, the filters, Auto partition), which run in
+a worker process. Mesh, Plan and the HTML report have no baseline: on the GUI thread they
 froze the window for their whole run, which is their wall time.
 
     .venv/bin/python benchmarks/bench_gui.py [--quick] [--preset nantucket|curtiss] [--cache DIR] [--where]
@@ -145,7 +146,9 @@ class Driver:
             self.sampler.job = job
         t0 = time.perf_counter()
         start()
-        self.wait_until(done, timeout_s)
+        # the job's end and its result's drawing: the view's refresh runs over the turns after
+        # the result arrived, and its stalls are this job's, not the next one's
+        self.wait_until(lambda: done() and self.window.settled, timeout_s)
         wall = time.perf_counter() - t0
         if self.sampler is not None:
             self.sampler.job = None
@@ -216,19 +219,19 @@ def run_preset(name: str, survey: Path, folder: Path) -> list[dict]:
     points = int(len(cloud))
     clean, parts = w.cleaning_panel, w.components_panel
     keep0 = w.project.layers["keep"].copy()
-    row("auto clean", "thread", _click(clean, "Auto clean"), lambda: not clean.running,
+    row("auto clean", "process", _click(clean, "Auto clean"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.auto_clean(cloud, clean.settings(), keep=keep0)))
     keep = w.project.layers["keep"].copy()
-    row("isolated points filter", "thread", _click(clean, "Isolated points"), lambda: not clean.running,
+    row("isolated points filter", "process", _click(clean, "Isolated points"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.radius_outlier_mask(cloud.points[keep], clean.radius.value(),
                                                                  clean.neighbours.value())))
-    row("outlier filter", "thread", _click(clean, "Outliers"), lambda: not clean.running,
+    row("outlier filter", "process", _click(clean, "Outliers"), lambda: not clean.running,
         lambda: d.blocking(lambda: cleaning.statistical_outlier_mask(cloud.points[keep], clean.k.value(),
                                                                       clean.std.value())))
     keep = w.project.layers["keep"].copy()
     sensor = cloud.attributes.get("sensor")
     w.docks["components"].raise_()
-    row("auto partition", "thread", parts.auto_button.click, lambda: not parts.running,
+    row("auto partition", "process", parts.auto_button.click, lambda: not parts.running,
         lambda: d.blocking(lambda: auto_partition(cloud.points[keep], None if sensor is None else sensor[keep])))
     mesh_panel = w.meshing_panel
     w.docks["meshing"].raise_()
