@@ -40,6 +40,7 @@ def run_gui(argv: list[str]) -> int:
 
     from PySide6 import QtCore, QtGui, QtWidgets
 
+    from hullplanner_app.ui.jobs import POOL
     from hullplanner_app.ui.main_window import MainWindow
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
@@ -73,5 +74,8 @@ def run_gui(argv: list[str]) -> int:
 
         QtCore.QTimer.singleShot(300, shoot)
         app.exec()
+        POOL.drop()
         return result["code"]
-    return app.exec()
+    code = app.exec()
+    POOL.drop()  # the spare worker process ends with the window, not at the interpreter's exit
+    return code

@@ -358,7 +358,7 @@ class WorkerPool:
                 worker.stop()
 
     def drop(self) -> None:
-        """Stop the spare (tests, and a window's close when it is the last)."""
+        """Stop the spare (run_gui, when the application's event loop has ended)."""
         with self._lock:
             spare, self._spare = self._spare, None
         if spare is not None:
