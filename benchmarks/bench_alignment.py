@@ -14,7 +14,7 @@ the data alone: a drift common to every pass, the start fix's, is not in them); 
 A survey without drift is the control: an alignment that moves it has found
 disagreements between the passes that are not drift.
 
-    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_alignment.py [--only nantucket|cad-stern] [--out FILE]
+    OMP_WAIT_POLICY=PASSIVE .venv/bin/python benchmarks/bench_alignment.py [--only nantucket|cad-stern|curtiss] [--out FILE]
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from hullplanner_app.core.survey.simulator import PRESET_PATTERNS, NoiseModel, S
 from hullplanner_app.core.survey.simulator import simulate  # noqa: E402
 from hullplanner_app.core.survey.stern import build_stern  # noqa: E402
 
-SEEDS = {"nantucket": 21, "cad-stern": 6}
+SEEDS = {"nantucket": 21, "cad-stern": 6, "curtiss": 8}  # curtiss: a long survey (740 m of track), where drift grows most
 
 
 def _geometry(name: str):
