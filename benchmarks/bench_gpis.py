@@ -342,30 +342,7 @@ def _mixed_rows(train, query, sets, groups, settings, counts=None, rounded_kerne
     n = M + g
     valid_u, valid_q = sets >= 0, groups >= 0
     valid = np.concatenate([valid_u, valid_q], axis=1)
-    d = train.shape[1]
-    left = np.zeros((G, n, d + 3))
-    right = np.zeros((G, n, d + 3))
-    z = right[:, :, :d]
-    z[:, :M] = train[np.where(valid_u, sets, 0)]
-    z[:, M:] = query[np.where(valid_q, groups, 0)]
-    z -= z[:, M:M + 1].copy()
-    z[~valid] = 0.0
-    sq = np.einsum("gid,gid->gi", z, z)
-    left[:, :, :d] = 2.0 * z
-    left[:, :, d] = np.where(valid, -sq, -1e4)
-    left[:, :, d + 1] = np.log(sf2)
-    left[:, :, d + 2] = 1.0
-    right[:, :, d] = 1.0
-    right[:, :, d + 1] = 1.0
-    right[:, :, d + 2] = np.where(valid, -sq, -1e4)
-    A = np.empty((G, n, n))
-    edges = np.unique(np.linspace(0, n, gpis._EXP_BLOCKS + 1).astype(int))
-    right_t = right.transpose(0, 2, 1)
-    for a, b in zip(edges[:-1], edges[1:]):
-        block = np.matmul(left[:, a:b], right_t[:, :, :b])
-        np.minimum(block, np.log(sf2), out=block)
-        np.exp(block, out=block)
-        A[:, a:b, :b] = block
+    A = gpis._group_kernel(train, query, sets, groups, valid, sf2)  # as the double path builds it
     noise = sn2 if counts is None else sn2 / counts[np.where(valid_u, sets, 0)]
     A[:, np.arange(M), np.arange(M)] = np.where(valid_u, sf2 + noise, 1.0)
     with np.errstate(over="ignore", invalid="ignore"):  # the unset upper triangle: never read

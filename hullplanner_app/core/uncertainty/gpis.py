@@ -779,7 +779,51 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
     n = M + g + 1
     valid_u, valid_q = sets >= 0, groups >= 0
     valid = np.concatenate([valid_u, valid_q, np.zeros((G, 1), bool)], axis=1)
+    A = _group_kernel(train, query, sets, groups, valid, sf2, dt)
+    last = n - 1
+    A[:, last, :M] = valid_u
+    A[:, :M, last] = valid_u
+    A[:, last, M:last] = 0.0
+    A[:, M:last, last] = 0.0
+    if counts is None:
+        noise, most = sn2, 1.0
+    else:  # a merged observation of c measurements has noise variance sn^2 / c
+        noise = sn2 / counts[np.where(valid_u, sets, 0)]
+        most = float(counts.max())
+    diag = np.concatenate([np.where(valid_u, sf2 + noise, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
+    A[:, np.arange(last), np.arange(last)] = diag
+    # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
+    A[:, last, last] = 1e6 * (M * most / sn2 + g * 4.0 / eps) + 1.0
+    # LAPACK's potrf on each matrix in place (its Fortran upper is our C lower): no
+    # copies, unlike np.linalg.cholesky (measured 28 % faster at n = 192); the upper
+    # triangle keeps the exponents, so the query block is masked to its lower part
+    from scipy.linalg.lapack import dpotrf, spotrf
+
+    potrf = spotrf if single else dpotrf
+    for i in range(G):
+        _, info = potrf(A[i].T, lower=0, overwrite_a=1, clean=0)
+        if info:
+            if single:  # round-off made it indefinite: this chunk again in double precision
+                return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
+            raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
+    L22 = np.where(np.tri(g, dtype=bool), A[:, M:last, M:last], 0.0).astype(np.float64)  # the upper is unset
+    var = np.einsum("gij,gij->gi", L22, L22) - eps
+    s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
+    mean = m0 * (1.0 - s)
+    return mean, np.maximum(var, 0.0)
+
+
+def _group_kernel(train: np.ndarray, query: np.ndarray, sets: np.ndarray, groups: np.ndarray, valid: np.ndarray,
+                  sf2: float, dt=np.float64) -> np.ndarray:
+    """The lower triangle of each group's kernel matrix, (G, n, n) in ``dt``, its rows the
+    group's training points (``sets``), then its queries (``groups``), then padding up to
+    n = ``valid``.shape[1]; rows not ``valid`` are padding (their kernel is 0). The upper
+    triangle is left unset: the Cholesky reads the lower one only."""
+    G, M = sets.shape
+    g = groups.shape[1]
+    n = valid.shape[1]
     d = train.shape[1]
+    valid_u, valid_q = sets >= 0, groups >= 0
     # a' = (2a, -|a|^2, ln sf^2, 1) and b' = (b, 1, 1, -|b|^2): a'.b' = ln sf^2 - |a - b|^2,
     # so one batched matmul and one exp give the kernel; padding rows get -1e4 (exp: 0)
     left = np.zeros((G, n, d + 3), dt)
@@ -812,37 +856,7 @@ def _condition_rows(train: np.ndarray, query: np.ndarray, sets: np.ndarray, grou
         np.minimum(block, np.log(sf2), out=block)  # round-off could put a'.b' a hair above ln sf^2
         np.exp(block, out=block)
         A[:, a:b, :b] = block
-    last = n - 1
-    A[:, last, :M] = valid_u
-    A[:, :M, last] = valid_u
-    A[:, last, M:last] = 0.0
-    A[:, M:last, last] = 0.0
-    if counts is None:
-        noise, most = sn2, 1.0
-    else:  # a merged observation of c measurements has noise variance sn^2 / c
-        noise = sn2 / counts[np.where(valid_u, sets, 0)]
-        most = float(counts.max())
-    diag = np.concatenate([np.where(valid_u, sf2 + noise, 1.0), np.where(valid_q, sf2 + eps, 1.0)], axis=1)
-    A[:, np.arange(last), np.arange(last)] = diag
-    # c must exceed 1^T K^-1 1 + |L32|^2 (<= M / sn^2 + g |s|^2 / eps); be generous
-    A[:, last, last] = 1e6 * (M * most / sn2 + g * 4.0 / eps) + 1.0
-    # LAPACK's potrf on each matrix in place (its Fortran upper is our C lower): no
-    # copies, unlike np.linalg.cholesky (measured 28 % faster at n = 192); the upper
-    # triangle keeps the exponents, so the query block is masked to its lower part
-    from scipy.linalg.lapack import dpotrf, spotrf
-
-    potrf = spotrf if single else dpotrf
-    for i in range(G):
-        _, info = potrf(A[i].T, lower=0, overwrite_a=1, clean=0)
-        if info:
-            if single:  # round-off made it indefinite: this chunk again in double precision
-                return _condition_rows(train, query, sets, groups, replace(settings, precision="double"), counts)
-            raise np.linalg.LinAlgError(f"the GP's covariance is not positive definite (LAPACK info {info})")
-    L22 = np.where(np.tri(g, dtype=bool), A[:, M:last, M:last], 0.0).astype(np.float64)  # the upper is unset
-    var = np.einsum("gij,gij->gi", L22, L22) - eps
-    s = -np.einsum("gij,gj->gi", L22, A[:, last, M:last].astype(np.float64))
-    mean = m0 * (1.0 - s)
-    return mean, np.maximum(var, 0.0)
+    return A
 
 
 # -- on a mesh -----------------------------------------------------------------
