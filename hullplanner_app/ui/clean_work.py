@@ -51,13 +51,13 @@ def second_return_job(points: np.ndarray, attributes: dict, keep: np.ndarray, st
 def radius_job(points: np.ndarray, keep: np.ndarray, radius_m: float, min_neighbours: int, emit) -> np.ndarray:
     """The keep layer after the isolated-points (radius) filter on the kept points."""
     emit("progress", 0.0, "Isolated points…")
-    return on_kept(keep, cleaning.radius_outlier_mask(points[keep], radius_m, min_neighbours))
+    return cleaning.on_kept(points, keep, lambda kept: cleaning.radius_outlier_mask(kept, radius_m, min_neighbours))
 
 
 def statistical_job(points: np.ndarray, keep: np.ndarray, k: int, std_ratio: float, emit) -> np.ndarray:
     """The keep layer after the statistical outlier filter on the kept points."""
     emit("progress", 0.0, "Outliers…")
-    return on_kept(keep, cleaning.statistical_outlier_mask(points[keep], k, std_ratio))
+    return cleaning.on_kept(points, keep, lambda kept: cleaning.statistical_outlier_mask(kept, k, std_ratio))
 
 
 def partition_job(points: np.ndarray, sensor: np.ndarray | None, keep: np.ndarray, emit):
@@ -67,9 +67,3 @@ def partition_job(points: np.ndarray, sensor: np.ndarray | None, keep: np.ndarra
     emit("progress", 0.0, "Auto partition: finding the hull and the thin parts…")
     return auto_partition(points[keep], None if sensor is None else sensor[keep])
 
-
-def on_kept(keep: np.ndarray, mask_over_kept: np.ndarray) -> np.ndarray:
-    """The keep layer with the kept points that ``mask_over_kept`` drops removed."""
-    keep = keep.copy()
-    keep[np.flatnonzero(keep)[~mask_over_kept]] = False
-    return keep

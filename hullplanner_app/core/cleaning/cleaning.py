@@ -377,7 +377,9 @@ def _step(name: str, title: str, params: dict, before: np.ndarray, after: np.nda
     return CleanStep(name, params, after, f"{title}: removed {removed:,} points", removed)
 
 
-def _on_kept(points: np.ndarray, keep: np.ndarray, mask_fn) -> np.ndarray:
+def on_kept(points: np.ndarray, keep: np.ndarray, mask_fn) -> np.ndarray:
+    """The keep layer after a filter of the kept points: ``mask_fn(points[keep])`` says
+    which of them stay (not called when none is kept)."""
     idx = np.flatnonzero(keep)
     out = np.zeros(len(keep), bool)
     if len(idx):
@@ -410,17 +412,17 @@ def auto_clean(cloud: PointCloud, settings: CleanSettings = CleanSettings(),
         keep = new
     if s.min_neighbours > 0:
         params = {"radius_m": s.radius_m, "min_neighbours": s.min_neighbours}
-        new = _on_kept(pts, keep, lambda p: radius_outlier_mask(p, **params))
+        new = on_kept(pts, keep, lambda p: radius_outlier_mask(p, **params))
         steps.append(_step("radius", "Radius filter", params, keep, new))
         keep = new
     if s.statistical:
         params = {"k": s.statistical_k, "std_ratio": s.std_ratio}
-        new = _on_kept(pts, keep, lambda p: statistical_outlier_mask(p, **params))
+        new = on_kept(pts, keep, lambda p: statistical_outlier_mask(p, **params))
         steps.append(_step("statistical", "Statistical filter", params, keep, new))
         keep = new
     if s.cluster:
         params = {"gap_m": s.cluster_gap_m}
-        new = _on_kept(pts, keep, lambda p: largest_cluster_mask(p, **params))
+        new = on_kept(pts, keep, lambda p: largest_cluster_mask(p, **params))
         steps.append(_step("cluster", "Cluster filter", params, keep, new))
         keep = new
     return steps
