@@ -69,6 +69,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         self.viewport = Viewport(self)
         self._view_pending = self._view_reset_camera = False  # a view refresh asked for this turn (refresh_view)
         self._view_steps = None  # the steps of the refresh under way (_refresh_view_steps)
+        self._view_of = None  # the project the view last finished drawing
         self.setCentralWidget(self.viewport)
         self.lasso = LassoTool(self.viewport)
         self.box = BoxTool(self.viewport)
@@ -760,7 +761,7 @@ class MainWindow(InterchangeMixin, QtWidgets.QMainWindow):
         """The view's refresh as steps, one layer each (see refresh_view)."""
         project, panel = self.project, self.survey_panel
         cloud = project.cloud
-        if cloud is None and getattr(self, "_view_of", None) is not project:
+        if cloud is None and self._view_of is not project:
             self.viewport.clear()  # another project: nothing of the last one stays
         elif cloud is None:  # (the other layers follow in the steps below: none goes missing meanwhile)
             self.viewport.remove("cloud")

@@ -72,6 +72,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
 
         self._settings_shown = None  # (project, settings) of the plan whose settings the form took
         self.last_refusal: str | None = None  # the sentence of the last waypoint edit refused
+        self._mission_of = None  # (the stored mission document, its Mission): a refresh asks several times
         self.picker = SurfacePicker(window.viewport, FINAL, self._mesh, self.add_station_at,
                                     lambda sentence: window.statusBar().showMessage(sentence, 4000), self)
         self.picker.active_changed.connect(lambda on: None if on else self.set_picking(False))
@@ -581,7 +582,7 @@ class PlannerPanel(WaypointEdits, JobPanel):
         if meta is None:
             return None
         document = meta["mission"]
-        cached = getattr(self, "_mission_of", None)  # (document, Mission): a refresh asks several times
+        cached = self._mission_of
         if cached is None or cached[0] is not document:
             cached = self._mission_of = (document, Mission.from_dict(document))
         return cached[1]

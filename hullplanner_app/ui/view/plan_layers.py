@@ -30,7 +30,7 @@ def draw_plan(viewport, mission, arrays: dict, mesh, candidates: bool = True, se
     {view: faces} of the stations placed by hand); ``rows``: the
     waypoint-table rows whose seen faces to show (all stations when empty)."""
     key = _drawn_key(mission, arrays, mesh, candidates, seen, rows)
-    drawn = getattr(viewport, "_plan_drawn", None)
+    drawn = viewport._plan_drawn
     if drawn is not None and _same_key(drawn, key) and (mission is None or viewport.has_layer("plan: stations")):
         return  # the same plan drawn the same way: nothing to upload (a refresh after a cleaning edit)
     viewport._plan_drawn = key

@@ -145,6 +145,7 @@ class Viewport(QtWidgets.QWidget):
         self._cloud_poly = None  # the dataset the cloud layer's actor draws
         self._cloud_fmt = ""  # its colour bar's number format
         self._shown_removed: tuple | None = None  # what the removed points' layer shows (show_removed)
+        self._plan_drawn: tuple | None = None  # what the plan's layers show (plan_layers.draw_plan)
         self.bars: dict[str, str] = {}  # layer -> the title of its colour bar in the view
         self.point_budget: int | None = None  # most points drawn (None: all); see SOFTWARE_POINT_BUDGET
         self.point_budget_default = True  # False once the operator chose (View > Draw Every Point)
