@@ -171,8 +171,10 @@ def correct_drift(points: np.ndarray, frame: np.ndarray, sensor: np.ndarray,
     centres = np.zeros((n_pieces, 3))
     np.add.at(centres, all_piece, sensor)
     centres /= np.maximum(np.bincount(all_piece, minlength=n_pieces), 1)[:, None]
-    own = [points[all_piece == k] for k in range(n_pieces)]
-    own_sensor = [sensor[all_piece == k] for k in range(n_pieces)]
+    by_piece = np.argsort(all_piece, kind="stable")  # one pass, not one mask per piece
+    split = np.searchsorted(all_piece[by_piece], np.arange(1, n_pieces))
+    own = np.split(points[by_piece], split)
+    own_sensor = np.split(sensor[by_piece], split)
     trees = [cKDTree(p) if len(p) >= settings.plane_neighbours else None for p in own]
     rng = np.random.default_rng(settings.seed)
     pick = rng.choice(len(points), min(settings.sample_points, len(points)), replace=False)
