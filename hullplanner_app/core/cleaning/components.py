@@ -204,11 +204,7 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     """
     if len(centre) < 10 or weight.sum() <= 0:
         return None
-    w = weight / weight.sum()
-    mean = w @ centre
-    q = centre - mean
-    vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
-    s3, s2, s1 = np.sqrt(np.maximum(vals, 1e-12))
+    w, q, (s3, s2, s1), vecs = _principal_extents(centre, weight)
     centre_along = spread = 0.0
     both_ends = False
     if touching.any():  # where along its length the part touches the hull
@@ -244,11 +240,18 @@ def _shape_name(centre: np.ndarray, weight: np.ndarray, touching: np.ndarray) ->
     return None
 
 
-def _flatness(centre: np.ndarray, weight: np.ndarray) -> float:
-    """s3 / s2 of a part's principal extents: 0 for a plate, larger for a thick-set part."""
+def _principal_extents(centre: np.ndarray, weight: np.ndarray):
+    """A part's weights (summing to 1), its nodes about their weighted mean, its rms
+    extents along its principal axes (smallest first) and those axes (columns)."""
     w = weight / weight.sum()
     q = centre - w @ centre
-    s3, s2, _ = np.sqrt(np.maximum(np.linalg.eigvalsh(np.einsum("n,ni,nj->ij", w, q, q)), 1e-12))
+    vals, vecs = np.linalg.eigh(np.einsum("n,ni,nj->ij", w, q, q))
+    return w, q, np.sqrt(np.maximum(vals, 1e-12)), vecs
+
+
+def _flatness(centre: np.ndarray, weight: np.ndarray) -> float:
+    """s3 / s2 of a part's principal extents: 0 for a plate, larger for a thick-set part."""
+    s3, s2, _ = _principal_extents(centre, weight)[2]
     return float(s3 / s2)
 
 
